@@ -1,0 +1,63 @@
+"""TrialRecord: one flat row per grasp attempt, the unit every result is built from."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+FAILURE_REASONS = (
+    "no_grasp",  # the policy returned nothing
+    "invalid_prediction",  # NaN, outside the image, negative width, wrong type, ...
+    "unreachable",  # no candidate had an IK solution inside the joint limits
+    "collision",  # arm or hand hit the table hard before closing
+    "missed",  # fingers closed on nothing
+    "slipped",  # lifted at first but dropped, slid or turned during lift/hold
+    "sim_unstable",  # the physics diverged (NaN or absurd velocities)
+    "error",  # the policy or the harness raised
+)
+
+
+@dataclass
+class TrialRecord:
+    trial_id: str  # names the scene: same for every policy (suite, seed, index)
+    policy: str
+    suite: str
+    arm: str  # "ur5" | "rm65"
+    seed: int  # the trial seed the scene was built from
+    mode: str = "single"  # "single" | "clutter"
+    attempt: int = 0  # attempt index inside a clutter-removal round (0 in single mode)
+    success: bool = False
+    failure: str = ""  # "" on success, else one of FAILURE_REASONS
+    cycle_s: float = 0.0  # motion_s + perception_s
+    motion_s: float = 0.0  # simulated time home -> home (deterministic)
+    perception_s: float = 0.0  # capture_s + predict_s + select_s, measured on the host
+    capture_s: float = 0.0
+    predict_s: float = 0.0
+    select_s: float = 0.0
+    approach_s: float = 0.0  # simulated stage durations
+    close_s: float = 0.0
+    lift_s: float = 0.0
+    hold_s: float = 0.0
+    place_s: float = 0.0
+    return_s: float = 0.0
+    object: str = ""  # the object lifted (or nearest the grasp on failure)
+    category: str = ""
+    n_objects: int = 1
+    confidence: float = float("nan")  # quality of the executed grasp
+    candidates_tried: int = 0
+    grasp_x: float = float("nan")  # executed TCP position, world (m)
+    grasp_y: float = float("nan")
+    grasp_z: float = float("nan")
+    grasp_yaw: float = float("nan")  # rad
+    grasp_width_m: float = float("nan")
+    lift_m: float = float("nan")  # object rise at the end of the hold (m)
+    slip_m: float = float("nan")  # object motion relative to the TCP during the hold (m)
+    turn_deg: float = float("nan")  # object rotation relative to the TCP during the hold
+    wall_s: float = 0.0  # host wall time of the whole trial
+    detail: str = ""  # free text: exception message, etc.
+
+    def to_row(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def columns(cls) -> list[str]:
+        return [f.name for f in fields(cls)]
