@@ -2,7 +2,7 @@
 
 Frames and units
 ----------------
-- World frame: z up, origin on the floor below the arm base; metres.
+- World frame: z up, origin at the arm base, which stands on the table top; metres.
 - Camera frame (OpenCV convention): x right in the image, y down in the image, z forward along
   the optical axis. ``T_world_camera`` maps camera-frame points to the world frame.
 - Pixel (u, v): u is the column, v the row, origin at the top-left pixel's centre.

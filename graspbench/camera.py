@@ -1,0 +1,120 @@
+"""RGB-D cameras: RealSense D435i-like (eye-in-hand) and Azure Kinect DK-like (eye-to-hand).
+
+Intrinsics come from the field of view and the resolution (square pixels, principal point at
+the image centre). MuJoCo cameras look along their -z with +y up; graspbench reports the
+camera pose in the OpenCV convention (x right, y down, z forward), see ``observation.py``.
+Depth is rendered by MuJoCo as distance along the optical axis, in metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+# MuJoCo camera frame -> OpenCV camera frame: flip y and z.
+R_MJCAM_CV = np.diag([1.0, -1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """A depth camera model.
+
+    ``sensor_width`` x ``sensor_height`` with vertical field of view ``fovy_deg`` define the full
+    sensor image; ``crop`` (square, centred, pixels) is what the policy receives, as in seed 000's
+    300x300 crop. Rendering the crop directly with the sensor's focal length is identical to
+    rendering the full image and cropping it.
+    """
+
+    name: str
+    sensor_width: int
+    sensor_height: int
+    fovy_deg: float
+    min_depth_m: float
+    max_depth_m: float
+    crop: int | None = None
+
+    @property
+    def focal_px(self) -> float:
+        return (self.sensor_height / 2) / math.tan(math.radians(self.fovy_deg) / 2)
+
+    @property
+    def fovx_deg(self) -> float:
+        return math.degrees(2 * math.atan((self.sensor_width / 2) / self.focal_px))
+
+    @property
+    def width(self) -> int:
+        return self.crop or self.sensor_width
+
+    @property
+    def height(self) -> int:
+        return self.crop or self.sensor_height
+
+    @property
+    def render_fovy_deg(self) -> float:
+        """Vertical FOV of the rendered (cropped) image."""
+        return math.degrees(2 * math.atan((self.height / 2) / self.focal_px))
+
+    def intrinsics(self) -> np.ndarray:
+        """K (3x3, pixels) of the delivered image; pixel centres at integer (u, v)."""
+        f = self.focal_px
+        return np.array([[f, 0, (self.width - 1) / 2], [0, f, (self.height - 1) / 2], [0, 0, 1.0]])
+
+    def with_resolution(self, width: int, height: int, crop: int | None = None) -> "CameraSpec":
+        """Same FOV, other resolution (e.g. 640x480 -> 1280x960)."""
+        return CameraSpec(self.name, width, height, self.fovy_deg, self.min_depth_m, self.max_depth_m, crop)
+
+
+# D435i: depth FOV 87 x 58 deg at 16:9; its 640x480 stream keeps the 58 deg vertical FOV
+# (73.1 deg horizontally, square pixels); seed 000 crops 300x300 about the centre.
+D435I = CameraSpec("d435i", 640, 480, 58.0, 0.28, 3.0, crop=300)
+# Azure Kinect DK NFOV unbinned: 640x576, 75 x 65 deg nominal; square pixels from the 65 deg
+# vertical FOV give 70.6 deg horizontally. Range 0.5-3.86 m.
+AZURE_KINECT = CameraSpec("azure-kinect", 640, 576, 65.0, 0.5, 3.86)
+
+CAMERAS: dict[str, CameraSpec] = {"d435i": D435I, "azure-kinect": AZURE_KINECT}
+
+
+def get_camera(name: str) -> CameraSpec:
+    try:
+        return CAMERAS[name]
+    except KeyError:
+        raise ValueError(f"unknown camera {name!r}; known cameras: {', '.join(sorted(CAMERAS))}") from None
+
+
+def camera_pose_cv(model: mujoco.MjModel, data: mujoco.MjData, camera: str) -> np.ndarray:
+    """T_world_camera (4x4) of a MuJoCo camera, in the OpenCV convention."""
+    cid = model.camera(camera).id
+    T = np.eye(4)
+    T[:3, :3] = data.cam_xmat[cid].reshape(3, 3) @ R_MJCAM_CV
+    T[:3, 3] = data.cam_xpos[cid]
+    return T
+
+
+class RGBDRenderer:
+    """Offscreen RGB and depth rendering of one MuJoCo camera (EGL on a headless machine)."""
+
+    def __init__(self, model: mujoco.MjModel, spec: CameraSpec, camera: str):
+        self.model, self.spec, self.camera = model, spec, camera
+        self._renderer = mujoco.Renderer(model, height=spec.height, width=spec.width)
+        self._opt = mujoco.MjvOption()
+
+    def render(self, data: mujoco.MjData, rgb: bool = True) -> tuple[np.ndarray | None, np.ndarray]:
+        """(rgb uint8 HxWx3 or None, depth float32 HxW metres, 0 outside the sensor's range)."""
+        r = self._renderer
+        image = None
+        if rgb:
+            r.disable_depth_rendering()
+            r.update_scene(data, camera=self.camera, scene_option=self._opt)
+            image = r.render().copy()
+        r.enable_depth_rendering()
+        r.update_scene(data, camera=self.camera, scene_option=self._opt)
+        depth = r.render().astype(np.float32)
+        r.disable_depth_rendering()
+        depth[(depth < self.spec.min_depth_m) | (depth > self.spec.max_depth_m)] = 0.0
+        return image, depth
+
+    def close(self) -> None:
+        self._renderer.close()

@@ -1,0 +1,242 @@
+"""Result tables (Markdown, CSV, LaTeX) and summary plots from a results frame.
+
+matplotlib is imported inside the plotting functions only, and they draw on an Agg canvas of
+their own (``matplotlib.figure.Figure``), so importing this module stays light and plotting
+never changes the caller's pyplot backend.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+
+from graspbench import metrics
+from graspbench.record import FAILURE_REASONS
+
+FORMATS = ("md", "csv", "latex")
+STYLES = ("seed000",)
+NA = "n/a"
+
+
+# --------------------------------------------------------------------------- formatting
+
+
+def _fmt(x: float, digits: int) -> str:
+    """Fixed-point text of a number, NA for NaN/None."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return NA
+    return f"{x:.{digits}f}"
+
+
+def _ranked(summary: pd.DataFrame) -> pd.DataFrame:
+    """Summary rows by Final Score, best first (NaN last, ties by name)."""
+    return summary.sort_values(
+        ["final_score", "policy"], ascending=[False, True], na_position="last", kind="mergesort"
+    ).reset_index(drop=True)
+
+
+def _latex_escape(text: str) -> str:
+    repl = {
+        "\\": r"\textbackslash{}",
+        "&": r"\&",
+        "%": r"\%",
+        "$": r"\$",
+        "#": r"\#",
+        "_": r"\_",
+        "{": r"\{",
+        "}": r"\}",
+        "~": r"\textasciitilde{}",
+        "^": r"\textasciicircum{}",
+    }
+    return "".join(repl.get(ch, ch) for ch in text)
+
+
+def _render(table: pd.DataFrame, fmt: str, text_cols: Sequence[str]) -> str:
+    """Render a frame of strings; columns not in text_cols are right-aligned (numbers)."""
+    if fmt not in FORMATS:
+        raise ValueError(f"unknown format {fmt!r}; use one of {FORMATS}")
+    cols = list(table.columns)
+    if fmt == "csv":
+        return table.to_csv(index=False)
+    if fmt == "md":
+        def cell(s: str) -> str:
+            return str(s).replace("|", r"\|")
+
+        lines = ["| " + " | ".join(cell(c) for c in cols) + " |"]
+        lines.append("|" + "|".join(":---" if c in text_cols else "---:" for c in cols) + "|")
+        for row in table.itertuples(index=False):
+            lines.append("| " + " | ".join(cell(v) for v in row) + " |")
+        return "\n".join(lines) + "\n"
+    align = "".join("l" if c in text_cols else "r" for c in cols)
+    lines = [
+        rf"\begin{{tabular}}{{{align}}}",
+        r"\toprule",
+        " & ".join(_latex_escape(str(c)) for c in cols) + r" \\",
+        r"\midrule",
+    ]
+    for row in table.itertuples(index=False):
+        lines.append(" & ".join(_latex_escape(str(v)) for v in row) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def results_table(df: pd.DataFrame, style: str = "seed000", fmt: str = "md") -> str:
+    """Seed 000's physical-trial table: Algorithm, Physical Grasp (k/n), Accuracy (%), Time (s),
+    Final Score (physical convention), one row per policy, best Final Score first.
+
+    fmt: "md" (GitHub pipe table), "csv" or "latex" (tabular with booktabs rules).
+    """
+    if style not in STYLES:
+        raise ValueError(f"unknown style {style!r}; use one of {STYLES}")
+    s = _ranked(metrics.summarize(df))
+    table = pd.DataFrame(
+        {
+            "Algorithm": s["policy"].astype(str),
+            "Physical Grasp": s["physical_grasp"].astype(str),
+            "Accuracy (%)": [_fmt(100.0 * r, 1) for r in s["success_rate"]],
+            "Time (s)": [_fmt(t, 2) for t in s["mean_cycle_s"]],
+            "Final Score": [_fmt(f, 1) for f in s["final_score"]],
+        }
+    )
+    return _render(table, fmt, text_cols=["Algorithm"])
+
+
+def detail_table(df: pd.DataFrame, fmt: str = "md", confidence: float = 0.95) -> str:
+    """Per-policy detail: n, success % with Wilson CI, mean/median cycle (s), perception (ms),
+    Final Score and the count of each failure reason; same row order as :func:`results_table`."""
+    s = _ranked(metrics.summarize(df, confidence=confidence))
+    pct = f"{round(100 * confidence)}% CI (%)"
+    table = pd.DataFrame(
+        {
+            "Algorithm": s["policy"].astype(str),
+            "n": s["n"].astype(int).astype(str),
+            "Success (%)": [_fmt(100.0 * r, 1) for r in s["success_rate"]],
+            pct: [f"{_fmt(100.0 * lo, 1)}-{_fmt(100.0 * hi, 1)}" for lo, hi in zip(s["ci_lo"], s["ci_hi"])],
+            "Mean cycle (s)": [_fmt(t, 2) for t in s["mean_cycle_s"]],
+            "Median cycle (s)": [_fmt(t, 2) for t in s["median_cycle_s"]],
+            "Motion (s)": [_fmt(t, 2) for t in s["mean_motion_s"]],
+            "Perception (ms)": [_fmt(1000.0 * t, 1) for t in s["mean_perception_s"]],
+            "Final Score": [_fmt(f, 1) for f in s["final_score"]],
+            **{r: s[f"fail_{r}"].astype(int).astype(str) for r in FAILURE_REASONS},
+        }
+    )
+    return _render(table, fmt, text_cols=["Algorithm", pct])
+
+
+# --------------------------------------------------------------------------- plots
+
+
+def _new_figure(width_in: float, height_in: float):
+    """A Figure bound to its own Agg canvas (no pyplot, no global backend change)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width_in, height_in), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path: str | os.PathLike[str]) -> Path:
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, format="png", dpi=150)
+    return out
+
+
+def plot_summary(df: pd.DataFrame, path: str | os.PathLike[str], confidence: float = 0.95) -> Path:
+    """PNG with (a) success rate per policy with Wilson CI bars, (b) failure reasons stacked per
+    policy, (c) cycle-time distribution per policy. Policies in results-table order."""
+    s = _ranked(metrics.summarize(df, confidence=confidence))
+    policies = list(s["policy"])
+    x = np.arange(len(policies))
+    fig = _new_figure(max(13.0, 1.4 * len(policies) * 3), 5.0)
+    ax_a, ax_b, ax_c = fig.subplots(1, 3)
+
+    rate = 100.0 * s["success_rate"].to_numpy()
+    yerr = np.vstack([rate - 100.0 * s["ci_lo"].to_numpy(), 100.0 * s["ci_hi"].to_numpy() - rate])
+    ax_a.bar(x, rate, color="tab:blue", alpha=0.8)
+    ax_a.errorbar(x, rate, yerr=yerr, fmt="none", ecolor="black", capsize=4, lw=1.2)
+    tops = np.where(np.isfinite(s["ci_hi"].to_numpy()), 100.0 * s["ci_hi"].to_numpy(), rate)
+    for xi, top, label in zip(x, tops, s["physical_grasp"]):
+        ax_a.text(xi, top + 1.5, label, ha="center", va="bottom", fontsize=9)
+    ax_a.set_ylim(0, 110)
+    ax_a.set_ylabel("success rate (%)")
+    ax_a.set_title(f"(a) success with {round(100 * confidence)}% Wilson CI")
+
+    bottom = np.zeros(len(policies))
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab10"]
+    drawn = 0
+    for i, reason in enumerate(FAILURE_REASONS):
+        counts = s[f"fail_{reason}"].to_numpy(dtype=float)
+        if counts.sum() == 0:
+            continue
+        ax_b.bar(x, counts, bottom=bottom, label=reason, color=cmap(i % 10))
+        bottom += counts
+        drawn += 1
+    if drawn:
+        ax_b.legend(fontsize=8, loc="upper right")
+        ax_b.set_ylim(0, max(1.0, bottom.max()) * 1.35)
+    else:
+        ax_b.text(0.5, 0.5, "no failures", ha="center", va="center", transform=ax_b.transAxes)
+    ax_b.set_ylabel("failed attempts")
+    ax_b.set_title("(b) failure reasons")
+
+    timed = metrics.timed_mask(df)
+    data = [df.loc[timed & (df["policy"].astype(str) == p), "cycle_s"].to_numpy(dtype=float) for p in policies]
+    if any(d.size for d in data):
+        ax_c.boxplot([d if d.size else np.array([np.nan]) for d in data], positions=x, widths=0.5,
+                     showmeans=True, meanprops={"marker": "D", "markerfacecolor": "white", "markersize": 5})
+    else:
+        ax_c.text(0.5, 0.5, "no cycle times", ha="center", va="center", transform=ax_c.transAxes)
+    ax_c.set_ylabel("cycle time home -> home (s)")
+    ax_c.set_title("(c) cycle time (box: quartiles, diamond: mean)")
+
+    for ax in (ax_a, ax_b, ax_c):
+        ax.set_xticks(x)
+        ax.set_xticklabels(policies, rotation=20 if len(policies) > 3 else 0, ha="right" if len(policies) > 3 else "center")
+        ax.set_xlim(-0.6, len(policies) - 0.4)
+        ax.grid(axis="y", alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_calibration(df: pd.DataFrame, path: str | os.PathLike[str], bins: int = 10) -> Path:
+    """Reliability diagram (empirical success vs mean predicted confidence per bin, with Wilson
+    CI, ECE in the legend) over a histogram of confidences. Writes a note if nothing to plot."""
+    table = metrics.calibration(df, bins=bins)
+    fig = _new_figure(6.5, 7.0)
+    ax, ax_h = fig.subplots(2, 1, sharex=True, height_ratios=[3, 1])
+    ax.plot([0, 1], [0, 1], ls="--", color="grey", lw=1, label="perfect calibration")
+    if table.empty:
+        ax.text(0.5, 0.5, "no confidence values in [0, 1]", ha="center", va="center", transform=ax.transAxes)
+    else:
+        ece = metrics.expected_calibration_error(table)
+        policies = sorted(table["policy"].unique())
+        width = (1.0 / bins) / max(1, len(policies))
+        for i, p in enumerate(policies):
+            t = table[(table["policy"] == p) & (table["n"] > 0)]
+            yerr = np.vstack([t["success_rate"] - t["ci_lo"], t["ci_hi"] - t["success_rate"]])
+            colour = f"C{i % 10}"
+            ax.errorbar(t["mean_confidence"], t["success_rate"], yerr=yerr, marker="o", capsize=3,
+                        color=colour, elinewidth=0.8, label=f"{p} (ECE {ece[p]:.3f}, n={int(t['n'].sum())})")
+            full = table[table["policy"] == p]
+            ax_h.bar(full["bin_lo"] + (i + 0.5) * width, full["n"], width=width, color=colour, label=p)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_ylabel("empirical success rate")
+    ax.set_title("Reliability diagram")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.grid(alpha=0.3)
+    ax_h.set_xlabel("predicted grasp confidence")
+    ax_h.set_ylabel("attempts")
+    ax_h.grid(axis="y", alpha=0.3)
+    return _save(fig, path)

@@ -1,0 +1,498 @@
+"""Scenes: an arm with the gripper, a table, a camera and objects, laid out from a seed and settled.
+
+``SceneSpec`` holds every choice of a suite that shapes the world; ``build_world(spec, seed)``
+turns it into a settled MuJoCo ``World``. Every random choice comes from
+``numpy.random.SeedSequence(seed)``, so the same (spec, seed) gives a bit-identical settled
+state on every run.
+
+World frame: z up, origin at the arm base, which stands on the table top (z = 0). The
+workspace is a box over the table centred at the arm's ``workspace_center``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+from graspbench.camera import CameraSpec, get_camera
+from graspbench.gripper import DEFAULT_GRIPPER, GRIPPER_DEFAULTS_XML, GripperSpec, finger_target_for_width, gripper_actuators_xml, gripper_xml
+from graspbench.robots import ARM_DEFAULTS_XML, ArmSpec, arm_actuators_xml, arm_body_xml, get_arm, standalone_arm_xml
+from graspbench.transforms import fmt, mat_to_quat, rot_z
+
+if TYPE_CHECKING:
+    from graspbench.objects import ObjectModel
+
+TABLE_HEIGHT = 0.0  # world z of the table top (m)
+TABLE_THICKNESS = 0.04
+LAYOUTS = ("scattered", "pile", "packed")
+
+# Eye-in-hand camera on the gripper housing, in the tool frame (z = approach, x = closing axis):
+# offset sideways along y so the fingers stay out of the view, optical axis along tool z.
+WRIST_CAMERA_POS = (0.0, 0.075, 0.045)
+WRIST_CAMERA_HEIGHT = 0.55  # camera height above the table at home (m)
+# MuJoCo camera axes in the tool frame: looks along tool +z, image x along tool -x, up tool +y.
+WRIST_CAMERA_R = np.column_stack([[-1, 0, 0], [0, 1, 0], [0, 0, -1]]).astype(float)
+
+
+class SceneError(RuntimeError):
+    """No valid scene could be laid out for a seed."""
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """Everything that shapes a scene. Units: metres, kg, seconds."""
+
+    arm: str = "ur5"
+    camera: str = "d435i"
+    camera_mount: str = "wrist"  # "wrist" (eye-in-hand) or "fixed" (eye-to-hand)
+    # fixed camera: position relative to the workspace centre (m), looking at the centre
+    fixed_camera_offset: tuple[float, float, float] = (0.42, 0.0, 0.50)
+    object_set: str = "builtin"
+    categories: tuple[str, ...] | None = None
+    object_names: tuple[str, ...] | None = None
+    n_objects: tuple[int, int] = (1, 1)  # inclusive range, drawn per seed
+    layout: str = "scattered"
+    min_spacing_m: float = 0.02  # gap between bounding circles in "scattered" layouts
+    workspace_size: float | None = None  # edge of the workspace cube (m); None: the arm's
+    table_size: tuple[float, float] = (1.2, 1.2)
+    depth_noise: dict = field(default_factory=dict)
+    gripper: GripperSpec = DEFAULT_GRIPPER
+    settle_s: float = 0.5
+    max_settle_s: float = 2.0
+    max_layout_tries: int = 20
+    timestep: float = 0.002
+
+    def arm_spec(self) -> ArmSpec:
+        return get_arm(self.arm)
+
+    def camera_spec(self) -> CameraSpec:
+        return get_camera(self.camera)
+
+    @property
+    def workspace_edge(self) -> float:
+        return self.workspace_size if self.workspace_size is not None else self.arm_spec().workspace_size
+
+    def workspace_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        cx, cy = self.arm_spec().workspace_center
+        h = self.workspace_edge / 2
+        return (np.array([cx - h, cy - h, TABLE_HEIGHT]), np.array([cx + h, cy + h, TABLE_HEIGHT + self.workspace_edge]))
+
+
+@dataclass
+class PlacedObject:
+    model: ObjectModel
+    body: str
+    body_id: int = -1
+    qpos_adr: int = -1
+    geom_ids: tuple[int, ...] = ()
+
+
+@dataclass
+class World:
+    """A compiled, settled scene."""
+
+    spec: SceneSpec
+    seed: int
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    objects: list[PlacedObject]
+    home_q: np.ndarray
+    arm_qpos_adr: np.ndarray
+    arm_dof_adr: np.ndarray
+    arm_actuators: np.ndarray
+    finger_actuators: np.ndarray
+    finger_qpos_adr: np.ndarray
+    layout_tries: int = 1
+    settle_time_s: float = 0.0
+
+    @property
+    def table_height(self) -> float:
+        return TABLE_HEIGHT
+
+    def object_poses(self) -> list[dict]:
+        out = []
+        for ob in self.objects:
+            q = self.data.qpos[ob.qpos_adr: ob.qpos_adr + 7]
+            out.append({"name": ob.model.name, "category": ob.model.category,
+                        "position": [round(float(x), 6) for x in q[:3]],
+                        "quat_wxyz": [round(float(x), 6) for x in q[3:]]})
+        return out
+
+
+# ----------------------------------------------------------------------------- hand + camera
+
+def _wrist_camera_xml(spec: CameraSpec) -> str:
+    return (f'<camera name="wrist" pos="{fmt(WRIST_CAMERA_POS)}" quat="{fmt(mat_to_quat(WRIST_CAMERA_R))}" '
+            f'fovy="{spec.render_fovy_deg:.6f}"/>'
+            f'<site name="wrist_camera" pos="{fmt(WRIST_CAMERA_POS)}" quat="{fmt(mat_to_quat(WRIST_CAMERA_R))}" size="0.003" group="5"/>'
+            f'<geom name="wrist_camera_body" class="arm" type="box" size="0.045 0.0125 0.0125" '
+            f'pos="{fmt(np.add(WRIST_CAMERA_POS, (0, 0, -0.015)))}" rgba="0.6 0.6 0.62 1"/>')
+
+
+def hand_xml(spec: SceneSpec, with_joints: bool = True) -> str:
+    cam = _wrist_camera_xml(spec.camera_spec()) if spec.camera_mount == "wrist" else ""
+    return gripper_xml(spec.gripper, with_joints=with_joints) + cam
+
+
+@functools.lru_cache(maxsize=None)
+def _ik_model_xml(arm: str, camera: str, camera_mount: str) -> str:
+    spec = SceneSpec(arm=arm, camera=camera, camera_mount=camera_mount)
+    return standalone_arm_xml(spec.arm_spec(), hand_xml(spec, with_joints=False), GRIPPER_DEFAULTS_XML)
+
+
+def ik_model(spec: SceneSpec) -> mujoco.MjModel:
+    """Arm + hand (+ wrist camera) alone, base at the origin: the model IK is solved on."""
+    return _ik_model_cached(spec.arm, spec.camera, spec.camera_mount)
+
+
+@functools.lru_cache(maxsize=None)
+def _ik_model_cached(arm: str, camera: str, camera_mount: str) -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_string(_ik_model_xml(arm, camera, camera_mount))
+
+
+def fixed_camera_pose(spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
+    """World position and MuJoCo-frame rotation (3x3) of the eye-to-hand camera."""
+    cx, cy = spec.arm_spec().workspace_center
+    target = np.array([cx, cy, TABLE_HEIGHT])
+    pos = target + np.array(spec.fixed_camera_offset)
+    back = pos - target
+    back /= np.linalg.norm(back)  # MuJoCo camera -z looks at the target: z_cam = back
+    up = np.array([0.0, 0.0, 1.0])
+    x = np.cross(up, back)
+    x /= np.linalg.norm(x)
+    y = np.cross(back, x)
+    return pos, np.column_stack([x, y, back])
+
+
+def home_tcp_target(spec: SceneSpec) -> tuple[str, np.ndarray, np.ndarray]:
+    """(site, position, rotation) the home configuration puts in place.
+
+    Wrist camera: the camera straight above the table centre, optical axis down. Fixed camera:
+    the TCP pointing down, beside the workspace and out of the camera's view.
+    """
+    cx, cy = spec.arm_spec().workspace_center
+    R_down = np.column_stack([[1, 0, 0], [0, -1, 0], [0, 0, -1]]).astype(float)  # tool z down
+    if spec.camera_mount == "wrist":
+        return "site:wrist_camera", np.array([cx, cy, TABLE_HEIGHT + WRIST_CAMERA_HEIGHT]), R_down @ WRIST_CAMERA_R
+    return "site:tcp", np.array([0.15, 0.25, TABLE_HEIGHT + 0.30]), R_down
+
+
+# ----------------------------------------------------------------------------- world XML
+
+def _object_xml(ob: ObjectModel, body: str, pos, quat) -> tuple[str, str]:
+    """(asset xml, body xml) for one free object made of convex mesh parts."""
+    assets, geoms = [], []
+    vols = [max(_hull_volume(p), 1e-9) for p in ob.parts]
+    total = sum(vols)
+    for i, (part, vol) in enumerate(zip(ob.parts, vols)):
+        mesh = f"{body}_p{i}"
+        assets.append(f'<mesh name="{mesh}" vertex="{fmt(part, 7)}"/>')
+        geoms.append(
+            f'<geom name="{mesh}" class="object" type="mesh" mesh="{mesh}" mass="{ob.mass_kg * vol / total:.6g}" '
+            f'friction="{ob.friction} 0.01 0.0001" rgba="{fmt(ob.rgba, 4)}"/>'
+        )
+    body_xml = (f'<body name="{body}" pos="{fmt(pos)}" quat="{fmt(quat)}">'
+                f'<freejoint name="{body}"/>{"".join(geoms)}</body>')
+    return "".join(assets), body_xml
+
+
+@functools.lru_cache(maxsize=4096)
+def _hull_volume_cached(key: bytes, shape: tuple[int, int]) -> float:
+    from scipy.spatial import ConvexHull
+
+    pts = np.frombuffer(key, dtype=np.float64).reshape(shape)
+    return float(ConvexHull(pts).volume)
+
+
+def _hull_volume(pts: np.ndarray) -> float:
+    pts = np.ascontiguousarray(pts, dtype=np.float64)
+    return _hull_volume_cached(pts.tobytes(), pts.shape)
+
+
+def world_xml(spec: SceneSpec, placements: list[tuple[ObjectModel, np.ndarray, np.ndarray]],
+              walls: float | None = None) -> str:
+    """The whole scene as MJCF. ``placements``: (object, position, quat wxyz) each."""
+    arm = spec.arm_spec()
+    cam = spec.camera_spec()
+    lo, hi = spec.workspace_bounds()
+    cx, cy = arm.workspace_center
+    tx, ty = spec.table_size
+    assets, bodies = [], []
+    for i, (ob, pos, quat) in enumerate(placements):
+        a, b = _object_xml(ob, f"obj{i}", pos, quat)
+        assets.append(a)
+        bodies.append(b)
+    fixed_cam = ""
+    if spec.camera_mount == "fixed":
+        pos, R = fixed_camera_pose(spec)
+        fixed_cam = f'<camera name="fixed" pos="{fmt(pos)}" quat="{fmt(mat_to_quat(R))}" fovy="{cam.render_fovy_deg:.6f}"/>'
+    wall_xml = ""
+    if walls:
+        # a temporary box around the workspace for "pile" drops; disabled after the drop
+        h, t = walls / 2, 0.005
+        for k, (dx, dy, sx, sy) in enumerate(((h + t, 0, t, h), (-h - t, 0, t, h), (0, h + t, h, t), (0, -h - t, h, t))):
+            wall_xml += (f'<geom name="wall{k}" type="box" size="{sx} {sy} 0.15" pos="{cx + dx} {cy + dy} {TABLE_HEIGHT + 0.15}" '
+                         f'rgba="1 1 1 0.1" contype="1" conaffinity="1" group="3"/>')
+    offw = max(cam.width, 640)
+    offh = max(cam.height, 640)
+    return f"""
+<mujoco model="graspbench-{spec.arm}">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{spec.timestep}" integrator="implicitfast" cone="elliptic" impratio="10"/>
+  <size memory="64M"/>
+  <visual><global offwidth="{offw}" offheight="{offh}"/><quality shadowsize="2048"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/></visual>
+  <default>
+    {ARM_DEFAULTS_XML}{GRIPPER_DEFAULTS_XML}
+    <default class="object"><geom contype="1" conaffinity="1" condim="4" solref="0.004 1" solimp="0.95 0.99 0.001" group="1"/></default>
+  </default>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.62 0.56 0.48" rgb2="0.58 0.52 0.45" width="256" height="256"/>
+    <material name="table" texture="grid" texrepeat="6 6"/>
+    {''.join(assets)}
+  </asset>
+  <worldbody>
+    <light pos="{cx} {cy} 2.0" dir="0 0 -1" diffuse="0.6 0.6 0.6" castshadow="false"/>
+    <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.1" rgba="0.3 0.3 0.3 1" contype="1" conaffinity="1"/>
+    <geom name="table" type="box" material="table" size="{tx / 2} {ty / 2} {TABLE_THICKNESS / 2}"
+          pos="{cx} {cy} {TABLE_HEIGHT - TABLE_THICKNESS / 2}" contype="1" conaffinity="1" condim="3" friction="0.6 0.005 0.0001"/>
+    <site name="workspace" type="box" size="{(hi[0] - lo[0]) / 2} {(hi[1] - lo[1]) / 2} 0.0005" pos="{cx} {cy} {TABLE_HEIGHT}" rgba="0.2 0.6 0.9 0.25" group="5"/>
+    <site name="place" pos="{cx - 0.05} {cy + 0.35 if spec.arm == 'ur5' else cy + 0.30} {TABLE_HEIGHT + 0.002}" size="0.04 0.002" type="cylinder" rgba="0.9 0.4 0.1 0.5" group="5"/>
+    {fixed_cam}
+    {wall_xml}
+    {arm_body_xml(arm, hand_xml(spec))}
+    {''.join(bodies)}
+  </worldbody>
+  <actuator>
+    {arm_actuators_xml(arm)}
+    {gripper_actuators_xml(spec.gripper)}
+  </actuator>
+</mujoco>"""
+
+
+# ----------------------------------------------------------------------------- layouts
+
+def _bounding_radius(ob: ObjectModel) -> float:
+    return 0.5 * math.hypot(ob.size_m[0], ob.size_m[1])
+
+
+def _resting_z(ob: ObjectModel, R: np.ndarray) -> float:
+    """Height of the object frame so that its lowest vertex rests on the table."""
+    zmin = min(float((p @ R.T)[:, 2].min()) for p in ob.parts)
+    return TABLE_HEIGHT - zmin
+
+
+def _random_rotation(rng: np.random.Generator) -> np.ndarray:
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, q)
+    return R.reshape(3, 3)
+
+
+def sample_layout(spec: SceneSpec, objects: list[ObjectModel], rng: np.random.Generator):
+    """Initial (object, position, quat) placements before settling."""
+    lo, hi = spec.workspace_bounds()
+    out = []
+    if spec.layout == "pile":
+        cx, cy = spec.arm_spec().workspace_center
+        z = TABLE_HEIGHT + 0.03
+        for ob in objects:
+            R = _random_rotation(rng)
+            r = 0.06
+            xy = np.array([cx, cy]) + rng.uniform(-r, r, size=2)
+            zr = _resting_z(ob, R)
+            z_here = max(z, zr + 0.005)
+            out.append((ob, np.array([xy[0], xy[1], z_here]), mat_to_quat(R)))
+            z = z_here + max(ob.size_m) + 0.01  # stacked: dropped one after another
+        return out
+    placed: list[tuple[np.ndarray, float]] = []
+    spacing = spec.min_spacing_m if spec.layout == "scattered" else 0.003
+    for ob in objects:
+        r = _bounding_radius(ob)
+        for _ in range(200):
+            margin = min(r, (hi[0] - lo[0]) / 2 - 0.005)
+            xy = rng.uniform(lo[:2] + margin, hi[:2] - margin)
+            if all(np.linalg.norm(xy - p) >= r + q + spacing for p, q in placed):
+                break
+        else:
+            raise SceneError("could not place objects without overlap")
+        placed.append((xy, r))
+        R = rot_z(rng.uniform(-math.pi, math.pi))
+        z = _resting_z(ob, R) + 0.002
+        out.append((ob, np.array([xy[0], xy[1], z]), mat_to_quat(R)))
+    return out
+
+
+# ----------------------------------------------------------------------------- build + settle
+
+def choose_objects(spec: SceneSpec, rng: np.random.Generator) -> list[ObjectModel]:
+    from graspbench.objects import get_object_set, select
+
+    library = select(get_object_set(spec.object_set), categories=spec.categories, names=spec.object_names)
+    names = sorted(library)
+    lo_n, hi_n = spec.n_objects
+    n = int(rng.integers(lo_n, hi_n + 1))
+    replace_ok = n > len(names)
+    picks = rng.choice(len(names), size=n, replace=replace_ok)
+    return [library[names[i]] for i in picks]
+
+
+def _bind(spec: SceneSpec, model: mujoco.MjModel, data: mujoco.MjData, objects: list[ObjectModel], seed: int) -> World:
+    arm = spec.arm_spec()
+    placed = []
+    for i, ob in enumerate(objects):
+        b = model.body(f"obj{i}")
+        jnt = model.jnt_qposadr[model.body_jntadr[b.id]]
+        geoms = tuple(g for g in range(model.ngeom) if model.geom_bodyid[g] == b.id)
+        placed.append(PlacedObject(ob, f"obj{i}", b.id, int(jnt), geoms))
+    jids = [model.joint(n).id for n in arm.joint_names]
+    return World(
+        spec=spec, seed=seed, model=model, data=data, objects=placed,
+        home_q=home_configuration(spec),
+        arm_qpos_adr=np.array([model.jnt_qposadr[j] for j in jids]),
+        arm_dof_adr=np.array([model.jnt_dofadr[j] for j in jids]),
+        arm_actuators=np.array([model.actuator(n).id for n in arm.joint_names]),
+        finger_actuators=np.array([model.actuator(f"finger_{s}").id for s in ("left", "right")]),
+        finger_qpos_adr=np.array([model.jnt_qposadr[model.joint(f"finger_{s}").id] for s in ("left", "right")]),
+    )
+
+
+def set_arm_home(world: World, opening_m: float | None = None) -> None:
+    d = world.data
+    d.qpos[world.arm_qpos_adr] = world.home_q
+    d.ctrl[world.arm_actuators] = world.home_q
+    width = world.spec.gripper.stroke_m if opening_m is None else opening_m
+    d.ctrl[world.finger_actuators] = finger_target_for_width(width, world.spec.gripper)
+    d.qpos[world.finger_qpos_adr] = d.ctrl[world.finger_actuators]
+
+
+def build_world(spec: SceneSpec, seed: int) -> World:
+    """Lay out, compile and settle a scene; resample (deterministically) until it is valid."""
+    validate_spec(spec)
+    root = np.random.SeedSequence(seed)
+    choice_ss, *layout_ss = root.spawn(1 + spec.max_layout_tries)
+    objects = choose_objects(spec, np.random.default_rng(choice_ss))
+    last_reason = ""
+    for attempt, ss in enumerate(layout_ss, start=1):
+        rng = np.random.default_rng(ss)
+        try:
+            placements = sample_layout(spec, objects, rng)
+        except SceneError as exc:
+            last_reason = str(exc)
+            continue
+        walls = spec.workspace_edge * 0.8 if spec.layout == "pile" else None
+        model = mujoco.MjModel.from_xml_string(world_xml(spec, placements, walls))
+        data = mujoco.MjData(model)
+        world = _bind(spec, model, data, objects, seed)
+        set_arm_home(world)
+        mujoco.mj_forward(model, data)
+        settled_s = settle(world, walls=walls is not None)
+        ok, reason = check_valid(world)
+        if ok:
+            world.layout_tries = attempt
+            world.settle_time_s = settled_s
+            return world
+        last_reason = reason
+    raise SceneError(f"no valid layout for seed {seed} in {spec.max_layout_tries} tries: {last_reason}")
+
+
+def object_speeds(world: World) -> tuple[float, float]:
+    """Largest linear (m/s) and angular (rad/s) speed of any object."""
+    lin, ang = 0.0, 0.0
+    m, d = world.model, world.data
+    for ob in world.objects:
+        dof = m.jnt_dofadr[m.body_jntadr[ob.body_id]]
+        v = d.qvel[dof: dof + 6]
+        lin = max(lin, float(np.linalg.norm(v[:3])))
+        ang = max(ang, float(np.linalg.norm(v[3:])))
+    return lin, ang
+
+
+def settle(world: World, walls: bool = False) -> float:
+    """Step with the arm holding home until every object is at rest; returns simulated seconds."""
+    m, d, spec = world.model, world.data, world.spec
+    steps = int(round(spec.settle_s / m.opt.timestep))
+    t = 0.0
+    if walls:
+        mujoco.mj_step(m, d, nstep=int(round(0.8 / m.opt.timestep)))
+        t += 0.8
+        for k in range(4):
+            g = m.geom(f"wall{k}").id
+            m.geom_contype[g] = 0
+            m.geom_conaffinity[g] = 0
+    mujoco.mj_step(m, d, nstep=steps)
+    t += spec.settle_s
+    chunk = int(round(0.1 / m.opt.timestep))
+    while t < spec.max_settle_s:
+        lin, ang = object_speeds(world)
+        if lin < 0.005 and ang < 0.05:
+            break
+        mujoco.mj_step(m, d, nstep=chunk)
+        t += 0.1
+    return t
+
+
+def check_valid(world: World, penetration_tol: float = 0.003) -> tuple[bool, str]:
+    """All objects on the table, inside the workspace, at rest, no deep interpenetration."""
+    m, d, spec = world.model, world.data, world.spec
+    lo, hi = spec.workspace_bounds()
+    if not np.all(np.isfinite(d.qpos)):
+        return False, "simulation diverged while settling"
+    margin = 0.03
+    for ob in world.objects:
+        p = d.xpos[ob.body_id]
+        if p[2] < TABLE_HEIGHT - 0.01:
+            return False, f"{ob.model.name} fell off the table"
+        if np.any(p[:2] < lo[:2] - margin) or np.any(p[:2] > hi[:2] + margin):
+            return False, f"{ob.model.name} left the workspace"
+    lin, ang = object_speeds(world)
+    if lin > 0.01 or ang > 0.1:
+        return False, f"objects still moving ({lin:.3f} m/s, {ang:.3f} rad/s)"
+    obj_geoms = {g for ob in world.objects for g in ob.geom_ids}
+    for i in range(d.ncon):
+        c = d.contact[i]
+        if (c.geom1 in obj_geoms or c.geom2 in obj_geoms) and c.dist < -penetration_tol:
+            return False, f"interpenetration {-c.dist * 1000:.1f} mm"
+    return True, ""
+
+
+def validate_spec(spec: SceneSpec) -> None:
+    get_arm(spec.arm)
+    get_camera(spec.camera)
+    if spec.camera_mount not in ("wrist", "fixed"):
+        raise ValueError(f"camera_mount must be 'wrist' or 'fixed', got {spec.camera_mount!r}")
+    if spec.layout not in LAYOUTS:
+        raise ValueError(f"layout must be one of {LAYOUTS}, got {spec.layout!r}")
+    lo_n, hi_n = spec.n_objects
+    if not (1 <= lo_n <= hi_n <= 30):
+        raise ValueError(f"n_objects must satisfy 1 <= min <= max <= 30, got {spec.n_objects}")
+
+
+# ----------------------------------------------------------------------------- home
+
+@functools.lru_cache(maxsize=None)
+def _home_cached(arm: str, camera: str, camera_mount: str) -> tuple[float, ...]:
+    from graspbench.motion import IKSolver
+
+    spec = SceneSpec(arm=arm, camera=camera, camera_mount=camera_mount)
+    solver = IKSolver(spec)
+    frame, pos, R = home_tcp_target(spec)
+    q = solver.solve(pos, R, q_init=np.array(spec.arm_spec().home_q), frame=frame, tol_m=1e-5, tol_rad=1e-4, max_iters=500)
+    if q is None:
+        raise RuntimeError(f"no home configuration for {arm} with camera mount {camera_mount}")
+    return tuple(float(x) for x in q)
+
+
+def home_configuration(spec: SceneSpec) -> np.ndarray:
+    """Joint angles (rad) of the home pose (see ``home_tcp_target``)."""
+    return np.array(_home_cached(spec.arm, spec.camera, spec.camera_mount))
+
+
+def with_overrides(spec: SceneSpec, **kw) -> SceneSpec:
+    return replace(spec, **kw)

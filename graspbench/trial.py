@@ -1,0 +1,579 @@
+"""One grasp trial: observe, predict, convert, execute with mink IK, decide success from the state.
+
+A trial is a pure function of (scene spec, trial seed, policy): the scene is rebuilt from the
+seed, the policy is reset with a seed derived from it, and the motion is simulated with fixed
+steps, so ``motion_s`` and the outcome are deterministic. ``perception_s`` is measured on the
+host (capture + predict + select) and is the only part that varies between runs.
+
+Where success is decided: ``_judge_hold``. At the end of the hold the object must
+  - have risen by at least ``lift_height_m - lift_tol_m`` above its settled height,
+  - touch both finger pads,
+  - have moved less than ``slip_tol_m`` and turned less than ``turn_tol_deg`` relative to the
+    TCP between the start and the end of the hold (seed 004's "held stably without slipping or
+    rotating").
+Nothing but contact forces holds an object: the scene has no weld, no attach and no kinematic
+shortcut, and the grasped object is never touched by the harness during a trial.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from graspbench.camera import RGBDRenderer, camera_pose_cv
+from graspbench.gripper import closed_target, finger_target_for_width
+from graspbench.motion import IKSolver, MotionLimits, joint_move_duration, sample_path, top_down_rotation
+from graspbench.observation import ObjectTruth, Observation
+from graspbench.policies.api import Policy
+from graspbench.record import TrialRecord
+from graspbench.scene import TABLE_HEIGHT, SceneSpec, World, build_world, object_speeds
+from graspbench.transforms import rotation_angle
+
+
+@dataclass(frozen=True)
+class TrialParams:
+    """Protocol parameters of a trial (metres, seconds, degrees, newtons)."""
+
+    lift_height_m: float = 0.12
+    lift_tol_m: float = 0.03
+    hold_s: float = 2.0
+    pregrasp_height_m: float = 0.08
+    max_candidates: int = 3
+    slip_tol_m: float = 0.01
+    turn_tol_deg: float = 15.0
+    collision_force_n: float = 40.0
+    grasp_depth_m: float = 0.025
+    width_margin_m: float = 0.02
+    close_max_s: float = 1.5
+    open_s: float = 0.3
+    place_height_m: float = 0.10  # TCP height above the table when releasing at the place site
+    mode: str = "single"  # "single" | "clutter"
+    max_clutter_attempts: int = 20
+    motion: MotionLimits = field(default_factory=MotionLimits)
+
+
+class TrialAbort(Exception):
+    def __init__(self, failure: str, detail: str = ""):
+        super().__init__(detail or failure)
+        self.failure, self.detail = failure, detail
+
+
+# ----------------------------------------------------------------------------- observation
+
+def observe(world: World, policy: Policy, renderer: RGBDRenderer, noise_rng: np.random.Generator | None = None,
+            want_rgb: bool | None = None) -> Observation:
+    """Render the camera and package what the policy may see."""
+    from graspbench.depth_noise import DepthNoise
+
+    spec = world.spec
+    cam = "wrist" if spec.camera_mount == "wrist" else "fixed"
+    mujoco.mj_forward(world.model, world.data)
+    rgb_needed = ("rgb" in policy.inputs) if want_rgb is None else want_rgb
+    rgb, depth = renderer.render(world.data, rgb=rgb_needed)
+    if rgb is None:
+        rgb = np.zeros(depth.shape + (3,), dtype=np.uint8)
+    noise = DepthNoise.from_dict(spec.depth_noise)
+    if noise.enabled and noise_rng is not None:
+        depth = noise.apply(depth, noise_rng).astype(np.float32)
+    lo, hi = spec.workspace_bounds()
+    truth = object_truth(world) if policy.needs_ground_truth else None
+    return Observation(rgb=rgb, depth=depth, K=spec.camera_spec().intrinsics(),
+                       T_world_camera=camera_pose_cv(world.model, world.data, cam),
+                       table_height=TABLE_HEIGHT, workspace_min=lo, workspace_max=hi,
+                       gripper_max_width=spec.gripper.stroke_m, ground_truth=truth)
+
+
+def object_truth(world: World, active_only: bool = True) -> tuple[ObjectTruth, ...]:
+    out = []
+    for ob in world.objects:
+        if active_only and getattr(ob, "removed", False):
+            continue
+        q = world.data.qpos[ob.qpos_adr: ob.qpos_adr + 7]
+        out.append(ObjectTruth(ob.model.name, ob.model.category, q[:3].copy(), q[3:].copy(),
+                               ob.model.parts, ob.model.mass_kg, ob.model.friction))
+    return tuple(out)
+
+
+# ----------------------------------------------------------------------------- executor
+
+class Executor:
+    """Runs motions on a world: joint targets each physics step, contact monitoring."""
+
+    def __init__(self, world: World, params: TrialParams):
+        self.world, self.params = world, params
+        self.m, self.d = world.model, world.data
+        self.dt = self.m.opt.timestep
+        self.ik = IKSolver(world.spec)
+        self.arm = world.spec.arm_spec()
+        g = world.spec.gripper
+        self.gripper = g
+        self.pad_geoms = (self.m.geom("pad_left").id, self.m.geom("pad_right").id)
+        self.table_geom = self.m.geom("table").id
+        hand_bodies = set()
+        for b in range(self.m.nbody):
+            name = self.m.body(b).name
+            if name and not name.startswith("obj") and b != 0:
+                hand_bodies.add(b)
+        self.robot_geoms = np.array([gid for gid in range(self.m.ngeom) if self.m.geom_bodyid[gid] in hand_bodies])
+        self._robot_mask = np.zeros(self.m.ngeom, dtype=bool)
+        self._robot_mask[self.robot_geoms] = True
+        self.q_now = world.home_q.copy()
+        self.finger_now = self.d.ctrl[world.finger_actuators].copy()
+        self._f6 = np.zeros(6)
+
+    # -- primitive stepping
+    def run(self, q_targets: np.ndarray, finger_targets: np.ndarray | None = None, watch_table: bool = False) -> float:
+        """Track ``q_targets`` (steps x 6), one row per physics step. Returns simulated seconds."""
+        d, m, w = self.d, self.m, self.world
+        n = len(q_targets)
+        for i in range(n):
+            d.ctrl[w.arm_actuators] = q_targets[i]
+            if finger_targets is not None:
+                d.ctrl[w.finger_actuators] = finger_targets[i]
+            mujoco.mj_step(m, d)
+            if watch_table and i % 5 == 0:
+                self._check_table_collision()
+        self.q_now = q_targets[-1].copy()
+        if finger_targets is not None:
+            self.finger_now = finger_targets[-1].copy()
+        self._check_stable()
+        return n * self.dt
+
+    def wait(self, seconds: float, fingers: np.ndarray | None = None) -> float:
+        steps = max(1, int(round(seconds / self.dt)))
+        q = np.repeat(self.q_now[None], steps, axis=0)
+        f = None if fingers is None else np.repeat(np.asarray(fingers)[None], steps, axis=0)
+        return self.run(q, f)
+
+    def _check_stable(self) -> None:
+        d = self.d
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or np.max(np.abs(d.qvel)) > 200:
+            raise TrialAbort("sim_unstable", "state diverged")
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            raise TrialAbort("sim_unstable", "bad qacc")
+
+    def _check_table_collision(self) -> None:
+        d = self.d
+        if d.ncon == 0:
+            return
+        g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
+        hits = np.nonzero(((g1 == self.table_geom) & self._robot_mask[g2]) | ((g2 == self.table_geom) & self._robot_mask[g1]))[0]
+        for i in hits:
+            mujoco.mj_contactForce(self.m, d, int(i), self._f6)
+            if abs(self._f6[0]) > self.params.collision_force_n:
+                raise TrialAbort("collision", f"hand hit the table with {abs(self._f6[0]):.0f} N")
+
+    # -- motions
+    def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        i = self.m.site("tcp").id
+        return self.d.site_xpos[i].copy(), self.d.site_xmat[i].reshape(3, 3).copy()
+
+    def move_joints(self, q_goal: np.ndarray, cart_speed: float | None = None, accel: float | None = None,
+                    fingers: np.ndarray | None = None, watch_table: bool = False) -> float:
+        p0, _ = self.ik.frame_pose(self.q_now)
+        p1, _ = self.ik.frame_pose(q_goal)
+        T = joint_move_duration(self.q_now, q_goal, self.arm.velocity_limits, self.params.motion,
+                                cart_dist=float(np.linalg.norm(p1 - p0)), cart_speed=cart_speed, accel=accel)
+        path = sample_path(np.vstack([self.q_now, q_goal]), T, self.dt)
+        f = None
+        if fingers is not None:
+            f = np.linspace(self.finger_now, fingers, len(path))
+        return self.run(path, f, watch_table=watch_table)
+
+    def move_line(self, p_goal: np.ndarray, R: np.ndarray, speed: float, accel: float | None = None,
+                  watch_table: bool = False) -> float:
+        """Straight TCP line (IK every 5 mm), minimum-jerk along it."""
+        p0, _ = self.ik.frame_pose(self.q_now)
+        dist = float(np.linalg.norm(p_goal - p0))
+        n = max(2, int(math.ceil(dist / 0.005)) + 1)
+        qs = [self.q_now]
+        for s in np.linspace(0, 1, n)[1:]:
+            q = self.ik.solve(p0 + s * (p_goal - p0), R, qs[-1], tol_m=2e-4, tol_rad=2e-3, max_iters=50)
+            if q is None:
+                raise TrialAbort("unreachable", "straight-line IK failed")
+            qs.append(q)
+        T = joint_move_duration(self.q_now, qs[-1], self.arm.velocity_limits, self.params.motion,
+                                cart_dist=dist, cart_speed=speed, accel=accel)
+        return self.run(sample_path(np.array(qs), T, self.dt), watch_table=watch_table)
+
+    def close_gripper(self) -> float:
+        """Ramp both finger targets past "closed" at the closing speed until the fingers stall."""
+        g, w, d = self.gripper, self.world, self.d
+        start = self.finger_now.copy()
+        goal = closed_target(g)
+        per_finger_speed = g.closing_speed_m_s / 2
+        steps_max = int(round(self.params.close_max_s / self.dt))
+        t = 0.0
+        still = 0
+        for i in range(steps_max):
+            target = np.minimum(start + per_finger_speed * (i + 1) * self.dt, goal)
+            d.ctrl[w.finger_actuators] = target
+            d.ctrl[w.arm_actuators] = self.q_now
+            mujoco.mj_step(self.m, d)
+            t += self.dt
+            if np.all(target >= goal):
+                v = np.abs(d.qvel[[self.m.jnt_dofadr[self.m.joint(f"finger_{s}").id] for s in ("left", "right")]])
+                still = still + 1 if np.all(v < 0.002) else 0
+                if still > int(0.05 / self.dt):
+                    break
+            elif i * self.dt > 0.1:
+                pos = d.qpos[w.finger_qpos_adr]
+                if np.all(target - pos > 0.004) and np.all(np.abs(d.qvel[self._finger_dofs()]) < 0.002):
+                    # both fingers stalled on an object: let the squeeze build up, then stop ramping
+                    t += self.wait(0.15, fingers=np.full(2, goal))
+                    break
+        self.finger_now = d.ctrl[w.finger_actuators].copy()
+        self._check_stable()
+        return t
+
+    def _finger_dofs(self) -> list[int]:
+        return [self.m.jnt_dofadr[self.m.joint(f"finger_{s}").id] for s in ("left", "right")]
+
+    def open_gripper(self, width: float | None = None) -> float:
+        target = finger_target_for_width(self.gripper.stroke_m if width is None else width, self.gripper)
+        steps = max(1, int(round(self.params.open_s / self.dt)))
+        f = np.linspace(self.finger_now, np.full(2, target), steps)
+        return self.run(np.repeat(self.q_now[None], steps, axis=0), f)
+
+    # -- contact queries
+    def pad_contacts(self) -> tuple[set[int], set[int]]:
+        """Bodies touching the left and the right pad."""
+        d, m = self.d, self.m
+        left, right = set(), set()
+        for i in range(d.ncon):
+            g1, g2 = int(d.contact.geom1[i]), int(d.contact.geom2[i])
+            for pad, other, bag in ((self.pad_geoms[0], None, left), (self.pad_geoms[1], None, right)):
+                if g1 == pad:
+                    bag.add(int(m.geom_bodyid[g2]))
+                elif g2 == pad:
+                    bag.add(int(m.geom_bodyid[g1]))
+        return left, right
+
+    def opening(self) -> float:
+        q = self.d.qpos[self.world.finger_qpos_adr]
+        return float(self.gripper.stroke_m - q.sum())
+
+
+# ----------------------------------------------------------------------------- one attempt
+
+def _object_pose(world: World, ob) -> tuple[np.ndarray, np.ndarray]:
+    return world.data.xpos[ob.body_id].copy(), world.data.xmat[ob.body_id].reshape(3, 3).copy()
+
+
+def attempt_grasp(world: World, policy: Policy, renderer: RGBDRenderer, params: TrialParams, rec: TrialRecord,
+                  noise_rng: np.random.Generator | None = None) -> TrialRecord:
+    """Observe, predict and execute one grasp from home back to home; fills ``rec``."""
+    from graspbench.grasp_frame import InvalidPrediction, to_world
+
+    t0 = time.perf_counter()
+    obs = observe(world, policy, renderer, noise_rng)
+    t1 = time.perf_counter()
+    rec.capture_s = t1 - t0
+    try:
+        candidates = policy.predict(obs)
+    except Exception as exc:  # a policy that raises gets a named failure, never stops the run
+        rec.predict_s = time.perf_counter() - t1
+        rec.perception_s = rec.capture_s + rec.predict_s
+        rec.failure, rec.detail = "error", f"policy raised {type(exc).__name__}: {exc}"[:300]
+        return rec
+    t2 = time.perf_counter()
+    rec.predict_s = t2 - t1
+    ex = Executor(world, params)
+    chosen = None
+    if candidates is None or (hasattr(candidates, "__len__") and len(candidates) == 0):
+        failure = "no_grasp"
+    else:
+        failure = "invalid_prediction"
+        reasons = []
+        try:
+            cand_list = list(candidates)[: max(1, params.max_candidates) * 3]
+        except TypeError:
+            cand_list = []
+            reasons.append("predict did not return a list")
+        tried_valid = 0
+        for cand in cand_list:
+            try:
+                target = to_world(cand, obs, grasp_depth_m=params.grasp_depth_m,
+                                  fingertip_below_tcp_m=world.spec.gripper.fingertip_below_tcp_m,
+                                  width_margin_m=params.width_margin_m)
+            except InvalidPrediction as exc:
+                reasons.append(str(exc))
+                continue
+            tried_valid += 1
+            rec.candidates_tried = tried_valid
+            plan = _plan_grasp(ex, target)
+            if plan is not None:
+                chosen = (cand, target, plan)
+                break
+            failure = "unreachable"
+            if tried_valid >= params.max_candidates:
+                break
+        if chosen is None:
+            rec.detail = "; ".join(reasons)[:300]
+    t3 = time.perf_counter()
+    rec.select_s = t3 - t2
+    rec.perception_s = rec.capture_s + rec.predict_s + rec.select_s
+    if chosen is None:
+        rec.failure = failure
+        return rec
+    cand, target, plan = chosen
+    rec.confidence = float(target.quality)
+    rec.grasp_x, rec.grasp_y, rec.grasp_z = (float(v) for v in target.position)
+    rec.grasp_yaw = float(math.atan2(plan["R"][1, 0], plan["R"][0, 0]))
+    rec.grasp_width_m = float(target.width_m)
+    try:
+        _execute(ex, world, target, plan, params, rec)
+    except TrialAbort as abort:
+        rec.failure = abort.failure
+        rec.detail = abort.detail
+        rec.success = False
+        _recover_home(ex, params, rec)
+    rec.motion_s = rec.approach_s + rec.close_s + rec.lift_s + rec.hold_s + rec.place_s + rec.return_s
+    rec.cycle_s = rec.motion_s + rec.perception_s
+    return rec
+
+
+def _plan_grasp(ex: Executor, target) -> dict | None:
+    """IK for pre-grasp and grasp (top-down yaw chosen nearest to the wrist); None if unreachable."""
+    R_t = target.R_world_tcp
+    yaw = math.atan2(R_t[1, 0], R_t[0, 0])
+    top_down = abs(R_t[2, 2] + 1.0) < 1e-6
+    Rs = []
+    if top_down:
+        _, R_home = ex.ik.frame_pose(ex.world.home_q)
+        home_yaw = math.atan2(R_home[1, 0], R_home[0, 0])
+        for y in sorted((yaw, yaw + math.pi), key=lambda a: abs(math.remainder(a - home_yaw, 2 * math.pi))):
+            Rs.append(top_down_rotation(y))
+    else:
+        Rs.append(R_t)
+    approach = R_t[:, 2]
+    for R in Rs:
+        pre = target.position - approach * ex.params.pregrasp_height_m
+        q_pre = ex.ik.solve(pre, R, ex.world.home_q, max_iters=300)
+        if q_pre is None:
+            continue
+        q_grasp = ex.ik.solve(target.position, R, q_pre, max_iters=200)
+        if q_grasp is None:
+            continue
+        return {"R": R, "pre": pre, "q_pre": q_pre, "q_grasp": q_grasp}
+    return None
+
+
+def _execute(ex: Executor, world: World, target, plan: dict, params: TrialParams, rec: TrialRecord) -> None:
+    lim = params.motion
+    opening = finger_target_for_width(target.width_m, world.spec.gripper)
+    # home -> pre-grasp (open to the commanded width on the way), straight approach
+    rec.approach_s = ex.move_joints(plan["q_pre"], fingers=np.full(2, opening), watch_table=True)
+    rec.approach_s += ex.move_line(target.position, plan["R"], lim.approach_speed_m_s, watch_table=True)
+    # close
+    rec.close_s = ex.close_gripper()
+    left, right = ex.pad_contacts()
+    obj_bodies = {ob.body_id: ob for ob in world.objects if not getattr(ob, "removed", False)}
+    gripped = [obj_bodies[b] for b in (left & right) if b in obj_bodies]
+    touched = [obj_bodies[b] for b in (left | right) if b in obj_bodies]
+    near = _nearest_object(world, target.position)
+    if near is not None:
+        rec.object, rec.category = near.model.name, near.model.category
+    if not gripped:
+        raise TrialAbort("missed", "closed on nothing" if not touched else "only one pad touches an object")
+    start = {ob.body_id: _object_pose(world, ob)[0][2] for ob in world.objects}
+    # lift
+    p_tcp, _ = ex.tcp_pose()
+    lift_goal = np.asarray(target.position) + np.array([0, 0, params.lift_height_m])
+    rec.lift_s = ex.move_line(lift_goal, plan["R"], lim.lift_speed_m_s, accel=lim.carry_accel_m_s2)
+    # hold, judged from the simulated state
+    rel0 = {ob.body_id: _relative_pose(ex, world, ob) for ob in gripped}
+    rec.hold_s = ex.wait(params.hold_s, fingers=ex.finger_now)
+    verdict = _judge_hold(ex, world, gripped, rel0, start, params)
+    ob, lift, slip, turn = verdict["object"], verdict["lift"], verdict["slip"], verdict["turn"]
+    if ob is not None:
+        rec.object, rec.category = ob.model.name, ob.model.category
+    rec.lift_m, rec.slip_m, rec.turn_deg = lift, slip, turn
+    rec.success = verdict["success"]
+    if not rec.success:
+        rec.failure = "slipped"
+        rec.detail = verdict["why"]
+    # place and return home (part of the cycle either way)
+    rec.place_s = _place(ex, world, plan, params)
+    rec.return_s = ex.move_joints(world.home_q)
+    if rec.success and ob is not None and world.spec.camera_mount and params.mode == "clutter":
+        pass
+
+
+def _relative_pose(ex: Executor, world: World, ob) -> tuple[np.ndarray, np.ndarray]:
+    p_t, R_t = ex.tcp_pose()
+    p_o, R_o = _object_pose(world, ob)
+    return R_t.T @ (p_o - p_t), R_t.T @ R_o
+
+
+def _judge_hold(ex: Executor, world: World, gripped, rel0: dict, start: dict, params: TrialParams) -> dict:
+    """Success at the end of the hold: lifted, between both pads, no slip, no turn."""
+    left, right = ex.pad_contacts()
+    best = {"success": False, "object": gripped[0] if gripped else None, "lift": float("nan"),
+            "slip": float("nan"), "turn": float("nan"), "why": "object not held"}
+    for ob in gripped:
+        p_rel, R_rel = _relative_pose(ex, world, ob)
+        p0, R0 = rel0[ob.body_id]
+        slip = float(np.linalg.norm(p_rel - p0))
+        turn = math.degrees(rotation_angle(R0.T @ R_rel))
+        lift = float(world.data.xpos[ob.body_id][2] - start[ob.body_id])
+        both = ob.body_id in left and ob.body_id in right
+        ok_lift = lift >= params.lift_height_m - params.lift_tol_m
+        ok = both and ok_lift and slip < params.slip_tol_m and turn < params.turn_tol_deg
+        why = []
+        if not both:
+            why.append("lost contact with a pad")
+        if not ok_lift:
+            why.append(f"lifted only {lift * 100:.1f} cm")
+        if slip >= params.slip_tol_m:
+            why.append(f"slipped {slip * 100:.1f} cm in the grip")
+        if turn >= params.turn_tol_deg:
+            why.append(f"turned {turn:.0f} deg in the grip")
+        cand = {"success": ok, "object": ob, "lift": lift, "slip": slip, "turn": turn, "why": ", ".join(why)}
+        if ok:
+            return cand
+        if math.isnan(best["lift"]) or lift > best["lift"]:
+            best = cand
+    return best
+
+
+def _place(ex: Executor, world: World, plan: dict, params: TrialParams) -> float:
+    sid = world.model.site("place").id
+    place = world.data.site_xpos[sid].copy()
+    place[2] = TABLE_HEIGHT + params.place_height_m + params.lift_height_m * 0.0
+    R = plan["R"]
+    q_place = ex.ik.solve(place, R, ex.q_now, max_iters=300)
+    if q_place is None:
+        q_place = ex.ik.solve(place, top_down_rotation(0.0), ex.q_now, max_iters=300)
+    t = 0.0
+    if q_place is not None:
+        t += ex.move_joints(q_place, cart_speed=params.motion.carry_speed_m_s, accel=params.motion.carry_accel_m_s2)
+    t += ex.open_gripper()
+    return t
+
+
+def _recover_home(ex: Executor, params: TrialParams, rec: TrialRecord) -> None:
+    """After an abort: open, back off upwards, go home (the time counts in the cycle)."""
+    try:
+        if rec.failure in ("sim_unstable",):
+            return
+        rec.place_s += ex.open_gripper()
+        p, R = ex.tcp_pose()
+        q_up = ex.ik.solve(p + np.array([0, 0, params.pregrasp_height_m]), R, ex.q_now, max_iters=100)
+        if q_up is not None:
+            rec.return_s += ex.move_joints(q_up)
+        rec.return_s += ex.move_joints(ex.world.home_q)
+    except TrialAbort:
+        pass
+
+
+def _nearest_object(world: World, p: np.ndarray):
+    best, dist = None, float("inf")
+    for ob in world.objects:
+        if getattr(ob, "removed", False):
+            continue
+        d = float(np.linalg.norm(world.data.xpos[ob.body_id][:2] - np.asarray(p)[:2]))
+        if d < dist:
+            best, dist = ob, d
+    return best
+
+
+# ----------------------------------------------------------------------------- trials
+
+def trial_seeds(seed: int) -> tuple[int, np.random.Generator]:
+    """(policy reset seed, depth-noise generator), both derived from the trial seed."""
+    ss = np.random.SeedSequence([seed, 0x9E37])
+    policy_ss, noise_ss = ss.spawn(2)
+    return int(policy_ss.generate_state(1)[0]), np.random.default_rng(noise_ss)
+
+
+def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_name: str, trial_id: str,
+              params: TrialParams | None = None) -> list[TrialRecord]:
+    """Run one trial (single pick, or a clutter-removal round) and return its records."""
+    params = params or TrialParams()
+    wall0 = time.perf_counter()
+    base = dict(trial_id=trial_id, policy=policy_name, suite=suite, arm=spec.arm, seed=seed, mode=params.mode)
+    try:
+        world = build_world(spec, seed)
+    except Exception as exc:  # a scene that cannot be built is the harness's error, recorded
+        return [TrialRecord(**base, failure="error", detail=f"scene: {type(exc).__name__}: {exc}"[:300])]
+    policy_seed, noise_rng = trial_seeds(seed)
+    try:
+        policy.reset(policy_seed)
+    except Exception as exc:
+        return [TrialRecord(**base, failure="error", detail=f"policy reset raised {exc}"[:300], n_objects=len(world.objects))]
+    cam = "wrist" if spec.camera_mount == "wrist" else "fixed"
+    renderer = RGBDRenderer(world.model, spec.camera_spec(), cam)
+    records: list[TrialRecord] = []
+    try:
+        if params.mode == "single":
+            rec = TrialRecord(**base, n_objects=len(world.objects))
+            records.append(_safe_attempt(world, policy, renderer, params, rec, noise_rng))
+        else:
+            fails_in_row = 0
+            for k in range(params.max_clutter_attempts):
+                remaining = [ob for ob in world.objects if not getattr(ob, "removed", False)]
+                if not remaining:
+                    break
+                rec = TrialRecord(**base, attempt=k, n_objects=len(world.objects))
+                rec = _safe_attempt(world, policy, renderer, params, rec, noise_rng)
+                records.append(rec)
+                if rec.failure in ("no_grasp", "error", "sim_unstable"):
+                    break
+                if rec.success:
+                    fails_in_row = 0
+                    _remove_lifted(world, rec.object)
+                else:
+                    fails_in_row += 1
+                    if fails_in_row >= 2:
+                        break
+                _reset_arm(world)
+    finally:
+        renderer.close()
+    wall = time.perf_counter() - wall0
+    for r in records:
+        r.wall_s = wall / len(records)
+    return records
+
+
+def _safe_attempt(world, policy, renderer, params, rec, noise_rng) -> TrialRecord:
+    try:
+        return attempt_grasp(world, policy, renderer, params, rec, noise_rng)
+    except TrialAbort as abort:
+        rec.failure, rec.detail = abort.failure, abort.detail
+    except Exception as exc:  # the harness itself failed: recorded, never silently dropped
+        rec.failure, rec.detail = "error", f"{type(exc).__name__}: {exc}"[:300]
+    rec.success = False
+    return rec
+
+
+def _remove_lifted(world: World, name: str) -> None:
+    """Clutter removal: a successfully grasped and placed object leaves the scene (as in VGN).
+
+    It is moved, after the trial decided success, to a parking spot below the floor and its
+    collisions are switched off; it never helps or hinders a later grasp.
+    """
+    m, d = world.model, world.data
+    for i, ob in enumerate(world.objects):
+        if ob.model.name == name and not getattr(ob, "removed", False):
+            ob.removed = True
+            d.qpos[ob.qpos_adr: ob.qpos_adr + 3] = [5.0 + i, 5.0, -5.0]
+            dof = m.jnt_dofadr[m.body_jntadr[ob.body_id]]
+            d.qvel[dof: dof + 6] = 0
+            for g in ob.geom_ids:
+                m.geom_contype[g] = 0
+                m.geom_conaffinity[g] = 0
+                m.geom_rgba[g, 3] = 0.0
+            m.body_gravcomp[ob.body_id] = 1.0
+            break
+    mujoco.mj_forward(m, d)
+
+
+def _reset_arm(world: World) -> None:
+    """Between clutter attempts the arm is already home; let the remaining objects settle."""
+    mujoco.mj_step(world.model, world.data, nstep=int(0.2 / world.model.opt.timestep))
+    lin, _ = object_speeds(world)

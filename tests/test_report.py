@@ -1,0 +1,148 @@
+"""Report: seed 000 style tables in md/csv/latex, detail table, PNG plots, light import."""
+
+from __future__ import annotations
+
+import io
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from graspbench import report
+from graspbench.metrics import wilson_interval
+from graspbench.record import TrialRecord
+
+REPO = Path(__file__).resolve().parents[1]
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def frame() -> pd.DataFrame:
+    """good_net: 49/50 at 4.0 s; fast_net: 30/50 at 3.0 s; slow_net: 45/50 at 8.0 s."""
+    rows = []
+    rng = np.random.default_rng(0)
+    spec = {"good_net": (49, 4.0), "fast_net": (30, 3.0), "slow_net": (45, 8.0)}
+    for policy, (k, cycle) in spec.items():
+        for i in range(50):
+            ok = i < k
+            rows.append(
+                TrialRecord(
+                    trial_id=f"t{i:03d}", policy=policy, suite="unit", arm="ur5", seed=i,
+                    success=ok, failure="" if ok else ("missed" if i % 2 else "slipped"),
+                    cycle_s=cycle, motion_s=cycle - 0.25, perception_s=0.25,
+                    confidence=float(np.clip(k / 50 + rng.normal(0, 0.1), 0, 1)),
+                ).to_row()
+            )
+    return pd.DataFrame(rows)
+
+
+def expected_fs(k: int, n: int, cycle: float) -> str:
+    return f"{round(0.6 * k / n + 40 / cycle, 1):.1f}"
+
+
+ORDER = ["fast_net", "good_net", "slow_net"]  # FS 13.7, 10.6, 5.5
+
+
+def test_markdown_table_numbers_and_order() -> None:
+    md = report.results_table(frame(), fmt="md")
+    lines = md.strip().splitlines()
+    assert lines[0] == "| Algorithm | Physical Grasp | Accuracy (%) | Time (s) | Final Score |"
+    assert set(lines[1].replace("|", "")) <= set(":-")
+    body = [[c.strip() for c in ln.strip("|").split("|")] for ln in lines[2:]]
+    assert [r[0] for r in body] == ORDER
+    good = body[ORDER.index("good_net")]
+    assert good == ["good_net", "49/50", "98.0", "4.00", expected_fs(49, 50, 4.0)]
+    assert expected_fs(49, 50, 4.0) == "10.6"
+    assert body[0] == ["fast_net", "30/50", "60.0", "3.00", expected_fs(30, 50, 3.0)]
+    assert body[2] == ["slow_net", "45/50", "90.0", "8.00", expected_fs(45, 50, 8.0)]
+    scores = [float(r[4]) for r in body]
+    assert scores == sorted(scores, reverse=True)
+
+
+def test_csv_table_round_trips() -> None:
+    csv = report.results_table(frame(), fmt="csv")
+    t = pd.read_csv(io.StringIO(csv), dtype=str)
+    assert list(t.columns) == ["Algorithm", "Physical Grasp", "Accuracy (%)", "Time (s)", "Final Score"]
+    assert t["Algorithm"].tolist() == ORDER
+    g = t.set_index("Algorithm").loc["good_net"]
+    assert (g["Physical Grasp"], g["Accuracy (%)"], g["Time (s)"], g["Final Score"]) == ("49/50", "98.0", "4.00", "10.6")
+
+
+def test_latex_table_booktabs() -> None:
+    tex = report.results_table(frame(), fmt="latex")
+    assert tex.startswith(r"\begin{tabular}{lrrrr}")
+    for rule in (r"\toprule", r"\midrule", r"\bottomrule", r"\end{tabular}"):
+        assert rule in tex
+    assert r"Accuracy (\%)" in tex
+    assert r"good\_net & 49/50 & 98.0 & 4.00 & 10.6 \\" in tex
+    rows = [ln for ln in tex.splitlines() if ln.endswith(r"\\") and "Algorithm" not in ln]
+    assert [r.split(" & ")[0] for r in rows] == [n.replace("_", r"\_") for n in ORDER]
+    assert tex.index(r"\toprule") < tex.index(r"\midrule") < tex.index(r"\bottomrule")
+
+
+def test_bad_style_or_format() -> None:
+    with pytest.raises(ValueError, match="style"):
+        report.results_table(frame(), style="giga")
+    with pytest.raises(ValueError, match="format"):
+        report.results_table(frame(), fmt="html")
+
+
+def test_md_escapes_pipes_in_names() -> None:
+    df = frame()
+    df.loc[df["policy"] == "good_net", "policy"] = "a|b"
+    md = report.results_table(df, fmt="md")
+    assert r"a\|b" in md
+    assert all(ln.count("|") - ln.count(r"\|") == 6 for ln in md.strip().splitlines())
+
+
+def test_detail_table() -> None:
+    csv = report.detail_table(frame(), fmt="csv")
+    t = pd.read_csv(io.StringIO(csv), dtype=str).set_index("Algorithm")
+    assert list(t.index) == ORDER
+    g = t.loc["good_net"]
+    lo, hi = wilson_interval(49, 50)
+    assert g["95% CI (%)"] == f"{100 * lo:.1f}-{100 * hi:.1f}"
+    assert (g["n"], g["Success (%)"], g["Mean cycle (s)"], g["Median cycle (s)"]) == ("50", "98.0", "4.00", "4.00")
+    assert g["Perception (ms)"] == "250.0"
+    assert (g["missed"], g["slipped"], g["collision"]) == ("1", "0", "0")  # trial 49 is odd
+    s = t.loc["fast_net"]
+    assert (s["slipped"], s["missed"]) == ("10", "10")
+    tex = report.detail_table(frame(), fmt="latex")
+    assert r"sim\_unstable" in tex and r"\bottomrule" in tex
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    data = path.read_bytes()
+    assert data[:8] == PNG_MAGIC and data[12:16] == b"IHDR"
+    return struct.unpack(">II", data[16:24])
+
+
+def test_plot_summary_writes_png(tmp_path: Path) -> None:
+    out = report.plot_summary(frame(), tmp_path / "sub" / "summary.png")
+    assert out.exists() and out.stat().st_size > 10_000
+    w, h = png_size(out)
+    assert w > h > 300
+
+
+def test_plot_calibration_writes_png(tmp_path: Path) -> None:
+    out = report.plot_calibration(frame(), tmp_path / "cal.png")
+    w, h = png_size(out)
+    assert w > 300 and h > 300
+    no_conf = frame().assign(confidence=np.nan)
+    out2 = report.plot_calibration(no_conf, tmp_path / "cal_empty.png")
+    assert png_size(out2)[0] > 0
+
+
+def test_plot_summary_handles_all_failures_without_cycles(tmp_path: Path) -> None:
+    df = pd.DataFrame([TrialRecord(trial_id=f"t{i}", policy="dud", suite="u", arm="ur5", seed=i,
+                                   success=False, failure="no_grasp").to_row() for i in range(5)])
+    assert "n/a" in report.results_table(df)
+    png_size(report.plot_summary(df, tmp_path / "dud.png"))
+
+
+def test_import_is_light() -> None:
+    code = "import sys, graspbench.report; assert 'matplotlib' not in sys.modules, 'matplotlib imported'"
+    subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True)

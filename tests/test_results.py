@@ -1,0 +1,269 @@
+"""ResultStore: durability, torn-line repair, resume keys, manifest, load dtypes."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from graspbench import results
+from graspbench.record import TrialRecord
+from graspbench.results import NoResultsError, ResultStore, load
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def rec(i: int, policy: str = "p", success: bool = True, **kw) -> TrialRecord:
+    """A minimal valid record for trial i."""
+    fields = dict(
+        trial_id=f"t{i:04d}",
+        policy=policy,
+        suite="unit",
+        arm="ur5",
+        seed=i,
+        success=success,
+        failure="" if success else "missed",
+        cycle_s=4.0 + i * 0.01,
+        motion_s=3.9,
+        perception_s=0.1 + i * 0.01,
+    )
+    fields.update(kw)
+    return TrialRecord(**fields)
+
+
+def strict_json_lines(path: Path) -> list[dict]:
+    """Parse every newline-terminated line, refusing NaN/Infinity tokens."""
+    def no_constants(tok: str):
+        raise AssertionError(f"non-standard JSON token {tok}")
+
+    data = path.read_bytes()
+    complete = data.split(b"\n")[:-1]
+    return [json.loads(line, parse_constant=no_constants) for line in complete]
+
+
+def test_append_load_round_trip(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    records = [rec(0), rec(1, success=False), rec(2, confidence=0.75, grasp_x=0.1)]
+    for r in records:
+        store.append(r)
+    store.append({"trial_id": "t0003", "policy": "p", "suite": "unit", "arm": "rm65", "seed": 3,
+                  "success": np.bool_(True), "cycle_s": np.float64(5.5), "n_objects": np.int64(2)})
+    df = load(tmp_path)
+    assert list(df.columns) == TrialRecord.columns()
+    assert len(df) == 4
+    assert df["success"].dtype == bool
+    for c in ("cycle_s", "motion_s", "perception_s", "confidence", "grasp_x"):
+        assert df[c].dtype == np.float64, c
+    assert df["seed"].dtype == np.int64 and df["n_objects"].dtype == np.int64
+    assert df["success"].tolist() == [True, False, True, True]
+    assert df["failure"].tolist() == ["", "missed", "", ""]
+    assert df.loc[1, "cycle_s"] == pytest.approx(4.01)
+    assert df.loc[2, "confidence"] == 0.75 and df.loc[2, "grasp_x"] == 0.1
+    assert math.isnan(df.loc[0, "confidence"])  # NaN survives as null -> NaN
+    assert df.loc[3, "arm"] == "rm65" and df.loc[3, "n_objects"] == 2
+    # The file itself is strict JSON, one object per line.
+    lines = strict_json_lines(tmp_path / results.TRIALS_FILE)
+    assert len(lines) == 4 and lines[0]["confidence"] is None
+
+
+def test_store_len_and_rows(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    assert len(store) == 0 and store.rows() == []
+    store.append(rec(0))
+    store.append(rec(1))
+    assert len(store) == 2
+    assert [r["trial_id"] for r in store.rows()] == ["t0000", "t0001"]
+
+
+def test_torn_last_line_ignored_and_later_append_ok(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    for i in range(3):
+        store.append(rec(i))
+    path = tmp_path / results.TRIALS_FILE
+    with open(path, "ab") as f:  # a crash in the middle of the 4th write
+        f.write(b'{"trial_id": "t0003", "policy": "p", "su')
+    df = load(tmp_path)
+    assert df["trial_id"].tolist() == ["t0000", "t0001", "t0002"]
+
+    # A store object that was already open repairs the tail before its next write.
+    store.append(rec(4))
+    df = load(tmp_path)
+    assert df["trial_id"].tolist() == ["t0000", "t0001", "t0002", "t0004"]
+    assert len(strict_json_lines(path)) == 4
+    assert path.read_bytes().endswith(b"\n")
+
+    # Reopening after a new tear truncates it at open, with a warning.
+    with open(path, "ab") as f:
+        f.write(b'{"trial_id": "t00')
+    with pytest.warns(UserWarning, match="torn"):
+        reopened = ResultStore(tmp_path)
+    assert path.read_bytes().endswith(b"\n")
+    reopened.append(rec(5))
+    assert load(tmp_path)["trial_id"].tolist()[-1] == "t0005"
+    assert len(strict_json_lines(path)) == 5
+
+
+def test_file_of_only_a_torn_line_is_no_results(tmp_path: Path) -> None:
+    (tmp_path / results.TRIALS_FILE).write_bytes(b'{"trial_id": "t0')
+    with pytest.raises(NoResultsError, match="no complete record"):
+        load(tmp_path)
+    with pytest.warns(UserWarning, match="torn"):
+        store = ResultStore(tmp_path)  # repairs to an empty file
+    assert (tmp_path / results.TRIALS_FILE).read_bytes() == b""
+    store.append(rec(0))
+    assert len(load(tmp_path)) == 1
+
+
+def test_corrupt_middle_line_warns_and_is_skipped(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    store.append(rec(0))
+    with open(tmp_path / results.TRIALS_FILE, "ab") as f:
+        f.write(b"garbage{\n")
+    store.append(rec(1))
+    with pytest.warns(UserWarning, match="unparsable"):
+        df = load(tmp_path)
+    assert df["trial_id"].tolist() == ["t0000", "t0001"]
+
+
+def test_no_results_errors(tmp_path: Path) -> None:
+    with pytest.raises(NoResultsError, match="does not exist"):
+        load(tmp_path)
+    (tmp_path / results.TRIALS_FILE).write_text("")
+    with pytest.raises(NoResultsError):
+        load(tmp_path)
+    assert issubclass(NoResultsError, FileNotFoundError)
+
+
+_WRITER = """
+import itertools, sys
+from graspbench.record import TrialRecord
+from graspbench.results import ResultStore
+store = ResultStore(sys.argv[1])
+for i in itertools.count():
+    store.append(TrialRecord(trial_id=f"t{i:06d}", policy="p", suite="kill", arm="ur5", seed=i,
+                             success=True, cycle_s=4.0, detail="x" * 4000))
+"""
+
+
+def test_sigkill_mid_run_loses_nothing_written(tmp_path: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    err_path = tmp_path.parent / f"{tmp_path.name}_writer_stderr.txt"
+    err = open(err_path, "wb")
+    proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(tmp_path)], env=env, stderr=err)
+    path = tmp_path / results.TRIALS_FILE
+    deadline = time.monotonic() + 20.0
+    try:
+        while time.monotonic() < deadline:
+            if path.exists() and path.read_bytes().count(b"\n") >= 25:
+                break
+            if proc.poll() is not None:
+                pytest.fail(f"writer exited early: {err_path.read_text()}")
+            time.sleep(0.01)
+        else:
+            pytest.fail("writer produced too few records in 20 s")
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+        err.close()
+    assert proc.returncode == -signal.SIGKILL
+
+    complete = strict_json_lines(path)  # every fully written line parses
+    assert len(complete) >= 25
+    df = load(tmp_path)
+    assert len(df) == len(complete)
+    # No record is lost or reordered between the first and the last complete one.
+    assert df["trial_id"].tolist() == [f"t{i:06d}" for i in range(len(df))]
+    ResultStore(tmp_path).append(rec(999_999))
+    assert len(load(tmp_path)) == len(complete) + 1
+
+
+def test_duplicates_keep_first_but_clutter_attempts_are_kept(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    store.append(rec(0, success=True))
+    store.append(rec(0, success=False))  # a resumed run that re-ran trial 0
+    for a in range(3):
+        store.append(rec(7, mode="clutter", attempt=a, n_objects=5))
+    df = load(tmp_path)
+    assert len(df) == 4
+    assert bool(df.loc[df["trial_id"] == "t0000", "success"].item()) is True
+    assert df.loc[df["trial_id"] == "t0007", "attempt"].tolist() == [0, 1, 2]
+
+
+def test_done_keys_for_resume(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    assert store.done_keys() == set()
+    store.append(rec(0, policy="a"))
+    store.append(rec(1, policy="a"))
+    store.append(rec(0, policy="b"))
+    assert store.done_keys() == {("t0000", "a"), ("t0001", "a"), ("t0000", "b")}
+    assert ResultStore(tmp_path).done_keys() == store.done_keys()
+
+
+def test_invalid_records_rejected(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    with pytest.raises(ValueError, match="failure reason"):
+        store.append(rec(0, success=False, failure=""))
+    with pytest.raises(ValueError, match="failure reason"):
+        store.append(rec(0, success=False, failure="gremlins"))
+    with pytest.raises(ValueError, match="successful"):
+        store.append(rec(0, success=True, failure="missed"))
+    with pytest.raises(ValueError, match="unknown"):
+        store.append({**rec(0).to_row(), "colour": "red"})
+    with pytest.raises(ValueError, match="required"):
+        store.append({"trial_id": "t", "policy": "p"})
+    with pytest.raises(ValueError, match="trial_id"):
+        store.append(rec(0, trial_id=""))
+    with pytest.raises(TypeError):
+        store.append(["not", "a", "record"])  # type: ignore[arg-type]
+    assert not (tmp_path / results.TRIALS_FILE).exists() or store.rows() == []
+
+
+def test_manifest_has_versions_and_commit(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    config = {"suite": "seed000_single", "policies": ["a", "b"], "trials": 100, "dt_s": 0.002}
+    written = store.write_manifest(config)
+    m = store.read_manifest()
+    assert m == written
+    assert m["config"] == config
+    assert set(results.MANIFEST_PACKAGES) <= set(m["versions"])
+    assert m["versions"]["numpy"] == np.__version__
+    assert m["versions"]["pandas"] == pd.__version__
+    assert m["versions"]["graspbench"]  # installed metadata or the package's __version__
+    for v in m["versions"].values():
+        assert v is None or isinstance(v, str)
+    assert m["python"] == ".".join(map(str, sys.version_info[:3]))
+    assert m["platform"]
+    assert set(m["git"]) == {"commit", "dirty"}
+    if m["git"]["commit"] is not None:
+        assert len(m["git"]["commit"]) == 40 and int(m["git"]["commit"], 16) >= 0
+        assert isinstance(m["git"]["dirty"], bool)
+    ts = datetime.fromisoformat(m["created_utc"])
+    assert ts.utcoffset() is not None and ts.utcoffset().total_seconds() == 0
+    assert not list(tmp_path.glob(".*.tmp"))  # atomic write left no temp file
+
+
+def test_manifest_missing_package_is_null(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setattr(results, "MANIFEST_PACKAGES", (*results.MANIFEST_PACKAGES, "no-such-dist-xyz"))
+    m = ResultStore(tmp_path).write_manifest({})
+    assert m["versions"]["no-such-dist-xyz"] is None
+
+
+def test_export_parquet_matches_jsonl(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    for i in range(5):
+        store.append(rec(i, success=i % 2 == 0, confidence=i / 10))
+    out = store.export_parquet()
+    assert out == tmp_path / results.PARQUET_FILE
+    back = pd.read_parquet(out)
+    pd.testing.assert_frame_equal(back, load(tmp_path), check_dtype=False)
+    assert back["success"].dtype == bool and back["cycle_s"].dtype == np.float64
