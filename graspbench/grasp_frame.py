@@ -26,14 +26,18 @@ ImageGrasp -> GraspTarget
      to 24 px; if still nothing is valid the prediction is invalid.
   2. The centre is back-projected, X_w = R_wc (d K^-1 [u v 1]^T) + t_wc; ``surface_z`` is its
      world z.
-  3. Closing axis: the image direction (cos angle, sin angle) taken at depth d is the camera
-     frame direction (cos angle / fx, sin angle / fy, 0) (equal to (cos, sin, 0) for square
-     pixels); it is rotated into the world, projected onto the horizontal plane and normalised.
-     The approach axis z is world -z, so the target is top-down whatever the camera tilt; if
-     the projected closing axis is degenerate (camera looking horizontally along it) the
-     prediction is invalid. Because the jaw is symmetric, x is flipped if needed so that its
-     world x component is >= 0 (yaw in (-pi/2, pi/2]); angle and angle + pi give the same
-     target. y = z cross x.
+  3. Closing axis x: the horizontal world direction whose image through (u, v) is the line at
+     ``angle``, i.e. the intersection of the horizontal plane through the grasp point with
+     the plane spanned by the camera centre and that image line. For a camera looking
+     straight down it is the camera-frame direction (cos angle, sin angle, 0) (square pixels)
+     rotated into the world; for a tilted camera, rotating (cos, sin, 0) and flattening it
+     onto the horizontal plane ignores foreshortening and perspective and is off by up to
+     10 / 26 / 33 deg at 15 / 30 / 35 deg tilt (300 px image, fx 340), so the exact
+     construction is used. The approach axis z is world -z, so the target is
+     top-down whatever the camera tilt; if the image line is the horizon (no horizontal
+     direction projects onto it) the prediction is invalid. Because the jaw is symmetric, x
+     is flipped if needed so that its world x component is >= 0 (yaw in (-pi/2, pi/2]);
+     angle and angle + pi give the same target. y = z cross x.
   4. Width: width_m = width_px * d / f with f the mean of fx and fy; the commanded opening is
      min(width_m + width_margin_m, obs.gripper_max_width).
   5. TCP height: z = surface_z - min(grasp_depth_m, 0.5 (surface_z - table_height)), but never
@@ -143,38 +147,50 @@ def robust_depth(
     raise InvalidPrediction(f"no valid depth within {max_radius_px} px of ({u:.1f}, {v:.1f})")
 
 
-def closing_axis_from_image_angle(K: np.ndarray, T_world_camera: np.ndarray, angle: float) -> np.ndarray:
-    """Horizontal unit closing axis (world, (3,)) of an image-plane angle (rad, +u towards +v).
+def closing_axis_from_image_angle(
+    K: np.ndarray, T_world_camera: np.ndarray, u: float, v: float, angle: float
+) -> np.ndarray:
+    """Horizontal unit closing axis (world, (3,)) whose image through pixel (u, v) has ``angle``.
 
-    The image direction maps to the camera direction (cos/fx, sin/fy, 0), which is rotated into
-    the world and projected onto the horizontal plane; the sign is chosen with x >= 0 (a jaw
-    is symmetric). Raises ``InvalidPrediction`` when the projection is degenerate.
+    The image line through (u, v) at ``angle`` (rad, +u towards +v) and the camera centre span
+    a plane with normal n = r(u, v) x r(u + cos, v + sin) (r = K^-1 [u v 1], rotated to the
+    world); the horizontal line through the grasp point in that plane has direction n x e_z.
+    For a camera looking straight down this is the camera direction (cos/fx, sin/fy, 0). The
+    sign is chosen with x >= 0 (a jaw is symmetric). Raises ``InvalidPrediction`` when the
+    image line is the horizon (no horizontal direction projects onto it).
     """
-    c = np.array([math.cos(angle) / K[0, 0], math.sin(angle) / K[1, 1], 0.0])
-    c /= np.linalg.norm(c)
-    d = T_world_camera[:3, :3] @ c
-    d[2] = 0.0
-    n = float(np.linalg.norm(d))
-    if n < 1e-3:
-        raise InvalidPrediction("closing axis is (nearly) vertical in the world: camera looks along it")
-    d /= n
-    if d[0] < 0 or (d[0] == 0 and d[1] < 0):
+    Kinv = np.linalg.inv(K)
+    r0 = Kinv @ np.array([u, v, 1.0])
+    r1 = Kinv @ np.array([u + math.cos(angle), v + math.sin(angle), 1.0])
+    n = T_world_camera[:3, :3] @ np.cross(r0, r1)
+    n /= np.linalg.norm(n)
+    d = np.array([n[1], -n[0], 0.0])  # n x e_z
+    norm = float(np.linalg.norm(d))
+    if norm < 1e-3:
+        raise InvalidPrediction("the image closing line is the horizon: no horizontal closing axis projects onto it")
+    d /= norm
+    if d[0] < -1e-12 or (abs(d[0]) <= 1e-12 and d[1] < 0):
         d = -d
+    d[np.abs(d) < 1e-15] = 0.0
     return d
 
 
-def image_angle_from_closing_axis(K: np.ndarray, T_world_camera: np.ndarray, axis_world: np.ndarray) -> float:
-    """Image angle (rad, in [0, pi)) that ``to_world`` maps to the horizontal ``axis_world``.
+def image_angle_from_closing_axis(
+    K: np.ndarray, T_world_camera: np.ndarray, point_world: np.ndarray, axis_world: np.ndarray
+) -> float:
+    """Image angle (rad, in [0, pi)) of the world line through ``point_world`` along ``axis_world``.
 
-    Inverse of :func:`closing_axis_from_image_angle`: solves R[:2, :2] c = axis_xy for the
-    camera direction c = (c_x, c_y, 0) and returns atan2(c_y fy, c_x fx) mod pi. Raises
-    ``ValueError`` if the camera's image plane is (nearly) vertical.
+    Inverse of :func:`closing_axis_from_image_angle` at the pixel ``point_world`` projects to:
+    the line's image is the line through the projections of the point and of the point moved
+    1 cm along the axis. Raises ``ValueError`` if either lies behind the camera.
     """
-    M = T_world_camera[:2, :2]
-    if abs(np.linalg.det(M)) < 1e-6:
-        raise ValueError("camera image plane is vertical: no image angle for a horizontal axis")
-    c = np.linalg.solve(M, np.asarray(axis_world, dtype=float)[:2])
-    return float(math.atan2(c[1] * K[1, 1], c[0] * K[0, 0]) % math.pi)
+    p = np.asarray(point_world, dtype=float)
+    a = np.asarray(axis_world, dtype=float)
+    uvd = project(K, T_world_camera, np.stack([p, p + 0.01 * a / np.linalg.norm(a)]))
+    if np.any(uvd[:, 2] <= 0):
+        raise ValueError("grasp point or axis behind the camera")
+    du, dv = uvd[1, :2] - uvd[0, :2]
+    return float(math.atan2(dv, du) % math.pi)
 
 
 def _top_down_rotation(x_axis: np.ndarray) -> np.ndarray:
@@ -245,7 +261,7 @@ def _image_to_world(
     d = robust_depth(obs.depth, u, v)
     centre = obs.backproject(u, v, d)
     surface_z = float(centre[2])
-    x_axis = closing_axis_from_image_angle(obs.K, obs.T_world_camera, angle)
+    x_axis = closing_axis_from_image_angle(obs.K, obs.T_world_camera, u, v, angle)
 
     f = 0.5 * (float(obs.K[0, 0]) + float(obs.K[1, 1]))
     width_m = width_px * d / f

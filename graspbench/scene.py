@@ -109,6 +109,10 @@ class World:
     finger_qpos_adr: np.ndarray
     layout_tries: int = 1
     settle_time_s: float = 0.0
+    stage_hook: object = None  # optional callable(stage_name, world), e.g. for keyframes
+    last_observation: object = None  # the latest Observation and executed GraspTarget
+    last_target: object = None
+    force_rgb: bool = False  # render RGB even for depth-only policies (pictures)
 
     @property
     def table_height(self) -> float:
@@ -386,20 +390,29 @@ def build_world(spec: SceneSpec, seed: int) -> World:
         except SceneError as exc:
             last_reason = str(exc)
             continue
-        walls = spec.workspace_edge * 0.8 if spec.layout == "pile" else None
-        model = mujoco.MjModel.from_xml_string(world_xml(spec, placements, walls))
-        data = mujoco.MjData(model)
-        world = _bind(spec, model, data, objects, seed)
-        set_arm_home(world)
-        mujoco.mj_forward(model, data)
-        settled_s = settle(world, walls=walls is not None)
+        world = world_from_placements(spec, placements, seed)
         ok, reason = check_valid(world)
         if ok:
             world.layout_tries = attempt
-            world.settle_time_s = settled_s
             return world
         last_reason = reason
     raise SceneError(f"no valid layout for seed {seed} in {spec.max_layout_tries} tries: {last_reason}")
+
+
+def world_from_placements(spec: SceneSpec, placements, seed: int = 0) -> World:
+    """Compile a scene from explicit (object, position, quat wxyz) placements and settle it.
+
+    ``build_world`` samples the placements from a seed; tests and controlled experiments
+    (a 3 kg object, a grasp beside an object) place objects by hand with this.
+    """
+    walls = spec.workspace_edge * 0.8 if spec.layout == "pile" else None
+    model = mujoco.MjModel.from_xml_string(world_xml(spec, placements, walls))
+    data = mujoco.MjData(model)
+    world = _bind(spec, model, data, [p[0] for p in placements], seed)
+    set_arm_home(world)
+    mujoco.mj_forward(model, data)
+    world.settle_time_s = settle(world, walls=walls is not None)
+    return world
 
 
 def object_speeds(world: World) -> tuple[float, float]:

@@ -72,7 +72,7 @@ def observe(world: World, policy: Policy, renderer: RGBDRenderer, noise_rng: np.
     spec = world.spec
     cam = "wrist" if spec.camera_mount == "wrist" else "fixed"
     mujoco.mj_forward(world.model, world.data)
-    rgb_needed = ("rgb" in policy.inputs) if want_rgb is None else want_rgb
+    rgb_needed = ("rgb" in policy.inputs or world.force_rgb) if want_rgb is None else want_rgb
     rgb, depth = renderer.render(world.data, rgb=rgb_needed)
     if rgb is None:
         rgb = np.zeros(depth.shape + (3,), dtype=np.uint8)
@@ -321,6 +321,7 @@ def attempt_grasp(world: World, policy: Policy, renderer: RGBDRenderer, params: 
         rec.failure = failure
         return rec
     cand, target, plan = chosen
+    world.last_observation, world.last_target = obs, target
     rec.confidence = float(target.quality)
     rec.grasp_x, rec.grasp_y, rec.grasp_z = (float(v) for v in target.position)
     rec.grasp_yaw = float(math.atan2(plan["R"][1, 0], plan["R"][0, 0]))
@@ -369,8 +370,10 @@ def _execute(ex: Executor, world: World, target, plan: dict, params: TrialParams
     # home -> pre-grasp (open to the commanded width on the way), straight approach
     rec.approach_s = ex.move_joints(plan["q_pre"], fingers=np.full(2, opening), watch_table=True)
     rec.approach_s += ex.move_line(target.position, plan["R"], lim.approach_speed_m_s, watch_table=True)
+    _stage(ex, "approach")
     # close
     rec.close_s = ex.close_gripper()
+    _stage(ex, "close")
     left, right = ex.pad_contacts()
     obj_bodies = {ob.body_id: ob for ob in world.objects if not getattr(ob, "removed", False)}
     gripped = [obj_bodies[b] for b in (left & right) if b in obj_bodies]
@@ -388,6 +391,7 @@ def _execute(ex: Executor, world: World, target, plan: dict, params: TrialParams
     # hold, judged from the simulated state
     rel0 = {ob.body_id: _relative_pose(ex, world, ob) for ob in gripped}
     rec.hold_s = ex.wait(params.hold_s, fingers=ex.finger_now)
+    _stage(ex, "lift")
     verdict = _judge_hold(ex, world, gripped, rel0, start, params)
     ob, lift, slip, turn = verdict["object"], verdict["lift"], verdict["slip"], verdict["turn"]
     if ob is not None:
@@ -399,9 +403,16 @@ def _execute(ex: Executor, world: World, target, plan: dict, params: TrialParams
         rec.detail = verdict["why"]
     # place and return home (part of the cycle either way)
     rec.place_s = _place(ex, world, plan, params)
+    _stage(ex, "place")
     rec.return_s = ex.move_joints(world.home_q)
-    if rec.success and ob is not None and world.spec.camera_mount and params.mode == "clutter":
-        pass
+    _stage(ex, "home")
+
+
+def _stage(ex: Executor, name: str) -> None:
+    """Call the world's stage hook (used by render-trial for keyframes)."""
+    hook = getattr(ex.world, "stage_hook", None)
+    if hook is not None:
+        hook(name, ex.world)
 
 
 def _relative_pose(ex: Executor, world: World, ob) -> tuple[np.ndarray, np.ndarray]:
@@ -492,7 +503,7 @@ def trial_seeds(seed: int) -> tuple[int, np.random.Generator]:
 
 
 def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_name: str, trial_id: str,
-              params: TrialParams | None = None) -> list[TrialRecord]:
+              params: TrialParams | None = None, stage_hook=None) -> list[TrialRecord]:
     """Run one trial (single pick, or a clutter-removal round) and return its records."""
     params = params or TrialParams()
     wall0 = time.perf_counter()
@@ -501,6 +512,8 @@ def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_nam
         world = build_world(spec, seed)
     except Exception as exc:  # a scene that cannot be built is the harness's error, recorded
         return [TrialRecord(**base, failure="error", detail=f"scene: {type(exc).__name__}: {exc}"[:300])]
+    world.stage_hook = stage_hook
+    world.force_rgb = stage_hook is not None
     policy_seed, noise_rng = trial_seeds(seed)
     try:
         policy.reset(policy_seed)

@@ -88,17 +88,27 @@ def test_kinect_noise_grows_with_distance_and_is_quantised():
     assert np.max(np.abs(steps - np.round(steps))) < 1e-3  # multiples of 1 mm (float32 rounding)
 
 
-def test_edge_holes_only_at_silhouettes(scene_depth):
+def test_edge_holes_only_at_depth_discontinuities(scene_depth):
+    d = scene_depth.astype(np.float64)
     out = apply_depth_noise(scene_depth, _rng(5), "none", edge_holes=1.0)
     dropped = (out == 0) & (scene_depth > 0)
     assert dropped.sum() > 100
-    # independent silhouette: pixels within 1 px of the object/table boundary
-    obj = (scene_depth < 0.545).astype(np.uint8)
+    # flat pixels (top-down: the table and the object tops have exactly constant depth) survive
     k = np.ones((3, 3), np.uint8)
-    band = cv2.dilate(obj, k).astype(bool) & ~cv2.erode(obj, k).astype(bool)
-    assert np.all(band[dropped])
-    # the box top and the table away from the silhouettes are untouched
-    np.testing.assert_array_equal(out[~band], scene_depth[~band])
+    spread = cv2.dilate(scene_depth, k) - cv2.erode(scene_depth, k)
+    flat = spread < 1e-6
+    assert flat.sum() > 0.8 * flat.size
+    assert not np.any(dropped & flat)
+    np.testing.assert_array_equal(out[flat], scene_depth[flat])
+    # every pixel beside a step of more than 2 cm is dropped when p = 1
+    step = np.zeros(d.shape, bool)
+    big_v = np.abs(np.diff(d, axis=0)) > 0.02
+    big_u = np.abs(np.diff(d, axis=1)) > 0.02
+    step[1:] |= big_v
+    step[:-1] |= big_v
+    step[:, 1:] |= big_u
+    step[:, :-1] |= big_u
+    assert step.sum() > 100 and np.all(dropped[step])
     # with p = 0.5 roughly half of the edge pixels go
     edges = depth_edges(scene_depth)
     half = apply_depth_noise(scene_depth, _rng(5), "none", edge_holes=0.5)
@@ -126,7 +136,8 @@ def test_depth_noise_config_from_dict():
     assert DepthNoise.from_dict({}) == DepthNoise()
     assert DepthNoise.from_dict(None) == DepthNoise()
     d = np.full((30, 30), 0.7, dtype=np.float32)
-    np.testing.assert_array_equal(cfg.apply(d, _rng(4)), apply_depth_noise(d, _rng(4), "dex", edge_holes=0.2, gp_prob=1.0))
+    expected = apply_depth_noise(d, _rng(4), "dex", edge_holes=0.2, gp_prob=1.0)
+    np.testing.assert_array_equal(cfg.apply(d, _rng(4)), expected)
     with pytest.raises(ValueError, match="sigma"):
         DepthNoise.from_dict({"model": "dex", "sigma": 0.01})
     with pytest.raises(ValueError, match="'gaussian'"):

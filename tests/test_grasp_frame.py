@@ -48,8 +48,8 @@ def test_box_top_pixel_backprojects_onto_box_top(cam, top_obs, tilted_obs):
     assert isinstance(t, GraspTarget)
     assert abs(t.surface_z - TOP) < 1e-3
     assert np.linalg.norm(t.position[:2] - p[:2]) < 1e-3
-    # TCP goes grasp_depth below the top surface (the box is tall enough)
-    assert t.position[2] == pytest.approx(TOP - 0.025, abs=1e-3)
+    # TCP goes min(grasp_depth 25 mm, half the 40 mm height) below the top surface
+    assert t.position[2] == pytest.approx(TOP - 0.020, abs=1e-3)
 
 
 @pytest.mark.parametrize("deg", [0.0, 45.0, 90.0, 135.0, 17.0])
@@ -95,7 +95,10 @@ def test_rotation_is_proper_and_top_down_for_tilted_camera(tilted_obs):
 
 
 def test_tilted_camera_closing_axis_follows_the_image_line(tilted_obs):
-    """On a tilted view the world axis is still the one whose image is the commanded line."""
+    """On a tilted view the world axis is the one whose image is the commanded line.
+
+    Rotating (cos, sin, 0) into the world and flattening it would miss by several degrees here.
+    """
     obs = tilted_obs
     p = np.array([BOX.x, BOX.y, TOP])
     u, v = _pixel_of(obs, p)
@@ -105,15 +108,34 @@ def test_tilted_camera_closing_axis_follows_the_image_line(tilted_obs):
         ends = project(obs.K, obs.T_world_camera, np.stack([p - 0.003 * x, p + 0.003 * x]))
         d = ends[1, :2] - ends[0, :2]
         diff = abs((math.atan2(d[1], d[0]) - a + math.pi / 2) % math.pi - math.pi / 2)
-        assert math.degrees(diff) < 1.5  # only the perspective across +-3 mm separates them
+        assert math.degrees(diff) < 1e-4
 
 
 def test_image_angle_round_trip():
+    K = intrinsics(fx=330.0, fy=350.0)
     for T in (top_down_camera(), tilted_camera(30.0), tilted_camera(40.0, azimuth_deg=70.0)):
-        K = intrinsics(fx=330.0, fy=350.0)
-        for a in np.linspace(0.0, math.pi, 9, endpoint=False):
-            axis = closing_axis_from_image_angle(K, T, float(a))
-            assert image_angle_from_closing_axis(K, T, axis) == pytest.approx(float(a), abs=1e-9)
+        for u, v in ((150.0, 150.0), (30.0, 260.0), (280.0, 10.0)):
+            p = T[:3, :3] @ (0.5 * np.linalg.solve(K, [u, v, 1.0])) + T[:3, 3]
+            for a in np.linspace(0.0, math.pi, 9, endpoint=False):
+                axis = closing_axis_from_image_angle(K, T, u, v, float(a))
+                assert abs(axis[2]) < 1e-12 and np.linalg.norm(axis) == pytest.approx(1.0)
+                back = image_angle_from_closing_axis(K, T, p, axis)
+                assert abs((back - a + math.pi / 2) % math.pi - math.pi / 2) < 1e-6
+
+
+def test_horizon_line_is_invalid():
+    """A camera looking horizontally: a horizontal image line through the centre is the horizon."""
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])  # looks along +x
+    T[:3, 3] = [0.0, 0.0, 0.5]
+    with pytest.raises(InvalidPrediction, match="horizon"):
+        closing_axis_from_image_angle(intrinsics(), T, 149.5, 149.5, 0.0)
+    # a vertical image line through the centre is the image of the viewing direction (world x)
+    axis = closing_axis_from_image_angle(intrinsics(), T, 149.5, 149.5, math.pi / 2)
+    np.testing.assert_allclose(axis, [1.0, 0.0, 0.0], atol=1e-12)
+    # a row below the centre is the image of floor lines along world y
+    axis = closing_axis_from_image_angle(intrinsics(), T, 149.5, 250.0, 0.0)
+    np.testing.assert_allclose(np.abs(axis), [0.0, 1.0, 0.0], atol=1e-12)
 
 
 def test_width_conversion_and_clipping(top_obs):
@@ -135,14 +157,25 @@ def test_width_conversion_and_clipping(top_obs):
     assert t.width_m == pytest.approx(34.0 * d / 340.0, rel=1e-3)
 
 
-def test_tcp_height_rules():
-    thin = Box(x=0.5, y=0.0, lx=0.1, ly=0.1, h=0.03, yaw=0.0)
-    obs = make_observation([thin])
-    u, v = _pixel_of(obs, [0.5, 0.0, TABLE_Z + 0.03])
-    # 3 cm object: half its height (15 mm) is less than grasp_depth (25 mm)
+@pytest.mark.parametrize(
+    "h, expected_drop",
+    [
+        (0.060, 0.025),  # tall: grasp_depth (25 mm) below the top
+        (0.045, 0.0225),  # half the height (22.5 mm) is less than grasp_depth
+        (0.030, 0.011),  # 15 mm would put the fingertips 2 mm into the table: held at 19 mm above it
+    ],
+)
+def test_tcp_height_rules(h, expected_drop):
+    obs = make_observation([Box(x=0.5, y=0.0, lx=0.1, ly=0.1, h=h, yaw=0.0)])
+    u, v = _pixel_of(obs, [0.5, 0.0, TABLE_Z + h])
     t = to_world(ImageGrasp(u=u, v=v, angle=0.0, width_px=20.0), obs)
-    assert t.position[2] == pytest.approx(TABLE_Z + 0.03 - 0.015, abs=1e-3)
-    # table pixel: never lower than fingertip length + 2 mm above the table
+    assert t.surface_z == pytest.approx(TABLE_Z + h, abs=1e-3)
+    assert t.position[2] == pytest.approx(TABLE_Z + h - expected_drop, abs=1e-3)
+    assert t.position[2] >= TABLE_Z + 0.017 + 0.002 - 1e-12
+
+
+def test_tcp_never_below_fingertip_clearance_on_the_table():
+    obs = make_observation([])
     u, v = _pixel_of(obs, [0.62, 0.1, TABLE_Z])
     t = to_world(ImageGrasp(u=u, v=v, angle=0.0, width_px=20.0), obs)
     assert t.surface_z == pytest.approx(TABLE_Z, abs=1e-3)

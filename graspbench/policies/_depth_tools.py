@@ -20,16 +20,35 @@ def valid_depth(depth: np.ndarray) -> np.ndarray:
     return np.isfinite(depth) & (depth > 0)
 
 
-def world_points(obs: Observation) -> np.ndarray:
-    """H x W x 3 world points (m) of every pixel; NaN where the depth is a hole."""
-    h, w = obs.depth.shape
+def fill_holes(depth: np.ndarray, iterations: int = 2) -> np.ndarray:
+    """Copy of ``depth`` (m) with holes next to measured pixels filled by the farthest neighbour.
+
+    Each iteration fills every hole (0 or non-finite) that has a valid 8-neighbour with the
+    largest neighbouring depth: real sensors lose returns mostly on the shadowed background
+    side of a silhouette, so the farther surface is the better guess. Larger holes keep their
+    core as 0.
+    """
+    d = np.where(valid_depth(depth), depth, 0.0).astype(np.float32)
+    k = np.ones((3, 3), np.uint8)
+    for _ in range(iterations):
+        holes = d <= 0
+        if not holes.any():
+            break
+        d = np.where(holes, cv2.dilate(d, k), d)
+    return d
+
+
+def world_points(obs: Observation, depth: np.ndarray | None = None) -> np.ndarray:
+    """H x W x 3 world points (m) of every pixel of ``depth`` (default ``obs.depth``); NaN at holes."""
+    depth = obs.depth if depth is None else depth
+    h, w = depth.shape
     Kinv = np.linalg.inv(obs.K)
     u = np.arange(w, dtype=np.float64)
     v = np.arange(h, dtype=np.float64)
     # camera-frame ray with z = 1: (Kinv @ [u, v, 1]); K is upper triangular so this separates
     rx = Kinv[0, 0] * u[None, :] + Kinv[0, 1] * v[:, None] + Kinv[0, 2]
     ry = np.broadcast_to(Kinv[1, 1] * v[:, None] + Kinv[1, 2], (h, w))
-    d = np.where(valid_depth(obs.depth), obs.depth, np.nan).astype(np.float64)
+    d = np.where(valid_depth(depth), depth, np.nan).astype(np.float64)
     R, t = obs.T_world_camera[:3, :3], obs.T_world_camera[:3, 3]
     pts = np.empty((h, w, 3))
     for i in range(3):
@@ -41,11 +60,13 @@ def world_points(obs: Observation) -> np.ndarray:
 class Segmentation:
     """What the baselines know about the scene from depth alone.
 
+    ``depth`` H x W depth (m along the optical axis) after hole filling, 0 at remaining holes;
     ``points`` H x W x 3 world points (m, NaN at holes); ``height`` H x W height above the table
     (m, NaN at holes); ``in_ws`` pixels whose point lies inside the workspace's x-y bounds;
     ``mask`` cleaned object mask (height > threshold, inside the workspace).
     """
 
+    depth: np.ndarray
     points: np.ndarray
     height: np.ndarray
     in_ws: np.ndarray
@@ -75,16 +96,21 @@ def table_offset(height: np.ndarray, in_ws: np.ndarray, search_m: float = 0.05, 
 
 
 def segment(
-    obs: Observation, min_height_m: float = 0.01, open_px: int = 3, estimate_table: bool = True
+    obs: Observation,
+    min_height_m: float = 0.01,
+    open_px: int = 3,
+    estimate_table: bool = True,
+    fill_iterations: int = 2,
 ) -> Segmentation:
     """Object pixels: height above the table > ``min_height_m`` inside the workspace x-y.
 
-    Heights are measured from ``obs.table_height`` shifted by :func:`table_offset` when
-    ``estimate_table`` (robust to a depth scale error). The mask is cleaned by a morphological
-    opening (``open_px`` square kernel) that removes speckle, then a 3x3 closing that fills
-    pinholes.
+    Holes are first filled ``fill_iterations`` pixels deep (:func:`fill_holes`). Heights are
+    measured from ``obs.table_height`` shifted by :func:`table_offset` when ``estimate_table``
+    (robust to a depth scale error). The mask is cleaned by a morphological opening
+    (``open_px`` square kernel) that removes speckle, then a 3x3 closing that fills pinholes.
     """
-    pts = world_points(obs)
+    depth = fill_holes(obs.depth, fill_iterations) if fill_iterations > 0 else obs.depth
+    pts = world_points(obs, depth)
     height = pts[:, :, 2] - float(obs.table_height)
     lo, hi = obs.workspace_min, obs.workspace_max
     with np.errstate(invalid="ignore"):
@@ -96,7 +122,7 @@ def segment(
     if open_px > 1:
         m = cv2.morphologyEx(m, cv2.MORPH_OPEN, np.ones((open_px, open_px), np.uint8))
     m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-    return Segmentation(points=pts, height=height, in_ws=in_ws, mask=m.astype(bool))
+    return Segmentation(depth=depth, points=pts, height=height, in_ws=in_ws, mask=m.astype(bool))
 
 
 @dataclass(frozen=True)

@@ -1,26 +1,32 @@
-"""Antipodal depth-edge baseline (a classical Dex-Net-style sampler in the image plane).
+"""Antipodal depth-edge baseline (a classical Dex-Net-style pair sampler on depth edges).
 
 From depth alone (plus K, T_world_camera, table height and workspace bounds):
-  1. object mask and blobs as ``centroid_pca`` (height above the table > ``min_height_m``
-     inside the workspace x-y, cleaned, components of at least ``min_area_px`` px);
-  2. boundary pixels = mask minus its 3x3 erosion; their outward 2D normals = minus the
-     gradient (Sobel) of the Gaussian-smoothed height image (m, 0 off the objects);
+  1. object mask and blobs as ``centroid_pca`` (holes next to measurements filled with the
+     farther neighbour, height above the table > ``min_height_m`` inside the workspace x-y,
+     cleaned, components of at least ``min_area_px`` px);
+  2. boundary pixels = mask minus its 3x3 erosion; their outward image normals = minus the
+     gradient (Sobel) of the Gaussian-smoothed (``smooth_sigma_px``) height image (m, 0 off
+     the objects), mapped to outward 2D normals on the table plane (world x-y) through the
+     local image-to-plane Jacobian, so a tilted camera's perspective does not skew them;
   3. pairs (p, q) of boundary pixels of the same blob, p drawn from a Generator seeded by
      ``reset(seed)`` (``n_seeds`` in all, shared among the blobs in proportion to their
      boundary length, at least ``min_seeds_per_blob`` each) and q any boundary pixel of that
-     blob, are kept when they are antipodal in 2D: the line
-     p -> q lies inside the friction cone (half-angle atan(``friction``)) of the inward normal
-     at p and of the outward normal at q, and their metric width (x-y distance of the two
-     back-projected points, m) is in [``min_width_m``, ``max_width_m``];
-  4. depth consistency = fraction of ``n_segment_samples`` points along the segment that lie
-     on the same blob above the table; pairs below ``min_consistency`` are dropped;
+     blob, are kept when they are antipodal in 2D (world x-y of the back-projected points):
+     the line p -> q lies inside the friction cone (half-angle atan(``friction``)) of the
+     inward normal at p and of the outward normal at q, and its length (the jaw width, m) is
+     in [``min_width_m``, min(``max_width_m``, gripper_max_width - ``width_margin_m``)];
+  4. depth consistency = fraction of ``n_segment_samples`` image points along the segment that
+     lie on the same blob above the table; pairs below ``min_consistency`` are dropped;
   5. score = alignment x consistency x (0.5 + 0.5 centrality), alignment in [0, 1] falling from
      1 (line along both normals) to 0 at the cone edge, centrality = exp(-0.5 (r / s)^2) with r
-     the midpoint's distance from the blob centroid (px) and s half the blob's sqrt(area);
-  6. non-maximum suppression (midpoints ``nms_px`` apart or angles ``nms_angle_deg`` apart),
-     top ``max_grasps`` as ImageGrasps at the midpoint, angle of the pair line (rad, mod pi),
-     width_px = (width + ``width_margin_m``) f / d (d the nearer endpoint depth, f the mean
-     focal length), quality = score.
+     the image midpoint's distance from the blob centroid (px) and s half the blob's
+     sqrt(area px);
+  6. non-maximum suppression (a candidate is dropped when an accepted one is within
+     ``nms_px`` px and ``nms_angle_deg`` of yaw), top ``max_grasps`` as ImageGrasps at the
+     image midpoint, angle = the image angle ``grasp_frame.to_world`` maps to the pair's world
+     direction (rad, in [0, pi)), width_px = (width + ``width_margin_m``) f / d (d the nearer
+     endpoint depth, f the mean focal length, so ``to_world`` recovers the width in metres),
+     quality = score in (0, 1].
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from typing import ClassVar
 import cv2
 import numpy as np
 
+from graspbench.grasp_frame import image_angle_from_closing_axis
 from graspbench.observation import Observation
 from graspbench.policies._depth_tools import blobs, mean_focal, segment
 from graspbench.policies.api import Grasp, ImageGrasp, Policy
@@ -56,7 +63,8 @@ class AntipodalDepthPolicy(Policy):
         max_boundary: int = 1200,
         n_segment_samples: int = 12,
         min_consistency: float = 0.9,
-        smooth_sigma_px: float = 1.5,
+        smooth_sigma_px: float = 2.5,
+        fill_iterations: int = 2,
         max_candidates: int = 3000,
         max_grasps: int = 10,
         nms_px: float = 6.0,
@@ -74,6 +82,7 @@ class AntipodalDepthPolicy(Policy):
         self.n_segment_samples = int(n_segment_samples)
         self.min_consistency = float(min_consistency)
         self.smooth_sigma_px = float(smooth_sigma_px)
+        self.fill_iterations = int(fill_iterations)
         self.max_candidates = int(max_candidates)
         self.max_grasps = int(max_grasps)
         self.nms_px = float(nms_px)
@@ -87,7 +96,7 @@ class AntipodalDepthPolicy(Policy):
     def predict(self, observation: Observation) -> list[Grasp]:
         """Up to ``max_grasps`` distinct antipodal grasps, best first ([] on an empty table)."""
         obs = observation
-        seg = segment(obs, self.min_height_m)
+        seg = segment(obs, self.min_height_m, fill_iterations=self.fill_iterations)
         labels, found = blobs(seg.mask, self.min_area_px)
         if not found:
             return []
@@ -111,15 +120,15 @@ class AntipodalDepthPolicy(Policy):
         if bu.size > self.max_boundary:
             sel = np.sort(self._rng.choice(bu.size, self.max_boundary, replace=False))
             bv, bu, gn = bv[sel], bu[sel], gn[sel]
-        nx = -gx[bv, bu] / gn
-        ny = -gy[bv, bu] / gn
         blab = labels[bv, bu]
         bxy = seg.points[bv, bu, :2]
-        bd = obs.depth[bv, bu].astype(np.float64)
+        bd = seg.depth[bv, bu].astype(np.float64)
+        nx, ny = _world_normals(obs, bu, bv, bd, -gx[bv, bu] / gn, -gy[bv, bu] / gn)
 
         # seed points p (per blob, in proportion to its boundary) vs the blob's boundary points q
         n = bu.size
         span = 1.0 - self.cos_cone
+        max_width = min(self.max_width_m, obs.gripper_max_width - self.width_margin_m)
         ps, qs, aligns, widths = [], [], [], []
         for blob in found:
             idx = np.nonzero(blab == blob.label)[0]
@@ -127,18 +136,20 @@ class AntipodalDepthPolicy(Policy):
                 continue
             ns = min(idx.size, max(self.min_seeds_per_blob, int(round(self.n_seeds * idx.size / n))))
             s = idx[self._rng.choice(idx.size, ns, replace=False)]
-            du = bu[None, idx] - bu[s, None].astype(np.float64)
-            dv = bv[None, idx] - bv[s, None].astype(np.float64)
-            dist = np.maximum(np.hypot(du, dv), 1e-9)
-            cos_p = -(du * nx[s, None] + dv * ny[s, None]) / dist  # line along the inward normal at p
-            ii, jj = np.nonzero((cos_p > self.cos_cone) & (dist > 2.0))
+            dx = bxy[None, idx, 0] - bxy[s, None, 0]  # world x-y (m)
+            dy = bxy[None, idx, 1] - bxy[s, None, 1]
+            dist = np.maximum(np.hypot(dx, dy), 1e-12)
+            cos_p = -(dx * nx[s, None] + dy * ny[s, None]) / dist  # line along the inward normal at p
+            ii, jj = np.nonzero(
+                (cos_p > self.cos_cone) & (dist >= self.min_width_m) & (dist <= max_width)
+            )
             if ii.size == 0:
                 continue
             p, q = s[ii], idx[jj]
             cp = cos_p[ii, jj]
-            cq = (du[ii, jj] * nx[q] + dv[ii, jj] * ny[q]) / dist[ii, jj]  # and the outward normal at q
-            width = np.hypot(bxy[q, 0] - bxy[p, 0], bxy[q, 1] - bxy[p, 1])
-            ok = (cq > self.cos_cone) & (width >= self.min_width_m) & (width <= self.max_width_m)
+            width = dist[ii, jj]
+            cq = (dx[ii, jj] * nx[q] + dy[ii, jj] * ny[q]) / width  # and the outward normal at q
+            ok = (cq > self.cos_cone) & (np.hypot(bu[q] - bu[p], bv[q] - bv[p]) > 2.0)
             ps.append(p[ok])
             qs.append(q[ok])
             aligns.append(np.sqrt((cp[ok] - self.cos_cone) / span * (cq[ok] - self.cos_cone) / span))
@@ -174,22 +185,63 @@ class AntipodalDepthPolicy(Policy):
         order = np.nonzero(good)[0][np.argsort(-score[good], kind="stable")]
 
         f = mean_focal(obs.K)
-        chosen: list[tuple[float, float, float, float]] = []  # (u, v, cos, sin) of 2 * angle
+        chosen: list[tuple[float, float, float, float]] = []  # (u, v, cos, sin) of 2 * world yaw
         grasps: list[Grasp] = []
+        phi2 = 2.0 * np.arctan2(bxy[q, 1] - bxy[p, 1], bxy[q, 0] - bxy[p, 0])  # doubled world yaw
         for k in order:
-            a = math.atan2(bv[q[k]] - bv[p[k]], bu[q[k]] - bu[p[k]]) % math.pi
-            c2, s2 = math.cos(2 * a), math.sin(2 * a)
             u, v = float(mu_[k]), float(mv_[k])
+            c2, s2 = math.cos(phi2[k]), math.sin(phi2[k])
             if any(
                 math.hypot(u - cu2, v - cv2) < self.nms_px and (c2 * cc + s2 * ss) > 2 * self.nms_cos**2 - 1
                 for cu2, cv2, cc, ss in chosen
             ):
                 continue
+            axis = np.array([bxy[q[k], 0] - bxy[p[k], 0], bxy[q[k], 1] - bxy[p[k], 1], 0.0])
+            centre = seg.points[int(round(v)), int(round(u))]
+            if not np.all(np.isfinite(centre)):
+                centre = 0.5 * (seg.points[bv[p[k]], bu[p[k]]] + seg.points[bv[q[k]], bu[q[k]]])
+            try:
+                a = image_angle_from_closing_axis(obs.K, obs.T_world_camera, centre, axis)
+            except ValueError:
+                continue
             chosen.append((u, v, c2, s2))
             d = min(bd[p[k]], bd[q[k]])
             grasps.append(
-                ImageGrasp(u=u, v=v, angle=a, width_px=float((width[k] + self.width_margin_m) * f / d), quality=float(score[k]))
+                ImageGrasp(
+                    u=u,
+                    v=v,
+                    angle=a,
+                    width_px=float((width[k] + self.width_margin_m) * f / d),
+                    quality=float(score[k]),
+                )
             )
             if len(grasps) >= self.max_grasps:
                 break
         return grasps
+
+
+def _world_normals(
+    obs: Observation, u: np.ndarray, v: np.ndarray, d: np.ndarray, nu: np.ndarray, nv: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Unit world x-y normals of image normals (nu, nv) at pixels (u, v) with depth d (m).
+
+    Near each pixel the image maps onto the horizontal plane through its point with Jacobian
+    J = d(x, y)/d(u, v); a normal (a covector) maps as J^-T n, which keeps it perpendicular to
+    the mapped boundary and pointing outward. For a camera looking straight down J is a scaled
+    rotation or reflection and the normal only turns with the camera.
+    """
+    Kinv = np.linalg.inv(obs.K)
+    R = obs.T_world_camera[:3, :3]
+    ones = np.ones_like(d)
+    r = (np.stack([u, v, ones], axis=1).astype(np.float64) @ Kinv.T) @ R.T  # world ray, camera z = 1
+    cols = []
+    for e in (R @ Kinv[:, 0], R @ Kinv[:, 1]):  # d r / du, d r / dv
+        dP = d[:, None] * (e[None, :] - r * (e[2] / r[:, 2])[:, None])
+        cols.append(dP[:, :2])
+    (a, c), (b, dd) = cols[0].T, cols[1].T  # J = [[a, b], [c, dd]]
+    det = a * dd - b * c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        wx = (dd * nu - c * nv) / det
+        wy = (-b * nu + a * nv) / det
+        n = np.hypot(wx, wy)
+        return np.nan_to_num(wx / n), np.nan_to_num(wy / n)

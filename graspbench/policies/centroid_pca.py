@@ -92,7 +92,8 @@ class CentroidPCAPolicy(Policy):
         if not (d > 0 and -0.5 <= u < obs.width - 0.5 and -0.5 <= v < obs.height - 0.5):
             return None
         try:
-            angle = image_angle_from_closing_axis(obs.K, obs.T_world_camera, np.array([minor[0], minor[1], 0.0]))
+            axis = np.array([minor[0], minor[1], 0.0])
+            angle = image_angle_from_closing_axis(obs.K, obs.T_world_camera, centre, axis)
         except ValueError:
             return None
         rect = cv2.minAreaRect(np.column_stack([uu, vv]).astype(np.float32))
@@ -101,4 +102,7 @@ class CentroidPCAPolicy(Policy):
         ok = width_m + self.width_margin_m <= obs.gripper_max_width
         quality = 0.5 * fill * (1.0 if ok else 0.2)
         width_px = (width_m + self.width_margin_m) * f / float(d)
-        return ImageGrasp(u=float(u), v=float(v), angle=float(angle % math.pi), width_px=float(width_px), quality=float(quality)), ok
+        grasp = ImageGrasp(
+            u=float(u), v=float(v), angle=float(angle % math.pi), width_px=float(width_px), quality=float(quality)
+        )
+        return grasp, ok

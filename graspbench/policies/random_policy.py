@@ -25,7 +25,9 @@ class RandomPolicy(Policy):
     name: ClassVar[str] = "random"
     inputs: ClassVar[frozenset[str]] = frozenset({"depth"})
 
-    def __init__(self, *, n_grasps: int = 5, table_tol_m: float = 0.005, batch: int = 512, max_batches: int = 20) -> None:
+    def __init__(
+        self, *, n_grasps: int = 5, table_tol_m: float = 0.005, batch: int = 512, max_batches: int = 20
+    ) -> None:
         self.n_grasps = int(n_grasps)
         self.table_tol_m = float(table_tol_m)
         self.batch = int(batch)
@@ -59,7 +61,8 @@ class RandomPolicy(Policy):
             found += int(ok.sum())
             if found >= self.n_grasps:
                 break
-        return np.concatenate(us)[: self.n_grasps], np.concatenate(vs)[: self.n_grasps], np.concatenate(ds)[: self.n_grasps]
+        n = self.n_grasps
+        return np.concatenate(us)[:n], np.concatenate(vs)[:n], np.concatenate(ds)[:n]
 
     def predict(self, observation: Observation) -> list[Grasp]:
         """Up to ``n_grasps`` random ImageGrasps on free table, sorted by their random quality."""
@@ -73,7 +76,13 @@ class RandomPolicy(Policy):
         quality = self._rng.uniform(0.0, 1.0, size=n)
         f = mean_focal(observation.K)
         grasps = [
-            ImageGrasp(u=float(u[i]), v=float(v[i]), angle=float(angle[i]), width_px=float(width_m[i] * f / d[i]), quality=float(quality[i]))
+            ImageGrasp(
+                u=float(u[i]),
+                v=float(v[i]),
+                angle=float(angle[i]),
+                width_px=float(width_m[i] * f / d[i]),
+                quality=float(quality[i]),
+            )
             for i in range(n)
         ]
         grasps.sort(key=lambda g: -g.quality)

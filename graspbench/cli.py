@@ -1,0 +1,216 @@
+"""The ``graspbench`` command line: objects, suites, policies, scene, run, table, render-trial."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _cmd_objects(args) -> int:
+    from graspbench.objects import get_object_set, objects_table
+
+    rows = objects_table(get_object_set(args.set))
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    print(f"{'name':<22} {'category':<8} {'size (m)':<22} {'mass (kg)':>9} {'parts':>5}")
+    for r in rows:
+        size = " x ".join(f"{s:.3f}" for s in r["size_m"])
+        print(f"{r['name']:<22} {r['category']:<8} {size:<22} {r['mass_kg']:>9.3f} {r['n_parts']:>5}")
+    print(f"{len(rows)} objects")
+    return 0
+
+
+def _cmd_suites(args) -> int:
+    from graspbench.suite import available_suites, load_suite
+
+    for name in available_suites():
+        s = load_suite(name)
+        print(f"{name:<16} {s.scene.arm:<5} {s.scene.camera_mount:<6} {s.mode:<8} {s.description}")
+    return 0
+
+
+def _cmd_policies(args) -> int:
+    from graspbench.policies.registry import known_policies
+
+    for name in known_policies():
+        print(name)
+    return 0
+
+
+def _cmd_scene(args) -> int:
+    import numpy as np
+
+    from graspbench.camera import RGBDRenderer
+    from graspbench.render import depth_to_colour, overview, save_png, side_by_side
+    from graspbench.scene import build_world
+    from graspbench.suite import load_suite
+    from graspbench.trial import observe
+
+    suite = load_suite(args.suite)
+    world = build_world(suite.scene, args.seed)
+    cam = "wrist" if suite.scene.camera_mount == "wrist" else "fixed"
+    renderer = RGBDRenderer(world.model, suite.scene.camera_spec(), cam)
+
+    class _Viewer:
+        inputs = frozenset({"rgb", "depth"})
+        needs_ground_truth = False
+
+    obs = observe(world, _Viewer(), renderer, want_rgb=True)
+    renderer.close()
+    img = side_by_side([obs.rgb, depth_to_colour(obs.depth), overview(world.model, world.data)],
+                       labels=[f"{suite.name} seed {args.seed}: RGB", "depth", "overview"])
+    if args.out:
+        save_png(args.out, img)
+        print(f"wrote {args.out}", file=sys.stderr)
+    if args.json:
+        print(json.dumps({"suite": suite.name, "seed": args.seed, "arm": suite.scene.arm,
+                          "camera": suite.scene.camera, "layout_tries": world.layout_tries,
+                          "objects": world.object_poses(),
+                          "depth_range_m": [float(obs.depth[obs.depth > 0].min()), float(obs.depth.max())] if np.any(obs.depth > 0) else None},
+                         indent=2))
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from graspbench.policies.registry import PolicyNotFound
+    from graspbench.runner import run
+    from graspbench.suite import SuiteError
+
+    try:
+        out = run(args.suite, args.policy, args.trials, seed=args.seed, workers=args.workers, out=args.out,
+                  resume=args.resume, progress=not args.no_progress)
+    except (PolicyNotFound, SuiteError, FileExistsError, ValueError) as exc:
+        print(f"graspbench run: {exc}", file=sys.stderr)
+        return 2
+    from graspbench.report import results_table
+    from graspbench.results import load
+
+    print(results_table(load(out), style="seed000", fmt="md"))
+    return 0
+
+
+def _cmd_table(args) -> int:
+    from graspbench.report import detail_table, results_table
+    from graspbench.results import load
+
+    df = load(args.dir)
+    if args.suite:
+        df = df[df["suite"] == args.suite]
+    text = detail_table(df, fmt=args.format) if args.detail else results_table(df, style=args.style, fmt=args.format)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text + ("\n" if not text.endswith("\n") else ""))
+    print(text)
+    if args.plot:
+        from graspbench.report import plot_summary
+
+        plot_summary(df, args.plot)
+        print(f"wrote {args.plot}", file=sys.stderr)
+    return 0
+
+
+def _cmd_render_trial(args) -> int:
+    from graspbench.render import depth_to_colour, draw_grasp, overview, save_png, side_by_side
+    from graspbench.policies.registry import load_policy, policy_label
+    from graspbench.runner import trial_id, trial_seed
+    from graspbench.suite import load_suite
+    from graspbench.trial import run_trial
+
+    suite = load_suite(args.suite)
+    seed = trial_seed(args.seed, args.index)
+    frames: dict[str, object] = {}
+
+    def hook(stage, world):
+        if stage == "approach" and world.last_observation is not None:
+            obs = world.last_observation
+            frames["observation"] = side_by_side([draw_grasp(obs.rgb, obs, world.last_target), depth_to_colour(obs.depth)],
+                                                 labels=["observation + grasp", "depth"])
+        centre = world.data.site_xpos[world.model.site("workspace").id].copy()
+        centre[2] += 0.15
+        frames[stage] = overview(world.model, world.data, lookat=centre, distance=1.0, azimuth=150.0, elevation=-22.0)
+
+    policy = load_policy(args.policy)
+    recs = run_trial(suite.scene, suite.name, seed, policy, policy_label(args.policy),
+                     trial_id(suite.name, args.seed, args.index), suite.trial, stage_hook=hook)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rec = recs[0]
+    written = []
+    for stage, img in frames.items():
+        written.append(save_png(out / f"{stage}.png", img))
+    keys = [k for k in ("approach", "close", "lift", "place") if k in frames]
+    if keys:
+        sheet = side_by_side([frames[k] for k in keys], height=300, labels=keys)
+        written.append(save_png(out / "keyframes.png", sheet))
+    print(json.dumps({k: v for k, v in rec.to_row().items() if k in (
+        "trial_id", "policy", "success", "failure", "object", "cycle_s", "motion_s", "perception_s", "detail")}, indent=2))
+    if "approach" not in frames:
+        print("no motion was executed (see failure); wrote no keyframes", file=sys.stderr)
+    for p in written:
+        print(f"wrote {p}", file=sys.stderr)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="graspbench", description="Physical grasp trials in MuJoCo.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("objects", help="list the object library")
+    s.add_argument("--json", action="store_true")
+    s.add_argument("--set", default="builtin", help="'builtin' or a folder of OBJ/STL/PLY/GLB meshes")
+    s.set_defaults(func=_cmd_objects)
+
+    s = sub.add_parser("suites", help="list the suite files in scenes/")
+    s.set_defaults(func=_cmd_suites)
+
+    s = sub.add_parser("policies", help="list the known policies (built-ins and installed plugins)")
+    s.set_defaults(func=_cmd_policies)
+
+    s = sub.add_parser("scene", help="build a scene and render its observation")
+    s.add_argument("--suite", required=True)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", help="PNG: RGB | depth | overview")
+    s.add_argument("--json", action="store_true", help="print the objects and their settled poses")
+    s.set_defaults(func=_cmd_scene)
+
+    s = sub.add_parser("run", help="run paired trials of one or more policies")
+    s.add_argument("--suite", required=True)
+    s.add_argument("--policy", action="append", required=True, help="repeat for a head-to-head")
+    s.add_argument("--trials", type=int, default=20)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--workers", type=int, default=None, help="processes (default: CPU cores; 1 = serial)")
+    s.add_argument("--out", default="runs/latest")
+    s.add_argument("--resume", action="store_true", help="complete an interrupted run in --out")
+    s.add_argument("--no-progress", action="store_true")
+    s.set_defaults(func=_cmd_run)
+
+    s = sub.add_parser("table", help="print a results table from a run folder")
+    s.add_argument("dir")
+    s.add_argument("--style", default="seed000", choices=["seed000"])
+    s.add_argument("--format", default="md", choices=["md", "csv", "latex"])
+    s.add_argument("--detail", action="store_true", help="CI, median cycle, failure counts")
+    s.add_argument("--suite", help="only rows of this suite")
+    s.add_argument("--out", help="also write the table to this file")
+    s.add_argument("--plot", help="also write a summary plot (PNG)")
+    s.set_defaults(func=_cmd_table)
+
+    s = sub.add_parser("render-trial", help="keyframes (PNG) of one trial")
+    s.add_argument("--suite", required=True)
+    s.add_argument("--policy", required=True)
+    s.add_argument("--seed", type=int, default=0, help="base seed of the run")
+    s.add_argument("--index", type=int, default=0, help="trial index within the run")
+    s.add_argument("--out", required=True, help="folder for the PNGs")
+    s.set_defaults(func=_cmd_render_trial)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

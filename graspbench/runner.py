@@ -1,0 +1,167 @@
+"""Running many trials: paired scenes for every policy, a process pool, resumable results.
+
+Trial k of a run with base seed S is the scene of seed ``trial_seed(S, k)`` and is named
+``trial_id = f"{suite}-s{S}-{k:04d}"`` whatever the policy, so every policy meets the identical
+scenes and results pair up by ``trial_id``. Workers are separate processes (spawned, so each has
+its own MuJoCo and EGL state); the parent is the only writer of the result store and appends each
+record, fsynced, as its trial ends, so a run killed at any moment loses no finished trial and
+``resume=True`` completes it with every (trial_id, policy) present exactly once.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from graspbench.record import TrialRecord
+
+_WORKER_CACHE: dict = {}
+
+
+def trial_seed(base_seed: int, index: int) -> int:
+    """The scene seed of trial ``index`` of a run with ``base_seed`` (a 32-bit integer)."""
+    return int(np.random.SeedSequence([int(base_seed), int(index)]).generate_state(1)[0])
+
+
+def trial_id(suite: str, base_seed: int, index: int) -> str:
+    return f"{suite}-s{base_seed}-{index:04d}"
+
+
+@dataclass(frozen=True)
+class Task:
+    suite: str  # name or path
+    policy: str  # registry name or file.py:Class
+    index: int
+    base_seed: int
+
+
+def _limit_threads() -> None:
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+def execute_task(task: Task) -> list[dict]:
+    """Run one trial in this process (policy instances cached per process)."""
+    from graspbench.policies.registry import load_policy, policy_label
+    from graspbench.suite import load_suite
+    from graspbench.trial import run_trial
+
+    key_s = ("suite", task.suite)
+    if key_s not in _WORKER_CACHE:
+        _WORKER_CACHE[key_s] = load_suite(task.suite)
+    suite = _WORKER_CACHE[key_s]
+    key_p = ("policy", task.policy)
+    label = policy_label(task.policy)
+    try:
+        if key_p not in _WORKER_CACHE:
+            _WORKER_CACHE[key_p] = load_policy(task.policy)
+        policy = _WORKER_CACHE[key_p]
+    except Exception as exc:
+        seed = trial_seed(task.base_seed, task.index)
+        rec = TrialRecord(trial_id=trial_id(suite.name, task.base_seed, task.index), policy=label, suite=suite.name,
+                          arm=suite.scene.arm, seed=seed, mode=suite.mode, failure="error",
+                          detail=f"policy failed to load: {type(exc).__name__}: {exc}"[:300])
+        return [rec.to_row()]
+    seed = trial_seed(task.base_seed, task.index)
+    recs = run_trial(suite.scene, suite.name, seed, policy, label,
+                     trial_id(suite.name, task.base_seed, task.index), suite.trial)
+    return [r.to_row() for r in recs]
+
+
+def _worker_init() -> None:
+    _limit_threads()
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def run(suite: str, policies: list[str], trials: int, seed: int = 0, workers: int | None = None,
+        out: str | Path = "runs/latest", resume: bool = False, progress: bool = True) -> Path:
+    """Run ``trials`` paired trials of every policy on ``suite``; returns the output folder."""
+    from graspbench.policies.registry import policy_label, policy_class
+    from graspbench.results import ResultStore
+    from graspbench.suite import load_suite
+
+    suite_obj = load_suite(suite)  # fail early on a bad suite
+    for p in policies:
+        policy_class(p)  # fail early on an unknown policy, listing the known ones
+    if trials < 1:
+        raise ValueError("trials must be >= 1")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    store = ResultStore(out)
+    if len(store) and not resume:
+        raise FileExistsError(f"{out} already holds results: pass --resume to complete the run, or choose another --out")
+    labels = {p: policy_label(p) for p in policies}
+    done = store.done_keys() if resume else set()
+    tasks = [Task(suite, p, k, seed) for k in range(trials) for p in policies
+             if (trial_id(suite_obj.name, seed, k), labels[p]) not in done]
+    workers = workers if workers is not None else (os.cpu_count() or 1)
+    workers = max(1, min(workers, len(tasks) or 1))
+    store.write_manifest({
+        "suite": suite_obj.name, "suite_path": suite_obj.path, "policies": [labels[p] for p in policies],
+        "policy_specs": policies, "trials": trials, "seed": seed, "workers": workers,
+        "scene": _jsonable(asdict(suite_obj.scene)), "trial": _jsonable(asdict(suite_obj.trial)),
+        "resumed": bool(resume and done),
+    })
+    bar = _progress(len(tasks), progress, f"{suite_obj.name}")
+    try:
+        if workers == 1:
+            _limit_threads()
+            for t in tasks:
+                for row in execute_task(t):
+                    store.append(row)
+                bar.update(1)
+        else:
+            ctx = mp.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as pool:
+                pending = {}
+                it = iter(tasks)
+                for t in _take(it, workers * 2):
+                    pending[pool.submit(execute_task, t)] = t
+                while pending:
+                    finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in finished:
+                        pending.pop(f)
+                        for row in f.result():
+                            store.append(row)
+                        bar.update(1)
+                        for t in _take(it, 1):
+                            pending[pool.submit(execute_task, t)] = t
+    finally:
+        bar.close()
+    try:
+        store.export_parquet()
+    except Exception:  # parquet is a convenience copy; jsonl is the source of truth
+        pass
+    return out
+
+
+def _take(it, n: int):
+    out = []
+    for _ in range(n):
+        try:
+            out.append(next(it))
+        except StopIteration:
+            break
+    return out
+
+
+def _progress(total: int, enabled: bool, desc: str):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="trial", disable=not enabled, dynamic_ncols=True)
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    return obj
+

@@ -1,0 +1,162 @@
+"""Suite files (``scenes/*.toml``): which arm, camera, objects and layout, and the trial protocol.
+
+A suite has four tables, every key optional except ``[suite] name``::
+
+    [suite]        name, description, mode ("single" | "clutter")
+    [scene]        arm, camera, camera_mount, object_set, categories, objects, n_objects,
+                   layout, min_spacing_m, workspace_size_m, fixed_camera_offset_m
+    [depth_noise]  model ("none" | "dex" | "kinect"), edge_holes, ... (see depth_noise.DepthNoise)
+    [trial]        lift_height_m, hold_s, pregrasp_height_m, max_candidates, slip_tol_m,
+                   turn_tol_deg, grasp_depth_m, max_clutter_attempts
+
+A bad file raises ``SuiteError`` naming the file, the key and what was expected.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from graspbench.scene import LAYOUTS, SceneSpec
+from graspbench.trial import TrialParams
+
+SUITES_DIR = Path(__file__).resolve().parent.parent / "scenes"
+
+
+class SuiteError(ValueError):
+    """A suite file that cannot be used; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class Suite:
+    name: str
+    description: str
+    scene: SceneSpec
+    trial: TrialParams
+    path: str
+
+    @property
+    def mode(self) -> str:
+        return self.trial.mode
+
+
+def _num(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+# key -> (SceneSpec/TrialParams field, checker, description of what is expected)
+_SCENE_KEYS: dict[str, tuple[str, Any, str]] = {
+    "arm": ("arm", lambda v: v in ("ur5", "rm65"), "'ur5' or 'rm65'"),
+    "camera": ("camera", lambda v: v in ("d435i", "azure-kinect"), "'d435i' or 'azure-kinect'"),
+    "camera_mount": ("camera_mount", lambda v: v in ("wrist", "fixed"), "'wrist' or 'fixed'"),
+    "object_set": ("object_set", lambda v: isinstance(v, str) and v != "", "'builtin' or a folder of meshes"),
+    "categories": ("categories", lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v), "a list of category names"),
+    "objects": ("object_names", lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v) and v, "a non-empty list of object names"),
+    "n_objects": ("n_objects", lambda v: (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 30)
+                  or (isinstance(v, list) and len(v) == 2 and all(isinstance(x, int) for x in v) and 1 <= v[0] <= v[1] <= 30),
+                  "an integer 1-30 or a [min, max] pair"),
+    "layout": ("layout", lambda v: v in LAYOUTS, f"one of {', '.join(LAYOUTS)}"),
+    "min_spacing_m": ("min_spacing_m", lambda v: _num(v) and 0 <= v <= 0.2, "a gap in metres, 0-0.2"),
+    "workspace_size_m": ("workspace_size", lambda v: _num(v) and 0.1 <= v <= 0.6, "an edge length in metres, 0.1-0.6"),
+    "fixed_camera_offset_m": ("fixed_camera_offset", lambda v: isinstance(v, list) and len(v) == 3 and all(_num(x) for x in v),
+                              "[dx, dy, dz] in metres from the workspace centre"),
+    "settle_s": ("settle_s", lambda v: _num(v) and 0.1 <= v <= 5, "seconds, 0.1-5"),
+}
+_TRIAL_KEYS: dict[str, tuple[str, Any, str]] = {
+    "lift_height_m": ("lift_height_m", lambda v: _num(v) and 0.05 <= v <= 0.4, "metres, 0.05-0.4"),
+    "hold_s": ("hold_s", lambda v: _num(v) and 0 <= v <= 10, "seconds, 0-10"),
+    "pregrasp_height_m": ("pregrasp_height_m", lambda v: _num(v) and 0.02 <= v <= 0.3, "metres, 0.02-0.3"),
+    "max_candidates": ("max_candidates", lambda v: isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 20, "an integer 1-20"),
+    "slip_tol_m": ("slip_tol_m", lambda v: _num(v) and 0 < v <= 0.1, "metres, 0-0.1"),
+    "turn_tol_deg": ("turn_tol_deg", lambda v: _num(v) and 0 < v <= 90, "degrees, 0-90"),
+    "grasp_depth_m": ("grasp_depth_m", lambda v: _num(v) and 0 <= v <= 0.1, "metres, 0-0.1"),
+    "max_clutter_attempts": ("max_clutter_attempts", lambda v: isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 100, "an integer 1-100"),
+}
+
+
+def suite_path(name_or_path: str) -> Path:
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    return SUITES_DIR / f"{name_or_path}.toml"
+
+
+def available_suites() -> list[str]:
+    return sorted(p.stem for p in SUITES_DIR.glob("*.toml"))
+
+
+def load_suite(name_or_path: str) -> Suite:
+    """Load and validate a suite by name (``scenes/NAME.toml``) or by path."""
+    path = suite_path(name_or_path)
+    if not path.exists():
+        raise SuiteError(f"unknown suite {name_or_path!r}: no file {path}; known suites: {', '.join(available_suites())}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SuiteError(f"{path}: not valid TOML: {exc}") from None
+    return parse_suite(data, str(path))
+
+
+def _check_table(data: dict, table: str, path: str) -> dict:
+    value = data.get(table, {})
+    if not isinstance(value, dict):
+        raise SuiteError(f"{path}: [{table}] must be a table")
+    return value
+
+
+def parse_suite(data: dict, path: str = "<suite>") -> Suite:
+    known_tables = {"suite", "scene", "depth_noise", "trial"}
+    for key in data:
+        if key not in known_tables:
+            raise SuiteError(f"{path}: unknown table or key {key!r}; expected one of {', '.join(sorted(known_tables))}")
+    head = _check_table(data, "suite", path)
+    for key in head:
+        if key not in ("name", "description", "mode"):
+            raise SuiteError(f"{path}: unknown key suite.{key}; expected name, description or mode")
+    name = head.get("name")
+    if not isinstance(name, str) or not name:
+        raise SuiteError(f"{path}: suite.name must be a non-empty string")
+    mode = head.get("mode", "single")
+    if mode not in ("single", "clutter"):
+        raise SuiteError(f"{path}: suite.mode must be 'single' or 'clutter', got {mode!r}")
+    scene_kw: dict[str, Any] = {}
+    for key, value in _check_table(data, "scene", path).items():
+        if key not in _SCENE_KEYS:
+            raise SuiteError(f"{path}: unknown key scene.{key}; expected one of {', '.join(sorted(_SCENE_KEYS))}")
+        field, ok, expected = _SCENE_KEYS[key]
+        if not ok(value):
+            raise SuiteError(f"{path}: scene.{key} = {value!r}: expected {expected}")
+        if key == "n_objects":
+            value = (value, value) if isinstance(value, int) else tuple(value)
+        elif isinstance(value, list):
+            value = tuple(value)
+        scene_kw[field] = value
+    noise = _check_table(data, "depth_noise", path)
+    if noise:
+        from graspbench.depth_noise import DepthNoise
+
+        try:
+            DepthNoise.from_dict(dict(noise))
+        except (ValueError, TypeError) as exc:
+            raise SuiteError(f"{path}: [depth_noise]: {exc}") from None
+    scene_kw["depth_noise"] = dict(noise)
+    trial_kw: dict[str, Any] = {"mode": mode}
+    for key, value in _check_table(data, "trial", path).items():
+        if key not in _TRIAL_KEYS:
+            raise SuiteError(f"{path}: unknown key trial.{key}; expected one of {', '.join(sorted(_TRIAL_KEYS))}")
+        field, ok, expected = _TRIAL_KEYS[key]
+        if not ok(value):
+            raise SuiteError(f"{path}: trial.{key} = {value!r}: expected {expected}")
+        trial_kw[field] = value
+    scene = SceneSpec(**scene_kw)
+    if scene.camera_mount == "fixed" and "camera" not in scene_kw:
+        scene = replace(scene, camera="azure-kinect")
+    return Suite(name=name, description=str(head.get("description", "")), scene=scene,
+                 trial=TrialParams(**trial_kw), path=path)
