@@ -101,20 +101,25 @@ class RGBDRenderer:
         self._renderer = mujoco.Renderer(model, height=spec.height, width=spec.width)
         self._opt = mujoco.MjvOption()
 
-    def render(self, data: mujoco.MjData, rgb: bool = True) -> tuple[np.ndarray | None, np.ndarray]:
-        """(rgb uint8 HxWx3 or None, depth float32 HxW metres, 0 outside the sensor's range)."""
+    def _render_rgb(self, data: mujoco.MjData) -> np.ndarray:
         r = self._renderer
-        image = None
-        if rgb:
-            r.disable_depth_rendering()
-            r.update_scene(data, camera=self.camera, scene_option=self._opt)
-            image = r.render().copy()
+        r.disable_depth_rendering()
+        r.update_scene(data, camera=self.camera, scene_option=self._opt)
+        return r.render().copy()
+
+    def _render_depth(self, data: mujoco.MjData) -> np.ndarray:
+        r = self._renderer
         r.enable_depth_rendering()
         r.update_scene(data, camera=self.camera, scene_option=self._opt)
         depth = r.render().astype(np.float32)
         r.disable_depth_rendering()
         depth[(depth < self.spec.min_depth_m) | (depth > self.spec.max_depth_m)] = 0.0
-        return image, depth
+        return depth
+
+    def render(self, data: mujoco.MjData, rgb: bool = True) -> tuple[np.ndarray | None, np.ndarray]:
+        """(rgb uint8 HxWx3 or None, depth float32 HxW metres, 0 outside the sensor's range)."""
+        image = self._render_rgb(data) if rgb else None
+        return image, self._render_depth(data)
 
     def close(self) -> None:
         self._renderer.close()

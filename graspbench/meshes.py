@@ -389,23 +389,29 @@ def _support_margin(points_2d: np.ndarray, q: np.ndarray) -> float:
     return float(-np.max(hull.equations[:, :2] @ q + hull.equations[:, 2]))
 
 
-def rest_facets(vertices: np.ndarray, com: np.ndarray, tol: float = 1e-6) -> list[tuple[np.ndarray, float]]:
+def rest_facets(
+    vertices: np.ndarray, com: np.ndarray, tol: float = 5e-5, angle_tol: float = 1.5e-3
+) -> list[tuple[np.ndarray, float]]:
     """Hull facets a rigid body can rest on: (outward unit normal, stability margin in m).
 
-    The margin is how far the centre of mass ``com`` projects inside the facet's support polygon
-    (negative means the body topples off that facet).
+    Hull triangles within ``angle_tol`` rad and ``tol`` m of one plane count as one facet (so
+    micrometre noise in decomposed parts does not split a flat bottom). The margin is how far the
+    centre of mass ``com`` projects inside the facet's support polygon (negative: it topples).
     """
     hull = ConvexHull(vertices)
     eq = hull.equations
+    order = np.argsort(eq[:, 2], kind="stable")  # most downward-facing first: they lead groups
+    cos_tol = np.cos(angle_tol)
     groups: list[list[int]] = []
     reps: list[np.ndarray] = []
-    for i, e in enumerate(eq):
+    for i in order:
+        e = eq[i]
         for g, r in zip(groups, reps):
-            if np.dot(r[:3], e[:3]) > 1 - 1e-9 and abs(r[3] - e[3]) < tol:
-                g.append(i)
+            if np.dot(r[:3], e[:3]) > cos_tol and abs(r[3] - e[3]) < tol:
+                g.append(int(i))
                 break
         else:
-            groups.append([i])
+            groups.append([int(i)])
             reps.append(e)
     out = []
     for g, r in zip(groups, reps):

@@ -345,6 +345,13 @@ def _build_builtin(name: str, cache: bool = True) -> tuple[dict, list[np.ndarray
             parts.extend(
                 decompose(v, b.faces, threshold=spec.coacd_threshold, max_convex_hull=b.max_parts, cache=cache)
             )
+    # CoACD's hulls approximate flat bottoms: settle the parts on their own nearest stable facet
+    R2, _ = gm.rest_rotation(np.concatenate(parts), com, min_margin=0.001)
+    tilt = float(np.degrees(np.arccos(np.clip((np.trace(R2) - 1) / 2, -1, 1))))
+    if tilt > 5.0:
+        raise RuntimeError(f"{name}: collision parts rest {tilt:.1f} deg away from the mesh's pose")
+    parts = [p @ R2.T for p in parts]
+    com = R2 @ com
     q, ctr = _quantise(parts)
     com = com - ctr * _UNIT_M  # the parts were re-centred on their own box
     allq = np.concatenate(q)
@@ -364,10 +371,21 @@ def _build_builtin(name: str, cache: bool = True) -> tuple[dict, list[np.ndarray
         "parts_volume_m3": float(f"{sum(_hull_volume(p) for p in float_parts):.6g}"),
         "com_m": [round(float(c), 6) for c in com],
         "rest_margin_m": round(support_margin(float_parts, com), 5),
+        "settle_deg": round(tilt, 3),
         "file": f"{spec.name}.json",
     }
     _check_entry(entry, q)
     return entry, q
+
+
+def _build_or_report(name: str, cache: bool) -> tuple[dict | None, list[np.ndarray] | None, str]:
+    """:func:`_build_builtin` for a worker process: failures come back as a message."""
+    try:
+        entry, q = _build_builtin(name, cache)
+        return entry, q, ""
+    except Exception as exc:
+        msg = str(exc)
+        return None, None, msg if msg.startswith(f"{name}:") else f"{name}: {type(exc).__name__}: {msg}"
 
 
 def _check_entry(e: dict, q: list[np.ndarray]) -> None:
@@ -428,11 +446,14 @@ def build_assets(
     t0 = time.perf_counter()
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            results = list(pool.map(_build_builtin, names, [cache] * len(names)))
+            results = list(pool.map(_build_or_report, names, [cache] * len(names)))
     else:
-        results = [_build_builtin(n, cache) for n in names]
+        results = [_build_or_report(n, cache) for n in names]
+    failures = [msg for _, _, msg in results if msg]
+    if failures:
+        raise RuntimeError("build-assets failed (nothing written):\n  " + "\n  ".join(failures))
     entries = []
-    for entry, q in results:
+    for entry, q, _ in results:
         _write_parts_file(out / entry["file"], entry["name"], q)
         entries.append(entry)
         if verbose:

@@ -11,6 +11,7 @@ import pytest
 from graspbench.depth_noise import apply_depth_noise
 from graspbench.grasp_frame import to_world
 from graspbench.observation import project
+from graspbench.policies._depth_tools import fill_holes, segment, table_offset
 from graspbench.policies.antipodal_depth import AntipodalDepthPolicy
 from graspbench.policies.api import ImageGrasp, Policy
 from graspbench.policies.centroid_pca import CentroidPCAPolicy
@@ -23,6 +24,7 @@ from tests.synthetic import (
     box_short_axis,
     make_observation,
     tilted_camera,
+    top_down_camera,
 )
 
 BOX = Box(x=0.52, y=0.03, lx=0.15, ly=0.05, h=0.04, yaw=math.radians(30.0))
@@ -174,7 +176,7 @@ def test_tilted_camera_predictions_fall_on_the_object(cls, tilted_box_obs):
     obs = tilted_box_obs
     grasps = cls().predict(obs)
     assert grasps
-    for g in grasps[:3]:
+    for g in grasps:
         t = to_world(g, obs)
         assert _in_box(BOX, t.position), t.position
         assert t.surface_z > TABLE_Z + 0.02  # on the box, not the table
@@ -247,3 +249,65 @@ def test_random_on_empty_table_and_without_table(empty_obs):
     _check_random_on_table(empty_obs, grasps)
     no_depth = dataclasses.replace(empty_obs, depth=np.zeros_like(empty_obs.depth))
     assert RandomPolicy().predict(no_depth) == []
+
+
+def _in_shape(sh, p: np.ndarray, tol: float = 0.002) -> bool:
+    if isinstance(sh, Box):
+        return _in_box(sh, p, tol)
+    return math.hypot(p[0] - sh.x, p[1] - sh.y) <= sh.radius + tol
+
+
+@pytest.mark.parametrize("tilt", [0.0, 25.0])
+def test_clutter_grasps_land_on_objects(tilt):
+    shapes = [
+        Box(0.42, -0.09, 0.08, 0.04, 0.05, 0.4),
+        Box(0.58, 0.08, 0.10, 0.035, 0.03, -1.0),
+        Box(0.60, -0.07, 0.05, 0.05, 0.07, 0.2),
+        Cylinder(0.45, 0.07, 0.03, 0.09),
+        Cylinder(0.52, -0.01, 0.02, 0.06),
+    ]
+    T = top_down_camera() if tilt == 0.0 else tilted_camera(tilt, azimuth_deg=160.0)
+    obs = make_observation(shapes, T_world_camera=T)
+    cp = CentroidPCAPolicy().predict(obs)
+    assert len(cp) == 5  # one grasp per object
+    hit = set()
+    for g in cp:
+        p = to_world(g, obs).position
+        owners = [i for i, sh in enumerate(shapes) if _in_shape(sh, p)]
+        assert len(owners) == 1
+        hit.add(owners[0])
+    assert hit == set(range(5))
+    ap = AntipodalDepthPolicy().predict(obs)
+    assert len(ap) == 10
+    for g in ap:
+        t = to_world(g, obs, width_margin_m=0.0)
+        assert any(_in_shape(sh, t.position) for sh in shapes)
+        assert t.width_m <= obs.gripper_max_width  # pair width (<= 8 cm) + the policy's 5 mm margin
+
+
+def test_table_offset_recovers_a_depth_scale_error():
+    clean = make_observation([BOX])
+    for scale in (0.97, 1.0, 1.04):
+        obs = dataclasses.replace(clean, depth=(clean.depth * scale).astype(np.float32))
+        seg = segment(obs, estimate_table=False)
+        # camera 0.55 m above the table: the table appears at -(scale - 1) * 0.55
+        assert table_offset(seg.height, seg.in_ws) == pytest.approx(-(scale - 1.0) * 0.55, abs=1e-3)
+        est = segment(obs)
+        assert 0.9 < est.mask.sum() / segment(clean).mask.sum() < 1.1
+    # without the estimate a 3 % short depth turns the whole workspace into "object"
+    obs = dataclasses.replace(clean, depth=(clean.depth * 0.97).astype(np.float32))
+    assert segment(obs, estimate_table=False).mask.sum() > 5 * segment(clean).mask.sum()
+
+
+def test_fill_holes_uses_the_farther_neighbour():
+    d = np.full((20, 20), 0.55, dtype=np.float32)
+    d[:, :10] = 0.50  # object on the left, table on the right
+    d[5, 10] = 0.0  # a hole on the step: neighbours 0.50 and 0.55
+    d[12:19, 2:9] = 0.0  # a 7x7 hole inside the object
+    d[0, 0] = np.nan
+    out = fill_holes(d, iterations=2)
+    assert out.dtype == np.float32
+    assert out[5, 10] == pytest.approx(0.55)
+    assert out[0, 0] == pytest.approx(0.50)
+    assert np.all(out[12:19, 2:9][[0, 1, -2, -1], :] > 0)  # two rings filled
+    assert np.all(out[14:17, 4:7] == 0.0)  # the core stays a hole

@@ -26,7 +26,7 @@ def fill_holes(depth: np.ndarray, iterations: int = 2) -> np.ndarray:
     Each iteration fills every hole (0 or non-finite) that has a valid 8-neighbour with the
     largest neighbouring depth: real sensors lose returns mostly on the shadowed background
     side of a silhouette, so the farther surface is the better guess. Larger holes keep their
-    core as 0.
+    core as 0. ``iterations`` = 0 only maps non-finite values to 0. Returns float32.
     """
     d = np.where(valid_depth(depth), depth, 0.0).astype(np.float32)
     k = np.ones((3, 3), np.uint8)
@@ -109,7 +109,7 @@ def segment(
     (robust to a depth scale error). The mask is cleaned by a morphological opening
     (``open_px`` square kernel) that removes speckle, then a 3x3 closing that fills pinholes.
     """
-    depth = fill_holes(obs.depth, fill_iterations) if fill_iterations > 0 else obs.depth
+    depth = fill_holes(obs.depth, fill_iterations)
     pts = world_points(obs, depth)
     height = pts[:, :, 2] - float(obs.table_height)
     lo, hi = obs.workspace_min, obs.workspace_max

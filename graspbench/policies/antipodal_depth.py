@@ -68,7 +68,7 @@ class AntipodalDepthPolicy(Policy):
         max_candidates: int = 3000,
         max_grasps: int = 10,
         nms_px: float = 6.0,
-        nms_angle_deg: float = 15.0,
+        nms_angle_deg: float = 30.0,
     ) -> None:
         self.min_height_m = float(min_height_m)
         self.min_area_px = int(min_area_px)

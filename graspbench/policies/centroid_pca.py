@@ -1,7 +1,10 @@
 """Centroid + PCA baseline: grasp each object blob across its minor axis at its centre.
 
 From depth alone (plus K, T_world_camera, table height and workspace bounds):
-  1. back-project every pixel; height above the table = world z - table_height (m);
+  1. fill holes next to measurements (farther neighbour), back-project every pixel; height
+     above the table = world z - table_height (m), less the table's apparent offset estimated
+     from the depth (the mode of the in-workspace heights near 0), so a depth scale error
+     does not lift the whole table above the threshold;
   2. mask = height > ``min_height_m`` inside the workspace x-y bounds, cleaned by a
      morphological opening/closing; 8-connected components, blobs below ``min_area_px`` dropped;
   3. for each blob (largest first by pixel area): PCA of the world x-y coordinates of its
@@ -87,7 +90,8 @@ class CentroidPCAPolicy(Policy):
         b_lo, b_hi = np.percentile((xy - mu) @ major, [1, 99])
         centre_xy = mu + minor * 0.5 * (a_lo + a_hi) + major * 0.5 * (b_lo + b_hi)
         width_m = float(a_hi - a_lo)
-        centre = np.array([centre_xy[0], centre_xy[1], obs.table_height + h_top])
+        z_top = float(np.percentile(pts[:, 2], 95))  # world z of the top (the table may be re-estimated)
+        centre = np.array([centre_xy[0], centre_xy[1], z_top])
         u, v, d = project(obs.K, obs.T_world_camera, centre[None, :])[0]
         if not (d > 0 and -0.5 <= u < obs.width - 0.5 and -0.5 <= v < obs.height - 0.5):
             return None

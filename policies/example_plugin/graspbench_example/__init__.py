@@ -1,0 +1,1 @@
+"""An example graspbench policy plugin (see README: "Writing a policy plugin")."""

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Set up graspbench on a fresh machine: system EGL for offscreen rendering, a venv, the package.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PYTHON=${PYTHON:-python3}
+VENV=${VENV:-.venv}
+
+# MuJoCo renders offscreen through EGL (MUJOCO_GL=egl); Debian's Mesa provides it.
+if ! ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1' || ! ls /usr/share/glvnd/egl_vendor.d/*mesa* >/dev/null 2>&1; then
+  echo "setup: installing EGL (libegl1, libegl-mesa0, libgl1, libgles2)" >&2
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq || true
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq libegl1 libegl-mesa0 libgl1 libgles2 >/dev/null
+fi
+
+if [ ! -x "$VENV/bin/python" ]; then
+  "$PYTHON" -m venv "$VENV"
+fi
+"$VENV/bin/python" -m pip install -q --upgrade pip >/dev/null 2>&1 || true
+"$VENV/bin/python" -m pip install -q -e ".[dev]"
+# the example policy plugin, installed the way an outside package would be
+"$VENV/bin/python" -m pip install -q -e policies/example_plugin
+touch "$VENV/.graspbench-installed"
+echo "setup: done ($("$VENV/bin/python" -c 'import graspbench, mujoco; print("graspbench", graspbench.__version__, "mujoco", mujoco.__version__)'))" >&2
