@@ -8,6 +8,11 @@ servo targets ramp at the closing speed to a point past "fully closed": a finger
 object stops there and squeezes with at most ``grip_force_n``; because both fingers saturate at
 the same force, the object is squeezed symmetrically and is held by pad friction alone. Nothing
 else (no weld, no attach) ever holds an object.
+
+Pad contacts: the pads collide with the table through the ordinary contact filter (contype 4),
+and with objects only through explicit contact pairs (``pad_pairs_xml``) whose friction is the
+product of the pad's and the object's coefficients, as in Bullet: a slippery object is slippery
+in the grip too. Condim 4 adds torsional friction so objects do not spin between the pads.
 """
 
 from __future__ import annotations
@@ -54,7 +59,7 @@ DEFAULT_GRIPPER = GripperSpec()
 
 GRIPPER_DEFAULTS_XML = """
 <default class="pad">
-  <geom contype="2" conaffinity="1" condim="4" priority="1" solref="0.004 1"
+  <geom contype="4" conaffinity="0" condim="4" solref="0.004 1"
         solimp="0.95 0.99 0.001" group="0" rgba="0.15 0.15 0.15 1"/>
 </default>
 """
@@ -98,6 +103,21 @@ def gripper_xml(spec: GripperSpec = DEFAULT_GRIPPER, prefix: str = "", with_join
   <site name="{prefix}tcp" pos="0 0 {pz}" size="0.004" rgba="0 1 0 1" group="5"/>
   {''.join(fingers)}
 </body>"""
+
+
+PAD_TORSIONAL_FRICTION_M = 0.01  # torsional friction length scale of pad contacts (m)
+
+
+def pad_pairs_xml(object_geoms: list[tuple[str, float]], spec: GripperSpec = DEFAULT_GRIPPER, prefix: str = "") -> str:
+    """Explicit pad-object contact pairs: ``object_geoms`` is (geom name, sliding friction) each."""
+    out = []
+    for geom, mu_obj in object_geoms:
+        mu = spec.pad_friction * mu_obj
+        for side in ("left", "right"):
+            out.append(f'<pair geom1="{prefix}pad_{side}" geom2="{geom}" condim="4" '
+                       f'friction="{mu:.4g} {mu:.4g} {PAD_TORSIONAL_FRICTION_M * mu:.4g} 0.0001 0.0001" '
+                       f'solref="0.004 1" solimp="0.95 0.99 0.001"/>')
+    return "\n".join(out)
 
 
 def gripper_actuators_xml(spec: GripperSpec = DEFAULT_GRIPPER, prefix: str = "") -> str:

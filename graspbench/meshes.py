@@ -389,43 +389,51 @@ def _support_margin(points_2d: np.ndarray, q: np.ndarray) -> float:
     return float(-np.max(hull.equations[:, :2] @ q + hull.equations[:, 2]))
 
 
-def rest_facets(
-    vertices: np.ndarray, com: np.ndarray, tol: float = 5e-5, angle_tol: float = 1.5e-3
-) -> list[tuple[np.ndarray, float]]:
-    """Hull facets a rigid body can rest on: (outward unit normal, stability margin in m).
+def hull_facets(
+    vertices: np.ndarray, tol: float = 5e-5, angle_tol: float = 1.5e-3
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Planar facets of the convex hull: (outward unit normal, indices of the facet's vertices).
 
-    Hull triangles within ``angle_tol`` rad and ``tol`` m of one plane count as one facet (so
-    micrometre noise in decomposed parts does not split a flat bottom). The margin is how far the
-    centre of mass ``com`` projects inside the facet's support polygon (negative: it topples).
+    Hull triangles within ``angle_tol`` rad and ``tol`` m of one plane form one facet, so
+    micrometre noise in decomposed parts does not split a flat bottom. Sorted from the most
+    downward-facing (normal closest to -z) up.
     """
     hull = ConvexHull(vertices)
     eq = hull.equations
-    order = np.argsort(eq[:, 2], kind="stable")  # most downward-facing first: they lead groups
+    order = np.argsort(eq[:, 2], kind="stable")
     cos_tol = np.cos(angle_tol)
-    groups: list[list[int]] = []
-    reps: list[np.ndarray] = []
+    reps = np.empty((len(eq), 4))
+    members: list[list[int]] = []
     for i in order:
         e = eq[i]
-        for g, r in zip(groups, reps):
-            if np.dot(r[:3], e[:3]) > cos_tol and abs(r[3] - e[3]) < tol:
-                g.append(int(i))
-                break
-        else:
-            groups.append([int(i)])
-            reps.append(e)
-    out = []
-    for g, r in zip(groups, reps):
-        n = r[:3] / np.linalg.norm(r[:3])
-        pts = vertices[np.unique(hull.simplices[g])]
-        # in-plane basis
-        a = np.cross(n, [1.0, 0.0, 0.0])
-        if np.linalg.norm(a) < 1e-6:
-            a = np.cross(n, [0.0, 1.0, 0.0])
-        a /= np.linalg.norm(a)
-        b = np.cross(n, a)
-        basis = np.stack([a, b], axis=1)
-        out.append((n, _support_margin(pts @ basis, com @ basis)))
-    return out
+        k = len(members)
+        if k:
+            hit = np.flatnonzero((reps[:k, :3] @ e[:3] > cos_tol) & (np.abs(reps[:k, 3] - e[3]) < tol))
+            if len(hit):
+                members[int(hit[0])].append(int(i))
+                continue
+        reps[k] = e
+        members.append([int(i)])
+    return [
+        (reps[k, :3] / np.linalg.norm(reps[k, :3]), np.unique(hull.simplices[m]))
+        for k, m in enumerate(members)
+    ]
+
+
+def facet_margin(points: np.ndarray, normal: np.ndarray, com: np.ndarray) -> float:
+    """How far (m) ``com`` projects inside the convex polygon ``points`` lying in a plane of
+    unit ``normal`` (negative: outside, the body topples off that facet)."""
+    a = np.cross(normal, [1.0, 0.0, 0.0])
+    if np.linalg.norm(a) < 1e-6:
+        a = np.cross(normal, [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    basis = np.stack([a, np.cross(normal, a)], axis=1)
+    return _support_margin(points @ basis, com @ basis)
+
+
+def rest_facets(vertices: np.ndarray, com: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """Every hull facet as (outward unit normal, stability margin in m), most downward first."""
+    return [(n, facet_margin(vertices[idx], n, com)) for n, idx in hull_facets(vertices)]
 
 
 def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -450,15 +458,15 @@ def rest_rotation(vertices: np.ndarray, com: np.ndarray, min_margin: float = 0.0
     """Rotation that sets a body down on its stable facet closest to the designed "down" (-z).
 
     Returns (R, margin): apply ``x' = R x``; ``margin`` (m) is how far inside the support polygon
-    the centre of mass falls in that pose. Raises ValueError if no facet is stable by
+    the centre of mass ``com`` falls in that pose. Raises ValueError if no facet is stable by
     ``min_margin``.
     """
     down = np.array([0.0, 0.0, -1.0])
-    cands = [(float(n @ down), m, n) for n, m in rest_facets(vertices, com) if m >= min_margin]
-    if not cands:
-        raise ValueError("no stable resting facet")
-    best = max(cands, key=lambda c: (round(c[0], 9), c[1]))
-    return rotation_between(best[2], down), best[1]
+    for n, idx in hull_facets(vertices):
+        m = facet_margin(vertices[idx], n, com)
+        if m >= min_margin:
+            return rotation_between(n, down), m
+    raise ValueError("no stable resting facet")
 
 
 # ----------------------------------------------------------------------------- composite helpers

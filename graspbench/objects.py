@@ -626,7 +626,7 @@ def _read_mesh(path: Path, scale: float, up_axis: str) -> tuple[np.ndarray, np.n
             f[sel] = f[sel][:, ::-1]
     volume = mesh_volume(v, f)
     extent = float(np.max(v.max(axis=0) - v.min(axis=0)))
-    if not volume > 1e-3 * extent**3:
+    if not volume > 1e-6 * extent**3:
         raise MeshError(f"{path}: encloses (almost) no volume ({volume:.3g} m^3); a surface, not a solid")
     if holes:
         warnings.warn(f"{path}: mesh was not watertight; filled {holes} hole(s)", stacklevel=3)

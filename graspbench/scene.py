@@ -7,6 +7,10 @@ state on every run.
 
 World frame: z up, origin at the arm base, which stands on the table top (z = 0). The
 workspace is a box over the table centred at the arm's ``workspace_center``.
+
+Contact filter bits: 1 = table, floor and objects; 2 = arm and hand links (they hit the table
+and objects, never each other); 4 = finger pads (they hit the table; pad-object contacts are
+explicit pairs, see ``gripper.pad_pairs_xml``).
 """
 
 from __future__ import annotations
@@ -20,7 +24,8 @@ import mujoco
 import numpy as np
 
 from graspbench.camera import CameraSpec, get_camera
-from graspbench.gripper import DEFAULT_GRIPPER, GRIPPER_DEFAULTS_XML, GripperSpec, finger_target_for_width, gripper_actuators_xml, gripper_xml
+from graspbench.gripper import (DEFAULT_GRIPPER, GRIPPER_DEFAULTS_XML, GripperSpec, finger_target_for_width,
+                                gripper_actuators_xml, gripper_xml, pad_pairs_xml)
 from graspbench.robots import ARM_DEFAULTS_XML, ArmSpec, arm_actuators_xml, arm_body_xml, get_arm, standalone_arm_xml
 from graspbench.transforms import fmt, mat_to_quat, rot_z
 
@@ -30,6 +35,7 @@ if TYPE_CHECKING:
 TABLE_HEIGHT = 0.0  # world z of the table top (m)
 TABLE_THICKNESS = 0.04
 LAYOUTS = ("scattered", "pile", "packed")
+CENTRE_MARGIN_M = 0.03  # object centres are laid out at least this far inside the workspace edge
 
 # Eye-in-hand camera on the gripper housing, in the tool frame (z = approach, x = closing axis):
 # offset sideways along y so the fingers stay out of the view, optical axis along tool z.
@@ -57,6 +63,7 @@ class SceneSpec:
     object_names: tuple[str, ...] | None = None
     n_objects: tuple[int, int] = (1, 1)  # inclusive range, drawn per seed
     layout: str = "scattered"
+    orientation: str = "upright"  # "upright" (canonical pose, random yaw) or "random" (dropped in any pose)
     min_spacing_m: float = 0.02  # gap between bounding circles in "scattered" layouts
     workspace_size: float | None = None  # edge of the workspace cube (m); None: the arm's
     table_size: tuple[float, float] = (1.2, 1.2)
@@ -226,11 +233,12 @@ def world_xml(spec: SceneSpec, placements: list[tuple[ObjectModel, np.ndarray, n
     lo, hi = spec.workspace_bounds()
     cx, cy = arm.workspace_center
     tx, ty = spec.table_size
-    assets, bodies = [], []
+    assets, bodies, object_geoms = [], [], []
     for i, (ob, pos, quat) in enumerate(placements):
         a, b = _object_xml(ob, f"obj{i}", pos, quat)
         assets.append(a)
         bodies.append(b)
+        object_geoms += [(f"obj{i}_p{k}", ob.friction) for k in range(len(ob.parts))]
     fixed_cam = ""
     if spec.camera_mount == "fixed":
         pos, R = fixed_camera_pose(spec)
@@ -262,9 +270,9 @@ def world_xml(spec: SceneSpec, placements: list[tuple[ObjectModel, np.ndarray, n
   </asset>
   <worldbody>
     <light pos="{cx} {cy} 2.0" dir="0 0 -1" diffuse="0.6 0.6 0.6" castshadow="false"/>
-    <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.1" rgba="0.3 0.3 0.3 1" contype="1" conaffinity="1"/>
+    <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.1" rgba="0.3 0.3 0.3 1" contype="1" conaffinity="5"/>
     <geom name="table" type="box" material="table" size="{tx / 2} {ty / 2} {TABLE_THICKNESS / 2}"
-          pos="{cx} {cy} {TABLE_HEIGHT - TABLE_THICKNESS / 2}" contype="1" conaffinity="1" condim="3" friction="0.6 0.005 0.0001"/>
+          pos="{cx} {cy} {TABLE_HEIGHT - TABLE_THICKNESS / 2}" contype="1" conaffinity="5" condim="3" friction="0.6 0.005 0.0001"/>
     <site name="workspace" type="box" size="{(hi[0] - lo[0]) / 2} {(hi[1] - lo[1]) / 2} 0.0005" pos="{cx} {cy} {TABLE_HEIGHT}" rgba="0.2 0.6 0.9 0.25" group="5"/>
     <site name="place" pos="{cx - 0.05} {cy + 0.35 if spec.arm == 'ur5' else cy + 0.30} {TABLE_HEIGHT + 0.002}" size="0.04 0.002" type="cylinder" rgba="0.9 0.4 0.1 0.5" group="5"/>
     {fixed_cam}
@@ -272,6 +280,9 @@ def world_xml(spec: SceneSpec, placements: list[tuple[ObjectModel, np.ndarray, n
     {arm_body_xml(arm, hand_xml(spec))}
     {''.join(bodies)}
   </worldbody>
+  <contact>
+    {pad_pairs_xml(object_geoms, spec.gripper)}
+  </contact>
   <actuator>
     {arm_actuators_xml(arm)}
     {gripper_actuators_xml(spec.gripper)}
@@ -281,8 +292,29 @@ def world_xml(spec: SceneSpec, placements: list[tuple[ObjectModel, np.ndarray, n
 
 # ----------------------------------------------------------------------------- layouts
 
-def _bounding_radius(ob: ObjectModel) -> float:
-    return 0.5 * math.hypot(ob.size_m[0], ob.size_m[1])
+def _footprint(ob: ObjectModel, R: np.ndarray, pad: float) -> np.ndarray:
+    """Corners (4 x 2, relative to the object origin) of the footprint rectangle of the object
+    rotated by R, grown by ``pad``: the object's own box for an upright yaw, else the
+    axis-aligned box of its projected vertices."""
+    if abs(R[2, 2] - 1.0) < 1e-9:
+        hx, hy = ob.size_m[0] / 2 + pad, ob.size_m[1] / 2 + pad
+        local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+        return local @ R[:2, :2].T
+    xy = np.vstack([(p @ R.T)[:, :2] for p in ob.parts])
+    (x0, y0), (x1, y1) = xy.min(0) - pad, xy.max(0) + pad
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+
+
+def _rects_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Separating-axis test of two convex quadrilaterals (4 x 2 corners each)."""
+    for poly in (a, b):
+        for i in range(4):
+            edge = poly[(i + 1) % 4] - poly[i]
+            axis = np.array([-edge[1], edge[0]])
+            pa, pb = a @ axis, b @ axis
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return False
+    return True
 
 
 def _resting_z(ob: ObjectModel, R: np.ndarray) -> float:
@@ -315,20 +347,23 @@ def sample_layout(spec: SceneSpec, objects: list[ObjectModel], rng: np.random.Ge
             out.append((ob, np.array([xy[0], xy[1], z_here]), mat_to_quat(R)))
             z = z_here + max(ob.size_m) + 0.01  # stacked: dropped one after another
         return out
-    placed: list[tuple[np.ndarray, float]] = []
+    placed: list[tuple[np.ndarray, np.ndarray]] = []  # (centre xy, 4 x 2 footprint corners)
     spacing = spec.min_spacing_m if spec.layout == "scattered" else 0.003
+    tumble = spec.orientation == "random" and spec.layout == "scattered"
     for ob in objects:
-        r = _bounding_radius(ob)
-        for _ in range(200):
-            margin = min(r, (hi[0] - lo[0]) / 2 - 0.005)
+        for _ in range(300):
+            R = _random_rotation(rng) if tumble else rot_z(rng.uniform(-math.pi, math.pi))
+            corners = _footprint(ob, R, spacing / 2)
+            # the centre stays inside the workspace; long objects may overhang its edge a little
+            half = np.minimum(-corners.min(0), corners.max(0)) - spacing / 2
+            margin = np.minimum(half, CENTRE_MARGIN_M)
             xy = rng.uniform(lo[:2] + margin, hi[:2] - margin)
-            if all(np.linalg.norm(xy - p) >= r + q + spacing for p, q in placed):
+            if all(not _rects_overlap(xy + corners, p + c) for p, c in placed):
                 break
         else:
             raise SceneError("could not place objects without overlap")
-        placed.append((xy, r))
-        R = rot_z(rng.uniform(-math.pi, math.pi))
-        z = _resting_z(ob, R) + 0.002
+        placed.append((xy, corners))
+        z = _resting_z(ob, R) + (0.01 if tumble else 0.002)
         out.append((ob, np.array([xy[0], xy[1], z]), mat_to_quat(R)))
     return out
 
@@ -381,9 +416,12 @@ def build_world(spec: SceneSpec, seed: int) -> World:
     validate_spec(spec)
     root = np.random.SeedSequence(seed)
     choice_ss, *layout_ss = root.spawn(1 + spec.max_layout_tries)
-    objects = choose_objects(spec, np.random.default_rng(choice_ss))
+    choice_rng = np.random.default_rng(choice_ss)
+    objects = choose_objects(spec, choice_rng)
     last_reason = ""
     for attempt, ss in enumerate(layout_ss, start=1):
+        if attempt > 1 and (attempt - 1) % 5 == 0:
+            objects = choose_objects(spec, choice_rng)  # these objects would not fit: draw others
         rng = np.random.default_rng(ss)
         try:
             placements = sample_layout(spec, objects, rng)
@@ -480,6 +518,8 @@ def validate_spec(spec: SceneSpec) -> None:
     get_camera(spec.camera)
     if spec.camera_mount not in ("wrist", "fixed"):
         raise ValueError(f"camera_mount must be 'wrist' or 'fixed', got {spec.camera_mount!r}")
+    if spec.orientation not in ("upright", "random"):
+        raise ValueError(f"orientation must be 'upright' or 'random', got {spec.orientation!r}")
     if spec.layout not in LAYOUTS:
         raise ValueError(f"layout must be one of {LAYOUTS}, got {spec.layout!r}")
     lo_n, hi_n = spec.n_objects

@@ -4,7 +4,7 @@ A suite has four tables, every key optional except ``[suite] name``::
 
     [suite]        name, description, mode ("single" | "clutter")
     [scene]        arm, camera, camera_mount, object_set, categories, objects, n_objects,
-                   layout, min_spacing_m, workspace_size_m, fixed_camera_offset_m
+                   layout, orientation, min_spacing_m, workspace_size_m, fixed_camera_offset_m
     [depth_noise]  model ("none" | "dex" | "kinect"), edge_holes, ... (see depth_noise.DepthNoise)
     [trial]        lift_height_m, hold_s, pregrasp_height_m, max_candidates, slip_tol_m,
                    turn_tol_deg, grasp_depth_m, max_clutter_attempts
@@ -63,6 +63,7 @@ _SCENE_KEYS: dict[str, tuple[str, Any, str]] = {
                   or (isinstance(v, list) and len(v) == 2 and all(isinstance(x, int) for x in v) and 1 <= v[0] <= v[1] <= 30),
                   "an integer 1-30 or a [min, max] pair"),
     "layout": ("layout", lambda v: v in LAYOUTS, f"one of {', '.join(LAYOUTS)}"),
+    "orientation": ("orientation", lambda v: v in ("upright", "random"), "'upright' or 'random'"),
     "min_spacing_m": ("min_spacing_m", lambda v: _num(v) and 0 <= v <= 0.2, "a gap in metres, 0-0.2"),
     "workspace_size_m": ("workspace_size", lambda v: _num(v) and 0.1 <= v <= 0.6, "an edge length in metres, 0.1-0.6"),
     "fixed_camera_offset_m": ("fixed_camera_offset", lambda v: isinstance(v, list) and len(v) == 3 and all(_num(x) for x in v),

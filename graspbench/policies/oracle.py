@@ -3,20 +3,60 @@
 It is the ceiling of the benchmark and the check that the physics is right: if the oracle
 cannot lift an object, the simulated gripper, not the perception, is at fault.
 
-For each object it takes the world-frame vertices of the convex parts that reach the pad band
-(the slab of heights the pads will cover), finds the footprint's principal axes, and grasps at
-the footprint centre across the narrower axis, top-down, when that width fits the stroke. The
-TCP height is ``top - min(depth_m, 0.5 x height)``, kept above the table by the fingertip length.
-Candidates are ranked by how comfortably they fit the jaw (narrow, tall objects first).
+For every object it fills the convex parts with a seeded point cloud (world frame), then scores
+top-down candidates over a grid of yaws and centres:
+  - the *column* is the material a finger could meet on the way down: points within half a pad
+    width of the closing line and above the pads' lower edge; its extent along the closing axis
+    must fit the stroke with a margin (else the fingers would land on the object);
+  - the *pinch* is the material at the pads' height; the pads must meet it near the column's
+    extent (both pads touch), and the grasp centre is the middle of that extent;
+  - the score prefers a pinch that is as wide as the column (firm contact on both sides), a
+    centre close to the object's centre of mass (little torque), and objects standing free.
+The TCP height is ``top - min(grasp_depth_m, 0.5 x column height)``, kept above the table by the
+fingertip length.
 """
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
+from scipy.spatial import ConvexHull
 
 from graspbench.observation import Observation
 from graspbench.policies.api import Grasp, Policy, PoseGrasp
 from graspbench.transforms import quat_to_mat
+
+
+@functools.lru_cache(maxsize=256)
+def _interior_points(key: bytes, shapes: tuple, n: int = 3000) -> np.ndarray:
+    """Points filling the union of convex parts (object frame), deterministic."""
+    flat = np.frombuffer(key, dtype=np.float64)
+    parts, i = [], 0
+    for rows in shapes:
+        parts.append(flat[i: i + rows * 3].reshape(rows, 3))
+        i += rows * 3
+    rng = np.random.default_rng(0)
+    allv = np.vstack(parts)
+    lo, hi = allv.min(0), allv.max(0)
+    eqs = [ConvexHull(p).equations for p in parts]
+    out = []
+    for _ in range(20):
+        cand = rng.uniform(lo, hi, size=(n, 3))
+        inside = np.zeros(n, dtype=bool)
+        for e in eqs:
+            inside |= np.all(cand @ e[:, :3].T + e[:, 3] <= 1e-9, axis=1)
+        out.append(cand[inside])
+        if sum(len(o) for o in out) >= n:
+            break
+    pts = np.vstack(out + [allv])
+    return pts[: n + len(allv)]
+
+
+def object_points(parts) -> np.ndarray:
+    parts = [np.ascontiguousarray(p, dtype=np.float64) for p in parts]
+    key = b"".join(p.tobytes() for p in parts)
+    return _interior_points(key, tuple(len(p) for p in parts))
 
 
 class OraclePolicy(Policy):
@@ -25,11 +65,14 @@ class OraclePolicy(Policy):
     needs_ground_truth = True
 
     def __init__(self, grasp_depth_m: float = 0.03, fingertip_below_tcp_m: float = 0.017, pad_height_m: float = 0.034,
-                 clearance_m: float = 0.004):
+                 pad_width_m: float = 0.022, clearance_m: float = 0.004, fit_margin_m: float = 0.012, n_yaws: int = 12):
         self.grasp_depth_m = grasp_depth_m
         self.fingertip_below_tcp_m = fingertip_below_tcp_m
         self.pad_height_m = pad_height_m
+        self.pad_width_m = pad_width_m
         self.clearance_m = clearance_m
+        self.fit_margin_m = fit_margin_m
+        self.n_yaws = n_yaws
 
     def predict(self, observation: Observation) -> list[Grasp]:
         truth = observation.ground_truth
@@ -37,41 +80,76 @@ class OraclePolicy(Policy):
             raise ValueError("the oracle needs ground truth; graspbench fills it for needs_ground_truth policies")
         lo, hi = observation.workspace_min, observation.workspace_max
         table = observation.table_height
-        max_w = observation.gripper_max_width
-        out: list[tuple[float, Grasp]] = []
+        max_w = observation.gripper_max_width - self.fit_margin_m
+        world_pts = []
         for ob in truth:
             R = quat_to_mat(ob.quat_wxyz)
-            parts = [np.asarray(p) @ R.T + ob.position for p in ob.parts]
-            allv = np.vstack(parts)
-            top, bottom = float(allv[:, 2].max()), float(allv[:, 2].min())
-            centre_xy = 0.5 * (allv[:, :2].min(0) + allv[:, :2].max(0))
-            if np.any(centre_xy < lo[:2]) or np.any(centre_xy > hi[:2]):
+            world_pts.append(object_points(ob.parts) @ R.T + ob.position)
+        scored: list[tuple[float, PoseGrasp]] = []
+        for k, (ob, pts) in enumerate(zip(truth, world_pts)):
+            com = pts.mean(0)
+            if np.any(com[:2] < lo[:2]) or np.any(com[:2] > hi[:2]):
                 continue
-            height = top - max(bottom, table)
-            z = top - min(self.grasp_depth_m, 0.5 * height)
-            z = max(z, table + self.fingertip_below_tcp_m + self.clearance_m)
-            band_lo, band_hi = z - self.pad_height_m / 2, z + self.pad_height_m / 2
-            band = [p for p in parts if p[:, 2].max() >= band_lo and p[:, 2].min() <= band_hi]
-            pts = np.vstack(band or parts)[:, :2]
-            c = 0.5 * (pts.min(0) + pts.max(0))
-            cov = np.cov((pts - pts.mean(0)).T)
-            evals, evecs = np.linalg.eigh(cov)
-            # try the minor axis first, then the major one and the diagonals
-            axes = [evecs[:, 0], evecs[:, 1]]
-            for axis in axes:
-                proj = (pts - c) @ axis
-                width = float(proj.max() - proj.min())
-                if width > max_w - 0.01:
+            others = [p for j, p in enumerate(world_pts) if j != k]
+            best = self._best_grasp(pts, com, table, max_w, others)
+            if best is not None:
+                scored.append(best)
+        scored.sort(key=lambda t: -t[0])
+        return [g for _, g in scored]
+
+    def _best_grasp(self, pts: np.ndarray, com: np.ndarray, table: float, max_w: float, others) -> tuple[float, PoseGrasp] | None:
+        top = float(pts[:, 2].max())
+        xy = pts[:, :2]
+        # candidate centres: the centre of mass and a coarse grid of the footprint
+        lo, hi = xy.min(0), xy.max(0)
+        gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 7), np.linspace(lo[1], hi[1], 7))
+        centres = np.vstack([com[:2], np.column_stack([gx.ravel(), gy.ravel()])])
+        size = float(np.linalg.norm(hi - lo)) + 1e-9
+        best = None
+        for yaw in np.linspace(0, np.pi, self.n_yaws, endpoint=False):
+            x = np.array([np.cos(yaw), np.sin(yaw)])
+            y = np.array([-x[1], x[0]])
+            px, py = (xy - com[:2]) @ x, (xy - com[:2]) @ y
+            for c in centres:
+                cy_ = (c - com[:2]) @ y
+                in_line = np.abs(py - cy_) < self.pad_width_m / 2
+                if in_line.sum() < 5:
                     continue
-                centre = c + axis * 0.5 * (proj.max() + proj.min())
-                x = np.array([axis[0], axis[1], 0.0])
-                zaxis = np.array([0.0, 0.0, -1.0])
-                y = np.cross(zaxis, x)
-                T = np.eye(4)
-                T[:3, :3] = np.column_stack([x, y, zaxis])
-                T[:3, 3] = [centre[0], centre[1], z]
-                score = (max_w - width) / max_w
-                out.append((score + 0.1 * min(height, 0.1), PoseGrasp(T, width_m=width, quality=float(np.clip(score, 0, 1)))))
-                break
-        out.sort(key=lambda t: -t[0])
-        return [g for _, g in out]
+                col_top = float(pts[in_line, 2].max())
+                col_h = col_top - table
+                z = col_top - min(self.grasp_depth_m, 0.5 * col_h)
+                z = max(z, table + self.fingertip_below_tcp_m + self.clearance_m)
+                pad_lo, pad_hi = z - self.pad_height_m / 2, z + self.pad_height_m / 2
+                column = in_line & (pts[:, 2] >= pad_lo)
+                pinch = column & (pts[:, 2] <= pad_hi)
+                if pinch.sum() < 5:
+                    continue
+                cx_col = px[column]
+                width_col = float(cx_col.max() - cx_col.min())
+                if width_col > max_w:
+                    continue
+                cx_pin = px[pinch]
+                width_pin = float(cx_pin.max() - cx_pin.min())
+                mid = 0.5 * (cx_col.max() + cx_col.min())
+                centre_xy = com[:2] + x * mid + y * cy_
+                # neighbours in the fingers' way?
+                blocked = False
+                half = 0.5 * min(width_col + 0.02, max_w + self.fit_margin_m) + 0.012
+                for o in others:
+                    ox, oy = (o[:, :2] - centre_xy) @ x, (o[:, :2] - centre_xy) @ y
+                    if np.any((np.abs(oy) < self.pad_width_m / 2 + 0.006) & (np.abs(ox) < half) & (o[:, 2] > pad_lo - 0.003)):
+                        blocked = True
+                        break
+                if blocked:
+                    continue
+                contact = width_pin / max(width_col, 1e-6)  # pads meet the pinch on both sides
+                offset = float(np.linalg.norm(centre_xy - com[:2])) / size
+                score = 1.5 * contact - 1.0 * offset + 0.3 * (1 - width_col / max_w) + 0.2 * min(col_h, 0.1) / 0.1
+                if best is None or score > best[0]:
+                    T = np.eye(4)
+                    xa = np.array([x[0], x[1], 0.0])
+                    za = np.array([0.0, 0.0, -1.0])
+                    T[:3, :3] = np.column_stack([xa, np.cross(za, xa), za])
+                    T[:3, 3] = [centre_xy[0], centre_xy[1], z]
+                    best = (score, PoseGrasp(T, width_m=width_col, quality=float(np.clip(score / 2.0, 0, 1))))
+        return best

@@ -1,0 +1,85 @@
+"""Scenes: determinism, validity at every clutter level, layouts, the built model's facts."""
+
+import numpy as np
+import pytest
+
+from graspbench.scene import SceneError, SceneSpec, build_world, check_valid, object_speeds
+from graspbench.suite import available_suites, load_suite
+
+
+def _state(world):
+    return np.concatenate([world.data.qpos, world.data.qvel])
+
+
+def test_same_seed_gives_bit_identical_settled_state():
+    spec = load_suite("clutter-medium").scene
+    a, b = build_world(spec, 11), build_world(spec, 11)
+    assert np.array_equal(_state(a), _state(b))
+    assert [o.model.name for o in a.objects] == [o.model.name for o in b.objects]
+    c = build_world(spec, 12)
+    assert not np.array_equal(_state(a)[: len(_state(c))], _state(c)[: len(_state(a))])
+
+
+def test_same_seed_same_scene_for_every_policy_run():
+    """The scene does not depend on anything but (suite, seed): same objects, same poses."""
+    spec = load_suite("seed000-single").scene
+    poses = [build_world(spec, 5).object_poses() for _ in range(2)]
+    assert poses[0] == poses[1]
+
+
+@pytest.mark.parametrize("suite", ["clutter-low", "clutter-medium", "clutter-high", "vgn-pile", "vgn-packed",
+                                   "seed000-multi"])
+def test_scenes_are_valid_at_every_clutter_level(suite):
+    spec = load_suite(suite).scene
+    lo, hi = spec.workspace_bounds()
+    for seed in range(3):
+        w = build_world(spec, seed)
+        ok, why = check_valid(w)
+        assert ok, why
+        n_lo, n_hi = spec.n_objects
+        assert n_lo <= len(w.objects) <= n_hi
+        lin, ang = object_speeds(w)
+        assert lin < 0.01 and ang < 0.1
+        for ob in w.objects:
+            p = w.data.xpos[ob.body_id]
+            assert p[2] > -0.005  # on the table
+            assert np.all(p[:2] > lo[:2] - 0.03) and np.all(p[:2] < hi[:2] + 0.03)
+        # no deep interpenetration anywhere
+        assert all(w.data.contact[i].dist > -0.003 for i in range(w.data.ncon))
+
+
+def test_every_shipped_suite_builds():
+    for name in available_suites():
+        w = build_world(load_suite(name).scene, 0)
+        assert len(w.objects) >= 1
+
+
+def test_global_options_for_stable_grasps_are_set():
+    w = build_world(SceneSpec(), 0)
+    import mujoco
+
+    assert w.model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert w.model.opt.impratio == pytest.approx(10)
+    # every arm body is gravity compensated
+    for name in ("shoulder_pan_link", "wrist_3_link", "gripper", "finger_left"):
+        assert w.model.body_gravcomp[w.model.body(name).id] == 1.0
+
+
+def test_gripper_facts():
+    w = build_world(SceneSpec(), 0)
+    m = w.model
+    total = sum(m.body_mass[m.body(n).id] for n in ("gripper", "finger_left", "finger_right"))
+    assert total == pytest.approx(0.9, abs=0.01)
+    for side in ("left", "right"):
+        lo, hi = m.jnt_range[m.joint(f"finger_{side}").id]
+        assert hi - lo == pytest.approx(0.0425)  # 85 mm stroke between two fingers
+        frc = m.actuator_forcerange[m.actuator(f"finger_{side}").id]
+        assert 20 / 2 <= frc[1] <= 235  # per-finger squeeze inside the 2F-85 range
+        pad = m.geom(f"pad_{side}").id
+        assert m.geom_size[pad][1] * 2 == pytest.approx(0.022)
+
+
+def test_impossible_layout_raises_clearly():
+    spec = SceneSpec(n_objects=(30, 30), min_spacing_m=0.2, max_layout_tries=2)
+    with pytest.raises(SceneError, match="no valid layout"):
+        build_world(spec, 0)
