@@ -25,7 +25,7 @@ demo: setup
 	cp runs/demo/manifest.json results/$(DEMO_SUITE)-manifest.json
 
 test: setup
-	$(PY) -m pytest
+	$(PY) -m pytest -q
 
 bench: setup
 	$(PY) -m graspbench.bench
