@@ -5,7 +5,7 @@ GB := $(VENV)/bin/graspbench
 export MUJOCO_GL ?= egl
 
 DEMO_SUITE ?= seed000-single
-DEMO_TRIALS ?= 30
+DEMO_TRIALS ?= 50
 DEMO_POLICIES := --policy oracle --policy antipodal-depth --policy centroid-pca --policy random
 
 .PHONY: setup demo test bench scenes clean

@@ -45,8 +45,9 @@ def side_by_side(images: list[np.ndarray], height: int = 360, labels: list[str] 
     for i, im in enumerate(images):
         t = _fit(im, height).copy()
         if labels:
-            cv2.putText(t, labels[i], (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2, cv2.LINE_AA)
-            cv2.putText(t, labels[i], (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (20, 20, 20), 1, cv2.LINE_AA)
+            (tw, th), _ = cv2.getTextSize(labels[i], cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)
+            cv2.rectangle(t, (0, 0), (tw + 12, th + 12), (25, 25, 25), -1)
+            cv2.putText(t, labels[i], (6, th + 6), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (240, 240, 240), 1, cv2.LINE_AA)
         tiles.append(t)
     return np.hstack(tiles)
 

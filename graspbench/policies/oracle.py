@@ -9,7 +9,9 @@ top-down candidates over a grid of yaws and centres:
     width of the closing line and above the pads' lower edge; its extent along the closing axis
     must fit the stroke with a margin (else the fingers would land on the object);
   - the *pinch* is the material at the pads' height; the pads must meet it near the column's
-    extent (both pads touch), and the grasp centre is the middle of that extent;
+    extent (both pads touch) on surfaces that face them (the extent varies by less than
+    ``PARALLEL_TOL_M`` across the pad width: no pinching of corners), and the grasp centre is
+    the middle of the column's extent;
   - the score prefers a pinch that is as wide as the column (firm contact on both sides), a
     centre close to the object's centre of mass (little torque), and objects standing free.
 The TCP height is ``top - min(grasp_depth_m, 0.5 x column height)``, kept above the table by the
@@ -26,6 +28,10 @@ from scipy.spatial import ConvexHull
 from graspbench.observation import Observation
 from graspbench.policies.api import Grasp, Policy, PoseGrasp
 from graspbench.transforms import quat_to_mat
+
+
+WORKSPACE_MARGIN_M = 0.03  # objects whose centre settled this far outside the workspace still count
+PARALLEL_TOL_M = 0.008  # the pinched surfaces may vary this much across the pad width
 
 
 @functools.lru_cache(maxsize=256)
@@ -88,7 +94,7 @@ class OraclePolicy(Policy):
         scored: list[tuple[float, PoseGrasp]] = []
         for k, (ob, pts) in enumerate(zip(truth, world_pts)):
             com = pts.mean(0)
-            if np.any(com[:2] < lo[:2]) or np.any(com[:2] > hi[:2]):
+            if np.any(com[:2] < lo[:2] - WORKSPACE_MARGIN_M) or np.any(com[:2] > hi[:2] + WORKSPACE_MARGIN_M):
                 continue
             others = [p for j, p in enumerate(world_pts) if j != k]
             best = self._best_grasp(pts, com, table, max_w, others)
@@ -130,6 +136,19 @@ class OraclePolicy(Policy):
                     continue
                 cx_pin = px[pinch]
                 width_pin = float(cx_pin.max() - cx_pin.min())
+                # the pads must meet surfaces facing them (antipodal), not a corner or an edge:
+                # the material's extent must be about the same at both pad edges and the centre
+                ext = []
+                for edge in (-0.4, 0.0, 0.4):
+                    strip = pinch & (np.abs(py - cy_ - edge * self.pad_width_m) < 0.2 * self.pad_width_m)
+                    if strip.sum() < 2:
+                        break
+                    ext.append((px[strip].min(), px[strip].max()))
+                if len(ext) < 3:
+                    continue
+                ext = np.array(ext)
+                if np.ptp(ext[:, 0]) > PARALLEL_TOL_M or np.ptp(ext[:, 1]) > PARALLEL_TOL_M:
+                    continue
                 mid = 0.5 * (cx_col.max() + cx_col.min())
                 centre_xy = com[:2] + x * mid + y * cy_
                 # neighbours in the fingers' way?

@@ -2,8 +2,9 @@
 
 Reads only depth, K, T_world_camera, table_height and the workspace bounds. Pixels are drawn
 by rejection sampling: a pixel is kept when its depth is valid and its back-projected world
-point lies on the table (|z - table_height| <= ``table_tol_m``) inside the workspace x-y
-bounds. Angle ~ U[0, pi) rad, jaw opening ~ U(0, gripper_max_width] m converted to pixels at
+point lies on the table (|z - table_z| <= ``table_tol_m``) inside the workspace x-y bounds,
+where table_z is the median height of the workspace pixels (robust to a depth-scale error of a
+noisy sensor, which shifts the whole table by centimetres). Angle ~ U[0, pi) rad, jaw opening ~ U(0, gripper_max_width] m converted to pixels at
 the pixel's depth (width_px = width_m f / d, f the mean focal length), quality ~ U[0, 1).
 Every draw comes from the Generator seeded by ``reset(seed)`` (seed 0 until then).
 """
@@ -45,6 +46,7 @@ class RandomPolicy(Policy):
         lo, hi = obs.workspace_min, obs.workspace_max
         us, vs, ds = [], [], []
         found = 0
+        table_z = None
         for _ in range(self.max_batches):
             u = self._rng.integers(0, w, size=self.batch)
             v = self._rng.integers(0, h, size=self.batch)
@@ -53,8 +55,12 @@ class RandomPolicy(Policy):
             rays = np.stack([u, v, np.ones_like(u)], axis=1).astype(np.float64) @ Kinv.T
             with np.errstate(invalid="ignore"):
                 p = (d[:, None] * rays) @ R.T + t
-                ok &= np.abs(p[:, 2] - obs.table_height) <= self.table_tol_m
                 ok &= (p[:, 0] >= lo[0]) & (p[:, 0] <= hi[0]) & (p[:, 1] >= lo[1]) & (p[:, 1] <= hi[1])
+                if table_z is None:
+                    if not ok.any():
+                        continue
+                    table_z = float(np.median(p[ok, 2]))
+                ok &= np.abs(p[:, 2] - table_z) <= self.table_tol_m
             us.append(u[ok])
             vs.append(v[ok])
             ds.append(d[ok])
@@ -62,6 +68,9 @@ class RandomPolicy(Policy):
             if found >= self.n_grasps:
                 break
         n = self.n_grasps
+        if not us:
+            empty = np.zeros(0)
+            return empty, empty, empty
         return np.concatenate(us)[:n], np.concatenate(vs)[:n], np.concatenate(ds)[:n]
 
     def predict(self, observation: Observation) -> list[Grasp]:

@@ -1,0 +1,61 @@
+"""The command line as a user runs it: objects, scene, table, render-trial."""
+
+import json
+
+import cv2
+import pytest
+
+from graspbench.cli import main
+from graspbench.runner import run
+
+
+def test_objects_json(capsys):
+    assert main(["objects", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) >= 30
+    assert {"name", "category", "size_m", "mass_kg", "n_parts"} <= set(rows[0])
+
+
+def test_scene_png_and_json(tmp_path, capsys):
+    out = tmp_path / "scene.png"
+    assert main(["scene", "--suite", "clutter-low", "--seed", "3", "--out", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert len(info["objects"]) == 3
+    for ob in info["objects"]:
+        assert len(ob["position"]) == 3 and len(ob["quat_wxyz"]) == 4 and ob["category"]
+    img = cv2.imread(str(out))
+    assert img is not None and img.shape[1] > 2 * img.shape[0]  # RGB | depth | overview side by side
+    # the same command twice prints the same poses
+    main(["scene", "--suite", "clutter-low", "--seed", "3", "--json"])
+    assert json.loads(capsys.readouterr().out)["objects"] == info["objects"]
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    run("seed000-single", ["oracle", "random"], 4, seed=1, workers=1, out=out, progress=False)
+    return out
+
+
+@pytest.mark.parametrize("fmt,needle", [("md", "| Algorithm |"), ("csv", "Algorithm,"), ("latex", "\\toprule")])
+def test_table_formats(small_run, capsys, fmt, needle):
+    assert main(["table", str(small_run), "--format", fmt]) == 0
+    text = capsys.readouterr().out
+    assert needle in text and "oracle" in text and "random" in text
+    assert "/4" in text  # Physical Grasp as k/n
+
+
+def test_table_detail_and_plot(small_run, tmp_path, capsys):
+    png = tmp_path / "summary.png"
+    assert main(["table", str(small_run), "--detail", "--plot", str(png)]) == 0
+    assert "CI" in capsys.readouterr().out
+    assert cv2.imread(str(png)) is not None
+
+
+def test_render_trial_writes_keyframes(tmp_path, capsys):
+    assert main(["render-trial", "--suite", "seed000-single", "--policy", "oracle", "--index", "0",
+                 "--out", str(tmp_path)]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["policy"] == "oracle"
+    for name in ("observation", "approach", "close", "lift", "place", "keyframes"):
+        assert cv2.imread(str(tmp_path / f"{name}.png")) is not None, name
