@@ -20,7 +20,8 @@ demo: setup
 	rm -rf runs/demo
 	$(GB) run --suite $(DEMO_SUITE) $(DEMO_POLICIES) --trials $(DEMO_TRIALS) --seed 0 --out runs/demo
 	mkdir -p results
-	$(GB) table runs/demo --format md --out results/$(DEMO_SUITE).md --plot results/$(DEMO_SUITE).png
+	$(GB) table runs/demo --format md --out results/$(DEMO_SUITE).md --plot results/$(DEMO_SUITE).png \
+		--calibration results/$(DEMO_SUITE)-calibration.png
 	$(GB) table runs/demo --detail --format md --out results/$(DEMO_SUITE)-detail.md
 	cp runs/demo/manifest.json results/$(DEMO_SUITE)-manifest.json
 

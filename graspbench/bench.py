@@ -84,21 +84,22 @@ def bench_render(repeats: int) -> None:
 
 
 def bench_trials(trials: int, policy: str) -> None:
+    """Throughput of whole runs (worker start-up included, as a user sees it)."""
     from graspbench.results import load
     from graspbench.runner import run
 
-    print(f"\n## Trials ({policy}, {trials} trials per cell)")
+    print(f"\n## Trials ({policy}; {2 * trials} seed000-single and {trials} clutter-high trials per cell)")
     print("| suite | workers | median wall s / trial | trials / min | real-time factor | success | peak RSS MiB (largest process) |")
     print("|---|---|---|---|---|---|---|")
-    for name in ("seed000-single", "clutter-high"):
+    for name, n in (("seed000-single", 2 * trials), ("clutter-high", trials)):
         per_min = {}
         for workers in (1, 2):
             with tempfile.TemporaryDirectory() as out:
                 t = time.perf_counter()
-                run(name, [policy], trials, seed=100, workers=workers, out=out, progress=False)
+                run(name, [policy], n, seed=100, workers=workers, out=out, progress=False)
                 wall = time.perf_counter() - t
                 df = load(out)
-            per_min[workers] = trials / wall * 60
+            per_min[workers] = n / wall * 60
             sim = float(df["motion_s"].sum())
             rss = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024
             print(f"| {name} | {workers} | {df['wall_s'].median():.3f} | {per_min[workers]:.1f} | "

@@ -109,6 +109,11 @@ def _cmd_table(args) -> int:
 
         plot_summary(df, args.plot)
         print(f"wrote {args.plot}", file=sys.stderr)
+    if args.calibration:
+        from graspbench.report import plot_calibration
+
+        plot_calibration(df, args.calibration)
+        print(f"wrote {args.calibration}", file=sys.stderr)
     return 0
 
 
@@ -195,6 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--suite", help="only rows of this suite")
     s.add_argument("--out", help="also write the table to this file")
     s.add_argument("--plot", help="also write a summary plot (PNG)")
+    s.add_argument("--calibration", help="also write a reliability diagram of confidence vs success (PNG)")
     s.set_defaults(func=_cmd_table)
 
     s = sub.add_parser("render-trial", help="keyframes (PNG) of one trial")

@@ -46,10 +46,10 @@ def test_table_formats(small_run, capsys, fmt, needle):
 
 
 def test_table_detail_and_plot(small_run, tmp_path, capsys):
-    png = tmp_path / "summary.png"
-    assert main(["table", str(small_run), "--detail", "--plot", str(png)]) == 0
+    png, cal = tmp_path / "summary.png", tmp_path / "calibration.png"
+    assert main(["table", str(small_run), "--detail", "--plot", str(png), "--calibration", str(cal)]) == 0
     assert "CI" in capsys.readouterr().out
-    assert cv2.imread(str(png)) is not None
+    assert cv2.imread(str(png)) is not None and cv2.imread(str(cal)) is not None
 
 
 def test_render_trial_writes_keyframes(tmp_path, capsys):

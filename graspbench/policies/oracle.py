@@ -35,7 +35,7 @@ PARALLEL_TOL_M = 0.008  # the pinched surfaces may vary this much across the pad
 
 
 @functools.lru_cache(maxsize=256)
-def _interior_points(key: bytes, shapes: tuple, n: int = 3000) -> np.ndarray:
+def _interior_points(key: bytes, shapes: tuple, n: int = 1200) -> np.ndarray:
     """Points filling the union of convex parts (object frame), deterministic."""
     flat = np.frombuffer(key, dtype=np.float64)
     parts, i = [], 0
@@ -96,7 +96,9 @@ class OraclePolicy(Policy):
             com = pts.mean(0)
             if np.any(com[:2] < lo[:2] - WORKSPACE_MARGIN_M) or np.any(com[:2] > hi[:2] + WORKSPACE_MARGIN_M):
                 continue
-            others = [p for j, p in enumerate(world_pts) if j != k]
+            reach = float(np.linalg.norm(np.ptp(pts[:, :2], axis=0))) / 2 + 0.12
+            others = [p for j, p in enumerate(world_pts)
+                      if j != k and np.min(np.linalg.norm(p[:, :2] - com[:2], axis=1)) < reach]
             best = self._best_grasp(pts, com, table, max_w, others)
             if best is not None:
                 scored.append(best)
@@ -104,20 +106,18 @@ class OraclePolicy(Policy):
         return [g for _, g in scored]
 
     def _best_grasp(self, pts: np.ndarray, com: np.ndarray, table: float, max_w: float, others) -> tuple[float, PoseGrasp] | None:
-        top = float(pts[:, 2].max())
         xy = pts[:, :2]
-        # candidate centres: the centre of mass and a coarse grid of the footprint
         lo, hi = xy.min(0), xy.max(0)
-        gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 7), np.linspace(lo[1], hi[1], 7))
-        centres = np.vstack([com[:2], np.column_stack([gx.ravel(), gy.ravel()])])
         size = float(np.linalg.norm(hi - lo)) + 1e-9
         best = None
         for yaw in np.linspace(0, np.pi, self.n_yaws, endpoint=False):
             x = np.array([np.cos(yaw), np.sin(yaw)])
             y = np.array([-x[1], x[0]])
             px, py = (xy - com[:2]) @ x, (xy - com[:2]) @ y
-            for c in centres:
-                cy_ = (c - com[:2]) @ y
+            # a closing line is fixed by its offset across the jaw; where along it the jaw
+            # centres follows from the material, so only offsets are enumerated (and the CoM's)
+            offsets = np.concatenate([[0.0], np.linspace(py.min(), py.max(), 9)])
+            for cy_ in offsets:
                 in_line = np.abs(py - cy_) < self.pad_width_m / 2
                 if in_line.sum() < 5:
                     continue
