@@ -47,7 +47,7 @@ def _cmd_scene(args) -> int:
     from graspbench.render import depth_to_colour, overview, save_png, side_by_side
     from graspbench.scene import build_world
     from graspbench.suite import load_suite
-    from graspbench.trial import observe
+    from graspbench.trial import observe, trial_seeds
 
     suite = load_suite(args.suite)
     world = build_world(suite.scene, args.seed)
@@ -58,7 +58,7 @@ def _cmd_scene(args) -> int:
         inputs = frozenset({"rgb", "depth"})
         needs_ground_truth = False
 
-    obs = observe(world, _Viewer(), renderer, want_rgb=True)
+    obs = observe(world, _Viewer(), renderer, noise_rng=trial_seeds(args.seed)[1], want_rgb=True)
     renderer.close()
     img = side_by_side([obs.rgb, depth_to_colour(obs.depth), overview(world.model, world.data)],
                        labels=[f"{suite.name} seed {args.seed}: RGB", "depth", "overview"])

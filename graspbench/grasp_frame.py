@@ -38,8 +38,10 @@ ImageGrasp -> GraspTarget
      direction projects onto it) the prediction is invalid. Because the jaw is symmetric, x
      is flipped if needed so that its world x component is >= 0 (yaw in (-pi/2, pi/2]);
      angle and angle + pi give the same target. y = z cross x.
-  4. Width: width_m = width_px * d / f with f the mean of fx and fy; the commanded opening is
-     min(width_m + width_margin_m, obs.gripper_max_width).
+  4. Width: the two ends of the image jaw line (u, v) +- width_px/2 (cos angle, sin angle) are
+     back-projected onto the horizontal plane z = surface_z and width_m is their distance (for a
+     camera looking straight down, width_px * d / f; for a tilted camera it undoes the
+     foreshortening); the commanded opening is min(width_m + width_margin_m, obs.gripper_max_width).
   5. TCP height: z = surface_z - min(grasp_depth_m, 0.5 (surface_z - table_height)), but never
      below table_height + fingertip_below_tcp_m + 0.002 (fingertips are not driven into the
      table). x, y are those of the back-projected centre.
@@ -263,8 +265,7 @@ def _image_to_world(
     surface_z = float(centre[2])
     x_axis = closing_axis_from_image_angle(obs.K, obs.T_world_camera, u, v, angle)
 
-    f = 0.5 * (float(obs.K[0, 0]) + float(obs.K[1, 1]))
-    width_m = width_px * d / f
+    width_m = _width_on_plane(obs, u, v, angle, width_px, surface_z, d)
     table = float(obs.table_height)
     z = surface_z - min(grasp_depth_m, 0.5 * (surface_z - table))
     z = max(z, table + fingertip_below_tcp_m + TABLE_CLEARANCE_M)
@@ -275,6 +276,29 @@ def _image_to_world(
         quality=quality,
         surface_z=surface_z,
     )
+
+
+def _width_on_plane(obs: Observation, u: float, v: float, angle: float, width_px: float, plane_z: float,
+                    depth: float) -> float:
+    """Metric jaw opening (m): the two ends of the image jaw line, back-projected onto the
+    horizontal plane z = ``plane_z`` through the grasp point. For a camera looking straight
+    down this is width_px x depth / f; for a tilted one it undoes the foreshortening. Falls
+    back to width_px x depth / f when an end's ray does not meet the plane in front."""
+    Kinv = np.linalg.inv(obs.K)
+    R, t = obs.T_world_camera[:3, :3], obs.T_world_camera[:3, 3]
+    half = 0.5 * width_px * np.array([math.cos(angle), math.sin(angle)])
+    ends = []
+    for sign in (-1.0, 1.0):
+        ray = R @ (Kinv @ np.array([u + sign * half[0], v + sign * half[1], 1.0]))
+        if abs(ray[2]) < 1e-9:
+            break
+        s = (plane_z - t[2]) / ray[2]
+        if s <= 0:
+            break
+        ends.append(t + s * ray)
+    if len(ends) == 2:
+        return float(np.linalg.norm(ends[1] - ends[0]))
+    return width_px * depth / (0.5 * (float(obs.K[0, 0]) + float(obs.K[1, 1])))
 
 
 def _pose_to_world(g: PoseGrasp, obs: Observation, width_margin_m: float) -> GraspTarget:

@@ -36,7 +36,11 @@ class ObjectTruth:
 
 @dataclass(frozen=True)
 class Observation:
-    """One capture. ``ground_truth`` is None unless the policy declares it needs it."""
+    """One capture. ``ground_truth`` is None unless the policy declares it needs it.
+
+    ``rgb`` is rendered only for policies whose ``inputs`` include "rgb" (it costs most of the
+    capture time); for depth-only policies it is an all-zero image of the same size.
+    """
 
     rgb: np.ndarray  # H x W x 3 uint8
     depth: np.ndarray  # H x W float32, metres along the optical axis, 0 = missing

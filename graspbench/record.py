@@ -25,6 +25,7 @@ class TrialRecord:
     seed: int  # the trial seed the scene was built from
     mode: str = "single"  # "single" | "clutter"
     attempt: int = 0  # attempt index inside a clutter-removal round (0 in single mode)
+    round_attempts: int = 1  # records this trial wrote in all (attempts of the round)
     success: bool = False
     failure: str = ""  # "" on success, else one of FAILURE_REASONS
     cycle_s: float = 0.0  # motion_s + perception_s

@@ -305,12 +305,22 @@ class ResultStore:
         return list(_iter_rows(self.path))
 
     def done_keys(self) -> set[tuple[str, str]]:
-        """The (trial_id, policy) pairs with at least one record, for ``--resume``.
+        """The (trial_id, policy) pairs whose trial is completely recorded, for ``--resume``.
 
-        Caveat for clutter mode: a round killed part-way has some attempts recorded and
-        counts as done here.
+        A clutter-removal round writes one record per attempt, each carrying the round's
+        ``round_attempts``; a round killed part-way (fewer distinct attempts on disk) is not
+        done and is run again. Its re-run records are identical (trials are deterministic) and
+        ``load`` keeps the first copy of each (trial_id, policy, attempt).
         """
-        return {(str(r["trial_id"]), str(r["policy"])) for r in self.rows() if "trial_id" in r}
+        attempts: dict[tuple[str, str], set[int]] = {}
+        expected: dict[tuple[str, str], int] = {}
+        for r in self.rows():
+            if "trial_id" not in r:
+                continue
+            key = (str(r["trial_id"]), str(r["policy"]))
+            attempts.setdefault(key, set()).add(int(r.get("attempt", 0) or 0))
+            expected[key] = max(expected.get(key, 1), int(r.get("round_attempts", 1) or 1))
+        return {k for k, seen in attempts.items() if len(seen) >= expected[k]}
 
     def __len__(self) -> int:
         return len(self.rows())

@@ -13,6 +13,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -96,6 +97,13 @@ def run(suite: str, policies: list[str], trials: int, seed: int = 0, workers: in
     if len(store) and not resume:
         raise FileExistsError(f"{out} already holds results: pass --resume to complete the run, or choose another --out")
     labels = {p: policy_label(p) for p in policies}
+    if len(set(labels.values())) < len(labels):
+        raise ValueError(f"two policies share a record name: {labels}; give each class its own `name`")
+    if resume and (out / "manifest.json").exists():
+        old = store.read_manifest().get("config", {})
+        for key, now in (("suite", suite_obj.name), ("seed", seed)):
+            if key in old and old[key] != now:
+                raise ValueError(f"--resume: {out} holds a run with {key} = {old[key]!r}, not {now!r}")
     done = store.done_keys() if resume else set()
     tasks = [Task(suite, p, k, seed) for k in range(trials) for p in policies
              if (trial_id(suite_obj.name, seed, k), labels[p]) not in done]
@@ -112,7 +120,11 @@ def run(suite: str, policies: list[str], trials: int, seed: int = 0, workers: in
         if workers == 1:
             _limit_threads()
             for t in tasks:
-                for row in execute_task(t):
+                try:
+                    rows = execute_task(t)
+                except Exception as exc:
+                    rows = [_error_row(t, suite_obj, labels[t.policy], exc)]
+                for row in rows:
                     store.append(row)
                 bar.update(1)
         else:
@@ -125,8 +137,15 @@ def run(suite: str, policies: list[str], trials: int, seed: int = 0, workers: in
                 while pending:
                     finished, _ = wait(pending, return_when=FIRST_COMPLETED)
                     for f in finished:
-                        pending.pop(f)
-                        for row in f.result():
+                        task = pending.pop(f)
+                        try:
+                            rows = f.result()
+                        except BrokenProcessPool:
+                            raise RuntimeError(f"a worker process died; the finished trials are in {out}: "
+                                               f"rerun with --resume to complete the run") from None
+                        except Exception as exc:  # a trial that crashed its worker's code: recorded
+                            rows = [_error_row(task, suite_obj, labels[task.policy], exc)]
+                        for row in rows:
                             store.append(row)
                         bar.update(1)
                         for t in _take(it, 1):
@@ -138,6 +157,13 @@ def run(suite: str, policies: list[str], trials: int, seed: int = 0, workers: in
     except Exception:  # parquet is a convenience copy; jsonl is the source of truth
         pass
     return out
+
+
+def _error_row(task: Task, suite, label: str, exc: BaseException) -> dict:
+    rec = TrialRecord(trial_id=trial_id(suite.name, task.base_seed, task.index), policy=label, suite=suite.name,
+                      arm=suite.scene.arm, seed=trial_seed(task.base_seed, task.index), mode=suite.mode,
+                      failure="error", detail=f"{type(exc).__name__}: {exc}"[:300])
+    return rec.to_row()
 
 
 def _take(it, n: int):

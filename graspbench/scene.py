@@ -97,6 +97,7 @@ class PlacedObject:
     body_id: int = -1
     qpos_adr: int = -1
     geom_ids: tuple[int, ...] = ()
+    removed: bool = False  # taken off the table in a clutter-removal round
 
 
 @dataclass
@@ -120,6 +121,7 @@ class World:
     last_observation: object = None  # the latest Observation and executed GraspTarget
     last_target: object = None
     force_rgb: bool = False  # render RGB even for depth-only policies (pictures)
+    last_lifted: object = None  # the PlacedObject the latest attempt lifted and held, if any
 
     @property
     def table_height(self) -> float:
@@ -493,7 +495,10 @@ def check_valid(world: World, penetration_tol: float = 0.003) -> tuple[bool, str
     """All objects on the table, inside the workspace, at rest, no deep interpenetration."""
     m, d, spec = world.model, world.data, world.spec
     lo, hi = spec.workspace_bounds()
-    if not np.all(np.isfinite(d.qpos)):
+    diverged = any(d.warning[w].number > 0 for w in (mujoco.mjtWarning.mjWARN_BADQACC,
+                                                    mujoco.mjtWarning.mjWARN_BADQPOS,
+                                                    mujoco.mjtWarning.mjWARN_BADQVEL))
+    if diverged or not np.all(np.isfinite(d.qpos)):
         return False, "simulation diverged while settling"
     margin = 0.03
     for ob in world.objects:

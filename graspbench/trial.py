@@ -6,8 +6,8 @@ steps, so ``motion_s`` and the outcome are deterministic. ``perception_s`` is me
 host (capture + predict + select) and is the only part that varies between runs.
 
 Where success is decided: ``_judge_hold``. At the end of the hold the object must
-  - have risen by at least ``lift_height_m - lift_tol_m`` above its settled height,
-  - touch both finger pads,
+  - have risen by at least ``lift_height_m - lift_tol_m`` above its height when the jaw closed,
+  - be pressed by both finger pads (normal force >= ``PAD_CONTACT_MIN_FORCE_N`` each),
   - have moved less than ``slip_tol_m`` and turned less than ``turn_tol_deg`` relative to the
     TCP between the start and the end of the hold (seed 004's "held stably without slipping or
     rotating").
@@ -17,6 +17,7 @@ shortcut, and the grasped object is never touched by the harness during a trial.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -39,7 +40,7 @@ class TrialParams:
     """Protocol parameters of a trial (metres, seconds, degrees, newtons)."""
 
     lift_height_m: float = 0.12
-    lift_tol_m: float = 0.03
+    lift_tol_m: float = 0.01  # the object may sag this much in the grip while lifting
     hold_s: float = 2.0
     pregrasp_height_m: float = 0.08
     max_candidates: int = 3
@@ -54,6 +55,9 @@ class TrialParams:
     mode: str = "single"  # "single" | "clutter"
     max_clutter_attempts: int = 20
     motion: MotionLimits = field(default_factory=MotionLimits)
+
+
+PAD_CONTACT_MIN_FORCE_N = 1.0  # a pad "presses" an object with at least this normal force
 
 
 class TrialAbort(Exception):
@@ -90,7 +94,7 @@ def observe(world: World, policy: Policy, renderer: RGBDRenderer, noise_rng: np.
 def object_truth(world: World, active_only: bool = True) -> tuple[ObjectTruth, ...]:
     out = []
     for ob in world.objects:
-        if active_only and getattr(ob, "removed", False):
+        if active_only and ob.removed:
             continue
         q = world.data.qpos[ob.qpos_adr: ob.qpos_adr + 7]
         out.append(ObjectTruth(ob.model.name, ob.model.category, q[:3].copy(), q[3:].copy(),
@@ -100,8 +104,18 @@ def object_truth(world: World, active_only: bool = True) -> tuple[ObjectTruth, .
 
 # ----------------------------------------------------------------------------- executor
 
+STAGES = ("approach", "close", "lift", "hold", "place", "return")
+_DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                        mujoco.mjtWarning.mjWARN_BADQVEL)
+
+
 class Executor:
-    """Runs motions on a world: joint targets each physics step, contact monitoring."""
+    """Runs motions on a world: joint targets each physics step, contact monitoring.
+
+    Every physics step adds its time to the current ``stage`` in ``stage_s`` and moves
+    ``q_now`` (the commanded joint targets), so an abort part-way through a motion keeps both
+    the simulated time spent and where the arm was sent.
+    """
 
     def __init__(self, world: World, params: TrialParams):
         self.world, self.params = world, params
@@ -109,21 +123,25 @@ class Executor:
         self.dt = self.m.opt.timestep
         self.ik = IKSolver(world.spec)
         self.arm = world.spec.arm_spec()
-        g = world.spec.gripper
-        self.gripper = g
+        self.gripper = world.spec.gripper
         self.pad_geoms = (self.m.geom("pad_left").id, self.m.geom("pad_right").id)
         self.table_geom = self.m.geom("table").id
-        hand_bodies = set()
-        for b in range(self.m.nbody):
-            name = self.m.body(b).name
-            if name and not name.startswith("obj") and b != 0:
-                hand_bodies.add(b)
-        self.robot_geoms = np.array([gid for gid in range(self.m.ngeom) if self.m.geom_bodyid[gid] in hand_bodies])
+        object_bodies = {ob.body_id for ob in world.objects}
+        robot = [g for g in range(self.m.ngeom)
+                 if self.m.geom_bodyid[g] != 0 and self.m.geom_bodyid[g] not in object_bodies]
         self._robot_mask = np.zeros(self.m.ngeom, dtype=bool)
-        self._robot_mask[self.robot_geoms] = True
-        self.q_now = world.home_q.copy()
+        self._robot_mask[robot] = True
+        self.q_now = self.d.qpos[world.arm_qpos_adr].copy()  # start from where the arm really is
         self.finger_now = self.d.ctrl[world.finger_actuators].copy()
+        self.stage = "approach"
+        self.stage_s = dict.fromkeys(STAGES, 0.0)
+        self._warnings0 = [int(self.d.warning[w].number) for w in _DIVERGENCE_WARNINGS]
         self._f6 = np.zeros(6)
+
+    @property
+    def clock(self) -> float:
+        """Simulated seconds since this executor started."""
+        return float(sum(self.stage_s.values()))
 
     # -- primitive stepping
     def run(self, q_targets: np.ndarray, finger_targets: np.ndarray | None = None, watch_table: bool = False) -> float:
@@ -132,14 +150,18 @@ class Executor:
         n = len(q_targets)
         for i in range(n):
             d.ctrl[w.arm_actuators] = q_targets[i]
+            self.q_now = q_targets[i]
             if finger_targets is not None:
                 d.ctrl[w.finger_actuators] = finger_targets[i]
+                self.finger_now = finger_targets[i]
             mujoco.mj_step(m, d)
+            self.stage_s[self.stage] += self.dt
             if watch_table and i % 5 == 0:
                 self._check_table_collision()
-        self.q_now = q_targets[-1].copy()
-        if finger_targets is not None:
-            self.finger_now = finger_targets[-1].copy()
+            if i % 100 == 99:
+                self._check_stable()
+        self.q_now = np.array(self.q_now, dtype=float)
+        self.finger_now = np.array(self.finger_now, dtype=float)
         self._check_stable()
         return n * self.dt
 
@@ -150,11 +172,14 @@ class Executor:
         return self.run(q, f)
 
     def _check_stable(self) -> None:
+        """Abort as ``sim_unstable`` on divergence (MuJoCo resets a diverged state silently and
+        counts a warning; a reset must never pass as an ordinary miss)."""
         d = self.d
+        grown = [int(d.warning[w].number) > n0 for w, n0 in zip(_DIVERGENCE_WARNINGS, self._warnings0)]
+        if any(grown):
+            raise TrialAbort("sim_unstable", "the simulation diverged (MuJoCo warning: bad qacc/qpos/qvel)")
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or np.max(np.abs(d.qvel)) > 200:
             raise TrialAbort("sim_unstable", "state diverged")
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
-            raise TrialAbort("sim_unstable", "bad qacc")
 
     def _check_table_collision(self) -> None:
         d = self.d
@@ -207,28 +232,24 @@ class Executor:
         goal = closed_target(g)
         per_finger_speed = g.closing_speed_m_s / 2
         steps_max = int(round(self.params.close_max_s / self.dt))
-        t = 0.0
+        dofs = self._finger_dofs()
+        t0 = self.clock
         still = 0
         for i in range(steps_max):
             target = np.minimum(start + per_finger_speed * (i + 1) * self.dt, goal)
-            d.ctrl[w.finger_actuators] = target
-            d.ctrl[w.arm_actuators] = self.q_now
-            mujoco.mj_step(self.m, d)
-            t += self.dt
+            self.run(self.q_now[None], target[None])
             if np.all(target >= goal):
-                v = np.abs(d.qvel[[self.m.jnt_dofadr[self.m.joint(f"finger_{s}").id] for s in ("left", "right")]])
+                v = np.abs(d.qvel[dofs])
                 still = still + 1 if np.all(v < 0.002) else 0
                 if still > int(0.05 / self.dt):
                     break
             elif i * self.dt > 0.1:
                 pos = d.qpos[w.finger_qpos_adr]
-                if np.all(target - pos > 0.004) and np.all(np.abs(d.qvel[self._finger_dofs()]) < 0.002):
+                if np.all(target - pos > 0.004) and np.all(np.abs(d.qvel[dofs]) < 0.002):
                     # both fingers stalled on an object: let the squeeze build up, then stop ramping
-                    t += self.wait(0.15, fingers=np.full(2, goal))
+                    self.wait(0.15, fingers=np.full(2, goal))
                     break
-        self.finger_now = d.ctrl[w.finger_actuators].copy()
-        self._check_stable()
-        return t
+        return self.clock - t0
 
     def _finger_dofs(self) -> list[int]:
         return [self.m.jnt_dofadr[self.m.joint(f"finger_{s}").id] for s in ("left", "right")]
@@ -240,22 +261,19 @@ class Executor:
         return self.run(np.repeat(self.q_now[None], steps, axis=0), f)
 
     # -- contact queries
-    def pad_contacts(self) -> tuple[set[int], set[int]]:
-        """Bodies touching the left and the right pad."""
+    def pad_contacts(self, min_force_n: float = PAD_CONTACT_MIN_FORCE_N) -> tuple[set[int], set[int]]:
+        """Bodies pressed by the left and by the right pad (normal force >= ``min_force_n``)."""
         d, m = self.d, self.m
         left, right = set(), set()
         for i in range(d.ncon):
             g1, g2 = int(d.contact.geom1[i]), int(d.contact.geom2[i])
-            for pad, other, bag in ((self.pad_geoms[0], None, left), (self.pad_geoms[1], None, right)):
-                if g1 == pad:
-                    bag.add(int(m.geom_bodyid[g2]))
-                elif g2 == pad:
-                    bag.add(int(m.geom_bodyid[g1]))
+            for pad, bag in ((self.pad_geoms[0], left), (self.pad_geoms[1], right)):
+                if pad not in (g1, g2):
+                    continue
+                mujoco.mj_contactForce(m, d, i, self._f6)
+                if abs(self._f6[0]) >= min_force_n:
+                    bag.add(int(m.geom_bodyid[g2 if g1 == pad else g1]))
         return left, right
-
-    def opening(self) -> float:
-        q = self.d.qpos[self.world.finger_qpos_adr]
-        return float(self.gripper.stroke_m - q.sum())
 
 
 # ----------------------------------------------------------------------------- one attempt
@@ -264,36 +282,51 @@ def _object_pose(world: World, ob) -> tuple[np.ndarray, np.ndarray]:
     return world.data.xpos[ob.body_id].copy(), world.data.xmat[ob.body_id].reshape(3, 3).copy()
 
 
+def _candidate_list(candidates, limit: int) -> tuple[list | None, str]:
+    """At most ``limit`` candidates from whatever predict returned; (None, why) if unusable."""
+    if candidates is None:
+        return [], ""
+    if isinstance(candidates, (str, bytes)) or (isinstance(candidates, np.ndarray) and candidates.ndim == 0):
+        return None, f"predict returned {type(candidates).__name__}, not a list of grasps"
+    try:
+        return list(itertools.islice(iter(candidates), limit)), ""
+    except TypeError:
+        return None, f"predict returned {type(candidates).__name__}, not a list of grasps"
+
+
 def attempt_grasp(world: World, policy: Policy, renderer: RGBDRenderer, params: TrialParams, rec: TrialRecord,
                   noise_rng: np.random.Generator | None = None) -> TrialRecord:
     """Observe, predict and execute one grasp from home back to home; fills ``rec``."""
     from graspbench.grasp_frame import InvalidPrediction, to_world
 
+    ex = Executor(world, params)
+    if np.max(np.abs(ex.q_now - world.home_q)) > 1e-3:  # an earlier attempt could not get home
+        ex.stage = "return"
+        ex.move_joints(world.home_q)
+    world.last_lifted = None
     t0 = time.perf_counter()
     obs = observe(world, policy, renderer, noise_rng)
     t1 = time.perf_counter()
     rec.capture_s = t1 - t0
     try:
         candidates = policy.predict(obs)
-    except Exception as exc:  # a policy that raises gets a named failure, never stops the run
+        cand_list, why = _candidate_list(candidates, max(1, params.max_candidates) * 3)
+    except (Exception, SystemExit) as exc:  # a policy that raises gets a named failure, never stops the run
         rec.predict_s = time.perf_counter() - t1
         rec.perception_s = rec.capture_s + rec.predict_s
         rec.failure, rec.detail = "error", f"policy raised {type(exc).__name__}: {exc}"[:300]
+        _finish(ex, rec)
         return rec
     t2 = time.perf_counter()
     rec.predict_s = t2 - t1
-    ex = Executor(world, params)
     chosen = None
-    if candidates is None or (hasattr(candidates, "__len__") and len(candidates) == 0):
+    reasons = [why] if why else []
+    if cand_list is None:
+        failure = "invalid_prediction"
+    elif not cand_list:
         failure = "no_grasp"
     else:
         failure = "invalid_prediction"
-        reasons = []
-        try:
-            cand_list = list(candidates)[: max(1, params.max_candidates) * 3]
-        except TypeError:
-            cand_list = []
-            reasons.append("predict did not return a list")
         tried_valid = 0
         for cand in cand_list:
             try:
@@ -310,15 +343,15 @@ def attempt_grasp(world: World, policy: Policy, renderer: RGBDRenderer, params: 
                 chosen = (cand, target, plan)
                 break
             failure = "unreachable"
+            reasons.append(f"candidate {tried_valid}: no IK solution within the joint limits")
             if tried_valid >= params.max_candidates:
                 break
-        if chosen is None:
-            rec.detail = "; ".join(reasons)[:300]
-    t3 = time.perf_counter()
-    rec.select_s = t3 - t2
+    rec.select_s = time.perf_counter() - t2
     rec.perception_s = rec.capture_s + rec.predict_s + rec.select_s
     if chosen is None:
         rec.failure = failure
+        rec.detail = "; ".join(reasons)[:300]
+        _finish(ex, rec)
         return rec
     cand, target, plan = chosen
     world.last_observation, world.last_target = obs, target
@@ -329,13 +362,20 @@ def attempt_grasp(world: World, policy: Policy, renderer: RGBDRenderer, params: 
     try:
         _execute(ex, world, target, plan, params, rec)
     except TrialAbort as abort:
-        rec.failure = abort.failure
-        rec.detail = abort.detail
-        rec.success = False
+        if rec.success:  # decided at the end of the hold; a later abort does not undo it
+            rec.detail = f"after the hold: {abort.failure}: {abort.detail}"[:300]
+        else:
+            rec.failure, rec.detail = abort.failure, abort.detail
         _recover_home(ex, params, rec)
-    rec.motion_s = rec.approach_s + rec.close_s + rec.lift_s + rec.hold_s + rec.place_s + rec.return_s
-    rec.cycle_s = rec.motion_s + rec.perception_s
+    _finish(ex, rec)
     return rec
+
+
+def _finish(ex: Executor, rec: TrialRecord) -> None:
+    for stage in STAGES:
+        setattr(rec, f"{stage}_s", ex.stage_s[stage])
+    rec.motion_s = ex.clock
+    rec.cycle_s = rec.motion_s + rec.perception_s
 
 
 def _plan_grasp(ex: Executor, target) -> dict | None:
@@ -368,43 +408,45 @@ def _execute(ex: Executor, world: World, target, plan: dict, params: TrialParams
     lim = params.motion
     opening = finger_target_for_width(target.width_m, world.spec.gripper)
     # home -> pre-grasp (open to the commanded width on the way), straight approach
-    rec.approach_s = ex.move_joints(plan["q_pre"], fingers=np.full(2, opening), watch_table=True)
-    rec.approach_s += ex.move_line(target.position, plan["R"], lim.approach_speed_m_s, watch_table=True)
+    ex.stage = "approach"
+    ex.move_joints(plan["q_pre"], fingers=np.full(2, opening), watch_table=True)
+    ex.move_line(target.position, plan["R"], lim.approach_speed_m_s, watch_table=True)
     _stage(ex, "approach")
-    # close
-    rec.close_s = ex.close_gripper()
+    ex.stage = "close"
+    ex.close_gripper()
     _stage(ex, "close")
     left, right = ex.pad_contacts()
-    obj_bodies = {ob.body_id: ob for ob in world.objects if not getattr(ob, "removed", False)}
-    gripped = [obj_bodies[b] for b in (left & right) if b in obj_bodies]
-    touched = [obj_bodies[b] for b in (left | right) if b in obj_bodies]
-    near = _nearest_object(world, target.position)
+    active = {ob.body_id: ob for ob in world.objects if not ob.removed}
+    gripped = [active[b] for b in sorted(left & right) if b in active]
+    touched = [active[b] for b in sorted(left | right) if b in active]
+    near = (gripped or touched or [_nearest_object(world, target.position)])[0]
     if near is not None:
         rec.object, rec.category = near.model.name, near.model.category
     if not gripped:
-        raise TrialAbort("missed", "closed on nothing" if not touched else "only one pad touches an object")
-    start = {ob.body_id: _object_pose(world, ob)[0][2] for ob in world.objects}
-    # lift
-    p_tcp, _ = ex.tcp_pose()
-    lift_goal = np.asarray(target.position) + np.array([0, 0, params.lift_height_m])
-    rec.lift_s = ex.move_line(lift_goal, plan["R"], lim.lift_speed_m_s, accel=lim.carry_accel_m_s2)
-    # hold, judged from the simulated state
+        raise TrialAbort("missed", "closed on nothing" if not touched else "only one pad presses an object")
+    start_z = {ob.body_id: float(world.data.xpos[ob.body_id][2]) for ob in gripped}
+    ex.stage = "lift"
+    ex.move_line(np.asarray(target.position) + np.array([0, 0, params.lift_height_m]), plan["R"],
+                 lim.lift_speed_m_s, accel=lim.carry_accel_m_s2)
+    ex.stage = "hold"
     rel0 = {ob.body_id: _relative_pose(ex, world, ob) for ob in gripped}
-    rec.hold_s = ex.wait(params.hold_s, fingers=ex.finger_now)
+    ex.wait(params.hold_s, fingers=ex.finger_now)
     _stage(ex, "lift")
-    verdict = _judge_hold(ex, world, gripped, rel0, start, params)
-    ob, lift, slip, turn = verdict["object"], verdict["lift"], verdict["slip"], verdict["turn"]
-    if ob is not None:
-        rec.object, rec.category = ob.model.name, ob.model.category
-    rec.lift_m, rec.slip_m, rec.turn_deg = lift, slip, turn
+    verdict = _judge_hold(ex, world, gripped, rel0, start_z, params)
+    ob = verdict["object"]
+    rec.object, rec.category = ob.model.name, ob.model.category
+    rec.lift_m, rec.slip_m, rec.turn_deg = verdict["lift"], verdict["slip"], verdict["turn"]
     rec.success = verdict["success"]
-    if not rec.success:
-        rec.failure = "slipped"
-        rec.detail = verdict["why"]
+    if rec.success:
+        world.last_lifted = ob
+    else:
+        rec.failure, rec.detail = "slipped", verdict["why"]
     # place and return home (part of the cycle either way)
-    rec.place_s = _place(ex, world, plan, params)
+    ex.stage = "place"
+    _place(ex, world, plan, params)
     _stage(ex, "place")
-    rec.return_s = ex.move_joints(world.home_q)
+    ex.stage = "return"
+    ex.move_joints(world.home_q)
     _stage(ex, "home")
 
 
@@ -421,17 +463,22 @@ def _relative_pose(ex: Executor, world: World, ob) -> tuple[np.ndarray, np.ndarr
     return R_t.T @ (p_o - p_t), R_t.T @ R_o
 
 
-def _judge_hold(ex: Executor, world: World, gripped, rel0: dict, start: dict, params: TrialParams) -> dict:
-    """Success at the end of the hold: lifted, between both pads, no slip, no turn."""
+def _judge_hold(ex: Executor, world: World, gripped, rel0: dict, start_z: dict, params: TrialParams) -> dict:
+    """Where success is decided, from the simulated state at the end of the hold.
+
+    For each object both pads pressed after closing: it has risen by at least
+    ``lift_height_m - lift_tol_m`` above its height when the jaw closed (so it slid less than
+    ``lift_tol_m`` in the grip while lifting), both pads still press it, and relative to the TCP
+    it moved less than ``slip_tol_m`` and turned less than ``turn_tol_deg`` during the hold.
+    """
     left, right = ex.pad_contacts()
-    best = {"success": False, "object": gripped[0] if gripped else None, "lift": float("nan"),
-            "slip": float("nan"), "turn": float("nan"), "why": "object not held"}
+    best = None
     for ob in gripped:
         p_rel, R_rel = _relative_pose(ex, world, ob)
         p0, R0 = rel0[ob.body_id]
         slip = float(np.linalg.norm(p_rel - p0))
         turn = math.degrees(rotation_angle(R0.T @ R_rel))
-        lift = float(world.data.xpos[ob.body_id][2] - start[ob.body_id])
+        lift = float(world.data.xpos[ob.body_id][2] - start_z[ob.body_id])
         both = ob.body_id in left and ob.body_id in right
         ok_lift = lift >= params.lift_height_m - params.lift_tol_m
         ok = both and ok_lift and slip < params.slip_tol_m and turn < params.turn_tol_deg
@@ -447,45 +494,42 @@ def _judge_hold(ex: Executor, world: World, gripped, rel0: dict, start: dict, pa
         cand = {"success": ok, "object": ob, "lift": lift, "slip": slip, "turn": turn, "why": ", ".join(why)}
         if ok:
             return cand
-        if math.isnan(best["lift"]) or lift > best["lift"]:
+        if best is None or lift > best["lift"]:
             best = cand
     return best
 
 
-def _place(ex: Executor, world: World, plan: dict, params: TrialParams) -> float:
-    sid = world.model.site("place").id
-    place = world.data.site_xpos[sid].copy()
-    place[2] = TABLE_HEIGHT + params.place_height_m + params.lift_height_m * 0.0
-    R = plan["R"]
-    q_place = ex.ik.solve(place, R, ex.q_now, max_iters=300)
+def _place(ex: Executor, world: World, plan: dict, params: TrialParams) -> None:
+    place = world.data.site_xpos[world.model.site("place").id].copy()
+    place[2] = TABLE_HEIGHT + params.place_height_m
+    q_place = ex.ik.solve(place, plan["R"], ex.q_now, max_iters=300)
     if q_place is None:
         q_place = ex.ik.solve(place, top_down_rotation(0.0), ex.q_now, max_iters=300)
-    t = 0.0
     if q_place is not None:
-        t += ex.move_joints(q_place, cart_speed=params.motion.carry_speed_m_s, accel=params.motion.carry_accel_m_s2)
-    t += ex.open_gripper()
-    return t
+        ex.move_joints(q_place, cart_speed=params.motion.carry_speed_m_s, accel=params.motion.carry_accel_m_s2)
+    ex.open_gripper()
 
 
 def _recover_home(ex: Executor, params: TrialParams, rec: TrialRecord) -> None:
     """After an abort: open, back off upwards, go home (the time counts in the cycle)."""
+    if rec.failure == "sim_unstable":
+        return
     try:
-        if rec.failure in ("sim_unstable",):
-            return
-        rec.place_s += ex.open_gripper()
+        ex.stage = "return"
+        ex.open_gripper()
         p, R = ex.tcp_pose()
         q_up = ex.ik.solve(p + np.array([0, 0, params.pregrasp_height_m]), R, ex.q_now, max_iters=100)
         if q_up is not None:
-            rec.return_s += ex.move_joints(q_up)
-        rec.return_s += ex.move_joints(ex.world.home_q)
+            ex.move_joints(q_up)
+        ex.move_joints(ex.world.home_q)
     except TrialAbort:
-        pass
+        pass  # the next attempt (clutter mode) starts by driving home from wherever the arm is
 
 
 def _nearest_object(world: World, p: np.ndarray):
     best, dist = None, float("inf")
     for ob in world.objects:
-        if getattr(ob, "removed", False):
+        if ob.removed:
             continue
         d = float(np.linalg.norm(world.data.xpos[ob.body_id][:2] - np.asarray(p)[:2]))
         if d < dist:
@@ -515,41 +559,44 @@ def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_nam
     world.stage_hook = stage_hook
     world.force_rgb = stage_hook is not None
     policy_seed, noise_rng = trial_seeds(seed)
+    n_obj = len(world.objects)
     try:
         policy.reset(policy_seed)
-    except Exception as exc:
-        return [TrialRecord(**base, failure="error", detail=f"policy reset raised {exc}"[:300], n_objects=len(world.objects))]
-    cam = "wrist" if spec.camera_mount == "wrist" else "fixed"
-    renderer = RGBDRenderer(world.model, spec.camera_spec(), cam)
+    except (Exception, SystemExit) as exc:
+        return [TrialRecord(**base, failure="error", detail=f"policy reset raised {exc}"[:300], n_objects=n_obj)]
     records: list[TrialRecord] = []
+    renderer = None
     try:
+        renderer = RGBDRenderer(world.model, spec.camera_spec(), "wrist" if spec.camera_mount == "wrist" else "fixed")
         if params.mode == "single":
-            rec = TrialRecord(**base, n_objects=len(world.objects))
-            records.append(_safe_attempt(world, policy, renderer, params, rec, noise_rng))
+            records.append(_safe_attempt(world, policy, renderer, params, TrialRecord(**base, n_objects=n_obj), noise_rng))
         else:
             fails_in_row = 0
             for k in range(params.max_clutter_attempts):
-                remaining = [ob for ob in world.objects if not getattr(ob, "removed", False)]
-                if not remaining:
+                if all(ob.removed for ob in world.objects):
                     break
-                rec = TrialRecord(**base, attempt=k, n_objects=len(world.objects))
-                rec = _safe_attempt(world, policy, renderer, params, rec, noise_rng)
+                rec = _safe_attempt(world, policy, renderer, params, TrialRecord(**base, attempt=k, n_objects=n_obj), noise_rng)
                 records.append(rec)
                 if rec.failure in ("no_grasp", "error", "sim_unstable"):
                     break
-                if rec.success:
+                if rec.success and world.last_lifted is not None:
                     fails_in_row = 0
-                    _remove_lifted(world, rec.object)
+                    _remove_lifted(world, world.last_lifted)
                 else:
                     fails_in_row += 1
                     if fails_in_row >= 2:
                         break
-                _reset_arm(world)
+                _settle_between_attempts(world)
+    except Exception as exc:  # the harness itself failed (renderer, ...): recorded, never dropped
+        records.append(TrialRecord(**base, attempt=len(records), n_objects=n_obj, failure="error",
+                                   detail=f"{type(exc).__name__}: {exc}"[:300]))
     finally:
-        renderer.close()
+        if renderer is not None:
+            renderer.close()
     wall = time.perf_counter() - wall0
     for r in records:
         r.wall_s = wall / len(records)
+        r.round_attempts = len(records)
     return records
 
 
@@ -564,29 +611,32 @@ def _safe_attempt(world, policy, renderer, params, rec, noise_rng) -> TrialRecor
     return rec
 
 
-def _remove_lifted(world: World, name: str) -> None:
+def _remove_lifted(world: World, ob) -> None:
     """Clutter removal: a successfully grasped and placed object leaves the scene (as in VGN).
 
     It is moved, after the trial decided success, to a parking spot below the floor and its
     collisions are switched off; it never helps or hinders a later grasp.
     """
     m, d = world.model, world.data
-    for i, ob in enumerate(world.objects):
-        if ob.model.name == name and not getattr(ob, "removed", False):
-            ob.removed = True
-            d.qpos[ob.qpos_adr: ob.qpos_adr + 3] = [5.0 + i, 5.0, -5.0]
-            dof = m.jnt_dofadr[m.body_jntadr[ob.body_id]]
-            d.qvel[dof: dof + 6] = 0
-            for g in ob.geom_ids:
-                m.geom_contype[g] = 0
-                m.geom_conaffinity[g] = 0
-                m.geom_rgba[g, 3] = 0.0
-            m.body_gravcomp[ob.body_id] = 1.0
-            break
+    i = world.objects.index(ob)
+    ob.removed = True
+    d.qpos[ob.qpos_adr: ob.qpos_adr + 3] = [5.0 + i, 5.0, -5.0]
+    dof = m.jnt_dofadr[m.body_jntadr[ob.body_id]]
+    d.qvel[dof: dof + 6] = 0
+    for g in ob.geom_ids:
+        m.geom_contype[g] = 0
+        m.geom_conaffinity[g] = 0
+        m.geom_rgba[g, 3] = 0.0
+    m.body_gravcomp[ob.body_id] = 1.0  # parked objects float where they are put
     mujoco.mj_forward(m, d)
 
 
-def _reset_arm(world: World) -> None:
-    """Between clutter attempts the arm is already home; let the remaining objects settle."""
-    mujoco.mj_step(world.model, world.data, nstep=int(0.2 / world.model.opt.timestep))
-    lin, _ = object_speeds(world)
+def _settle_between_attempts(world: World, max_s: float = 1.0) -> None:
+    """Let the remaining objects come to rest (arm holding its pose) before the next capture."""
+    m, d = world.model, world.data
+    chunk = int(round(0.1 / m.opt.timestep))
+    for _ in range(int(round(max_s / 0.1))):
+        mujoco.mj_step(m, d, nstep=chunk)
+        lin, ang = object_speeds(world)
+        if lin < 0.005 and ang < 0.05:
+            break

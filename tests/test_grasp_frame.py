@@ -149,12 +149,26 @@ def test_width_conversion_and_clipping(top_obs):
     assert t.width_m == pytest.approx(30.0 * d / f + 0.02, rel=1e-3)
     t = to_world(ImageGrasp(u=u, v=v, angle=0.0, width_px=200.0), obs)
     assert t.width_m == obs.gripper_max_width
-    # non-square pixels: width uses the mean focal length
+    # non-square pixels: each image axis converts with its own focal length
     K = intrinsics(fx=320.0, fy=360.0)
     obs2 = make_observation([BOX], K=K)
     u2, v2 = _pixel_of(obs2, [BOX.x, BOX.y, TOP])
     t = to_world(ImageGrasp(u=u2, v=v2, angle=1.0, width_px=34.0), obs2, width_margin_m=0.0)
-    assert t.width_m == pytest.approx(34.0 * d / 340.0, rel=1e-3)
+    assert t.width_m == pytest.approx(34.0 * d * math.hypot(math.cos(1.0) / 320.0, math.sin(1.0) / 360.0), rel=1e-3)
+
+
+@pytest.mark.parametrize("axis_deg", [0.0, 60.0, 90.0])
+def test_width_on_a_tilted_camera_is_metric(tilted_obs, axis_deg):
+    """A 5 cm jaw line on the box top, seen 35 deg off vertical, converts back to 5 cm."""
+    obs = tilted_obs
+    a = math.radians(axis_deg)
+    c = np.array([BOX.x, BOX.y, TOP])
+    ends = np.stack([c - 0.025 * np.array([math.cos(a), math.sin(a), 0]), c + 0.025 * np.array([math.cos(a), math.sin(a), 0])])
+    (u0, v0, _), (u1, v1, _) = project(obs.K, obs.T_world_camera, ends)
+    u, v = _pixel_of(obs, c)
+    g = ImageGrasp(u=u, v=v, angle=math.atan2(v1 - v0, u1 - u0), width_px=math.hypot(u1 - u0, v1 - v0))
+    t = to_world(g, obs, width_margin_m=0.0)
+    assert t.width_m == pytest.approx(0.05, rel=0.03)
 
 
 @pytest.mark.parametrize(

@@ -103,3 +103,16 @@ def test_clutter_removal_round_records_attempts(tmp_path):
 
     cm = clutter_metrics(df)
     assert 0 <= float(cm["gsr"].iloc[0]) <= 100 and 0 <= float(cm["dr"].iloc[0]) <= 100
+
+
+def test_resume_reruns_a_clutter_round_killed_part_way(tmp_path):
+    ref = _key(load(run("vgn-packed", ["oracle"], 2, seed=3, workers=1, out=tmp_path / "ref", progress=False)))
+    assert ref.groupby("trial_id").size().max() >= 2  # rounds of several attempts
+    out = tmp_path / "run"
+    run("vgn-packed", ["oracle"], 2, seed=3, workers=1, out=out, progress=False)
+    lines = (out / "trials.jsonl").read_text().splitlines(keepends=True)
+    (out / "trials.jsonl").write_text("".join(lines[:-1]))  # the last round lost its last attempt
+    resumed_before = len(load(out))
+    assert resumed_before == len(ref) - 1
+    run("vgn-packed", ["oracle"], 2, seed=3, workers=1, out=out, resume=True, progress=False)
+    assert _key(load(out)).equals(ref)

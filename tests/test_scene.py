@@ -48,10 +48,17 @@ def test_scenes_are_valid_at_every_clutter_level(suite):
         assert all(w.data.contact[i].dist > -0.003 for i in range(w.data.ncon))
 
 
-def test_every_shipped_suite_builds():
+def test_every_shipped_suite_builds_without_any_holding_shortcut():
+    import mujoco
+
     for name in available_suites():
         w = build_world(load_suite(name).scene, 0)
+        m = w.model
         assert len(w.objects) >= 1
+        assert m.neq == 0 and m.nmocap == 0  # no weld, connect or mocap anywhere
+        for ob in w.objects:
+            assert m.jnt_type[m.body_jntadr[ob.body_id]] == mujoco.mjtJoint.mjJNT_FREE
+            assert m.body_gravcomp[ob.body_id] == 0.0  # objects feel gravity in full
 
 
 def test_global_options_for_stable_grasps_are_set():
@@ -74,7 +81,7 @@ def test_gripper_facts():
         lo, hi = m.jnt_range[m.joint(f"finger_{side}").id]
         assert hi - lo == pytest.approx(0.0425)  # 85 mm stroke between two fingers
         frc = m.actuator_forcerange[m.actuator(f"finger_{side}").id]
-        assert 20 / 2 <= frc[1] <= 235  # per-finger squeeze inside the 2F-85 range
+        assert 20 <= 2 * frc[1] <= 235  # the squeeze of both fingers inside the 2F-85's 20-235 N
         pad = m.geom(f"pad_{side}").id
         assert m.geom_size[pad][1] * 2 == pytest.approx(0.022)
 

@@ -84,8 +84,8 @@ def test_grasp_turned_90_degrees_on_a_long_object_fails():
     g = _box_grasp(world, yaw_offset=math.pi / 2)
     g.width_m = 0.15  # "as wide as it is": the jaw cannot open that far
     rec = _attempt(world, g)
-    assert not rec.success
-    assert rec.failure in ("missed", "collision", "slipped")
+    # the fingers come down on the box's top instead of either side of it: no pinch
+    assert not rec.success and rec.failure == "missed", rec.detail
 
 
 def test_grasp_5cm_beside_the_object_misses():
@@ -163,3 +163,99 @@ def test_rm65_perfect_grasp_succeeds():
     world = single_box_world(spec, box_object(size=(0.05, 0.09, 0.06)))
     rec = _attempt(world, _box_grasp(world))
     assert rec.success, rec.detail
+
+
+def test_divergence_is_sim_unstable_not_a_miss():
+    from graspbench.trial import Executor, TrialAbort
+
+    world = single_box_world()
+    ex = Executor(world, TrialParams())
+    ob = world.objects[0]
+    dof = world.model.jnt_dofadr[world.model.body_jntadr[ob.body_id]]
+    world.data.qvel[dof: dof + 3] = [1e9, 0, 0]  # MuJoCo resets such a state silently
+    with pytest.raises(TrialAbort) as info:
+        ex.wait(0.1)
+    assert info.value.failure == "sim_unstable"
+
+
+def test_motion_time_counts_every_simulated_step_even_on_abort():
+    world = single_box_world()
+    lo, _ = world.spec.workspace_bounds()
+    t0 = world.data.time
+    rec = _attempt(world, FixedPose([lo[0] + 0.03, lo[1] + 0.03, -0.02], 0.0, 0.05))
+    assert rec.failure == "collision"
+    assert rec.motion_s == pytest.approx(world.data.time - t0, abs=1e-6)
+    assert rec.motion_s == pytest.approx(rec.approach_s + rec.return_s, abs=1e-6) and rec.return_s > 0
+    # the arm got back home after the abort
+    assert np.allclose(world.data.qpos[world.arm_qpos_adr], world.home_q, atol=2e-3)
+
+
+def test_a_bad_candidate_then_a_good_one():
+    world = single_box_world(obj=box_object(size=(0.05, 0.10, 0.06)))
+    good = _box_grasp(world).predict(None)[0]
+    rec = _attempt(world, Returns([ImageGrasp(u=float("nan"), v=1, angle=0, width_px=5), good]))
+    assert rec.success and rec.candidates_tried == 1
+
+
+def test_max_candidates_caps_unreachable_tries():
+    world = single_box_world()
+    far = FixedPose([1.6, 0.0, 0.05], 0.0, 0.05).predict(None)[0]
+    rec = _attempt(world, Returns([far] * 6), TrialParams(max_candidates=2))
+    assert rec.failure == "unreachable" and rec.candidates_tried == 2
+
+
+def _endless():
+    while True:
+        yield ImageGrasp(u=float("nan"), v=0, angle=0, width_px=1)
+
+
+@pytest.mark.parametrize("value,failure", [
+    (_endless(), "invalid_prediction"),  # an endless generator is cut off, not looped on
+    ((g for g in []), "no_grasp"),
+    (np.array(3.0), "invalid_prediction"),
+    ("grasp", "invalid_prediction"),
+])
+def test_odd_return_values(value, failure):
+    rec = _attempt(single_box_world(), Returns(value))
+    assert rec.failure == failure
+
+
+def test_frictionless_object_cannot_be_held():
+    world = single_box_world(obj=box_object(size=(0.05, 0.05, 0.06), mass_kg=0.2, friction=0.0))
+    rec = _attempt(world, _box_grasp(world))
+    assert not rec.success and rec.failure in ("slipped", "missed")
+
+
+def test_policy_reset_raising_and_unbuildable_scene_are_recorded():
+    from graspbench.trial import run_trial
+
+    class BadReset(Returns):
+        name = "bad-reset"
+
+        def reset(self, seed):
+            raise SystemExit("no")
+
+    spec = SceneSpec()
+    recs = run_trial(spec, "test", 0, BadReset([]), "bad-reset", "t0")
+    assert [r.failure for r in recs] == ["error"] and "reset" in recs[0].detail
+    impossible = SceneSpec(n_objects=(30, 30), min_spacing_m=0.2, max_layout_tries=1)
+    recs = run_trial(impossible, "test", 0, Returns([]), "returns", "t1")
+    assert [r.failure for r in recs] == ["error"] and "scene" in recs[0].detail
+
+
+def test_clutter_removal_removes_the_lifted_copy_not_its_twin():
+    from graspbench.scene import world_from_placements
+    from graspbench.transforms import mat_to_quat
+    from graspbench.trial import _remove_lifted
+
+    box = box_object()
+    spec = SceneSpec()
+    cx, cy = spec.arm_spec().workspace_center
+    q = mat_to_quat(np.eye(3))
+    world = world_from_placements(spec, [(box, np.array([cx, cy - 0.06, 0.031]), q),
+                                         (box, np.array([cx, cy + 0.06, 0.031]), q)])
+    before = world.data.xpos[world.objects[0].body_id].copy()
+    _remove_lifted(world, world.objects[1])
+    assert world.objects[1].removed and not world.objects[0].removed
+    assert np.allclose(world.data.xpos[world.objects[0].body_id], before)
+    assert world.data.xpos[world.objects[1].body_id][2] < -1.0

@@ -25,6 +25,7 @@ import functools
 import numpy as np
 from scipy.spatial import ConvexHull
 
+from graspbench.gripper import DEFAULT_GRIPPER, GripperSpec
 from graspbench.observation import Observation
 from graspbench.policies.api import Grasp, Policy, PoseGrasp
 from graspbench.transforms import quat_to_mat
@@ -70,12 +71,12 @@ class OraclePolicy(Policy):
     inputs = frozenset({"depth"})
     needs_ground_truth = True
 
-    def __init__(self, grasp_depth_m: float = 0.03, fingertip_below_tcp_m: float = 0.017, pad_height_m: float = 0.034,
-                 pad_width_m: float = 0.022, clearance_m: float = 0.004, fit_margin_m: float = 0.012, n_yaws: int = 12):
+    def __init__(self, grasp_depth_m: float = 0.03, gripper: GripperSpec = DEFAULT_GRIPPER, clearance_m: float = 0.004,
+                 fit_margin_m: float = 0.012, n_yaws: int = 12):
         self.grasp_depth_m = grasp_depth_m
-        self.fingertip_below_tcp_m = fingertip_below_tcp_m
-        self.pad_height_m = pad_height_m
-        self.pad_width_m = pad_width_m
+        self.fingertip_below_tcp_m = gripper.fingertip_below_tcp_m
+        self.pad_height_m = gripper.pad_height_m
+        self.pad_width_m = gripper.pad_width_m
         self.clearance_m = clearance_m
         self.fit_margin_m = fit_margin_m
         self.n_yaws = n_yaws

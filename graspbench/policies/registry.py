@@ -86,5 +86,6 @@ def load_policy(name: str, **options) -> Policy:
 def policy_label(name: str) -> str:
     """The name records and tables use: the registry name, or the class's ``name`` for files."""
     if ".py:" in name:
-        return policy_class(name).name
+        cls = policy_class(name)
+        return cls.name if cls.name != Policy.name else cls.__name__
     return name
