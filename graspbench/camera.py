@@ -93,26 +93,68 @@ def camera_pose_cv(model: mujoco.MjModel, data: mujoco.MjData, camera: str) -> n
     return T
 
 
+_GL_CONTEXT = None
+
+
+def _shared_gl_context():
+    """One offscreen OpenGL context per process, made current.
+
+    Creating a context costs tens of milliseconds; a trial needs only a new MjrContext for its
+    model (a few ms), so every renderer of a process shares this one.
+    """
+    global _GL_CONTEXT
+    if _GL_CONTEXT is None:
+        _GL_CONTEXT = mujoco.GLContext(1280, 1024)
+    _GL_CONTEXT.make_current()
+    return _GL_CONTEXT
+
+
 class RGBDRenderer:
-    """Offscreen RGB and depth rendering of one MuJoCo camera (EGL on a headless machine)."""
+    """Offscreen RGB and depth rendering of one MuJoCo camera (EGL on a headless machine).
+
+    Depth comes from the depth buffer of a segmentation-mode pass (no lighting, exact
+    geometry), converted from MuJoCo's reversed-Z window depth w in [0, 1] to metres along the
+    optical axis: d = n f / (w (f - n) + n), with n and f the near and far clipping distances.
+    """
 
     def __init__(self, model: mujoco.MjModel, spec: CameraSpec, camera: str):
         self.model, self.spec, self.camera = model, spec, camera
-        self._renderer = mujoco.Renderer(model, height=spec.height, width=spec.width)
+        _shared_gl_context()
+        self._scene = mujoco.MjvScene(model, maxgeom=10000)
+        self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        # reversed Z (1 at the near plane, 0 at the far one) keeps float depth precise far away
+        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._cam.fixedcamid = model.camera(camera).id
         self._opt = mujoco.MjvOption()
+        self._pert = mujoco.MjvPerturb()
+        self._rect = mujoco.MjrRect(0, 0, spec.width, spec.height)
+        extent = model.stat.extent
+        self._near = float(model.vis.map.znear * extent)
+        self._far = float(model.vis.map.zfar * extent)
+
+    def _draw(self, data: mujoco.MjData, segment: bool) -> None:
+        _shared_gl_context()
+        mujoco.mjv_updateScene(self.model, data, self._opt, self._pert, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segment
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segment
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        mujoco.mjr_render(self._rect, self._scene, self._ctx)
 
     def _render_rgb(self, data: mujoco.MjData) -> np.ndarray:
-        r = self._renderer
-        r.disable_depth_rendering()
-        r.update_scene(data, camera=self.camera, scene_option=self._opt)
-        return r.render().copy()
+        self._draw(data, segment=False)
+        rgb = np.empty((self.spec.height, self.spec.width, 3), dtype=np.uint8)
+        mujoco.mjr_readPixels(rgb, None, self._rect, self._ctx)
+        return np.ascontiguousarray(rgb[::-1])
 
     def _render_depth(self, data: mujoco.MjData) -> np.ndarray:
-        r = self._renderer
-        r.enable_depth_rendering()
-        r.update_scene(data, camera=self.camera, scene_option=self._opt)
-        depth = r.render().astype(np.float32)
-        r.disable_depth_rendering()
+        self._draw(data, segment=True)
+        w = np.empty((self.spec.height, self.spec.width), dtype=np.float32)
+        mujoco.mjr_readPixels(None, w, self._rect, self._ctx)
+        n, f = self._near, self._far
+        depth = (n * f / (w[::-1].astype(np.float64) * (f - n) + n)).astype(np.float32)
         depth[(depth < self.spec.min_depth_m) | (depth > self.spec.max_depth_m)] = 0.0
         return depth
 
@@ -122,4 +164,7 @@ class RGBDRenderer:
         return image, self._render_depth(data)
 
     def close(self) -> None:
-        self._renderer.close()
+        if self._ctx is not None:
+            _shared_gl_context()
+            self._ctx.free()
+            self._ctx = None

@@ -112,6 +112,19 @@ def _check_table(data: dict, table: str, path: str) -> dict:
     return value
 
 
+def _parse_table(data: dict, table: str, keys: dict[str, tuple[str, Any, str]], path: str) -> dict[str, Any]:
+    """Check every key of ``[table]`` against ``keys``; returns {field: value} (lists as tuples)."""
+    out: dict[str, Any] = {}
+    for key, value in _check_table(data, table, path).items():
+        if key not in keys:
+            raise SuiteError(f"{path}: unknown key {table}.{key}; expected one of {', '.join(sorted(keys))}")
+        field, ok, expected = keys[key]
+        if not ok(value):
+            raise SuiteError(f"{path}: {table}.{key} = {value!r}: expected {expected}")
+        out[field] = tuple(value) if isinstance(value, list) else value
+    return out
+
+
 def parse_suite(data: dict, path: str = "<suite>") -> Suite:
     known_tables = {"suite", "scene", "depth_noise", "trial"}
     for key in data:
@@ -127,18 +140,9 @@ def parse_suite(data: dict, path: str = "<suite>") -> Suite:
     mode = head.get("mode", "single")
     if mode not in ("single", "clutter"):
         raise SuiteError(f"{path}: suite.mode must be 'single' or 'clutter', got {mode!r}")
-    scene_kw: dict[str, Any] = {}
-    for key, value in _check_table(data, "scene", path).items():
-        if key not in _SCENE_KEYS:
-            raise SuiteError(f"{path}: unknown key scene.{key}; expected one of {', '.join(sorted(_SCENE_KEYS))}")
-        field, ok, expected = _SCENE_KEYS[key]
-        if not ok(value):
-            raise SuiteError(f"{path}: scene.{key} = {value!r}: expected {expected}")
-        if key == "n_objects":
-            value = (value, value) if isinstance(value, int) else tuple(value)
-        elif isinstance(value, list):
-            value = tuple(value)
-        scene_kw[field] = value
+    scene_kw = _parse_table(data, "scene", _SCENE_KEYS, path)
+    if "n_objects" in scene_kw and isinstance(scene_kw["n_objects"], int):
+        scene_kw["n_objects"] = (scene_kw["n_objects"], scene_kw["n_objects"])
     noise = _check_table(data, "depth_noise", path)
     if noise:
         from graspbench.depth_noise import DepthNoise
@@ -148,14 +152,7 @@ def parse_suite(data: dict, path: str = "<suite>") -> Suite:
         except (ValueError, TypeError) as exc:
             raise SuiteError(f"{path}: [depth_noise]: {exc}") from None
     scene_kw["depth_noise"] = dict(noise)
-    trial_kw: dict[str, Any] = {"mode": mode}
-    for key, value in _check_table(data, "trial", path).items():
-        if key not in _TRIAL_KEYS:
-            raise SuiteError(f"{path}: unknown key trial.{key}; expected one of {', '.join(sorted(_TRIAL_KEYS))}")
-        field, ok, expected = _TRIAL_KEYS[key]
-        if not ok(value):
-            raise SuiteError(f"{path}: trial.{key} = {value!r}: expected {expected}")
-        trial_kw[field] = value
+    trial_kw: dict[str, Any] = {"mode": mode, **_parse_table(data, "trial", _TRIAL_KEYS, path)}
     scene = SceneSpec(**scene_kw)
     if scene.camera_mount == "fixed" and "camera" not in scene_kw:
         scene = replace(scene, camera="azure-kinect")
