@@ -88,10 +88,10 @@ def bench_trials(trials: int, policy: str) -> None:
     from graspbench.results import load
     from graspbench.runner import run
 
-    print(f"\n## Trials ({policy}; {2 * trials} seed000-single and {trials} clutter-high trials per cell)")
+    print(f"\n## Trials ({policy}; {4 * trials} seed000-single and {trials} clutter-high trials per cell; worker start-up included)")
     print("| suite | workers | median wall s / trial | trials / min | real-time factor | success | peak RSS MiB (largest process) |")
     print("|---|---|---|---|---|---|---|")
-    for name, n in (("seed000-single", 2 * trials), ("clutter-high", trials)):
+    for name, n in (("seed000-single", 4 * trials), ("clutter-high", trials)):
         per_min = {}
         for workers in (1, 2):
             with tempfile.TemporaryDirectory() as out:
@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.only in (None, "render"):
         bench_render(5 if q else 20)
     if a.only in (None, "trials"):
-        bench_trials(6 if q else 20, a.policy)
+        bench_trials(6 if q else 30, a.policy)
     return 0
 
 
