@@ -11,7 +11,7 @@ from pathlib import Path
 def _cmd_objects(args) -> int:
     from graspbench.objects import get_object_set, objects_table
 
-    rows = objects_table(get_object_set(args.set))
+    rows = objects_table(get_object_set(args.set, scale=args.scale, density_kg_m3=args.density))
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
@@ -166,6 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("objects", help="list the object library")
     s.add_argument("--json", action="store_true")
     s.add_argument("--set", default="builtin", help="'builtin' or a folder of OBJ/STL/PLY/GLB meshes")
+    s.add_argument("--scale", type=float, default=1.0, help="metres per mesh unit of a folder (0.001 for mm)")
+    s.add_argument("--density", type=float, default=500.0, help="kg/m^3 for the masses of a folder's meshes")
     s.set_defaults(func=_cmd_objects)
 
     s = sub.add_parser("suites", help="list the suite files in scenes/")
@@ -215,7 +217,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, LookupError, FileNotFoundError, FileExistsError, RuntimeError) as exc:
+        # bad input (a broken mesh, a bad suite, an unknown policy, ...): one clear line, no traceback
+        print(f"graspbench {args.command}: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

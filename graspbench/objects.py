@@ -25,6 +25,7 @@ with a :class:`GraspabilityWarning` (they stay in the set; a trial on them will 
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import os
@@ -749,12 +750,21 @@ def load_object_set(
     }
 
 
-def get_object_set(name_or_path: str) -> dict[str, ObjectModel]:
-    """"builtin" -> :func:`builtin_library`; a directory path -> :func:`load_object_set`."""
+@functools.lru_cache(maxsize=8)
+def _object_set_cached(path: str, stamp: tuple, scale: float, density_kg_m3: float) -> dict[str, ObjectModel]:
+    return load_object_set(path, scale=scale, density_kg_m3=density_kg_m3)
+
+
+def get_object_set(name_or_path: str, *, scale: float = 1.0, density_kg_m3: float = 500.0) -> dict[str, ObjectModel]:
+    """"builtin" -> :func:`builtin_library`; a directory path -> :func:`load_object_set` (with
+    ``scale``: metres per mesh unit, and ``density_kg_m3``)."""
     if name_or_path == "builtin":
         return builtin_library()
-    if Path(name_or_path).is_dir():
-        return load_object_set(name_or_path)
+    path = Path(name_or_path)
+    if path.is_dir():
+        # cached per process: a run builds one scene per trial from the same folder
+        stamp = tuple(sorted((f.name, f.stat().st_mtime_ns, f.stat().st_size) for f in path.iterdir() if f.is_file()))
+        return _object_set_cached(str(path.resolve()), stamp, float(scale), float(density_kg_m3))
     raise ValueError(f"unknown object set {name_or_path!r}: use 'builtin' or a directory of mesh files")
 
 

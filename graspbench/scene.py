@@ -58,7 +58,9 @@ class SceneSpec:
     camera_mount: str = "wrist"  # "wrist" (eye-in-hand) or "fixed" (eye-to-hand)
     # fixed camera: position relative to the workspace centre (m), looking at the centre
     fixed_camera_offset: tuple[float, float, float] = (0.42, 0.0, 0.50)
-    object_set: str = "builtin"
+    object_set: str = "builtin"  # or a folder of OBJ/STL/PLY/GLB meshes
+    object_scale: float = 1.0  # metres per mesh unit of a user folder (0.001 for millimetres)
+    object_density_kg_m3: float = 500.0  # mass of user meshes = density x volume
     categories: tuple[str, ...] | None = None
     object_names: tuple[str, ...] | None = None
     n_objects: tuple[int, int] = (1, 1)  # inclusive range, drawn per seed
@@ -375,7 +377,8 @@ def sample_layout(spec: SceneSpec, objects: list[ObjectModel], rng: np.random.Ge
 def choose_objects(spec: SceneSpec, rng: np.random.Generator) -> list[ObjectModel]:
     from graspbench.objects import get_object_set, select
 
-    library = select(get_object_set(spec.object_set), categories=spec.categories, names=spec.object_names)
+    library = select(get_object_set(spec.object_set, scale=spec.object_scale, density_kg_m3=spec.object_density_kg_m3),
+                     categories=spec.categories, names=spec.object_names)
     names = sorted(library)
     lo_n, hi_n = spec.n_objects
     n = int(rng.integers(lo_n, hi_n + 1))

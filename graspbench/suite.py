@@ -3,7 +3,8 @@
 A suite has four tables, every key optional except ``[suite] name``::
 
     [suite]        name, description, mode ("single" | "clutter")
-    [scene]        arm, camera, camera_mount, object_set, categories, objects, n_objects,
+    [scene]        arm, camera, camera_mount, object_set, object_scale, object_density_kg_m3,
+                   categories, objects, n_objects,
                    layout, orientation, min_spacing_m, workspace_size_m, fixed_camera_offset_m
     [depth_noise]  model ("none" | "dex" | "kinect"), edge_holes, ... (see depth_noise.DepthNoise)
     [trial]        lift_height_m, hold_s, pregrasp_height_m, max_candidates, slip_tol_m,
@@ -57,6 +58,8 @@ _SCENE_KEYS: dict[str, tuple[str, Any, str]] = {
     "camera": ("camera", lambda v: v in ("d435i", "azure-kinect"), "'d435i' or 'azure-kinect'"),
     "camera_mount": ("camera_mount", lambda v: v in ("wrist", "fixed"), "'wrist' or 'fixed'"),
     "object_set": ("object_set", lambda v: isinstance(v, str) and v != "", "'builtin' or a folder of meshes"),
+    "object_scale": ("object_scale", lambda v: _num(v) and 1e-5 <= v <= 10, "metres per mesh unit, e.g. 0.001 for millimetres"),
+    "object_density_kg_m3": ("object_density_kg_m3", lambda v: _num(v) and 10 <= v <= 20000, "a density in kg/m^3, 10-20000"),
     "categories": ("categories", lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v), "a list of category names"),
     "objects": ("object_names", lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v) and v, "a non-empty list of object names"),
     "n_objects": ("n_objects", lambda v: (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 30)
@@ -141,6 +144,13 @@ def parse_suite(data: dict, path: str = "<suite>") -> Suite:
     if mode not in ("single", "clutter"):
         raise SuiteError(f"{path}: suite.mode must be 'single' or 'clutter', got {mode!r}")
     scene_kw = _parse_table(data, "scene", _SCENE_KEYS, path)
+    if scene_kw.get("object_set", "builtin") != "builtin":
+        folder = Path(scene_kw["object_set"]).expanduser()
+        if not folder.is_absolute() and Path(path).parent.joinpath(folder).is_dir():
+            folder = Path(path).parent / folder  # relative to the suite file
+        if not folder.is_dir():
+            raise SuiteError(f"{path}: scene.object_set = {scene_kw['object_set']!r}: expected 'builtin' or a folder of meshes")
+        scene_kw["object_set"] = str(folder.resolve())
     if "n_objects" in scene_kw and isinstance(scene_kw["n_objects"], int):
         scene_kw["n_objects"] = (scene_kw["n_objects"], scene_kw["n_objects"])
     noise = _check_table(data, "depth_noise", path)

@@ -59,3 +59,10 @@ def test_render_trial_writes_keyframes(tmp_path, capsys):
     assert rec["policy"] == "oracle"
     for name in ("observation", "approach", "close", "lift", "place", "keyframes"):
         assert cv2.imread(str(tmp_path / f"{name}.png")) is not None, name
+
+
+def test_broken_user_mesh_is_one_clear_line(tmp_path, capsys):
+    (tmp_path / "bad.stl").write_text("not a mesh")
+    assert main(["objects", "--set", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.stl" in err and "Traceback" not in err
