@@ -16,7 +16,6 @@ import mujoco
 import numpy as np
 
 from graspbench.scene import SceneSpec, ik_model
-from graspbench.transforms import rotation_angle
 
 MIN_JERK_PEAK_VEL = 1.875  # peak / mean velocity of a minimum-jerk profile
 MIN_JERK_PEAK_ACC = 5.7735  # peak acceleration x T^2 / distance
@@ -120,12 +119,6 @@ def sample_path(q_points: np.ndarray, duration: float, dt: float) -> np.ndarray:
     return np.column_stack([np.interp(x, cum, q_points[:, j]) for j in range(q_points.shape[1])])
 
 
-def yaw_closest(R_target_fn, yaw: float, q_ref_yaw: float) -> float:
-    """A parallel-jaw grasp at yaw and yaw + pi is the same grasp: pick the one nearer q_ref."""
-    alts = [yaw, yaw + np.pi, yaw - np.pi]
-    return min(alts, key=lambda a: abs(np.angle(np.exp(1j * (a - q_ref_yaw)))))
-
-
 def top_down_rotation(yaw: float) -> np.ndarray:
     """TCP rotation for a top-down grasp: z down, closing axis x at ``yaw`` about world z."""
     c, s = np.cos(yaw), np.sin(yaw)
@@ -133,7 +126,3 @@ def top_down_rotation(yaw: float) -> np.ndarray:
     z = np.array([0.0, 0.0, -1.0])
     y = np.cross(z, x)
     return np.column_stack([x, y, z])
-
-
-def orientation_error(R_a: np.ndarray, R_b: np.ndarray) -> float:
-    return rotation_angle(R_a.T @ R_b)

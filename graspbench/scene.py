@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import mujoco
@@ -35,6 +35,9 @@ if TYPE_CHECKING:
 TABLE_HEIGHT = 0.0  # world z of the table top (m)
 TABLE_THICKNESS = 0.04
 LAYOUTS = ("scattered", "pile", "packed")
+# MuJoCo counts these and silently resets a diverged state: any of them means "unstable"
+DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                       mujoco.mjtWarning.mjWARN_BADQVEL)
 CENTRE_MARGIN_M = 0.03  # object centres are laid out at least this far inside the workspace edge
 
 # Eye-in-hand camera on the gripper housing, in the tool frame (z = approach, x = closing axis):
@@ -496,11 +499,9 @@ def settle(world: World, walls: bool = False) -> float:
 
 def check_valid(world: World, penetration_tol: float = 0.003) -> tuple[bool, str]:
     """All objects on the table, inside the workspace, at rest, no deep interpenetration."""
-    m, d, spec = world.model, world.data, world.spec
+    d, spec = world.data, world.spec
     lo, hi = spec.workspace_bounds()
-    diverged = any(d.warning[w].number > 0 for w in (mujoco.mjtWarning.mjWARN_BADQACC,
-                                                    mujoco.mjtWarning.mjWARN_BADQPOS,
-                                                    mujoco.mjtWarning.mjWARN_BADQVEL))
+    diverged = any(d.warning[w].number > 0 for w in DIVERGENCE_WARNINGS)
     if diverged or not np.all(np.isfinite(d.qpos)):
         return False, "simulation diverged while settling"
     margin = 0.03
@@ -554,6 +555,3 @@ def home_configuration(spec: SceneSpec) -> np.ndarray:
     """Joint angles (rad) of the home pose (see ``home_tcp_target``)."""
     return np.array(_home_cached(spec.arm, spec.camera, spec.camera_mount))
 
-
-def with_overrides(spec: SceneSpec, **kw) -> SceneSpec:
-    return replace(spec, **kw)

@@ -31,7 +31,7 @@ from graspbench.motion import IKSolver, MotionLimits, joint_move_duration, sampl
 from graspbench.observation import ObjectTruth, Observation
 from graspbench.policies.api import Policy
 from graspbench.record import TrialRecord
-from graspbench.scene import TABLE_HEIGHT, SceneSpec, World, build_world, object_speeds
+from graspbench.scene import DIVERGENCE_WARNINGS, TABLE_HEIGHT, SceneSpec, World, build_world, object_speeds
 from graspbench.transforms import rotation_angle
 
 
@@ -105,8 +105,6 @@ def object_truth(world: World, active_only: bool = True) -> tuple[ObjectTruth, .
 # ----------------------------------------------------------------------------- executor
 
 STAGES = ("approach", "close", "lift", "hold", "place", "return")
-_DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
-                        mujoco.mjtWarning.mjWARN_BADQVEL)
 
 
 class Executor:
@@ -135,7 +133,7 @@ class Executor:
         self.finger_now = self.d.ctrl[world.finger_actuators].copy()
         self.stage = "approach"
         self.stage_s = dict.fromkeys(STAGES, 0.0)
-        self._warnings0 = [int(self.d.warning[w].number) for w in _DIVERGENCE_WARNINGS]
+        self._warnings0 = [int(self.d.warning[w].number) for w in DIVERGENCE_WARNINGS]
         self._f6 = np.zeros(6)
 
     @property
@@ -175,7 +173,7 @@ class Executor:
         """Abort as ``sim_unstable`` on divergence (MuJoCo resets a diverged state silently and
         counts a warning; a reset must never pass as an ordinary miss)."""
         d = self.d
-        grown = [int(d.warning[w].number) > n0 for w, n0 in zip(_DIVERGENCE_WARNINGS, self._warnings0)]
+        grown = [int(d.warning[w].number) > n0 for w, n0 in zip(DIVERGENCE_WARNINGS, self._warnings0)]
         if any(grown):
             raise TrialAbort("sim_unstable", "the simulation diverged (MuJoCo warning: bad qacc/qpos/qvel)")
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or np.max(np.abs(d.qvel)) > 200:

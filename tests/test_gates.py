@@ -4,7 +4,6 @@ These run full paired comparisons (about a minute on 2 cores). Every number is m
 from the simulated state; nothing is assumed.
 """
 
-import pytest
 
 from graspbench.results import load
 from graspbench.runner import run

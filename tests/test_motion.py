@@ -1,6 +1,5 @@
 """IK over the workspace, trajectory timing and joint tracking of the position servos."""
 
-import mujoco
 import numpy as np
 import pytest
 

@@ -93,7 +93,7 @@ class OraclePolicy(Policy):
             R = quat_to_mat(ob.quat_wxyz)
             world_pts.append(object_points(ob.parts) @ R.T + ob.position)
         scored: list[tuple[float, PoseGrasp]] = []
-        for k, (ob, pts) in enumerate(zip(truth, world_pts)):
+        for k, pts in enumerate(world_pts):
             com = pts.mean(0)
             if np.any(com[:2] < lo[:2] - WORKSPACE_MARGIN_M) or np.any(com[:2] > hi[:2] + WORKSPACE_MARGIN_M):
                 continue
