@@ -23,6 +23,8 @@ demo: setup
 	$(GB) table runs/demo --format md --out results/$(DEMO_SUITE).md --plot results/$(DEMO_SUITE).png \
 		--calibration results/$(DEMO_SUITE)-calibration.png
 	$(GB) table runs/demo --detail --format md --out results/$(DEMO_SUITE)-detail.md
+	$(GB) table runs/demo --by-category --format md --out results/$(DEMO_SUITE)-categories.md
+	$(GB) compare runs/demo oracle centroid-pca | tee results/$(DEMO_SUITE)-mcnemar.txt
 	cp runs/demo/manifest.json results/$(DEMO_SUITE)-manifest.json
 
 test: setup

@@ -1,4 +1,4 @@
-"""The ``graspbench`` command line: objects, suites, policies, scene, run, table, render-trial."""
+"""The ``graspbench`` command line: objects, suites, policies, scene, run, table, compare, render-trial."""
 
 from __future__ import annotations
 
@@ -93,13 +93,18 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_table(args) -> int:
-    from graspbench.report import detail_table, results_table
+    from graspbench.report import category_table, detail_table, results_table
     from graspbench.results import load
 
     df = load(args.dir)
     if args.suite:
         df = df[df["suite"] == args.suite]
-    text = detail_table(df, fmt=args.format) if args.detail else results_table(df, style=args.style, fmt=args.format)
+    if args.by_category:
+        text = category_table(df, fmt=args.format)
+    elif args.detail:
+        text = detail_table(df, fmt=args.format)
+    else:
+        text = results_table(df, style=args.style, fmt=args.format)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text + ("\n" if not text.endswith("\n") else ""))
@@ -114,6 +119,18 @@ def _cmd_table(args) -> int:
 
         plot_calibration(df, args.calibration)
         print(f"wrote {args.calibration}", file=sys.stderr)
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    from graspbench.metrics import paired_comparison
+    from graspbench.results import load
+
+    r = paired_comparison(load(args.dir), args.policy_a, args.policy_b)
+    a, b = args.policy_a, args.policy_b
+    print(f"{a}: {r['rate_a'] * 100:.1f}%  {b}: {r['rate_b'] * 100:.1f}%  on {r['n']} paired trials")
+    print(f"only {a} succeeded: {r['b10']}   only {b} succeeded: {r['b01']}")
+    print(f"exact McNemar p = {r['p_value']:.4g}")
     return 0
 
 
@@ -199,11 +216,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--style", default="seed000", choices=["seed000"])
     s.add_argument("--format", default="md", choices=["md", "csv", "latex"])
     s.add_argument("--detail", action="store_true", help="CI, median cycle, failure counts")
+    s.add_argument("--by-category", action="store_true", help="success per object category")
     s.add_argument("--suite", help="only rows of this suite")
     s.add_argument("--out", help="also write the table to this file")
     s.add_argument("--plot", help="also write a summary plot (PNG)")
     s.add_argument("--calibration", help="also write a reliability diagram of confidence vs success (PNG)")
     s.set_defaults(func=_cmd_table)
+
+    s = sub.add_parser("compare", help="exact McNemar test of two policies on the same trials")
+    s.add_argument("dir")
+    s.add_argument("policy_a")
+    s.add_argument("policy_b")
+    s.set_defaults(func=_cmd_compare)
 
     s = sub.add_parser("render-trial", help="keyframes (PNG) of one trial")
     s.add_argument("--suite", required=True)

@@ -134,6 +134,24 @@ def detail_table(df: pd.DataFrame, fmt: str = "md", confidence: float = 0.95) ->
 # --------------------------------------------------------------------------- plots
 
 
+def category_table(df: pd.DataFrame, fmt: str = "md") -> str:
+    """Success per object category: one row per policy, "rate % (k/n)" per category."""
+    from graspbench.metrics import per_category
+
+    pc = per_category(df)
+    pc = pc[pc["category"].astype(str) != ""]
+    cats = sorted(pc["category"].unique())
+    rows = []
+    for policy, g in pc.groupby("policy", sort=True):
+        row = {"Algorithm": policy}
+        for c in cats:
+            hit = g[g["category"] == c]
+            row[c] = "-" if hit.empty else f"{hit['success_rate'].iloc[0] * 100:.0f}% ({int(hit['successes'].iloc[0])}/{int(hit['n'].iloc[0])})"
+        rows.append(row)
+    table = pd.DataFrame(rows, columns=["Algorithm", *cats])
+    return _render(table, fmt, text_cols=["Algorithm"])
+
+
 def _new_figure(width_in: float, height_in: float):
     """A Figure bound to its own Agg canvas (no pyplot, no global backend change)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg

@@ -302,6 +302,9 @@ def attempt_grasp(world: World, policy: Policy, renderer: RGBDRenderer, params: 
         ex.stage = "return"
         ex.move_joints(world.home_q)
     world.last_lifted = None
+    remaining = [ob for ob in world.objects if not ob.removed]
+    if len(remaining) == 1:  # the record names the object even when no grasp is executed
+        rec.object, rec.category = remaining[0].model.name, remaining[0].model.category
     t0 = time.perf_counter()
     obs = observe(world, policy, renderer, noise_rng)
     t1 = time.perf_counter()

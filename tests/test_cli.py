@@ -66,3 +66,17 @@ def test_broken_user_mesh_is_one_clear_line(tmp_path, capsys):
     assert main(["objects", "--set", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "bad.stl" in err and "Traceback" not in err
+
+
+def test_category_table_and_compare(small_run, capsys):
+    assert main(["table", str(small_run), "--by-category"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("| Algorithm |") and "oracle" in text and "/" in text
+    # single-object trials name their object and category on every record, failures included
+    from graspbench.results import load
+
+    df = load(small_run)
+    assert (df["category"] != "").all()
+    assert main(["compare", str(small_run), "oracle", "random"]) == 0
+    out = capsys.readouterr().out
+    assert "McNemar p =" in out and "4 paired trials" in out
