@@ -55,7 +55,8 @@ def test_min_jerk_profile_and_duration_bounds():
 def test_position_servos_track_under_a_millimetre():
     """Steady-state flange error < 1 mm after a move, with gravity compensation and servo gains."""
     from graspbench.scene import SceneSpec
-    from graspbench.trial import Executor, TrialParams
+    from graspbench.executor import Executor
+    from graspbench.trial import TrialParams
     from tests.helpers import single_box_world
 
     for arm, mount in (("ur5", "wrist"), ("rm65", "fixed")):

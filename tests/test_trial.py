@@ -166,7 +166,7 @@ def test_rm65_perfect_grasp_succeeds():
 
 
 def test_divergence_is_sim_unstable_not_a_miss():
-    from graspbench.trial import Executor, TrialAbort
+    from graspbench.executor import Executor, TrialAbort
 
     world = single_box_world()
     ex = Executor(world, TrialParams())

@@ -1,0 +1,201 @@
+"""Execution: joint targets every physics step, contact monitoring, the gripper's close and open.
+
+An ``Executor`` drives one world through the motions of an attempt. Every physics step adds its
+duration to the current stage (``stage_s``), so ``motion_s`` is exactly the simulated time spent,
+an abort included. It raises ``TrialAbort`` with a failure name for what a real cell would stop
+on: hard contact of the hand with the table (``collision``), an IK failure along a straight line
+(``unreachable``), and a diverged simulation (``sim_unstable``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+from graspbench.gripper import closed_target, finger_target_for_width
+from graspbench.motion import IKSolver, joint_move_duration, sample_path
+from graspbench.scene import DIVERGENCE_WARNINGS, World
+
+if TYPE_CHECKING:
+    from graspbench.trial import TrialParams
+
+PAD_CONTACT_MIN_FORCE_N = 1.0  # a pad "presses" an object with at least this normal force
+
+
+class TrialAbort(Exception):
+    def __init__(self, failure: str, detail: str = ""):
+        super().__init__(detail or failure)
+        self.failure, self.detail = failure, detail
+
+
+STAGES = ("approach", "close", "lift", "hold", "place", "return")
+
+
+class Executor:
+    """Runs motions on a world: joint targets each physics step, contact monitoring.
+
+    Every physics step adds its time to the current ``stage`` in ``stage_s`` and moves
+    ``q_now`` (the commanded joint targets), so an abort part-way through a motion keeps both
+    the simulated time spent and where the arm was sent.
+    """
+
+    def __init__(self, world: World, params: TrialParams):
+        self.world, self.params = world, params
+        self.m, self.d = world.model, world.data
+        self.dt = self.m.opt.timestep
+        self.ik = IKSolver(world.spec)
+        self.arm = world.spec.arm_spec()
+        self.gripper = world.spec.gripper
+        self.pad_geoms = (self.m.geom("pad_left").id, self.m.geom("pad_right").id)
+        self.table_geom = self.m.geom("table").id
+        object_bodies = {ob.body_id for ob in world.objects}
+        robot = [g for g in range(self.m.ngeom)
+                 if self.m.geom_bodyid[g] != 0 and self.m.geom_bodyid[g] not in object_bodies]
+        self._robot_mask = np.zeros(self.m.ngeom, dtype=bool)
+        self._robot_mask[robot] = True
+        self.q_now = self.d.qpos[world.arm_qpos_adr].copy()  # start from where the arm really is
+        self.finger_now = self.d.ctrl[world.finger_actuators].copy()
+        self.stage = "approach"
+        self.stage_s = dict.fromkeys(STAGES, 0.0)
+        self._warnings0 = [int(self.d.warning[w].number) for w in DIVERGENCE_WARNINGS]
+        self._f6 = np.zeros(6)
+
+    @property
+    def clock(self) -> float:
+        """Simulated seconds since this executor started."""
+        return float(sum(self.stage_s.values()))
+
+    # -- primitive stepping
+    def run(self, q_targets: np.ndarray, finger_targets: np.ndarray | None = None, watch_table: bool = False) -> float:
+        """Track ``q_targets`` (steps x 6), one row per physics step. Returns simulated seconds."""
+        d, m, w = self.d, self.m, self.world
+        n = len(q_targets)
+        for i in range(n):
+            d.ctrl[w.arm_actuators] = q_targets[i]
+            self.q_now = q_targets[i]
+            if finger_targets is not None:
+                d.ctrl[w.finger_actuators] = finger_targets[i]
+                self.finger_now = finger_targets[i]
+            mujoco.mj_step(m, d)
+            self.stage_s[self.stage] += self.dt
+            if watch_table and i % 5 == 0:
+                self._check_table_collision()
+            if i % 100 == 99:
+                self._check_stable()
+        self.q_now = np.array(self.q_now, dtype=float)
+        self.finger_now = np.array(self.finger_now, dtype=float)
+        self._check_stable()
+        return n * self.dt
+
+    def wait(self, seconds: float, fingers: np.ndarray | None = None) -> float:
+        steps = max(1, int(round(seconds / self.dt)))
+        q = np.repeat(self.q_now[None], steps, axis=0)
+        f = None if fingers is None else np.repeat(np.asarray(fingers)[None], steps, axis=0)
+        return self.run(q, f)
+
+    def _check_stable(self) -> None:
+        """Abort as ``sim_unstable`` on divergence (MuJoCo resets a diverged state silently and
+        counts a warning; a reset must never pass as an ordinary miss)."""
+        d = self.d
+        grown = [int(d.warning[w].number) > n0 for w, n0 in zip(DIVERGENCE_WARNINGS, self._warnings0)]
+        if any(grown):
+            raise TrialAbort("sim_unstable", "the simulation diverged (MuJoCo warning: bad qacc/qpos/qvel)")
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or np.max(np.abs(d.qvel)) > 200:
+            raise TrialAbort("sim_unstable", "state diverged")
+
+    def _check_table_collision(self) -> None:
+        d = self.d
+        if d.ncon == 0:
+            return
+        g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
+        hits = np.nonzero(((g1 == self.table_geom) & self._robot_mask[g2]) | ((g2 == self.table_geom) & self._robot_mask[g1]))[0]
+        for i in hits:
+            mujoco.mj_contactForce(self.m, d, int(i), self._f6)
+            if abs(self._f6[0]) > self.params.collision_force_n:
+                raise TrialAbort("collision", f"hand hit the table with {abs(self._f6[0]):.0f} N")
+
+    # -- motions
+    def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        i = self.m.site("tcp").id
+        return self.d.site_xpos[i].copy(), self.d.site_xmat[i].reshape(3, 3).copy()
+
+    def move_joints(self, q_goal: np.ndarray, cart_speed: float | None = None, accel: float | None = None,
+                    fingers: np.ndarray | None = None, watch_table: bool = False) -> float:
+        p0, _ = self.ik.frame_pose(self.q_now)
+        p1, _ = self.ik.frame_pose(q_goal)
+        T = joint_move_duration(self.q_now, q_goal, self.arm.velocity_limits, self.params.motion,
+                                cart_dist=float(np.linalg.norm(p1 - p0)), cart_speed=cart_speed, accel=accel)
+        path = sample_path(np.vstack([self.q_now, q_goal]), T, self.dt)
+        f = None
+        if fingers is not None:
+            f = np.linspace(self.finger_now, fingers, len(path))
+        return self.run(path, f, watch_table=watch_table)
+
+    def move_line(self, p_goal: np.ndarray, R: np.ndarray, speed: float, accel: float | None = None,
+                  watch_table: bool = False) -> float:
+        """Straight TCP line (IK every 5 mm), minimum-jerk along it."""
+        p0, _ = self.ik.frame_pose(self.q_now)
+        dist = float(np.linalg.norm(p_goal - p0))
+        n = max(2, int(math.ceil(dist / 0.005)) + 1)
+        qs = [self.q_now]
+        for s in np.linspace(0, 1, n)[1:]:
+            q = self.ik.solve(p0 + s * (p_goal - p0), R, qs[-1], tol_m=2e-4, tol_rad=2e-3, max_iters=50)
+            if q is None:
+                raise TrialAbort("unreachable", "straight-line IK failed")
+            qs.append(q)
+        T = joint_move_duration(self.q_now, qs[-1], self.arm.velocity_limits, self.params.motion,
+                                cart_dist=dist, cart_speed=speed, accel=accel)
+        return self.run(sample_path(np.array(qs), T, self.dt), watch_table=watch_table)
+
+    def close_gripper(self) -> float:
+        """Ramp both finger targets past "closed" at the closing speed until the fingers stall."""
+        g, w, d = self.gripper, self.world, self.d
+        start = self.finger_now.copy()
+        goal = closed_target(g)
+        per_finger_speed = g.closing_speed_m_s / 2
+        steps_max = int(round(self.params.close_max_s / self.dt))
+        dofs = self._finger_dofs()
+        t0 = self.clock
+        still = 0
+        for i in range(steps_max):
+            target = np.minimum(start + per_finger_speed * (i + 1) * self.dt, goal)
+            self.run(self.q_now[None], target[None])
+            if np.all(target >= goal):
+                v = np.abs(d.qvel[dofs])
+                still = still + 1 if np.all(v < 0.002) else 0
+                if still > int(0.05 / self.dt):
+                    break
+            elif i * self.dt > 0.1:
+                pos = d.qpos[w.finger_qpos_adr]
+                if np.all(target - pos > 0.004) and np.all(np.abs(d.qvel[dofs]) < 0.002):
+                    # both fingers stalled on an object: let the squeeze build up, then stop ramping
+                    self.wait(0.15, fingers=np.full(2, goal))
+                    break
+        return self.clock - t0
+
+    def _finger_dofs(self) -> list[int]:
+        return [self.m.jnt_dofadr[self.m.joint(f"finger_{s}").id] for s in ("left", "right")]
+
+    def open_gripper(self, width: float | None = None) -> float:
+        target = finger_target_for_width(self.gripper.stroke_m if width is None else width, self.gripper)
+        steps = max(1, int(round(self.params.open_s / self.dt)))
+        f = np.linspace(self.finger_now, np.full(2, target), steps)
+        return self.run(np.repeat(self.q_now[None], steps, axis=0), f)
+
+    # -- contact queries
+    def pad_contacts(self, min_force_n: float = PAD_CONTACT_MIN_FORCE_N) -> tuple[set[int], set[int]]:
+        """Bodies pressed by the left and by the right pad (normal force >= ``min_force_n``)."""
+        d, m = self.d, self.m
+        left, right = set(), set()
+        for i in range(d.ncon):
+            g1, g2 = int(d.contact.geom1[i]), int(d.contact.geom2[i])
+            for pad, bag in ((self.pad_geoms[0], left), (self.pad_geoms[1], right)):
+                if pad not in (g1, g2):
+                    continue
+                mujoco.mj_contactForce(m, d, i, self._f6)
+                if abs(self._f6[0]) >= min_force_n:
+                    bag.add(int(m.geom_bodyid[g2 if g1 == pad else g1]))
+        return left, right
