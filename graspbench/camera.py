@@ -119,6 +119,14 @@ class RGBDRenderer:
 
     def __init__(self, model: mujoco.MjModel, spec: CameraSpec, camera: str):
         self.model, self.spec, self.camera = model, spec, camera
+        off_w, off_h = model.vis.global_.offwidth, model.vis.global_.offheight
+        if spec.width > off_w or spec.height > off_h:
+            raise ValueError(f"{spec.name}: {spec.width}x{spec.height} exceeds the model's offscreen buffer "
+                             f"{off_w}x{off_h} (visual/global offwidth, offheight)")
+        fovy = float(model.cam_fovy[model.camera(camera).id])
+        if abs(fovy - spec.render_fovy_deg) > 1e-3:
+            raise ValueError(f"camera {camera!r} has fovy {fovy:.4f} deg in the model, the spec renders "
+                             f"{spec.render_fovy_deg:.4f} deg: intrinsics would not match the image")
         _shared_gl_context()
         self._scene = mujoco.MjvScene(model, maxgeom=10000)
         self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)

@@ -17,7 +17,7 @@ import numpy as np
 
 from graspbench.gripper import closed_target, finger_target_for_width
 from graspbench.motion import IKSolver, joint_move_duration, sample_path
-from graspbench.scene import DIVERGENCE_WARNINGS, World
+from graspbench.scene import World, diverged
 
 if TYPE_CHECKING:
     from graspbench.trial import TrialParams
@@ -60,7 +60,6 @@ class Executor:
         self.finger_now = self.d.ctrl[world.finger_actuators].copy()
         self.stage = "approach"
         self.stage_s = dict.fromkeys(STAGES, 0.0)
-        self._warnings0 = [int(self.d.warning[w].number) for w in DIVERGENCE_WARNINGS]
         self._f6 = np.zeros(6)
 
     @property
@@ -100,8 +99,7 @@ class Executor:
         """Abort as ``sim_unstable`` on divergence (MuJoCo resets a diverged state silently and
         counts a warning; a reset must never pass as an ordinary miss)."""
         d = self.d
-        grown = [int(d.warning[w].number) > n0 for w, n0 in zip(DIVERGENCE_WARNINGS, self._warnings0)]
-        if any(grown):
+        if diverged(d):
             raise TrialAbort("sim_unstable", "the simulation diverged (MuJoCo warning: bad qacc/qpos/qvel)")
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or np.max(np.abs(d.qvel)) > 200:
             raise TrialAbort("sim_unstable", "state diverged")
@@ -115,6 +113,7 @@ class Executor:
         for i in hits:
             mujoco.mj_contactForce(self.m, d, int(i), self._f6)
             if abs(self._f6[0]) > self.params.collision_force_n:
+                self._check_stable()  # a reset diverged state can throw the arm into the table
                 raise TrialAbort("collision", f"hand hit the table with {abs(self._f6[0]):.0f} N")
 
     # -- motions

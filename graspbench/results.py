@@ -341,6 +341,18 @@ class ResultStore:
         _atomic_write_bytes(self.manifest_path, (text + "\n").encode("utf-8"))
         return json.loads(text)
 
+    def record_resume(self, info: dict) -> dict[str, Any]:
+        """Append ``info`` (plus the code's git state and a UTC time) to the manifest's
+        ``resumes`` list, keeping the original run's config and provenance."""
+        manifest = self.read_manifest()
+        entry = dict(info)
+        entry["git"] = _git_state(Path(__file__).resolve().parent)
+        entry["utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        manifest.setdefault("resumes", []).append(entry)
+        text = json.dumps(manifest, indent=2, sort_keys=False, default=str)
+        _atomic_write_bytes(self.manifest_path, (text + "\n").encode("utf-8"))
+        return manifest
+
     def read_manifest(self) -> dict[str, Any]:
         """Read manifest.json (FileNotFoundError if the run never wrote one)."""
         return json.loads(self.manifest_path.read_text(encoding="utf-8"))

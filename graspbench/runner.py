@@ -99,22 +99,37 @@ def run(suite: str, policies: list[str], trials: int, seed: int = 0, workers: in
     labels = {p: policy_label(p) for p in policies}
     if len(set(labels.values())) < len(labels):
         raise ValueError(f"two policies share a record name: {labels}; give each class its own `name`")
-    if resume and (out / "manifest.json").exists():
+    config = {
+        "suite": suite_obj.name, "suite_path": suite_obj.path, "policies": [labels[p] for p in policies],
+        "policy_specs": policies, "trials": trials, "seed": seed,
+        "scene": _jsonable(asdict(suite_obj.scene)), "trial": _jsonable(asdict(suite_obj.trial)),
+    }
+    resuming = resume and (out / "manifest.json").exists()
+    if resuming:
         old = store.read_manifest().get("config", {})
-        for key, now in (("suite", suite_obj.name), ("seed", seed)):
-            if key in old and old[key] != now:
-                raise ValueError(f"--resume: {out} holds a run with {key} = {old[key]!r}, not {now!r}")
+        for key in ("suite", "seed", "scene", "trial"):
+            if key in old and old[key] != config[key]:
+                raise ValueError(f"--resume: {out} holds a run whose {key} differs from this one "
+                                 f"({old[key]!r} vs {config[key]!r}); use another --out")
     done = store.done_keys() if resume else set()
     tasks = [Task(suite, p, k, seed) for k in range(trials) for p in policies
              if (trial_id(suite_obj.name, seed, k), labels[p]) not in done]
     workers = workers if workers is not None else (os.cpu_count() or 1)
     workers = max(1, min(workers, len(tasks) or 1))
-    store.write_manifest({
-        "suite": suite_obj.name, "suite_path": suite_obj.path, "policies": [labels[p] for p in policies],
-        "policy_specs": policies, "trials": trials, "seed": seed, "workers": workers,
-        "scene": _jsonable(asdict(suite_obj.scene)), "trial": _jsonable(asdict(suite_obj.trial)),
-        "resumed": bool(resume and done),
-    })
+    if resuming:
+        store.record_resume({"policies": config["policies"], "trials": trials, "workers": workers,
+                             "tasks_left": len(tasks)})
+    else:
+        store.write_manifest({**config, "workers": workers})
+
+    def record(task: Task, rows: list[dict]) -> None:
+        for row in rows:
+            store.append(row)
+        bar.update(1)
+
+    def error(task: Task, exc: BaseException) -> list[dict]:
+        return [_error_row(task, suite_obj, labels[task.policy], exc)]
+
     bar = _progress(len(tasks), progress, f"{suite_obj.name}")
     try:
         if workers == 1:
@@ -123,33 +138,10 @@ def run(suite: str, policies: list[str], trials: int, seed: int = 0, workers: in
                 try:
                     rows = execute_task(t)
                 except Exception as exc:
-                    rows = [_error_row(t, suite_obj, labels[t.policy], exc)]
-                for row in rows:
-                    store.append(row)
-                bar.update(1)
+                    rows = error(t, exc)
+                record(t, rows)
         else:
-            ctx = mp.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as pool:
-                pending = {}
-                it = iter(tasks)
-                for t in _take(it, workers * 2):
-                    pending[pool.submit(execute_task, t)] = t
-                while pending:
-                    finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                    for f in finished:
-                        task = pending.pop(f)
-                        try:
-                            rows = f.result()
-                        except BrokenProcessPool:
-                            raise RuntimeError(f"a worker process died; the finished trials are in {out}: "
-                                               f"rerun with --resume to complete the run") from None
-                        except Exception as exc:  # a trial that crashed its worker's code: recorded
-                            rows = [_error_row(task, suite_obj, labels[task.policy], exc)]
-                        for row in rows:
-                            store.append(row)
-                        bar.update(1)
-                        for t in _take(it, 1):
-                            pending[pool.submit(execute_task, t)] = t
+            _run_pool(tasks, workers, record, error)
     finally:
         bar.close()
     try:
@@ -157,6 +149,59 @@ def run(suite: str, policies: list[str], trials: int, seed: int = 0, workers: in
     except Exception:  # parquet is a convenience copy; jsonl is the source of truth
         pass
     return out
+
+
+def _new_pool(workers: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_worker_init)
+
+
+def _run_pool(tasks: list[Task], workers: int, record, error) -> None:
+    """Run tasks on a process pool, ``record(task, rows)`` as each ends.
+
+    A worker that dies (a policy calling os._exit, a segfault, out of memory) breaks the whole
+    pool: the results already finished are recorded, the tasks that were in flight are re-run
+    one at a time in a fresh single-worker pool (the one that kills its worker again gets an
+    ``error`` row naming the exit), and the run goes on with a new pool.
+    """
+    queue = list(tasks)
+    while queue:
+        pool = _new_pool(workers)
+        pending: dict = {}
+        broken = False
+        try:
+            while (queue or pending) and not broken:
+                while queue and len(pending) < 2 * workers:
+                    t = queue.pop(0)
+                    pending[pool.submit(execute_task, t)] = t
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    task = pending.pop(f)
+                    try:
+                        rows = f.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        queue.insert(0, task)
+                        continue
+                    except Exception as exc:  # a trial whose code raised in the worker: recorded
+                        rows = error(task, exc)
+                    record(task, rows)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+        if broken:
+            suspects = list(pending.values()) + [t for t in queue[:1]]
+            queue = [t for t in queue if t not in suspects]
+            for task in dict.fromkeys(suspects):  # one at a time: find the task that kills its worker
+                solo = _new_pool(1)
+                try:
+                    rows = solo.submit(execute_task, task).result()
+                except BrokenProcessPool:
+                    rows = error(task, RuntimeError("the worker process died during this trial (os._exit, "
+                                                    "a crash or out of memory)"))
+                except Exception as exc:
+                    rows = error(task, exc)
+                finally:
+                    solo.shutdown(wait=True, cancel_futures=True)
+                record(task, rows)
 
 
 def _error_row(task: Task, suite, label: str, exc: BaseException) -> dict:

@@ -497,12 +497,19 @@ def settle(world: World, walls: bool = False) -> float:
     return t
 
 
+def diverged(data: mujoco.MjData) -> bool:
+    """True once MuJoCo has flagged (and silently reset) a diverged state in this data.
+
+    A valid world starts with no such warning (``check_valid``), so any count above zero
+    during its life means the simulation blew up at some point."""
+    return any(data.warning[w].number > 0 for w in DIVERGENCE_WARNINGS)
+
+
 def check_valid(world: World, penetration_tol: float = 0.003) -> tuple[bool, str]:
     """All objects on the table, inside the workspace, at rest, no deep interpenetration."""
     d, spec = world.data, world.spec
     lo, hi = spec.workspace_bounds()
-    diverged = any(d.warning[w].number > 0 for w in DIVERGENCE_WARNINGS)
-    if diverged or not np.all(np.isfinite(d.qpos)):
+    if diverged(d) or not np.all(np.isfinite(d.qpos)):
         return False, "simulation diverged while settling"
     margin = 0.03
     for ob in world.objects:

@@ -33,7 +33,7 @@ from graspbench.motion import MotionLimits, top_down_rotation
 from graspbench.observation import ObjectTruth, Observation
 from graspbench.policies.api import Policy
 from graspbench.record import TrialRecord
-from graspbench.scene import TABLE_HEIGHT, SceneSpec, World, build_world, object_speeds
+from graspbench.scene import TABLE_HEIGHT, SceneSpec, World, build_world, diverged, object_speeds
 from graspbench.transforms import rotation_angle
 
 
@@ -188,7 +188,7 @@ def attempt_grasp(world: World, policy: Policy, renderer: RGBDRenderer, params: 
             rec.detail = f"after the hold: {abort.failure}: {abort.detail}"[:300]
         else:
             rec.failure, rec.detail = abort.failure, abort.detail
-        _recover_home(ex, params, rec)
+        _recover_home(ex, params, abort.failure)
     _finish(ex, rec)
     return rec
 
@@ -332,9 +332,9 @@ def _place(ex: Executor, world: World, plan: dict, params: TrialParams) -> None:
     ex.open_gripper()
 
 
-def _recover_home(ex: Executor, params: TrialParams, rec: TrialRecord) -> None:
+def _recover_home(ex: Executor, params: TrialParams, failure: str) -> None:
     """After an abort: open, back off upwards, go home (the time counts in the cycle)."""
-    if rec.failure == "sim_unstable":
+    if failure == "sim_unstable":
         return
     try:
         ex.stage = "return"
@@ -399,8 +399,8 @@ def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_nam
                     break
                 rec = _safe_attempt(world, policy, renderer, params, TrialRecord(**base, attempt=k, n_objects=n_obj), noise_rng)
                 records.append(rec)
-                if rec.failure in ("no_grasp", "error", "sim_unstable"):
-                    break
+                if rec.failure in ("no_grasp", "error", "sim_unstable") or diverged(world.data):
+                    break  # (a blow-up after a successful hold ends the round too)
                 if rec.success and world.last_lifted is not None:
                     fails_in_row = 0
                     _remove_lifted(world, world.last_lifted)
@@ -459,6 +459,8 @@ def _settle_between_attempts(world: World, max_s: float = 1.0) -> None:
     chunk = int(round(0.1 / m.opt.timestep))
     for _ in range(int(round(max_s / 0.1))):
         mujoco.mj_step(m, d, nstep=chunk)
+        if diverged(d):
+            return  # the next attempt's executor reports it as sim_unstable
         lin, ang = object_speeds(world)
         if lin < 0.005 and ang < 0.05:
             break

@@ -74,3 +74,32 @@ def test_back_projection_lands_on_the_true_point(name):
         # compare against the true point on the top face under that pixel centre
         assert abs(X[2] - p[2]) < 2e-3
         assert np.linalg.norm(X[:2] - p[:2]) < 2e-3 + d / K[0, 0]  # within the 2 mm + half a pixel
+
+
+@pytest.mark.parametrize("name", sorted(SPECS))
+def test_image_is_not_mirrored(name):
+    """An object off the image centre appears where the intrinsics put it, in RGB and in depth."""
+    spec = SPECS[name]
+    world = single_box_world(spec, box_object(size=(0.03, 0.03, 0.08)), xy_offset=(0.06, 0.05), yaw=0.0)
+    cam = "wrist" if spec.camera_mount == "wrist" else "fixed"
+    r = RGBDRenderer(world.model, spec.camera_spec(), cam)
+    rgb, depth = r.render(world.data)
+    r.close()
+    T = camera_pose_cv(world.model, world.data, cam)
+    K = spec.camera_spec().intrinsics()
+    top = world.data.xpos[world.objects[0].body_id] + np.array([0, 0, 0.04])
+    u, v, d = project(K, T, top)[0]
+    u, v = int(round(u)), int(round(v))
+    H, W = depth.shape
+    assert abs(u - (W - 1) / 2) > 20 or abs(v - (H - 1) / 2) > 20  # really off-centre
+    assert abs(depth[v, u] - d) < 2e-3  # depth: the box top is at this pixel
+    mu, mv = W - 1 - u, H - 1 - v  # mirrored pixels see the table, not the box
+    assert abs(depth[v, mu] - d) > 0.02 or abs(depth[mv, u] - d) > 0.02
+    red = (rgb[..., 0].astype(int) - rgb[..., 1]) > 60  # the test box is red
+    assert red[v, u] and not red[mv, mu]
+
+
+def test_renderer_rejects_a_size_the_model_cannot_render():
+    world = single_box_world()
+    with pytest.raises(ValueError, match="offscreen buffer"):
+        RGBDRenderer(world.model, D435I.with_resolution(2000, 1500, crop=1400), "wrist")

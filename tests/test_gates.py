@@ -21,6 +21,8 @@ def _rates(tmp_path, suite, trials):
     ok = df[df.success]
     assert (ok.lift_m > 0.08).all() and (ok.slip_m < 0.01).all() and (ok.turn_deg < 15).all()
     assert (ok.failure == "").all() and (df[~df.success].failure != "").all()
+    # a broken harness must not hide behind the rates: no errors, no diverged simulations
+    assert not df.failure.isin(["error", "sim_unstable"]).any(), df[df.failure.isin(["error", "sim_unstable"])]
     return rates, df
 
 

@@ -9,7 +9,9 @@ import pytest
 from graspbench.results import load
 from graspbench.runner import run, trial_id, trial_seed
 
-COLS = ["trial_id", "policy", "seed", "success", "failure", "motion_s", "object"]
+COLS = ["trial_id", "policy", "seed", "attempt", "success", "failure", "motion_s", "object", "grasp_x", "grasp_y",
+        "grasp_z", "grasp_yaw", "grasp_width_m", "lift_m", "slip_m", "turn_deg", "approach_s", "close_s", "lift_s",
+        "hold_s", "place_s", "return_s", "candidates_tried"]
 
 
 def _key(df):
@@ -89,6 +91,7 @@ def test_clutter_removal_round_records_attempts(tmp_path):
     out = run("vgn-packed", ["oracle"], 2, seed=1, workers=1, out=tmp_path, progress=False)
     df = load(out)
     assert set(df["mode"]) == {"clutter"}
+    assert not df["failure"].isin(["error", "sim_unstable"]).any(), df[["failure", "detail"]]
     for tid, g in df.groupby("trial_id"):
         g = g.sort_values("attempt")
         assert list(g["attempt"]) == list(range(len(g)))
@@ -116,3 +119,55 @@ def test_resume_reruns_a_clutter_round_killed_part_way(tmp_path):
     assert resumed_before == len(ref) - 1
     run("vgn-packed", ["oracle"], 2, seed=3, workers=1, out=out, resume=True, progress=False)
     assert _key(load(out)).equals(ref)
+
+
+def test_clutter_rounds_identical_on_one_and_two_workers(tmp_path):
+    a = _key(load(run("vgn-pile", ["antipodal-depth"], 3, seed=5, workers=1, out=tmp_path / "a", progress=False)))
+    b = _key(load(run("vgn-pile", ["antipodal-depth"], 3, seed=5, workers=2, out=tmp_path / "b", progress=False)))
+    assert len(a) > 3 and a.equals(b)
+
+
+def test_resume_refuses_a_changed_suite(tmp_path):
+    suite = tmp_path / "s.toml"
+    suite.write_text('[suite]\nname = "s"\n[trial]\nhold_s = 2.0\n')
+    run(str(suite), ["random"], 1, out=tmp_path / "run", workers=1, progress=False)
+    suite.write_text('[suite]\nname = "s"\n[trial]\nhold_s = 1.0\n')
+    with pytest.raises(ValueError, match="trial differs"):
+        run(str(suite), ["random"], 2, out=tmp_path / "run", workers=1, resume=True, progress=False)
+    suite.write_text('[suite]\nname = "s"\n[trial]\nhold_s = 2.0\n')
+    run(str(suite), ["random"], 2, out=tmp_path / "run", workers=1, resume=True, progress=False)
+    man = json.loads((tmp_path / "run" / "manifest.json").read_text())
+    assert man["config"]["trials"] == 1 and len(man["resumes"]) == 1  # the original config is kept
+
+
+KILLER = """
+import os
+from graspbench.policies.random_policy import RandomPolicy
+
+class Killer(RandomPolicy):
+    name = "killer"
+
+    def reset(self, seed):
+        super().reset(seed)
+        self.seed = seed
+
+    def predict(self, observation):
+        if os.environ.get("GB_VICTIM") == str(self.seed):
+            os._exit(3)  # the worker process dies mid-trial, as on a segfault
+        return super().predict(observation)
+"""
+
+
+def test_a_trial_that_kills_its_worker_is_recorded_and_the_run_goes_on(tmp_path, monkeypatch):
+    from graspbench.trial import trial_seeds
+
+    victim = trial_seed(0, 2)
+    (tmp_path / "killer.py").write_text(KILLER)
+    monkeypatch.setenv("GB_VICTIM", str(trial_seeds(victim)[0]))  # spawned workers inherit it
+    out = run("seed000-single", [f"{tmp_path / 'killer.py'}:Killer"], 4, seed=0, workers=2, out=tmp_path / "run",
+              progress=False)
+    df = load(out)
+    assert len(df) == 4 and not df.duplicated(["trial_id"]).any()
+    dead = df[df["seed"] == victim]
+    assert list(dead["failure"]) == ["error"] and "worker process died" in dead["detail"].iloc[0]
+    assert (df[df["seed"] != victim]["failure"] != "error").all()

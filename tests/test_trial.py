@@ -259,3 +259,19 @@ def test_clutter_removal_removes_the_lifted_copy_not_its_twin():
     assert world.objects[1].removed and not world.objects[0].removed
     assert np.allclose(world.data.xpos[world.objects[0].body_id], before)
     assert world.data.xpos[world.objects[1].body_id][2] < -1.0
+
+
+def test_divergence_during_a_watched_approach_is_not_a_collision():
+    """A diverged state that MuJoCo resets throws the UR5 to q = 0, into the table: that is
+    sim_unstable, not the policy's collision."""
+    from graspbench.executor import Executor, TrialAbort
+
+    world = single_box_world()
+    ex = Executor(world, TrialParams())
+    ob = world.objects[0]
+    dof = world.model.jnt_dofadr[world.model.body_jntadr[ob.body_id]]
+    world.data.qvel[dof: dof + 3] = [1e12, 0, 0]
+    q = np.repeat(world.home_q[None], 300, axis=0)
+    with pytest.raises(TrialAbort) as info:
+        ex.run(q, watch_table=True)
+    assert info.value.failure == "sim_unstable"
