@@ -14,6 +14,17 @@ SPECS = {
 }
 
 
+def _capture(spec: SceneSpec, world):
+    """(rgb, depth, T_world_camera, K) of the suite camera in ``world``."""
+    cam = "wrist" if spec.camera_mount == "wrist" else "fixed"
+    r = RGBDRenderer(world.model, spec.camera_spec(), cam)
+    try:
+        rgb, depth = r.render(world.data)
+    finally:
+        r.close()
+    return rgb, depth, camera_pose_cv(world.model, world.data, cam), spec.camera_spec().intrinsics()
+
+
 def test_intrinsics_from_fov_and_resolution():
     # vertical FOV and resolution give the focal length; the crop keeps it
     assert D435I.focal_px == pytest.approx(240 / np.tan(np.radians(29)))
@@ -27,14 +38,9 @@ def test_intrinsics_from_fov_and_resolution():
 def test_table_plane_depth_within_a_millimetre(name):
     spec = SPECS[name]
     world = single_box_world(spec, box_object(size=(0.04, 0.04, 0.05)))
-    cam = "wrist" if spec.camera_mount == "wrist" else "fixed"
-    r = RGBDRenderer(world.model, spec.camera_spec(), cam)
-    rgb, depth = r.render(world.data)
-    r.close()
+    rgb, depth, T, K = _capture(spec, world)
     assert rgb.dtype == np.uint8 and rgb.shape == depth.shape + (3,)
     assert depth.dtype == np.float32
-    T = camera_pose_cv(world.model, world.data, cam)
-    K = spec.camera_spec().intrinsics()
     H, W = depth.shape
     vs, us = np.mgrid[0:H:7, 0:W:7]
     rays = np.linalg.solve(K, np.stack([us.ravel(), vs.ravel(), np.ones(us.size)]))  # camera frame, z = 1
@@ -59,12 +65,7 @@ def test_table_plane_depth_within_a_millimetre(name):
 def test_back_projection_lands_on_the_true_point(name):
     spec = SPECS[name]
     world = single_box_world(spec, box_object(size=(0.06, 0.06, 0.05)), yaw=0.0)
-    cam = "wrist" if spec.camera_mount == "wrist" else "fixed"
-    r = RGBDRenderer(world.model, spec.camera_spec(), cam)
-    _, depth = r.render(world.data)
-    r.close()
-    T = camera_pose_cv(world.model, world.data, cam)
-    K = spec.camera_spec().intrinsics()
+    _, depth, T, K = _capture(spec, world)
     top = world.data.xpos[world.objects[0].body_id] + np.array([0.0, 0.0, 0.025])
     for dx, dy in [(0, 0), (0.015, 0.01), (-0.01, -0.015)]:
         p = top + np.array([dx, dy, 0.0])
@@ -81,12 +82,7 @@ def test_image_is_not_mirrored(name):
     """An object off the image centre appears where the intrinsics put it, in RGB and in depth."""
     spec = SPECS[name]
     world = single_box_world(spec, box_object(size=(0.03, 0.03, 0.08)), xy_offset=(0.06, 0.05), yaw=0.0)
-    cam = "wrist" if spec.camera_mount == "wrist" else "fixed"
-    r = RGBDRenderer(world.model, spec.camera_spec(), cam)
-    rgb, depth = r.render(world.data)
-    r.close()
-    T = camera_pose_cv(world.model, world.data, cam)
-    K = spec.camera_spec().intrinsics()
+    rgb, depth, T, K = _capture(spec, world)
     top = world.data.xpos[world.objects[0].body_id] + np.array([0, 0, 0.04])
     u, v, d = project(K, T, top)[0]
     u, v = int(round(u)), int(round(v))
