@@ -51,8 +51,7 @@ def _cmd_scene(args) -> int:
 
     suite = load_suite(args.suite)
     world = build_world(suite.scene, args.seed)
-    cam = "wrist" if suite.scene.camera_mount == "wrist" else "fixed"
-    renderer = RGBDRenderer(world.model, suite.scene.camera_spec(), cam)
+    renderer = RGBDRenderer(world.model, suite.scene.camera_spec(), suite.scene.camera_name)
 
     class _Viewer:
         inputs = frozenset({"rgb", "depth"})

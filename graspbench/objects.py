@@ -105,6 +105,11 @@ class ObjectModel:
     source: str
     volume_m3: float
 
+    @functools.cached_property
+    def part_volumes_m3(self) -> tuple[float, ...]:
+        """Volume of each convex part's hull (m^3): how the mass is shared among the parts."""
+        return tuple(_hull_volume(p) for p in self.parts)
+
     def __post_init__(self) -> None:
         if self.category not in CATEGORIES:
             raise ValueError(f"{self.name}: category {self.category!r} not in {CATEGORIES}")

@@ -86,6 +86,11 @@ class SceneSpec:
         return get_camera(self.camera)
 
     @property
+    def camera_name(self) -> str:
+        """The MuJoCo camera the policy sees through: "wrist" or "fixed"."""
+        return "wrist" if self.camera_mount == "wrist" else "fixed"
+
+    @property
     def workspace_edge(self) -> float:
         return self.workspace_size if self.workspace_size is not None else self.arm_spec().workspace_size
 
@@ -205,7 +210,7 @@ def home_tcp_target(spec: SceneSpec) -> tuple[str, np.ndarray, np.ndarray]:
 def _object_xml(ob: ObjectModel, body: str, pos, quat) -> tuple[str, str]:
     """(asset xml, body xml) for one free object made of convex mesh parts."""
     assets, geoms = [], []
-    vols = [max(_hull_volume(p), 1e-9) for p in ob.parts]
+    vols = [max(v, 1e-9) for v in ob.part_volumes_m3]
     total = sum(vols)
     for i, (part, vol) in enumerate(zip(ob.parts, vols)):
         mesh = f"{body}_p{i}"
@@ -217,19 +222,6 @@ def _object_xml(ob: ObjectModel, body: str, pos, quat) -> tuple[str, str]:
     body_xml = (f'<body name="{body}" pos="{fmt(pos)}" quat="{fmt(quat)}">'
                 f'<freejoint name="{body}"/>{"".join(geoms)}</body>')
     return "".join(assets), body_xml
-
-
-@functools.lru_cache(maxsize=4096)
-def _hull_volume_cached(key: bytes, shape: tuple[int, int]) -> float:
-    from scipy.spatial import ConvexHull
-
-    pts = np.frombuffer(key, dtype=np.float64).reshape(shape)
-    return float(ConvexHull(pts).volume)
-
-
-def _hull_volume(pts: np.ndarray) -> float:
-    pts = np.ascontiguousarray(pts, dtype=np.float64)
-    return _hull_volume_cached(pts.tobytes(), pts.shape)
 
 
 def world_xml(spec: SceneSpec, placements: list[tuple[ObjectModel, np.ndarray, np.ndarray]],

@@ -67,7 +67,7 @@ def observe(world: World, policy: Policy, renderer: RGBDRenderer, noise_rng: np.
     from graspbench.depth_noise import DepthNoise
 
     spec = world.spec
-    cam = "wrist" if spec.camera_mount == "wrist" else "fixed"
+    cam = spec.camera_name
     mujoco.mj_forward(world.model, world.data)
     rgb_needed = ("rgb" in policy.inputs or world.force_rgb) if want_rgb is None else want_rgb
     rgb, depth = renderer.render(world.data, rgb=rgb_needed)
@@ -389,7 +389,7 @@ def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_nam
     records: list[TrialRecord] = []
     renderer = None
     try:
-        renderer = RGBDRenderer(world.model, spec.camera_spec(), "wrist" if spec.camera_mount == "wrist" else "fixed")
+        renderer = RGBDRenderer(world.model, spec.camera_spec(), spec.camera_name)
         if params.mode == "single":
             records.append(_safe_attempt(world, policy, renderer, params, TrialRecord(**base, n_objects=n_obj), noise_rng))
         else:

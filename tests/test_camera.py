@@ -16,7 +16,7 @@ SPECS = {
 
 def _capture(spec: SceneSpec, world):
     """(rgb, depth, T_world_camera, K) of the suite camera in ``world``."""
-    cam = "wrist" if spec.camera_mount == "wrist" else "fixed"
+    cam = spec.camera_name
     r = RGBDRenderer(world.model, spec.camera_spec(), cam)
     try:
         rgb, depth = r.render(world.data)

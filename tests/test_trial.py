@@ -17,7 +17,7 @@ from tests.helpers import box_object, single_box_world
 
 def _attempt(world, policy, params=None):
     params = params or TrialParams()
-    cam = "wrist" if world.spec.camera_mount == "wrist" else "fixed"
+    cam = world.spec.camera_name
     r = RGBDRenderer(world.model, world.spec.camera_spec(), cam)
     try:
         rec = TrialRecord(trial_id="t", policy=policy.name, suite="test", arm=world.spec.arm, seed=0)
