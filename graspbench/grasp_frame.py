@@ -56,6 +56,8 @@ PoseGrasp -> GraspTarget
 
 from __future__ import annotations
 
+from graspbench.errors import GraspbenchError
+
 import math
 import numbers
 from dataclasses import dataclass
@@ -69,7 +71,7 @@ TABLE_CLEARANCE_M = 0.002  # extra gap kept between the fingertips and the table
 _ROT_TOL = 1e-4
 
 
-class InvalidPrediction(ValueError):
+class InvalidPrediction(GraspbenchError, ValueError):
     """A policy output that cannot be turned into a grasp (NaN, outside the image, ...)."""
 
 

@@ -24,6 +24,8 @@ with a :class:`GraspabilityWarning` (they stay in the set; a trial on them will 
 
 from __future__ import annotations
 
+from graspbench.errors import GraspbenchError
+
 import argparse
 import functools
 import hashlib
@@ -69,7 +71,7 @@ COACD_PARAMS: dict[str, object] = {
 }
 
 
-class MeshError(ValueError):
+class MeshError(GraspbenchError, ValueError):
     """A mesh file that cannot become an object; the message names the file."""
 
 
@@ -77,7 +79,7 @@ class GraspabilityWarning(UserWarning):
     """An object the library loaded but a parallel-jaw gripper probably cannot pick."""
 
 
-class UnknownObjectError(KeyError):
+class UnknownObjectError(GraspbenchError, KeyError):
     """An object name that is not in the set; the message lists the valid names."""
 
     def __str__(self) -> str:

@@ -3,17 +3,26 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
+from enum import Enum
 
-FAILURE_REASONS = (
-    "no_grasp",  # the policy returned nothing
-    "invalid_prediction",  # NaN, outside the image, negative width, wrong type, ...
-    "unreachable",  # no candidate had an IK solution inside the joint limits
-    "collision",  # arm or hand hit the table hard before closing
-    "missed",  # fingers closed on nothing
-    "slipped",  # lifted at first but dropped, slid or turned during lift/hold
-    "sim_unstable",  # the physics diverged (NaN or absurd velocities)
-    "error",  # the policy or the harness raised
-)
+
+class Failure(str, Enum):
+    """Why a trial failed: one name per record, used by the trial, the store and the metrics."""
+
+    NO_GRASP = "no_grasp"  # the policy returned nothing
+    INVALID_PREDICTION = "invalid_prediction"  # NaN, outside the image, negative width, wrong type, ...
+    UNREACHABLE = "unreachable"  # no candidate had an IK solution inside the joint limits
+    COLLISION = "collision"  # arm or hand hit the table hard before closing
+    MISSED = "missed"  # fingers closed on nothing
+    SLIPPED = "slipped"  # lifted at first but dropped, slid or turned during lift/hold
+    SIM_UNSTABLE = "sim_unstable"  # the physics diverged (NaN or absurd velocities)
+    ERROR = "error"  # the policy or the harness raised
+
+    def __str__(self) -> str:
+        return self.value
+
+
+FAILURE_REASONS = tuple(f.value for f in Failure)
 
 
 @dataclass

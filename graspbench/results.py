@@ -19,6 +19,8 @@ several attempts under one trial_id and keep all of them.
 
 from __future__ import annotations
 
+from graspbench.errors import GraspbenchError
+
 import importlib.metadata
 import json
 import math
@@ -58,7 +60,7 @@ _DEFAULTS: dict[str, Any] = {
 }
 
 
-class NoResultsError(FileNotFoundError):
+class NoResultsError(GraspbenchError, FileNotFoundError):
     """The directory holds no trial records."""
 
 

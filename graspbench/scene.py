@@ -15,6 +15,8 @@ explicit pairs, see ``gripper.pad_pairs_xml``).
 
 from __future__ import annotations
 
+from graspbench.errors import GraspbenchError
+
 import functools
 import math
 from dataclasses import dataclass, field
@@ -48,7 +50,7 @@ WRIST_CAMERA_HEIGHT = 0.55  # camera height above the table at home (m)
 WRIST_CAMERA_R = np.column_stack([[-1, 0, 0], [0, 1, 0], [0, 0, -1]]).astype(float)
 
 
-class SceneError(RuntimeError):
+class SceneError(GraspbenchError, RuntimeError):
     """No valid scene could be laid out for a seed."""
 
 

@@ -15,6 +15,8 @@ A bad file raises ``SuiteError`` naming the file, the key and what was expected.
 
 from __future__ import annotations
 
+from graspbench.errors import GraspbenchError
+
 import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -31,7 +33,7 @@ from graspbench.trial import TrialParams
 SUITES_DIR = Path(__file__).resolve().parent.parent / "scenes"
 
 
-class SuiteError(ValueError):
+class SuiteError(GraspbenchError, ValueError):
     """A suite file that cannot be used; the message names the file and the key."""
 
 

@@ -9,6 +9,8 @@ A policy is named in one of three ways:
 
 from __future__ import annotations
 
+from graspbench.errors import GraspbenchError
+
 import importlib
 import importlib.util
 import sys
@@ -27,7 +29,7 @@ BUILTINS: dict[str, str] = {
 }
 
 
-class PolicyNotFound(LookupError):
+class PolicyNotFound(GraspbenchError, LookupError):
     """An unknown policy name; the message lists the known ones."""
 
 

@@ -1,0 +1,12 @@
+"""The one exception root of graspbench.
+
+Everything graspbench raises on purpose for bad input or an unusable run derives from
+``GraspbenchError``; the command line catches only these (one line, no traceback), so a real bug
+still shows its traceback.
+"""
+
+from __future__ import annotations
+
+
+class GraspbenchError(Exception):
+    """Root of every error graspbench raises on purpose (bad input, an unusable run)."""
