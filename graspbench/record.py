@@ -16,7 +16,9 @@ class Failure(str, Enum):
     MISSED = "missed"  # fingers closed on nothing
     SLIPPED = "slipped"  # lifted at first but dropped, slid or turned during lift/hold
     SIM_UNSTABLE = "sim_unstable"  # the physics diverged (NaN or absurd velocities)
-    ERROR = "error"  # the policy or the harness raised
+    TIMEOUT = "timeout"  # the trial ran past its wall-clock limit (a hung policy); its worker was replaced
+    POLICY_ERROR = "policy_error"  # the policy raised, exited or returned garbage: a failed attempt of that policy
+    ERROR = "error"  # the harness could not run the trial: excluded from rates, times and the Final Score
 
     def __str__(self) -> str:
         return self.value
