@@ -26,6 +26,13 @@ class Failure(str, Enum):
 
 FAILURE_REASONS = tuple(f.value for f in Failure)
 
+#: Failures that are the harness's own, not the policy's: such a trial is no attempt of the
+#: policy and is left out of its success rate, cycle time and Final Score (counted apart).
+HARNESS_FAILURES = frozenset({Failure.ERROR.value})
+
+#: Failures that are failed attempts of the policy (every reason but the harness's own).
+ATTEMPT_FAILURES = tuple(r for r in FAILURE_REASONS if r not in HARNESS_FAILURES)
+
 
 @dataclass
 class TrialRecord:
@@ -38,7 +45,7 @@ class TrialRecord:
     attempt: int = 0  # attempt index inside a clutter-removal round (0 in single mode)
     round_attempts: int = 1  # records this trial wrote in all (attempts of the round)
     success: bool = False
-    failure: str = ""  # "" on success, else one of FAILURE_REASONS
+    failure: str = ""  # "" on success, else one of FAILURE_REASONS (a Failure value)
     cycle_s: float = 0.0  # motion_s + perception_s
     motion_s: float = 0.0  # simulated time home -> home (deterministic)
     perception_s: float = 0.0  # capture_s + predict_s + select_s, measured on the host

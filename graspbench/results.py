@@ -12,6 +12,15 @@ next append first truncates it, so later records never land glued onto a fragmen
 Non-finite floats (NaN, inf) are written as JSON ``null`` and read back as NaN, so the file
 stays strict JSON.
 
+Trust: a record is used only if it is well-formed. Every field must have the type its
+``TrialRecord`` annotation names (bool, int, float or null, str; numpy scalars are accepted on
+append), a failure must be a :class:`~graspbench.record.Failure` value, and a success must carry
+its hold figures (``lift_m``, ``slip_m``, ``turn_deg``). ``append`` refuses anything else, and
+also a success whose figures lie outside the trial's tolerances (:class:`Tolerances`). Loading
+leaves out every line that fails these checks (unparsable JSON included) with a warning naming
+the path, the line number and the field; ``ResultStore.repair`` (run by ``--resume``) rewrites
+the file with only the valid records, keeping the old one as ``trials.jsonl.bak-<utc>``.
+
 Duplicates: a (trial_id, policy, attempt) key seen twice keeps its first record. In single
 mode ``attempt`` is always 0, so this is the (trial_id, policy) key; clutter rounds hold
 several attempts under one trial_id and keep all of them.
@@ -29,10 +38,10 @@ import platform
 import subprocess
 import sys
 import warnings
-from dataclasses import MISSING, fields
+from dataclasses import MISSING, dataclass, fields
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Iterator, get_type_hints
+from typing import Any, Mapping, get_type_hints
 
 import numpy as np
 import pandas as pd
@@ -60,8 +69,125 @@ _DEFAULTS: dict[str, Any] = {
 }
 
 
+#: Figures a successful record must carry (the end-of-hold measurements the verdict rests on).
+HOLD_FIELDS = ("lift_m", "slip_m", "turn_deg")
+
+#: How many bad lines ``load`` names one by one before it sums up the rest.
+MAX_NAMED_PROBLEMS = 20
+
+
 class NoResultsError(GraspbenchError, FileNotFoundError):
     """The directory holds no trial records."""
+
+
+class InvalidRecordError(GraspbenchError, ValueError):
+    """A record is malformed: a field has the wrong type, a success lacks its hold figures, ...
+
+    ``field`` names the offending field ("" when the whole record is at fault).
+    """
+
+    def __init__(self, message: str, field: str = "") -> None:
+        super().__init__(message)
+        self.field = field
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """What a success must show at the end of the hold, from the trial parameters.
+
+    A success needs ``lift_m >= min_lift_m`` (``lift_height_m - lift_tol_m``, metres),
+    ``slip_m < slip_tol_m`` (metres) and ``turn_deg < turn_tol_deg`` (degrees): the same
+    comparisons the trial makes when it decides success.
+    """
+
+    min_lift_m: float
+    slip_tol_m: float
+    turn_tol_deg: float
+
+    @classmethod
+    def from_trial(cls, trial: Any = None) -> "Tolerances":
+        """From a ``TrialParams`` (or any object with its attributes), a dict such as the
+        manifest's ``config["trial"]``, or None (the protocol's defaults); a key a dict lacks
+        takes its ``TrialParams`` default."""
+        from graspbench.trial import TrialParams  # lazy: the trial pulls in MuJoCo
+
+        default = TrialParams()
+        names = ("lift_height_m", "lift_tol_m", "slip_tol_m", "turn_tol_deg")
+        if trial is None:
+            values = {n: getattr(default, n) for n in names}
+        elif isinstance(trial, Mapping):
+            values = {n: trial.get(n, getattr(default, n)) for n in names}
+        else:
+            values = {n: getattr(trial, n) for n in names}
+        try:
+            v = {n: float(values[n]) for n in names}
+        except (TypeError, ValueError) as exc:
+            raise InvalidRecordError(f"trial tolerances are not numbers: {values}") from exc
+        return cls(v["lift_height_m"] - v["lift_tol_m"], v["slip_tol_m"], v["turn_tol_deg"])
+
+    def violations(self, lift_m: float, slip_m: float, turn_deg: float) -> list[tuple[str, str]]:
+        """(field, why) for each figure of a success that breaks its tolerance (empty if none)."""
+        out = []
+        if not lift_m >= self.min_lift_m:
+            out.append(("lift_m", f"lift_m = {lift_m:.4f} m is below {self.min_lift_m:.4f} m"))
+        if not slip_m < self.slip_tol_m:
+            out.append(("slip_m", f"slip_m = {slip_m:.4f} m is not below {self.slip_tol_m:.4f} m"))
+        if not turn_deg < self.turn_tol_deg:
+            out.append(("turn_deg", f"turn_deg = {turn_deg:.2f} deg is not below {self.turn_tol_deg:.2f} deg"))
+        return out
+
+
+@dataclass(frozen=True)
+class RecordProblem:
+    """One line of a trials.jsonl that is left out: where it is and what is wrong with it."""
+
+    path: Path
+    line: int  # 1-based line number in the file
+    message: str
+    field: str = ""  # the offending field, "" for an unparsable line or the whole record
+    trial_id: str = ""  # when the line names one
+    policy: str = ""
+
+    def __str__(self) -> str:
+        return f"{self.path}:{self.line}: {self.message}"
+
+
+@dataclass(frozen=True)
+class RepairReport:
+    """What :meth:`ResultStore.repair` did.
+
+    ``problems`` are the lines it dropped, ``duplicates`` the later copies of a
+    (trial_id, policy, attempt) key it dropped, ``kept`` the records left in the file, and
+    ``backup`` the copy of the old file (None when the file was clean and left untouched).
+    """
+
+    path: Path
+    kept: int
+    problems: tuple[RecordProblem, ...] = ()
+    duplicates: int = 0
+    backup: Path | None = None
+
+    @property
+    def rewritten(self) -> bool:
+        return self.backup is not None
+
+    @property
+    def rerun_keys(self) -> set[tuple[str, str]]:
+        """(trial_id, policy) of the dropped lines that named both (they are run again)."""
+        return {(p.trial_id, p.policy) for p in self.problems if p.trial_id and p.policy}
+
+    def __str__(self) -> str:
+        if not self.rewritten:
+            return f"{self.path}: {self.kept} records, nothing to repair"
+        parts = [f"{self.path}: kept {self.kept} valid records"]
+        if self.problems:
+            parts.append(f"dropped {len(self.problems)} bad line(s) "
+                         f"({', '.join(str(p.line) for p in self.problems[:10])}"
+                         f"{', ...' if len(self.problems) > 10 else ''})")
+        if self.duplicates:
+            parts.append(f"dropped {self.duplicates} duplicate(s)")
+        parts.append(f"old file kept as {self.backup}")
+        return "; ".join(parts)
 
 
 # --------------------------------------------------------------------------- serialisation
@@ -84,33 +210,101 @@ def _finite_or_none(row: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _normalise(record: TrialRecord | dict) -> dict[str, Any]:
-    """Validate a record and return it as a plain row dict in schema order."""
+def _type_name(kind: type) -> str:
+    return {bool: "a bool", int: "an integer", float: "a number or null", str: "a string"}[kind]
+
+
+def _type_ok(value: Any, kind: type) -> bool:
+    """Does ``value`` have the type a TrialRecord annotation names? (numpy scalars allowed)"""
+    if kind is bool:
+        return isinstance(value, (bool, np.bool_))
+    if isinstance(value, (bool, np.bool_)):
+        return False  # True is an int to Python, not to a record
+    if kind is int:
+        return isinstance(value, (int, np.integer))
+    if kind is float:
+        return value is None or isinstance(value, (int, float, np.integer, np.floating))
+    if kind is str:
+        return isinstance(value, str)
+    return True  # pragma: no cover - the schema holds only the four above
+
+
+def _finite(value: Any) -> bool:
+    return value is not None and math.isfinite(float(value))
+
+
+def check_row(row: Mapping[str, Any], tolerances: Tolerances | None = None,
+              keep_extra: bool = False) -> dict[str, Any]:
+    """Validate one record given as a field -> value mapping; returns it as a plain row dict.
+
+    Checks: no unknown field (``keep_extra=True``, as when loading a file another schema
+    version wrote, keeps them after the schema fields instead); the required fields present; each value of the type its
+    TrialRecord annotation names (a float may be null, read as NaN; the other fields may be
+    null or absent and take their default); trial_id and policy non-empty; failure "" on a
+    success, else a Failure value; a success carries finite lift_m, slip_m and turn_deg and,
+    when ``tolerances`` are given, lies inside them. Raises InvalidRecordError naming the field.
+    """
+    unknown = [k for k in row if k not in _TYPES]
+    if unknown and not keep_extra:
+        raise InvalidRecordError(f"unknown TrialRecord field(s): {sorted(unknown)}", sorted(unknown)[0])
+    missing = [k for k in _REQUIRED if row.get(k) is None]
+    if missing:
+        raise InvalidRecordError(f"record lacks required field(s): {missing}", missing[0])
+    for name, value in row.items():
+        kind = _TYPES.get(name)
+        if kind is None or value is None or _type_ok(value, kind):
+            continue
+        raise InvalidRecordError(
+            f"field {name!r} must be {_type_name(kind)}, got {type(value).__name__} {value!r}", name
+        )
+    given = {k: v for k, v in row.items() if k in _TYPES and (v is not None or _TYPES[k] is float)}
+    out = {**_DEFAULTS, **given}
+    out = {name: out[name] for name in _FIELDS}
+    for name in _FIELDS:  # numpy scalars -> Python ones, null floats -> NaN
+        kind, v = _TYPES[name], out[name]
+        if kind is float:
+            out[name] = math.nan if v is None else float(v)
+        elif kind is int:
+            out[name] = int(v)
+        elif kind is bool:
+            out[name] = bool(v)
+        else:
+            out[name] = str(v)  # a Failure member -> its value
+    for k in ("trial_id", "policy"):
+        if not out[k]:
+            raise InvalidRecordError(f"{k} must be a non-empty string, got {out[k]!r}", k)
+    if out["success"] and out["failure"]:
+        raise InvalidRecordError(f"a successful trial has failure={out['failure']!r}", "failure")
+    if not out["success"] and out["failure"] not in FAILURE_REASONS:
+        raise InvalidRecordError(
+            f"a failed trial needs a failure reason from {FAILURE_REASONS}, got {out['failure']!r}", "failure"
+        )
+    if out["success"]:
+        absent = [k for k in HOLD_FIELDS if not _finite(out[k])]
+        if absent:
+            raise InvalidRecordError(
+                f"a successful trial lacks its hold figure(s) {absent} (null, NaN or missing)", absent[0]
+            )
+        if tolerances is not None:
+            bad = tolerances.violations(out["lift_m"], out["slip_m"], out["turn_deg"])
+            if bad:
+                raise InvalidRecordError(
+                    "a successful trial outside the trial's tolerances: " + "; ".join(w for _, w in bad), bad[0][0]
+                )
+    for k in unknown:
+        out[k] = row[k]
+    return out
+
+
+def _normalise(record: TrialRecord | dict, tolerances: Tolerances | None = None) -> dict[str, Any]:
+    """Validate a record for ``append`` and return it as a plain row dict in schema order."""
     if isinstance(record, TrialRecord):
         row = record.to_row()
     elif isinstance(record, dict):
-        unknown = sorted(set(record) - set(_FIELDS))
-        if unknown:
-            raise ValueError(f"unknown TrialRecord field(s): {unknown}")
-        missing = [k for k in _REQUIRED if k not in record]
-        if missing:
-            raise ValueError(f"record lacks required field(s): {missing}")
-        row = TrialRecord(**record).to_row()
+        row = record
     else:
         raise TypeError(f"expected TrialRecord or dict, got {type(record).__name__}")
-    for k in ("trial_id", "policy"):
-        if not isinstance(row[k], str) or not row[k]:
-            raise ValueError(f"{k} must be a non-empty string, got {row[k]!r}")
-    if not isinstance(row["success"], (bool, np.bool_)):
-        raise ValueError(f"success must be a bool, got {row['success']!r}")
-    row["success"] = bool(row["success"])
-    if row["success"] and row["failure"]:
-        raise ValueError(f"a successful trial has failure={row['failure']!r}")
-    if not row["success"] and row["failure"] not in FAILURE_REASONS:
-        raise ValueError(
-            f"a failed trial needs a failure reason from {FAILURE_REASONS}, got {row['failure']!r}"
-        )
-    return row
+    return check_row(row, tolerances)
 
 
 def _encode(row: dict[str, Any]) -> bytes:
@@ -188,10 +382,19 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
     _fsync_dir(path.parent)
 
 
-def _iter_rows(path: Path) -> Iterator[dict[str, Any]]:
-    """Parse a trials.jsonl: a torn last line is skipped silently, other bad lines with a warning."""
+def scan(path: str | os.PathLike[str], tolerances: Tolerances | None = None
+         ) -> tuple[list[tuple[int, dict[str, Any]]], list[RecordProblem]]:
+    """Read a trials.jsonl: ([(line number, valid row), ...], [problem, ...]), silently.
+
+    A torn last line (no newline after it) is not a problem: a crash leaves one and the next
+    append cuts it. Blank lines are skipped. Every other line that does not parse as a JSON
+    object or fails :func:`check_row` is a problem naming its path and line number.
+    """
+    path = Path(path)
     data = path.read_bytes()
     lines = data.split(b"\n")
+    good: list[tuple[int, dict[str, Any]]] = []
+    problems: list[RecordProblem] = []
     # The piece after the last newline is b"" for a clean file, else a torn write: ignore it.
     for lineno, raw in enumerate(lines[:-1], start=1):
         if not raw.strip():
@@ -199,12 +402,54 @@ def _iter_rows(path: Path) -> Iterator[dict[str, Any]]:
         try:
             obj = json.loads(raw)
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            warnings.warn(f"{path}:{lineno}: skipping unparsable line ({exc})", stacklevel=3)
+            problems.append(RecordProblem(path, lineno, f"unparsable line ({exc})"))
             continue
         if not isinstance(obj, dict):
-            warnings.warn(f"{path}:{lineno}: skipping non-object line", stacklevel=3)
+            problems.append(RecordProblem(path, lineno, f"not a JSON object ({type(obj).__name__})"))
             continue
-        yield obj
+        try:
+            good.append((lineno, check_row(obj, tolerances, keep_extra=True)))
+        except InvalidRecordError as exc:
+            tid, pol = obj.get("trial_id"), obj.get("policy")
+            problems.append(RecordProblem(path, lineno, str(exc), exc.field,
+                                          tid if isinstance(tid, str) else "", pol if isinstance(pol, str) else ""))
+    return good, problems
+
+
+def _warn_problems(problems: list[RecordProblem], stacklevel: int = 3) -> None:
+    """One warning per bad line (path:line: why), the rest summed up past MAX_NAMED_PROBLEMS."""
+    for p in problems[:MAX_NAMED_PROBLEMS]:
+        warnings.warn(f"{p}; record left out (graspbench run --resume re-runs it)", stacklevel=stacklevel)
+    if len(problems) > MAX_NAMED_PROBLEMS:
+        rest = problems[MAX_NAMED_PROBLEMS:]
+        warnings.warn(f"{problems[0].path}: {len(rest)} more bad line(s) left out "
+                      f"(lines {rest[0].line}..{rest[-1].line})", stacklevel=stacklevel)
+
+
+def _manifest_tolerances(out_dir: Path) -> Tolerances | None:
+    """The tolerances of the run in ``out_dir`` from its manifest's config["trial"], if any."""
+    try:
+        manifest = json.loads((out_dir / MANIFEST_FILE).read_text(encoding="utf-8"))
+        trial = manifest["config"]["trial"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if not isinstance(trial, Mapping):
+        return None
+    try:
+        return Tolerances.from_trial(trial)
+    except InvalidRecordError:
+        return None
+
+
+def _backup_name(path: Path) -> Path:
+    """trials.jsonl.bak-<utc>, with a counter when that name is taken."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    cand = path.with_name(f"{path.name}.bak-{stamp}")
+    k = 1
+    while cand.exists():
+        cand = path.with_name(f"{path.name}.bak-{stamp}-{k}")
+        k += 1
+    return cand
 
 
 # --------------------------------------------------------------------------- manifest helpers
@@ -265,14 +510,21 @@ class ResultStore:
     Opening the store repairs a torn last line left by a crash. Each ``append`` is one locked
     ``write`` of one line followed by ``fsync``, so a killed run loses at most the trial that
     was being written, and several processes may append to the same store on POSIX.
+
+    ``trial`` gives the tolerances a success must meet (a ``TrialParams``, its dict, or
+    :class:`Tolerances`); without it they are read from the manifest's ``config["trial"]``
+    when one exists, else the protocol's defaults apply.
     """
 
-    def __init__(self, out_dir: str | os.PathLike[str]) -> None:
+    def __init__(self, out_dir: str | os.PathLike[str], trial: Any = None) -> None:
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.path = self.out_dir / TRIALS_FILE
         self.manifest_path = self.out_dir / MANIFEST_FILE
         self.parquet_path = self.out_dir / PARQUET_FILE
+        self._tolerances: Tolerances | None = (
+            trial if isinstance(trial, Tolerances) or trial is None else Tolerances.from_trial(trial)
+        )
         if self.path.exists():
             fd = os.open(self.path, os.O_RDWR)
             try:
@@ -284,9 +536,20 @@ class ResultStore:
             if removed:
                 warnings.warn(f"{self.path}: removed a torn last line ({removed} bytes)", stacklevel=2)
 
+    @property
+    def tolerances(self) -> Tolerances:
+        """The tolerances ``append`` holds a success to (see the class docstring)."""
+        if self._tolerances is None:
+            self._tolerances = _manifest_tolerances(self.out_dir) or Tolerances.from_trial(None)
+        return self._tolerances
+
     def append(self, record: TrialRecord | dict) -> None:
-        """Validate one record and write it durably (returns once it is on disk)."""
-        data = _encode(_normalise(record))
+        """Validate one record and write it durably (returns once it is on disk).
+
+        Raises InvalidRecordError (naming the field) for a malformed record or a success
+        outside the tolerances; nothing is written then.
+        """
+        data = _encode(_normalise(record, self.tolerances))
         created = not self.path.exists()
         fd = os.open(self.path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o644)
         try:
@@ -300,16 +563,65 @@ class ResultStore:
         if created:
             _fsync_dir(self.out_dir)
 
-    def rows(self) -> list[dict[str, Any]]:
-        """All fully written records, raw, in file order (empty when none)."""
+    def _scan(self) -> tuple[list[tuple[int, dict[str, Any]]], list[RecordProblem]]:
         if not self.path.exists():
-            return []
-        return list(_iter_rows(self.path))
+            return [], []
+        return scan(self.path, _manifest_tolerances(self.out_dir) if self._tolerances is None else self._tolerances)
+
+    def rows(self) -> list[dict[str, Any]]:
+        """The valid records (see :func:`check_row`) in file order, as row dicts; bad lines are
+        left out silently here (:meth:`problems` lists them, :func:`load` warns)."""
+        return [row for _, row in self._scan()[0]]
+
+    def problems(self) -> list[RecordProblem]:
+        """The complete lines that are left out: unparsable or failing :func:`check_row`."""
+        return self._scan()[1]
+
+    def repair(self) -> RepairReport:
+        """Rewrite trials.jsonl with only its valid records, first copy of each key, in order.
+
+        Does nothing when the file is clean. Otherwise the old file is kept as
+        ``trials.jsonl.bak-<utc>`` and the new one replaces it atomically (written whole to a
+        temporary file, fsynced, renamed), under the store's lock; a warning names the lines
+        dropped. The trials of the dropped lines are then no longer done (:meth:`done_keys`),
+        so ``--resume`` runs them again.
+        """
+        if not self.path.exists():
+            return RepairReport(self.path, 0)
+        fd = os.open(self.path, os.O_RDWR)
+        try:
+            _lock(fd)
+            _truncate_torn_tail(fd)
+            good, problems = self._scan()
+            seen: set[tuple] = set()
+            kept: list[dict[str, Any]] = []
+            for _, row in good:
+                key = tuple(row[k] for k in KEY)
+                if key not in seen:
+                    seen.add(key)
+                    kept.append(row)
+            duplicates = len(good) - len(kept)
+            if not problems and not duplicates:
+                return RepairReport(self.path, len(kept))
+            backup = _backup_name(self.path)
+            try:
+                os.link(self.path, backup)  # the old file stays whole under its new name
+            except OSError:
+                _atomic_write_bytes(backup, self.path.read_bytes())
+            _fsync_dir(self.out_dir)
+            _atomic_write_bytes(self.path, b"".join(_encode(r) for r in kept))
+        finally:
+            _unlock(fd)
+            os.close(fd)
+        report = RepairReport(self.path, len(kept), tuple(problems), duplicates, backup)
+        warnings.warn(f"repaired {report}", stacklevel=2)
+        return report
 
     def done_keys(self) -> set[tuple[str, str]]:
         """The (trial_id, policy) pairs whose trial is completely recorded, for ``--resume``.
 
-        A clutter-removal round writes one record per attempt, each carrying the round's
+        Only valid records count, so a trial whose line is corrupt is run again. A
+        clutter-removal round writes one record per attempt, each carrying the round's
         ``round_attempts``; a round killed part-way (fewer distinct attempts on disk) is not
         done and is run again. Its re-run records are identical (trials are deterministic) and
         ``load`` keeps the first copy of each (trial_id, policy, attempt).
@@ -317,15 +629,15 @@ class ResultStore:
         attempts: dict[tuple[str, str], set[int]] = {}
         expected: dict[tuple[str, str], int] = {}
         for r in self.rows():
-            if "trial_id" not in r:
-                continue
-            key = (str(r["trial_id"]), str(r["policy"]))
-            attempts.setdefault(key, set()).add(int(r.get("attempt", 0) or 0))
-            expected[key] = max(expected.get(key, 1), int(r.get("round_attempts", 1) or 1))
+            key = (r["trial_id"], r["policy"])
+            attempts.setdefault(key, set()).add(r["attempt"])
+            expected[key] = max(expected.get(key, 1), r["round_attempts"])
         return {k for k, seen in attempts.items() if len(seen) >= expected[k]}
 
     def __len__(self) -> int:
-        return len(self.rows())
+        """Complete records on disk, valid or not (a folder of bad lines is not empty)."""
+        good, problems = self._scan()
+        return len(good) + len(problems)
 
     def write_manifest(self, config: dict) -> dict[str, Any]:
         """Write manifest.json (config + provenance) atomically; returns what was written."""
@@ -391,45 +703,63 @@ def _column(values: list[Any], kind: type, name: str) -> pd.Series:
 def frame_from_rows(rows: list[dict[str, Any]]) -> pd.DataFrame:
     """Rows -> DataFrame in TrialRecord.columns() order with schema dtypes, duplicates dropped.
 
-    Missing optional fields take their TrialRecord default; extra fields (from another
-    schema version) are kept after the schema columns.
+    Each row is validated by :func:`check_row` (InvalidRecordError naming the row and field);
+    missing optional fields take their TrialRecord default.
     """
-    extras: list[str] = []
-    for r in rows:
-        for k in r:
-            if k not in _TYPES and k not in extras:
-                extras.append(k)
     seen: set[tuple] = set()
     kept: list[dict[str, Any]] = []
     for i, r in enumerate(rows):
-        missing = [k for k in _REQUIRED if r.get(k) is None]
-        if missing:
-            raise ValueError(f"record {i} lacks required field(s) {missing}")
-        full = {**_DEFAULTS, **{k: v for k, v in r.items() if v is not None or _TYPES.get(k) is float}}
+        try:
+            full = check_row(r, keep_extra=True)
+        except InvalidRecordError as exc:
+            raise InvalidRecordError(f"record {i}: {exc}", exc.field) from None
         key = tuple(full[k] for k in KEY)
         if key in seen:
             continue
         seen.add(key)
         kept.append(full)
+    return _frame(kept)
+
+
+def _frame(kept: list[dict[str, Any]]) -> pd.DataFrame:
+    """Validated rows -> DataFrame: schema columns with their dtypes, then any extra fields."""
+    extras = list(dict.fromkeys(k for r in kept for k in r if k not in _TYPES))
     data = {name: _column([r[name] for r in kept], _TYPES[name], name) for name in _FIELDS}
     for name in extras:
         data[name] = pd.Series([r.get(name) for r in kept])
     return pd.DataFrame(data, columns=[*_FIELDS, *extras])
 
 
-def load(out_dir: str | os.PathLike[str]) -> pd.DataFrame:
-    """Load a results directory's trials.jsonl as a DataFrame.
+def load(out_dir: str | os.PathLike[str], strict: bool = False) -> pd.DataFrame:
+    """Load a results directory's trials.jsonl as a DataFrame of its valid records.
 
     Columns follow ``TrialRecord.columns()`` with their schema dtypes (bool ``success``,
     float64 times, int64 counts, str text; null floats read as NaN). The first record of each
-    (trial_id, policy, attempt) key wins. Raises NoResultsError when there are no records.
+    (trial_id, policy, attempt) key wins. A line that is unparsable or fails :func:`check_row`
+    (types, failure reason, a success's hold figures, and the tolerances of the manifest's
+    ``config["trial"]`` when there is one) is left out with a warning naming path, line and
+    field; ``strict=True`` raises InvalidRecordError naming them instead.
+    Raises NoResultsError when there are no valid records.
     """
     path = Path(out_dir)
     if path.is_dir():
         path = path / TRIALS_FILE
     if not path.exists():
         raise NoResultsError(f"no results in {Path(out_dir)}: {TRIALS_FILE} does not exist")
-    rows = list(_iter_rows(path))
-    if not rows:
-        raise NoResultsError(f"no results in {Path(out_dir)}: {TRIALS_FILE} holds no complete record")
-    return frame_from_rows(rows)
+    good, problems = scan(path, _manifest_tolerances(path.parent))
+    if problems and strict:
+        raise InvalidRecordError("; ".join(str(p) for p in problems[:MAX_NAMED_PROBLEMS])
+                                 + (f"; and {len(problems) - MAX_NAMED_PROBLEMS} more"
+                                    if len(problems) > MAX_NAMED_PROBLEMS else ""), problems[0].field)
+    _warn_problems(problems)
+    if not good:
+        what = "no complete record" if not problems else f"no valid record ({len(problems)} bad line(s))"
+        raise NoResultsError(f"no results in {Path(out_dir)}: {TRIALS_FILE} holds {what}")
+    seen: set[tuple] = set()
+    kept: list[dict[str, Any]] = []
+    for _, row in good:
+        key = tuple(row[k] for k in KEY)
+        if key not in seen:
+            seen.add(key)
+            kept.append(row)
+    return _frame(kept)

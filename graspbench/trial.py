@@ -32,7 +32,7 @@ from graspbench.gripper import finger_target_for_width
 from graspbench.motion import MotionLimits, top_down_rotation
 from graspbench.observation import ObjectTruth, Observation
 from graspbench.policies.api import Policy
-from graspbench.record import TrialRecord
+from graspbench.record import Failure, TrialRecord
 from graspbench.scene import TABLE_HEIGHT, SceneSpec, World, build_world, diverged, object_speeds
 from graspbench.transforms import rotation_angle
 
@@ -136,7 +136,7 @@ def attempt_grasp(world: World, policy: Policy, renderer: RGBDRenderer, params: 
     except (Exception, SystemExit) as exc:  # a policy that raises gets a named failure, never stops the run
         rec.predict_s = time.perf_counter() - t1
         rec.perception_s = rec.capture_s + rec.predict_s
-        rec.failure, rec.detail = "error", f"policy raised {type(exc).__name__}: {exc}"[:300]
+        rec.failure, rec.detail = Failure.POLICY_ERROR, f"policy raised {type(exc).__name__}: {exc}"[:300]
         _finish(ex, rec)
         return rec
     t2 = time.perf_counter()
@@ -385,7 +385,7 @@ def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_nam
     try:
         policy.reset(policy_seed)
     except (Exception, SystemExit) as exc:
-        return [TrialRecord(**base, failure="error", detail=f"policy reset raised {exc}"[:300], n_objects=n_obj)]
+        return [TrialRecord(**base, failure=Failure.POLICY_ERROR, detail=f"policy reset raised {exc}"[:300], n_objects=n_obj)]
     records: list[TrialRecord] = []
     renderer = None
     try:

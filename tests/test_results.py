@@ -23,8 +23,11 @@ from graspbench.results import NoResultsError, ResultStore, load
 REPO = Path(__file__).resolve().parents[1]
 
 
+HOLD = dict(lift_m=0.118, slip_m=0.002, turn_deg=1.5)  # a success's figures, inside the default tolerances
+
+
 def rec(i: int, policy: str = "p", success: bool = True, **kw) -> TrialRecord:
-    """A minimal valid record for trial i."""
+    """A minimal valid record for trial i (a success carries its hold figures)."""
     fields = dict(
         trial_id=f"t{i:04d}",
         policy=policy,
@@ -36,6 +39,7 @@ def rec(i: int, policy: str = "p", success: bool = True, **kw) -> TrialRecord:
         cycle_s=4.0 + i * 0.01,
         motion_s=3.9,
         perception_s=0.1 + i * 0.01,
+        **(HOLD if success else {}),
     )
     fields.update(kw)
     return TrialRecord(**fields)
@@ -57,7 +61,8 @@ def test_append_load_round_trip(tmp_path: Path) -> None:
     for r in records:
         store.append(r)
     store.append({"trial_id": "t0003", "policy": "p", "suite": "unit", "arm": "rm65", "seed": 3,
-                  "success": np.bool_(True), "cycle_s": np.float64(5.5), "n_objects": np.int64(2)})
+                  "success": np.bool_(True), "cycle_s": np.float64(5.5), "n_objects": np.int64(2),
+                  "lift_m": np.float64(0.115), "slip_m": 0.001, "turn_deg": np.float32(2.0)})
     df = load(tmp_path)
     assert list(df.columns) == TrialRecord.columns()
     assert len(df) == 4
@@ -151,7 +156,7 @@ from graspbench.results import ResultStore
 store = ResultStore(sys.argv[1])
 for i in itertools.count():
     store.append(TrialRecord(trial_id=f"t{i:06d}", policy="p", suite="kill", arm="ur5", seed=i,
-                             success=True, cycle_s=4.0, detail="x" * 4000))
+                             success=True, cycle_s=4.0, lift_m=0.12, slip_m=0.0, turn_deg=0.0, detail="x" * 4000))
 """
 
 

@@ -128,7 +128,7 @@ class Returns(Policy):
 
 
 @pytest.mark.parametrize("policy,failure", [
-    (Raises(), "error"),
+    (Raises(), "policy_error"),
     (Returns([]), "no_grasp"),
     (Returns(None), "no_grasp"),
     (Returns([ImageGrasp(u=float("nan"), v=10, angle=0, width_px=20)]), "invalid_prediction"),
@@ -237,7 +237,7 @@ def test_policy_reset_raising_and_unbuildable_scene_are_recorded():
 
     spec = SceneSpec()
     recs = run_trial(spec, "test", 0, BadReset([]), "bad-reset", "t0")
-    assert [r.failure for r in recs] == ["error"] and "reset" in recs[0].detail
+    assert [r.failure for r in recs] == ["policy_error"] and "reset" in recs[0].detail
     impossible = SceneSpec(n_objects=(30, 30), min_spacing_m=0.2, max_layout_tries=1)
     recs = run_trial(impossible, "test", 0, Returns([]), "returns", "t1")
     assert [r.failure for r in recs] == ["error"] and "scene" in recs[0].detail
