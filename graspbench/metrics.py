@@ -3,6 +3,11 @@
 All functions take the DataFrame of :func:`graspbench.results.load` (or any frame with the
 columns they name). Times are in seconds unless a name says otherwise.
 
+Attempts and harness errors: a record whose failure is ``Failure.ERROR`` (the harness could not
+run the trial) is no attempt of the policy. It is left out of every rate, time and Final Score
+and counted apart (an ``errors`` column in each table; McNemar drops the pairs it touches).
+Every other failure, ``policy_error`` and ``timeout`` included, is a failed attempt.
+
 Timing convention: the mean cycle of a policy is taken over every attempt with a recorded
 cycle (``cycle_s`` finite and > 0), successful or not: a failed attempt costs robot time too.
 """
@@ -17,7 +22,7 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
-from graspbench.record import FAILURE_REASONS
+from graspbench.record import FAILURE_REASONS, HARNESS_FAILURES, Failure
 
 CONVENTIONS = ("physical", "dataset")
 
@@ -127,6 +132,16 @@ def _success(df: pd.DataFrame) -> pd.Series:
     return s.astype(bool)
 
 
+def harness_error_mask(df: pd.DataFrame) -> pd.Series:
+    """Boolean mask of the rows the harness could not run (failure in HARNESS_FAILURES)."""
+    return df["failure"].astype(str).isin(HARNESS_FAILURES)
+
+
+def attempt_mask(df: pd.DataFrame) -> pd.Series:
+    """Boolean mask of the rows that are attempts of their policy (all but harness errors)."""
+    return ~harness_error_mask(df)
+
+
 def timed_mask(df: pd.DataFrame) -> pd.Series:
     """Boolean mask of the rows with a recorded cycle time (cycle_s finite and > 0 s)."""
     c = pd.to_numeric(df["cycle_s"], errors="coerce")
@@ -142,6 +157,7 @@ def _check_failures(df: pd.DataFrame) -> None:
 SUMMARY_COLUMNS = [
     "policy",
     "n",
+    "errors",
     "successes",
     "success_rate",
     "ci_lo",
@@ -159,27 +175,33 @@ SUMMARY_COLUMNS = [
 def summarize(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
     """One row per policy (sorted by name): counts, rate + Wilson CI, times, Final Score, failures.
 
-    ``final_score`` uses the physical convention (success fraction, mean cycle in s) and is
-    NaN when no attempt of the policy has a recorded cycle. Time means are over attempts with
-    a recorded cycle.
+    ``n`` is the policy's attempts (records that are not harness errors), ``errors`` its
+    harness errors, left out of everything else; ``success_rate`` = successes / n. Time means
+    are over attempts with a recorded cycle (s). ``final_score`` uses the physical convention
+    (success fraction, mean cycle in s) and is NaN when no attempt has a recorded cycle.
+    ``fail_<reason>`` counts each failure reason (``fail_error`` equals ``errors``).
     """
     _require(df, ["policy", "success", "failure", "cycle_s", "motion_s", "perception_s"])
     _check_failures(df)
-    succ = _success(df)
-    timed = timed_mask(df)
+    succ = _success(df).to_numpy()
+    attempt = attempt_mask(df).to_numpy()
+    timed = timed_mask(df).to_numpy() & attempt
     rows = []
     for policy in sorted(df["policy"].astype(str).unique()):
-        m = (df["policy"].astype(str) == policy).to_numpy()
+        mine = (df["policy"].astype(str) == policy).to_numpy()
+        m = mine & attempt
         n = int(m.sum())
         k = int(succ[m].sum())
         lo, hi = wilson_interval(k, n, confidence)
-        t = df[m & timed.to_numpy()]
+        t = df[mine & timed]
         mean_cycle = float(t["cycle_s"].mean()) if len(t) else math.nan
+        rate = k / n if n else math.nan
         row = {
             "policy": policy,
             "n": n,
+            "errors": int((mine & ~attempt).sum()),
             "successes": k,
-            "success_rate": k / n,
+            "success_rate": rate,
             "ci_lo": lo,
             "ci_hi": hi,
             "physical_grasp": f"{k}/{n}",
@@ -187,41 +209,45 @@ def summarize(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
             "median_cycle_s": float(t["cycle_s"].median()) if len(t) else math.nan,
             "mean_motion_s": float(t["motion_s"].mean()) if len(t) else math.nan,
             "mean_perception_s": float(t["perception_s"].mean()) if len(t) else math.nan,
-            "final_score": final_score(k / n, mean_cycle, "physical") if len(t) else math.nan,
+            "final_score": final_score(rate, mean_cycle, "physical") if len(t) else math.nan,
         }
-        failures = df.loc[m, "failure"].astype(str)
+        failures = df.loc[mine, "failure"].astype(str)
         for reason in FAILURE_REASONS:
             row[f"fail_{reason}"] = int((failures == reason).sum())
         rows.append(row)
     out = pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
-    for c in ["n", "successes", *[f"fail_{r}" for r in FAILURE_REASONS]]:
+    for c in ["n", "errors", "successes", *[f"fail_{r}" for r in FAILURE_REASONS]]:
         out[c] = out[c].astype("int64")
     return out
 
 
+CATEGORY_COLUMNS = ["policy", "category", "n", "errors", "successes", "success_rate", "ci_lo", "ci_hi"]
+
+
 def per_category(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
-    """Long table, one row per (policy, category): n, successes, success_rate, ci_lo, ci_hi.
+    """Long table, one row per (policy, category): n (attempts), errors (harness errors, left
+    out of the rate), successes, success_rate, ci_lo, ci_hi.
 
     Pivot for a policy x category grid: ``per_category(df).pivot(index="policy",
     columns="category", values="success_rate")``.
     """
-    _require(df, ["policy", "category", "success"])
-    succ = _success(df)
+    _require(df, ["policy", "category", "success", "failure"])
     g = (
-        pd.DataFrame({"policy": df["policy"].astype(str), "category": df["category"].astype(str), "s": succ})
-        .groupby(["policy", "category"], sort=True)["s"]
-        .agg(["size", "sum"])
+        pd.DataFrame({"policy": df["policy"].astype(str), "category": df["category"].astype(str),
+                      "s": _success(df) & attempt_mask(df), "a": attempt_mask(df), "e": harness_error_mask(df)})
+        .groupby(["policy", "category"], sort=True)
+        .agg(n=("a", "sum"), k=("s", "sum"), e=("e", "sum"))
         .reset_index()
     )
     rows = []
     for r in g.itertuples(index=False):
-        n, k = int(r.size), int(r.sum)
+        n, k = int(r.n), int(r.k)
         lo, hi = wilson_interval(k, n, confidence)
         rows.append(
-            {"policy": r.policy, "category": r.category, "n": n, "successes": k,
-             "success_rate": k / n, "ci_lo": lo, "ci_hi": hi}
+            {"policy": r.policy, "category": r.category, "n": n, "errors": int(r.e), "successes": k,
+             "success_rate": k / n if n else math.nan, "ci_lo": lo, "ci_hi": hi}
         )
-    return pd.DataFrame(rows, columns=["policy", "category", "n", "successes", "success_rate", "ci_lo", "ci_hi"])
+    return pd.DataFrame(rows, columns=CATEGORY_COLUMNS)
 
 
 CLUTTER_COLUMNS = [
@@ -230,6 +256,8 @@ CLUTTER_COLUMNS = [
     "attempts",
     "successes",
     "no_grasp",
+    "errors",
+    "error_rounds",
     "objects_placed",
     "gsr",
     "dr",
@@ -250,22 +278,30 @@ def clutter_metrics(df: pd.DataFrame) -> pd.DataFrame:
     - dr = 100 * successes / objects placed, pooled over rounds.
     - gsr_mean/gsr_std and dr_mean/dr_std: the same per round, mean and sample std (ddof=1)
       over rounds (a round without attempts has no GSR and is left out of gsr_mean/std).
+    - A round in which the harness failed (an ``error`` row) was cut short by the harness, not
+      the policy: the whole round is left out of every figure above; ``errors`` counts such
+      rows and ``error_rounds`` such rounds. ``rounds`` counts the rounds kept.
     Empty frame (with these columns) when there are no clutter rows.
     """
     _require(df, ["policy", "mode", "trial_id", "success", "failure", "n_objects"])
     c = df[df["mode"].astype(str) == "clutter"]
     if c.empty:
         return pd.DataFrame(columns=CLUTTER_COLUMNS)
+    failure = c["failure"].astype(str)
     c = c.assign(
         _succ=_success(c).astype(int),
-        _att=(c["failure"].astype(str) != "no_grasp").astype(int),
-        _ng=(c["failure"].astype(str) == "no_grasp").astype(int),
+        _att=((failure != Failure.NO_GRASP.value) & attempt_mask(c)).astype(int),
+        _ng=(failure == Failure.NO_GRASP.value).astype(int),
+        _err=harness_error_mask(c).astype(int),
     )
-    rounds = (
+    all_rounds = (
         c.groupby(["policy", "trial_id"], sort=True)
-        .agg(succ=("_succ", "sum"), att=("_att", "sum"), ng=("_ng", "sum"), placed=("n_objects", "max"))
+        .agg(succ=("_succ", "sum"), att=("_att", "sum"), ng=("_ng", "sum"), err=("_err", "sum"),
+             placed=("n_objects", "max"))
         .reset_index()
     )
+    errs = all_rounds.groupby("policy", sort=True).agg(errors=("err", "sum"), error_rounds=("err", lambda e: int((e > 0).sum())))
+    rounds = all_rounds[all_rounds["err"] == 0].copy()
     if (rounds["placed"] <= 0).any():
         raise ValueError("a clutter round has n_objects <= 0")
     if (rounds["succ"] > rounds["placed"]).any():
@@ -273,7 +309,8 @@ def clutter_metrics(df: pd.DataFrame) -> pd.DataFrame:
     rounds["gsr"] = 100.0 * rounds["succ"] / rounds["att"].where(rounds["att"] > 0)
     rounds["dr"] = 100.0 * rounds["succ"] / rounds["placed"]
     rows = []
-    for policy, r in rounds.groupby("policy", sort=True):
+    for policy, e in errs.iterrows():
+        r = rounds[rounds["policy"] == policy]
         att, succ, placed = int(r["att"].sum()), int(r["succ"].sum()), int(r["placed"].sum())
         gsr_r = r["gsr"].dropna()
         rows.append(
@@ -283,12 +320,14 @@ def clutter_metrics(df: pd.DataFrame) -> pd.DataFrame:
                 "attempts": att,
                 "successes": succ,
                 "no_grasp": int(r["ng"].sum()),
+                "errors": int(e["errors"]),
+                "error_rounds": int(e["error_rounds"]),
                 "objects_placed": placed,
                 "gsr": 100.0 * succ / att if att else math.nan,
-                "dr": 100.0 * succ / placed,
+                "dr": 100.0 * succ / placed if placed else math.nan,
                 "gsr_mean": float(gsr_r.mean()) if len(gsr_r) else math.nan,
                 "gsr_std": float(gsr_r.std(ddof=1)) if len(gsr_r) > 1 else math.nan,
-                "dr_mean": float(r["dr"].mean()),
+                "dr_mean": float(r["dr"].mean()) if len(r) else math.nan,
                 "dr_std": float(r["dr"].std(ddof=1)) if len(r) > 1 else math.nan,
             }
         )
@@ -297,6 +336,7 @@ def clutter_metrics(df: pd.DataFrame) -> pd.DataFrame:
 
 CALIBRATION_COLUMNS = [
     "policy",
+    "errors",
     "bin",
     "bin_lo",
     "bin_hi",
@@ -312,19 +352,23 @@ CALIBRATION_COLUMNS = [
 def calibration(df: pd.DataFrame, bins: int = 10, confidence: float = 0.95) -> pd.DataFrame:
     """Reliability table: per policy, equal-width confidence bins on [0, 1] vs empirical success.
 
-    Rows with NaN confidence are left out; a policy whose confidences leave [0, 1] is not a
-    probability and is skipped with a warning. Every bin gets a row (n = 0 -> NaN rates).
+    Rows with NaN confidence and harness errors are left out (``errors``: the policy's
+    harness-error count, the same on each of its rows); a policy whose confidences leave
+    [0, 1] is not a probability and is skipped with a warning. Every bin gets a row
+    (n = 0 -> NaN rates).
     """
-    _require(df, ["policy", "confidence", "success"])
+    _require(df, ["policy", "confidence", "success", "failure"])
     if bins < 1:
         raise ValueError(f"bins must be >= 1, got {bins}")
     edges = np.linspace(0.0, 1.0, bins + 1)
     conf_all = pd.to_numeric(df["confidence"], errors="coerce").to_numpy(dtype=float)
     succ_all = _success(df).to_numpy()
     pol_all = df["policy"].astype(str).to_numpy()
+    err_all = harness_error_mask(df).to_numpy()
     rows = []
     for policy in sorted(set(pol_all)):
-        m = (pol_all == policy) & np.isfinite(conf_all)
+        errors = int(((pol_all == policy) & err_all).sum())
+        m = (pol_all == policy) & np.isfinite(conf_all) & ~err_all
         conf, succ = conf_all[m], succ_all[m]
         if conf.size == 0:
             continue
@@ -345,6 +389,7 @@ def calibration(df: pd.DataFrame, bins: int = 10, confidence: float = 0.95) -> p
             rows.append(
                 {
                     "policy": policy,
+                    "errors": errors,
                     "bin": b,
                     "bin_lo": float(edges[b]),
                     "bin_hi": float(edges[b + 1]),
@@ -369,13 +414,15 @@ def expected_calibration_error(table: pd.DataFrame) -> pd.Series:
 def paired_comparison(df: pd.DataFrame, policy_a: str, policy_b: str) -> dict:
     """Paired McNemar comparison of two policies on the trials both ran.
 
-    Rows align on (trial_id, attempt); the first record of a duplicated key is used. Returns
-    the :func:`mcnemar_exact` dict plus ``policy_a``, ``policy_b``, ``rate_a``, ``rate_b``
-    (on the paired trials) and ``unpaired_a``/``unpaired_b`` (trials only one policy ran).
+    Rows align on (trial_id, attempt); the first record of a duplicated key is used. A pair
+    with a harness ``error`` on either side says nothing about either policy and is dropped
+    (``error_pairs`` counts them). Returns the :func:`mcnemar_exact` dict (``n`` = pairs kept)
+    plus ``policy_a``, ``policy_b``, ``rate_a``, ``rate_b`` (on the pairs kept),
+    ``error_pairs`` and ``unpaired_a``/``unpaired_b`` (trials only one policy ran).
     In clutter mode attempts after the first differ in scene state between policies, so
     pairing them is approximate; a warning says so.
     """
-    _require(df, ["policy", "trial_id", "attempt", "success"])
+    _require(df, ["policy", "trial_id", "attempt", "success", "failure"])
     if policy_a == policy_b:
         raise ValueError("compare two different policies")
     key = ["trial_id", "attempt"]
@@ -388,18 +435,45 @@ def paired_comparison(df: pd.DataFrame, policy_a: str, policy_b: str) -> dict:
             warnings.warn("paired_comparison: clutter attempts beyond the first are not truly paired", stacklevel=2)
         d = d.drop_duplicates(subset=key, keep="first")
         sides.append(pd.DataFrame({"trial_id": d["trial_id"].astype(str), "attempt": d["attempt"].astype(int),
-                                   "s": _success(d).to_numpy()}))
+                                   "s": _success(d).to_numpy(), "e": harness_error_mask(d).to_numpy()}))
     a, b = sides
-    j = a.merge(b, on=key, how="inner", suffixes=("_a", "_b"))
-    if j.empty:
+    both = a.merge(b, on=key, how="inner", suffixes=("_a", "_b"))
+    if both.empty:
         raise ValueError(f"{policy_a!r} and {policy_b!r} share no trial")
+    j = both[~(both["e_a"] | both["e_b"])]
+    if j.empty:
+        raise ValueError(f"{policy_a!r} and {policy_b!r} share no trial free of harness errors "
+                         f"({len(both)} shared, all with an error on one side)")
     res = mcnemar_exact(j["s_a"].to_numpy(), j["s_b"].to_numpy())
     res.update(
         policy_a=policy_a,
         policy_b=policy_b,
         rate_a=float(j["s_a"].mean()),
         rate_b=float(j["s_b"].mean()),
-        unpaired_a=len(a) - len(j),
-        unpaired_b=len(b) - len(j),
+        error_pairs=len(both) - len(j),
+        unpaired_a=len(a) - len(both),
+        unpaired_b=len(b) - len(both),
     )
     return res
+
+
+UNPAIRED_COLUMNS = ["trial_id", "has", "lacks"]
+
+
+def unpaired_trials(df: pd.DataFrame, policies: Sequence[str] | None = None) -> pd.DataFrame:
+    """The trials that some policy has a record of and another lacks, one row per trial_id.
+
+    ``policies`` defaults to every policy in ``df`` (pass a run's configured policies to also
+    catch one with no record left). ``has`` and ``lacks`` are tuples of policy names. A trial
+    goes missing when its record was lost or left out as malformed (see
+    :func:`graspbench.results.load`); ``graspbench run --resume`` runs it again.
+    """
+    _require(df, ["policy", "trial_id"])
+    names = sorted(set(df["policy"].astype(str)) if policies is None else set(policies))
+    have = df.groupby(df["trial_id"].astype(str), sort=True)["policy"].agg(lambda p: set(p.astype(str)))
+    rows = []
+    for tid, present in have.items():
+        lacks = tuple(p for p in names if p not in present)
+        if lacks:
+            rows.append({"trial_id": tid, "has": tuple(p for p in names if p in present), "lacks": lacks})
+    return pd.DataFrame(rows, columns=UNPAIRED_COLUMNS)

@@ -13,7 +13,7 @@ from scipy import stats
 
 from graspbench import metrics
 from graspbench.metrics import final_score, mcnemar_exact, wilson_interval
-from graspbench.record import FAILURE_REASONS, TrialRecord
+from graspbench.record import FAILURE_REASONS, Failure, TrialRecord
 
 # Seed 000's printed tables, as the paper's data: (table, method, accuracy, time, printed FS).
 # Table 2: accuracy in %, time = inference in ms. Tables 4/5: "k/n" physical grasps, mean cycle s.
@@ -206,9 +206,10 @@ def test_summarize_synthetic() -> None:
 
 
 def test_summarize_no_cycle_gives_nan_score_and_rejects_unknown_reason() -> None:
-    df = pd.DataFrame([row("t0", "p", False, "no_grasp"), row("t1", "p", False, "error")])
+    df = pd.DataFrame([row("t0", "p", False, "no_grasp"), row("t1", "p", False, "policy_error"),
+                       row("t2", "p", False, "error")])
     s = metrics.summarize(df)
-    assert s.loc[0, "n"] == 2 and s.loc[0, "successes"] == 0
+    assert s.loc[0, "n"] == 2 and s.loc[0, "successes"] == 0 and s.loc[0, "errors"] == 1
     assert math.isnan(s.loc[0, "final_score"]) and math.isnan(s.loc[0, "mean_cycle_s"])
     bad = pd.DataFrame([row("t0", "p", False, "gremlins")])
     with pytest.raises(ValueError, match="gremlins"):
@@ -311,3 +312,110 @@ def test_paired_comparison() -> None:
         metrics.paired_comparison(pd.DataFrame(rows), "a", "zzz")
     with pytest.raises(ValueError, match="share no trial"):
         metrics.paired_comparison(pd.DataFrame([row("x", "a", True), row("y", "b", True)]), "a", "b")
+
+
+# --------------------------------------------------------------------------- harness errors vs policy faults
+
+
+def with_extra(failure: str, cycle_s: float) -> pd.DataFrame:
+    """synthetic() plus one more failed row of policy a (trial t50)."""
+    extra = row("t50", "a", False, failure, cycle_s=cycle_s, motion_s=cycle_s - 0.2, perception_s=0.2,
+                category="cup")
+    return pd.concat([synthetic(), pd.DataFrame([extra])], ignore_index=True)
+
+
+def test_harness_error_is_not_an_attempt() -> None:
+    base = metrics.summarize(synthetic()).set_index("policy").loc["a"]
+    s = metrics.summarize(with_extra(Failure.ERROR, 40.0)).set_index("policy").loc["a"]
+    assert (s["n"], s["errors"], s["successes"], s["physical_grasp"]) == (50, 1, 49, "49/50")
+    assert s["success_rate"] == base["success_rate"] == pytest.approx(0.98)
+    assert s["mean_cycle_s"] == base["mean_cycle_s"] == pytest.approx(4.0)
+    assert s["final_score"] == base["final_score"]
+    assert (s["ci_lo"], s["ci_hi"]) == (base["ci_lo"], base["ci_hi"])
+    assert s["fail_error"] == 1
+
+
+@pytest.mark.parametrize("failure", [Failure.POLICY_ERROR, Failure.TIMEOUT])
+def test_policy_error_and_timeout_are_failed_attempts(failure: Failure) -> None:
+    s = metrics.summarize(with_extra(failure, 40.0)).set_index("policy").loc["a"]
+    assert (s["n"], s["errors"], s["successes"], s["physical_grasp"]) == (51, 0, 49, "49/51")
+    assert s["success_rate"] == pytest.approx(49 / 51)
+    assert s["mean_cycle_s"] == pytest.approx((50 * 4.0 + 40.0) / 51)
+    assert s["final_score"] == pytest.approx(0.6 * 49 / 51 + 40 / s["mean_cycle_s"])
+    assert s[f"fail_{failure.value}"] == 1
+
+
+def test_invalid_prediction_stays_a_failed_attempt() -> None:
+    s = metrics.summarize(with_extra(Failure.INVALID_PREDICTION, 0.3)).set_index("policy").loc["a"]
+    assert (s["n"], s["errors"], s["fail_invalid_prediction"]) == (51, 0, 1)
+
+
+def test_only_harness_errors_give_no_rate() -> None:
+    df = pd.DataFrame([row(f"t{i}", "p", False, "error", cycle_s=1.0) for i in range(3)])
+    s = metrics.summarize(df).iloc[0]
+    assert (s["n"], s["errors"], s["physical_grasp"]) == (0, 3, "0/0")
+    assert math.isnan(s["success_rate"]) and math.isnan(s["final_score"]) and math.isnan(s["mean_cycle_s"])
+
+
+def test_per_category_counts_errors_apart() -> None:
+    pc = metrics.per_category(with_extra(Failure.ERROR, 4.0)).set_index(["policy", "category"])
+    cup = pc.loc[("a", "cup")]
+    assert (cup["n"], cup["errors"], cup["successes"], cup["success_rate"]) == (30, 1, 30, 1.0)
+    pc = metrics.per_category(with_extra(Failure.POLICY_ERROR, 4.0)).set_index(["policy", "category"])
+    assert (pc.loc[("a", "cup"), "n"], pc.loc[("a", "cup"), "errors"]) == (31, 0)
+
+
+def test_clutter_round_with_harness_error_left_out() -> None:
+    df = clutter_frame()
+    extra = [row("r4", "v", True, mode="clutter", attempt=0, n_objects=5),
+             row("r4", "v", False, "error", mode="clutter", attempt=1, n_objects=5)]
+    c = metrics.clutter_metrics(pd.concat([df, pd.DataFrame(extra)], ignore_index=True)).set_index("policy")
+    base = metrics.clutter_metrics(df).set_index("policy")
+    v = c.loc["v"]
+    assert (v["rounds"], v["errors"], v["error_rounds"]) == (3, 1, 1)
+    for col in ("attempts", "successes", "objects_placed", "gsr", "dr", "gsr_mean", "dr_mean"):
+        assert v[col] == base.loc["v", col], col
+    assert (c.loc["w", "errors"], c.loc["w", "error_rounds"]) == (0, 0)
+    # a policy_error is an attempt of the round
+    pe = [row("r5", "v", False, "policy_error", mode="clutter", attempt=0, n_objects=3)]
+    c = metrics.clutter_metrics(pd.concat([df, pd.DataFrame(pe)], ignore_index=True)).set_index("policy")
+    assert (c.loc["v", "rounds"], c.loc["v", "attempts"], c.loc["v", "errors"]) == (4, 11, 0)
+
+
+def test_calibration_leaves_out_harness_errors() -> None:
+    rows = [row(f"t{i}", "p", i % 2 == 0, confidence=0.55) for i in range(4)]
+    rows.append(row("t9", "p", False, "error", confidence=0.55))
+    t = metrics.calibration(pd.DataFrame(rows), bins=10).set_index("bin")
+    assert (t.loc[5, "n"], t.loc[5, "successes"]) == (4, 2)
+    assert set(t["errors"]) == {1}
+
+
+def test_paired_comparison_drops_pairs_with_a_harness_error() -> None:
+    rows = []
+    for i in range(6):
+        rows.append(row(f"t{i}", "a", True))
+        rows.append(row(f"t{i}", "b", i < 3))
+    rows[1] = row("t0", "b", False, "error")  # b's t0: a harness error, the pair is dropped
+    rows[10] = row("t5", "a", False, "policy_error")  # a's t5: a failed attempt, the pair is kept
+    r = metrics.paired_comparison(pd.DataFrame(rows), "a", "b")
+    assert (r["n"], r["error_pairs"], r["unpaired_a"], r["unpaired_b"]) == (5, 1, 0, 0)
+    # kept: t1..t4 a wins t3, t4; t5 both fail
+    assert (r["b10"], r["b01"]) == (2, 0)
+    assert r["rate_b"] == pytest.approx(2 / 5) and r["rate_a"] == pytest.approx(4 / 5)
+    only_err = pd.DataFrame([row("t0", "a", True), row("t0", "b", False, "error")])
+    with pytest.raises(ValueError, match="harness errors"):
+        metrics.paired_comparison(only_err, "a", "b")
+
+
+def test_unpaired_trials_lists_who_lacks_what() -> None:
+    rows = [row(f"t{i}", p, True) for i in range(4) for p in ("a", "b", "c")]
+    rows = [r for r in rows if not (r["trial_id"] == "t1" and r["policy"] == "b")
+            and not (r["trial_id"] == "t3" and r["policy"] in ("a", "c"))]
+    u = metrics.unpaired_trials(pd.DataFrame(rows))
+    assert list(u.columns) == metrics.UNPAIRED_COLUMNS
+    assert u["trial_id"].tolist() == ["t1", "t3"]
+    assert u.iloc[0]["has"] == ("a", "c") and u.iloc[0]["lacks"] == ("b",)
+    assert u.iloc[1]["has"] == ("b",) and u.iloc[1]["lacks"] == ("a", "c")
+    complete = pd.DataFrame([row(f"t{i}", p, True) for i in range(2) for p in ("a", "b")])
+    assert metrics.unpaired_trials(complete).empty
+    assert metrics.unpaired_trials(complete, policies=["a", "b", "d"])["lacks"].tolist() == [("d",), ("d",)]
