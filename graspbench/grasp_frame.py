@@ -9,12 +9,13 @@ optical axis); pixels (u = column, v = row) only for image-plane grasps; angles 
 
 Validation (any failure raises ``InvalidPrediction`` with a message)
   - the grasp is an ``ImageGrasp`` or a ``PoseGrasp``;
+  - quality (both kinds) is a finite real number in [0, 1] (a confidence, not a logit);
   - ImageGrasp: u, v, angle, width_px and quality are finite real numbers; the pixel (u, v)
     lies inside the image, i.e. -0.5 <= u < W - 0.5 and -0.5 <= v < H - 0.5 (pixel centres at
     integers); width_px > 0;
   - PoseGrasp: T_world_tcp is a finite 4x4 matrix whose rotation block is orthonormal
     (|R^T R - I| <= 1e-4) with det +1 and whose last row is [0, 0, 0, 1]; width_m is finite
-    and > 0; quality is finite.
+    and > 0.
 
 ImageGrasp -> GraspTarget
   1. depth d = ``robust_depth(depth, u, v)``: in a (2r+1)^2 window (r = 3) about the rounded
@@ -113,6 +114,14 @@ def _finite_float(value: object, name: str) -> float:
     if not math.isfinite(out):
         raise InvalidPrediction(f"{name} is not finite ({out})")
     return out
+
+
+def _quality(value: object) -> float:
+    """The grasp's confidence: a finite real number in [0, 1]."""
+    q = _finite_float(value, "quality")
+    if not 0.0 <= q <= 1.0:
+        raise InvalidPrediction(f"quality must be in [0, 1], got {q}")
+    return q
 
 
 def robust_depth(
@@ -256,7 +265,7 @@ def _image_to_world(
     v = _finite_float(g.v, "v")
     angle = _finite_float(g.angle, "angle")
     width_px = _finite_float(g.width_px, "width_px")
-    quality = _finite_float(g.quality, "quality")
+    quality = _quality(g.quality)
     if not (-0.5 <= u < obs.width - 0.5 and -0.5 <= v < obs.height - 0.5):
         raise InvalidPrediction(f"pixel ({u:.1f}, {v:.1f}) is outside the {obs.width}x{obs.height} image")
     if width_px <= 0:
@@ -306,7 +315,7 @@ def _width_on_plane(obs: Observation, u: float, v: float, angle: float, width_px
 def _pose_to_world(g: PoseGrasp, obs: Observation, width_margin_m: float) -> GraspTarget:
     T = _check_pose(g.T_world_tcp)
     width_m = _finite_float(g.width_m, "width_m")
-    quality = _finite_float(g.quality, "quality")
+    quality = _quality(g.quality)
     if width_m <= 0:
         raise InvalidPrediction(f"width_m must be > 0, got {width_m}")
     position = T[:3, 3].copy()

@@ -237,6 +237,8 @@ def test_holes_are_skipped_and_the_window_grows(top_obs):
         (ImageGrasp(u=float("nan"), v=10, angle=0.0, width_px=10.0), "u is not finite"),
         (ImageGrasp(u=10, v=10, angle=float("inf"), width_px=10.0), "angle"),
         (ImageGrasp(u=10, v=10, angle=0.0, width_px=10.0, quality=float("nan")), "quality"),
+        (ImageGrasp(u=10, v=10, angle=0.0, width_px=10.0, quality=1.5), r"quality must be in \[0, 1\], got 1.5"),
+        (ImageGrasp(u=10, v=10, angle=0.0, width_px=10.0, quality=-0.01), r"quality must be in \[0, 1\]"),
         (ImageGrasp(u=-1.0, v=10, angle=0.0, width_px=10.0), "outside"),
         (ImageGrasp(u=10, v=300.0, angle=0.0, width_px=10.0), "outside"),
         (ImageGrasp(u=299.6, v=10, angle=0.0, width_px=10.0), "outside"),
@@ -270,11 +272,19 @@ def _pose(R=np.eye(3), p=(0.5, 0.0, 0.25)) -> np.ndarray:
         (PoseGrasp(T_world_tcp=_pose(), width_m=-0.01), "width_m"),
         (PoseGrasp(T_world_tcp=_pose(), width_m=float("nan")), "width_m"),
         (PoseGrasp(T_world_tcp=_pose(), width_m=0.03, quality=float("inf")), "quality"),
+        (PoseGrasp(T_world_tcp=_pose(), width_m=0.03, quality=1.5), r"quality must be in \[0, 1\], got 1.5"),
+        (PoseGrasp(T_world_tcp=_pose(), width_m=0.03, quality=-2.0), r"quality must be in \[0, 1\]"),
     ],
 )
 def test_invalid_pose_grasps_raise(grasp, message, top_obs):
     with pytest.raises(InvalidPrediction, match=message):
         to_world(grasp, top_obs)
+
+
+@pytest.mark.parametrize("quality", [0.0, 1.0, np.float32(0.5)])
+def test_quality_bounds_are_inclusive(quality, top_obs):
+    T = _pose(R=np.diag([1.0, -1.0, -1.0]), p=(BOX.x, BOX.y, TOP - 0.02))
+    assert to_world(PoseGrasp(T_world_tcp=T, width_m=0.03, quality=quality), top_obs).quality == float(quality)
 
 
 def test_pose_grasp_keeps_pose_and_clips_width(top_obs):
