@@ -92,7 +92,7 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_table(args) -> int:
-    from graspbench.report import category_table, detail_table, results_table
+    from graspbench.report import category_table, detail_table, results_table, unpaired_note
     from graspbench.results import load
 
     df = load(args.dir)
@@ -108,6 +108,8 @@ def _cmd_table(args) -> int:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text + ("\n" if not text.endswith("\n") else ""))
     print(text)
+    if note := unpaired_note(df):
+        print(note, file=sys.stderr)
     if args.plot:
         from graspbench.report import plot_summary
 
@@ -130,6 +132,8 @@ def _cmd_compare(args) -> int:
     print(f"{a}: {r['rate_a'] * 100:.1f}%  {b}: {r['rate_b'] * 100:.1f}%  on {r['n']} paired trials")
     print(f"only {a} succeeded: {r['b10']}   only {b} succeeded: {r['b01']}")
     print(f"exact McNemar p = {r['p_value']:.4g}")
+    if r["error_pairs"]:
+        print(f"left out {r['error_pairs']} trial(s) with a harness error on either side")
     return 0
 
 

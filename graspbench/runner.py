@@ -93,7 +93,7 @@ def run(suite: str, policies: list[str], trials: int, seed: int = 0, workers: in
         raise ValueError("trials must be >= 1")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    store = ResultStore(out)
+    store = ResultStore(out, trial=suite_obj.trial)
     if len(store) and not resume:
         raise FileExistsError(f"{out} already holds results: pass --resume to complete the run, or choose another --out")
     labels = {p: policy_label(p) for p in policies}
@@ -111,6 +111,8 @@ def run(suite: str, policies: list[str], trials: int, seed: int = 0, workers: in
             if key in old and old[key] != config[key]:
                 raise ValueError(f"--resume: {out} holds a run whose {key} differs from this one "
                                  f"({old[key]!r} vs {config[key]!r}); use another --out")
+    if resume:
+        store.repair()  # bad lines out (the old file kept as a backup), so their trials run again
     done = store.done_keys() if resume else set()
     tasks = [Task(suite, p, k, seed) for k in range(trials) for p in policies
              if (trial_id(suite_obj.name, seed, k), labels[p]) not in done]

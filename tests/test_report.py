@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import io
+import json
+import os
 import struct
 import subprocess
 import sys
@@ -146,3 +148,85 @@ def test_plot_summary_handles_all_failures_without_cycles(tmp_path: Path) -> Non
 def test_import_is_light() -> None:
     code = "import sys, graspbench.report; assert 'matplotlib' not in sys.modules, 'matplotlib imported'"
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True)
+
+
+# --------------------------------------------------------------------------- harness errors
+
+
+def with_errors() -> pd.DataFrame:
+    """frame() plus good_net's t050 a harness error (no cycle) and slow_net's t050 a policy_error."""
+    extra = [
+        TrialRecord(trial_id="t050", policy="good_net", suite="unit", arm="ur5", seed=50, failure="error",
+                    detail="scene: could not place the objects").to_row(),
+        TrialRecord(trial_id="t050", policy="slow_net", suite="unit", arm="ur5", seed=50, failure="policy_error",
+                    cycle_s=8.0, motion_s=7.75, perception_s=0.25).to_row(),
+    ]
+    return pd.concat([frame(), pd.DataFrame(extra)], ignore_index=True)
+
+
+def test_results_table_counts_harness_errors_apart() -> None:
+    t = pd.read_csv(io.StringIO(report.results_table(with_errors(), fmt="csv")), dtype=str).set_index("Algorithm")
+    assert list(t.columns) == ["Physical Grasp", "Accuracy (%)", "Time (s)", "Final Score", "Harness errors"]
+    good = t.loc["good_net"]
+    # the error row changes neither the rate nor the time nor the score
+    assert tuple(good) == ("49/50", "98.0", "4.00", "10.6", "1")
+    slow = t.loc["slow_net"]  # the policy_error is a failed attempt of slow_net
+    assert tuple(slow) == ("45/51", "88.2", "8.00", expected_fs(45, 51, 8.0), "0")
+    assert "Harness errors" not in report.results_table(frame())  # a clean run keeps seed 000's columns
+    md = report.results_table(with_errors(), fmt="md")
+    assert md.splitlines()[0].endswith("| Final Score | Harness errors |")
+
+
+def test_detail_and_category_tables_count_harness_errors_apart() -> None:
+    t = pd.read_csv(io.StringIO(report.detail_table(with_errors(), fmt="csv")), dtype=str).set_index("Algorithm")
+    assert list(t.columns[:2]) == ["n", "Harness errors"] and "error" not in t.columns
+    assert (t.loc["good_net", "n"], t.loc["good_net", "Harness errors"]) == ("50", "1")
+    assert (t.loc["slow_net", "n"], t.loc["slow_net", "policy_error"], t.loc["slow_net", "Harness errors"]) == (
+        "51", "1", "0")
+    df = with_errors()
+    df["category"] = "box"
+    c = pd.read_csv(io.StringIO(report.category_table(df, fmt="csv")), dtype=str).set_index("Algorithm")
+    assert (c.loc["good_net", "box"], c.loc["good_net", "Harness errors"]) == ("98% (49/50)", "1")
+    assert c.loc["slow_net", "box"] == "88% (45/51)"
+    assert "Harness errors" not in report.category_table(frame().assign(category="box"))
+
+
+def test_plots_with_harness_errors(tmp_path: Path) -> None:
+    out = report.plot_summary(with_errors(), tmp_path / "summary.png")
+    w, h = png_size(out)
+    assert w > h > 300
+    only_errors = pd.DataFrame([TrialRecord(trial_id=f"t{i}", policy="broken", suite="u", arm="ur5", seed=i,
+                                            failure="error").to_row() for i in range(3)])
+    png_size(report.plot_summary(pd.concat([frame(), only_errors], ignore_index=True), tmp_path / "b.png"))
+    png_size(report.plot_calibration(with_errors(), tmp_path / "cal.png"))
+    assert "0/0" in report.results_table(only_errors)
+
+
+def test_unpaired_note() -> None:
+    df = frame()
+    assert report.unpaired_note(df) == ""
+    df = df[~((df["policy"] == "fast_net") & df["trial_id"].isin(["t003", "t007"]))]
+    note = report.unpaired_note(df).splitlines()
+    assert note[0].startswith("2 unpaired trial(s)") and "--resume" in note[0]
+    assert note[1] == "  t003: no record from fast_net (has: good_net, slow_net)"
+    assert note[2].startswith("  t007: no record from fast_net")
+    assert len(report.unpaired_note(df, limit=1).splitlines()) == 3  # heading, one trial, "... and 1 more"
+
+
+def test_cli_table_names_bad_lines_and_unpaired_trials(tmp_path: Path) -> None:
+    """`graspbench table` on a run with a corrupt middle line: the line is named (path and line
+    number) and the trial it held is listed as unpaired."""
+    rows = frame()
+    rows = rows[rows["trial_id"].isin(["t000", "t001", "t002"])].copy()
+    rows.loc[rows["success"], ["lift_m", "slip_m", "turn_deg"]] = [0.118, 0.002, 1.0]
+    lines = [json.dumps({k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()})
+             for r in rows.to_dict("records")]
+    lines[4] = lines[4][:25]  # line 5 (t001 of fast_net, in file order) cut in the middle
+    (tmp_path / "trials.jsonl").write_text("\n".join(lines) + "\n")
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.run([sys.executable, "-m", "graspbench.cli", "table", str(tmp_path)], cwd=tmp_path,
+                          capture_output=True, text=True, env=env, check=True)
+    assert f"{tmp_path / 'trials.jsonl'}:5: unparsable line" in proc.stderr
+    assert "1 unpaired trial(s)" in proc.stderr
+    assert "  t001: no record from fast_net (has: good_net, slow_net)" in proc.stderr
+    assert "| good_net |" in proc.stdout

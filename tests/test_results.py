@@ -140,6 +140,147 @@ def test_corrupt_middle_line_warns_and_is_skipped(tmp_path: Path) -> None:
     assert df["trial_id"].tolist() == ["t0000", "t0001"]
 
 
+def write_lines(path: Path, rows: list) -> None:
+    """trials.jsonl from raw lines: dicts as JSON, bytes as they are."""
+    with open(path / results.TRIALS_FILE, "wb") as f:
+        for r in rows:
+            f.write(r if isinstance(r, bytes) else (json.dumps(r) + "\n").encode())
+
+
+def test_corrupt_middle_line_is_named_by_path_and_line(tmp_path: Path) -> None:
+    path = tmp_path / results.TRIALS_FILE
+    write_lines(tmp_path, [rec(0).to_row(), rec(1).to_row(), b'{"trial_id": "t0002", "pol\n', rec(3).to_row()])
+    with pytest.warns(UserWarning) as seen:
+        df = load(tmp_path)
+    assert df["trial_id"].tolist() == ["t0000", "t0001", "t0003"]
+    messages = [str(w.message) for w in seen]
+    assert len(messages) == 1 and messages[0].startswith(f"{path}:3: unparsable line")
+    (problem,) = ResultStore(tmp_path).problems()
+    assert (problem.path, problem.line) == (path, 3)
+    with pytest.raises(results.InvalidRecordError, match=f"{path}:3: unparsable"):
+        load(tmp_path, strict=True)
+
+
+def test_string_success_does_not_load_as_a_success(tmp_path: Path) -> None:
+    path = tmp_path / results.TRIALS_FILE
+    lying = {**rec(1, success=False).to_row(), "success": "false", "failure": ""}
+    write_lines(tmp_path, [rec(0).to_row(), lying, rec(2).to_row()])
+    with pytest.warns(UserWarning, match=rf"{path}:2: field 'success' must be a bool, got str 'false'"):
+        df = load(tmp_path)
+    assert df["trial_id"].tolist() == ["t0000", "t0002"]  # left out, not read as True
+    (problem,) = ResultStore(tmp_path).problems()
+    assert (problem.line, problem.field, problem.trial_id, problem.policy) == (2, "success", "t0001", "p")
+    with pytest.raises(results.InvalidRecordError, match="success"):
+        ResultStore(tmp_path).append({**rec(5).to_row(), "success": "true"})
+    with pytest.raises(results.InvalidRecordError, match="success"):
+        ResultStore(tmp_path).append({**rec(5).to_row(), "success": 1})
+
+
+@pytest.mark.parametrize("field,value,kind", [
+    ("seed", "3", "an integer"), ("seed", 3.0, "an integer"), ("attempt", True, "an integer"),
+    ("cycle_s", "4.0", "a number or null"), ("lift_m", [0.1], "a number or null"),
+    ("policy", 7, "a string"), ("failure", None, None),
+])
+def test_field_types_checked_against_the_schema(tmp_path: Path, field: str, value, kind) -> None:
+    bad = {**rec(1).to_row(), field: value}
+    write_lines(tmp_path, [rec(0).to_row(), bad])
+    if kind is None:  # a null str field takes its default: a success with failure "" is fine
+        assert len(load(tmp_path)) == 2
+        return
+    with pytest.warns(UserWarning, match=rf":2: field '{field}' must be {kind}"):
+        assert load(tmp_path)["trial_id"].tolist() == ["t0000"]
+    with pytest.raises(results.InvalidRecordError, match=field) as err:
+        ResultStore(tmp_path / "new").append(bad)
+    assert err.value.field == field
+
+
+@pytest.mark.parametrize("missing", ["lift_m", "slip_m", "turn_deg"])
+def test_success_without_hold_figures_refused(tmp_path: Path, missing: str) -> None:
+    store = ResultStore(tmp_path)
+    with pytest.raises(results.InvalidRecordError, match=rf"lacks its hold figure\(s\) \['{missing}'\]"):
+        store.append(rec(0, **{missing: float("nan")}))
+    row = rec(0).to_row()
+    del row[missing]
+    with pytest.raises(results.InvalidRecordError, match=missing):
+        store.append(row)
+    assert store.rows() == [] and len(store) == 0
+    store.append(rec(1, success=False, **{missing: float("nan")}))  # a failure needs no figures
+    # On load, a success line without its figures is left out and named.
+    write_lines(tmp_path, [rec(2).to_row(), {**rec(3).to_row(), missing: None}])
+    with pytest.warns(UserWarning, match=rf":2: a successful trial lacks its hold figure\(s\) \['{missing}'\]"):
+        assert load(tmp_path)["trial_id"].tolist() == ["t0002"]
+
+
+def test_success_outside_the_trials_tolerances_refused(tmp_path: Path) -> None:
+    from graspbench.trial import TrialParams
+
+    p = TrialParams()
+    store = ResultStore(tmp_path)  # no manifest, no trial given: the protocol's defaults
+    assert store.tolerances == results.Tolerances(p.lift_height_m - p.lift_tol_m, p.slip_tol_m, p.turn_tol_deg)
+    lowest = p.lift_height_m - p.lift_tol_m
+    for bad, field in [(dict(lift_m=lowest - 1e-4), "lift_m"), (dict(slip_m=p.slip_tol_m), "slip_m"),
+                       (dict(turn_deg=p.turn_tol_deg), "turn_deg"), (dict(lift_m=0.01, turn_deg=40.0), "lift_m")]:
+        with pytest.raises(results.InvalidRecordError, match="outside the trial's tolerances") as err:
+            store.append(rec(0, **bad))
+        assert err.value.field == field
+    assert len(store) == 0
+    store.append(rec(0, lift_m=lowest, slip_m=p.slip_tol_m * 0.999, turn_deg=p.turn_tol_deg - 0.01))  # edges
+    # The tolerances come from the trial parameters given ...
+    low = ResultStore(tmp_path / "low", trial=TrialParams(lift_height_m=0.05, lift_tol_m=0.01))
+    low.append(rec(0, lift_m=0.045))
+    with pytest.raises(results.InvalidRecordError, match="lift_m = 0.0350 m is below 0.0400 m"):
+        low.append(rec(1, lift_m=0.035))
+    # ... or from the manifest's config["trial"] (as the runner writes it).
+    ResultStore(tmp_path / "m").write_manifest({"trial": {"lift_height_m": 0.05, "lift_tol_m": 0.01,
+                                                          "slip_tol_m": 0.002, "turn_tol_deg": 5.0}})
+    m = ResultStore(tmp_path / "m")
+    assert m.tolerances == results.Tolerances(0.04, 0.002, 5.0)
+    with pytest.raises(results.InvalidRecordError, match="slip_m"):
+        m.append(rec(0, lift_m=0.045, slip_m=0.003))
+    m.append(rec(0, lift_m=0.045, slip_m=0.001, turn_deg=1.0))
+    # load holds each success to the manifest's tolerances too
+    with open(m.path, "a") as f:
+        f.write(json.dumps(rec(1, lift_m=0.045, slip_m=0.001, turn_deg=6.0).to_row()) + "\n")
+    with pytest.warns(UserWarning, match=r":2: a successful trial outside the trial's tolerances: turn_deg = 6.00"):
+        assert load(m.out_dir)["trial_id"].tolist() == ["t0000"]
+
+
+def test_repair_rewrites_valid_records_and_keeps_a_backup(tmp_path: Path) -> None:
+    path = tmp_path / results.TRIALS_FILE
+    lines = [rec(0, policy="a").to_row(), rec(0, policy="b").to_row(),
+             b"\x00\x00garbage\n",  # line 3: a torn write inside the file
+             {**rec(1, policy="a").to_row(), "success": "false"},  # line 4
+             rec(1, policy="b").to_row(),
+             rec(0, policy="a", success=False).to_row(),  # line 6: a duplicate of line 1's key
+             {**rec(2, policy="a").to_row(), "lift_m": None},  # line 7
+             rec(2, policy="b").to_row()]
+    write_lines(tmp_path, lines)
+    old = path.read_bytes()
+    store = ResultStore(tmp_path)
+    assert ("t0001", "a") not in store.done_keys() and ("t0002", "a") not in store.done_keys()
+    with pytest.warns(UserWarning, match="repaired") as seen:
+        report = store.repair()
+    assert "3, 4, 7" in str(seen[0].message) and str(report.backup) in str(seen[0].message)
+    assert [p.line for p in report.problems] == [3, 4, 7]
+    assert (report.kept, report.duplicates, report.rewritten) == (4, 1, True)
+    assert report.rerun_keys == {("t0001", "a"), ("t0002", "a")}
+    assert report.backup.parent == tmp_path and report.backup.name.startswith("trials.jsonl.bak-")
+    assert report.backup.read_bytes() == old  # the old file, whole
+    rows = strict_json_lines(path)
+    assert [(r["trial_id"], r["policy"]) for r in rows] == [
+        ("t0000", "a"), ("t0000", "b"), ("t0001", "b"), ("t0002", "b")]
+    assert rows[0]["success"] is True  # the first copy of the duplicated key
+    assert store.problems() == []
+    assert store.done_keys() == {("t0000", "a"), ("t0000", "b"), ("t0001", "b"), ("t0002", "b")}
+    assert not list(tmp_path.glob(".*.tmp"))
+    # a clean file is left alone: no rewrite, no new backup
+    again = store.repair()
+    assert not again.rewritten and again.kept == 4
+    assert len(list(tmp_path.glob("trials.jsonl.bak-*"))) == 1
+    store.append(rec(1, policy="a"))  # the store appends to the new file
+    assert len(load(tmp_path)) == 5
+
+
 def test_no_results_errors(tmp_path: Path) -> None:
     with pytest.raises(NoResultsError, match="does not exist"):
         load(tmp_path)
