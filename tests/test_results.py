@@ -413,3 +413,31 @@ def test_export_parquet_matches_jsonl(tmp_path: Path) -> None:
     back = pd.read_parquet(out)
     pd.testing.assert_frame_equal(back, load(tmp_path), check_dtype=False)
     assert back["success"].dtype == bool and back["cycle_s"].dtype == np.float64
+
+
+def test_resume_repairs_the_file_and_reruns_the_bad_trials(tmp_path: Path) -> None:
+    from graspbench.runner import run
+
+    cols = ["trial_id", "policy", "success", "failure", "motion_s", "lift_m", "slip_m", "turn_deg"]
+    out = run("seed000-single", ["random", "centroid-pca"], 2, seed=1, workers=1, out=tmp_path, progress=False)
+    ref = load(out)[cols].sort_values(["trial_id", "policy"]).reset_index(drop=True)
+    path = out / results.TRIALS_FILE
+    lines = path.read_bytes().split(b"\n")[:-1]
+    assert len(lines) == 4
+    row = json.loads(lines[1])
+    row["success"] = str(row["success"]).lower()  # "true"/"false" as text
+    lines[1] = json.dumps(row).encode()
+    lines[2] = lines[2][: len(lines[2]) // 2]  # cut in the middle, inside the file
+    path.write_bytes(b"\n".join(lines) + b"\n")
+    old = path.read_bytes()
+    with pytest.warns(UserWarning) as seen:
+        assert len(load(out)) == 2
+    assert [str(w.message).split(": ")[0] for w in seen] == [f"{path}:2", f"{path}:3"]
+    assert "field 'success' must be a bool" in str(seen[0].message)
+    with pytest.warns(UserWarning, match="repaired"):
+        run("seed000-single", ["random", "centroid-pca"], 2, seed=1, workers=1, out=out, resume=True, progress=False)
+    (backup,) = out.glob("trials.jsonl.bak-*")
+    assert backup.read_bytes() == old
+    assert len(strict_json_lines(path)) == 4 and ResultStore(out).problems() == []
+    again = load(out)[cols].sort_values(["trial_id", "policy"]).reset_index(drop=True)
+    pd.testing.assert_frame_equal(again, ref)
