@@ -300,7 +300,8 @@ def clutter_metrics(df: pd.DataFrame) -> pd.DataFrame:
              placed=("n_objects", "max"))
         .reset_index()
     )
-    errs = all_rounds.groupby("policy", sort=True).agg(errors=("err", "sum"), error_rounds=("err", lambda e: int((e > 0).sum())))
+    all_rounds["err_round"] = (all_rounds["err"] > 0).astype(int)
+    errs = all_rounds.groupby("policy", sort=True).agg(errors=("err", "sum"), error_rounds=("err_round", "sum"))
     rounds = all_rounds[all_rounds["err"] == 0].copy()
     if (rounds["placed"] <= 0).any():
         raise ValueError("a clutter round has n_objects <= 0")

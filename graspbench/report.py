@@ -158,7 +158,8 @@ def category_table(df: pd.DataFrame, fmt: str = "md") -> str:
         for c in cats:
             hit = g[g["category"] == c]
             n = 0 if hit.empty else int(hit["n"].iloc[0])
-            row[c] = "-" if n == 0 else f"{hit['success_rate'].iloc[0] * 100:.0f}% ({int(hit['successes'].iloc[0])}/{n})"
+            k = 0 if hit.empty else int(hit["successes"].iloc[0])
+            row[c] = "-" if n == 0 else f"{100.0 * k / n:.0f}% ({k}/{n})"
         row[ERRORS] = str(int(errors[policy]))
         rows.append(row)
     cols = ["Algorithm", *cats, *([ERRORS] if errors.any() else [])]

@@ -12,11 +12,10 @@ next append first truncates it, so later records never land glued onto a fragmen
 Non-finite floats (NaN, inf) are written as JSON ``null`` and read back as NaN, so the file
 stays strict JSON.
 
-Trust: a record is used only if it is well-formed. Every field must have the type its
-``TrialRecord`` annotation names (bool, int, float or null, str; numpy scalars are accepted on
-append), a failure must be a :class:`~graspbench.record.Failure` value, and a success must carry
-its hold figures (``lift_m``, ``slip_m``, ``turn_deg``). ``append`` refuses anything else, and
-also a success whose figures lie outside the trial's tolerances (:class:`Tolerances`). Loading
+Trust: a record is used only if it is well-formed (:func:`graspbench.record.check_row`): every
+field of the type its ``TrialRecord`` annotation names, a failure a ``Failure`` value, a success
+with its hold figures (``lift_m``, ``slip_m``, ``turn_deg``). ``append`` refuses anything else,
+and also a success whose figures lie outside the trial's tolerances (:class:`Tolerances`). Loading
 leaves out every line that fails these checks (unparsable JSON included) with a warning naming
 the path, the line number and the field; ``ResultStore.repair`` (run by ``--resume``) rewrites
 the file with only the valid records, keeping the old one as ``trials.jsonl.bak-<utc>``.
@@ -38,15 +37,23 @@ import platform
 import subprocess
 import sys
 import warnings
-from dataclasses import MISSING, dataclass, fields
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Mapping, get_type_hints
+from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
 
-from graspbench.record import FAILURE_REASONS, TrialRecord
+from graspbench.record import (  # noqa: F401  (HOLD_FIELDS, Tolerances: re-exported with the store)
+    _FIELDS,
+    _TYPES,
+    HOLD_FIELDS,
+    InvalidRecordError,
+    Tolerances,
+    TrialRecord,
+    check_row,
+)
 
 try:  # POSIX advisory locks; on other platforms one writer at a time is assumed
     import fcntl as _fcntl
@@ -61,80 +68,12 @@ KEY = ("trial_id", "policy", "attempt")
 #: Distributions whose versions the manifest records (missing ones are recorded as null).
 MANIFEST_PACKAGES = ("graspbench", "mujoco", "mink", "numpy", "pandas", "trimesh", "coacd", "torch")
 
-_TYPES: dict[str, type] = get_type_hints(TrialRecord)
-_FIELDS = [f.name for f in fields(TrialRecord)]
-_REQUIRED = [f.name for f in fields(TrialRecord) if f.default is MISSING and f.default_factory is MISSING]
-_DEFAULTS: dict[str, Any] = {
-    f.name: f.default for f in fields(TrialRecord) if f.name not in _REQUIRED
-}
-
-
-#: Figures a successful record must carry (the end-of-hold measurements the verdict rests on).
-HOLD_FIELDS = ("lift_m", "slip_m", "turn_deg")
-
 #: How many bad lines ``load`` names one by one before it sums up the rest.
 MAX_NAMED_PROBLEMS = 20
 
 
 class NoResultsError(GraspbenchError, FileNotFoundError):
     """The directory holds no trial records."""
-
-
-class InvalidRecordError(GraspbenchError, ValueError):
-    """A record is malformed: a field has the wrong type, a success lacks its hold figures, ...
-
-    ``field`` names the offending field ("" when the whole record is at fault).
-    """
-
-    def __init__(self, message: str, field: str = "") -> None:
-        super().__init__(message)
-        self.field = field
-
-
-@dataclass(frozen=True)
-class Tolerances:
-    """What a success must show at the end of the hold, from the trial parameters.
-
-    A success needs ``lift_m >= min_lift_m`` (``lift_height_m - lift_tol_m``, metres),
-    ``slip_m < slip_tol_m`` (metres) and ``turn_deg < turn_tol_deg`` (degrees): the same
-    comparisons the trial makes when it decides success.
-    """
-
-    min_lift_m: float
-    slip_tol_m: float
-    turn_tol_deg: float
-
-    @classmethod
-    def from_trial(cls, trial: Any = None) -> "Tolerances":
-        """From a ``TrialParams`` (or any object with its attributes), a dict such as the
-        manifest's ``config["trial"]``, or None (the protocol's defaults); a key a dict lacks
-        takes its ``TrialParams`` default."""
-        from graspbench.trial import TrialParams  # lazy: the trial pulls in MuJoCo
-
-        default = TrialParams()
-        names = ("lift_height_m", "lift_tol_m", "slip_tol_m", "turn_tol_deg")
-        if trial is None:
-            values = {n: getattr(default, n) for n in names}
-        elif isinstance(trial, Mapping):
-            values = {n: trial.get(n, getattr(default, n)) for n in names}
-        else:
-            values = {n: getattr(trial, n) for n in names}
-        try:
-            v = {n: float(values[n]) for n in names}
-        except (TypeError, ValueError) as exc:
-            raise InvalidRecordError(f"trial tolerances are not numbers: {values}") from exc
-        return cls(v["lift_height_m"] - v["lift_tol_m"], v["slip_tol_m"], v["turn_tol_deg"])
-
-    def violations(self, lift_m: float, slip_m: float, turn_deg: float) -> list[tuple[str, str]]:
-        """(field, why) for each figure of a success that breaks its tolerance (empty if none)."""
-        out = []
-        if not lift_m >= self.min_lift_m:
-            out.append(("lift_m", f"lift_m = {lift_m:.4f} m is below {self.min_lift_m:.4f} m"))
-        if not slip_m < self.slip_tol_m:
-            out.append(("slip_m", f"slip_m = {slip_m:.4f} m is not below {self.slip_tol_m:.4f} m"))
-        if not turn_deg < self.turn_tol_deg:
-            out.append(("turn_deg", f"turn_deg = {turn_deg:.2f} deg is not below {self.turn_tol_deg:.2f} deg"))
-        return out
 
 
 @dataclass(frozen=True)
@@ -207,92 +146,6 @@ def _finite_or_none(row: dict[str, Any]) -> dict[str, Any]:
         if isinstance(v, (float, np.floating)) and not math.isfinite(float(v)):
             v = None
         out[k] = v
-    return out
-
-
-def _type_name(kind: type) -> str:
-    return {bool: "a bool", int: "an integer", float: "a number or null", str: "a string"}[kind]
-
-
-def _type_ok(value: Any, kind: type) -> bool:
-    """Does ``value`` have the type a TrialRecord annotation names? (numpy scalars allowed)"""
-    if kind is bool:
-        return isinstance(value, (bool, np.bool_))
-    if isinstance(value, (bool, np.bool_)):
-        return False  # True is an int to Python, not to a record
-    if kind is int:
-        return isinstance(value, (int, np.integer))
-    if kind is float:
-        return value is None or isinstance(value, (int, float, np.integer, np.floating))
-    if kind is str:
-        return isinstance(value, str)
-    return True  # pragma: no cover - the schema holds only the four above
-
-
-def _finite(value: Any) -> bool:
-    return value is not None and math.isfinite(float(value))
-
-
-def check_row(row: Mapping[str, Any], tolerances: Tolerances | None = None,
-              keep_extra: bool = False) -> dict[str, Any]:
-    """Validate one record given as a field -> value mapping; returns it as a plain row dict.
-
-    Checks: no unknown field (``keep_extra=True``, as when loading a file another schema
-    version wrote, keeps them after the schema fields instead); the required fields present; each value of the type its
-    TrialRecord annotation names (a float may be null, read as NaN; the other fields may be
-    null or absent and take their default); trial_id and policy non-empty; failure "" on a
-    success, else a Failure value; a success carries finite lift_m, slip_m and turn_deg and,
-    when ``tolerances`` are given, lies inside them. Raises InvalidRecordError naming the field.
-    """
-    unknown = [k for k in row if k not in _TYPES]
-    if unknown and not keep_extra:
-        raise InvalidRecordError(f"unknown TrialRecord field(s): {sorted(unknown)}", sorted(unknown)[0])
-    missing = [k for k in _REQUIRED if row.get(k) is None]
-    if missing:
-        raise InvalidRecordError(f"record lacks required field(s): {missing}", missing[0])
-    for name, value in row.items():
-        kind = _TYPES.get(name)
-        if kind is None or value is None or _type_ok(value, kind):
-            continue
-        raise InvalidRecordError(
-            f"field {name!r} must be {_type_name(kind)}, got {type(value).__name__} {value!r}", name
-        )
-    given = {k: v for k, v in row.items() if k in _TYPES and (v is not None or _TYPES[k] is float)}
-    out = {**_DEFAULTS, **given}
-    out = {name: out[name] for name in _FIELDS}
-    for name in _FIELDS:  # numpy scalars -> Python ones, null floats -> NaN
-        kind, v = _TYPES[name], out[name]
-        if kind is float:
-            out[name] = math.nan if v is None else float(v)
-        elif kind is int:
-            out[name] = int(v)
-        elif kind is bool:
-            out[name] = bool(v)
-        else:
-            out[name] = str(v)  # a Failure member -> its value
-    for k in ("trial_id", "policy"):
-        if not out[k]:
-            raise InvalidRecordError(f"{k} must be a non-empty string, got {out[k]!r}", k)
-    if out["success"] and out["failure"]:
-        raise InvalidRecordError(f"a successful trial has failure={out['failure']!r}", "failure")
-    if not out["success"] and out["failure"] not in FAILURE_REASONS:
-        raise InvalidRecordError(
-            f"a failed trial needs a failure reason from {FAILURE_REASONS}, got {out['failure']!r}", "failure"
-        )
-    if out["success"]:
-        absent = [k for k in HOLD_FIELDS if not _finite(out[k])]
-        if absent:
-            raise InvalidRecordError(
-                f"a successful trial lacks its hold figure(s) {absent} (null, NaN or missing)", absent[0]
-            )
-        if tolerances is not None:
-            bad = tolerances.violations(out["lift_m"], out["slip_m"], out["turn_deg"])
-            if bad:
-                raise InvalidRecordError(
-                    "a successful trial outside the trial's tolerances: " + "; ".join(w for _, w in bad), bad[0][0]
-                )
-    for k in unknown:
-        out[k] = row[k]
     return out
 
 
@@ -569,8 +422,8 @@ class ResultStore:
         return scan(self.path, _manifest_tolerances(self.out_dir) if self._tolerances is None else self._tolerances)
 
     def rows(self) -> list[dict[str, Any]]:
-        """The valid records (see :func:`check_row`) in file order, as row dicts; bad lines are
-        left out silently here (:meth:`problems` lists them, :func:`load` warns)."""
+        """The valid records (:func:`~graspbench.record.check_row`) in file order, as row dicts;
+        bad lines are left out silently here (:meth:`problems` lists them, :func:`load` warns)."""
         return [row for _, row in self._scan()[0]]
 
     def problems(self) -> list[RecordProblem]:

@@ -179,14 +179,11 @@ def test_string_success_does_not_load_as_a_success(tmp_path: Path) -> None:
 @pytest.mark.parametrize("field,value,kind", [
     ("seed", "3", "an integer"), ("seed", 3.0, "an integer"), ("attempt", True, "an integer"),
     ("cycle_s", "4.0", "a number or null"), ("lift_m", [0.1], "a number or null"),
-    ("policy", 7, "a string"), ("failure", None, None),
+    ("policy", 7, "a string"), ("failure", None, "a string"), ("success", None, "a bool"),
 ])
 def test_field_types_checked_against_the_schema(tmp_path: Path, field: str, value, kind) -> None:
     bad = {**rec(1).to_row(), field: value}
     write_lines(tmp_path, [rec(0).to_row(), bad])
-    if kind is None:  # a null str field takes its default: a success with failure "" is fine
-        assert len(load(tmp_path)) == 2
-        return
     with pytest.warns(UserWarning, match=rf":2: field '{field}' must be {kind}"):
         assert load(tmp_path)["trial_id"].tolist() == ["t0000"]
     with pytest.raises(results.InvalidRecordError, match=field) as err:
