@@ -44,21 +44,19 @@ def _cmd_scene(args) -> int:
     import numpy as np
 
     from graspbench.camera import RGBDRenderer
+    from graspbench.capture import observe
     from graspbench.render import depth_to_colour, overview, save_png, side_by_side
     from graspbench.scene import build_world
     from graspbench.suite import load_suite
-    from graspbench.trial import observe, trial_seeds
+    from graspbench.trial import trial_seeds
 
     suite = load_suite(args.suite)
     world = build_world(suite.scene, args.seed)
     renderer = RGBDRenderer(world.model, suite.scene.camera_spec(), suite.scene.camera_name)
-
-    class _Viewer:
-        inputs = frozenset({"rgb", "depth"})
-        needs_ground_truth = False
-
-    obs = observe(world, _Viewer(), renderer, noise_rng=trial_seeds(args.seed)[1], want_rgb=True)
-    renderer.close()
+    try:
+        obs = observe(world, renderer, noise_rng=trial_seeds(args.seed)[1], want_rgb=True)
+    finally:
+        renderer.close()
     img = side_by_side([obs.rgb, depth_to_colour(obs.depth), overview(world.model, world.data)],
                        labels=[f"{suite.name} seed {args.seed}: RGB", "depth", "overview"])
     if args.out:
@@ -144,18 +142,19 @@ def _cmd_render_trial(args) -> int:
     seed = trial_seed(args.seed, args.index)
     frames: dict[str, object] = {}
 
-    def hook(stage, world):
-        if stage == "approach" and world.last_observation is not None:
-            obs = world.last_observation
-            frames["observation"] = side_by_side([draw_grasp(obs.rgb, obs, world.last_target), depth_to_colour(obs.depth)],
-                                                 labels=["observation + grasp", "depth"])
+    def on_grasp(obs, target):  # the capture the policy saw, and the grasp about to be executed
+        frames["observation"] = side_by_side([draw_grasp(obs.rgb, obs, target), depth_to_colour(obs.depth)],
+                                             labels=["observation + grasp", "depth"])
+
+    def on_stage(stage, world):
         centre = world.data.site_xpos[world.model.site("workspace").id].copy()
         centre[2] += 0.15
         frames[stage] = overview(world.model, world.data, lookat=centre, distance=1.0, azimuth=150.0, elevation=-22.0)
 
     policy = load_policy(args.policy)
     recs = run_trial(suite.scene, suite.name, seed, policy, policy_label(args.policy),
-                     trial_id(suite.name, args.seed, args.index), suite.trial, stage_hook=hook)
+                     trial_id(suite.name, args.seed, args.index), suite.trial,
+                     on_stage=on_stage, on_grasp=on_grasp, always_rgb=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rec = recs[0]

@@ -10,24 +10,25 @@ on: hard contact of the hand with the table (``collision``), an IK failure along
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from graspbench.gripper import closed_target, finger_target_for_width
-from graspbench.motion import IKSolver, joint_move_duration, sample_path
-from graspbench.scene import World, diverged
+from graspbench.motion import joint_move_duration, sample_path
+from graspbench.params import PAD_CONTACT_MIN_FORCE_N, TrialParams
+from graspbench.record import Failure
+from graspbench.scene import World, diverged, ik_solver
 
-if TYPE_CHECKING:
-    from graspbench.trial import TrialParams
-
-PAD_CONTACT_MIN_FORCE_N = 1.0  # a pad "presses" an object with at least this normal force
+__all__ = ["PAD_CONTACT_MIN_FORCE_N", "STAGES", "Executor", "TrialAbort"]
 
 
 class TrialAbort(Exception):
-    def __init__(self, failure: str, detail: str = ""):
-        super().__init__(detail or failure)
+    """A motion stopped as a real cell would stop it; ``failure`` names why (a ``Failure``)."""
+
+    def __init__(self, failure: Failure | str, detail: str = ""):
+        failure = Failure(failure)
+        super().__init__(detail or failure.value)
         self.failure, self.detail = failure, detail
 
 
@@ -46,7 +47,7 @@ class Executor:
         self.world, self.params = world, params
         self.m, self.d = world.model, world.data
         self.dt = self.m.opt.timestep
-        self.ik = IKSolver(world.spec)
+        self.ik = ik_solver(world.spec)
         self.arm = world.spec.arm_spec()
         self.gripper = world.spec.gripper
         self.pad_geoms = (self.m.geom("pad_left").id, self.m.geom("pad_right").id)
@@ -100,9 +101,9 @@ class Executor:
         counts a warning; a reset must never pass as an ordinary miss)."""
         d = self.d
         if diverged(d):
-            raise TrialAbort("sim_unstable", "the simulation diverged (MuJoCo warning: bad qacc/qpos/qvel)")
+            raise TrialAbort(Failure.SIM_UNSTABLE, "the simulation diverged (MuJoCo warning: bad qacc/qpos/qvel)")
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or np.max(np.abs(d.qvel)) > 200:
-            raise TrialAbort("sim_unstable", "state diverged")
+            raise TrialAbort(Failure.SIM_UNSTABLE, "state diverged")
 
     def _check_table_collision(self) -> None:
         d = self.d
@@ -114,9 +115,21 @@ class Executor:
             mujoco.mj_contactForce(self.m, d, int(i), self._f6)
             if abs(self._f6[0]) > self.params.collision_force_n:
                 self._check_stable()  # a reset diverged state can throw the arm into the table
-                raise TrialAbort("collision", f"hand hit the table with {abs(self._f6[0]):.0f} N")
+                raise TrialAbort(Failure.COLLISION, f"hand hit the table with {abs(self._f6[0]):.0f} N")
 
     # -- motions
+    def at_home(self, tol_rad: float = 1e-3) -> bool:
+        """The commanded joints are within ``tol_rad`` of the home pose."""
+        return not bool(np.max(np.abs(self.q_now - self.world.home_q)) > tol_rad)
+
+    def go_home(self) -> float:
+        """Drive home (stage "return") unless already there, e.g. after an attempt that could
+        not get back. Returns simulated seconds."""
+        if self.at_home():
+            return 0.0
+        self.stage = "return"
+        return self.move_joints(self.world.home_q)
+
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         i = self.m.site("tcp").id
         return self.d.site_xpos[i].copy(), self.d.site_xmat[i].reshape(3, 3).copy()
@@ -143,7 +156,7 @@ class Executor:
         for s in np.linspace(0, 1, n)[1:]:
             q = self.ik.solve(p0 + s * (p_goal - p0), R, qs[-1], tol_m=2e-4, tol_rad=2e-3, max_iters=50)
             if q is None:
-                raise TrialAbort("unreachable", "straight-line IK failed")
+                raise TrialAbort(Failure.UNREACHABLE, "straight-line IK failed")
             qs.append(q)
         T = joint_move_duration(self.q_now, qs[-1], self.arm.velocity_limits, self.params.motion,
                                 cart_dist=dist, cart_speed=speed, accel=accel)

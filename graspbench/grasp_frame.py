@@ -64,7 +64,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from graspbench.gripper import DEFAULT_GRIPPER
 from graspbench.observation import Observation, project
+from graspbench.params import TrialParams
 from graspbench.policies.api import Grasp, ImageGrasp, PoseGrasp
 
 TABLE_CLEARANCE_M = 0.002  # extra gap kept between the fingertips and the table top (m)
@@ -232,9 +234,9 @@ def to_world(
     grasp: Grasp,
     obs: Observation,
     *,
-    grasp_depth_m: float = 0.025,
-    fingertip_below_tcp_m: float = 0.017,
-    width_margin_m: float = 0.02,
+    grasp_depth_m: float = TrialParams.grasp_depth_m,
+    fingertip_below_tcp_m: float = DEFAULT_GRIPPER.fingertip_below_tcp_m,
+    width_margin_m: float = TrialParams.width_margin_m,
 ) -> GraspTarget:
     """World-frame TCP target of a policy's grasp (rules in the module docstring).
 

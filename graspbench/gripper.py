@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from graspbench.physics import contact_attrs
 from graspbench.transforms import fmt
 
 
@@ -56,11 +57,11 @@ class GripperSpec:
 
 
 DEFAULT_GRIPPER = GripperSpec()
+CLOSE_OVERSHOOT_M = 0.02  # closing targets lie this far past "fully closed" so the squeeze saturates
 
-GRIPPER_DEFAULTS_XML = """
+GRIPPER_DEFAULTS_XML = f"""
 <default class="pad">
-  <geom contype="4" conaffinity="0" condim="4" solref="0.004 1"
-        solimp="0.95 0.99 0.001" group="0" rgba="0.15 0.15 0.15 1"/>
+  <geom contype="4" conaffinity="0" condim="4" {contact_attrs()} group="0" rgba="0.15 0.15 0.15 1"/>
 </default>
 """
 
@@ -116,13 +117,13 @@ def pad_pairs_xml(object_geoms: list[tuple[str, float]], spec: GripperSpec = DEF
         for side in ("left", "right"):
             out.append(f'<pair geom1="{prefix}pad_{side}" geom2="{geom}" condim="4" '
                        f'friction="{mu:.4g} {mu:.4g} {PAD_TORSIONAL_FRICTION_M * mu:.4g} 0.0001 0.0001" '
-                       f'solref="0.004 1" solimp="0.95 0.99 0.001"/>')
+                       f'{contact_attrs()}/>')
     return "\n".join(out)
 
 
 def gripper_actuators_xml(spec: GripperSpec = DEFAULT_GRIPPER, prefix: str = "") -> str:
     kv = 2.0 * (spec.servo_kp * (spec.finger_mass_kg + 0.01)) ** 0.5
-    over = spec.finger_travel_m + 0.02  # targets may lie past "closed" so the squeeze saturates
+    over = closed_target(spec)  # targets may lie past "closed" so the squeeze saturates
     return "\n".join(
         f'<position name="{prefix}finger_{side}" joint="{prefix}finger_{side}" kp="{spec.servo_kp}" kv="{kv:.4g}" '
         f'ctrlrange="0 {over}" forcerange="{-spec.grip_force_n} {spec.grip_force_n}"/>'
@@ -137,4 +138,5 @@ def finger_target_for_width(width_m: float, spec: GripperSpec = DEFAULT_GRIPPER)
 
 
 def closed_target(spec: GripperSpec = DEFAULT_GRIPPER) -> float:
-    return spec.finger_travel_m + 0.02
+    """Finger slide target (m from open) of a closing: ``CLOSE_OVERSHOOT_M`` past fully closed."""
+    return spec.finger_travel_m + CLOSE_OVERSHOOT_M

@@ -1,7 +1,8 @@
 """Motion: mink differential IK on the arm's joints, and smooth joint trajectories under limits.
 
-IK is solved on a kinematic model of the arm and hand alone (``scene.ik_model``): the scene's
-object free joints never enter it, so IK can move nothing but the arm. Trajectories are joint
+``IKSolver`` takes a MuJoCo model whose joints are exactly the arm's (the arm and hand alone,
+``scene.ik_model``) and the arm's ``ArmSpec`` for its joint limits: the scene's object free
+joints never enter it, so IK can move nothing but the arm. Trajectories are joint
 waypoints joined by minimum-jerk time scaling whose duration respects the joint velocity limits
 (scaled by ``joint_speed_scale``), a Cartesian speed and an acceleration bound, so that cycle
 times come out as on a real arm (seconds, not instants).
@@ -9,28 +10,17 @@ times come out as on a real arm (seconds, not instants).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import mink
 import mujoco
 import numpy as np
 
-from graspbench.scene import SceneSpec, ik_model
+from graspbench.params import MotionLimits
+from graspbench.robots import ArmSpec
+
+__all__ = ["IKSolver", "MotionLimits", "joint_move_duration", "min_jerk", "sample_path", "top_down_rotation"]
 
 MIN_JERK_PEAK_VEL = 1.875  # peak / mean velocity of a minimum-jerk profile
 MIN_JERK_PEAK_ACC = 5.7735  # peak acceleration x T^2 / distance
-
-
-@dataclass(frozen=True)
-class MotionLimits:
-    joint_speed_scale: float = 0.8  # fraction of the vendor's max joint speed used
-    free_speed_m_s: float = 1.0  # TCP speed bound for free moves
-    approach_speed_m_s: float = 0.25  # straight approach to the grasp
-    lift_speed_m_s: float = 0.25  # lift with an object
-    carry_speed_m_s: float = 0.6  # transport to the place location with the object
-    max_accel_m_s2: float = 3.0  # TCP acceleration bound for free moves
-    carry_accel_m_s2: float = 2.0  # ... and with an object in the hand
-    min_segment_s: float = 0.2
 
 
 def min_jerk(s: np.ndarray) -> np.ndarray:
@@ -40,12 +30,18 @@ def min_jerk(s: np.ndarray) -> np.ndarray:
 
 
 class IKSolver:
-    """Differential IK (mink, daqp) for a TCP or camera target on the arm of ``spec``."""
+    """Differential IK (mink, daqp) for a site or camera target on an arm.
 
-    def __init__(self, spec: SceneSpec):
-        self.spec = spec
-        self.model = ik_model(spec)
-        arm = spec.arm_spec()
+    ``model``: a MuJoCo model whose configuration is the arm's joint angles alone (``nq`` =
+    ``arm.dof``), base at the origin; ``arm``: its spec, whose joint limits (rad) a solution
+    must respect.
+    """
+
+    def __init__(self, model: mujoco.MjModel, arm: ArmSpec):
+        if model.nq != arm.dof:
+            raise ValueError(f"IK model has nq = {model.nq}, the {arm.name} arm {arm.dof} joints: "
+                             "it must hold the arm's joints only")
+        self.model, self.arm = model, arm
         self.lower, self.upper = arm.lower, arm.upper
         self.configuration = mink.Configuration(self.model)
         self.limits = [mink.ConfigurationLimit(self.model, gain=0.9)]

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from graspbench.gripper import DEFAULT_GRIPPER
+
 
 @dataclass(frozen=True)
 class ObjectTruth:
@@ -49,7 +51,7 @@ class Observation:
     table_height: float  # world z of the table top (m)
     workspace_min: np.ndarray  # (3,) world-frame lower corner of the graspable workspace (m)
     workspace_max: np.ndarray  # (3,) world-frame upper corner (m)
-    gripper_max_width: float = 0.085  # widest opening (m)
+    gripper_max_width: float = DEFAULT_GRIPPER.stroke_m  # widest opening (m); the trial passes its gripper's
     ground_truth: tuple[ObjectTruth, ...] | None = field(default=None)
 
     @property

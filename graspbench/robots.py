@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from graspbench.physics import option_xml
 from graspbench.transforms import fmt, mat_to_quat, quat_from_rpy
 
 
@@ -239,7 +240,7 @@ def standalone_arm_xml(spec: ArmSpec, tool_xml: str = "", extra_defaults: str = 
     return f"""
 <mujoco model="{spec.name}">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
+  {option_xml()}
   <default>{ARM_DEFAULTS_XML}{extra_defaults}</default>
   <worldbody>
     {arm_body_xml(spec, tool_xml)}

@@ -15,10 +15,9 @@ explicit pairs, see ``gripper.pad_pairs_xml``).
 
 from __future__ import annotations
 
-from graspbench.errors import GraspbenchError
-
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -26,8 +25,13 @@ import mujoco
 import numpy as np
 
 from graspbench.camera import CameraSpec, get_camera
+from graspbench.depth_noise import DepthNoise
+from graspbench.errors import GraspbenchError
 from graspbench.gripper import (DEFAULT_GRIPPER, GRIPPER_DEFAULTS_XML, GripperSpec, finger_target_for_width,
                                 gripper_actuators_xml, gripper_xml, pad_pairs_xml)
+from graspbench.motion import IKSolver
+from graspbench.params import AT_REST_SPEED_M_S, AT_REST_SPIN_RAD_S, WORKSPACE_MARGIN_M
+from graspbench.physics import TIMESTEP_S, contact_attrs, option_xml
 from graspbench.robots import ARM_DEFAULTS_XML, ArmSpec, arm_actuators_xml, arm_body_xml, get_arm, standalone_arm_xml
 from graspbench.transforms import fmt, mat_to_quat, rot_z
 
@@ -41,6 +45,10 @@ LAYOUTS = ("scattered", "pile", "packed")
 DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                        mujoco.mjtWarning.mjWARN_BADQVEL)
 CENTRE_MARGIN_M = 0.03  # object centres are laid out at least this far inside the workspace edge
+# a freshly settled scene is valid only when every object moves slower than these (m/s, rad/s)
+VALID_SPEED_M_S = 0.01
+VALID_SPIN_RAD_S = 0.1
+SETTLE_CHUNK_S = 0.1  # settling steps this long between at-rest checks (s)
 
 # Eye-in-hand camera on the gripper housing, in the tool frame (z = approach, x = closing axis):
 # offset sideways along y so the fingers stay out of the view, optical axis along tool z.
@@ -74,12 +82,22 @@ class SceneSpec:
     min_spacing_m: float = 0.02  # gap between bounding circles in "scattered" layouts
     workspace_size: float | None = None  # edge of the workspace cube (m); None: the arm's
     table_size: tuple[float, float] = (1.2, 1.2)
-    depth_noise: dict = field(default_factory=dict)
+    depth_noise: DepthNoise = DepthNoise()  # a mapping (a suite's [depth_noise] table) is parsed once here
     gripper: GripperSpec = DEFAULT_GRIPPER
     settle_s: float = 0.5
     max_settle_s: float = 2.0
     max_layout_tries: int = 20
-    timestep: float = 0.002
+    timestep: float = TIMESTEP_S
+
+    def __post_init__(self) -> None:
+        if isinstance(self.depth_noise, Mapping) or self.depth_noise is None:
+            object.__setattr__(self, "depth_noise", DepthNoise.from_dict(self.depth_noise))
+        elif not isinstance(self.depth_noise, DepthNoise):
+            raise ValueError(f"depth_noise must be a DepthNoise or a mapping, got {type(self.depth_noise).__name__}")
+        for name in ("categories", "object_names", "n_objects", "table_size", "fixed_camera_offset"):
+            value = getattr(self, name)
+            if isinstance(value, list):  # hashable, so a spec can key a cache
+                object.__setattr__(self, name, tuple(value))
 
     def arm_spec(self) -> ArmSpec:
         return get_arm(self.arm)
@@ -114,7 +132,11 @@ class PlacedObject:
 
 @dataclass
 class World:
-    """A compiled, settled scene."""
+    """A compiled, settled scene: the model, its state and where the arm, hand and objects are in it.
+
+    It holds nothing about any one grasp attempt: observations, targets and outcomes are passed
+    and returned explicitly (``capture.observe``, ``grasp.execute_grasp``).
+    """
 
     spec: SceneSpec
     seed: int
@@ -129,11 +151,6 @@ class World:
     finger_qpos_adr: np.ndarray
     layout_tries: int = 1
     settle_time_s: float = 0.0
-    stage_hook: object = None  # optional callable(stage_name, world), e.g. for keyframes
-    last_observation: object = None  # the latest Observation and executed GraspTarget
-    last_target: object = None
-    force_rgb: bool = False  # render RGB even for depth-only policies (pictures)
-    last_lifted: object = None  # the PlacedObject the latest attempt lifted and held, if any
 
     @property
     def table_height(self) -> float:
@@ -164,20 +181,33 @@ def hand_xml(spec: SceneSpec, with_joints: bool = True) -> str:
     return gripper_xml(spec.gripper, with_joints=with_joints) + cam
 
 
-@functools.lru_cache(maxsize=None)
-def _ik_model_xml(arm: str, camera: str, camera_mount: str) -> str:
-    spec = SceneSpec(arm=arm, camera=camera, camera_mount=camera_mount)
+def _hand_key(spec: SceneSpec) -> SceneSpec:
+    """The spec reduced to what shapes the arm-and-hand model and its home pose: arm, gripper,
+    camera and camera mount (everything else at its default), so every suite with the same hand
+    shares one cached IK model and home pose."""
+    return SceneSpec(arm=spec.arm, camera=spec.camera, camera_mount=spec.camera_mount, gripper=spec.gripper)
+
+
+def ik_model_xml(spec: SceneSpec) -> str:
+    """MJCF of the arm + rigid hand (+ wrist camera) alone, base at the origin."""
     return standalone_arm_xml(spec.arm_spec(), hand_xml(spec, with_joints=False), GRIPPER_DEFAULTS_XML)
 
 
 def ik_model(spec: SceneSpec) -> mujoco.MjModel:
-    """Arm + hand (+ wrist camera) alone, base at the origin: the model IK is solved on."""
-    return _ik_model_cached(spec.arm, spec.camera, spec.camera_mount)
+    """Arm + hand (+ wrist camera) alone, base at the origin: the model IK is solved on.
+
+    Cached per (arm, gripper, camera, mount); treat it as read-only."""
+    return _ik_model_cached(_hand_key(spec))
 
 
 @functools.lru_cache(maxsize=None)
-def _ik_model_cached(arm: str, camera: str, camera_mount: str) -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_string(_ik_model_xml(arm, camera, camera_mount))
+def _ik_model_cached(key: SceneSpec) -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_string(ik_model_xml(key))
+
+
+def ik_solver(spec: SceneSpec) -> IKSolver:
+    """A fresh IK solver on the spec's arm-and-hand model (``ik_model``)."""
+    return IKSolver(ik_model(spec), spec.arm_spec())
 
 
 def fixed_camera_pose(spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -256,13 +286,13 @@ def world_xml(spec: SceneSpec, placements: list[tuple[ObjectModel, np.ndarray, n
     return f"""
 <mujoco model="graspbench-{spec.arm}">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{spec.timestep}" integrator="implicitfast" cone="elliptic" impratio="10"/>
+  {option_xml(spec.timestep)}
   <size memory="64M"/>
   <visual><global offwidth="{offw}" offheight="{offh}"/><quality shadowsize="2048"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/></visual>
   <default>
     {ARM_DEFAULTS_XML}{GRIPPER_DEFAULTS_XML}
-    <default class="object"><geom contype="1" conaffinity="1" condim="4" solref="0.004 1" solimp="0.95 0.99 0.001" group="1"/></default>
+    <default class="object"><geom contype="1" conaffinity="1" condim="4" {contact_attrs()} group="1"/></default>
   </default>
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.62 0.56 0.48" rgb2="0.58 0.52 0.45" width="256" height="256"/>
@@ -467,6 +497,13 @@ def object_speeds(world: World) -> tuple[float, float]:
     return lin, ang
 
 
+def at_rest(world: World) -> bool:
+    """Every object moves slower than ``AT_REST_SPEED_M_S`` and turns slower than
+    ``AT_REST_SPIN_RAD_S`` (the protocol's "at rest", ``params.py``)."""
+    lin, ang = object_speeds(world)
+    return lin < AT_REST_SPEED_M_S and ang < AT_REST_SPIN_RAD_S
+
+
 def settle(world: World, walls: bool = False) -> float:
     """Step with the arm holding home until every object is at rest; returns simulated seconds."""
     m, d, spec = world.model, world.data, world.spec
@@ -481,13 +518,12 @@ def settle(world: World, walls: bool = False) -> float:
             m.geom_conaffinity[g] = 0
     mujoco.mj_step(m, d, nstep=steps)
     t += spec.settle_s
-    chunk = int(round(0.1 / m.opt.timestep))
+    chunk = int(round(SETTLE_CHUNK_S / m.opt.timestep))
     while t < spec.max_settle_s:
-        lin, ang = object_speeds(world)
-        if lin < 0.005 and ang < 0.05:
+        if at_rest(world):
             break
         mujoco.mj_step(m, d, nstep=chunk)
-        t += 0.1
+        t += SETTLE_CHUNK_S
     return t
 
 
@@ -505,7 +541,7 @@ def check_valid(world: World, penetration_tol: float = 0.003) -> tuple[bool, str
     lo, hi = spec.workspace_bounds()
     if diverged(d) or not np.all(np.isfinite(d.qpos)):
         return False, "simulation diverged while settling"
-    margin = 0.03
+    margin = WORKSPACE_MARGIN_M
     for ob in world.objects:
         p = d.xpos[ob.body_id]
         if p[2] < TABLE_HEIGHT - 0.01:
@@ -513,7 +549,7 @@ def check_valid(world: World, penetration_tol: float = 0.003) -> tuple[bool, str
         if np.any(p[:2] < lo[:2] - margin) or np.any(p[:2] > hi[:2] + margin):
             return False, f"{ob.model.name} left the workspace"
     lin, ang = object_speeds(world)
-    if lin > 0.01 or ang > 0.1:
+    if lin > VALID_SPEED_M_S or ang > VALID_SPIN_RAD_S:
         return False, f"objects still moving ({lin:.3f} m/s, {ang:.3f} rad/s)"
     obj_geoms = {g for ob in world.objects for g in ob.geom_ids}
     for i in range(d.ncon):
@@ -540,19 +576,17 @@ def validate_spec(spec: SceneSpec) -> None:
 # ----------------------------------------------------------------------------- home
 
 @functools.lru_cache(maxsize=None)
-def _home_cached(arm: str, camera: str, camera_mount: str) -> tuple[float, ...]:
-    from graspbench.motion import IKSolver
-
-    spec = SceneSpec(arm=arm, camera=camera, camera_mount=camera_mount)
-    solver = IKSolver(spec)
-    frame, pos, R = home_tcp_target(spec)
-    q = solver.solve(pos, R, q_init=np.array(spec.arm_spec().home_q), frame=frame, tol_m=1e-5, tol_rad=1e-4, max_iters=500)
+def _home_cached(key: SceneSpec) -> tuple[float, ...]:
+    solver = ik_solver(key)
+    frame, pos, R = home_tcp_target(key)
+    q = solver.solve(pos, R, q_init=np.array(key.arm_spec().home_q), frame=frame, tol_m=1e-5, tol_rad=1e-4, max_iters=500)
     if q is None:
-        raise RuntimeError(f"no home configuration for {arm} with camera mount {camera_mount}")
+        raise SceneError(f"no home configuration for {key.arm} with camera mount {key.camera_mount}")
     return tuple(float(x) for x in q)
 
 
 def home_configuration(spec: SceneSpec) -> np.ndarray:
-    """Joint angles (rad) of the home pose (see ``home_tcp_target``)."""
-    return np.array(_home_cached(spec.arm, spec.camera, spec.camera_mount))
+    """Joint angles (rad) of the home pose (see ``home_tcp_target``); cached per (arm, gripper,
+    camera, mount), like ``ik_model``."""
+    return np.array(_home_cached(_hand_key(spec)))
 

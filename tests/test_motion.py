@@ -3,14 +3,15 @@
 import numpy as np
 import pytest
 
-from graspbench.motion import IKSolver, MotionLimits, joint_move_duration, min_jerk, sample_path, top_down_rotation
-from graspbench.scene import SceneSpec, home_configuration, home_tcp_target
+from graspbench.motion import IKSolver, joint_move_duration, min_jerk, sample_path, top_down_rotation
+from graspbench.params import MotionLimits
+from graspbench.scene import SceneSpec, home_configuration, home_tcp_target, ik_model, ik_solver
 
 
 @pytest.mark.parametrize("arm,mount", [("ur5", "wrist"), ("rm65", "fixed")])
 def test_top_down_grasps_reachable_over_the_workspace(arm, mount):
     spec = SceneSpec(arm=arm, camera_mount=mount, camera="d435i" if mount == "wrist" else "azure-kinect")
-    ik = IKSolver(spec)
+    ik = ik_solver(spec)
     lo, hi = spec.workspace_bounds()
     home = home_configuration(spec)
     for x in np.linspace(lo[0], hi[0], 3):
@@ -29,7 +30,7 @@ def test_top_down_grasps_reachable_over_the_workspace(arm, mount):
 def test_home_pose_meets_its_target(arm, mount):
     spec = SceneSpec(arm=arm, camera_mount=mount, camera="d435i" if mount == "wrist" else "azure-kinect")
     frame, pos, R = home_tcp_target(spec)
-    p, R_now = IKSolver(spec).frame_pose(home_configuration(spec), frame)
+    p, R_now = ik_solver(spec).frame_pose(home_configuration(spec), frame)
     assert np.linalg.norm(p - pos) < 1e-4
     assert np.degrees(np.arccos(np.clip((np.trace(R.T @ R_now) - 1) / 2, -1, 1))) < 0.1
     if mount == "wrist":
@@ -56,7 +57,7 @@ def test_position_servos_track_under_a_millimetre():
     """Steady-state flange error < 1 mm after a move, with gravity compensation and servo gains."""
     from graspbench.scene import SceneSpec
     from graspbench.executor import Executor
-    from graspbench.trial import TrialParams
+    from graspbench.params import TrialParams
     from tests.helpers import single_box_world
 
     for arm, mount in (("ur5", "wrist"), ("rm65", "fixed")):

@@ -11,7 +11,8 @@ from graspbench.policies.api import ImageGrasp, Policy, PoseGrasp
 from graspbench.policies.oracle import OraclePolicy
 from graspbench.record import FAILURE_REASONS, TrialRecord
 from graspbench.scene import SceneSpec
-from graspbench.trial import TrialParams, attempt_grasp
+from graspbench.params import TrialParams
+from graspbench.trial import attempt_grasp
 from tests.helpers import box_object, single_box_world
 
 
@@ -21,7 +22,7 @@ def _attempt(world, policy, params=None):
     r = RGBDRenderer(world.model, world.spec.camera_spec(), cam)
     try:
         rec = TrialRecord(trial_id="t", policy=policy.name, suite="test", arm=world.spec.arm, seed=0)
-        return attempt_grasp(world, policy, r, params, rec)
+        return attempt_grasp(world, policy, r, params, rec)[0]
     finally:
         r.close()
 

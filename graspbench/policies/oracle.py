@@ -27,11 +27,11 @@ from scipy.spatial import ConvexHull
 
 from graspbench.gripper import DEFAULT_GRIPPER, GripperSpec
 from graspbench.observation import Observation
+from graspbench.params import WORKSPACE_MARGIN_M  # objects whose centre settled this far outside still count
 from graspbench.policies.api import Grasp, Policy, PoseGrasp
 from graspbench.transforms import quat_to_mat
 
 
-WORKSPACE_MARGIN_M = 0.03  # objects whose centre settled this far outside the workspace still count
 PARALLEL_TOL_M = 0.008  # the pinched surfaces may vary this much across the pad width
 
 
