@@ -90,3 +90,77 @@ def test_impossible_layout_raises_clearly():
     spec = SceneSpec(n_objects=(30, 30), min_spacing_m=0.2, max_layout_tries=2)
     with pytest.raises(SceneError, match="no valid layout"):
         build_world(spec, 0)
+
+
+def test_simulation_settings_come_from_one_place():
+    """Time step, solver options and contact softness: physics.py, in every compiled model."""
+    import mujoco
+
+    from graspbench import physics
+    from graspbench.scene import ik_model
+
+    spec = SceneSpec()
+    w = build_world(spec, 0)
+    for m in (w.model, ik_model(spec)):
+        assert m.opt.timestep == physics.TIMESTEP_S
+        assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and m.opt.impratio == physics.IMPRATIO
+    m = w.model
+    geoms = [m.geom("pad_left").id, m.geom("pad_right").id, *w.objects[0].geom_ids]
+    for g in geoms:
+        assert tuple(m.geom_solref[g]) == physics.CONTACT_SOLREF
+        assert tuple(m.geom_solimp[g][:3]) == physics.CONTACT_SOLIMP
+    assert m.npair > 0
+    for i in range(m.npair):
+        assert tuple(m.pair_solref[i]) == physics.CONTACT_SOLREF
+        assert tuple(m.pair_solimp[i][:3]) == physics.CONTACT_SOLIMP
+
+
+def test_ik_model_and_home_are_keyed_on_the_gripper_too():
+    from dataclasses import replace
+
+    from graspbench.gripper import DEFAULT_GRIPPER
+    from graspbench.scene import home_configuration, home_tcp_target, ik_model, ik_solver
+
+    base = SceneSpec(arm="ur5", camera="azure-kinect", camera_mount="fixed")
+    long = replace(base, gripper=replace(DEFAULT_GRIPPER, finger_length_m=0.075))
+    assert ik_model(base) is ik_model(replace(base, n_objects=(2, 3)))  # one model per hand
+    assert ik_model(long) is not ik_model(base)
+    tcp = [ik_model(s).site_pos[ik_model(s).site("tcp").id][2] for s in (base, long)]
+    assert tcp[1] - tcp[0] == pytest.approx(0.02)
+    # the fixed-camera home puts the TCP at its target: with the longer fingers too
+    for s in (base, long):
+        frame, pos, _ = home_tcp_target(s)
+        p, _ = ik_solver(s).frame_pose(home_configuration(s), frame)
+        assert np.linalg.norm(p - pos) < 1e-4
+    assert not np.allclose(home_configuration(base), home_configuration(long))
+
+
+def test_depth_noise_is_parsed_once_into_the_spec():
+    from graspbench.depth_noise import DepthNoise
+
+    spec = SceneSpec(depth_noise={"model": "kinect", "edge_holes": 0.2}, categories=["box"])
+    assert spec.depth_noise == DepthNoise(model="kinect", edge_holes=0.2)
+    assert spec.categories == ("box",)
+    hash(spec)  # a spec can key a cache
+    assert SceneSpec().depth_noise == DepthNoise() and not SceneSpec().depth_noise.enabled
+    with pytest.raises(ValueError, match="unknown depth_noise key"):
+        SceneSpec(depth_noise={"sigma": 1.0})
+    suite = load_suite("vgn-pile")
+    assert suite.scene.depth_noise == DepthNoise(model="dex", edge_holes=0.5)
+
+
+def test_at_rest_is_the_protocol_threshold():
+    from graspbench import params
+    from graspbench.scene import at_rest
+
+    w = build_world(SceneSpec(), 0)
+    assert at_rest(w)
+    ob = w.objects[0]
+    dof = w.model.jnt_dofadr[w.model.body_jntadr[ob.body_id]]
+    w.data.qvel[dof] = params.AT_REST_SPEED_M_S * 1.01
+    assert not at_rest(w)
+    w.data.qvel[dof] = params.AT_REST_SPEED_M_S * 0.99
+    assert at_rest(w)
+    w.data.qvel[dof + 3] = params.AT_REST_SPIN_RAD_S * 1.01
+    assert not at_rest(w)
