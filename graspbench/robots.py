@@ -1,8 +1,9 @@
 """The arms: UR5 and Realman RM65-B as MuJoCo models built from their published kinematics.
 
 Every number comes from ``ArmSpec`` below, which transcribes the vendors' URDF joint origins,
-limits, velocity limits, efforts and link masses (see the project's reference facts). The MJCF
-is generated from the spec; nothing is copied from third-party model files.
+limits, velocity limits, efforts and link masses (see the project's reference facts). The MuJoCo
+model is built from the spec with ``mujoco.MjSpec`` (``add_arm``); nothing is copied from
+third-party model files.
 
 Frames
 ------
@@ -21,8 +22,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from graspbench.physics import option_xml
-from graspbench.transforms import fmt, mat_to_quat, quat_from_rpy
+from graspbench.physics import configure, sig
+from graspbench.transforms import mat_to_quat, quat_from_rpy
 
 
 @dataclass(frozen=True)
@@ -172,86 +173,73 @@ def _capsule_inertia(mass: float, capsules) -> tuple[np.ndarray, np.ndarray]:
     return com, np.array([ix, iy, iz])
 
 
-def _capsule_geoms(capsules, prefix: str, rgba: str) -> str:
-    out = []
+ARM_CLASS = "arm"  # default class of arm and hand link geoms (contact bit 2, see scene.py)
+_LINK_RGBA = ((0.25, 0.3, 0.35, 1.0), (0.7, 0.72, 0.75, 1.0))
+
+
+def add_arm_default(spec: mujoco.MjSpec) -> mujoco.MjsDefault:
+    """The ``"arm"`` default class: link geoms collide with the table and objects, not each other."""
+    d = spec.add_default(ARM_CLASS, spec.default)
+    d.geom.contype, d.geom.conaffinity, d.geom.condim, d.geom.group = 2, 1, 3, 0
+    d.geom.friction = [0.6, 0.005, 0.0001]
+    return d
+
+
+def _add_capsules(body: mujoco.MjsBody, default: mujoco.MjsDefault, capsules, prefix: str, rgba) -> None:
     for i, (a, b, r) in enumerate(capsules):
-        out.append(
-            f'<geom name="{prefix}_c{i}" class="arm" type="capsule" '
-            f'fromto="{fmt(a)} {fmt(b)}" size="{r}" rgba="{rgba}"/>'
-        )
-    return "\n".join(out)
+        body.add_geom(default, name=f"{prefix}_c{i}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                      fromto=sig(a) + sig(b), size=[r, 0.0, 0.0], rgba=list(rgba))
 
 
-def arm_body_xml(spec: ArmSpec, tool_xml: str = "", prefix: str = "") -> str:
-    """MJCF <body> tree of the arm (base at the parent frame). ``tool_xml`` goes in the tool body."""
-    colours = ["0.25 0.3 0.35 1", "0.7 0.72 0.75 1"]
-    com, inertia = _capsule_inertia(spec.base_mass, spec.base_capsules)
-    xml = [
-        f'<body name="{prefix}base" gravcomp="1">',
-        f'<inertial pos="{fmt(com)}" mass="{spec.base_mass}" diaginertia="{fmt(inertia)}"/>',
-        _capsule_geoms(spec.base_capsules, f"{prefix}base", colours[0]),
-    ]
-    closers = ["</body>"]
-    for i, j in enumerate(spec.joints):
-        com, inertia = _capsule_inertia(j.child_mass, j.capsules)
-        xml += [
-            f'<body name="{prefix}{j.name}_link" pos="{fmt(j.xyz)}" quat="{fmt(quat_from_rpy(j.rpy))}" gravcomp="1">',
-            f'<inertial pos="{fmt(com)}" mass="{j.child_mass}" diaginertia="{fmt(inertia)}"/>',
-            f'<joint name="{prefix}{j.name}" axis="{fmt(j.axis)}" range="{j.lower} {j.upper}" '
-            f'armature="{spec.armature[i]}" damping="{0.5 * spec.armature[i] * 100:.3g}" actuatorgravcomp="true"/>',
-            _capsule_geoms(j.capsules, f"{prefix}{j.name}", colours[(i + 1) % 2]),
-        ]
-        closers.append("</body>")
-    R_ft = np.array(spec.R_flange_tool, dtype=float)
-    xml += [
-        f'<body name="{prefix}flange" pos="{fmt(spec.flange_xyz)}" quat="{fmt(quat_from_rpy(spec.flange_rpy))}" gravcomp="1">',
-        f'<site name="{prefix}flange" size="0.005" rgba="1 0 0 1" group="5"/>',
-        f'<body name="{prefix}tool" quat="{fmt(mat_to_quat(R_ft))}" gravcomp="1">',
-        f'<site name="{prefix}tool" size="0.004" rgba="0 0 1 1" group="5"/>',
-        tool_xml,
-        "</body>",
-        "</body>",
-    ]
-    xml += closers[::-1]
-    return "\n".join(xml)
+def _set_inertial(body: mujoco.MjsBody, mass: float, capsules) -> None:
+    com, inertia = _capsule_inertia(mass, capsules)
+    body.explicitinertial = True
+    body.ipos, body.mass, body.inertia = sig(com), mass, sig(inertia)
 
 
-def arm_actuators_xml(spec: ArmSpec, prefix: str = "") -> str:
-    out = []
-    for i, j in enumerate(spec.joints):
-        kp = spec.kp[i]
-        kv = 2.0 * np.sqrt(kp * (spec.armature[i] + 0.05))  # about critically damped
-        out.append(
-            f'<position name="{prefix}{j.name}" joint="{prefix}{j.name}" kp="{kp}" kv="{kv:.4g}" '
-            f'ctrlrange="{j.lower} {j.upper}" forcerange="{-j.effort} {j.effort}"/>'
-        )
-    return "\n".join(out)
+def add_arm(spec: mujoco.MjSpec, parent: mujoco.MjsBody, arm: ArmSpec) -> mujoco.MjsBody:
+    """Add the arm's body tree (base at ``parent``'s frame) to ``spec``; returns the tool body,
+    where a hand mounts. Needs the ``"arm"`` default class (``add_arm_default``)."""
+    default = spec.find_default(ARM_CLASS)
+    body = parent.add_body(name="base", gravcomp=1.0)
+    _set_inertial(body, arm.base_mass, arm.base_capsules)
+    _add_capsules(body, default, arm.base_capsules, "base", _LINK_RGBA[0])
+    for i, j in enumerate(arm.joints):
+        body = body.add_body(name=f"{j.name}_link", pos=sig(j.xyz), quat=sig(quat_from_rpy(j.rpy)), gravcomp=1.0)
+        _set_inertial(body, j.child_mass, j.capsules)
+        body.add_joint(name=j.name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=sig(j.axis), range=[j.lower, j.upper],
+                       armature=arm.armature[i], damping=sig([0.5 * arm.armature[i] * 100], 3)[0],
+                       actgravcomp=1)
+        _add_capsules(body, default, j.capsules, j.name, _LINK_RGBA[(i + 1) % 2])
+    flange = body.add_body(name="flange", pos=sig(arm.flange_xyz), quat=sig(quat_from_rpy(arm.flange_rpy)), gravcomp=1.0)
+    flange.add_site(name="flange", size=[0.005, 0.005, 0.005], rgba=[1, 0, 0, 1], group=5)
+    tool = flange.add_body(name="tool", quat=sig(mat_to_quat(np.array(arm.R_flange_tool, dtype=float))), gravcomp=1.0)
+    tool.add_site(name="tool", size=[0.004, 0.005, 0.005], rgba=[0, 0, 1, 1], group=5)
+    return tool
 
 
-ARM_DEFAULTS_XML = """
-<default class="arm">
-  <geom contype="2" conaffinity="1" condim="3" friction="0.6 0.005 0.0001" group="0"/>
-</default>
-"""
+def add_arm_actuators(spec: mujoco.MjSpec, arm: ArmSpec) -> None:
+    """A force-limited joint position servo per joint (N m / rad, about critically damped)."""
+    for i, j in enumerate(arm.joints):
+        kp = arm.kp[i]
+        kv = sig([2.0 * np.sqrt(kp * (arm.armature[i] + 0.05))], 4)[0]
+        act = spec.add_actuator(name=j.name, target=j.name, trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                                ctrlrange=[j.lower, j.upper], forcerange=[-j.effort, j.effort])
+        act.set_to_position(kp=kp, kv=kv)
 
 
-def standalone_arm_xml(spec: ArmSpec, tool_xml: str = "", extra_defaults: str = "") -> str:
-    """A model of the arm alone (base at the world origin): used for kinematics and IK."""
-    return f"""
-<mujoco model="{spec.name}">
-  <compiler angle="radian" autolimits="true"/>
-  {option_xml()}
-  <default>{ARM_DEFAULTS_XML}{extra_defaults}</default>
-  <worldbody>
-    {arm_body_xml(spec, tool_xml)}
-  </worldbody>
-</mujoco>"""
+def arm_model_spec(arm: ArmSpec, name: str | None = None) -> tuple[mujoco.MjSpec, mujoco.MjsBody]:
+    """(spec, tool body) of the arm alone, base at the world origin: kinematics and IK models."""
+    spec = configure(mujoco.MjSpec())
+    spec.modelname = name or arm.name
+    add_arm_default(spec)
+    return spec, add_arm(spec, spec.worldbody, arm)
 
 
 @functools.lru_cache(maxsize=None)
 def kinematic_model(arm: str) -> mujoco.MjModel:
     """The bare arm (no gripper) with its base at the origin; cached per process."""
-    return mujoco.MjModel.from_xml_string(standalone_arm_xml(get_arm(arm)))
+    return arm_model_spec(get_arm(arm))[0].compile()
 
 
 def forward_kinematics(arm: str, q) -> np.ndarray:

@@ -10,7 +10,11 @@ workspace is a box over the table centred at the arm's ``workspace_center``.
 
 Contact filter bits: 1 = table, floor and objects; 2 = arm and hand links (they hit the table
 and objects, never each other); 4 = finger pads (they hit the table; pad-object contacts are
-explicit pairs, see ``gripper.pad_pairs_xml``).
+explicit pairs, see ``gripper.add_pad_pairs``).
+
+Models are composed with MuJoCo's model-editing API (``mujoco.MjSpec``): ``robots.add_arm``,
+``gripper.add_gripper`` and ``add_wrist_camera`` build the arm and hand, ``world_spec`` adds the
+cell and the objects; ``ik_model_spec`` is the same arm and hand alone.
 """
 
 from __future__ import annotations
@@ -27,13 +31,14 @@ import numpy as np
 from graspbench.camera import CameraSpec, get_camera
 from graspbench.depth_noise import DepthNoise
 from graspbench.errors import GraspbenchError
-from graspbench.gripper import (DEFAULT_GRIPPER, GRIPPER_DEFAULTS_XML, GripperSpec, finger_target_for_width,
-                                gripper_actuators_xml, gripper_xml, pad_pairs_xml)
+from graspbench.gripper import (DEFAULT_GRIPPER, GripperSpec, add_gripper, add_gripper_actuators, add_pad_default,
+                                add_pad_pairs, finger_target_for_width)
 from graspbench.motion import IKSolver
 from graspbench.params import AT_REST_SPEED_M_S, AT_REST_SPIN_RAD_S, WORKSPACE_MARGIN_M
-from graspbench.physics import TIMESTEP_S, contact_attrs, option_xml
-from graspbench.robots import ARM_DEFAULTS_XML, ArmSpec, arm_actuators_xml, arm_body_xml, get_arm, standalone_arm_xml
-from graspbench.transforms import fmt, mat_to_quat, rot_z
+from graspbench.physics import TIMESTEP_S, configure, sig, soften
+from graspbench.robots import (ARM_CLASS, ArmSpec, add_arm, add_arm_actuators, add_arm_default, arm_model_spec,
+                               get_arm)
+from graspbench.transforms import mat_to_quat, rot_z
 
 if TYPE_CHECKING:
     from graspbench.objects import ObjectModel
@@ -168,17 +173,22 @@ class World:
 
 # ----------------------------------------------------------------------------- hand + camera
 
-def _wrist_camera_xml(spec: CameraSpec) -> str:
-    return (f'<camera name="wrist" pos="{fmt(WRIST_CAMERA_POS)}" quat="{fmt(mat_to_quat(WRIST_CAMERA_R))}" '
-            f'fovy="{spec.render_fovy_deg:.6f}"/>'
-            f'<site name="wrist_camera" pos="{fmt(WRIST_CAMERA_POS)}" quat="{fmt(mat_to_quat(WRIST_CAMERA_R))}" size="0.003" group="5"/>'
-            f'<geom name="wrist_camera_body" class="arm" type="box" size="0.045 0.0125 0.0125" '
-            f'pos="{fmt(np.add(WRIST_CAMERA_POS, (0, 0, -0.015)))}" rgba="0.6 0.6 0.62 1"/>')
+def add_wrist_camera(spec: mujoco.MjSpec, tool: mujoco.MjsBody, camera: CameraSpec) -> None:
+    """The eye-in-hand camera (and its housing) on the arm's tool body, rendering ``camera``'s
+    cropped field of view."""
+    quat = sig(mat_to_quat(WRIST_CAMERA_R))
+    tool.add_camera(name="wrist", pos=sig(WRIST_CAMERA_POS), quat=quat, fovy=float(f"{camera.render_fovy_deg:.6f}"))
+    tool.add_site(name="wrist_camera", pos=sig(WRIST_CAMERA_POS), quat=quat, size=[0.003, 0.005, 0.005], group=5)
+    tool.add_geom(spec.find_default(ARM_CLASS), name="wrist_camera_body", type=mujoco.mjtGeom.mjGEOM_BOX,
+                  size=[0.045, 0.0125, 0.0125], pos=sig(np.add(WRIST_CAMERA_POS, (0, 0, -0.015))),
+                  rgba=[0.6, 0.6, 0.62, 1.0])
 
 
-def hand_xml(spec: SceneSpec, with_joints: bool = True) -> str:
-    cam = _wrist_camera_xml(spec.camera_spec()) if spec.camera_mount == "wrist" else ""
-    return gripper_xml(spec.gripper, with_joints=with_joints) + cam
+def add_hand(spec: mujoco.MjSpec, tool: mujoco.MjsBody, scene: SceneSpec, with_joints: bool = True) -> None:
+    """The gripper, and the wrist camera if the scene mounts one, on the arm's tool body."""
+    add_gripper(spec, tool, scene.gripper, with_joints=with_joints)
+    if scene.camera_mount == "wrist":
+        add_wrist_camera(spec, tool, scene.camera_spec())
 
 
 def _hand_key(spec: SceneSpec) -> SceneSpec:
@@ -188,9 +198,12 @@ def _hand_key(spec: SceneSpec) -> SceneSpec:
     return SceneSpec(arm=spec.arm, camera=spec.camera, camera_mount=spec.camera_mount, gripper=spec.gripper)
 
 
-def ik_model_xml(spec: SceneSpec) -> str:
-    """MJCF of the arm + rigid hand (+ wrist camera) alone, base at the origin."""
-    return standalone_arm_xml(spec.arm_spec(), hand_xml(spec, with_joints=False), GRIPPER_DEFAULTS_XML)
+def ik_model_spec(spec: SceneSpec) -> mujoco.MjSpec:
+    """The arm + rigid hand (+ wrist camera) alone, base at the origin, as an editable spec."""
+    model_spec, tool = arm_model_spec(spec.arm_spec())
+    add_pad_default(model_spec)
+    add_hand(model_spec, tool, spec, with_joints=False)
+    return model_spec
 
 
 def ik_model(spec: SceneSpec) -> mujoco.MjModel:
@@ -202,7 +215,7 @@ def ik_model(spec: SceneSpec) -> mujoco.MjModel:
 
 @functools.lru_cache(maxsize=None)
 def _ik_model_cached(key: SceneSpec) -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_string(ik_model_xml(key))
+    return ik_model_spec(key).compile()
 
 
 def ik_solver(spec: SceneSpec) -> IKSolver:
@@ -237,88 +250,100 @@ def home_tcp_target(spec: SceneSpec) -> tuple[str, np.ndarray, np.ndarray]:
     return "site:tcp", np.array([0.15, 0.25, TABLE_HEIGHT + 0.30]), R_down
 
 
-# ----------------------------------------------------------------------------- world XML
+# ----------------------------------------------------------------------------- world model
 
-def _object_xml(ob: ObjectModel, body: str, pos, quat) -> tuple[str, str]:
-    """(asset xml, body xml) for one free object made of convex mesh parts."""
-    assets, geoms = [], []
+OBJECT_CLASS = "object"  # default class of object geoms (contact bit 1)
+MESH_DIGITS = 7  # significant digits of object mesh vertices (m): finer than float32 keeps anyway
+
+
+def add_object(spec: mujoco.MjSpec, ob: ObjectModel, body: str, pos, quat) -> mujoco.MjsBody:
+    """One free object made of convex mesh parts (``{body}_p{i}``), its mass split by part volume."""
+    default = spec.find_default(OBJECT_CLASS)
     vols = [max(v, 1e-9) for v in ob.part_volumes_m3]
     total = sum(vols)
+    b = spec.worldbody.add_body(name=body, pos=sig(pos), quat=sig(quat))
+    b.add_freejoint(name=body)
     for i, (part, vol) in enumerate(zip(ob.parts, vols)):
         mesh = f"{body}_p{i}"
-        assets.append(f'<mesh name="{mesh}" vertex="{fmt(part, 7)}"/>')
-        geoms.append(
-            f'<geom name="{mesh}" class="object" type="mesh" mesh="{mesh}" mass="{ob.mass_kg * vol / total:.6g}" '
-            f'friction="{ob.friction} 0.01 0.0001" rgba="{fmt(ob.rgba, 4)}"/>'
-        )
-    body_xml = (f'<body name="{body}" pos="{fmt(pos)}" quat="{fmt(quat)}">'
-                f'<freejoint name="{body}"/>{"".join(geoms)}</body>')
-    return "".join(assets), body_xml
+        spec.add_mesh(name=mesh, uservert=sig(part, MESH_DIGITS))
+        b.add_geom(default, name=mesh, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh,
+                   mass=sig([ob.mass_kg * vol / total], 6)[0], friction=[ob.friction, 0.01, 0.0001],
+                   rgba=sig(ob.rgba, 4))
+    return b
 
 
-def world_xml(spec: SceneSpec, placements: list[tuple[ObjectModel, np.ndarray, np.ndarray]],
-              walls: float | None = None) -> str:
-    """The whole scene as MJCF. ``placements``: (object, position, quat wxyz) each."""
-    arm = spec.arm_spec()
-    cam = spec.camera_spec()
+def _add_cell(spec: SceneSpec, model_spec: mujoco.MjSpec, walls: float | None) -> None:
+    """Light, floor, table, workspace and place sites, fixed camera, pile walls."""
+    arm, cam = spec.arm_spec(), spec.camera_spec()
     lo, hi = spec.workspace_bounds()
     cx, cy = arm.workspace_center
     tx, ty = spec.table_size
-    assets, bodies, object_geoms = [], [], []
-    for i, (ob, pos, quat) in enumerate(placements):
-        a, b = _object_xml(ob, f"obj{i}", pos, quat)
-        assets.append(a)
-        bodies.append(b)
-        object_geoms += [(f"obj{i}_p{k}", ob.friction) for k in range(len(ob.parts))]
-    fixed_cam = ""
+    world = model_spec.worldbody
+    world.add_light(pos=[cx, cy, 2.0], dir=[0, 0, -1], diffuse=[0.6, 0.6, 0.6], castshadow=False)
+    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[0, 0, -0.75], size=[3, 3, 0.1],
+                   rgba=[0.3, 0.3, 0.3, 1], contype=1, conaffinity=5)
+    world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, material="table",
+                   size=[tx / 2, ty / 2, TABLE_THICKNESS / 2], pos=[cx, cy, TABLE_HEIGHT - TABLE_THICKNESS / 2],
+                   contype=1, conaffinity=5, condim=3, friction=[0.6, 0.005, 0.0001])
+    world.add_site(name="workspace", type=mujoco.mjtGeom.mjGEOM_BOX,
+                   size=[(hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2, 0.0005], pos=[cx, cy, TABLE_HEIGHT],
+                   rgba=[0.2, 0.6, 0.9, 0.25], group=5)
+    world.add_site(name="place", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.04, 0.002, 0.005],
+                   pos=[cx - 0.05, cy + 0.35 if spec.arm == "ur5" else cy + 0.30, TABLE_HEIGHT + 0.002],
+                   rgba=[0.9, 0.4, 0.1, 0.5], group=5)
     if spec.camera_mount == "fixed":
         pos, R = fixed_camera_pose(spec)
-        fixed_cam = f'<camera name="fixed" pos="{fmt(pos)}" quat="{fmt(mat_to_quat(R))}" fovy="{cam.render_fovy_deg:.6f}"/>'
-    wall_xml = ""
+        world.add_camera(name="fixed", pos=sig(pos), quat=sig(mat_to_quat(R)), fovy=float(f"{cam.render_fovy_deg:.6f}"))
     if walls:
         # a temporary box around the workspace for "pile" drops; disabled after the drop
         h, t = walls / 2, 0.005
         for k, (dx, dy, sx, sy) in enumerate(((h + t, 0, t, h), (-h - t, 0, t, h), (0, h + t, h, t), (0, -h - t, h, t))):
-            wall_xml += (f'<geom name="wall{k}" type="box" size="{sx} {sy} 0.15" pos="{cx + dx} {cy + dy} {TABLE_HEIGHT + 0.15}" '
-                         f'rgba="1 1 1 0.1" contype="1" conaffinity="1" group="3"/>')
-    offw = max(cam.width, 640)
-    offh = max(cam.height, 640)
-    return f"""
-<mujoco model="graspbench-{spec.arm}">
-  <compiler angle="radian" autolimits="true"/>
-  {option_xml(spec.timestep)}
-  <size memory="64M"/>
-  <visual><global offwidth="{offw}" offheight="{offh}"/><quality shadowsize="2048"/>
-    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/></visual>
-  <default>
-    {ARM_DEFAULTS_XML}{GRIPPER_DEFAULTS_XML}
-    <default class="object"><geom contype="1" conaffinity="1" condim="4" {contact_attrs()} group="1"/></default>
-  </default>
-  <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.62 0.56 0.48" rgb2="0.58 0.52 0.45" width="256" height="256"/>
-    <material name="table" texture="grid" texrepeat="6 6"/>
-    {''.join(assets)}
-  </asset>
-  <worldbody>
-    <light pos="{cx} {cy} 2.0" dir="0 0 -1" diffuse="0.6 0.6 0.6" castshadow="false"/>
-    <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.1" rgba="0.3 0.3 0.3 1" contype="1" conaffinity="5"/>
-    <geom name="table" type="box" material="table" size="{tx / 2} {ty / 2} {TABLE_THICKNESS / 2}"
-          pos="{cx} {cy} {TABLE_HEIGHT - TABLE_THICKNESS / 2}" contype="1" conaffinity="5" condim="3" friction="0.6 0.005 0.0001"/>
-    <site name="workspace" type="box" size="{(hi[0] - lo[0]) / 2} {(hi[1] - lo[1]) / 2} 0.0005" pos="{cx} {cy} {TABLE_HEIGHT}" rgba="0.2 0.6 0.9 0.25" group="5"/>
-    <site name="place" pos="{cx - 0.05} {cy + 0.35 if spec.arm == 'ur5' else cy + 0.30} {TABLE_HEIGHT + 0.002}" size="0.04 0.002" type="cylinder" rgba="0.9 0.4 0.1 0.5" group="5"/>
-    {fixed_cam}
-    {wall_xml}
-    {arm_body_xml(arm, hand_xml(spec))}
-    {''.join(bodies)}
-  </worldbody>
-  <contact>
-    {pad_pairs_xml(object_geoms, spec.gripper)}
-  </contact>
-  <actuator>
-    {arm_actuators_xml(arm)}
-    {gripper_actuators_xml(spec.gripper)}
-  </actuator>
-</mujoco>"""
+            world.add_geom(name=f"wall{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[sx, sy, 0.15],
+                           pos=[cx + dx, cy + dy, TABLE_HEIGHT + 0.15], rgba=[1, 1, 1, 0.1], contype=1,
+                           conaffinity=1, group=3)
+
+
+def world_spec(spec: SceneSpec, placements: list[tuple[ObjectModel, np.ndarray, np.ndarray]],
+               walls: float | None = None) -> mujoco.MjSpec:
+    """The whole scene as an editable ``mujoco.MjSpec``. ``placements``: (object, position,
+    quat wxyz) each; ``walls``: edge (m) of a temporary box around the workspace (pile drops)."""
+    arm, cam = spec.arm_spec(), spec.camera_spec()
+    ms = configure(mujoco.MjSpec(), spec.timestep)
+    ms.modelname = f"graspbench-{spec.arm}"
+    ms.memory = 64 << 20
+    ms.visual.global_.offwidth = max(cam.width, 640)
+    ms.visual.global_.offheight = max(cam.height, 640)
+    ms.visual.quality.shadowsize = 2048
+    ms.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    ms.visual.headlight.diffuse = [0.5, 0.5, 0.5]
+    add_arm_default(ms)
+    add_pad_default(ms)
+    obj = ms.add_default(OBJECT_CLASS, ms.default)
+    obj.geom.contype, obj.geom.conaffinity, obj.geom.condim, obj.geom.group = 1, 1, 4, 1
+    soften(obj.geom)
+    ms.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                   rgb1=[0.62, 0.56, 0.48], rgb2=[0.58, 0.52, 0.45], width=256, height=256)
+    table = ms.add_material(name="table", texrepeat=[6, 6])
+    textures = list(table.textures)
+    textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
+    table.textures = textures
+    _add_cell(spec, ms, walls)
+    tool = add_arm(ms, ms.worldbody, arm)
+    add_hand(ms, tool, spec)
+    object_geoms = []
+    for i, (ob, pos, quat) in enumerate(placements):
+        add_object(ms, ob, f"obj{i}", pos, quat)
+        object_geoms += [(f"obj{i}_p{k}", ob.friction) for k in range(len(ob.parts))]
+    add_pad_pairs(ms, object_geoms, spec.gripper)
+    add_arm_actuators(ms, arm)
+    add_gripper_actuators(ms, spec.gripper)
+    return ms
+
+
+def compile_world(spec: SceneSpec, placements: list[tuple[ObjectModel, np.ndarray, np.ndarray]],
+                  walls: float | None = None) -> mujoco.MjModel:
+    """The compiled scene model (``world_spec``)."""
+    return world_spec(spec, placements, walls).compile()
 
 
 # ----------------------------------------------------------------------------- layouts
@@ -476,7 +501,7 @@ def world_from_placements(spec: SceneSpec, placements, seed: int = 0) -> World:
     (a 3 kg object, a grasp beside an object) place objects by hand with this.
     """
     walls = spec.workspace_edge * 0.8 if spec.layout == "pile" else None
-    model = mujoco.MjModel.from_xml_string(world_xml(spec, placements, walls))
+    model = compile_world(spec, placements, walls)
     data = mujoco.MjData(model)
     world = _bind(spec, model, data, [p[0] for p in placements], seed)
     set_arm_home(world)

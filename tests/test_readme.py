@@ -82,7 +82,7 @@ def test_the_trial_diagram_and_the_physical_model_match_the_code():
         f"force-limited position servo ({_g(g.grip_force_n)} N per finger)",
         f'target ramps past "closed" at {_g(g.closing_speed_m_s * 1000)} mm/s',
         f"pads {_g(g.pad_width_m * 1000)} x {_g(g.pad_height_m * 1000)} mm",
-        f"{physics.CONE} cones, impratio {_g(physics.IMPRATIO)}",
+        f"{physics.CONE.name.removeprefix('mjCONE_').lower()} cones, impratio {_g(physics.IMPRATIO)}",
         f"bounded by {_g(m.joint_speed_scale * 100)}% of the joint speed limits",
         f"whose protocol has no {_g(t.hold_s)} s hold",
     ]

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from graspbench.params import WORKSPACE_MARGIN_M
 from graspbench.scene import SceneError, SceneSpec, build_world, check_valid, object_speeds
 from graspbench.suite import available_suites, load_suite
 
@@ -43,7 +44,7 @@ def test_scenes_are_valid_at_every_clutter_level(suite):
         for ob in w.objects:
             p = w.data.xpos[ob.body_id]
             assert p[2] > -0.005  # on the table
-            assert np.all(p[:2] > lo[:2] - 0.03) and np.all(p[:2] < hi[:2] + 0.03)
+            assert np.all(p[:2] > lo[:2] - WORKSPACE_MARGIN_M) and np.all(p[:2] < hi[:2] + WORKSPACE_MARGIN_M)
         # no deep interpenetration anywhere
         assert all(w.data.contact[i].dist > -0.003 for i in range(w.data.ncon))
 
@@ -164,3 +165,31 @@ def test_at_rest_is_the_protocol_threshold():
     assert at_rest(w)
     w.data.qvel[dof + 3] = params.AT_REST_SPIN_RAD_S * 1.01
     assert not at_rest(w)
+
+
+@pytest.mark.parametrize("arm,mount", [("ur5", "wrist"), ("rm65", "fixed")])
+def test_ik_model_is_the_world_s_arm_and_hand(arm, mount):
+    """Both are composed by the same builders (MjSpec): at home, the TCP and the camera sites
+    agree to the micrometre, and the IK model has no joint but the arm's."""
+    import mujoco
+
+    from graspbench.scene import ik_model, world_spec
+
+    spec = SceneSpec(arm=arm, camera_mount=mount, camera="d435i" if mount == "wrist" else "azure-kinect")
+    w = build_world(spec, 0)
+    ik = ik_model(spec)
+    assert ik.nq == spec.arm_spec().dof and ik.nu == 0
+    d = mujoco.MjData(ik)
+    d.qpos[:] = w.home_q
+    mujoco.mj_kinematics(ik, d)
+    wd = mujoco.MjData(w.model)
+    wd.qpos[:] = w.model.qpos0
+    wd.qpos[w.arm_qpos_adr] = w.home_q
+    mujoco.mj_kinematics(w.model, wd)
+    sites = ["tcp", "flange"] + (["wrist_camera"] if mount == "wrist" else [])
+    for site in sites:
+        assert np.allclose(d.site_xpos[ik.site(site).id], wd.site_xpos[w.model.site(site).id], atol=1e-6), site
+    # the world is an editable spec: one more body compiles into the same scene plus that body
+    ms = world_spec(spec, [])
+    ms.worldbody.add_body(name="extra").add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.01, 0, 0])
+    assert ms.compile().nbody == w.model.nbody - len(w.objects) + 1
