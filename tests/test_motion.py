@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from graspbench.motion import IKSolver, joint_move_duration, min_jerk, sample_path, top_down_rotation
+from graspbench.motion import joint_move_duration, min_jerk, sample_path, top_down_rotation
 from graspbench.params import MotionLimits
-from graspbench.scene import SceneSpec, home_configuration, home_tcp_target, ik_model, ik_solver
+from graspbench.scene import SceneSpec, home_configuration, home_tcp_target, ik_solver
 
 
 @pytest.mark.parametrize("arm,mount", [("ur5", "wrist"), ("rm65", "fixed")])
@@ -71,3 +71,22 @@ def test_position_servos_track_under_a_millimetre():
         ex.wait(0.5)
         p, _ = ex.tcp_pose()
         assert np.linalg.norm(p - target) < 1e-3, (arm, np.linalg.norm(p - target))
+
+
+def test_ik_solver_takes_a_model_and_an_arm():
+    """Any MuJoCo model of the arm's joints alone will do (here the bare arm); a model with other
+    joints (a world with free objects) is refused, so IK can never move an object."""
+    from graspbench.motion import IKSolver
+    from graspbench.robots import forward_kinematics, get_arm, kinematic_model
+    from tests.helpers import single_box_world
+
+    arm = get_arm("ur5")
+    ik = IKSolver(kinematic_model("ur5"), arm)
+    q_goal = np.array([0.3, -1.2, 1.4, -1.7, -1.5, 0.2])
+    T = forward_kinematics("ur5", q_goal)
+    q = ik.solve(T[:3, 3], T[:3, :3], q_goal + 0.05, frame="site:flange")
+    assert q is not None
+    p, R = ik.frame_pose(q, "site:flange")
+    assert np.linalg.norm(p - T[:3, 3]) < 1e-4
+    with pytest.raises(ValueError, match="arm's joints only"):
+        IKSolver(single_box_world().model, arm)
