@@ -129,9 +129,12 @@ def execute_grasp(world: World, target: GraspTarget, params: TrialParams | None 
     ``plan``: a plan from ``plan_grasp`` (computed here when None; an unreachable target gives
     the ``unreachable`` failure with no motion). ``on_stage(stage, world)`` is called after each
     stage, e.g. to take keyframes. ``executor``: continue the stage clocks of an executor already
-    driving this world (the trial's return home before its capture counts in the same attempt).
+    driving this world (the trial's return home before its capture counts in the same attempt);
+    ``params`` then defaults to the executor's.
     """
-    params = params or TrialParams()
+    if executor is not None and executor.world is not world:
+        raise ValueError("execute_grasp: the executor drives another world")
+    params = params or (executor.params if executor is not None else TrialParams())
     ex = executor or Executor(world, params)
     ex.go_home()
     out = GraspOutcome(target=target)
