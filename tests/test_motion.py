@@ -3,14 +3,15 @@
 import numpy as np
 import pytest
 
-from graspbench.motion import IKSolver, MotionLimits, joint_move_duration, min_jerk, sample_path, top_down_rotation
-from graspbench.scene import SceneSpec, home_configuration, home_tcp_target
+from graspbench.motion import joint_move_duration, min_jerk, sample_path, top_down_rotation
+from graspbench.params import MotionLimits
+from graspbench.scene import SceneSpec, home_configuration, home_tcp_target, ik_solver
 
 
 @pytest.mark.parametrize("arm,mount", [("ur5", "wrist"), ("rm65", "fixed")])
 def test_top_down_grasps_reachable_over_the_workspace(arm, mount):
     spec = SceneSpec(arm=arm, camera_mount=mount, camera="d435i" if mount == "wrist" else "azure-kinect")
-    ik = IKSolver(spec)
+    ik = ik_solver(spec)
     lo, hi = spec.workspace_bounds()
     home = home_configuration(spec)
     for x in np.linspace(lo[0], hi[0], 3):
@@ -29,7 +30,7 @@ def test_top_down_grasps_reachable_over_the_workspace(arm, mount):
 def test_home_pose_meets_its_target(arm, mount):
     spec = SceneSpec(arm=arm, camera_mount=mount, camera="d435i" if mount == "wrist" else "azure-kinect")
     frame, pos, R = home_tcp_target(spec)
-    p, R_now = IKSolver(spec).frame_pose(home_configuration(spec), frame)
+    p, R_now = ik_solver(spec).frame_pose(home_configuration(spec), frame)
     assert np.linalg.norm(p - pos) < 1e-4
     assert np.degrees(np.arccos(np.clip((np.trace(R.T @ R_now) - 1) / 2, -1, 1))) < 0.1
     if mount == "wrist":
@@ -56,7 +57,7 @@ def test_position_servos_track_under_a_millimetre():
     """Steady-state flange error < 1 mm after a move, with gravity compensation and servo gains."""
     from graspbench.scene import SceneSpec
     from graspbench.executor import Executor
-    from graspbench.trial import TrialParams
+    from graspbench.params import TrialParams
     from tests.helpers import single_box_world
 
     for arm, mount in (("ur5", "wrist"), ("rm65", "fixed")):
@@ -70,3 +71,22 @@ def test_position_servos_track_under_a_millimetre():
         ex.wait(0.5)
         p, _ = ex.tcp_pose()
         assert np.linalg.norm(p - target) < 1e-3, (arm, np.linalg.norm(p - target))
+
+
+def test_ik_solver_takes_a_model_and_an_arm():
+    """Any MuJoCo model of the arm's joints alone will do (here the bare arm); a model with other
+    joints (a world with free objects) is refused, so IK can never move an object."""
+    from graspbench.motion import IKSolver
+    from graspbench.robots import forward_kinematics, get_arm, kinematic_model
+    from tests.helpers import single_box_world
+
+    arm = get_arm("ur5")
+    ik = IKSolver(kinematic_model("ur5"), arm)
+    q_goal = np.array([0.3, -1.2, 1.4, -1.7, -1.5, 0.2])
+    T = forward_kinematics("ur5", q_goal)
+    q = ik.solve(T[:3, 3], T[:3, :3], q_goal + 0.05, frame="site:flange")
+    assert q is not None
+    p, R = ik.frame_pose(q, "site:flange")
+    assert np.linalg.norm(p - T[:3, 3]) < 1e-4
+    with pytest.raises(ValueError, match="arm's joints only"):
+        IKSolver(single_box_world().model, arm)
