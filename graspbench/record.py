@@ -135,7 +135,7 @@ class Tolerances:
         """From a ``TrialParams`` (or any object with its attributes), a dict such as the
         manifest's ``config["trial"]``, or None (the protocol's defaults); a key a dict lacks
         takes its ``TrialParams`` default."""
-        from graspbench.trial import TrialParams  # lazy: the trial pulls in MuJoCo
+        from graspbench.params import TrialParams
 
         default = TrialParams()
         names = ("lift_height_m", "lift_tol_m", "slip_tol_m", "turn_tol_deg")
