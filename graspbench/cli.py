@@ -1,4 +1,17 @@
-"""The ``graspbench`` command line: objects, suites, policies, scene, run, table, compare, render-trial."""
+"""The ``graspbench`` command line: objects, suites, policies, scene, run, table, compare, render-trial.
+
+``graspbench run`` takes each policy as ``--policy NAME[:key=value,...]``: a built-in or plugin
+name, or ``path/to/file.py:Class``, optionally followed by constructor options
+(``--policy ggcnn:ckpt=weights/a.pt,device=cuda:0``, ``--policy nets/mine.py:Mine:width=300``).
+Values read as int, float, bool (true/false) or string; a policy with options is recorded as
+``ggcnn[ckpt=weights/a.pt,device=cuda:0]``, so two option sets of one policy are two policies.
+``--trial-timeout SECONDS`` bounds each trial's wall-clock time (default: the suite's
+``trial_timeout_s``, else 300 s); a trial past it is recorded as ``timeout`` and the run goes on.
+
+Bad input is one line on stderr, ``graspbench COMMAND: message``, and exit status 2; Ctrl-C
+during a run exits 130 and says how to continue. Only graspbench's own errors are caught this
+way: a bug shows its traceback.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +19,43 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+from graspbench.errors import GraspbenchError
+
+
+class UsageError(GraspbenchError):
+    """A command line that names something the data does not hold."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a bad argument reported in one line (exit 2) instead of the usage block."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} -h)\n")
+
+
+def _int_at_least(lo: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {text!r}") from None
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {text!r}")
+        return value
+
+    parse.__name__ = f"integer >= {lo}"
+    return parse
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds > 0, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected seconds > 0, got {text!r}")
+    return value
 
 
 def _cmd_objects(args) -> int:
@@ -33,10 +83,15 @@ def _cmd_suites(args) -> int:
 
 
 def _cmd_policies(args) -> int:
-    from graspbench.policies.registry import known_policies
+    from graspbench.policies.registry import known_policies, policy_class, policy_options
 
     for name in known_policies():
-        print(name)
+        try:
+            opts = policy_options(policy_class(name))
+            text = "any keyword" if opts is None else (", ".join(opts) or "none")
+        except GraspbenchError as exc:
+            text = f"(cannot load: {exc})"
+        print(f"{name:<18} options: {text}")
     return 0
 
 
@@ -74,20 +129,25 @@ def _cmd_scene(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from graspbench.policies.registry import PolicyNotFound
-    from graspbench.runner import run
-    from graspbench.suite import SuiteError
+    from graspbench.runner import Interrupted, run
 
     try:
         out = run(args.suite, args.policy, args.trials, seed=args.seed, workers=args.workers, out=args.out,
-                  resume=args.resume, progress=not args.no_progress)
-    except (PolicyNotFound, SuiteError, FileExistsError, ValueError) as exc:
+                  resume=args.resume, progress=not args.no_progress, trial_timeout_s=args.trial_timeout)
+    except Interrupted as exc:
         print(f"graspbench run: {exc}", file=sys.stderr)
-        return 2
+        return 130
     from graspbench.report import results_table
     from graspbench.results import load
 
-    print(results_table(load(out), style="seed000", fmt="md"))
+    df = load(out)
+    all_errors = bool(len(df)) and bool((df["failure"].astype(str) == "error").all())
+    print(results_table(df, style="seed000", fmt="md"))
+    if all_errors:
+        detail = str(df["detail"].iloc[0])
+        print(f"graspbench run: every one of the {len(df)} records in {out} is a harness error, none a result "
+              f"(the first: {detail})", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -125,8 +185,15 @@ def _cmd_compare(args) -> int:
     from graspbench.metrics import paired_comparison
     from graspbench.results import load
 
-    r = paired_comparison(load(args.dir), args.policy_a, args.policy_b)
     a, b = args.policy_a, args.policy_b
+    df = load(args.dir)
+    present = sorted(set(df["policy"].astype(str)))
+    for p in (a, b):
+        if p not in present:
+            raise UsageError(f"no policy {p!r} in {args.dir}; the run holds: {', '.join(present)}")
+    if a == b:
+        raise UsageError(f"compare two different policies (both are {a!r})")
+    r = paired_comparison(df, a, b)
     print(f"{a}: {r['rate_a'] * 100:.1f}%  {b}: {r['rate_b'] * 100:.1f}%  on {r['n']} paired trials")
     print(f"only {a} succeeded: {r['b10']}   only {b} succeeded: {r['b01']}")
     print(f"exact McNemar p = {r['p_value']:.4g}")
@@ -176,7 +243,7 @@ def _cmd_render_trial(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="graspbench", description="Physical grasp trials in MuJoCo.")
+    p = _Parser(prog="graspbench", description="Physical grasp trials in MuJoCo.")
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("objects", help="list the object library")
@@ -201,10 +268,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("run", help="run paired trials of one or more policies")
     s.add_argument("--suite", required=True)
-    s.add_argument("--policy", action="append", required=True, help="repeat for a head-to-head")
-    s.add_argument("--trials", type=int, default=20)
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--workers", type=int, default=None, help="processes (default: CPU cores; 1 = serial)")
+    s.add_argument("--policy", action="append", required=True, metavar="NAME[:key=value,...]",
+                   help="a built-in or plugin name, or path/to/file.py:Class, optionally with constructor options "
+                        "(ggcnn:ckpt=a.pt,device=cuda:0; values int/float/bool/str); repeat for a head-to-head")
+    s.add_argument("--trials", type=_int_at_least(1), default=20)
+    s.add_argument("--seed", type=_int_at_least(0), default=0)
+    s.add_argument("--workers", type=_int_at_least(1), default=None,
+                   help="worker processes (default: CPU cores; 1 = one worker, trials in series)")
+    s.add_argument("--trial-timeout", type=_seconds, default=None, metavar="SECONDS",
+                   help="wall-clock limit of one trial and of loading a policy; a trial past it is recorded as "
+                        "`timeout` (default: the suite's trial_timeout_s, else 300)")
     s.add_argument("--out", default="runs/latest")
     s.add_argument("--resume", action="store_true", help="complete an interrupted run in --out")
     s.add_argument("--no-progress", action="store_true")
@@ -242,10 +315,12 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, LookupError, FileNotFoundError, FileExistsError, RuntimeError) as exc:
-        # bad input (a broken mesh, a bad suite, an unknown policy, ...): one clear line, no traceback
-        print(f"graspbench {args.command}: {type(exc).__name__}: {exc}", file=sys.stderr)
+    except GraspbenchError as exc:  # bad input or an unusable run: one clear line, no traceback
+        print(f"graspbench {args.command}: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"graspbench {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -1,27 +1,65 @@
-"""Running many trials: paired scenes for every policy, a process pool, resumable results.
+"""Running many trials: planning (tasks, manifest, resume, the store) on top of a backend.
 
 Trial k of a run with base seed S is the scene of seed ``trial_seed(S, k)`` and is named
 ``trial_id = f"{suite}-s{S}-{k:04d}"`` whatever the policy, so every policy meets the identical
-scenes and results pair up by ``trial_id``. Workers are separate processes (spawned, so each has
-its own MuJoCo and EGL state); the parent is the only writer of the result store and appends each
-record, fsynced, as its trial ends, so a run killed at any moment loses no finished trial and
-``resume=True`` completes it with every (trial_id, policy) present exactly once.
+scenes and results pair up by ``trial_id``.
+
+The runner decides what to run and writes every record; a :class:`~graspbench.backends.Backend`
+only executes (by default :class:`~graspbench.backends.LocalBackend`, spawned worker processes,
+also for ``workers=1``). The runner hands it :class:`~graspbench.backends.Task` values and
+receives ``(task, outcome)`` pairs as trials end; it appends each trial's records, fsynced, as
+it arrives, so a run killed at any moment loses no finished trial and ``resume=True`` completes
+it with every (trial_id, policy) present exactly once. A trial past its wall-clock limit is
+recorded as ``timeout``, one that kills its worker twice as ``error``; the run goes on.
+
+The output folder is locked (``flock`` on ``OUT/.graspbench.lock``) for the whole run: a second
+run into the same folder refuses, and the kernel releases the lock when the process ends,
+however it ends. Everything this module refuses is a :class:`RunError`, one line long.
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
-from dataclasses import asdict, dataclass
+import re
+from collections import Counter
+from dataclasses import asdict
+from datetime import datetime, timezone
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
+from graspbench.backends.base import Backend, Outcome, Task
+from graspbench.errors import GraspbenchError
+from graspbench.policies.registry import PolicySpec
 from graspbench.record import TrialRecord
 
-_WORKER_CACHE: dict = {}
+try:  # POSIX advisory locks; elsewhere the output folder is not locked
+    import fcntl as _fcntl
+except ImportError:  # pragma: no cover - non-POSIX
+    _fcntl = None
+
+#: Wall-clock limit of one trial (s) when neither ``--trial-timeout`` nor the suite sets one.
+DEFAULT_TRIAL_TIMEOUT_S = 300.0
+LOCK_FILE = ".graspbench.lock"
+
+_TRIAL_ID = re.compile(r"(?P<suite>.+)-s(?P<seed>\d+)-(?P<index>\d+)\Z")
+
+
+class RunError(GraspbenchError, ValueError):
+    """A run that cannot start or cannot go on; the message is one line saying why."""
+
+
+class ResultsExist(RunError, FileExistsError):
+    """The output folder already holds results and ``resume`` was not asked for."""
+
+
+class OutputInUse(RunError):
+    """Another run holds the output folder's lock."""
+
+
+class Interrupted(RunError):
+    """The run was stopped (Ctrl-C); what finished is on disk and ``--resume`` completes it."""
 
 
 def trial_seed(base_seed: int, index: int) -> int:
@@ -33,117 +71,110 @@ def trial_id(suite: str, base_seed: int, index: int) -> str:
     return f"{suite}-s{base_seed}-{index:04d}"
 
 
-@dataclass(frozen=True)
-class Task:
-    suite: str  # name or path
-    policy: str  # registry name or file.py:Class
-    index: int
-    base_seed: int
+def parse_trial_id(tid: str) -> tuple[str, int, int] | None:
+    """``(suite, base_seed, index)`` of a trial id, or None if it is not one."""
+    m = _TRIAL_ID.match(str(tid))
+    return (m["suite"], int(m["seed"]), int(m["index"])) if m else None
 
 
-def _limit_threads() -> None:
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
+def _is_int(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
-def execute_task(task: Task) -> list[dict]:
-    """Run one trial in this process (policy instances cached per process)."""
-    from graspbench.policies.registry import load_policy, policy_label
-    from graspbench.suite import load_suite
-    from graspbench.trial import run_trial
+def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int = 0, workers: int | None = None,
+        out: str | Path = "runs/latest", resume: bool = False, progress: bool = True,
+        trial_timeout_s: float | None = None, backend: Backend | None = None) -> Path:
+    """Run ``trials`` paired trials of every policy on ``suite``; returns the output folder.
 
-    key_s = ("suite", task.suite)
-    if key_s not in _WORKER_CACHE:
-        _WORKER_CACHE[key_s] = load_suite(task.suite)
-    suite = _WORKER_CACHE[key_s]
-    key_p = ("policy", task.policy)
-    label = policy_label(task.policy)
-    try:
-        if key_p not in _WORKER_CACHE:
-            _WORKER_CACHE[key_p] = load_policy(task.policy)
-        policy = _WORKER_CACHE[key_p]
-    except Exception as exc:
-        seed = trial_seed(task.base_seed, task.index)
-        rec = TrialRecord(trial_id=trial_id(suite.name, task.base_seed, task.index), policy=label, suite=suite.name,
-                          arm=suite.scene.arm, seed=seed, mode=suite.mode, failure="error",
-                          detail=f"policy failed to load: {type(exc).__name__}: {exc}"[:300])
-        return [rec.to_row()]
-    seed = trial_seed(task.base_seed, task.index)
-    recs = run_trial(suite.scene, suite.name, seed, policy, label,
-                     trial_id(suite.name, task.base_seed, task.index), suite.trial)
-    return [r.to_row() for r in recs]
-
-
-def _worker_init() -> None:
-    _limit_threads()
-    os.environ.setdefault("MUJOCO_GL", "egl")
-
-
-def run(suite: str, policies: list[str], trials: int, seed: int = 0, workers: int | None = None,
-        out: str | Path = "runs/latest", resume: bool = False, progress: bool = True) -> Path:
-    """Run ``trials`` paired trials of every policy on ``suite``; returns the output folder."""
-    from graspbench.policies.registry import policy_label, policy_class
-    from graspbench.results import ResultStore
+    ``policies``: names as the registry takes them, each optionally with options
+    (``"ggcnn:ckpt=a.pt"``, see :mod:`graspbench.policies.registry`). ``trial_timeout_s``: the
+    wall-clock limit of one trial (s; default: the suite's ``trial_timeout_s``, else
+    ``DEFAULT_TRIAL_TIMEOUT_S``), also the time a policy gets to load. ``backend``: where the
+    trials run (default ``LocalBackend(workers)``); the run closes it.
+    """
+    from graspbench.policies.registry import check_policy_name, parse_policy
     from graspbench.suite import load_suite
 
+    if not _is_int(trials) or trials < 1:
+        raise RunError(f"trials must be an integer >= 1, got {trials!r}")
+    if not _is_int(seed) or seed < 0:
+        raise RunError(f"seed must be an integer >= 0, got {seed!r}")
+    if workers is not None and (not _is_int(workers) or workers < 1):
+        raise RunError(f"workers must be an integer >= 1, got {workers!r}")
+    if trial_timeout_s is not None and not (isinstance(trial_timeout_s, (int, float)) and trial_timeout_s > 0):
+        raise RunError(f"the trial timeout must be a number of seconds > 0, got {trial_timeout_s!r}")
     suite_obj = load_suite(suite)  # fail early on a bad suite
-    for p in policies:
-        policy_class(p)  # fail early on an unknown policy, listing the known ones
-    if trials < 1:
-        raise ValueError("trials must be >= 1")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    specs = [parse_policy(p) for p in policies]
+    if not specs:
+        raise RunError("no policy to run")
+    seen: set[str] = set()
+    for s in specs:
+        if str(s) in seen:
+            raise RunError(f"policy {str(s)!r} is given twice; name each policy once")
+        seen.add(str(s))
+        check_policy_name(s)  # fail early on an unknown policy, listing the known ones
+    timeout = float(trial_timeout_s or getattr(suite_obj, "trial_timeout_s", None) or DEFAULT_TRIAL_TIMEOUT_S)
+    out = _prepare_out(Path(out))
+    with _OutputLock(out):
+        return _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, progress, timeout, backend)
+
+
+def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, progress, timeout, backend) -> Path:
+    from graspbench.backends.local import LocalBackend
+    from graspbench.results import ResultStore
+
     store = ResultStore(out)
-    if len(store) and not resume:
-        raise FileExistsError(f"{out} already holds results: pass --resume to complete the run, or choose another --out")
-    labels = {p: policy_label(p) for p in policies}
-    if len(set(labels.values())) < len(labels):
-        raise ValueError(f"two policies share a record name: {labels}; give each class its own `name`")
+    on_disk = store.rows()
+    if on_disk and not resume:
+        raise ResultsExist(f"{out} already holds results: pass --resume to complete the run, or choose another --out")
     config = {
-        "suite": suite_obj.name, "suite_path": suite_obj.path, "policies": [labels[p] for p in policies],
-        "policy_specs": policies, "trials": trials, "seed": seed,
+        "suite": suite_obj.name, "suite_path": suite_obj.path, "policies": [], "policy_specs": [str(s) for s in specs],
+        "policy_options": {}, "trials": trials, "seed": seed, "trial_timeout_s": timeout,
         "scene": _jsonable(asdict(suite_obj.scene)), "trial": _jsonable(asdict(suite_obj.trial)),
     }
-    resuming = resume and (out / "manifest.json").exists()
-    if resuming:
-        old = store.read_manifest().get("config", {})
-        for key in ("suite", "seed", "scene", "trial"):
-            if key in old and old[key] != config[key]:
-                raise ValueError(f"--resume: {out} holds a run whose {key} differs from this one "
-                                 f"({old[key]!r} vs {config[key]!r}); use another --out")
-    done = store.done_keys() if resume else set()
-    tasks = [Task(suite, p, k, seed) for k in range(trials) for p in policies
-             if (trial_id(suite_obj.name, seed, k), labels[p]) not in done]
-    workers = workers if workers is not None else (os.cpu_count() or 1)
-    workers = max(1, min(workers, len(tasks) or 1))
-    if resuming:
-        store.record_resume({"policies": config["policies"], "trials": trials, "workers": workers,
-                             "tasks_left": len(tasks)})
-    else:
-        store.write_manifest({**config, "workers": workers})
-
-    def record(task: Task, rows: list[dict]) -> None:
-        for row in rows:
-            store.append(row)
-        bar.update(1)
-
-    def error(task: Task, exc: BaseException) -> list[dict]:
-        return [_error_row(task, suite_obj, labels[task.policy], exc)]
-
-    bar = _progress(len(tasks), progress, f"{suite_obj.name}")
+    manifest = _check_resume(out, store, on_disk, config) if resume else None
+    total = trials * len(specs)
+    recorded = 0
+    backend = backend or LocalBackend(workers, load_timeout_s=timeout)
     try:
-        if workers == 1:
-            _limit_threads()
-            for t in tasks:
-                try:
-                    rows = execute_task(t)
-                except Exception as exc:
-                    rows = error(t, exc)
-                record(t, rows)
-        else:
-            _run_pool(tasks, workers, record, error)
-    finally:
-        bar.close()
+        with backend:
+            labels = backend.load(specs)  # every policy loads, or one line before any trial
+            by_label: dict[str, PolicySpec] = {}
+            for s in specs:
+                if labels[s] in by_label:
+                    raise RunError(f"policies {str(by_label[labels[s]])!r} and {str(s)!r} share the record name "
+                                   f"{labels[s]!r}; give each class its own `name`")
+                by_label[labels[s]] = s
+            config["policies"] = [labels[s] for s in specs]
+            config["policy_options"] = {labels[s]: s.kwargs for s in specs if s.options}
+            done = store.done_keys() if resume else set()
+            tasks = []
+            for k in range(trials):
+                tid, tseed = trial_id(suite_obj.name, seed, k), trial_seed(seed, k)
+                for s in specs:
+                    if (tid, labels[s]) in done:
+                        recorded += 1
+                    else:
+                        tasks.append(Task(suite=suite, policy=s, label=labels[s], trial_id=tid, seed=tseed, index=k,
+                                          timeout_s=timeout))
+            n_workers = min(getattr(backend, "workers", 1) or 1, len(tasks) or 1)
+            _write_manifest(store, manifest, resume, config, n_workers, len(tasks))
+            bar = _progress(len(tasks), progress, suite_obj.name)
+            try:
+                for task, outcome in backend.map(tasks):
+                    rows = outcome.rows if outcome.rows is not None else [_failure_row(task, suite_obj, outcome)]
+                    try:
+                        for row in rows:
+                            store.append(row)
+                    except OSError as exc:
+                        raise RunError(f"cannot write {store.path} ({exc.strerror or exc}): {recorded} of {total} "
+                                       f"trials recorded; make room and continue with --resume") from None
+                    recorded += 1
+                    bar.update(1)
+            finally:
+                bar.close()
+    except KeyboardInterrupt:
+        raise Interrupted(f"interrupted: {recorded} of {total} trials recorded in {out}; continue with --resume") from None
     try:
         store.export_parquet()
     except Exception:  # parquet is a convenience copy; jsonl is the source of truth
@@ -151,74 +182,118 @@ def run(suite: str, policies: list[str], trials: int, seed: int = 0, workers: in
     return out
 
 
-def _new_pool(workers: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_worker_init)
-
-
-def _run_pool(tasks: list[Task], workers: int, record, error) -> None:
-    """Run tasks on a process pool, ``record(task, rows)`` as each ends.
-
-    A worker that dies (a policy calling os._exit, a segfault, out of memory) breaks the whole
-    pool: the results already finished are recorded, the tasks that were in flight are re-run
-    one at a time in a fresh single-worker pool (the one that kills its worker again gets an
-    ``error`` row naming the exit), and the run goes on with a new pool.
-    """
-    queue = list(tasks)
-    while queue:
-        pool = _new_pool(workers)
-        pending: dict = {}
-        broken = False
-        try:
-            while (queue or pending) and not broken:
-                while queue and len(pending) < 2 * workers:
-                    t = queue.pop(0)
-                    pending[pool.submit(execute_task, t)] = t
-                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for f in finished:
-                    task = pending.pop(f)
-                    try:
-                        rows = f.result()
-                    except BrokenProcessPool:
-                        broken = True
-                        queue.insert(0, task)
-                        continue
-                    except Exception as exc:  # a trial whose code raised in the worker: recorded
-                        rows = error(task, exc)
-                    record(task, rows)
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
-        if broken:
-            suspects = list(pending.values()) + [t for t in queue[:1]]
-            queue = [t for t in queue if t not in suspects]
-            for task in dict.fromkeys(suspects):  # one at a time: find the task that kills its worker
-                solo = _new_pool(1)
-                try:
-                    rows = solo.submit(execute_task, task).result()
-                except BrokenProcessPool:
-                    rows = error(task, RuntimeError("the worker process died during this trial (os._exit, "
-                                                    "a crash or out of memory)"))
-                except Exception as exc:
-                    rows = error(task, exc)
-                finally:
-                    solo.shutdown(wait=True, cancel_futures=True)
-                record(task, rows)
-
-
-def _error_row(task: Task, suite, label: str, exc: BaseException) -> dict:
-    rec = TrialRecord(trial_id=trial_id(suite.name, task.base_seed, task.index), policy=label, suite=suite.name,
-                      arm=suite.scene.arm, seed=trial_seed(task.base_seed, task.index), mode=suite.mode,
-                      failure="error", detail=f"{type(exc).__name__}: {exc}"[:300])
-    return rec.to_row()
-
-
-def _take(it, n: int):
-    out = []
-    for _ in range(n):
-        try:
-            out.append(next(it))
-        except StopIteration:
-            break
+def _prepare_out(out: Path) -> Path:
+    """The output folder, created if missing; a RunError if it is not a writable folder."""
+    if out.exists() and not out.is_dir():
+        raise RunError(f"--out {out} is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunError(f"--out {out}: cannot create the folder ({exc.strerror or exc})") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise RunError(f"--out {out} is not writable")
     return out
+
+
+class _OutputLock:
+    """An exclusive ``flock`` on ``OUT/.graspbench.lock`` for the length of a run.
+
+    The kernel drops the lock when the holding process ends, by any means (exit, crash, SIGKILL);
+    the file itself stays and names the last holder.
+    """
+
+    def __init__(self, out: Path) -> None:
+        self.out, self.path, self.fd = out, out / LOCK_FILE, None
+
+    def __enter__(self) -> "_OutputLock":
+        if _fcntl is None:  # pragma: no cover - non-POSIX
+            return self
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise RunError(f"--out {self.out} is not writable ({exc.strerror or exc})") from None
+        try:
+            _fcntl.flock(fd, _fcntl.LOCK_EX | _fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "another process"
+            os.close(fd)
+            raise OutputInUse(f"{self.out} is in use by another graspbench run ({holder}); wait for it to end "
+                              f"or choose another --out") from None
+        stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()}, started {stamp}\n".encode(), 0)
+        self.fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.fd is not None:
+            _fcntl.flock(self.fd, _fcntl.LOCK_UN)
+            os.close(self.fd)
+            self.fd = None
+
+
+def _check_resume(out: Path, store, rows: list[dict], config: dict) -> dict | None:
+    """Refuse to resume into records or a manifest of another run; returns the manifest (None if missing).
+
+    The records themselves are checked first (each row's suite, and the seed its trial_id
+    encodes), so a missing or corrupt manifest.json cannot let two runs mix.
+    """
+    suite, seed = config["suite"], config["seed"]
+    others: Counter = Counter()
+    for r in rows:
+        parsed = parse_trial_id(r.get("trial_id", ""))
+        r_suite = r.get("suite") or (parsed[0] if parsed else None)
+        r_seed = parsed[1] if parsed else None
+        if r_suite != suite or r_seed != seed:
+            others[(r_suite, r_seed)] += 1
+    problem = None
+    manifest = None
+    try:
+        manifest = store.read_manifest()
+        if not isinstance(manifest, dict) or not isinstance(manifest.get("config", {}), dict):
+            problem = f"{store.manifest_path} is corrupt (not a manifest object)"
+            manifest = None
+    except FileNotFoundError:
+        manifest = None
+    except (ValueError, OSError) as exc:  # JSONDecodeError, UnicodeDecodeError, unreadable
+        problem = f"{store.manifest_path} is corrupt ({type(exc).__name__}: {exc})"
+    if others:
+        what = ", ".join(f"{n} of suite {s!r} seed {sd}" for (s, sd), n in others.most_common(3))
+        msg = f"--resume: {out} holds records of another run ({what}), not of suite {suite!r} seed {seed}; use another --out"
+        if problem:
+            msg += f" (and {problem})"
+        raise RunError(msg)
+    if problem:
+        raise RunError(f"--resume: {problem}; the records in {store.path} do match this suite and seed: move the "
+                       f"manifest away to resume from the records alone")
+    old = (manifest or {}).get("config", {})
+    for key in ("suite", "seed", "scene", "trial"):
+        if key in old and old[key] != config[key]:
+            raise RunError(f"--resume: {out} holds a run whose {key} differs from this one "
+                           f"({old[key]!r} vs {config[key]!r}); use another --out")
+    return manifest
+
+
+def _write_manifest(store, manifest: dict | None, resume: bool, config: dict, workers: int, tasks_left: int) -> None:
+    try:
+        if resume and manifest is not None:
+            store.record_resume({"policies": config["policies"], "policy_options": config["policy_options"],
+                                 "trials": config["trials"], "workers": workers, "trial_timeout_s": config["trial_timeout_s"],
+                                 "tasks_left": tasks_left})
+        elif resume and store.path.exists():
+            store.write_manifest({**config, "workers": workers,
+                                  "note": "written by --resume: the run's own manifest was missing"})
+        else:
+            store.write_manifest({**config, "workers": workers})
+    except OSError as exc:
+        raise RunError(f"cannot write {store.manifest_path} ({exc.strerror or exc})") from None
+
+
+def _failure_row(task: Task, suite, outcome: Outcome) -> dict:
+    """The record of a task that ended without the trial's own records (timeout, a dead worker, ...)."""
+    rec = TrialRecord(trial_id=task.trial_id, policy=task.label, suite=suite.name, arm=suite.scene.arm, seed=task.seed,
+                      mode=suite.mode, failure=outcome.failure, detail=outcome.detail[:300], wall_s=outcome.wall_s)
+    return rec.to_row()
 
 
 def _progress(total: int, enabled: bool, desc: str):
@@ -235,4 +310,3 @@ def _jsonable(obj):
     if isinstance(obj, (np.floating, np.integer)):
         return obj.item()
     return obj
-

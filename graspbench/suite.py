@@ -2,7 +2,7 @@
 
 A suite has four tables, every key optional except ``[suite] name``::
 
-    [suite]        name, description, mode ("single" | "clutter")
+    [suite]        name, description, mode ("single" | "clutter"), trial_timeout_s (s, per trial)
     [scene]        arm, camera, camera_mount, object_set, object_scale, object_density_kg_m3,
                    categories, objects, n_objects,
                    layout, orientation, min_spacing_m, workspace_size_m, fixed_camera_offset_m
@@ -44,6 +44,7 @@ class Suite:
     scene: SceneSpec
     trial: TrialParams
     path: str
+    trial_timeout_s: float | None = None  # wall-clock limit of one trial (s); None: the runner's default
 
     @property
     def mode(self) -> str:
@@ -137,14 +138,17 @@ def parse_suite(data: dict, path: str = "<suite>") -> Suite:
             raise SuiteError(f"{path}: unknown table or key {key!r}; expected one of {', '.join(sorted(known_tables))}")
     head = _check_table(data, "suite", path)
     for key in head:
-        if key not in ("name", "description", "mode"):
-            raise SuiteError(f"{path}: unknown key suite.{key}; expected name, description or mode")
+        if key not in ("name", "description", "mode", "trial_timeout_s"):
+            raise SuiteError(f"{path}: unknown key suite.{key}; expected name, description, mode or trial_timeout_s")
     name = head.get("name")
     if not isinstance(name, str) or not name:
         raise SuiteError(f"{path}: suite.name must be a non-empty string")
     mode = head.get("mode", "single")
     if mode not in ("single", "clutter"):
         raise SuiteError(f"{path}: suite.mode must be 'single' or 'clutter', got {mode!r}")
+    timeout = head.get("trial_timeout_s")
+    if timeout is not None and not (_num(timeout) and 0 < timeout <= 86400):
+        raise SuiteError(f"{path}: suite.trial_timeout_s = {timeout!r}: expected seconds, 0-86400")
     scene_kw = _parse_table(data, "scene", _SCENE_KEYS, path)
     if scene_kw.get("object_set", "builtin") != "builtin":
         folder = Path(scene_kw["object_set"]).expanduser()
@@ -169,4 +173,5 @@ def parse_suite(data: dict, path: str = "<suite>") -> Suite:
     if scene.camera_mount == "fixed" and "camera" not in scene_kw:
         scene = replace(scene, camera="azure-kinect")
     return Suite(name=name, description=str(head.get("description", "")), scene=scene,
-                 trial=TrialParams(**trial_kw), path=path)
+                 trial=TrialParams(**trial_kw), path=path,
+                 trial_timeout_s=None if timeout is None else float(timeout))

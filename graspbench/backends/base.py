@@ -1,0 +1,86 @@
+"""The backend interface: what a run hands to the machines that execute its trials.
+
+The runner plans (which trials, in which folder, resumed from what) and is the only writer of
+records; a backend only executes. It receives :class:`Task` values, each one complete in
+itself (the suite, the policy and its options, the trial id and scene seed, the wall-clock
+limit), and yields a :class:`Outcome` for each task as it ends, in whatever order they end.
+An outcome is either the trial's own rows or the name of why there are none (``timeout``,
+``error``, ``policy_error``); the runner turns the latter into a record. Every backend must:
+
+  - load every policy once where the trials will run, before any trial (:meth:`Backend.load`),
+    and raise ``PolicyLoadError`` naming the first policy that cannot be loaded;
+  - end a trial that runs past ``task.timeout_s`` seconds and report it as ``timeout``;
+  - survive a trial that kills the process running it: re-run that trial once, alone, and
+    report a second death as ``error``;
+  - yield every task it was given exactly once, and clean up its processes in :meth:`close`
+    (also on KeyboardInterrupt).
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Iterable, Iterator, Sequence
+
+from graspbench.errors import GraspbenchError
+from graspbench.policies.registry import PolicySpec
+
+
+class BackendError(GraspbenchError):
+    """A backend that cannot run at all (no worker process starts, ...)."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """One trial of one policy, with everything a worker needs to run it."""
+
+    suite: str  # a suite name or path, as ``load_suite`` takes it
+    policy: PolicySpec  # the policy and its constructor options
+    label: str  # the policy's name in the records (options included)
+    trial_id: str  # names the scene: the same for every policy
+    seed: int  # the trial seed the scene is built from
+    index: int  # trial index within the run
+    timeout_s: float  # wall-clock limit of the trial itself, loading excluded (s)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What became of a task: the trial's rows, or why there are none."""
+
+    rows: tuple[dict, ...] | None = None  # the records the trial wrote (one per attempt)
+    failure: str = ""  # when ``rows`` is None: a ``Failure`` value (timeout, error, policy_error)
+    detail: str = ""  # one line saying what happened
+    wall_s: float = 0.0  # host wall time spent on the task (s)
+
+    @classmethod
+    def done(cls, rows: Iterable[dict]) -> "Outcome":
+        return cls(rows=tuple(rows))
+
+    @classmethod
+    def failed(cls, failure: str, detail: str, wall_s: float = 0.0) -> "Outcome":
+        return cls(rows=None, failure=str(failure), detail=detail[:300], wall_s=float(wall_s))
+
+
+class Backend(abc.ABC):
+    """Executes tasks and yields ``(task, outcome)`` pairs as each ends (see the module docstring)."""
+
+    @abc.abstractmethod
+    def load(self, policies: Sequence[PolicySpec]) -> dict[PolicySpec, str]:
+        """Load each policy once, before any trial; returns each one's record label.
+
+        Raises ``PolicyLoadError`` (one line naming the policy) for one that cannot be loaded,
+        whether its constructor raises, calls ``sys.exit``, kills its process or hangs.
+        """
+
+    @abc.abstractmethod
+    def map(self, tasks: Iterable[Task]) -> Iterator[tuple[Task, Outcome]]:
+        """Run ``tasks``, yielding each with its outcome as it ends (order not guaranteed)."""
+
+    def close(self, *, abort: bool = False) -> None:  # noqa: B027 - a backend without resources
+        """Release the backend's processes; ``abort`` ends running trials at once."""
+
+    def __enter__(self) -> "Backend":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(abort=exc_type is not None)

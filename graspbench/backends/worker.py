@@ -1,0 +1,90 @@
+"""What runs inside a worker process, whichever backend started it: load, then run trials.
+
+A worker keeps one instance of each policy (built once with its options, reset before every
+trial with the trial's seed) and one parsed copy of each suite, so a trial is the same pure
+function of (suite, seed, policy) in any worker and any number of workers.
+"""
+
+from __future__ import annotations
+
+import os
+
+from graspbench.backends.base import Outcome, Task
+from graspbench.errors import GraspbenchError
+from graspbench.policies.registry import PolicySpec
+from graspbench.record import Failure
+
+_CACHE: dict = {}
+
+
+def setup_process() -> None:
+    """One BLAS/OpenMP thread per worker (parallelism is across workers) and EGL rendering."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def warm_up() -> None:
+    """Import the trial machinery (MuJoCo, the renderer), so a trial's clock measures the trial."""
+    import graspbench.suite  # noqa: F401
+    import graspbench.trial  # noqa: F401
+
+
+def describe_load_error(spec: PolicySpec, exc: BaseException) -> str:
+    """One line for a policy that cannot be loaded."""
+    if isinstance(exc, GraspbenchError):
+        return str(exc)
+    if isinstance(exc, SystemExit):
+        return f"policy {str(spec)!r}: loading it called sys.exit({exc.code})"
+    return f"policy {str(spec)!r} failed to load: {type(exc).__name__}: {exc}"
+
+
+def load_policy(spec: PolicySpec):
+    """The cached instance of ``spec`` (built on first use); raises what loading raises."""
+    from graspbench.policies.registry import load_policy as build
+
+    key = ("policy", spec)
+    if key not in _CACHE:
+        _CACHE[key] = build(spec)
+    return _CACHE[key]
+
+
+def policy_label(spec: PolicySpec) -> str:
+    from graspbench.policies.registry import policy_label as label
+
+    return label(spec)
+
+
+def prepare(task: Task) -> Outcome | None:
+    """Load the task's suite and policy; None when ready, else the outcome that ends the task."""
+    from graspbench.suite import load_suite
+
+    key = ("suite", task.suite)
+    try:
+        if key not in _CACHE:
+            _CACHE[key] = load_suite(task.suite)
+    except (Exception, SystemExit) as exc:
+        return Outcome.failed(Failure.ERROR, f"suite failed to load: {type(exc).__name__}: {exc}")
+    try:
+        load_policy(task.policy)
+    except (Exception, SystemExit) as exc:
+        return Outcome.failed(Failure.POLICY_ERROR, describe_load_error(task.policy, exc))
+    return None
+
+
+def run(task: Task) -> Outcome:
+    """Run one prepared trial in this process."""
+    from graspbench.trial import run_trial
+
+    suite = _CACHE[("suite", task.suite)]
+    policy = load_policy(task.policy)
+    try:
+        records = run_trial(suite.scene, suite.name, task.seed, policy, task.label, task.trial_id, suite.trial)
+    except (Exception, SystemExit) as exc:  # run_trial records its own failures; this is a harness bug
+        return Outcome.failed(Failure.ERROR, f"{type(exc).__name__}: {exc}")
+    return Outcome.done(r.to_row() for r in records)
+
+
+def execute(task: Task) -> Outcome:
+    """Prepare and run one task in this process."""
+    return prepare(task) or run(task)
