@@ -80,3 +80,66 @@ def test_category_table_and_compare(small_run, capsys):
     assert main(["compare", str(small_run), "oracle", "random"]) == 0
     out = capsys.readouterr().out
     assert "McNemar p =" in out and "4 paired trials" in out
+
+
+# ----------------------------------------------------------------------------- bad input: one line, exit 2
+
+
+def _one_line(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "Traceback" not in err, err
+    return err
+
+
+@pytest.mark.parametrize("flag,value", [("--seed", "-1"), ("--workers", "0"), ("--trials", "0"),
+                                        ("--trial-timeout", "0")])
+def test_run_rejects_bad_numbers_naming_the_flag(tmp_path, capsys, flag, value):
+    assert main(["run", "--suite", "seed000-single", "--policy", "random", flag, value,
+                 "--out", str(tmp_path / "run")]) == 2
+    err = _one_line(capsys)
+    assert err.startswith("graspbench run: ") and flag in err and repr(value) in err
+    assert not (tmp_path / "run").exists()
+
+
+def test_run_rejects_the_same_policy_twice(tmp_path, capsys):
+    assert main(["run", "--suite", "seed000-single", "--policy", "random", "--policy", "random",
+                 "--out", str(tmp_path / "run")]) == 2
+    assert "'random' is given twice" in _one_line(capsys)
+
+
+def test_run_rejects_an_out_that_is_not_a_writable_folder(tmp_path, capsys):
+    import os
+
+    (tmp_path / "file").write_text("")
+    for out, needle in ((tmp_path / "file", "is not a folder"), (tmp_path / "file" / "sub", "Not a directory")):
+        assert main(["run", "--suite", "seed000-single", "--policy", "random", "--out", str(out)]) == 2
+        assert needle in _one_line(capsys)
+    if os.geteuid() != 0:  # root writes anywhere
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        try:
+            assert main(["run", "--suite", "seed000-single", "--policy", "random", "--out", str(ro / "run")]) == 2
+            assert "Permission denied" in _one_line(capsys)
+        finally:
+            ro.chmod(0o700)
+
+
+def test_compare_names_the_policies_a_run_holds(tmp_path, capsys):
+    from graspbench.record import TrialRecord
+    from graspbench.results import ResultStore
+
+    store = ResultStore(tmp_path)
+    for policy in ("oracle", "random"):
+        store.append(TrialRecord(trial_id="t-s0-0000", policy=policy, suite="t", arm="ur5", seed=1, failure="missed"))
+    assert main(["compare", str(tmp_path), "oracle", "ggcnn"]) == 2
+    err = _one_line(capsys)
+    assert "'ggcnn'" in err and "oracle, random" in err
+    assert main(["compare", str(tmp_path), "oracle", "oracle"]) == 2
+    assert "two different policies" in _one_line(capsys)
+
+
+def test_policies_lists_each_ones_options(capsys):
+    assert main(["policies"]) == 0
+    out = capsys.readouterr().out
+    assert "random" in out and "n_grasps" in out and "top-surface" in out

@@ -42,3 +42,45 @@ def test_unknown_policy_lists_known_ones():
     msg = str(info.value)
     for name in ("random", "centroid-pca", "antipodal-depth", "oracle"):
         assert name in msg
+
+
+def test_policy_options_parse_as_int_float_bool_or_string():
+    from graspbench.policies.registry import PolicySpec, parse_policy
+
+    assert parse_policy("oracle") == PolicySpec("oracle")
+    spec = parse_policy("ggcnn:ckpt=w/a.pt,device=cuda:0,n=3,lr=1e-3,fast=True,tag=x=y")
+    assert spec.name == "ggcnn"
+    assert spec.kwargs == {"ckpt": "w/a.pt", "device": "cuda:0", "n": 3, "lr": 1e-3, "fast": True, "tag": "x=y"}
+    assert isinstance(spec.kwargs["n"], int) and isinstance(spec.kwargs["fast"], bool)
+    assert parse_policy("nets/mine.py:Mine:width=300") == PolicySpec("nets/mine.py:Mine", (("width", 300),))
+    assert parse_policy("nets/mine.py:Mine") == PolicySpec("nets/mine.py:Mine")
+    assert str(parse_policy("random:n_grasps=2,batch=64")) == "random:n_grasps=2,batch=64"
+    assert policy_label("random:n_grasps=2") == "random[n_grasps=2]"
+
+
+def test_bad_policy_options_are_one_clear_error():
+    from graspbench.policies.registry import PolicyLoadError, parse_policy
+
+    with pytest.raises(PolicyLoadError, match="given twice"):
+        parse_policy("random:n_grasps=2,n_grasps=3")
+    with pytest.raises(PolicyLoadError, match="not key=value"):
+        parse_policy("random:n_grasps=2,oops")
+    with pytest.raises(PolicyLoadError, match="no option 'n_grasp'.*n_grasps"):
+        load_policy("random:n_grasp=2")
+    assert load_policy("random:n_grasps=2").n_grasps == 2
+
+
+def test_broken_policy_files_name_the_file(tmp_path):
+    from graspbench.policies.registry import PolicyLoadError
+
+    (tmp_path / "syntax.py").write_text("x = 1\ndef f(:\n")
+    with pytest.raises(PolicyLoadError, match=r"syntax\.py: syntax error at line 2"):
+        load_policy(f"{tmp_path / 'syntax.py'}:P")
+    (tmp_path / "imports.py").write_text("import graspbench_no_such_module\n")
+    with pytest.raises(PolicyLoadError, match=r"imports\.py: importing it raised ModuleNotFoundError"):
+        load_policy(f"{tmp_path / 'imports.py'}:P")
+    (tmp_path / "exits.py").write_text(
+        "import sys\nfrom graspbench.policies.random_policy import RandomPolicy\n"
+        "class P(RandomPolicy):\n    def __init__(self):\n        sys.exit(4)\n")
+    with pytest.raises(PolicyLoadError, match=r"sys\.exit\(4\)"):
+        load_policy(f"{tmp_path / 'exits.py'}:P")

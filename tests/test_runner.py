@@ -171,3 +171,248 @@ def test_a_trial_that_kills_its_worker_is_recorded_and_the_run_goes_on(tmp_path,
     dead = df[df["seed"] == victim]
     assert list(dead["failure"]) == ["error"] and "worker process died" in dead["detail"].iloc[0]
     assert (df[df["seed"] != victim]["failure"] != "error").all()
+
+
+# ----------------------------------------------------------------------------- loading failures, before any trial
+
+BAD_INIT = """
+import os
+import sys
+from graspbench.policies.random_policy import RandomPolicy
+
+class Bad(RandomPolicy):
+    def __init__(self):
+        {action}
+"""
+
+
+@pytest.mark.parametrize("action,needle", [("sys.exit(4)", "sys.exit(4)"),
+                                           ("raise RuntimeError('no weights here')", "RuntimeError: no weights here"),
+                                           ("os._exit(5)", "exit code 5")])
+def test_a_policy_that_fails_to_load_is_one_line_before_any_trial(tmp_path, capsys, action, needle):
+    from graspbench.cli import main
+
+    (tmp_path / "bad.py").write_text(BAD_INIT.format(action=action))
+    out = tmp_path / "run"
+    assert main(["run", "--suite", "seed000-single", "--policy", "random", "--policy", f"{tmp_path / 'bad.py'}:Bad",
+                 "--trials", "2", "--workers", "1", "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("graspbench run: ") and needle in err and "bad.py" in err
+    assert "\n" not in err and "Traceback" not in err
+    assert not (out / "trials.jsonl").exists()
+
+
+def test_a_policy_file_with_a_syntax_error_is_one_line_naming_the_file(tmp_path, capsys):
+    from graspbench.cli import main
+
+    (tmp_path / "broken.py").write_text("class Broken(:\n    pass\n")
+    assert main(["run", "--suite", "seed000-single", "--policy", f"{tmp_path / 'broken.py'}:Broken",
+                 "--out", str(tmp_path / "run"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "broken.py" in err and "syntax error at line 1" in err and "\n" not in err
+
+
+# ----------------------------------------------------------------------------- the output folder
+
+SLOW = """
+import os
+import time
+from graspbench.policies.random_policy import RandomPolicy
+
+class Slow(RandomPolicy):
+    name = "slow"
+
+    def __init__(self):
+        super().__init__()
+        if os.environ.get("GB_PIDS"):
+            with open(os.environ["GB_PIDS"], "a") as f:
+                f.write(f"{os.getpid()}\\n")
+
+    def predict(self, observation):
+        time.sleep(0.3)
+        return super().predict(observation)
+"""
+
+
+def _start_cli_run(tmp_path, out, trials=20):
+    """A `graspbench run` of a slow policy in its own process; returns it once a record is on disk."""
+    import os
+    import time
+    from pathlib import Path
+
+    import graspbench
+
+    (tmp_path / "slow.py").write_text(SLOW)
+    root = str(Path(graspbench.__file__).resolve().parent.parent)
+    env = {**os.environ, "GB_PIDS": str(tmp_path / "pids.txt"),
+           "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    cmd = [sys.executable, "-m", "graspbench.cli", "run", "--suite", "seed000-single", "--policy",
+           f"{tmp_path / 'slow.py'}:Slow", "--trials", str(trials), "--workers", "1", "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if (out / "trials.jsonl").exists() and (out / "trials.jsonl").read_text().count("\n") >= 1:
+            return proc
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError(f"the run did not record a trial: {proc.communicate()[1]}")
+
+
+def _alive(pid: int) -> bool:
+    from pathlib import Path
+
+    stat = Path(f"/proc/{pid}/stat")
+    try:
+        return stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, IndexError):
+        return False
+
+
+def test_a_second_run_into_a_locked_folder_refuses_and_the_lock_dies_with_its_holder(tmp_path):
+    from graspbench.runner import OutputInUse
+
+    out = tmp_path / "run"
+    proc = _start_cli_run(tmp_path, out)
+    try:
+        for resume in (False, True):
+            with pytest.raises(OutputInUse, match="in use by another graspbench run"):
+                run("seed000-single", ["random"], 1, seed=1, workers=1, out=out, resume=resume, progress=False)
+    finally:
+        proc.kill()  # SIGKILL: no clean-up runs; the kernel drops the lock
+        proc.wait()
+    n = len(load(out))
+    slow = f"{tmp_path / 'slow.py'}:Slow"
+    run("seed000-single", [slow], 1, seed=0, workers=1, out=out, resume=True, progress=False)
+    assert len(load(out)) == n  # trial 0 was on disk: nothing re-run, the lock was free
+
+
+def test_ctrl_c_stops_the_run_in_one_line_and_ends_its_workers(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    proc = _start_cli_run(tmp_path, out)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "interrupted:" in err and "of 20 trials recorded" in err and "--resume" in err and "Traceback" not in err
+    pids = [int(p) for p in (tmp_path / "pids.txt").read_text().split()]
+    deadline = time.time() + 10
+    while any(_alive(p) for p in pids) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(p) for p in pids)
+
+
+def test_a_full_disk_is_one_line_saying_what_is_recorded(tmp_path, monkeypatch, capsys):
+    import errno
+
+    from graspbench.cli import main
+    from graspbench.results import ResultStore
+
+    real_append, calls = ResultStore.append, []
+
+    def append(self, row):
+        calls.append(row)
+        if len(calls) > 1:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real_append(self, row)
+
+    monkeypatch.setattr(ResultStore, "append", append)
+    out = tmp_path / "run"
+    assert main(["run", "--suite", "seed000-single", "--policy", "random", "--trials", "3", "--workers", "1",
+                 "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "No space left on device" in err and "1 of 3 trials recorded" in err and "--resume" in err
+    assert "\n" not in err
+    monkeypatch.setattr(ResultStore, "append", real_append)
+    run("seed000-single", ["random"], 3, workers=1, out=out, resume=True, progress=False)
+    assert len(load(out)) == 3
+
+
+def _fake_records(out, suite="seed000-single", seed=5, n=2):
+    from graspbench.record import TrialRecord
+    from graspbench.results import ResultStore
+
+    store = ResultStore(out)
+    for k in range(n):
+        store.append(TrialRecord(trial_id=trial_id(suite, seed, k), policy="random", suite=suite, arm="ur5",
+                                 seed=trial_seed(seed, k), failure="missed"))
+    return store
+
+
+@pytest.mark.parametrize("manifest", [None, "{not json", '{"config": {"suite": "seed000-single", "seed": 0}}'])
+def test_resume_refuses_records_of_another_seed_whatever_the_manifest(tmp_path, manifest):
+    from graspbench.runner import RunError
+
+    out = tmp_path / "run"
+    _fake_records(out, seed=5)
+    if manifest is not None:
+        (out / "manifest.json").write_text(manifest)
+    with pytest.raises(RunError, match="seed 5") as info:
+        run("seed000-single", ["random"], 2, seed=0, workers=1, out=out, resume=True, progress=False)
+    if manifest == "{not json":
+        assert "manifest.json is corrupt" in str(info.value)
+
+
+def test_resume_names_a_corrupt_manifest_and_rebuilds_a_missing_one(tmp_path):
+    from graspbench.runner import RunError
+
+    out = tmp_path / "run"
+    _fake_records(out, seed=0, n=1)
+    (out / "manifest.json").write_text("{not json")
+    with pytest.raises(RunError, match="manifest.json is corrupt"):
+        run("seed000-single", ["random"], 1, seed=0, workers=1, out=out, resume=True, progress=False)
+    (out / "manifest.json").unlink()
+    run("seed000-single", ["random"], 1, seed=0, workers=1, out=out, resume=True, progress=False)
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["config"]["seed"] == 0 and "missing" in man["config"]["note"]
+
+
+# ----------------------------------------------------------------------------- policy options
+
+OPTIONED = """
+from graspbench.policies.random_policy import RandomPolicy
+
+class Opt(RandomPolicy):
+    name = "opt"
+
+    def __init__(self, scale: float = 1.0, tag: str = "", flag: bool = False, n: int = 0):
+        assert (scale, tag, flag, n) == (2.5, "a:b", True, 3), (scale, tag, flag, n)
+        assert isinstance(n, int) and isinstance(flag, bool)
+        super().__init__()
+"""
+
+
+def test_policy_options_reach_the_constructor_the_label_and_the_manifest(tmp_path):
+    (tmp_path / "opt.py").write_text(OPTIONED)
+    specs = [f"{tmp_path / 'opt.py'}:Opt:scale=2.5,tag=a:b,flag=true,n=3", "random", "random:n_grasps=2"]
+    out = run("seed000-single", specs, 1, seed=0, workers=1, out=tmp_path / "run", progress=False)
+    df = load(out)
+    labels = ["opt[scale=2.5,tag=a:b,flag=true,n=3]", "random", "random[n_grasps=2]"]
+    assert sorted(df["policy"]) == sorted(labels)
+    config = json.loads((out / "manifest.json").read_text())["config"]
+    assert config["policies"] == labels
+    assert config["policy_options"]["random[n_grasps=2]"] == {"n_grasps": 2}
+    assert config["policy_options"][labels[0]] == {"scale": 2.5, "tag": "a:b", "flag": True, "n": 3}
+
+
+def test_an_unknown_policy_option_is_one_line_at_load(tmp_path, capsys):
+    from graspbench.cli import main
+
+    assert main(["run", "--suite", "seed000-single", "--policy", "random:n_grasp=2", "--out", str(tmp_path / "run"),
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "no option 'n_grasp'" in err and "n_grasps" in err and "\n" not in err
+
+
+def test_a_run_of_nothing_but_harness_errors_exits_non_zero(tmp_path, capsys):
+    from graspbench.cli import main
+
+    (tmp_path / "die.py").write_text(
+        "import os\nfrom graspbench.policies.random_policy import RandomPolicy\n"
+        "class Die(RandomPolicy):\n    def predict(self, observation):\n        os._exit(9)\n")
+    out = tmp_path / "run"
+    assert main(["run", "--suite", "seed000-single", "--policy", f"{tmp_path / 'die.py'}:Die", "--trials", "1",
+                 "--workers", "1", "--out", str(out), "--no-progress"]) == 1
+    assert "harness error" in capsys.readouterr().err
+    assert list(load(out)["failure"]) == ["error"]

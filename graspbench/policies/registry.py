@@ -165,8 +165,9 @@ def check_policy_name(name: str | PolicySpec) -> None:
             raise PolicyNotFound(f"policy file {path} does not exist")
         return
     if spec.name not in _plugins():
+        hint = "; options are written NAME:key=value,..." if ":" in spec.name else ""
         raise PolicyNotFound(f"unknown policy {spec.name!r}; known policies: {', '.join(known_policies())} "
-                             f"(or path/to/file.py:ClassName)")
+                             f"(or path/to/file.py:ClassName){hint}")
 
 
 def policy_class(name: str | PolicySpec) -> type[Policy]:

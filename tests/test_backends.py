@@ -1,0 +1,108 @@
+"""The local backend: a hung trial times out, a trial that kills its worker is isolated, with 1 and 2 workers."""
+
+import time
+
+import pytest
+
+from graspbench.backends import LocalBackend, Task
+from graspbench.policies.registry import PolicyLoadError, parse_policy
+from graspbench.results import load
+from graspbench.runner import run, trial_id, trial_seed
+from graspbench.trial import trial_seeds
+
+# A policy that misbehaves on one trial only: the one whose policy seed is in $GB_VICTIM
+# (spawned workers inherit the environment).
+MISBEHAVE = """
+import os
+import time
+from graspbench.policies.random_policy import RandomPolicy
+
+class {cls}(RandomPolicy):
+    name = "{name}"
+
+    def reset(self, seed):
+        super().reset(seed)
+        self.seed = seed
+
+    def predict(self, observation):
+        if os.environ.get("GB_VICTIM") == str(self.seed):
+            {action}
+        return super().predict(observation)
+"""
+
+
+def policy_file(tmp_path, cls: str, action: str) -> str:
+    path = tmp_path / f"{cls.lower()}.py"
+    path.write_text(MISBEHAVE.format(cls=cls, name=cls.lower(), action=action))
+    return f"{path}:{cls}"
+
+
+def victim(monkeypatch, base_seed: int, index: int) -> int:
+    seed = trial_seed(base_seed, index)
+    monkeypatch.setenv("GB_VICTIM", str(trial_seeds(seed)[0]))
+    return seed
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_hung_trial_times_out_and_the_run_goes_on(tmp_path, monkeypatch, workers):
+    spec = policy_file(tmp_path, "Hang", "time.sleep(1e6)")
+    hung = victim(monkeypatch, 0, 1)
+    t0 = time.perf_counter()
+    out = run("seed000-single", [spec], 3, seed=0, workers=workers, out=tmp_path / "run", progress=False,
+              trial_timeout_s=3)
+    assert time.perf_counter() - t0 < 60
+    df = load(out)
+    assert len(df) == 3 and not df.duplicated(["trial_id"]).any()
+    row = df[df["seed"] == hung].iloc[0]
+    assert row["failure"] == "timeout" and "3 s wall-clock limit" in row["detail"]
+    assert row["wall_s"] >= 3
+    assert not df[df["seed"] != hung]["failure"].isin(["timeout", "error"]).any()
+
+
+def test_a_suite_sets_the_trial_timeout(tmp_path, monkeypatch):
+    suite = tmp_path / "s.toml"
+    suite.write_text('[suite]\nname = "s"\ntrial_timeout_s = 3\n')
+    spec = policy_file(tmp_path, "Hang", "time.sleep(1e6)")
+    victim(monkeypatch, 0, 0)
+    out = run(str(suite), [spec], 1, seed=0, workers=1, out=tmp_path / "run", progress=False)
+    assert list(load(out)["failure"]) == ["timeout"]
+    import json
+
+    assert json.loads((out / "manifest.json").read_text())["config"]["trial_timeout_s"] == 3
+
+
+def test_serial_run_isolates_a_trial_that_kills_its_worker_and_resume_completes(tmp_path, monkeypatch):
+    spec = policy_file(tmp_path, "Killer", "os._exit(3)")
+    dead_seed = victim(monkeypatch, 0, 1)
+    out = run("seed000-single", [spec], 3, seed=0, workers=1, out=tmp_path / "run", progress=False)
+    df = load(out)
+    assert len(df) == 3
+    dead = df[df["seed"] == dead_seed]
+    assert list(dead["failure"]) == ["error"]
+    assert "worker process died" in dead["detail"].iloc[0] and "exit code 3" in dead["detail"].iloc[0]
+    assert (df[df["seed"] != dead_seed]["failure"] != "error").all()
+    # --resume does not die on (or re-run) the recorded trial; it completes the longer run
+    run("seed000-single", [spec], 4, seed=0, workers=1, out=out, resume=True, progress=False)
+    df = load(out)
+    assert len(df) == 4 and not df.duplicated(["trial_id", "policy"]).any()
+    assert list(df[df["seed"] == dead_seed]["failure"]) == ["error"]
+
+
+def test_backend_yields_each_task_once_and_loads_before_running(tmp_path):
+    spec = parse_policy("random")
+    tasks = [Task(suite="seed000-single", policy=spec, label="random", trial_id=trial_id("seed000-single", 7, k),
+                  seed=trial_seed(7, k), index=k, timeout_s=60) for k in range(3)]
+    with LocalBackend(workers=2, load_timeout_s=60) as backend:
+        assert backend.load([spec]) == {spec: "random"}
+        got = list(backend.map(tasks))
+    assert sorted(t.index for t, _ in got) == [0, 1, 2]
+    assert all(o.rows and o.rows[0]["trial_id"] == t.trial_id for t, o in got)
+
+
+def test_backend_reports_a_policy_that_hangs_while_loading(tmp_path):
+    (tmp_path / "slow.py").write_text(
+        "import time\nfrom graspbench.policies.random_policy import RandomPolicy\n"
+        "class Slow(RandomPolicy):\n    def __init__(self):\n        time.sleep(1e6)\n")
+    with LocalBackend(workers=1, load_timeout_s=2) as backend:
+        with pytest.raises(PolicyLoadError, match="did not load within 2 s"):
+            backend.load([parse_policy(f"{tmp_path / 'slow.py'}:Slow")])
