@@ -72,9 +72,9 @@ def _worker_main(conn, parent_pid: int) -> None:
         try:
             msg = conn.recv()
         except (EOFError, OSError):
-            return
-        if msg is None:
-            return
+            msg = None
+        if msg is None:  # nothing to flush or save: skip the interpreter's (slow) teardown
+            os._exit(0)
         kind = msg[0]
         if kind == "load":
             specs = msg[1]
@@ -104,7 +104,9 @@ class _Worker:
 
     def __init__(self, ctx, index: int) -> None:
         parent_conn, child_conn = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=_worker_main, args=(child_conn, os.getpid()), daemon=True,
+        # not daemonic, so a policy may start processes of its own (data loaders, ...); the backend
+        # ends its workers in close(), and a worker whose parent is gone ends itself
+        self.proc = ctx.Process(target=_worker_main, args=(child_conn, os.getpid()), daemon=False,
                                 name=f"graspbench-worker-{index}")
         self.proc.start()
         child_conn.close()
