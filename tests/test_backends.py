@@ -4,8 +4,6 @@ import time
 
 import pytest
 
-from graspbench.backends import LocalBackend, Task
-from graspbench.policies.registry import PolicyLoadError, parse_policy
 from graspbench.results import load
 from graspbench.runner import run, trial_id, trial_seed
 from graspbench.trial import trial_seeds
@@ -89,6 +87,9 @@ def test_serial_run_isolates_a_trial_that_kills_its_worker_and_resume_completes(
 
 
 def test_backend_yields_each_task_once_and_loads_before_running(tmp_path):
+    from graspbench.backends import LocalBackend, Task
+    from graspbench.policies.registry import parse_policy
+
     spec = parse_policy("random")
     tasks = [Task(suite="seed000-single", policy=spec, label="random", trial_id=trial_id("seed000-single", 7, k),
                   seed=trial_seed(7, k), index=k, timeout_s=60) for k in range(3)]
@@ -100,6 +101,9 @@ def test_backend_yields_each_task_once_and_loads_before_running(tmp_path):
 
 
 def test_backend_reports_a_policy_that_hangs_while_loading(tmp_path):
+    from graspbench.backends import LocalBackend
+    from graspbench.policies.registry import PolicyLoadError, parse_policy
+
     (tmp_path / "slow.py").write_text(
         "import time\nfrom graspbench.policies.random_policy import RandomPolicy\n"
         "class Slow(RandomPolicy):\n    def __init__(self):\n        time.sleep(1e6)\n")
