@@ -134,7 +134,7 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
     }
     manifest = _check_resume(out, store, on_disk, config) if resume else None
     total = trials * len(specs)
-    recorded = 0
+    recorded = None  # trials on disk, once the policies' labels are known
     backend = backend or LocalBackend(workers, load_timeout_s=timeout)
     try:
         with backend:
@@ -148,7 +148,7 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
             config["policies"] = [labels[s] for s in specs]
             config["policy_options"] = {labels[s]: s.kwargs for s in specs if s.options}
             done = store.done_keys() if resume else set()
-            tasks = []
+            tasks, recorded = [], 0
             for k in range(trials):
                 tid, tseed = trial_id(suite_obj.name, seed, k), trial_seed(seed, k)
                 for s in specs:
@@ -174,6 +174,9 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
             finally:
                 bar.close()
     except KeyboardInterrupt:
+        if recorded is None:
+            raise Interrupted(f"interrupted while loading the policies, before any trial ran; run again"
+                              f"{' with --resume' if on_disk else ''}") from None
         raise Interrupted(f"interrupted: {recorded} of {total} trials recorded in {out}; continue with --resume") from None
     try:
         store.export_parquet()

@@ -274,8 +274,8 @@ class LocalBackend(Backend):
                     self._assign(self._idle_worker(), retry.popleft())
             elif not any(w.task in retried for w in busy):  # nothing beside a trial re-run alone
                 while queue:
-                    idle = [w for w in self._pool if w.task is None]
-                    if not idle and len(self._pool) >= capacity:
+                    live = [w for w in self._pool if not w.dead()]
+                    if not any(w.task is None for w in live) and len(live) >= capacity:
                         break
                     self._assign(self._idle_worker(), queue.popleft())
             self._wait(list(self._pool))
