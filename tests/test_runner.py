@@ -40,6 +40,17 @@ def test_same_run_twice_and_one_vs_two_workers_identical(tmp_path):
     assert a.equals(c)
 
 
+def _cli_env(**extra) -> dict:
+    """The environment for a CLI subprocess that imports this checkout's graspbench."""
+    import os
+    from pathlib import Path
+
+    import graspbench
+
+    root = str(Path(graspbench.__file__).resolve().parent.parent)
+    return {**os.environ, **extra, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+
+
 def test_resume_after_a_kill_completes_every_trial_exactly_once(tmp_path):
     out = tmp_path / "run"
     full = _key(load(run("seed000-single", ["oracle", "random"], 5, seed=2, workers=1, out=tmp_path / "ref",
@@ -47,7 +58,7 @@ def test_resume_after_a_kill_completes_every_trial_exactly_once(tmp_path):
     # a real kill: start the CLI, SIGKILL it after the first records are on disk
     cmd = [sys.executable, "-m", "graspbench.cli", "run", "--suite", "seed000-single", "--policy", "oracle",
            "--policy", "random", "--trials", "5", "--seed", "2", "--workers", "1", "--out", str(out), "--no-progress"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_cli_env())
     jsonl = out / "trials.jsonl"
     import time
 
@@ -236,16 +247,10 @@ class Slow(RandomPolicy):
 
 def _start_cli_run(tmp_path, out, trials=20):
     """A `graspbench run` of a slow policy in its own process; returns it once a record is on disk."""
-    import os
     import time
-    from pathlib import Path
-
-    import graspbench
 
     (tmp_path / "slow.py").write_text(SLOW)
-    root = str(Path(graspbench.__file__).resolve().parent.parent)
-    env = {**os.environ, "GB_PIDS": str(tmp_path / "pids.txt"),
-           "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    env = _cli_env(GB_PIDS=str(tmp_path / "pids.txt"))
     cmd = [sys.executable, "-m", "graspbench.cli", "run", "--suite", "seed000-single", "--policy",
            f"{tmp_path / 'slow.py'}:Slow", "--trials", str(trials), "--workers", "1", "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True)
