@@ -13,16 +13,17 @@ import pytest
 from scipy.spatial import ConvexHull
 
 import graspbench.objects as objects
-from graspbench import meshes
+from graspbench import asset_build, catalogue, rest_pose
+from graspbench import primitives
+from graspbench.decomposition import decompose
+from graspbench.mesh_io import load_object_set
 from graspbench.objects import (
     CATEGORIES,
     GraspabilityWarning,
     MeshError,
     ObjectModel,
     builtin_library,
-    decompose,
     get_object_set,
-    load_object_set,
     objects_table,
     select,
 )
@@ -50,9 +51,9 @@ def _part_com(parts) -> np.ndarray:
     vols, cs = [], []
     for p in parts:
         h = ConvexHull(p)
-        v, f = meshes.convex_hull_mesh(p)
+        v, f = primitives.convex_hull_mesh(p)
         vols.append(h.volume)
-        cs.append(meshes.mesh_centroid(v, f))
+        cs.append(primitives.mesh_centroid(v, f))
     return np.average(np.array(cs), axis=0, weights=vols)
 
 
@@ -111,7 +112,7 @@ def test_object_frame_is_centred_and_objects_rest_stably():
         lo, hi = allp.min(axis=0), allp.max(axis=0)
         np.testing.assert_allclose(0.5 * (lo + hi), 0.0, atol=2e-6, err_msg=o.name)
         np.testing.assert_allclose(hi - lo, o.size_m, atol=2e-6, err_msg=o.name)
-        margin = objects.support_margin(o.parts, _part_com(o.parts))
+        margin = rest_pose.support_margin(o.parts, _part_com(o.parts))
         assert margin > 0.001, (o.name, margin)
 
 
@@ -174,15 +175,15 @@ def test_builtin_is_cached_and_immutable():
 def test_index_matches_the_procedural_catalogue():
     index = json.loads((objects.ASSETS_DIR / "index.json").read_text())
     entries = {e["name"]: e for e in index["objects"]}
-    assert [s.name for s in meshes.BUILTIN_SPECS] == list(entries)
-    for spec in meshes.BUILTIN_SPECS:
+    assert [s.name for s in catalogue.BUILTIN_SPECS] == list(entries)
+    for spec in catalogue.BUILTIN_SPECS:
         bodies = spec.build()
         volume = 0.0
         for b in bodies:
-            assert meshes.is_closed_manifold(b.faces), spec.name
-            volume += meshes.mesh_volume(b.vertices, b.faces)
+            assert primitives.is_closed_manifold(b.faces), spec.name
+            volume += primitives.mesh_volume(b.vertices, b.faces)
             if b.convex:
-                assert ConvexHull(b.vertices).volume <= 1.005 * meshes.mesh_volume(b.vertices, b.faces)
+                assert ConvexHull(b.vertices).volume <= 1.005 * primitives.mesh_volume(b.vertices, b.faces)
         e = entries[spec.name]
         assert e["volume_m3"] == pytest.approx(volume, rel=1e-5), spec.name
         assert e["mass_kg"] == pytest.approx(spec.density_kg_m3 * volume, rel=1e-3), spec.name
@@ -191,14 +192,14 @@ def test_index_matches_the_procedural_catalogue():
 
 @pytest.mark.parametrize("name", ["soda_can", "ballpoint_pen", "hammer"])
 def test_committed_convex_parts_rebuild_identically(name, cache):
-    entry, q = objects._build_builtin(name)
+    entry, q = asset_build._build_builtin(name)
     stored = json.loads((objects.ASSETS_DIR / entry["file"]).read_text())["parts"]
     assert [p.reshape(-1).tolist() for p in q] == stored
 
 
 def test_committed_coacd_parts_match_a_rebuild(cache):
     # CoACD is seeded, but allow for floating-point differences between machines
-    entry, q = objects._build_builtin("u_bracket")
+    entry, q = asset_build._build_builtin("u_bracket")
     stored = builtin_library()["u_bracket"].parts
     rebuilt = [p * 1e-6 for p in q]
     assert len(rebuilt) == len(stored)
@@ -211,10 +212,10 @@ def test_committed_coacd_parts_match_a_rebuild(cache):
 
 
 def test_decompose_splits_a_u_bracket_and_keeps_its_volume(cache):
-    v, f = meshes.u_bracket_mesh()
+    v, f = catalogue.u_bracket_mesh()
     parts = decompose(v, f)
     assert len(parts) > 1
-    mesh_vol = meshes.mesh_volume(v, f)
+    mesh_vol = primitives.mesh_volume(v, f)
     parts_vol = sum(ConvexHull(p).volume for p in parts)
     assert abs(parts_vol - mesh_vol) / mesh_vol < 0.15
     assert all(len(p) <= objects.MAX_PART_VERTICES for p in parts)
@@ -224,7 +225,7 @@ def test_decompose_splits_a_u_bracket_and_keeps_its_volume(cache):
 def test_decompose_hits_the_cache_second_time(cache, monkeypatch):
     import coacd
 
-    v, f = meshes.u_bracket_mesh()
+    v, f = catalogue.u_bracket_mesh()
     real = coacd.run_coacd
     calls = []
 
@@ -246,7 +247,7 @@ def test_decompose_hits_the_cache_second_time(cache, monkeypatch):
 
 
 def test_decompose_rejects_bad_input(cache):
-    v, f = meshes.u_bracket_mesh()
+    v, f = catalogue.u_bracket_mesh()
     with pytest.raises(ValueError):
         decompose(v[:, :2], f)
     with pytest.raises(ValueError):
@@ -254,11 +255,11 @@ def test_decompose_rejects_bad_input(cache):
 
 
 def test_rest_rotation_sets_a_hammer_down_on_head_and_handle():
-    bodies = [b for s in meshes.BUILTIN_SPECS if s.name == "hammer" for b in s.build()]
+    bodies = [b for s in catalogue.BUILTIN_SPECS if s.name == "hammer" for b in s.build()]
     v = np.concatenate([b.vertices for b in bodies])
-    vols = [meshes.mesh_volume(b.vertices, b.faces) for b in bodies]
-    com = np.average([meshes.mesh_centroid(b.vertices, b.faces) for b in bodies], axis=0, weights=vols)
-    R, margin = meshes.rest_rotation(v, com)
+    vols = [primitives.mesh_volume(b.vertices, b.faces) for b in bodies]
+    com = np.average([primitives.mesh_centroid(b.vertices, b.faces) for b in bodies], axis=0, weights=vols)
+    R, margin = rest_pose.rest_rotation(v, com)
     assert margin > 0.005
     tilt = np.degrees(np.arccos((np.trace(R) - 1) / 2))
     assert 0.5 < tilt < 3.0  # the head alone is not a stable base: it tips onto the handle end
@@ -268,13 +269,13 @@ def test_rest_rotation_sets_a_hammer_down_on_head_and_handle():
 
 
 def test_primitives_are_closed_with_exact_volume():
-    v, f = meshes.extrude(np.array([(0, 0), (0.04, 0), (0.04, 0.01), (0.01, 0.01), (0.01, 0.03), (0, 0.03)]), 0.02)
-    assert meshes.is_closed_manifold(f)
-    assert meshes.mesh_volume(v, f) == pytest.approx((0.04 * 0.01 + 0.01 * 0.02) * 0.02)
-    v, f = meshes.revolve(np.array([(0.01, 0.0), (0.02, 0.0), (0.02, 0.01), (0.01, 0.01)]), 64)
-    assert meshes.is_closed_manifold(f)
+    v, f = primitives.extrude(np.array([(0, 0), (0.04, 0), (0.04, 0.01), (0.01, 0.01), (0.01, 0.03), (0, 0.03)]), 0.02)
+    assert primitives.is_closed_manifold(f)
+    assert primitives.mesh_volume(v, f) == pytest.approx((0.04 * 0.01 + 0.01 * 0.02) * 0.02)
+    v, f = primitives.revolve(np.array([(0.01, 0.0), (0.02, 0.0), (0.02, 0.01), (0.01, 0.01)]), 64)
+    assert primitives.is_closed_manifold(f)
     ring = 0.5 * 64 * np.sin(2 * np.pi / 64) * (0.02**2 - 0.01**2) * 0.01  # polygonal annulus
-    assert meshes.mesh_volume(v, f) == pytest.approx(ring)
+    assert primitives.mesh_volume(v, f) == pytest.approx(ring)
 
 
 # ----------------------------------------------------------------------------- user meshes
@@ -286,7 +287,7 @@ def _write_meshes(folder: Path) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     trimesh.creation.box(extents=(0.05, 0.04, 0.03)).export(folder / "block.stl")
     trimesh.creation.cylinder(radius=0.02, height=0.06, sections=24).export(folder / "rod.ply")
-    v, f = meshes.u_bracket_mesh()
+    v, f = catalogue.u_bracket_mesh()
     trimesh.Trimesh(v, f).export(folder / "channel.obj")
     (folder / "README.txt").write_text("not a mesh, ignored")
 
@@ -304,7 +305,7 @@ def test_user_folder_becomes_an_object_set(tmp_path, cache):
     assert objs["rod"].size_m[2] == pytest.approx(0.06, abs=1e-6)
     channel = objs["channel"]
     assert len(channel.parts) > 1  # non-convex: decomposed
-    assert channel.volume_m3 == pytest.approx(meshes.mesh_volume(*meshes.u_bracket_mesh()))
+    assert channel.volume_m3 == pytest.approx(primitives.mesh_volume(*catalogue.u_bracket_mesh()))
     for o in objs.values():
         allp = np.concatenate(o.parts)
         np.testing.assert_allclose(allp.min(axis=0) + allp.max(axis=0), 0.0, atol=1e-9)
@@ -316,7 +317,7 @@ def test_user_meshes_scale_and_second_load_uses_the_cache(tmp_path, cache, monke
 
     d = tmp_path / "mm"
     d.mkdir()
-    v, f = meshes.u_bracket_mesh()
+    v, f = catalogue.u_bracket_mesh()
     trimesh.Trimesh(v * 1000.0, f).export(d / "channel_mm.stl")  # millimetres
     with pytest.raises(MeshError, match="scale=0.001"):
         load_object_set(d)
