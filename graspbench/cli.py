@@ -176,6 +176,8 @@ def _cmd_render_trial(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from graspbench.objects import DEFAULT_DENSITY_KG_M3
+
     p = argparse.ArgumentParser(prog="graspbench", description="Physical grasp trials in MuJoCo.")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -183,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true")
     s.add_argument("--set", default="builtin", help="'builtin' or a folder of OBJ/STL/PLY/GLB meshes")
     s.add_argument("--scale", type=float, default=1.0, help="metres per mesh unit of a folder (0.001 for mm)")
-    s.add_argument("--density", type=float, default=500.0, help="kg/m^3 for the masses of a folder's meshes")
+    s.add_argument("--density", type=float, default=DEFAULT_DENSITY_KG_M3, help="kg/m^3 for the masses of a folder's meshes")
     s.set_defaults(func=_cmd_objects)
 
     s = sub.add_parser("suites", help="list the suite files in scenes/")

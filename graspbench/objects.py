@@ -200,7 +200,11 @@ def select(
         wanted = [names] if isinstance(names, str) else list(names)
         bad = [n for n in wanted if n not in objects]
         if bad:
-            raise UnknownObjectError(f"unknown object name(s) {bad}; valid names: {', '.join(sorted(objects))}")
+            import difflib
+
+            close = sorted({m for n in bad for m in difflib.get_close_matches(n, list(objects), n=3, cutoff=0.6)})
+            hint = f"did you mean {', '.join(close)}? " if close else ""
+            raise UnknownObjectError(f"unknown object name(s) {bad}; {hint}valid names: {', '.join(sorted(objects))}")
         keep = set(wanted)
         out = {k: o for k, o in out.items() if k in keep}
     if not out:

@@ -28,6 +28,7 @@ import numpy as np
 from graspbench.camera import CameraSpec, get_camera
 from graspbench.gripper import (DEFAULT_GRIPPER, GRIPPER_DEFAULTS_XML, GripperSpec, finger_target_for_width,
                                 gripper_actuators_xml, gripper_xml, pad_pairs_xml)
+from graspbench.objects import DEFAULT_DENSITY_KG_M3
 from graspbench.robots import ARM_DEFAULTS_XML, ArmSpec, arm_actuators_xml, arm_body_xml, get_arm, standalone_arm_xml
 from graspbench.transforms import fmt, mat_to_quat, rot_z
 
@@ -65,7 +66,7 @@ class SceneSpec:
     fixed_camera_offset: tuple[float, float, float] = (0.42, 0.0, 0.50)
     object_set: str = "builtin"  # or a folder of OBJ/STL/PLY/GLB meshes
     object_scale: float = 1.0  # metres per mesh unit of a user folder (0.001 for millimetres)
-    object_density_kg_m3: float = 500.0  # mass of user meshes = density x volume
+    object_density_kg_m3: float = DEFAULT_DENSITY_KG_M3  # mass of user meshes = density x volume
     categories: tuple[str, ...] | None = None
     object_names: tuple[str, ...] | None = None
     n_objects: tuple[int, int] = (1, 1)  # inclusive range, drawn per seed

@@ -10,13 +10,19 @@ A suite has four tables, every key optional except ``[suite] name``::
     [trial]        lift_height_m, hold_s, pregrasp_height_m, max_candidates, slip_tol_m,
                    turn_tol_deg, grasp_depth_m, max_clutter_attempts
 
-A bad file raises ``SuiteError`` naming the file, the key and what was expected.
+A bad file raises ``SuiteError`` naming the file, the key and what was expected. Everything a
+suite names is checked when it is loaded, not when its first trial runs: the object set (a
+folder is loaded, so a bad mesh file in it is reported with the file and why), every category
+and object name (with the close matches or the valid names), and whether ``n_objects`` objects
+can fit on the table at all (:func:`check_fit`).
 """
 
 from __future__ import annotations
 
 from graspbench.errors import GraspbenchError
 
+import difflib
+import math
 import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -27,10 +33,12 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from graspbench.scene import LAYOUTS, SceneSpec
+from graspbench.resources import data_dir
+from graspbench.scene import CENTRE_MARGIN_M, LAYOUTS, SceneSpec
 from graspbench.trial import TrialParams
 
-SUITES_DIR = Path(__file__).resolve().parent.parent / "scenes"
+SUITES_DIR = data_dir("scenes")
+PACKED_SPACING_M = 0.003  # gap "packed" layouts keep between footprints (scene.sample_layout)
 
 
 class SuiteError(GraspbenchError, ValueError):
@@ -168,5 +176,89 @@ def parse_suite(data: dict, path: str = "<suite>") -> Suite:
     scene = SceneSpec(**scene_kw)
     if scene.camera_mount == "fixed" and "camera" not in scene_kw:
         scene = replace(scene, camera="azure-kinect")
+    check_fit(scene, check_objects(scene, path), path)
     return Suite(name=name, description=str(head.get("description", "")), scene=scene,
                  trial=TrialParams(**trial_kw), path=path)
+
+
+def check_objects(scene: SceneSpec, path: str = "<suite>") -> dict:
+    """The objects ``scene`` draws from (its object set filtered by categories and names).
+
+    Loads the object set (a folder's mesh files are read and decomposed here, then cached), so a
+    bad file, an unknown category or an unknown object name is a :class:`SuiteError` naming the
+    suite file and the key.
+    """
+    from graspbench.objects import CATEGORIES, get_object_set
+
+    if scene.categories is not None:
+        bad = [c for c in scene.categories if c not in CATEGORIES]
+        if bad:
+            raise SuiteError(f"{path}: scene.categories: unknown categor{'y' if len(bad) == 1 else 'ies'} "
+                             f"{', '.join(map(repr, bad))}; expected any of {', '.join(CATEGORIES)}")
+    try:
+        library = get_object_set(scene.object_set, scale=scene.object_scale, density_kg_m3=scene.object_density_kg_m3)
+    except GraspbenchError as exc:
+        raise SuiteError(f"{path}: scene.object_set = {scene.object_set!r}: {exc}") from None
+    if scene.object_names is not None:
+        for name in scene.object_names:
+            if name not in library:
+                close = difflib.get_close_matches(name, list(library), n=3, cutoff=0.6)
+                hint = (f"did you mean {' or '.join(map(repr, close))}?" if close
+                        else f"valid names: {', '.join(sorted(library))}")
+                raise SuiteError(f"{path}: scene.objects: no object {name!r} in object set {scene.object_set!r}; {hint}")
+    chosen = {k: o for k, o in library.items()
+              if (scene.categories is None or o.category in scene.categories)
+              and (scene.object_names is None or k in scene.object_names)}
+    if not chosen:
+        raise SuiteError(f"{path}: scene.categories = {list(scene.categories or [])} and scene.objects = "
+                         f"{list(scene.object_names or [])} select no object: none of those objects is in those categories")
+    return chosen
+
+
+def _min_footprint_m2(ob, spacing: float, upright: bool) -> float:
+    """A lower bound (m^2) of the rectangle one object takes on the table in a layout.
+
+    Upright: its bounding rectangle grown by the spacing, ``(sx + s)(sy + s)`` at any yaw.
+    Dropped in a random pose: the rectangle's area A times the object's height in that pose is
+    at least its volume, and that height is at most its diameter d, so A >= V / d and the grown
+    rectangle >= (sqrt(V / d) + s)^2.
+    """
+    sx, sy, sz = ob.size_m
+    if upright:
+        return (sx + spacing) * (sy + spacing)
+    diameter = math.sqrt(sx * sx + sy * sy + sz * sz)
+    return (math.sqrt(ob.volume_m3 / diameter) + spacing) ** 2
+
+
+def check_fit(scene: SceneSpec, objects: dict, path: str = "<suite>") -> None:
+    """Reject an ``n_objects`` that can never be laid out without overlap.
+
+    The rule (conservative: it rejects only what can never fit, so an accepted suite may still
+    need several layout tries per seed): take the largest ``n_objects`` and the smallest
+    selection the scene could draw (the smallest distinct objects, or copies of the smallest when
+    it needs more than the set holds). Their footprints (:func:`_min_footprint_m2`, grown by
+    ``min_spacing_m``, or 3 mm for "packed") must not overlap, and every footprint lies inside
+    the workspace square widened on each side by the most any object may overhang its edge (its
+    bounding-circle radius plus half the spacing, less the centre margin of scene.sample_layout
+    for upright objects: an over-estimate). If the footprints' total area exceeds that square's,
+    no layout exists. "pile" layouts stack objects and are not checked.
+    """
+    if scene.layout == "pile":
+        return
+    n = scene.n_objects[1]
+    spacing = scene.min_spacing_m if scene.layout == "scattered" else PACKED_SPACING_M
+    upright = not (scene.orientation == "random" and scene.layout == "scattered")
+    areas = sorted(_min_footprint_m2(o, spacing, upright) for o in objects.values())
+    need = sum(areas[:n]) if n <= len(areas) else n * areas[0]
+    radius = max(0.5 * math.hypot(*(o.size_m[:2] if upright else o.size_m)) for o in objects.values())
+    # centres stay CENTRE_MARGIN_M inside the edge (less for small objects): upright footprints,
+    # centred on the object, overhang by at most r + s/2 - margin; tumbled ones by r + s/2
+    overhang = max(radius + spacing / 2 - CENTRE_MARGIN_M, spacing / 2) if upright else radius + spacing / 2
+    side = scene.workspace_edge + 2 * overhang
+    if need > side * side:
+        raise SuiteError(
+            f"{path}: scene.n_objects = {n}: expected at most as many objects as fit on the table; their "
+            f"footprints need at least {need:.4f} m^2 with {spacing * 1000:g} mm spacing, the "
+            f"{scene.workspace_edge:g} m workspace offers at most {side * side:.4f} m^2 "
+            "(lower n_objects or min_spacing_m, or enlarge workspace_size_m)"
+        )

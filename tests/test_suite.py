@@ -57,17 +57,18 @@ def test_a_folder_of_user_meshes_becomes_a_scene(tmp_path):
     trimesh.creation.cylinder(radius=25, height=80).export(meshes / "can.obj")
     suite = tmp_path / "mine.toml"
     suite.write_text('[suite]\nname = "mine"\n[scene]\nobject_set = "my_objects"\nn_objects = 2\n')
-    s = load_suite(str(suite))
-    assert s.scene.object_set == str(meshes.resolve())  # relative to the suite file
     import graspbench.objects as objects
 
     objects._object_set_cached.cache_clear()
-    # the folder is in millimetres: without a scale the objects are rejected as far too big
-    with pytest.raises(Exception, match="scale"):
-        build_world(s.scene, 0)
+    # the folder is in millimetres: without a scale the objects are rejected as far too big, when
+    # the suite is loaded, naming the key and the file
+    with pytest.raises(SuiteError, match=r"scene.object_set.*block.stl.*scale=0.001"):
+        load_suite(str(suite))
     suite.write_text('[suite]\nname = "mine"\n[scene]\nobject_set = "my_objects"\nobject_scale = 0.001\n'
                      'object_density_kg_m3 = 800\nn_objects = 2\n')
-    w = build_world(load_suite(str(suite)).scene, 0)
+    s = load_suite(str(suite))
+    assert s.scene.object_set == str(meshes.resolve())  # relative to the suite file
+    w = build_world(s.scene, 0)
     assert sorted(o.model.name for o in w.objects) in (["block", "can"], ["block", "block"], ["can", "can"])
     block = next((o.model for o in w.objects if o.model.name == "block"), None) or objects.get_object_set(
         str(meshes), scale=0.001, density_kg_m3=800)["block"]
@@ -79,3 +80,77 @@ def test_bad_object_set_names_the_key(tmp_path):
     path.write_text('[suite]\nname = "x"\n[scene]\nobject_set = "no/such/folder"\n')
     with pytest.raises(SuiteError, match="scene.object_set"):
         load_suite(str(path))
+
+
+# ----------------------------------------------------------------------------- what a suite names
+
+
+def _suite(tmp_path, scene: str) -> str:
+    path = tmp_path / "s.toml"
+    path.write_text(f'[suite]\nname = "s"\n[scene]\n{scene}\n')
+    return str(path)
+
+
+def test_unknown_object_name_is_reported_at_load_with_close_matches(tmp_path):
+    path = _suite(tmp_path, 'objects = ["mug", "screwdrivr"]')
+    with pytest.raises(SuiteError) as info:
+        load_suite(path)
+    msg = str(info.value)
+    assert path in msg and "scene.objects" in msg and "'screwdrivr'" in msg and "did you mean 'screwdriver'" in msg
+    path = _suite(tmp_path, 'objects = ["xylophone"]')
+    with pytest.raises(SuiteError, match="valid names: .*apple.*wrench"):
+        load_suite(path)
+
+
+def test_unknown_category_is_reported_at_load_with_the_valid_ones(tmp_path):
+    path = _suite(tmp_path, 'categories = ["can", "furniture"]')
+    with pytest.raises(SuiteError) as info:
+        load_suite(path)
+    msg = str(info.value)
+    assert path in msg and "scene.categories" in msg and "'furniture'" in msg
+    assert "box, bottle, can, cup, tool, toy, other" in msg
+
+
+def test_categories_and_names_that_select_nothing_are_reported(tmp_path):
+    path = _suite(tmp_path, 'categories = ["can"]\nobjects = ["mug"]')
+    with pytest.raises(SuiteError, match="select no object"):
+        load_suite(path)
+
+
+@pytest.mark.parametrize("scene", [
+    'n_objects = 30\nworkspace_size_m = 0.1\nlayout = "packed"',
+    'n_objects = 12\ncategories = ["box"]\nworkspace_size_m = 0.15\nmin_spacing_m = 0.05',
+    'n_objects = [2, 25]\nworkspace_size_m = 0.2\norientation = "random"\nmin_spacing_m = 0.1',
+])
+def test_n_objects_that_cannot_fit_on_the_table_is_rejected(tmp_path, scene):
+    path = _suite(tmp_path, scene)
+    with pytest.raises(SuiteError) as info:
+        load_suite(path)
+    msg = str(info.value)
+    assert path in msg and "scene.n_objects" in msg and "m^2" in msg
+
+
+def test_shipped_layouts_fit_and_piles_are_not_area_checked(tmp_path):
+    from graspbench.scene import build_world
+
+    path = _suite(tmp_path, 'n_objects = 30\nworkspace_size_m = 0.1\nlayout = "pile"')
+    assert load_suite(path).scene.n_objects == (30, 30)
+    # a tight but possible layout loads, and builds
+    path = _suite(tmp_path, 'n_objects = 4\ncategories = ["can"]\nworkspace_size_m = 0.2\nlayout = "packed"')
+    s = load_suite(path)
+    assert len(build_world(s.scene, 0).objects) == 4
+
+
+def test_bad_mesh_in_object_set_is_reported_at_load(tmp_path, monkeypatch):
+    import trimesh
+
+    monkeypatch.setenv("GRASPBENCH_CACHE", str(tmp_path / "cache"))
+    folder = tmp_path / "meshes"
+    folder.mkdir()
+    trimesh.creation.box(extents=(0.04, 0.05, 0.06)).export(folder / "good.stl")
+    (folder / "broken.obj").write_bytes(b"\x00\x01\x02 not an obj at all")
+    path = _suite(tmp_path, 'object_set = "meshes"')
+    with pytest.raises(SuiteError) as info:
+        load_suite(path)
+    msg = str(info.value)
+    assert path in msg and "scene.object_set" in msg and "broken.obj" in msg and "no triangles could be read" in msg
