@@ -1,9 +1,12 @@
 """Benchmarks (``make bench`` / ``python -m graspbench.bench``): figures printed, never asserted.
 
 Prints, for this machine: scene build + settle wall time per suite, mj_step rate with the arm
-still, RGB and depth render times at 640x480 and 300x300, and trial throughput (median wall time
-per trial, trials per minute, real-time factor, resident memory) with 1 and 2 workers.
-Medians over repeats; every figure of one table comes from the same run.
+still, RGB and depth render times of the scene's own camera at its full sensor size and at the
+policy's crop, trial throughput (median wall time per trial, trials per minute, real-time
+factor, resident memory) with 1 and 2 workers, and how long a large user mesh takes to become
+an object the first time and from the cache. Medians over repeats; every figure of one table
+comes from the same run. ``--quick`` takes fewer repeats; ``--smoke`` is the smallest setting
+that still runs every section (the tests run it).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import resource
 import statistics
 import tempfile
 import time
+import warnings
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -65,22 +69,30 @@ def bench_physics(steps: int) -> None:
 
 
 def bench_render(repeats: int) -> None:
-    from graspbench.camera import RGBDRenderer, CameraSpec
+    from graspbench.camera import RGBDRenderer
     from graspbench.scene import build_world
     from graspbench.suite import load_suite
 
     print(f"\n## Rendering (ms, median of {repeats})")
-    print("| size | RGB ms | depth ms |")
-    print("|---|---|---|")
-    w = build_world(load_suite("seed000-single").scene, 0)
-    for W, H in ((640, 480), (300, 300)):
-        spec = CameraSpec("bench", W, H, 58.0, 0.1, 5.0)
-        r = RGBDRenderer(w.model, spec, "wrist")
-        r.render(w.data)
-        rgb_ms = _median_time(lambda: r._render_rgb(w.data), repeats) * 1e3
-        depth_ms = _median_time(lambda: r.render(w.data, rgb=False), repeats) * 1e3
-        r.close()
-        print(f"| {W}x{H} | {rgb_ms:.1f} | {depth_ms:.1f} |")
+    print("| suite | camera | size | RGB ms | depth ms |")
+    print("|---|---|---|---|---|")
+    for name in ("seed000-single", "seed001-rm65"):
+        scene = load_suite(name).scene
+        w = build_world(scene, 0)
+        cam = scene.camera_spec()
+        cid = w.model.camera(scene.camera_name).id
+        sizes = [cam.with_resolution(cam.sensor_width, cam.sensor_height)]  # the full sensor image
+        if cam.crop:
+            sizes.append(cam)  # what the policy receives
+        for spec in sizes:
+            # the scene's camera, its field of view set to what this image size renders
+            w.model.cam_fovy[cid] = spec.render_fovy_deg
+            r = RGBDRenderer(w.model, spec, scene.camera_name)
+            r.render(w.data)
+            rgb_ms = _median_time(lambda: r._render_rgb(w.data), repeats) * 1e3
+            depth_ms = _median_time(lambda: r.render(w.data, rgb=False), repeats) * 1e3
+            r.close()
+            print(f"| {name} | {scene.camera} {scene.camera_name} | {spec.width}x{spec.height} | {rgb_ms:.1f} | {depth_ms:.1f} |")
 
 
 def bench_trials(trials: int, policy: str) -> None:
@@ -107,22 +119,91 @@ def bench_trials(trials: int, policy: str) -> None:
         print(f"| {name} | 2 vs 1 | | {per_min[2] / per_min[1]:.2f}x | | | |")
 
 
+def _blob_mesh(subdivisions: int):
+    """A smooth, non-convex duck-like solid (two ellipsoids on a flat base, m, about 8 x 6 x 8
+    cm) with 20 * 4^subdivisions triangles, like a dense scan."""
+    from graspbench.primitives import radial_blob, ray_exit_ellipsoid
+
+    body_c, body_r = np.array([0.0, 0.0, 0.024]), np.array([0.040, 0.030, 0.024])
+    head_c, head_r = np.array([0.022, 0.0, 0.058]), np.array([0.019, 0.019, 0.019])
+    p = np.array([0.015, 0.0, 0.042])
+
+    def radius(d):
+        r = np.maximum(ray_exit_ellipsoid(d, p, body_c, body_r), ray_exit_ellipsoid(d, p, head_c, head_r))
+        with np.errstate(divide="ignore"):
+            floor = np.where(d[:, 2] < 0, (p[2] - 0.004) / np.maximum(-d[:, 2], 1e-12), np.inf)
+        return np.minimum(r, floor)
+
+    return radial_blob(radius, tuple(p), subdivisions)
+
+
+def bench_meshes(subdivisions: int, max_faces: int | None = None) -> None:
+    """A large binary STL through the user-mesh loader: first load (read, repair, rest pose,
+    simplification, CoACD) in a fresh cache, then the same file again from the cache."""
+    import trimesh
+
+    from graspbench import decomposition, mesh_io
+    from graspbench.rest_pose import hull_facets
+
+    v, f = _blob_mesh(subdivisions)
+    saved = decomposition.COACD_MAX_FACES
+    if max_faces is not None:
+        decomposition.COACD_MAX_FACES = max_faces
+    print(f"\n## Large mesh ({len(f)} triangles, binary STL; CoACD on at most {decomposition.COACD_MAX_FACES} triangles)")
+    print("| step | wall s |")
+    print("|---|---|")
+    old_cache = os.environ.get("GRASPBENCH_CACHE")
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            os.environ["GRASPBENCH_CACHE"] = os.path.join(tmp, "cache")
+            path = os.path.join(tmp, "blob.stl")
+            trimesh.Trimesh(v, f, process=False).export(path)
+            t = time.perf_counter()
+            facets = hull_facets(v)
+            print(f"| hull facets alone ({len(facets)} facets) | {time.perf_counter() - t:.2f} |")
+            t = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                first = mesh_io.load_mesh_object(path)
+            print(f"| first load ({len(first.parts)} parts) | {time.perf_counter() - t:.2f} |")
+            t = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                again = mesh_io.load_mesh_object(path)
+            print(f"| from the cache ({len(again.parts)} parts) | {time.perf_counter() - t:.3f} |")
+    finally:
+        decomposition.COACD_MAX_FACES = saved
+        if old_cache is None:
+            os.environ.pop("GRASPBENCH_CACHE", None)
+        else:
+            os.environ["GRASPBENCH_CACHE"] = old_cache
+
+
+SECTIONS = ("scenes", "physics", "render", "trials", "meshes")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--quick", action="store_true", help="fewer repeats")
+    tier = p.add_mutually_exclusive_group()
+    tier.add_argument("--quick", action="store_true", help="fewer repeats")
+    tier.add_argument("--smoke", action="store_true", help="the smallest setting that runs every section (for tests)")
     p.add_argument("--policy", default="oracle")
-    p.add_argument("--only", choices=["scenes", "physics", "render", "trials"])
+    p.add_argument("--only", choices=SECTIONS)
     a = p.parse_args(argv)
-    q = a.quick
+    tier_i = 0 if a.smoke else 1 if a.quick else 2
+    pick = lambda *values: values[tier_i]  # noqa: E731  (smoke, quick, full)
     print(f"# graspbench bench (mujoco {mujoco.__version__}, {os.cpu_count()} cores, numpy {np.__version__})")
     if a.only in (None, "scenes"):
-        bench_scenes(3 if q else 10)
+        bench_scenes(pick(1, 3, 10))
     if a.only in (None, "physics"):
-        bench_physics(1000 if q else 5000)
+        bench_physics(pick(200, 1000, 5000))
     if a.only in (None, "render"):
-        bench_render(5 if q else 20)
+        bench_render(pick(2, 5, 20))
     if a.only in (None, "trials"):
-        bench_trials(6 if q else 30, a.policy)
+        bench_trials(pick(1, 6, 30), a.policy)
+    if a.only in (None, "meshes"):
+        # smoke: 20k triangles simplified to 1000 for CoACD; quick and full: 1.3M triangles
+        bench_meshes(*pick((5, 1000), (8, None), (8, None)))
     return 0
 
 

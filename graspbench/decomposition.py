@@ -161,9 +161,10 @@ def simplify_for_decomposition(vertices: np.ndarray, faces: np.ndarray, max_face
     """The mesh reduced to about ``max_faces`` triangles by quadric edge collapse
     (fast-simplification), for CoACD only: volume, mass and rest pose use the full mesh.
 
-    Tries up to three targets (``max_faces``, then 20 % and 40 % more) and keeps the first
-    result that is still a closed manifold; if none is, returns the last one (CoACD then
-    remeshes it itself, its ``preprocess_mode="auto"``).
+    Edge collapse sometimes folds two triangles onto each other; every such coincident pair is
+    dropped, which closes the surface again. Tries up to three targets (``max_faces``, then 20 %
+    and 40 % more) and keeps the first result that is a closed manifold; if none is, returns the
+    last one (CoACD then remeshes it itself, its ``preprocess_mode="auto"``, much more slowly).
     """
     import fast_simplification
 
@@ -176,7 +177,12 @@ def simplify_for_decomposition(vertices: np.ndarray, faces: np.ndarray, max_face
         if target >= len(f):
             break
         vs, fs = fast_simplification.simplify(v, f, target_reduction=1.0 - target / len(f))
-        out = (np.ascontiguousarray(vs, dtype=np.float64), np.ascontiguousarray(fs, dtype=np.int64))
+        fs = np.asarray(fs, dtype=np.int64)
+        n = len(vs)
+        s = np.sort(fs, axis=1)
+        _, inverse, counts = np.unique((s[:, 0] * n + s[:, 1]) * n + s[:, 2], return_inverse=True, return_counts=True)
+        fs = fs[counts[inverse.reshape(-1)] == 1]
+        out = (np.ascontiguousarray(vs, dtype=np.float64), np.ascontiguousarray(fs))
         if is_closed_manifold(out[1]):
             break
     return out

@@ -468,3 +468,54 @@ def test_objects_table_rows():
 def test_assets_stay_small():
     total = sum(p.stat().st_size for p in objects.ASSETS_DIR.rglob("*") if p.is_file())
     assert total < 5 * 1024 * 1024
+
+
+# ----------------------------------------------------------------------------- MuJoCo's floors
+
+
+def test_too_small_object_is_rejected_at_load_with_its_file_and_size(tmp_path, cache):
+    import trimesh
+
+    d = tmp_path / "tiny"
+    d.mkdir()
+    trimesh.creation.box(extents=(1e-4, 1e-4, 1e-4)).export(d / "speck.stl")  # 0.1 mm
+    with pytest.raises(MeshError) as err:
+        load_object_set(d)
+    msg = str(err.value)
+    assert "speck.stl" in msg and "0.1 x 0.1 x 0.1 mm" in msg and "too small" in msg
+
+
+def test_light_object_is_rejected_for_its_mass_and_inertia(tmp_path, cache):
+    import trimesh
+
+    from graspbench import mesh_io
+
+    d = tmp_path / "light"
+    d.mkdir()
+    trimesh.creation.box(extents=(0.003, 0.003, 0.003)).export(d / "grain.stl")
+    with pytest.raises(MeshError, match=r"grain\.stl: 3 x 3 x 3 mm, .* kg at 20 kg/m\^3 is below"):
+        load_object_set(d, density_kg_m3=20.0)
+    trimesh.creation.box(extents=(0.002, 0.002, 0.002)).export(d / "grain.stl")
+    with pytest.raises(MeshError, match=r"grain\.stl: 2 x 2 x 2 mm, smallest moment of inertia .* below"):
+        load_object_set(d, density_kg_m3=150.0)  # 1.2 mg: above the mass floor
+    # the inertia estimate is a box's exact one
+    v, f = primitives.box((0.01, 0.02, 0.03))
+    assert mesh_io._principal_inertia_per_density(v, f) == pytest.approx(0.01 * 0.02 * 0.03 * (0.01**2 + 0.02**2) / 12)
+
+
+def test_smallest_accepted_object_compiles_and_settles_in_a_scene(tmp_path, cache):
+    import trimesh
+
+    from graspbench import mesh_io
+    from graspbench.scene import SceneSpec, world_from_placements
+
+    d = tmp_path / "small"
+    d.mkdir()
+    side = mesh_io.MIN_EXTENT_M
+    trimesh.creation.box(extents=(side, side, side)).export(d / "bead.stl")
+    density = 600.0  # just above the mass and inertia floors at this size
+    o = load_object_set(d, density_kg_m3=density)["bead"]
+    assert o.mass_kg >= mesh_io.MIN_MASS_KG
+    w = world_from_placements(SceneSpec(), [(o, np.array([0.5, 0.0, side / 2 + 0.001]), np.array([1.0, 0, 0, 0]))])
+    z = w.data.xpos[w.objects[0].body_id][2]
+    assert z == pytest.approx(side / 2, abs=5e-4)
