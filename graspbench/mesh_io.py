@@ -215,18 +215,22 @@ class _Progress:
     """A tqdm bar over the steps of loading one mesh, shown only for large files."""
 
     def __init__(self, path: Path, total: int, show: bool):
+        self._name = path.name
         self._bar = None
+        self._started = False
         if show:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=total, desc=f"{path.name}", unit="step", leave=False,
-                             bar_format="{desc}: {n_fmt}/{total_fmt} {postfix} [{elapsed}]")
+            self._bar = tqdm(total=total, desc=self._name, unit="step", leave=False,
+                             bar_format="{desc} | step {n_fmt}/{total_fmt} [{elapsed}]")
 
     def step(self, what: str) -> None:
+        """The previous step is done; ``what`` starts now."""
         if self._bar is not None:
-            if self._bar.postfix:
+            if self._started:
                 self._bar.update(1)
-            self._bar.set_postfix_str(what)
+            self._started = True
+            self._bar.set_description_str(f"{self._name}: {what}")
 
     def close(self) -> None:
         if self._bar is not None:
@@ -243,8 +247,7 @@ def _principal_inertia_per_density(v: np.ndarray, f: np.ndarray) -> float:
     vol6 = np.einsum("ij,ij->i", a, np.cross(b, d))
     s = a + b + d
     # second moments: integral of x_i x_j over each tetrahedron (origin, a, b, d)
-    second = (np.einsum("t,ti,tj->ij", vol6, a, a) + np.einsum("t,ti,tj->ij", vol6, b, b)
-              + np.einsum("t,ti,tj->ij", vol6, d, d) + np.einsum("t,ti,tj->ij", vol6, s, s)) / 120.0
+    second = sum((x * vol6[:, None]).T @ x for x in (a, b, d, s)) / 120.0
     volume = vol6.sum() / 6.0
     com = (vol6[:, None] * s).sum(axis=0) / (24.0 * volume)
     second -= volume * np.outer(com, com)

@@ -184,10 +184,8 @@ def _triangle_margins(tri: np.ndarray, q: np.ndarray) -> np.ndarray:
     return res
 
 
-def facet_margins(vertices: np.ndarray, facets: HullFacets, com: np.ndarray) -> np.ndarray:
-    """:func:`facet_margin` of every facet (m), single triangles vectorised."""
-    pts = np.asarray(vertices, dtype=np.float64)
-    com = np.asarray(com, dtype=np.float64)
+def _single_triangle_margins(vertices: np.ndarray, facets: HullFacets, com: np.ndarray) -> np.ndarray:
+    """:func:`facet_margin` of every facet that is one hull triangle (NaN for the others)."""
     margins = np.full(len(facets), np.nan)
     single = np.flatnonzero(facets.n_triangles == 1)
     single = single[facets.starts[single + 1] - facets.starts[single] == 3]
@@ -199,10 +197,18 @@ def facet_margins(vertices: np.ndarray, facets: HullFacets, com: np.ndarray) -> 
         a[small] = np.cross(n[small], [0.0, 1.0, 0.0])
         a /= np.linalg.norm(a, axis=1, keepdims=True)
         b = np.cross(n, a)
-        p = pts[idx]  # T x 3 x 3
+        p = vertices[idx]  # T x 3 x 3
         tri = np.stack([np.einsum("tkj,tj->tk", p, a), np.einsum("tkj,tj->tk", p, b)], axis=2)
         q = np.column_stack([a @ com, b @ com])
         margins[single] = _triangle_margins(tri, q)
+    return margins
+
+
+def facet_margins(vertices: np.ndarray, facets: HullFacets, com: np.ndarray) -> np.ndarray:
+    """:func:`facet_margin` of every facet (m), single triangles vectorised."""
+    pts = np.asarray(vertices, dtype=np.float64)
+    com = np.asarray(com, dtype=np.float64)
+    margins = _single_triangle_margins(pts, facets, com)
     for k in np.flatnonzero(np.isnan(margins)):
         margins[k] = facet_margin(pts[facets.indices(int(k))], facets.normals[k], com)
     return margins
@@ -239,13 +245,17 @@ def rest_rotation(vertices: np.ndarray, com: np.ndarray, min_margin: float = 0.0
     the centre of mass ``com`` falls in that pose. Raises ValueError if no facet is stable by
     ``min_margin``.
     """
-    t = hull_facet_table(vertices)
-    margins = facet_margins(vertices, t, com)
-    stable = np.flatnonzero(margins >= min_margin)
-    if not len(stable):
-        raise ValueError("no stable resting facet")
-    k = int(stable[0])
-    return rotation_between(t.normals[k], np.array([0.0, 0.0, -1.0])), float(margins[k])
+    pts = np.asarray(vertices, dtype=np.float64)
+    com = np.asarray(com, dtype=np.float64)
+    t = hull_facet_table(pts)
+    margins = _single_triangle_margins(pts, t, com)
+    for k in range(len(t)):  # most downward first; merged facets are measured only when reached
+        m = margins[k]
+        if np.isnan(m):
+            m = facet_margin(pts[t.indices(k)], t.normals[k], com)
+        if m >= min_margin:
+            return rotation_between(t.normals[k], np.array([0.0, 0.0, -1.0])), float(m)
+    raise ValueError("no stable resting facet")
 
 
 def support_margin(parts: Iterable[np.ndarray], com: np.ndarray, tol: float = 1e-4) -> float:
