@@ -1,0 +1,37 @@
+"""The bench (``make bench``) runs every section; here on its smallest setting (``--smoke``)."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+
+from graspbench.bench import SECTIONS
+
+HEADERS = {
+    "scenes": "## Scene build + settle",
+    "physics": "## Physics, arm still at home",
+    "render": "## Rendering",
+    "trials": "## Trials",
+    "meshes": "## Large mesh",
+}
+
+
+def test_every_bench_section_prints_its_table():
+    assert set(HEADERS) == set(SECTIONS)
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    out = subprocess.run([sys.executable, "-m", "graspbench.bench", "--smoke"], capture_output=True, text=True,
+                         env=env, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    text = out.stdout
+    blocks = re.split(r"\n(?=## )", text)
+    for section, header in HEADERS.items():
+        block = next((b for b in blocks if b.startswith(header)), None)
+        assert block is not None, f"section {section!r} printed no table:\n{text}"
+        rows = [line for line in block.splitlines() if line.startswith("|") and not line.startswith("|---")]
+        assert len(rows) >= 2, f"section {section!r} has a header but no rows:\n{block}"  # header + data
+    render = next(b for b in blocks if b.startswith(HEADERS["render"]))
+    assert "d435i wrist | 300x300" in render and "d435i wrist | 640x480" in render
+    mesh = next(b for b in blocks if b.startswith(HEADERS["meshes"]))
+    assert "| first load" in mesh and "| from the cache" in mesh
