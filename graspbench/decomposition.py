@@ -19,7 +19,7 @@ import numpy as np
 from graspbench.objects import MAX_PART_VERTICES, MAX_PARTS
 
 _CACHE_VERSION = "graspbench-coacd-v1"
-COACD_MAX_FACES = 8000  # larger meshes are simplified to this many triangles before CoACD
+COACD_MAX_FACES = 5000  # larger meshes are simplified to this many triangles before CoACD
 
 # Every CoACD argument besides threshold / max_convex_hull; all of them enter the cache key.
 COACD_PARAMS: dict[str, object] = {

@@ -183,13 +183,19 @@ def _read_mesh(path: Path, scale: float, up_axis: str, progress=None) -> tuple[n
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
 
-    n_f = len(f)
-    face_of_vertex = sp.coo_matrix((np.ones(3 * n_f), (f.reshape(-1), np.repeat(np.arange(n_f), 3))), shape=(len(v), n_f))
-    n_comp, label = connected_components((face_of_vertex.T @ face_of_vertex).tocsr(), directed=False)
-    for c in range(n_comp):
-        sel = label == c
-        if mesh_volume(v, f[sel]) < 0:
-            f[sel] = f[sel][:, ::-1]
+    # pieces: faces joined through shared vertices (components of the vertex-face graph)
+    n_f, n_v = len(f), len(v)
+    incidence = sp.coo_matrix((np.ones(3 * n_f), (f.reshape(-1), n_v + np.repeat(np.arange(n_f), 3))),
+                              shape=(n_v + n_f, n_v + n_f))
+    _, label = connected_components(incidence.tocsr(), directed=False)
+    _, label = np.unique(label[n_v:], return_inverse=True)
+    label = label.reshape(-1)
+    n_comp = int(label.max()) + 1
+    tri = v[f]
+    vol6 = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2]))
+    inward = np.bincount(label, weights=vol6, minlength=n_comp) < 0
+    flip = inward[label]
+    f[flip] = f[flip][:, ::-1]
     volume = mesh_volume(v, f)
     extent = float(np.max(v.max(axis=0) - v.min(axis=0)))
     if not volume > 1e-6 * extent**3:
