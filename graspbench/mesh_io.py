@@ -43,7 +43,7 @@ MIN_MASS_KG = 1e-6  # density x volume (kg)
 MIN_INERTIA_KG_M2 = 1e-12  # smallest principal moment of inertia about the centre of mass (kg m^2)
 
 LARGE_MESH_BYTES = 4 << 20  # mesh files at least this large (4 MiB, ~80k binary STL triangles) show progress
-_OBJECT_CACHE_VERSION = "graspbench-object-v1"
+_OBJECT_CACHE_VERSION = "graspbench-object-v2"
 _CONVEX_TOL = 0.03  # a mesh within 3 % (volume) of its hull becomes one convex part
 _COACD_THRESHOLD = 0.05
 
@@ -130,7 +130,8 @@ def _fill_holes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np
 def _read_mesh(path: Path, scale: float, up_axis: str, progress=None) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """A closed, outward-wound triangle mesh (m) from a file, repaired if that is possible.
 
-    Returns (vertices, faces, notes): ``notes`` are the repairs made, for warnings.
+    Returns (vertices, faces, notes): ``notes`` are the repairs made, for warnings (without
+    the path).
     """
     import trimesh
 
@@ -202,9 +203,9 @@ def _read_mesh(path: Path, scale: float, up_axis: str, progress=None) -> tuple[n
         raise MeshError(f"{path}: encloses (almost) no volume ({volume:.3g} m^3); a surface, not a solid")
     notes = []
     if holes:
-        notes.append(f"{path}: mesh was not watertight; filled {holes} hole(s)")
+        notes.append(f"mesh was not watertight; filled {holes} hole(s)")
     if n_comp > 1:
-        notes.append(f"{path}: {n_comp} separate bodies; their volumes are summed")
+        notes.append(f"{n_comp} separate bodies; their volumes are summed")
     return v, f, notes
 
 
@@ -326,9 +327,9 @@ def _compute_object(path: Path, scale: float, up_axis: str) -> dict:
             raise MeshError(f"{path}: no facet it can rest on stably (does it roll?)") from exc
         turned = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))))
         if turned > 1.0:
-            notes.append(f"{path}: set down on its nearest stable facet, turned {turned:.0f} deg")
+            notes.append(f"set down on its nearest stable facet, turned {turned:.0f} deg")
         if margin < 0.002:
-            notes.append(f"{path}: rests with only {margin * 1000:.1f} mm stability margin")
+            notes.append(f"rests with only {margin * 1000:.1f} mm stability margin")
         v = v @ R.T
         size = v.max(axis=0) - v.min(axis=0)
         if float(size.min()) < MIN_EXTENT_M:
@@ -372,8 +373,8 @@ def load_mesh_object(
         entry = _compute_object(path, scale, up_axis)
         if cache:
             _save_cached(entry_path, entry)
-    for note in entry["notes"]:
-        warnings.warn(note, stacklevel=2)
+    for note in entry["notes"]:  # stored without the path: the same bytes may sit in another file
+        warnings.warn(f"{path}: {note}", stacklevel=2)
     parts = entry["parts"]
     allp = np.concatenate(parts)
     ctr = 0.5 * (allp.min(axis=0) + allp.max(axis=0))

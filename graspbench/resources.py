@@ -9,7 +9,7 @@ an editable install finds them one level up, at the repository root.
 
 from __future__ import annotations
 
-from importlib import resources
+from importlib import resources as importlib_resources
 from pathlib import Path
 
 DATA_FOLDERS = ("scenes", "assets")
@@ -19,7 +19,7 @@ def data_dir(name: str) -> Path:
     """The folder of shipped data ``name`` ("scenes" or "assets")."""
     if name not in DATA_FOLDERS:
         raise ValueError(f"unknown data folder {name!r}; expected one of {', '.join(DATA_FOLDERS)}")
-    inside = Path(str(resources.files("graspbench"))) / name  # an installed wheel
+    inside = Path(str(importlib_resources.files("graspbench"))) / name  # an installed wheel
     if inside.is_dir():
         return inside
     return Path(__file__).resolve().parent.parent / name  # a source checkout or editable install

@@ -176,3 +176,25 @@ def test_large_mesh_is_simplified_shows_progress_and_loads_from_the_cache(tmp_pa
         np.testing.assert_array_equal(a, b)
     assert again.mass_kg == pytest.approx(2 * first.mass_kg)  # density is applied after the cache
     assert capsys.readouterr().err == ""  # nothing to show from the cache
+
+
+def test_cached_object_warnings_name_the_file_being_loaded(tmp_path, cache):
+    import shutil
+
+    import trimesh
+
+    box = trimesh.creation.box(extents=(0.05, 0.04, 0.03))
+    keep = box.face_normals[:, 2] > -0.5  # an open box: repaired with a warning
+    a = tmp_path / "a" / "open_box.obj"
+    a.parent.mkdir()
+    trimesh.Trimesh(box.vertices, box.faces[keep], process=False).export(a)
+    b = tmp_path / "b" / "other_name.obj"
+    b.parent.mkdir()
+    shutil.copy(a, b)  # the same bytes: one cache entry
+    with pytest.warns(UserWarning, match=r"a/open_box\.obj: mesh was not watertight"):
+        mesh_io.load_mesh_object(a)
+    with pytest.warns(UserWarning, match=r"b/other_name\.obj: mesh was not watertight") as record:
+        o = mesh_io.load_mesh_object(b)
+    assert not any("open_box" in str(w.message) for w in record)
+    assert o.name == "other_name" and o.source == str(b)
+    assert len(list((cache / "objects").glob("*.npz"))) == 1
