@@ -72,6 +72,10 @@ def test_wheel_holds_the_suites_and_the_assets(installed):
     for p in where:
         assert Path(p).is_relative_to(prefix), f"{p} is not inside the fresh venv {prefix}"
         assert not Path(p).is_relative_to(REPO)
+    package, assets, suites = (Path(p) for p in where)
+    assert assets.is_relative_to(package.parent) and suites.is_relative_to(package.parent)  # inside the package
+    assert (assets / "index.json").is_file() and len(list(assets.glob("*.json"))) == 47
+    assert sorted(p.name for p in suites.glob("*.toml")) == sorted(p.name for p in (REPO / "scenes").glob("*.toml"))
 
 
 def test_installed_command_lists_suites_and_objects_and_runs_a_trial(installed):
