@@ -169,11 +169,22 @@ def build_assets(
         raise RuntimeError("duplicate names in the catalogue")
     jobs = jobs or min(len(names), os.cpu_count() or 1)
     t0 = time.perf_counter()
+    from tqdm import tqdm
+
+    # minutes of CoACD without a cache: a bar over the objects as they finish
+    bar = tqdm(total=len(names), desc="build-assets", unit="object", disable=not verbose, leave=False)
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            results = list(pool.map(_build_or_report, names, [cache] * len(names)))
+            results = []
+            for r in pool.map(_build_or_report, names, [cache] * len(names)):
+                results.append(r)
+                bar.update(1)
     else:
-        results = [_build_or_report(n, cache) for n in names]
+        results = []
+        for n in names:
+            results.append(_build_or_report(n, cache))
+            bar.update(1)
+    bar.close()
     failures = [msg for _, _, msg in results if msg]
     if failures:
         raise RuntimeError("build-assets failed (nothing written):\n  " + "\n  ".join(failures))
