@@ -76,6 +76,11 @@ def test_wheel_holds_the_suites_and_the_assets(installed):
     assert assets.is_relative_to(package.parent) and suites.is_relative_to(package.parent)  # inside the package
     assert (assets / "index.json").is_file() and len(list(assets.glob("*.json"))) == 47
     assert sorted(p.name for p in suites.glob("*.toml")) == sorted(p.name for p in (REPO / "scenes").glob("*.toml"))
+    # every module of the source tree is in the wheel (pyproject.toml lists the packages by name)
+    source = sorted(str(p.relative_to(REPO)) for p in (REPO / "graspbench").rglob("*.py") if "__pycache__" not in p.parts)
+    shipped = sorted(str(p.relative_to(package.parent.parent)) for p in package.parent.rglob("*.py")
+                     if "__pycache__" not in p.parts)
+    assert shipped == source
 
 
 def test_installed_command_lists_suites_and_objects_and_runs_a_trial(installed):
