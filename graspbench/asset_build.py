@@ -18,15 +18,14 @@ import numpy as np
 
 from graspbench.catalogue import BUILTIN_SPECS
 from graspbench.decomposition import COACD_PARAMS, _hull_vertices, _hull_volume, decompose
-from graspbench.objects import (
-    _ASSET_FORMAT,
-    _INDEX_NAME,
-    _UNIT_M,
+from graspbench.object_model import (
+    ASSET_FORMAT,
     ASSETS_DIR,
     CATEGORIES,
+    INDEX_NAME,
     MAX_PART_VERTICES,
     MAX_PARTS,
-    _reset_builtin_cache,
+    UNIT_M,
 )
 from graspbench.primitives import is_closed_manifold, mesh_centroid, mesh_volume
 from graspbench.rest_pose import rest_rotation, support_margin
@@ -34,7 +33,7 @@ from graspbench.rest_pose import rest_rotation, support_margin
 
 def _quantise(parts: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
     """Parts as integer micrometres re-centred on their joint bounding box, and that centre."""
-    q = [np.round(p / _UNIT_M).astype(np.int64) for p in parts]
+    q = [np.round(p / UNIT_M).astype(np.int64) for p in parts]
     allq = np.concatenate(q)
     ctr = (allq.min(axis=0) + allq.max(axis=0)) // 2
     return [p - ctr for p in q], ctr
@@ -80,10 +79,10 @@ def _build_builtin(name: str, cache: bool = True) -> tuple[dict, list[np.ndarray
     parts = [p @ R2.T for p in parts]
     com = R2 @ com
     q, ctr = _quantise(parts)
-    com = com - ctr * _UNIT_M  # the parts were re-centred on their own box
+    com = com - ctr * UNIT_M  # the parts were re-centred on their own box
     allq = np.concatenate(q)
-    size = (allq.max(axis=0) - allq.min(axis=0)) * _UNIT_M
-    float_parts = [p * _UNIT_M for p in q]
+    size = (allq.max(axis=0) - allq.min(axis=0)) * UNIT_M
+    float_parts = [p * UNIT_M for p in q]
     entry = {
         "name": spec.name,
         "category": spec.category,
@@ -143,7 +142,7 @@ def _write_parts_file(path: Path, name: str, q: list[np.ndarray]) -> None:
     lines = [
         "{",
         f'"name": {json.dumps(name)},',
-        f'"unit_m": {_UNIT_M},',
+        f'"unit_m": {UNIT_M},',
         '"parts": [',
         ",\n".join(json.dumps(p.reshape(-1).tolist(), separators=(",", ":")) for p in q),
         "]",
@@ -197,18 +196,17 @@ def build_assets(
                 f"{entry['name']:>16s} {entry['category']:>6s} size {entry['size_m']} m "
                 f"mass {entry['mass_kg']:.3f} kg parts {entry['n_parts']}"
             )
-    keep = {e["file"] for e in entries} | {_INDEX_NAME}
+    keep = {e["file"] for e in entries} | {INDEX_NAME}
     for stale in out.glob("*.json"):
         if stale.name not in keep:
             stale.unlink()
     index = {
-        "format": _ASSET_FORMAT,
+        "format": ASSET_FORMAT,
         "generator": "python -m graspbench.objects build-assets",
         "coacd": COACD_PARAMS,
         "objects": entries,
     }
-    (out / _INDEX_NAME).write_text(json.dumps(index, indent=1) + "\n")
-    _reset_builtin_cache()
+    (out / INDEX_NAME).write_text(json.dumps(index, indent=1) + "\n")
     if verbose:
         print(f"{len(entries)} objects written to {out} in {time.perf_counter() - t0:.1f} s")
     return entries

@@ -44,21 +44,19 @@ def _cmd_scene(args) -> int:
     import numpy as np
 
     from graspbench.camera import RGBDRenderer
+    from graspbench.capture import observe
     from graspbench.render import depth_to_colour, overview, save_png, side_by_side
     from graspbench.scene import build_world
     from graspbench.suite import load_suite
-    from graspbench.trial import observe, trial_seeds
+    from graspbench.trial import trial_seeds
 
     suite = load_suite(args.suite)
     world = build_world(suite.scene, args.seed)
     renderer = RGBDRenderer(world.model, suite.scene.camera_spec(), suite.scene.camera_name)
-
-    class _Viewer:
-        inputs = frozenset({"rgb", "depth"})
-        needs_ground_truth = False
-
-    obs = observe(world, _Viewer(), renderer, noise_rng=trial_seeds(args.seed)[1], want_rgb=True)
-    renderer.close()
+    try:
+        obs = observe(world, renderer, noise_rng=trial_seeds(args.seed)[1], want_rgb=True)
+    finally:
+        renderer.close()
     img = side_by_side([obs.rgb, depth_to_colour(obs.depth), overview(world.model, world.data)],
                        labels=[f"{suite.name} seed {args.seed}: RGB", "depth", "overview"])
     if args.out:
@@ -92,7 +90,7 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_table(args) -> int:
-    from graspbench.report import category_table, detail_table, results_table
+    from graspbench.report import category_table, detail_table, results_table, unpaired_note
     from graspbench.results import load
 
     df = load(args.dir)
@@ -108,6 +106,8 @@ def _cmd_table(args) -> int:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text + ("\n" if not text.endswith("\n") else ""))
     print(text)
+    if note := unpaired_note(df):
+        print(note, file=sys.stderr)
     if args.plot:
         from graspbench.report import plot_summary
 
@@ -130,6 +130,8 @@ def _cmd_compare(args) -> int:
     print(f"{a}: {r['rate_a'] * 100:.1f}%  {b}: {r['rate_b'] * 100:.1f}%  on {r['n']} paired trials")
     print(f"only {a} succeeded: {r['b10']}   only {b} succeeded: {r['b01']}")
     print(f"exact McNemar p = {r['p_value']:.4g}")
+    if r["error_pairs"]:
+        print(f"left out {r['error_pairs']} trial(s) with a harness error on either side")
     return 0
 
 
@@ -144,18 +146,19 @@ def _cmd_render_trial(args) -> int:
     seed = trial_seed(args.seed, args.index)
     frames: dict[str, object] = {}
 
-    def hook(stage, world):
-        if stage == "approach" and world.last_observation is not None:
-            obs = world.last_observation
-            frames["observation"] = side_by_side([draw_grasp(obs.rgb, obs, world.last_target), depth_to_colour(obs.depth)],
-                                                 labels=["observation + grasp", "depth"])
+    def on_grasp(obs, target):  # the capture the policy saw, and the grasp about to be executed
+        frames["observation"] = side_by_side([draw_grasp(obs.rgb, obs, target), depth_to_colour(obs.depth)],
+                                             labels=["observation + grasp", "depth"])
+
+    def on_stage(stage, world):
         centre = world.data.site_xpos[world.model.site("workspace").id].copy()
         centre[2] += 0.15
         frames[stage] = overview(world.model, world.data, lookat=centre, distance=1.0, azimuth=150.0, elevation=-22.0)
 
     policy = load_policy(args.policy)
     recs = run_trial(suite.scene, suite.name, seed, policy, policy_label(args.policy),
-                     trial_id(suite.name, args.seed, args.index), suite.trial, stage_hook=hook)
+                     trial_id(suite.name, args.seed, args.index), suite.trial,
+                     on_stage=on_stage, on_grasp=on_grasp, always_rgb=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rec = recs[0]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graspbench.objects import MAX_PART_VERTICES, MAX_PARTS
+from graspbench.object_model import MAX_PART_VERTICES, MAX_PARTS
 
 _CACHE_VERSION = "graspbench-coacd-v1"
 COACD_MAX_FACES = 5000  # larger meshes are simplified to this many triangles before CoACD

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graspbench.objects import (
+from graspbench.object_model import (
     CATEGORIES,
     DEFAULT_DENSITY_KG_M3,
     GRIPPER_MAX_OPENING_M,

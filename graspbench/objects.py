@@ -29,81 +29,29 @@ import functools
 import json
 import sys
 from collections.abc import Iterable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from graspbench.errors import GraspbenchError
-from graspbench.resources import data_dir
-
-CATEGORIES: tuple[str, ...] = ("box", "bottle", "can", "cup", "tool", "toy", "other")
-
-DEFAULT_DENSITY_KG_M3 = 500.0  # density given to user meshes unless a suite or the CLI says otherwise (kg/m^3)
-GRIPPER_MAX_OPENING_M = 0.085  # widest parallel-jaw opening the library is sized for (m)
-MAX_PARTS = 12  # convex parts per object
-MAX_PART_VERTICES = 64  # vertices per convex part
-MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
-
-ASSETS_DIR = data_dir("assets") / "objects"
-_INDEX_NAME = "index.json"
-_ASSET_FORMAT = 1
-_UNIT_M = 1e-6  # stored vertex coordinates are integer micrometres
-
-
-class MeshError(GraspbenchError, ValueError):
-    """A mesh file that cannot become an object; the message names the file."""
-
-
-class GraspabilityWarning(UserWarning):
-    """An object the library loaded but a parallel-jaw gripper probably cannot pick."""
-
-
-class UnknownObjectError(GraspbenchError, KeyError):
-    """An object name that is not in the set; the message lists the valid names."""
-
-    def __str__(self) -> str:
-        return str(self.args[0]) if self.args else ""
-
-
-@dataclass(frozen=True, eq=False)
-class ObjectModel:
-    """One graspable object (object frame as in the module docstring).
-
-    ``parts`` are convex parts, each N_i x 3 float64 vertices (m, object frame, read-only).
-    ``mass_kg`` comes from an effective density times ``volume_m3`` (the volume of the original
-    watertight mesh); ``friction`` is the sliding friction coefficient; ``size_m`` the
-    axis-aligned extents of the parts (m). ``source`` is "builtin" or the mesh file's path.
-    Compared by identity (``eq=False``): the fields hold numpy arrays.
-    """
-
-    name: str
-    category: str
-    parts: tuple[np.ndarray, ...]
-    mass_kg: float
-    friction: float
-    size_m: tuple[float, float, float]
-    rgba: tuple[float, float, float, float]
-    source: str
-    volume_m3: float
-
-    @functools.cached_property
-    def part_volumes_m3(self) -> tuple[float, ...]:
-        """Volume of each convex part's hull (m^3): how the mass is shared among the parts."""
-        from graspbench.primitives import hull_volume
-
-        return tuple(hull_volume(p) for p in self.parts)
-
-    def __post_init__(self) -> None:
-        if self.category not in CATEGORIES:
-            raise ValueError(f"{self.name}: category {self.category!r} not in {CATEGORIES}")
-        if not self.parts:
-            raise ValueError(f"{self.name}: an object needs at least one convex part")
-
-
-# ----------------------------------------------------------------------------- built-in library
+from graspbench.object_model import (  # noqa: F401  (re-exported: the library's public names)
+    ASSET_FORMAT,
+    ASSETS_DIR,
+    CATEGORIES,
+    DEFAULT_DENSITY_KG_M3,
+    GRIPPER_MAX_OPENING_M,
+    INDEX_NAME,
+    MAX_PART_VERTICES,
+    MAX_PARTS,
+    MESH_SUFFIXES,
+    UNIT_M,
+    GraspabilityWarning,
+    MeshError,
+    ObjectModel,
+    UnknownObjectError,
+)
 
 _BUILTIN_CACHE: dict[str, ObjectModel] | None = None
+_BUILTIN_STAMP: list = [None]  # mtime of the index.json it was read from
 
 
 def _read_parts_file(path: Path) -> tuple[np.ndarray, ...]:
@@ -118,13 +66,13 @@ def _read_parts_file(path: Path) -> tuple[np.ndarray, ...]:
 
 
 def _load_builtin(assets_dir: Path) -> dict[str, ObjectModel]:
-    index_path = assets_dir / _INDEX_NAME
+    index_path = assets_dir / INDEX_NAME
     if not index_path.is_file():
         raise FileNotFoundError(
             f"{index_path} is missing; run `python -m graspbench.objects build-assets`"
         )
     index = json.loads(index_path.read_text())
-    if index.get("format") != _ASSET_FORMAT:
+    if index.get("format") != ASSET_FORMAT:
         raise ValueError(f"{index_path}: unsupported asset format {index.get('format')!r}")
     lib: dict[str, ObjectModel] = {}
     for e in index["objects"]:
@@ -143,17 +91,18 @@ def _load_builtin(assets_dir: Path) -> dict[str, ObjectModel]:
 
 
 def builtin_library() -> dict[str, ObjectModel]:
-    """The committed built-in objects by name (read once per process; never runs CoACD)."""
+    """The committed built-in objects by name (read once per process, again only when
+    ``index.json`` changes, e.g. after ``build-assets``; never runs CoACD)."""
     global _BUILTIN_CACHE
-    if _BUILTIN_CACHE is None:
+    index = ASSETS_DIR / INDEX_NAME
+    try:
+        stamp = index.stat().st_mtime_ns
+    except OSError:
+        stamp = None
+    if _BUILTIN_CACHE is None or _BUILTIN_STAMP[0] != stamp:
         _BUILTIN_CACHE = _load_builtin(ASSETS_DIR)
+        _BUILTIN_STAMP[0] = stamp
     return dict(_BUILTIN_CACHE)
-
-
-
-def _reset_builtin_cache() -> None:
-    global _BUILTIN_CACHE
-    _BUILTIN_CACHE = None
 
 
 # ----------------------------------------------------------------------------- object sets

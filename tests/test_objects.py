@@ -485,6 +485,7 @@ def test_too_small_object_is_rejected_at_load_with_its_file_and_size(tmp_path, c
     assert "speck.stl" in msg and "0.1 x 0.1 x 0.1 mm" in msg and "too small" in msg
 
 
+@pytest.mark.filterwarnings("ignore:.*stability margin")
 def test_light_object_is_rejected_for_its_mass_and_inertia(tmp_path, cache):
     import trimesh
 
@@ -503,6 +504,7 @@ def test_light_object_is_rejected_for_its_mass_and_inertia(tmp_path, cache):
     assert mesh_io._principal_inertia_per_density(v, f) == pytest.approx(0.01 * 0.02 * 0.03 * (0.01**2 + 0.02**2) / 12)
 
 
+@pytest.mark.filterwarnings("ignore:.*stability margin")
 def test_smallest_accepted_object_compiles_and_settles_in_a_scene(tmp_path, cache):
     import trimesh
 

@@ -1,0 +1,84 @@
+"""What an object is: :class:`ObjectModel`, the categories, the library's sizing constants and
+the errors of the object modules (units: metres, kilograms, m^3).
+
+A module of its own so that the object library (:mod:`graspbench.objects`), the mesh loaders
+(:mod:`graspbench.mesh_io`), the decomposition (:mod:`graspbench.decomposition`) and the asset
+build (:mod:`graspbench.asset_build`) share these without importing one another;
+:mod:`graspbench.objects` re-exports all of it.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from graspbench.errors import GraspbenchError
+from graspbench.resources import data_dir
+
+CATEGORIES: tuple[str, ...] = ("box", "bottle", "can", "cup", "tool", "toy", "other")
+
+DEFAULT_DENSITY_KG_M3 = 500.0  # density given to user meshes unless a suite or the CLI says otherwise (kg/m^3)
+GRIPPER_MAX_OPENING_M = 0.085  # widest parallel-jaw opening the library is sized for (m)
+MAX_PARTS = 12  # convex parts per object
+MAX_PART_VERTICES = 64  # vertices per convex part
+MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
+
+ASSETS_DIR = data_dir("assets") / "objects"  # the committed built-in library
+INDEX_NAME = "index.json"
+ASSET_FORMAT = 1
+UNIT_M = 1e-6  # stored vertex coordinates are integer micrometres
+
+
+class MeshError(GraspbenchError, ValueError):
+    """A mesh file that cannot become an object; the message names the file."""
+
+
+class GraspabilityWarning(UserWarning):
+    """An object the library loaded but a parallel-jaw gripper probably cannot pick."""
+
+
+class UnknownObjectError(GraspbenchError, KeyError):
+    """An object name that is not in the set; the message lists the valid names."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectModel:
+    """One graspable object (object frame as in the module docstring).
+
+    ``parts`` are convex parts, each N_i x 3 float64 vertices (m, object frame, read-only).
+    ``mass_kg`` comes from an effective density times ``volume_m3`` (the volume of the original
+    watertight mesh); ``friction`` is the sliding friction coefficient; ``size_m`` the
+    axis-aligned extents of the parts (m). ``source`` is "builtin" or the mesh file's path.
+    Compared by identity (``eq=False``): the fields hold numpy arrays.
+    """
+
+    name: str
+    category: str
+    parts: tuple[np.ndarray, ...]
+    mass_kg: float
+    friction: float
+    size_m: tuple[float, float, float]
+    rgba: tuple[float, float, float, float]
+    source: str
+    volume_m3: float
+
+    @functools.cached_property
+    def part_volumes_m3(self) -> tuple[float, ...]:
+        """Volume of each convex part's hull (m^3): how the mass is shared among the parts."""
+        from graspbench.primitives import hull_volume
+
+        return tuple(hull_volume(p) for p in self.parts)
+
+    def __post_init__(self) -> None:
+        if self.category not in CATEGORIES:
+            raise ValueError(f"{self.name}: category {self.category!r} not in {CATEGORIES}")
+        if not self.parts:
+            raise ValueError(f"{self.name}: an object needs at least one convex part")
+
+
+# ----------------------------------------------------------------------------- built-in library
