@@ -95,3 +95,30 @@ def test_installed_command_lists_suites_and_objects_and_runs_a_trial(installed):
           "--out", str(work / "run"), "--no-progress"], cwd=work, env=env)
     records = (work / "run" / "trials.jsonl").read_text().splitlines()
     assert len(records) == 1
+
+
+# import name of each declared dependency; None: used without an import, for the reason given
+IMPORT_NAMES = {
+    "mujoco": "mujoco", "mink": "mink", "trimesh": "trimesh", "coacd": "coacd",
+    "fast-simplification": "fast_simplification", "opencv-python-headless": "cv2", "numpy": "numpy",
+    "pandas": "pandas", "scipy": "scipy", "tqdm": "tqdm", "matplotlib": "matplotlib", "tomli": "tomli",
+    "daqp": None,  # the QP solver mink.solve_ik is asked for by name (solver="daqp")
+    "pyarrow": None,  # the engine pandas' to_parquet writes trials.parquet with
+}
+
+
+def test_every_declared_dependency_is_used():
+    import re
+    import tomllib
+
+    deps = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["dependencies"]
+    names = [re.split(r"[<>=!~; \[]", d, maxsplit=1)[0].strip().lower() for d in deps]
+    source = "\n".join(p.read_text() for p in (REPO / "graspbench").rglob("*.py"))
+    for name in names:
+        assert name in IMPORT_NAMES, f"{name}: declared in pyproject.toml but not known to this test"
+        module = IMPORT_NAMES[name]
+        if module is None:
+            continue
+        assert re.search(rf"^\s*(import|from) {module}\b", source, re.M), f"{name}: declared but never imported"
+    assert "daqp" in (REPO / "graspbench" / "motion.py").read_text()
+    assert "to_parquet" in source
