@@ -521,3 +521,18 @@ def test_smallest_accepted_object_compiles_and_settles_in_a_scene(tmp_path, cach
     w = world_from_placements(SceneSpec(), [(o, np.array([0.5, 0.0, side / 2 + 0.001]), np.array([1.0, 0, 0, 0]))])
     z = w.data.xpos[w.objects[0].body_id][2]
     assert z == pytest.approx(side / 2, abs=5e-4)
+
+
+def test_objects_command_names_a_too_small_mesh_in_one_line(tmp_path, cache):
+    import os
+
+    import trimesh
+
+    d = tmp_path / "tiny"
+    d.mkdir()
+    trimesh.creation.box(extents=(1e-4, 1e-4, 1e-4)).export(d / "speck.stl")
+    out = subprocess.run([sys.executable, "-m", "graspbench.cli", "objects", "--set", str(d)], capture_output=True,
+                         text=True, env=dict(os.environ), timeout=120)
+    assert out.returncode != 0
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "speck.stl" in lines[0] and "0.1 x 0.1 x 0.1 mm" in lines[0]
