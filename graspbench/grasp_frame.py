@@ -57,14 +57,13 @@ PoseGrasp -> GraspTarget
 
 from __future__ import annotations
 
-from graspbench.errors import GraspbenchError
-
 import math
 import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
+from graspbench.errors import GraspbenchError
 from graspbench.gripper import DEFAULT_GRIPPER
 from graspbench.observation import Observation, project
 from graspbench.params import TrialParams

@@ -27,8 +27,6 @@ several attempts under one trial_id and keep all of them.
 
 from __future__ import annotations
 
-from graspbench.errors import GraspbenchError
-
 import importlib.metadata
 import json
 import math
@@ -45,6 +43,7 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
+from graspbench.errors import GraspbenchError
 from graspbench.record import (  # noqa: F401  (HOLD_FIELDS, Tolerances: re-exported with the store)
     _FIELDS,
     _TYPES,

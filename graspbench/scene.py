@@ -34,6 +34,7 @@ from graspbench.errors import GraspbenchError
 from graspbench.gripper import (DEFAULT_GRIPPER, GripperSpec, add_gripper, add_gripper_actuators, add_pad_default,
                                 add_pad_pairs, finger_target_for_width)
 from graspbench.motion import IKSolver
+from graspbench.objects import DEFAULT_DENSITY_KG_M3
 from graspbench.params import AT_REST_SPEED_M_S, AT_REST_SPIN_RAD_S, WORKSPACE_MARGIN_M
 from graspbench.physics import TIMESTEP_S, configure, sig, soften
 from graspbench.robots import (ARM_CLASS, ArmSpec, add_arm, add_arm_actuators, add_arm_default, arm_model_spec,
@@ -49,6 +50,7 @@ LAYOUTS = ("scattered", "pile", "packed")
 # MuJoCo counts these and silently resets a diverged state: any of them means "unstable"
 DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                        mujoco.mjtWarning.mjWARN_BADQVEL)
+PACKED_SPACING_M = 0.003  # gap (m) "packed" and "pile" layouts keep between footprints
 CENTRE_MARGIN_M = 0.03  # object centres are laid out at least this far inside the workspace edge
 # a freshly settled scene is valid only when every object moves slower than these (m/s, rad/s)
 VALID_SPEED_M_S = 0.01
@@ -78,7 +80,7 @@ class SceneSpec:
     fixed_camera_offset: tuple[float, float, float] = (0.42, 0.0, 0.50)
     object_set: str = "builtin"  # or a folder of OBJ/STL/PLY/GLB meshes
     object_scale: float = 1.0  # metres per mesh unit of a user folder (0.001 for millimetres)
-    object_density_kg_m3: float = 500.0  # mass of user meshes = density x volume
+    object_density_kg_m3: float = DEFAULT_DENSITY_KG_M3  # mass of user meshes = density x volume
     categories: tuple[str, ...] | None = None
     object_names: tuple[str, ...] | None = None
     n_objects: tuple[int, int] = (1, 1)  # inclusive range, drawn per seed
@@ -404,7 +406,7 @@ def sample_layout(spec: SceneSpec, objects: list[ObjectModel], rng: np.random.Ge
             z = z_here + max(ob.size_m) + 0.01  # stacked: dropped one after another
         return out
     placed: list[tuple[np.ndarray, np.ndarray]] = []  # (centre xy, 4 x 2 footprint corners)
-    spacing = spec.min_spacing_m if spec.layout == "scattered" else 0.003
+    spacing = spec.min_spacing_m if spec.layout == "scattered" else PACKED_SPACING_M
     tumble = spec.orientation == "random" and spec.layout == "scattered"
     for ob in objects:
         for _ in range(300):
