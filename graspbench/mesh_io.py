@@ -33,6 +33,7 @@ from graspbench.object_model import (
     GraspabilityWarning,
     MeshError,
     ObjectModel,
+    ObjectSetError,
 )
 
 # Smallest object MuJoCo simulates stably at the scene's 2 ms step (every body's mass and
@@ -444,15 +445,15 @@ def load_object_set(
     """
     folder = Path(folder)
     if not folder.is_dir():
-        raise NotADirectoryError(f"{folder}: not a directory of mesh files")
+        raise ObjectSetError(f"{folder}: not a directory of mesh files")
     if not (np.isfinite(scale) and scale > 0):
-        raise ValueError(f"scale must be a positive number, got {scale}")
+        raise ObjectSetError(f"scale must be a positive number, got {scale}")
     if not density_kg_m3 > 0:
-        raise ValueError(f"density_kg_m3 must be positive, got {density_kg_m3}")
+        raise ObjectSetError(f"density_kg_m3 must be positive, got {density_kg_m3}")
     if not friction > 0:
-        raise ValueError(f"friction must be positive, got {friction}")
+        raise ObjectSetError(f"friction must be positive, got {friction}")
     if category not in CATEGORIES:
-        raise ValueError(f"category {category!r} is not one of {', '.join(CATEGORIES)}")
+        raise ObjectSetError(f"category {category!r} is not one of {', '.join(CATEGORIES)}")
     files = mesh_files(folder)
     if not files:
         raise MeshError(f"{folder}: no mesh files ({', '.join(MESH_SUFFIXES)})")

@@ -15,12 +15,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from graspbench.errors import GraspbenchError
+from graspbench.gripper import DEFAULT_GRIPPER
 from graspbench.resources import data_dir
 
 CATEGORIES: tuple[str, ...] = ("box", "bottle", "can", "cup", "tool", "toy", "other")
 
 DEFAULT_DENSITY_KG_M3 = 500.0  # density given to user meshes unless a suite or the CLI says otherwise (kg/m^3)
-GRIPPER_MAX_OPENING_M = 0.085  # widest parallel-jaw opening the library is sized for (m)
+GRIPPER_MAX_OPENING_M = DEFAULT_GRIPPER.stroke_m  # widest parallel-jaw opening the library is sized for (m)
 MAX_PARTS = 12  # convex parts per object
 MAX_PART_VERTICES = 64  # vertices per convex part
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
@@ -33,6 +34,10 @@ UNIT_M = 1e-6  # stored vertex coordinates are integer micrometres
 
 class MeshError(GraspbenchError, ValueError):
     """A mesh file that cannot become an object; the message names the file."""
+
+
+class ObjectSetError(GraspbenchError, ValueError):
+    """An object set that cannot be read: an unknown name or folder, a bad scale or density."""
 
 
 class GraspabilityWarning(UserWarning):

@@ -47,6 +47,7 @@ from graspbench.object_model import (  # noqa: F401  (re-exported: the library's
     GraspabilityWarning,
     MeshError,
     ObjectModel,
+    ObjectSetError,
     UnknownObjectError,
 )
 
@@ -125,7 +126,7 @@ def get_object_set(name_or_path: str, *, scale: float = 1.0, density_kg_m3: floa
         # cached per process: a run builds one scene per trial from the same folder
         stamp = tuple(sorted((f.name, f.stat().st_mtime_ns, f.stat().st_size) for f in path.iterdir() if f.is_file()))
         return _object_set_cached(str(path.resolve()), stamp, float(scale), float(density_kg_m3))
-    raise ValueError(f"unknown object set {name_or_path!r}: use 'builtin' or a directory of mesh files")
+    raise ObjectSetError(f"unknown object set {name_or_path!r}: use 'builtin' or a directory of mesh files")
 
 
 def select(

@@ -143,3 +143,13 @@ def test_policies_lists_each_ones_options(capsys):
     assert main(["policies"]) == 0
     out = capsys.readouterr().out
     assert "random" in out and "n_grasps" in out and "top-surface" in out
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["objects", "--set", "/no/such/folder"], "unknown object set"),
+    (["objects", "--set", ".", "--scale", "-1"], "scale must be a positive number"),
+])
+def test_objects_bad_set_is_one_line(argv, needle, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1 and err.startswith("graspbench objects:")

@@ -22,6 +22,7 @@ from graspbench.objects import (
     GraspabilityWarning,
     MeshError,
     ObjectModel,
+    ObjectSetError,
     builtin_library,
     get_object_set,
     objects_table,
@@ -414,15 +415,17 @@ def test_graspable_object_loads_without_warnings(tmp_path, cache):
 
 
 def test_load_object_set_argument_errors(tmp_path):
-    with pytest.raises(NotADirectoryError):
+    with pytest.raises(ObjectSetError, match="not a directory"):
         load_object_set(tmp_path / "missing")
     (tmp_path / "empty").mkdir()
     with pytest.raises(MeshError, match="no mesh files"):
         load_object_set(tmp_path / "empty")
-    with pytest.raises(ValueError, match="category"):
+    with pytest.raises(ObjectSetError, match="category"):
         load_object_set(tmp_path, category="furniture")
-    with pytest.raises(ValueError, match="scale"):
+    with pytest.raises(ObjectSetError, match="scale"):
         load_object_set(tmp_path, scale=-1.0)
+    with pytest.raises(ObjectSetError, match="unknown object set"):
+        get_object_set("no-such-set")
 
 
 # ----------------------------------------------------------------------------- sets, selection, table
