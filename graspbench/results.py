@@ -38,7 +38,7 @@ import warnings
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 import pandas as pd
@@ -356,6 +356,18 @@ def _git_state(repo_dir: Path) -> dict[str, Any]:
 # --------------------------------------------------------------------------- the store
 
 
+def _first_of_each_key(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows in order, keeping the first of each (trial_id, policy, attempt) key."""
+    seen: set[tuple] = set()
+    kept: list[dict[str, Any]] = []
+    for row in rows:
+        key = tuple(row[k] for k in KEY)
+        if key not in seen:
+            seen.add(key)
+            kept.append(row)
+    return kept
+
+
 class ResultStore:
     """Append-only store of trial records in ``out_dir`` (created if missing).
 
@@ -445,13 +457,7 @@ class ResultStore:
             _lock(fd)
             _truncate_torn_tail(fd)
             good, problems = self._scan()
-            seen: set[tuple] = set()
-            kept: list[dict[str, Any]] = []
-            for _, row in good:
-                key = tuple(row[k] for k in KEY)
-                if key not in seen:
-                    seen.add(key)
-                    kept.append(row)
+            kept = _first_of_each_key(row for _, row in good)
             duplicates = len(good) - len(kept)
             if not problems and not duplicates:
                 return RepairReport(self.path, len(kept))
@@ -607,11 +613,4 @@ def load(out_dir: str | os.PathLike[str], strict: bool = False) -> pd.DataFrame:
     if not good:
         what = "no complete record" if not problems else f"no valid record ({len(problems)} bad line(s))"
         raise NoResultsError(f"no results in {Path(out_dir)}: {TRIALS_FILE} holds {what}")
-    seen: set[tuple] = set()
-    kept: list[dict[str, Any]] = []
-    for _, row in good:
-        key = tuple(row[k] for k in KEY)
-        if key not in seen:
-            seen.add(key)
-            kept.append(row)
-    return _frame(kept)
+    return _frame(_first_of_each_key(row for _, row in good))
