@@ -76,14 +76,15 @@ def test_serial_run_isolates_a_trial_that_kills_its_worker_and_resume_completes(
     df = load(out)
     assert len(df) == 3
     dead = df[df["seed"] == dead_seed]
-    assert list(dead["failure"]) == ["error"]
-    assert "worker process died" in dead["detail"].iloc[0] and "exit code 3" in dead["detail"].iloc[0]
-    assert (df[df["seed"] != dead_seed]["failure"] != "error").all()
+    # os._exit inside predict: the policy's own failed attempt, not a harness error
+    assert list(dead["failure"]) == ["policy_error"]
+    assert "policy ended its worker process" in dead["detail"].iloc[0] and "exit code 3" in dead["detail"].iloc[0]
+    assert (df[df["seed"] != dead_seed]["failure"] != "policy_error").all()
     # --resume does not die on (or re-run) the recorded trial; it completes the longer run
     run("seed000-single", [spec], 4, seed=0, workers=1, out=out, resume=True, progress=False)
     df = load(out)
     assert len(df) == 4 and not df.duplicated(["trial_id", "policy"]).any()
-    assert list(df[df["seed"] == dead_seed]["failure"]) == ["error"]
+    assert list(df[df["seed"] == dead_seed]["failure"]) == ["policy_error"]
 
 
 def test_backend_yields_each_task_once_and_loads_before_running(tmp_path):

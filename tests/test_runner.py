@@ -180,8 +180,8 @@ def test_a_trial_that_kills_its_worker_is_recorded_and_the_run_goes_on(tmp_path,
     df = load(out)
     assert len(df) == 4 and not df.duplicated(["trial_id"]).any()
     dead = df[df["seed"] == victim]
-    assert list(dead["failure"]) == ["error"] and "worker process died" in dead["detail"].iloc[0]
-    assert (df[df["seed"] != victim]["failure"] != "error").all()
+    assert list(dead["failure"]) == ["policy_error"] and "policy ended its worker process" in dead["detail"].iloc[0]
+    assert (df[df["seed"] != victim]["failure"] != "policy_error").all()
 
 
 # ----------------------------------------------------------------------------- loading failures, before any trial
@@ -413,11 +413,14 @@ def test_an_unknown_policy_option_is_one_line_at_load(tmp_path, capsys):
 def test_a_run_of_nothing_but_harness_errors_exits_non_zero(tmp_path, capsys):
     from graspbench.cli import main
 
+    # the process dies while the harness (not the policy) is running: a harness error
     (tmp_path / "die.py").write_text(
-        "import os\nfrom graspbench.policies.random_policy import RandomPolicy\n"
-        "class Die(RandomPolicy):\n    def predict(self, observation):\n        os._exit(9)\n")
+        "import os, threading\nfrom graspbench.policies.random_policy import RandomPolicy\n"
+        "class Die(RandomPolicy):\n    def predict(self, observation):\n"
+        "        threading.Timer(0.02, os._exit, (9,)).start()\n        return super().predict(observation)\n")
     out = tmp_path / "run"
     assert main(["run", "--suite", "seed000-single", "--policy", f"{tmp_path / 'die.py'}:Die", "--trials", "1",
                  "--workers", "1", "--out", str(out), "--no-progress"]) == 1
     assert "harness error" in capsys.readouterr().err
-    assert list(load(out)["failure"]) == ["error"]
+    df = load(out)
+    assert list(df["failure"]) == ["error"] and "outside the policy's code" in df["detail"].iloc[0]

@@ -5,7 +5,8 @@ the parent by a pipe. The parent knows which task each worker holds and until wh
 end exactly one trial: a trial past its wall-clock limit has its worker killed (SIGKILL) and
 replaced, and is reported as ``timeout``; a worker that dies during a trial (``os._exit``, a
 segfault, the OOM killer) has that trial re-run alone, on an otherwise idle pool, and a second
-death is reported as ``error`` naming the exit code. ``workers=1`` runs the same way, in one
+death is reported naming the exit code: as ``policy_error`` when it came inside the policy's own
+``reset`` or ``predict`` (a flag in memory shared with the parent says so), else as ``error``. ``workers=1`` runs the same way, in one
 worker process, so a serial run is isolated exactly as a parallel one.
 
 A worker goes through three phases, each with its own limit (seconds):
@@ -60,11 +61,12 @@ def _watch_parent(parent_pid: int) -> None:
             os._exit(1)
 
 
-def _worker_main(conn, parent_pid: int) -> None:
+def _worker_main(conn, parent_pid: int, in_policy) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
     from graspbench.backends import worker
 
+    worker.watch_policy_calls(in_policy)
     worker.setup_process()
     worker.warm_up()
     conn.send(("ready",))
@@ -106,7 +108,8 @@ class _Worker:
         parent_conn, child_conn = ctx.Pipe(duplex=True)
         # not daemonic, so a policy may start processes of its own (data loaders, ...); the backend
         # ends its workers in close(), and a worker whose parent is gone ends itself
-        self.proc = ctx.Process(target=_worker_main, args=(child_conn, os.getpid()), daemon=False,
+        self.in_policy = ctx.Value("b", 0, lock=False)  # 1 while the worker runs policy code
+        self.proc = ctx.Process(target=_worker_main, args=(child_conn, os.getpid(), self.in_policy), daemon=False,
                                 name=f"graspbench-worker-{index}")
         self.proc.start()
         child_conn.close()
@@ -305,6 +308,7 @@ class LocalBackend(Backend):
         if w.dead():
             w.proc.join(EXIT_GRACE_S)
             code = w.proc.exitcode
+            in_policy = bool(w.in_policy.value)
             self._drop(w)
             if task is None:
                 return
@@ -312,9 +316,14 @@ class LocalBackend(Backend):
                 retried.add(task)
                 retry.append(task)
                 return
+            if in_policy:  # the policy's own reset or predict ended its process: its failed attempt
+                yield task, Outcome.failed(
+                    Failure.POLICY_ERROR, f"the policy ended its worker process ({describe_exit(code)}) inside "
+                                          f"its own code, again when re-run alone", now - w.t_task)
+                return
             yield task, Outcome.failed(
-                Failure.ERROR, f"the worker process died during this trial ({describe_exit(code)}: os._exit, "
-                               f"a crash or out of memory), again when re-run alone", now - w.t_task)
+                Failure.ERROR, f"the worker process died during this trial ({describe_exit(code)}: a crash "
+                               f"or out of memory outside the policy's code), again when re-run alone", now - w.t_task)
         elif task is not None and now >= w.deadline:
             phase, limit = w.phase, w.limit_s
             self._drop(w)

@@ -39,13 +39,55 @@ def describe_load_error(spec: PolicySpec, exc: BaseException) -> str:
     return f"policy {str(spec)!r} failed to load: {type(exc).__name__}: {exc}"
 
 
+class _Flag:
+    """Stand-in for the shared flag when no backend watches this process."""
+
+    value = 0
+
+
+#: Set to 1 while this process runs the policy's own code (its ``reset`` or ``predict``), so a
+#: backend that sees the process die can tell a policy that killed it from a harness failure.
+#: A backend replaces it with a value in memory shared with the parent (``watch_policy_calls``).
+IN_POLICY = _Flag()
+
+
+def watch_policy_calls(flag) -> None:
+    """Make ``flag.value`` (e.g. a ``multiprocessing.Value``) say when policy code is running."""
+    global IN_POLICY
+    IN_POLICY = flag
+
+
+class _Watched:
+    """A policy whose ``reset`` and ``predict`` raise ``IN_POLICY`` while they run."""
+
+    def __init__(self, policy) -> None:
+        self._policy = policy
+
+    def __getattr__(self, name):
+        return getattr(self._policy, name)
+
+    def reset(self, seed: int) -> None:
+        IN_POLICY.value = 1
+        try:
+            return self._policy.reset(seed)
+        finally:
+            IN_POLICY.value = 0
+
+    def predict(self, obs):
+        IN_POLICY.value = 1
+        try:
+            return self._policy.predict(obs)
+        finally:
+            IN_POLICY.value = 0
+
+
 def load_policy(spec: PolicySpec):
     """The cached instance of ``spec`` (built on first use); raises what loading raises."""
     from graspbench.policies.registry import load_policy as build
 
     key = ("policy", spec)
     if key not in _CACHE:
-        _CACHE[key] = build(spec)
+        _CACHE[key] = _Watched(build(spec))
     return _CACHE[key]
 
 
