@@ -1,4 +1,4 @@
-"""The ``graspbench`` command line: objects, suites, policies, scene, run, table, compare, render-trial.
+"""The ``graspbench`` command line: objects, suites, policies, scene, run, table, compare, render-trial, dataset.
 
 ``graspbench run`` takes each policy as ``--policy NAME[:key=value,...]``: a built-in or plugin
 name, or ``path/to/file.py:Class``, optionally followed by constructor options
@@ -246,6 +246,33 @@ def _cmd_render_trial(args) -> int:
     return 0
 
 
+def _cmd_dataset(args) -> int:
+    from graspbench.dataset import SPLITS, Dataset
+    from graspbench.dataset_formats import export_dataset, import_dataset, parse_split
+
+    if args.dataset_command == "info":
+        info = Dataset(args.dir).info()
+        if args.json:
+            print(json.dumps(info, indent=2))
+            return 0
+        print(f"{info['name']} ({info['path']}): {info['shards']} shard(s)")
+        print(f"{'split':<6} {'objects':>8} {'scenes':>8} {'images':>8} {'positives':>10} {'negatives':>10}")
+        for s in (*SPLITS, "total"):
+            c = info["total"] if s == "total" else info["splits"][s]
+            objects = sum(v["objects"] for v in info["splits"].values()) if s == "total" else c["objects"]
+            print(f"{s:<6} {objects:>8} {c['scenes']:>8} {c['images']:>8} {c['positives']:>10} {c['negatives']:>10}")
+        return 0
+    if args.dataset_command == "import":
+        summary = import_dataset(args.format, args.src, args.dir, split=parse_split(args.split))
+    else:
+        if args.point_clouds and args.format != "cornell":
+            raise UsageError("--point-clouds is for --format cornell (Jacquard has depth images only)")
+        summary = export_dataset(args.format, args.dir, args.dst,
+                                 **({"point_clouds": True} if args.point_clouds else {}))
+    print(json.dumps(summary))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from graspbench.objects import DEFAULT_DENSITY_KG_M3
 
@@ -314,6 +341,23 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--index", type=int, default=0, help="trial index within the run")
     s.add_argument("--out", required=True, help="folder for the PNGs")
     s.set_defaults(func=_cmd_render_trial)
+
+    s = sub.add_parser("dataset", help="grasp datasets: info, import/export of Cornell and Jacquard folders")
+    dsub = s.add_subparsers(dest="dataset_command", required=True)
+    d = dsub.add_parser("info", help="scene, image, positive and negative counts per split")
+    d.add_argument("dir")
+    d.add_argument("--json", action="store_true")
+    d = dsub.add_parser("import", help="a Cornell or Jacquard folder into a new dataset folder")
+    d.add_argument("--format", required=True, choices=["cornell", "jacquard"])
+    d.add_argument("--split", default="0.8,0.1,0.1", help="object-wise train,val,test fractions")
+    d.add_argument("src")
+    d.add_argument("dir")
+    d = dsub.add_parser("export", help="a dataset folder as a Cornell or Jacquard folder")
+    d.add_argument("--format", required=True, choices=["cornell", "jacquard"])
+    d.add_argument("--point-clouds", action="store_true", help="Cornell: also write pcdNNNN.txt point clouds")
+    d.add_argument("dir")
+    d.add_argument("dst")
+    s.set_defaults(func=_cmd_dataset)
     return p
 
 
