@@ -154,6 +154,11 @@ def as_grasp_array(grasps: Any) -> np.ndarray:
         for g in grasps:
             get = g.get if isinstance(g, Mapping) else (lambda k, default=None, g=g: getattr(g, k, default))
             opening = get("opening", None)
+            missing = [k for k, val in (("u", get("u")), ("v", get("v")), ("angle", get("angle")), ("jaw", get("jaw")),
+                                        ("opening", get("width_px") if opening is None else opening),
+                                        ("outcome", get("outcome"))) if val is None]
+            if missing:
+                raise DatasetError(f"a grasp label has no {', '.join(missing)}")
             rows.append([get("u"), get("v"), get("angle"), get("width_px") if opening is None else opening,
                          get("jaw"), float(bool(get("outcome")))])
         arr = np.asarray(rows, dtype=float).reshape(-1, 6)
@@ -418,6 +423,11 @@ class DatasetWriter:
         m.seeds = new.seeds if new.seeds is not None else m.seeds
         m.source = new.source or m.source
         m.metadata.update(new.metadata)
+
+    @property
+    def seeds(self) -> frozenset[int]:
+        """Seeds of the scenes written so far (complete shards and the open one)."""
+        return frozenset(self._seeds)
 
     def __contains__(self, seed: int) -> bool:
         return int(seed) in self._seeds

@@ -45,6 +45,8 @@ Both exports also write ``graspbench-export.json`` (scene stem -> seed, objects,
 T_world_camera), ignored by other tools; an import that finds it restores those, so
 graspbench -> Cornell/Jacquard -> graspbench keeps the object-wise split and the camera.
 
+A failed import (a malformed file) removes what it wrote to the destination.
+
 Pixel coordinates are used as they are: pixel centres at integer (u, v) in every format.
 Imported scenes get seeds 0, 1, ... in sorted file order; their objects are split
 object-wise by ``split`` fractions (train, val, test), ordered by a hash of the name.
@@ -56,6 +58,7 @@ import hashlib
 import json
 import math
 import re
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -364,7 +367,9 @@ def _import(fmt: str, entries: list[dict[str, Any]], src: Path, dst: Path, fract
              for e in entries]
     if None in seeds or len(set(seeds)) != len(seeds):
         seeds = list(range(len(entries)))
-    with _new_writer(dst, name or f"{fmt}-import", fmt, split, src, scenes_per_shard) as w:
+    created = not dst.exists()
+    w = _new_writer(dst, name or f"{fmt}-import", fmt, split, src, scenes_per_shard)
+    try:
         for seed, e in zip(seeds, entries):
             rgb, depth, grasps, K_file, skipped = load(e)
             m = manifest.get(e["stem"]) or {}
@@ -375,6 +380,15 @@ def _import(fmt: str, entries: list[dict[str, Any]], src: Path, dst: Path, fract
             summary["positives"] += int(np.sum(grasps[:, 5] == 1))
             summary["negatives"] += int(np.sum(grasps[:, 5] == 0))
             summary["skipped_rectangles"] += skipped
+        w.close()
+    except BaseException:  # a failed import leaves no half dataset behind
+        w._release()
+        if created:
+            shutil.rmtree(dst, ignore_errors=True)
+        else:  # it was an empty folder: empty it again
+            for p in dst.iterdir():
+                shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink()
+        raise
     summary["objects"] = {s: len(split[s]) for s in SPLITS}
     return summary
 

@@ -3,7 +3,7 @@ Jacquard import and export (on small folders written here)."""
 
 import json
 import math
-import shutil
+import os
 
 import cv2
 import numpy as np
@@ -267,7 +267,8 @@ def test_malformed_cornell_files_are_named(cornell, tmp_path, case, needle):
     else:
         (d / "pcd0101d.tiff").unlink()
     with pytest.raises(MalformedFileError, match=needle):
-        import_cornell(cornell, tmp_path / "ds")
+        import_cornell(cornell, tmp_path / "ds", scenes_per_shard=1)
+    assert not (tmp_path / "ds").exists()  # a failed import leaves no half dataset
 
 
 def test_malformed_jacquard_files_are_named_in_one_cli_line(jacquard, tmp_path, capsys):
@@ -276,7 +277,7 @@ def test_malformed_jacquard_files_are_named_in_one_cli_line(jacquard, tmp_path, 
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "1_objA_grasps.txt line 1: expected 'x;y;theta_deg;w;h'" in err
     assert issubclass(MalformedFileError, GraspbenchError)
-    shutil.rmtree(tmp_path / "ds", ignore_errors=True)
+    assert not (tmp_path / "ds").exists()
     (jacquard / "objA" / "1_objA_grasps.txt").write_text("40;30;135;12;6\n")
     (jacquard / "objB" / "0_objB_RGB.png").unlink()
     with pytest.raises(MalformedFileError, match=r"missing image .*0_objB_RGB\.png"):
@@ -320,7 +321,7 @@ def test_writer_is_atomic_and_resumes(tmp_path):
         _add(w, seed, [f"o{seed}"], split="train")
     w._lock.close()  # the writer dies: its third scene sits in an unfinished shard
     shards = root / "shards"
-    assert sorted(p.name for p in shards.iterdir()) == [".tmp-shard-00001-" + str(__import__("os").getpid()), "shard-00000"]
+    assert sorted(p.name for p in shards.iterdir()) == [f".tmp-shard-00001-{os.getpid()}", "shard-00000"]
     junk = shards / ".tmp-shard-00007-1"
     (junk / "rgb").mkdir(parents=True)
     (junk / "rgb" / "9.png").write_bytes(b"half a png")
