@@ -267,8 +267,10 @@ def _cmd_dataset(args) -> int:
     else:
         if args.point_clouds and args.format != "cornell":
             raise UsageError("--point-clouds is for --format cornell (Jacquard has depth images only)")
-        summary = export_dataset(args.format, args.dir, args.dst,
-                                 **({"point_clouds": True} if args.point_clouds else {}))
+        if args.size is not None and args.format != "jacquard":
+            raise UsageError("--size is for --format jacquard")
+        kw = {"point_clouds": True} if args.point_clouds else {"size": args.size} if args.size else {}
+        summary = export_dataset(args.format, args.dir, args.dst, **kw)
     print(json.dumps(summary))
     return 0
 
@@ -355,6 +357,8 @@ def build_parser() -> argparse.ArgumentParser:
     d = dsub.add_parser("export", help="a dataset folder as a Cornell or Jacquard folder")
     d.add_argument("--format", required=True, choices=["cornell", "jacquard"])
     d.add_argument("--point-clouds", action="store_true", help="Cornell: also write pcdNNNN.txt point clouds")
+    d.add_argument("--size", type=_int_at_least(1), default=None, metavar="PX",
+                   help="Jacquard: scale and pad every image to PX x PX (Jacquard's is 1024)")
     d.add_argument("dir")
     d.add_argument("dst")
     s.set_defaults(func=_cmd_dataset)

@@ -36,8 +36,9 @@ Jacquard (per-object folders ``OBJECT/I_OBJECT_RGB.png``, ``I_OBJECT_perfect_dep
   stores no negatives). The object name is the folder's name. The import reads the perfect
   depth, else the stereo depth (``depth="stereo"`` prefers the stereo one). The reference states
   Jacquard coordinates are in a 1024x1024 image: the import takes any size and the export
-  writes each image at its stored size without resampling (the geometry stays exact), so a
-  consumer that assumes 1024x1024 needs data generated at that size. Export writes positives
+  writes each image at its stored size without resampling (the geometry stays exact), or, with
+  ``size=1024`` (``--size 1024``), scales and centre-pads every image to 1024x1024, moving the
+  grasps and K with it (``resample_square``). Export writes positives
   only (negatives are counted as dropped); a scene with several objects goes to a folder named
   by its objects joined with "+".
 
@@ -59,12 +60,13 @@ import json
 import math
 import re
 import shutil
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from graspbench.dataset import SPLITS, Dataset, DatasetError, DatasetMeta, DatasetWriter, wrap_angle
+from graspbench.dataset import SPLITS, Dataset, DatasetError, DatasetMeta, DatasetWriter, Scene, wrap_angle
 
 FORMATS = ("cornell", "jacquard")
 EXPORT_MANIFEST = "graspbench-export.json"
@@ -514,15 +516,51 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._+-]", "_", name) or "_"
 
 
-def export_jacquard(src: str | Path, dst: str | Path) -> dict[str, Any]:
-    """A graspbench dataset as a Jacquard folder (see the module docstring); positives only."""
+def resample_square(sc: Scene, size: int) -> Scene:
+    """The scene scaled so its longer side is ``size`` px and padded (centred, RGB 0, depth 0 =
+    no reading) to size x size: RGB bilinear (area when shrinking), depth nearest; K and the
+    grasps follow (pixel centres map as u' = sx (u + 0.5) - 0.5 + pad; each rectangle's corners
+    are mapped and the rectangle re-read from them)."""
+    import cv2
+
+    if size < 1:
+        raise DatasetError(f"the image size must be >= 1 px, got {size}")
+    h, w = sc.depth.shape
+    scale = size / max(h, w)
+    nw, nh = max(1, round(w * scale)), max(1, round(h * scale))
+    sx, sy = nw / w, nh / h
+    px, py = (size - nw) // 2, (size - nh) // 2
+    rgb = np.zeros((size, size, 3), np.uint8)
+    depth = np.zeros((size, size), np.float32)
+    rgb[py:py + nh, px:px + nw] = cv2.resize(sc.rgb, (nw, nh), interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
+    depth[py:py + nh, px:px + nw] = cv2.resize(sc.depth, (nw, nh), interpolation=cv2.INTER_NEAREST)
+
+    def warp(p):
+        return np.column_stack([sx * (p[:, 0] + 0.5) - 0.5 + px, sy * (p[:, 1] + 0.5) - 0.5 + py])
+
+    grasps = np.array([[*rectangle_from_corners(warp(corners_from_rectangle(*g[:5]))), g[5]] for g in sc.grasps]
+                      ).reshape(-1, 6)
+    K = sc.K.copy()
+    K[0, 0], K[0, 2] = sx * K[0, 0], sx * (K[0, 2] + 0.5) - 0.5 + px
+    K[1, 1], K[1, 2] = sy * K[1, 1], sy * (K[1, 2] + 0.5) - 0.5 + py
+    return replace(sc, rgb=rgb, depth=depth, K=K, grasps=grasps)
+
+
+def export_jacquard(src: str | Path, dst: str | Path, size: int | None = None) -> dict[str, Any]:
+    """A graspbench dataset as a Jacquard folder (see the module docstring); positives only.
+    ``size`` (e.g. 1024, Jacquard's image size) resamples every scene to size x size
+    (``resample_square``); by default images keep their stored size."""
     ds, dst = Dataset(src), Path(dst)
+    if size is not None and size < 1:
+        raise DatasetError(f"the image size must be >= 1 px, got {size}")
     _prepare_dst(dst)
     summary = {"format": "jacquard", "scenes": 0, "positives": 0, "dropped_negatives": 0}
     used: set[str] = set()
     counters: dict[str, int] = {}
     manifest = {}
     for sc in ds.scenes():
+        if size is not None:
+            sc = resample_square(sc, size)
         folder_name = _safe("+".join(sorted(sc.objects)) or "scene")
         m = re.fullmatch(r"(\d+)_(.+)", sc.source or "")
         stem = sc.source if m and m.group(2) == folder_name and f"{folder_name}/{sc.source}" not in used else None

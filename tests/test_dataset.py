@@ -393,3 +393,25 @@ def test_cli_dataset_info_import_export(cornell, tmp_path, capsys):
     assert err.count("\n") == 1 and "damaged shard" in err and "shard-00000" in err
     with pytest.raises(DamagedShardError):
         Dataset(ds)
+
+
+def test_jacquard_export_at_its_image_size(cornell, tmp_path, capsys):
+    import_cornell(cornell, tmp_path / "ds")
+    assert main(["dataset", "export", "--format", "jacquard", "--size", "128", str(tmp_path / "ds"),
+                 str(tmp_path / "jq")]) == 0
+    capsys.readouterr()
+    d = tmp_path / "jq" / "pcd0200"
+    rgb = cv2.imread(str(d / "0_pcd0200_RGB.png"))
+    depth = cv2.imread(str(d / "0_pcd0200_perfect_depth.tiff"), cv2.IMREAD_UNCHANGED)
+    assert rgb.shape == (128, 128, 3) and depth.shape == (128, 128)
+    # 64x48 -> x2 -> 128x96, padded by 16 rows above and below; pixel centres: u' = 2 (u + 0.5) - 0.5
+    src = _scene_by_source(Dataset(tmp_path / "ds"), "pcd0200")
+    np.testing.assert_array_equal(depth[16:112:2, 0::2], src.depth)
+    assert np.all(depth[:16] == 0) and np.all(depth[112:] == 0)
+    got = [tuple(float(t) for t in ln.split(";")) for ln in (d / "0_pcd0200_grasps.txt").read_text().splitlines()]
+    assert np.allclose(got, [(90.5, 62.5, 0.0, 20.0, 12.0)])  # R2: centre (45, 23), opening 10, jaw 6
+    K = json.loads((tmp_path / "jq" / "graspbench-export.json").read_text())["scenes"]["0_pcd0200"]["K"]
+    np.testing.assert_allclose(np.reshape(K, (3, 3)), [[100, 0, 63.5], [0, 104, 63.5], [0, 0, 1]], atol=2e-3)
+    assert main(["dataset", "export", "--format", "cornell", "--size", "128", str(tmp_path / "ds"),
+                 str(tmp_path / "c2")]) == 2
+    assert "--size is for --format jacquard" in capsys.readouterr().err
