@@ -146,22 +146,29 @@ def as_grasp_array(grasps: Any) -> np.ndarray:
 
     Accepts an (N, 6) array-like, or a sequence of mappings / objects with those fields
     (``width_px`` is accepted for ``opening``; ``outcome`` may be a bool)."""
-    if isinstance(grasps, np.ndarray) or (isinstance(grasps, Sequence) and grasps and
-                                          isinstance(grasps[0], (list, tuple, np.ndarray))):
-        arr = np.asarray(grasps, dtype=float).reshape(-1, 6) if len(grasps) else np.zeros((0, 6))
-    else:
+    items = grasps if isinstance(grasps, np.ndarray) else list(grasps)
+    if len(items) and not isinstance(items, np.ndarray) and not isinstance(items[0], (list, tuple, np.ndarray)):
         rows = []
-        for g in grasps:
-            get = g.get if isinstance(g, Mapping) else (lambda k, default=None, g=g: getattr(g, k, default))
-            opening = get("opening", None)
-            missing = [k for k, val in (("u", get("u")), ("v", get("v")), ("angle", get("angle")), ("jaw", get("jaw")),
-                                        ("opening", get("width_px") if opening is None else opening),
-                                        ("outcome", get("outcome"))) if val is None]
+        for g in items:
+            def get(key, g=g):
+                return g.get(key) if isinstance(g, Mapping) else getattr(g, key, None)
+            row = {k: get(k) for k in ("u", "v", "angle", "opening", "jaw", "outcome")}
+            if row["opening"] is None:
+                row["opening"] = get("width_px")
+            missing = [k for k, val in row.items() if val is None]
             if missing:
                 raise DatasetError(f"a grasp label has no {', '.join(missing)}")
-            rows.append([get("u"), get("v"), get("angle"), get("width_px") if opening is None else opening,
-                         get("jaw"), float(bool(get("outcome")))])
-        arr = np.asarray(rows, dtype=float).reshape(-1, 6)
+            row["outcome"] = float(bool(row["outcome"]))
+            rows.append([row[k] for k in GRASP_COLUMNS])
+        items = rows
+    try:
+        arr = np.array(items, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise DatasetError(f"grasp labels are not numbers ({exc})") from None
+    if arr.size == 0:
+        arr = np.zeros((0, 6))
+    if arr.ndim != 2 or arr.shape[1] != 6:
+        raise DatasetError(f"grasp labels must be (N, 6) [{', '.join(GRASP_COLUMNS)}], got shape {arr.shape}")
     arr = arr.copy()
     if not np.all(np.isfinite(arr)):
         raise DatasetError("a grasp label holds a non-finite number")
@@ -374,6 +381,9 @@ class DatasetWriter:
         new = meta if isinstance(meta, DatasetMeta) or meta is None else DatasetMeta.from_dict(meta)
         if self.root.exists() and not self.root.is_dir():
             raise DatasetError(f"{self.root} is a file, not a dataset folder")
+        if self.root.is_dir() and not (self.root / "dataset.json").exists() and (
+                any(p.name not in ("shards", ".lock") for p in self.root.iterdir()) or _shard_dirs(self.root)):
+            raise DatasetError(f"{self.root} is not empty and holds no dataset.json: not writing a dataset into it")
         (self.root / "shards").mkdir(parents=True, exist_ok=True)
         self._lock = open(self.root / ".lock", "a")
         try:
@@ -396,8 +406,6 @@ class DatasetWriter:
             if new is not None:
                 self._merge(new)
         else:
-            if any(p for p in self.root.iterdir() if p.name not in ("shards", ".lock")) or _shard_dirs(self.root):
-                raise DatasetError(f"{self.root} is not empty and holds no dataset.json: not writing a dataset into it")
             self.meta = new or DatasetMeta()
         self._assigned = self.meta.object_splits()
         self._shards = [_Shard(p) for _, p in _shard_dirs(self.root)]

@@ -363,11 +363,10 @@ def _import(fmt: str, entries: list[dict[str, Any]], src: Path, dst: Path, fract
             for o in e["objects"]:
                 fixed[o] = m["split"]
     for s in SPLITS:
-        split[s] = sorted(o for o in split[s] if o not in fixed) + sorted(o for o, t in fixed.items() if t == s)
+        split[s] = sorted({o for o in split[s] if o not in fixed} | {o for o, t in fixed.items() if t == s})
     summary = {"format": fmt, "scenes": 0, "positives": 0, "negatives": 0, "skipped_rectangles": 0}
-    seeds = [int(manifest[e["stem"]]["seed"]) if e["stem"] in manifest and "seed" in manifest[e["stem"]] else None
-             for e in entries]
-    if None in seeds or len(set(seeds)) != len(seeds):
+    seeds = [(manifest.get(e["stem"]) or {}).get("seed") for e in entries]
+    if not all(isinstance(x, int) and x >= 0 for x in seeds) or len(set(seeds)) != len(seeds):
         seeds = list(range(len(entries)))
     created = not dst.exists()
     w = _new_writer(dst, name or f"{fmt}-import", fmt, split, src, scenes_per_shard)

@@ -415,3 +415,25 @@ def test_jacquard_export_at_its_image_size(cornell, tmp_path, capsys):
     assert main(["dataset", "export", "--format", "cornell", "--size", "128", str(tmp_path / "ds"),
                  str(tmp_path / "c2")]) == 2
     assert "--size is for --format jacquard" in capsys.readouterr().err
+
+
+def test_writer_checks_its_input(tmp_path):
+    with DatasetWriter(tmp_path / "ds", {"name": "toy"}) as w:
+        with pytest.raises(DatasetError, match="depth is"):
+            w.add_scene(_rgb(0), np.zeros((H, W + 1)), K_TRUE, None, [], ["a"], seed=0, split="train")
+        with pytest.raises(DatasetError, match="must be \\(N, 6\\)"):
+            w.add_scene(_rgb(0), _depth(0), K_TRUE, None, [[1, 2, 3, 4, 5]], ["a"], seed=0, split="train")
+        with pytest.raises(DatasetError, match="has no jaw"):
+            w.add_scene(_rgb(0), _depth(0), K_TRUE, None, [{"u": 1, "v": 2, "angle": 0, "width_px": 9, "outcome": 1}],
+                        ["a"], seed=0, split="train")
+        labels = [{"u": 1, "v": 2, "angle": math.pi, "width_px": 9, "jaw": 4, "outcome": True}]
+        w.add_scene(_rgb(0), _depth(0), K_TRUE, None, labels, ["a"], seed=0, split="train")
+        assert w.seeds == {0}
+    sc = Dataset(tmp_path / "ds")[0]
+    np.testing.assert_allclose(sc.grasps, [[1, 2, 0, 9, 4, 1]], atol=1e-12)
+    assert np.isnan(sc.T_world_camera).all()
+    with pytest.raises(DatasetError, match="not empty and holds no dataset.json"):
+        (tmp_path / "other").mkdir()
+        (tmp_path / "other" / "x.txt").write_text("x")
+        DatasetWriter(tmp_path / "other", {"name": "toy"})
+    assert [p.name for p in (tmp_path / "other").iterdir()] == ["x.txt"]  # nothing written into it
