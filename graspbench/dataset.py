@@ -38,6 +38,20 @@ Shards are immutable once complete. ``DatasetWriter`` builds a shard in
 writer leaves whole shards only; reopening a folder deletes leftover temporary folders and
 continues after the last complete shard. One writer at a time (an advisory lock on
 ``DIR/.lock``, released by the OS if the writer dies).
+
+A generator writes (and, run again, resumes) like this::
+
+    meta = DatasetMeta(name="sim-v1", split={"train": [...], "val": [...], "test": [...]},
+                       suite="seed000-single", seeds={"base": 0, "count": 1000})
+    with DatasetWriter(out, meta) as w:
+        for seed in scene_seeds:
+            if seed in w:
+                continue  # already in a complete shard
+            w.add_scene(rgb, depth_m, K, T_world_camera, grasps, objects, seed=seed, split="train")
+
+``grasps`` is an (N, 6) array [u, v, angle, opening, jaw, outcome] or a list of mappings with
+those keys. ``Dataset(out)`` reads: ``len``, iteration (``Scene``: seed, split, objects, K,
+T_world_camera, grasps, rgb, depth, source), ``scenes(split)``, ``split(name)``, ``info()``.
 """
 
 from __future__ import annotations
@@ -347,14 +361,17 @@ class Dataset:
         return list(self.scenes(name))
 
     def info(self) -> dict[str, Any]:
-        """Scene, image, positive and negative counts per split and in total (recounted from the
-        shards; also checks the object-wise split)."""
+        """Scene, image, positive and negative counts per split and in total, and the number of
+        distinct objects in each split's scenes (recounted from the shards; also checks the
+        object-wise split)."""
         _check_splits(self.meta, self._shards)
         counts = _count(self._shards)
         total = {k: sum(c[k] for c in counts.values()) for k in ("scenes", "images", "positives", "negatives")}
-        objects = {s: 0 for s in SPLITS}
-        for s, names in self.meta.split.items():
-            objects[s] = len(names)
+        seen: dict[str, set[str]] = {s: set() for s in SPLITS}
+        for sh in self._shards:
+            for r in sh.rows:
+                seen[str(r["split"])].update(r["objects"])
+        objects = {s: len(seen[s]) for s in SPLITS}  # objects that appear in the split's scenes
         return {"name": self.meta.name, "path": str(self.root), "format_version": FORMAT_VERSION,
                 "shards": len(self._shards), "suite": self.meta.suite, "source": self.meta.source,
                 "splits": {s: {**counts[s], "objects": objects[s]} for s in SPLITS}, "total": total}
@@ -410,6 +427,12 @@ class DatasetWriter:
         self._assigned = self.meta.object_splits()
         self._shards = [_Shard(p) for _, p in _shard_dirs(self.root)]
         _check_splits(self.meta, self._shards)
+        for sh in self._shards:  # objects of a shard completed just before a crash, not yet in dataset.json
+            for r in sh.rows:
+                for o in r["objects"]:
+                    if o not in self._assigned:
+                        self._assigned[o] = str(r["split"])
+                        self.meta.split[str(r["split"])].append(o)
         self._seeds = {s for sh in self._shards for s in sh.seeds}
         self._next = (_shard_dirs(self.root)[-1][0] + 1) if self._shards else 0
         self._tmp: Path | None = None

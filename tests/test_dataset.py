@@ -335,6 +335,12 @@ def test_writer_is_atomic_and_resumes(tmp_path):
         _add(w2, 2, ["o2"], split="train")
     assert sorted(p.name for p in shards.iterdir()) == ["shard-00000", "shard-00001"]
     assert Dataset(root).seeds == [0, 1, 2]
+    # killed after a shard was renamed into place but before dataset.json was rewritten
+    raw = json.loads((root / "dataset.json").read_text())
+    raw["split"]["train"] = ["o0"]
+    (root / "dataset.json").write_text(json.dumps(raw))
+    DatasetWriter(root).close()
+    assert Dataset(root).meta.split["train"] == ["o0", "o1", "o2"]
     with pytest.raises(DatasetError, match="holds dataset 'toy', not 'other'"):
         DatasetWriter(root, {"name": "other"})
 
