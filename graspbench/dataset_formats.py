@@ -231,30 +231,35 @@ def read_cornell_point_cloud(path: Path, shape: tuple[int, int]) -> tuple[np.nda
     if start is None or fields is None or not {"x", "y", "z", "index"} <= set(fields):
         raise MalformedFileError(f"{path}: not a PCD ASCII point cloud (needs a FIELDS line with x y z index "
                                  f"and a 'DATA ascii' line)")
-    col = {f: fields.index(f) for f in ("x", "y", "z", "index")}
+    col = [fields.index(f) for f in ("x", "y", "z", "index")]
     H, W = shape
+    numbered = [(n + 1, ln) for n, ln in enumerate(lines[start:], start) if ln.strip()]
+    try:
+        data = np.array([ln.split() for _, ln in numbered], dtype=float).reshape(-1, len(fields))
+        if data.shape[0] != len(numbered):
+            raise ValueError
+    except ValueError:  # ragged or not numbers: find the first bad line to name it
+        for n, ln in numbered:
+            parts = ln.split()
+            try:
+                if len(parts) != len(fields):
+                    raise ValueError
+                [float(t) for t in parts]
+            except ValueError:
+                raise MalformedFileError(f"{path} line {n}: expected {len(fields)} numbers ({' '.join(fields)}), "
+                                         f"got {ln.strip()!r}") from None
+        raise
+    x, y, z, index = (data[:, c] for c in col)
+    bad = np.nonzero(~np.isfinite(index) | (index < 0) | (index >= H * W) | (index != np.round(index)))[0]
+    if len(bad):
+        n, ln = numbered[bad[0]]
+        raise MalformedFileError(f"{path} line {n}: index {ln.split()[col[3]]} is not a pixel of the {W}x{H} image")
+    ok = np.isfinite(z) & (z > 0) & np.isfinite(x) & np.isfinite(y)
+    r, c = np.divmod(index[ok].astype(np.int64), W)
     depth = np.zeros(shape, np.float32)
-    uv, xyz = [], []
-    for n in range(start, len(lines)):
-        parts = lines[n].split()
-        if not parts:
-            continue
-        try:
-            if len(parts) != len(fields):
-                raise ValueError
-            x, y, z = (float(parts[col[f]]) for f in ("x", "y", "z"))
-            idx = int(float(parts[col["index"]]))
-        except ValueError:
-            raise MalformedFileError(f"{path} line {n + 1}: expected {len(fields)} numbers ({' '.join(fields)}), "
-                                     f"got {lines[n].strip()!r}") from None
-        if not 0 <= idx < H * W:
-            raise MalformedFileError(f"{path} line {n + 1}: index {idx} is outside the {W}x{H} image")
-        r, c = divmod(idx, W)
-        if math.isfinite(z) and z > 0:
-            depth[r, c] = z / 1000.0
-            uv.append((c, r))
-            xyz.append((x, y, z))
-    return depth, _fit_intrinsics(np.asarray(uv, float).reshape(-1, 2), np.asarray(xyz, float).reshape(-1, 3))
+    depth[r, c] = (z[ok] / 1000.0).astype(np.float32)
+    uv = np.column_stack([c, r]).astype(float)
+    return depth, _fit_intrinsics(uv, np.column_stack([x[ok], y[ok], z[ok]]))
 
 
 def _fit_intrinsics(uv: np.ndarray, xyz: np.ndarray) -> np.ndarray:

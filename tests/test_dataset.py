@@ -443,3 +443,16 @@ def test_writer_checks_its_input(tmp_path):
         (tmp_path / "other" / "x.txt").write_text("x")
         DatasetWriter(tmp_path / "other", {"name": "toy"})
     assert [p.name for p in (tmp_path / "other").iterdir()] == ["x.txt"]  # nothing written into it
+
+
+def test_a_bad_point_cloud_line_is_named(cornell, tmp_path):
+    pcd = cornell / "02" / "pcd0200.txt"
+    lines = pcd.read_text().splitlines()
+    lines[20] = "1.0 2.0 oops 4.2e-39 7"
+    pcd.write_text("\n".join(lines) + "\n")
+    with pytest.raises(MalformedFileError, match=r"pcd0200\.txt line 21: expected 5 numbers"):
+        import_cornell(cornell, tmp_path / "ds")
+    lines[20] = f"1.0 2.0 600 4.2e-39 {W * H}"
+    pcd.write_text("\n".join(lines) + "\n")
+    with pytest.raises(MalformedFileError, match=r"pcd0200\.txt line 21: index 3072 is not a pixel of the 64x48"):
+        import_cornell(cornell, tmp_path / "ds")
