@@ -12,8 +12,9 @@ import pytest
 from graspbench.cli import main
 from graspbench.dataset import (DamagedShardError, Dataset, DatasetError, DatasetMeta, DatasetWriter, SplitError,
                                 wrap_angle)
-from graspbench.dataset_formats import (MalformedFileError, assign_splits, export_cornell, export_jacquard,
-                                        import_cornell, import_jacquard, read_cornell_rectangles)
+from graspbench.dataset_formats import (MalformedFileError, assign_splits, corners_from_rectangle, cornell_angle,
+                                        export_cornell, export_jacquard, import_cornell, import_jacquard,
+                                        jacquard_theta_deg, read_cornell_rectangles, rectangle_from_corners)
 from graspbench.errors import GraspbenchError
 
 H, W = 48, 64
@@ -133,6 +134,14 @@ def test_angle_wrap_and_corner_geometry():
     assert wrap_angle(math.pi / 2) == pytest.approx(-math.pi / 2)
     assert wrap_angle(3 * math.pi / 4) == pytest.approx(-math.pi / 4)
     assert wrap_angle(np.array([math.pi, 0.1])) == pytest.approx([0.0, 0.1])
+    # the reference's angles (counter-clockwise on screen) are graspbench's negated
+    assert cornell_angle(R1_GB[2]) == pytest.approx(math.atan2(-20, 15))
+    assert jacquard_theta_deg(math.pi / 6) == pytest.approx(30.0)
+    for rect, want in ((R1, R1_GB), (R2, R2_GB), (R3, R3_GB), (R4, R4_GB)):
+        got = rectangle_from_corners(np.array(rect, float))
+        assert _same_grasp(got, want)
+        back = corners_from_rectangle(*got)
+        assert sorted(map(tuple, np.round(back, 9))) == sorted(map(tuple, np.round(np.array(rect, float), 9)))
 
 
 def test_cornell_import_counts_and_rectangles(cornell, tmp_path):
