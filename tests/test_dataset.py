@@ -465,3 +465,29 @@ def test_a_bad_point_cloud_line_is_named(cornell, tmp_path):
     pcd.write_text("\n".join(lines) + "\n")
     with pytest.raises(MalformedFileError, match=r"pcd0200\.txt line 21: index 3072 is not a pixel of the 64x48"):
         import_cornell(cornell, tmp_path / "ds")
+
+
+def test_a_killed_writer_process_leaves_whole_shards(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = (
+        "import os, sys, numpy as np\n"
+        "from graspbench.dataset import DatasetWriter\n"
+        "w = DatasetWriter(sys.argv[1], {'name': 'toy'}, scenes_per_shard=2)\n"
+        "for seed in range(3):\n"
+        "    w.add_scene(np.zeros((8, 8, 3), np.uint8), np.ones((8, 8)), np.eye(3), None,\n"
+        "                [[4, 4, 0, 3, 1, 1]], [f'o{seed}'], seed=seed, split='train')\n"
+        "os._exit(9)  # killed with the third scene in an unfinished shard\n"
+    )
+    root = tmp_path / "ds"
+    proc = subprocess.run([sys.executable, "-c", script, str(root)], cwd=Path(__file__).resolve().parent.parent,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 9, proc.stderr
+    assert Dataset(root).seeds == [0, 1]
+    with DatasetWriter(root) as w:  # the lock died with the process; resume goes on
+        assert 2 not in w
+        _add(w, 2, ["o2"], split="train")
+    assert Dataset(root).seeds == [0, 1, 2]
+    assert not [p for p in (root / "shards").iterdir() if p.name.startswith(".tmp")]
