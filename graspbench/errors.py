@@ -10,3 +10,7 @@ from __future__ import annotations
 
 class GraspbenchError(Exception):
     """Root of every error graspbench raises on purpose (bad input, an unusable run)."""
+
+
+class TorchMissing(GraspbenchError, ImportError):
+    """The learned-network parts need torch, which is an optional extra (graspbench[learned])."""

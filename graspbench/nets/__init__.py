@@ -1,0 +1,28 @@
+"""Learned grasp-map networks (GG-CNN, GG-CNN2, GR-ConvNet): needs torch (``pip install 'graspbench[learned]'``).
+
+One module per network, each a :class:`GraspNet` with a declared :class:`InputSpec`; the
+registry (:func:`available_nets`, :func:`net_info`, :func:`build_net`) names them. The torch-free
+parts live outside this package so evaluation code can use them without torch:
+:mod:`graspbench.grasp_maps` (inputs, targets, post-processing) and :mod:`graspbench.rectangles`
+(rectangle geometry and the rectangle metric). Importing this package without torch raises
+:class:`~graspbench.errors.TorchMissing` (a GraspbenchError and an ImportError) in one line.
+"""
+
+from __future__ import annotations
+
+from graspbench.errors import TorchMissing
+
+try:
+    import torch  # noqa: F401
+except ImportError:
+    raise TorchMissing("the learned networks need torch: pip install 'graspbench[learned]' (torch==2.13.0)") from None
+
+from graspbench.nets.base import GraspNet, InputSpec, NetInputError, fold_batchnorm, grasp_loss  # noqa: E402
+from graspbench.nets.ggcnn import GGCNN  # noqa: E402
+from graspbench.nets.ggcnn2 import GGCNN2  # noqa: E402
+from graspbench.nets.grconvnet import GRConvNet  # noqa: E402
+from graspbench.nets.registry import NetInfo, UnknownNet, available_nets, build_net, net_info, nets_table  # noqa: E402
+from graspbench.nets.timing import time_inference  # noqa: E402
+
+__all__ = ["GGCNN", "GGCNN2", "GRConvNet", "GraspNet", "InputSpec", "NetInfo", "NetInputError", "UnknownNet",
+           "available_nets", "build_net", "fold_batchnorm", "grasp_loss", "net_info", "nets_table", "time_inference"]

@@ -1,0 +1,145 @@
+"""The common base of the grasp-map networks: input spec, forward contract, losses, inference.
+
+A :class:`GraspNet` takes a B x C x H x W float32 batch (C = 1 for "depth", 4 for "rgbd" in the
+order depth, R, G, B; normalised as :func:`graspbench.grasp_maps.network_input` does) and returns
+the four B x 1 x H x W maps (pos, cos 2 theta, sin 2 theta, width / 150 px), linear (no output
+activation). H and W must be multiples of ``spec.multiple``; ``spec.size`` is the size the
+network was designed and timed at.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from graspbench.errors import GraspbenchError
+from graspbench.grasp_maps import maps_to_grasps
+from graspbench.policies.api import ImageGrasp
+
+CHANNELS = {"depth": 1, "rgbd": 4}
+
+
+class NetInputError(GraspbenchError, ValueError):
+    """A batch a network cannot take (wrong rank, channel count or size)."""
+
+
+@dataclass(frozen=True)
+class InputSpec:
+    """``channels`` "depth" or "rgbd"; ``size`` the design input size (px, square); ``multiple``:
+    any H, W that are positive multiples of it give outputs of the input's size."""
+
+    channels: str
+    size: int
+    multiple: int
+
+    def __post_init__(self):
+        if self.channels not in CHANNELS:
+            raise ValueError(f"channels must be one of {sorted(CHANNELS)}, got {self.channels!r}")
+
+    @property
+    def in_channels(self) -> int:
+        return CHANNELS[self.channels]
+
+
+def grasp_loss(pred, target, kind: str = "mse") -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Sum of four per-map losses, "mse" (GG-CNN, GG-CNN2) or "smooth_l1" (GR-ConvNet), each the
+    mean over its map. ``pred`` the forward's 4-tuple; ``target`` a 4-tuple or a B x 4 x H x W
+    tensor in the order (pos, cos, sin, width). Returns (total, {name: term})."""
+    fn = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}[kind]
+    if isinstance(target, torch.Tensor):
+        target = target.split(1, dim=1)
+    terms = {name: fn(p, t) for name, p, t in zip(("pos", "cos", "sin", "width"), pred, target)}
+    return sum(terms.values()), terms
+
+
+def xavier_init(module: nn.Module) -> None:
+    """Xavier-uniform weights (gain 1) for every Conv2d and ConvTranspose2d; biases as PyTorch's default."""
+    for m in module.modules():
+        if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
+            nn.init.xavier_uniform_(m.weight, gain=1.0)
+
+
+@torch.no_grad()
+def fold_batchnorm(conv: nn.Conv2d | nn.ConvTranspose2d, bn: nn.BatchNorm2d) -> nn.Conv2d | nn.ConvTranspose2d:
+    """A copy of ``conv`` (groups 1) with the eval-mode ``bn`` after it folded into its weight and bias."""
+    if conv.groups != 1:
+        raise ValueError("only groups=1 convolutions are folded")
+    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+    fused = type(conv)(conv.in_channels, conv.out_channels, conv.kernel_size, stride=conv.stride,
+                       padding=conv.padding, dilation=conv.dilation, bias=True,
+                       **({"output_padding": conv.output_padding} if isinstance(conv, nn.ConvTranspose2d) else {}))
+    shape = (1, -1, 1, 1) if isinstance(conv, nn.ConvTranspose2d) else (-1, 1, 1, 1)
+    fused.weight.copy_(conv.weight * scale.reshape(shape))
+    bias = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)
+    fused.bias.copy_((bias - bn.running_mean) * scale + bn.bias)
+    return fused
+
+
+class GraspNet(nn.Module):
+    """Base of the grasp-map networks. Subclasses set ``name``, ``loss_kind`` and ``self.spec``
+    and implement ``_forward``."""
+
+    name: str = "graspnet"
+    loss_kind: str = "mse"
+
+    def __init__(self, spec: InputSpec):
+        super().__init__()
+        self.spec = spec
+
+    def check_input(self, x: torch.Tensor) -> None:
+        if x.dim() != 4:
+            raise NetInputError(f"{self.name}: expected a B x C x H x W batch, got shape {tuple(x.shape)}")
+        b, c, h, w = x.shape
+        if c != self.spec.in_channels:
+            raise NetInputError(f"{self.name}: expected {self.spec.in_channels} input channel(s) "
+                                f"({self.spec.channels}), got {c}")
+        m = self.spec.multiple
+        if h < m or w < m or h % m or w % m:
+            raise NetInputError(f"{self.name}: input {h} x {w} px; height and width must be positive multiples of {m}")
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        self.check_input(x)
+        return self._forward(x)
+
+    def _forward(self, x: torch.Tensor):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def compute_loss(self, x: torch.Tensor, target) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """(total loss, per-map terms) of the batch ``x`` against ``target`` (see :func:`grasp_loss`)."""
+        return grasp_loss(self(x), target, self.loss_kind)
+
+    def parameter_count(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    def fuse_batchnorm(self) -> "GraspNet":
+        """Fold every (conv, batch norm) pair into the conv, in place, for inference (eval mode);
+        networks without batch norm are unchanged. Returns self."""
+        for conv_name, bn_name in self._bn_pairs():
+            conv, bn = self.get_submodule(conv_name), self.get_submodule(bn_name)
+            if isinstance(bn, nn.BatchNorm2d):
+                parent, _, leaf = conv_name.rpartition(".")
+                setattr(self.get_submodule(parent) if parent else self, leaf, fold_batchnorm(conv, bn))
+                parent, _, leaf = bn_name.rpartition(".")
+                setattr(self.get_submodule(parent) if parent else self, leaf, nn.Identity())
+        return self
+
+    def _bn_pairs(self) -> list[tuple[str, str]]:
+        return []
+
+    @torch.inference_mode()
+    def predict_maps(self, x: np.ndarray | torch.Tensor) -> np.ndarray:
+        """B x 4 x H x W numpy maps of a C x H x W or B x C x H x W input (eval mode expected)."""
+        t = torch.as_tensor(np.asarray(x, dtype=np.float32) if not isinstance(x, torch.Tensor) else x)
+        if t.dim() == 3:
+            t = t[None]
+        p = next(self.parameters())
+        out = self(t.to(device=p.device, dtype=p.dtype))
+        return torch.cat(out, dim=1).float().cpu().numpy()
+
+    def predict_grasps(self, x: np.ndarray | torch.Tensor, num_grasps: int = 1, **kw) -> list[list[ImageGrasp]]:
+        """Ranked ImageGrasps per image of the batch (:func:`graspbench.grasp_maps.maps_to_grasps`)."""
+        return [maps_to_grasps(*m, num_grasps=num_grasps, **kw) for m in self.predict_maps(x)]

@@ -1,0 +1,71 @@
+"""The networks by name, with their declared parameter counts, input channels and input sizes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from graspbench.errors import GraspbenchError
+from graspbench.nets.base import GraspNet
+from graspbench.nets.ggcnn import GGCNN
+from graspbench.nets.ggcnn2 import GGCNN2
+from graspbench.nets.grconvnet import GRConvNet
+
+
+class UnknownNet(GraspbenchError, KeyError):
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0])
+
+
+@dataclass(frozen=True)
+class NetInfo:
+    """``parameters`` is the published count (tests assert the built network has exactly it)."""
+
+    name: str
+    cls: type[GraspNet]
+    parameters: int
+    channels: str
+    input_size: int
+    description: str
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def build(self, **overrides) -> GraspNet:
+        return self.cls(**{"channels": self.channels, "size": self.input_size, **self.kwargs, **overrides})
+
+
+_NETS = {n.name: n for n in (
+    NetInfo("ggcnn", GGCNN, 62_420, "depth", 300, "GG-CNN (Morrison et al. 2018)"),
+    NetInfo("ggcnn2", GGCNN2, 66_676, "depth", 300, "GG-CNN2 (Morrison et al. 2020)"),
+    NetInfo("grconvnet", GRConvNet, 1_900_900, "rgbd", 224, "GR-ConvNet, 32 channels (Kumra et al. 2020)",
+            {"channel_size": 32}),
+    NetInfo("grconvnet16", GRConvNet, 479_156, "rgbd", 224, "GR-ConvNet, 16 channels (Kumra et al. 2020)",
+            {"channel_size": 16}),
+)}
+
+
+def available_nets() -> list[str]:
+    return list(_NETS)
+
+
+def net_info(name: str) -> NetInfo:
+    try:
+        return _NETS[name]
+    except KeyError:
+        raise UnknownNet(f"unknown network {name!r}; known: {', '.join(_NETS)}") from None
+
+
+def build_net(name: str, **overrides) -> GraspNet:
+    """A freshly initialised network (train mode); ``overrides`` go to its constructor (channels, size, ...)."""
+    return net_info(name).build(**overrides)
+
+
+def nets_table() -> list[dict[str, Any]]:
+    """One row per network: name, parameters (counted on a built network), channels, in_channels,
+    input_size, description."""
+    rows = []
+    for info in _NETS.values():
+        net = info.build()
+        rows.append({"name": info.name, "parameters": net.parameter_count(), "channels": info.channels,
+                     "in_channels": net.spec.in_channels, "input_size": info.input_size,
+                     "description": info.description})
+    return rows
