@@ -1,4 +1,4 @@
-"""The ``graspbench`` command line: objects, suites, policies, scene, run, table, compare, render-trial.
+"""The ``graspbench`` command line: objects, suites, policies, nets, scene, run, table, compare, render-trial.
 
 ``graspbench run`` takes each policy as ``--policy NAME[:key=value,...]``: a built-in or plugin
 name, or ``path/to/file.py:Class``, optionally followed by constructor options
@@ -93,6 +93,20 @@ def _cmd_policies(args) -> int:
         except GraspbenchError as exc:
             text = f"(cannot load: {exc})"
         print(f"{name:<18} options: {text}")
+    return 0
+
+
+def _cmd_nets(args) -> int:
+    from graspbench.nets import nets_table  # raises TorchMissing (one line) without torch
+
+    rows = nets_table()
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    print(f"{'name':<12} {'parameters':>10} {'channels':<9} {'input':<9} description")
+    for r in rows:
+        size = f"{r['input_size']}x{r['input_size']}"
+        print(f"{r['name']:<12} {r['parameters']:>10,} {r['channels']:<9} {size:<9} {r['description']}")
     return 0
 
 
@@ -264,6 +278,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("policies", help="list the known policies (built-ins and installed plugins)")
     s.set_defaults(func=_cmd_policies)
+
+    s = sub.add_parser("nets", help="list the grasp networks (needs graspbench[learned])")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=_cmd_nets)
 
     s = sub.add_parser("scene", help="build a scene and render its observation")
     s.add_argument("--suite", required=True)

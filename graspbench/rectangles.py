@@ -39,6 +39,7 @@ from graspbench.policies.api import ImageGrasp
 
 IOU_THRESHOLD = 0.25  # a match must exceed this IoU (strict)
 ANGLE_THRESHOLD = math.pi / 6  # 30 deg: a larger angle difference is no match
+_ANGLE_EPS = 1e-9  # rad: an angle difference at the threshold up to rounding passes the gate
 SWEEP_IOU_THRESHOLDS = (0.20, 0.25, 0.30, 0.35, 0.40)
 SWEEP_ANGLE_THRESHOLDS_DEG = (10.0, 15.0, 20.0, 25.0, 30.0)
 
@@ -117,7 +118,7 @@ def match(pred: GraspRectangle | ImageGrasp, truth: GraspRectangle | ImageGrasp,
     """The rectangle metric's match of one prediction and one ground truth: 0 when their angles
     differ by more than ``angle_threshold`` (rad), else their IoU."""
     pred, truth = _as_rect(pred), _as_rect(truth)
-    if angle_difference(pred.angle, truth.angle) > angle_threshold:
+    if angle_difference(pred.angle, truth.angle) > angle_threshold + _ANGLE_EPS:
         return 0.0
     return rectangle_iou(pred, truth)
 
@@ -166,7 +167,7 @@ def sweep(predictions: Sequence[Sequence[GraspRectangle | ImageGrasp]],
         gate = math.radians(ang_deg)
         row = []
         for iou_t in iou_thresholds:
-            ok = sum(any(max((iou if d <= gate else 0.0 for d, iou in per_gt), default=0.0) > iou_t
+            ok = sum(any(max((iou if d <= gate + _ANGLE_EPS else 0.0 for d, iou in per_gt), default=0.0) > iou_t
                          for per_gt in img) for img in pairs)
             row.append(ok / len(pairs) if pairs else float("nan"))
         table.append(row)

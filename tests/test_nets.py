@@ -1,0 +1,565 @@
+"""The grasp networks, their targets and post-processing, and the rectangle metric.
+
+The rectangle metric, targets and post-processing need no torch; the network tests skip when
+torch is not installed (the optional ``graspbench[learned]`` extra).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from graspbench.grasp_maps import (
+    WIDTH_SCALE_PX, decode_width, encode_width, fill_depth_holes, find_peaks, grasp_targets, maps_to_grasps,
+    network_input, normalise_depth, normalise_rgb, targets_to_grasps)
+from graspbench.policies.api import ImageGrasp
+from graspbench.rectangles import (
+    GraspRectangle, accuracy, angle_difference, from_image_grasp, is_success, match, max_match, rectangle_iou, sweep)
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _run_python(code: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=REPO)
+
+
+# ---------------------------------------------------------------- torch stays optional
+
+def test_graspbench_and_its_non_net_modules_do_not_import_torch():
+    names = sorted(".".join(p.relative_to(REPO).with_suffix("").parts).removesuffix(".__init__")
+                   for p in (REPO / "graspbench").rglob("*.py")
+                   if "nets" not in p.relative_to(REPO / "graspbench").parts and p.name != "__main__.py")
+    proc = _run_python(
+        "import importlib, sys\n"
+        f"for n in {names!r}: importlib.import_module(n)\n"
+        "print('torch' in sys.modules)\n")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "False"
+
+
+def test_nets_without_torch_is_one_clear_line():
+    proc = _run_python(
+        "import sys\n"
+        "sys.modules['torch'] = None  # as if torch were not installed\n"
+        "from graspbench.errors import GraspbenchError, TorchMissing\n"
+        "try:\n"
+        "    import graspbench.nets\n"
+        "except TorchMissing as exc:\n"
+        "    assert isinstance(exc, GraspbenchError) and isinstance(exc, ImportError)\n"
+        "    print(exc)\n"
+        "from graspbench.cli import main\n"
+        "sys.exit(main(['nets']))\n")
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "pip install 'graspbench[learned]'" in proc.stdout and len(proc.stdout.strip().splitlines()) == 1
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("graspbench nets: ") and "graspbench[learned]" in err[0]
+
+
+# ---------------------------------------------------------------- the rectangle metric
+
+def test_angle_difference_is_modulo_pi():
+    d = math.radians
+    assert angle_difference(0.0, 0.0) == 0.0
+    assert angle_difference(d(10), d(-10)) == pytest.approx(d(20))
+    assert angle_difference(d(0), d(179)) == pytest.approx(d(1))
+    assert angle_difference(d(89), d(-89)) == pytest.approx(d(2))
+    assert angle_difference(d(0), d(90)) == pytest.approx(d(90))
+    assert angle_difference(d(30), d(30) + math.pi) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_rectangle_pixels_and_corners():
+    r = GraspRectangle(u=10, v=10, angle=0.0, length=20, jaw=10)
+    m = r.mask((30, 40))
+    assert m.sum() == 200
+    rows, cols = np.nonzero(m)
+    assert (cols.min(), cols.max(), rows.min(), rows.max()) == (0, 19, 5, 14)
+    # a closing axis along +v (angle pi/2): the opening runs down the rows
+    rv = GraspRectangle(u=20, v=15, angle=math.pi / 2, length=21, jaw=5)
+    rows, cols = np.nonzero(rv.mask((40, 40)))
+    assert (rows.min(), rows.max(), cols.min(), cols.max()) == (5, 25, 18, 22)
+    c = r.corners()
+    assert np.allclose(c, [[0, 5], [20, 5], [20, 15], [0, 15]])
+
+
+def test_identical_rectangles_have_iou_one_whatever_the_angle():
+    for a in (0.0, 0.3, math.pi / 2, -1.2):
+        r = GraspRectangle(50.3, 40.7, a, 40, 20)
+        assert rectangle_iou(r, r) == 1.0
+        assert match(r, GraspRectangle(50.3, 40.7, a + math.pi, 40, 20)) == 1.0  # a and a + pi: one grasp
+
+
+def test_axis_aligned_overlap_by_hand():
+    a = GraspRectangle(10, 10, 0.0, 20, 10)  # u in [0, 20), v in [5, 15): 200 px
+    b = GraspRectangle(20, 10, 0.0, 20, 10)  # u in [10, 30): overlap 10 x 10
+    assert rectangle_iou(a, b) == pytest.approx(100 / 300)
+    c = GraspRectangle(10, 15, 0.0, 20, 10)  # v in [10, 20): overlap 20 x 5
+    assert rectangle_iou(a, c) == pytest.approx(100 / 300)
+    far = GraspRectangle(100, 100, 0.0, 20, 10)
+    assert rectangle_iou(a, far) == 0.0
+    # a 10 x 10 square inside the 20 x 10 rectangle
+    assert rectangle_iou(a, GraspRectangle(15, 10, 0.0, 10, 10)) == pytest.approx(0.5)
+
+
+def test_angle_gate():
+    d = math.radians
+    a = GraspRectangle(50, 50, 0.0, 40, 20)
+    assert match(a, GraspRectangle(50, 50, d(31), 40, 20)) == 0.0
+    assert match(a, GraspRectangle(50, 50, d(-31), 40, 20)) == 0.0
+    at30 = match(a, GraspRectangle(50, 50, d(30), 40, 20))  # not > 30 deg: the IoU counts
+    assert 0.4 < at30 < 1.0 and at30 == rectangle_iou(a, GraspRectangle(50, 50, d(30), 40, 20))
+    assert match(a, GraspRectangle(50, 50, d(31), 40, 20), angle_threshold=d(35)) > 0.3
+    assert match(a, GraspRectangle(50, 50, d(180 - 20), 40, 20)) > 0.4  # 160 deg is 20 deg off
+
+
+def test_iou_of_exactly_a_quarter_is_not_a_success():
+    a = GraspRectangle(10, 10, 0.0, 20, 10)
+    b = GraspRectangle(22, 10, 0.0, 20, 10)  # u in [12, 32): overlap 8 x 10 = 80, union 320
+    assert rectangle_iou(a, b) == 0.25
+    assert not is_success([b], [a])
+    b9 = GraspRectangle(21, 10, 0.0, 20, 10)  # overlap 90 / 310
+    assert rectangle_iou(a, b9) == pytest.approx(90 / 310)
+    assert is_success([b9], [a])
+
+
+def test_success_uses_the_best_truth_and_the_top_k_predictions():
+    truth = [GraspRectangle(100, 100, 0.0, 40, 20), GraspRectangle(30, 30, 1.0, 40, 20)]
+    good = GraspRectangle(31, 30, 1.0, 40, 20)
+    bad = GraspRectangle(200, 200, 0.0, 40, 20)
+    assert max_match(good, truth) > 0.8
+    assert max_match(good, []) == 0.0
+    assert is_success([good, bad], truth)
+    assert not is_success([bad, good], truth)  # top-1 by default
+    assert is_success([bad, good], truth, top_k=2)
+    assert not is_success([], truth)
+    assert accuracy([[good], [bad], []], [truth, truth, truth]) == pytest.approx(1 / 3)
+
+
+def test_predicted_grasps_are_rectangles_with_half_their_opening_as_jaw():
+    g = ImageGrasp(u=40, v=30, angle=0.2, width_px=50, quality=0.9)
+    r = from_image_grasp(g)
+    assert (r.u, r.v, r.angle, r.length, r.jaw) == (40, 30, 0.2, 50, 25)
+    assert match(g, GraspRectangle(40, 30, 0.2, 50, 25)) == 1.0
+
+
+def test_sweep_over_iou_and_angle_thresholds():
+    truth = GraspRectangle(50, 50, 0.0, 20, 10)
+    shifted = GraspRectangle(60, 50, 0.0, 20, 10)  # IoU 1/3, same angle
+    turned = GraspRectangle(50, 50, math.radians(20), 20, 10)  # 20 deg off
+    iou_turned = rectangle_iou(truth, turned)
+    assert 0.4 < iou_turned < 1
+    s = sweep([[shifted], [turned]], [[truth], [truth]])
+    assert s["iou_thresholds"] == [0.20, 0.25, 0.30, 0.35, 0.40]
+    assert s["angle_thresholds_deg"] == [10, 15, 20, 25, 30]
+    # rows: angle thresholds; shifted passes IoU < 1/3 at every angle, turned passes from 20 deg on
+    assert s["accuracy"] == [[0.5, 0.5, 0.5, 0.0, 0.0]] * 2 + [[1.0, 1.0, 1.0, 0.5, 0.5]] * 3
+    assert s["accuracy"][-1][1] == accuracy([[shifted], [turned]], [[truth], [truth]])
+
+
+# ---------------------------------------------------------------- targets and post-processing
+
+def test_width_round_trip_and_clip():
+    w = np.linspace(0, WIDTH_SCALE_PX, 301)
+    assert np.allclose(decode_width(encode_width(w)), w, atol=1e-9, rtol=0)
+    assert encode_width(150) == 1.0 and encode_width(75) == 0.5
+    assert encode_width(-3) == 0.0 and encode_width(400) == 1.0
+
+
+def test_targets_of_a_known_rectangle():
+    rect = GraspRectangle(u=40, v=30, angle=math.radians(30), length=60, jaw=14)
+    maps = grasp_targets([rect], (64, 80))
+    inside = maps.pos > 0
+    assert np.array_equal(inside, rect.scaled(length_factor=1 / 3).mask((64, 80)))  # the compact rectangle
+    assert abs(inside.sum() - 20 * 14) <= 6
+    assert set(np.unique(maps.pos)) == {0.0, 1.0}
+    assert np.allclose(maps.cos[inside], math.cos(math.radians(60)), atol=1e-6)
+    assert np.allclose(maps.sin[inside], math.sin(math.radians(60)), atol=1e-6)
+    assert np.allclose(maps.width[inside], 60 / 150, atol=1e-7)
+    assert not maps.cos[~inside].any() and not maps.sin[~inside].any() and not maps.width[~inside].any()
+    assert maps.stack().shape == (4, 64, 80) and maps.stack().dtype == np.float32
+    # a later rectangle overwrites an earlier one
+    other = GraspRectangle(u=40, v=30, angle=0.0, length=30, jaw=6)
+    both = grasp_targets([rect, other], (64, 80))
+    m = other.scaled(length_factor=1 / 3).mask((64, 80))
+    assert np.allclose(both.cos[m], 1.0) and np.allclose(both.width[m], 0.2)
+
+
+@pytest.mark.parametrize("deg", [0, 30, 60, 89, 90, -45, -75, 135])
+def test_targets_post_processed_give_back_the_rectangle(deg):
+    """Target maps fed as if they were network outputs: the top grasp is the rectangle's centre,
+    angle (mod pi) and opening."""
+    rect = GraspRectangle(u=57, v=44, angle=math.radians(deg), length=45, jaw=13)
+    (g,) = targets_to_grasps(grasp_targets([rect], (96, 120)), num_grasps=3)  # one peak only
+    assert (g.u, g.v) == (57, 44)
+    assert angle_difference(g.angle, rect.angle) < 1e-5
+    assert -math.pi / 2 <= g.angle <= math.pi / 2
+    assert g.width_px == pytest.approx(45, abs=1e-3)
+    assert 0.2 < g.quality <= 1.0
+    assert match(from_image_grasp(g, jaw=13), rect) > 0.99
+    assert 0.5 < match(g, rect) < 0.7  # a prediction's jaw is width / 2: IoU about 13 / 22.5
+
+
+def test_the_angle_convention_is_image_grasp_s():
+    """A rectangle whose closing axis runs along +v (down the rows) comes back at pi/2, one along
+    the diagonal from +u towards +v at pi/4 (clockwise on screen)."""
+    shape = (96, 96)
+    for angle, axis in ((math.pi / 2, (0, 1)), (math.pi / 4, (1, 1))):
+        rect = GraspRectangle(48, 48, angle, 45, 13)
+        m = rect.mask(shape)
+        rows, cols = np.nonzero(m)
+        d = np.array([cols - 48, rows - 48], float)
+        e = np.linalg.eigh(d @ d.T)[1][:, -1]  # main axis of the rectangle's pixels
+        assert abs(abs(e @ np.array(axis) / np.linalg.norm(axis)) - 1) < 1e-3
+        (g,) = targets_to_grasps(grasp_targets([rect], shape))
+        assert angle_difference(g.angle, angle) < 1e-5
+
+
+def test_angle_smoothing_survives_the_wrap_at_pi_over_2():
+    """A vertical closing axis (angle pi/2): cos 2 theta = -1 and sin 2 theta is noise about 0, so
+    atan2 / 2 flips between +pi/2 and -pi/2; smoothing the angle itself (the reference) averages
+    that into 0, the perpendicular grasp; smoothing in doubled-angle space keeps pi/2."""
+    rect = GraspRectangle(48, 48, math.pi / 2, 45, 13)
+    maps = grasp_targets([rect], (96, 96))
+    inside = maps.pos > 0
+    noise = np.where((np.indices(inside.shape).sum(axis=0) % 2) == 0, 1e-3, -1e-3)
+    sin = np.where(inside, noise, 0.0)
+    (circ,) = maps_to_grasps(maps.pos, maps.cos, sin, maps.width)
+    (raw,) = maps_to_grasps(maps.pos, maps.cos, sin, maps.width, angle_smoothing="raw")
+    assert angle_difference(circ.angle, math.pi / 2) < 1e-3
+    assert angle_difference(raw.angle, math.pi / 2) > math.radians(45)
+
+
+def test_outputs_out_of_range_are_clipped():
+    rect = GraspRectangle(48, 48, 0.0, 45, 13)
+    maps = grasp_targets([rect], (96, 96))
+    (g,) = maps_to_grasps(maps.pos * 3, maps.cos, maps.sin, maps.width * 4)
+    assert g.quality == 1.0 and g.width_px == WIDTH_SCALE_PX and (g.u, g.v) == (48, 48)
+    (g,) = maps_to_grasps(maps.pos, maps.cos, maps.sin, -maps.width)
+    assert g.width_px == 1.0  # never 0: ImageGrasp needs width_px > 0
+    assert maps_to_grasps(maps.pos * 0.1, maps.cos, maps.sin, maps.width) == []  # below threshold_abs 0.2
+
+
+def test_peaks_min_distance_threshold_border_and_order():
+    q = np.zeros((100, 130))
+    q[50, 50] = 0.9
+    q[50, 65] = 0.8  # within 20 px of a higher peak: not a local maximum
+    q[50, 90] = 0.7  # 25 px from it: kept
+    q[10, 50] = 1.0  # within 20 px of the border: excluded
+    q[75, 30] = 0.2  # not above threshold_abs
+    q[78, 105] = 0.3
+    q[85, 60] = 0.95  # within 20 px of the bottom border: excluded
+    assert find_peaks(q).tolist() == [[50, 50], [50, 90], [78, 105]]
+    assert find_peaks(q, num_peaks=2).tolist() == [[50, 50], [50, 90]]
+    assert find_peaks(q, exclude_border=False, num_peaks=1).tolist() == [[10, 50]]
+    assert find_peaks(np.zeros((50, 50))).shape == (0, 2)
+    plateau = np.zeros((100, 100))
+    plateau[40:45, 40:60] = 0.5  # a plateau gives one peak, its first pixel in row-major order
+    assert find_peaks(plateau).tolist() == [[40, 40]]
+
+
+def test_ranked_grasps_of_two_rectangles():
+    a = GraspRectangle(30, 40, 0.0, 45, 13)
+    b = GraspRectangle(90, 40, 1.0, 30, 13)
+    maps = grasp_targets([a, b], (80, 120))
+    pos = maps.pos * np.where(np.arange(120) < 60, 1.0, 0.7)[None, :]
+    gs = maps_to_grasps(pos, maps.cos, maps.sin, maps.width, num_grasps=5)
+    assert [(g.u, g.v) for g in gs] == [(30, 40), (90, 40)]
+    assert gs[0].quality > gs[1].quality
+    assert is_success(gs[:1], [a]) and is_success(gs[1:], [b])
+
+
+def test_depth_normalisation_and_holes():
+    rng = np.random.default_rng(0)
+    depth = np.full((40, 50), 0.7, np.float32)
+    depth[10:20, 10:30] = 0.6
+    depth += rng.normal(0, 1e-3, depth.shape).astype(np.float32)
+    holes = np.zeros_like(depth, bool)
+    holes[15, 12:15] = True
+    holes[0:2, 40:50] = True
+    d = depth.copy()
+    d[holes] = 0.0
+    d[30, 30] = np.nan
+    filled = fill_depth_holes(d)
+    assert np.isfinite(filled).all() and (filled > 0).all()
+    assert np.array_equal(filled[~holes & np.isfinite(d)], d[~holes & np.isfinite(d)])
+    assert np.allclose(filled[15, 12:15], 0.6, atol=0.02)  # a hole on the box takes the box's depth
+    assert np.allclose(filled[0:2, 40:50], 0.7, atol=0.02)
+    n = normalise_depth(d)
+    assert n.dtype == np.float32 and n.shape == d.shape
+    assert abs(n.mean()) < 1e-6 and np.allclose(n, filled - filled.mean(), atol=1e-6)
+    far = np.full((8, 8), 0.5, np.float32)
+    far[0, 0] = 5.0
+    assert normalise_depth(far).max() == 1.0  # clip(depth - mean, -1, 1)
+    assert not normalise_depth(np.zeros((8, 8))).any()  # nothing valid: zeros
+
+
+def test_rgb_and_rgbd_inputs():
+    rng = np.random.default_rng(1)
+    rgb = rng.integers(0, 256, (16, 20, 3), dtype=np.uint8)
+    depth = np.full((16, 20), 0.5, np.float32)
+    x = normalise_rgb(rgb)
+    assert x.shape == (3, 16, 20) and abs(x.mean()) < 1e-6
+    assert np.allclose(x[0] - x[1], (rgb[..., 0].astype(float) - rgb[..., 1]) / 255, atol=1e-6)
+    assert network_input(depth).shape == (1, 16, 20)
+    xd = network_input(depth, rgb, "rgbd")
+    assert xd.shape == (4, 16, 20) and xd.dtype == np.float32
+    assert np.array_equal(xd[0], normalise_depth(depth)) and np.array_equal(xd[1:], x)
+    with pytest.raises(ValueError):
+        network_input(depth, None, "rgbd")
+    with pytest.raises(ValueError):
+        network_input(depth, rgb[:8], "rgbd")
+
+
+# ---------------------------------------------------------------- the networks (torch)
+
+try:
+    import torch
+except ImportError:  # the optional extra is not installed: the network tests skip
+    torch = None
+
+needs_torch = pytest.mark.skipif(torch is None, reason="the networks need torch (graspbench[learned])")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _threads():
+    if torch is None:
+        yield
+        return
+    from graspbench.nets.timing import available_threads
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(available_threads())
+    yield
+    torch.set_num_threads(before)
+
+
+EXPECTED = {"ggcnn": (62_420, "depth", 1, 300), "ggcnn2": (66_676, "depth", 1, 300),
+            "grconvnet": (1_900_900, "rgbd", 4, 224), "grconvnet16": (479_156, "rgbd", 4, 224)}
+
+
+@needs_torch
+def test_registry_and_parameter_counts():
+    from graspbench.nets import GRConvNet, UnknownNet, available_nets, build_net, net_info, nets_table
+    from graspbench.errors import GraspbenchError
+
+    assert available_nets() == list(EXPECTED)
+    for name, (params, channels, in_ch, size) in EXPECTED.items():
+        info = net_info(name)
+        net = build_net(name)
+        assert net.parameter_count() == params == info.parameters, name
+        assert (net.spec.channels, net.spec.in_channels, net.spec.size) == (channels, in_ch, size)
+        assert (info.channels, info.input_size) == (channels, size)
+    assert GRConvNet(channels="depth").parameter_count() == 1_893_124
+    assert [(r["name"], r["parameters"], r["channels"], r["input_size"]) for r in nets_table()] == [
+        (n, p, c, s) for n, (p, c, _, s) in EXPECTED.items()]
+    with pytest.raises(UnknownNet, match="unknown network 'nope'") as e:
+        build_net("nope")
+    assert isinstance(e.value, GraspbenchError)
+
+
+LAYER_SIZES = {
+    "ggcnn": [("conv1", 100), ("conv2", 50), ("conv3", 25), ("convt1", 50), ("convt2", 100), ("convt3", 301),
+              ("pos_output", 300)],
+    "ggcnn2": [("features.0", 300), ("features.2", 300), ("features.4", 150), ("features.5", 150),
+               ("features.7", 150), ("features.9", 75), ("features.10", 75), ("features.12", 75),
+               ("features.14", 150), ("features.15", 150), ("features.17", 300), ("features.18", 300),
+               ("pos_output", 300)],
+    "grconvnet16": [("conv1", 224), ("conv2", 112), ("conv3", 56), ("res.4", 56), ("conv4", 113), ("conv5", 225),
+                    ("conv6", 225), ("pos_output", 224)],
+}
+
+
+@needs_torch
+@pytest.mark.parametrize("name", list(EXPECTED))
+def test_output_shapes_at_the_stated_input_size(name):
+    from graspbench.nets import build_net
+
+    torch.manual_seed(0)
+    net = build_net(name).eval()
+    sizes = {}
+    hooks = [net.get_submodule(layer).register_forward_hook(
+        lambda m, i, o, layer=layer: sizes.__setitem__(layer, tuple(o.shape[-2:])))
+        for layer, _ in LAYER_SIZES.get(name, [])]
+    s = net.spec.size
+    with torch.inference_mode():
+        out = net(torch.randn(1, net.spec.in_channels, s, s))
+    assert len(out) == 4 and all(tuple(o.shape) == (1, 1, s, s) for o in out)
+    assert sizes == {layer: (n, n) for layer, n in LAYER_SIZES.get(name, [])}
+    for h in hooks:
+        h.remove()
+
+
+@needs_torch
+def test_other_sizes_and_bad_inputs():
+    from graspbench.nets import NetInputError, build_net
+
+    for name, h, w in (("ggcnn", 96, 120), ("ggcnn", 12, 24), ("ggcnn2", 32, 48), ("grconvnet16", 36, 20)):
+        net = build_net(name).eval()
+        with torch.inference_mode():
+            out = net(torch.zeros(2, net.spec.in_channels, h, w))
+        assert all(tuple(o.shape) == (2, 1, h, w) for o in out), name
+    net = build_net("ggcnn")
+    with pytest.raises(NetInputError, match="multiples of 12"):
+        net(torch.zeros(1, 1, 100, 96))
+    with pytest.raises(NetInputError, match="expected 1 input channel"):
+        net(torch.zeros(1, 4, 96, 96))
+    with pytest.raises(NetInputError, match="B x C x H x W"):
+        net(torch.zeros(1, 96, 96))
+
+
+@needs_torch
+def test_xavier_init_and_dropout():
+    from graspbench.nets import build_net
+
+    torch.manual_seed(0)
+    for name in ("ggcnn", "ggcnn2", "grconvnet16"):
+        net = build_net(name)
+        for m in net.modules():
+            if isinstance(m, (torch.nn.Conv2d, torch.nn.ConvTranspose2d)):
+                fan_in, fan_out = torch.nn.init._calculate_fan_in_and_fan_out(m.weight)
+                bound = math.sqrt(6 / (fan_in + fan_out))
+                assert m.weight.abs().max() <= bound and m.weight.abs().max() > 0.8 * bound, name
+    g = build_net("grconvnet16")
+    assert g.dropout == 0.1
+    x = torch.randn(1, 4, 16, 16)
+    with torch.no_grad():
+        g.train()
+        a, b = g(x), g(x)
+        assert not torch.equal(a[0], b[0])  # dropout is on in training
+        g.eval()
+        a, b = g(x), g(x)
+        assert all(torch.equal(p, q) for p, q in zip(a, b))
+
+
+@needs_torch
+def test_fused_batch_norm_gives_the_same_outputs():
+    from graspbench.nets import build_net
+
+    torch.manual_seed(0)
+    net = build_net("grconvnet16")
+    for m in net.modules():  # batch-norm statistics that are not the identity
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.uniform_(-0.5, 0.5)
+            m.running_var.uniform_(0.5, 2.0)
+            m.weight.data.uniform_(0.5, 1.5)
+            m.bias.data.uniform_(-0.2, 0.2)
+    net.eval()
+    x = torch.randn(2, 4, 32, 32)
+    with torch.inference_mode():
+        ref = net(x)
+        net.fuse_batchnorm()
+        assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in net.modules())
+        fused = net(x)
+    for r, f in zip(ref, fused):
+        assert torch.allclose(r, f, atol=1e-4, rtol=1e-4)
+
+
+@needs_torch
+def test_losses_are_the_references():
+    from graspbench.nets import build_net, grasp_loss
+
+    torch.manual_seed(0)
+    pred = tuple(torch.randn(2, 1, 8, 8) for _ in range(4))
+    target = torch.randn(2, 4, 8, 8)
+    total, terms = grasp_loss(pred, target, "mse")
+    assert list(terms) == ["pos", "cos", "sin", "width"]
+    manual = sum(((p - target[:, i:i + 1]) ** 2).mean() for i, p in enumerate(pred))
+    assert torch.allclose(total, manual)
+    total, _ = grasp_loss(pred, target, "smooth_l1")
+    manual = sum(torch.nn.functional.smooth_l1_loss(p, target[:, i:i + 1]) for i, p in enumerate(pred))
+    assert torch.allclose(total, manual)
+    assert build_net("ggcnn").loss_kind == build_net("ggcnn2").loss_kind == "mse"
+    assert build_net("grconvnet16").loss_kind == "smooth_l1"
+
+
+def _synthetic_scene(size: int, rng: np.random.Generator, rgbd: bool = False):
+    """A box on a table seen from above, labelled with a grasp across its short side."""
+    depth = np.full((size, size), 0.70, np.float32) + rng.normal(0, 5e-4, (size, size)).astype(np.float32)
+    c = size // 2 + int(rng.integers(-3, 4))
+    angle = float(rng.uniform(-math.pi / 2, math.pi / 2))
+    box = GraspRectangle(c, c, angle + math.pi / 2, 2 * size // 5, size // 5)  # long side across the grasp
+    depth[box.mask(depth.shape)] = 0.62
+    label = GraspRectangle(c, c, angle, size // 5 + 16, 12)
+    rgb = np.where(box.mask(depth.shape)[..., None], 200, 60).astype(np.uint8).repeat(3, axis=2)
+    x = network_input(depth, rgb if rgbd else None, "rgbd" if rgbd else "depth")
+    return x, grasp_targets([label], depth.shape).stack(), label
+
+
+@needs_torch
+@pytest.mark.parametrize("name,size", [("ggcnn", 48), ("ggcnn2", 48), ("grconvnet", 32), ("grconvnet16", 32)])
+def test_a_few_adam_steps_lower_the_loss(name, size):
+    from graspbench.nets import build_net
+
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    net = build_net(name).train()
+    samples = [_synthetic_scene(size, rng, net.spec.channels == "rgbd") for _ in range(4)]
+    x = torch.as_tensor(np.stack([s[0] for s in samples]))
+    y = torch.as_tensor(np.stack([s[1] for s in samples]))
+    opt = torch.optim.Adam(net.parameters())
+    losses = []
+    for _ in range(20):
+        loss, _ = net.compute_loss(x, y)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert np.mean(losses[-3:]) < 0.8 * losses[0], losses
+
+
+@needs_torch
+def test_overfitting_one_image_until_the_top_grasp_matches_its_label():
+    from graspbench.nets import build_net
+
+    torch.manual_seed(0)
+    x, y, label = _synthetic_scene(96, np.random.default_rng(3))
+    net = build_net("ggcnn")
+    xt, yt = torch.as_tensor(x[None]), torch.as_tensor(y[None])
+    opt = torch.optim.Adam(net.parameters())  # the reference's default learning rate, 1e-3
+    matched_at = None
+    for step in range(1, 401):
+        loss, _ = net.compute_loss(xt, yt)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if step % 10 == 0:
+            (grasps,) = net.eval().predict_grasps(x)
+            net.train()
+            if is_success(grasps, [label]):
+                matched_at = step
+                break
+    assert matched_at is not None, f"no match after 400 steps (loss {float(loss):.4f})"
+    g = grasps[0]
+    assert math.hypot(g.u - label.u, g.v - label.v) < 6
+    assert angle_difference(g.angle, label.angle) < math.radians(30)
+
+
+@needs_torch
+def test_time_inference():
+    from graspbench.nets import time_inference
+
+    before = torch.get_num_threads()
+    ms = time_inference("ggcnn", repeats=2, size=48, warmup=1, threads=1)
+    assert 0 < ms < 1000
+    assert torch.get_num_threads() == before
+    assert time_inference("grconvnet16", repeats=1, size=32, warmup=0, fuse_bn=True, channels_last=True) > 0
+
+
+@needs_torch
+def test_nets_command(capsys):
+    from graspbench.cli import main
+
+    assert main(["nets"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0].split()[:4] == ["name", "parameters", "channels", "input"]
+    assert [ln.split()[:4] for ln in lines[1:]] == [
+        [n, f"{p:,}", c, f"{s}x{s}"] for n, (p, c, _, s) in EXPECTED.items()]
+    assert main(["nets", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [(r["name"], r["parameters"], r["in_channels"], r["input_size"]) for r in rows] == [
+        (n, p, i, s) for n, (p, _, i, s) in EXPECTED.items()]
