@@ -362,15 +362,13 @@ def test_registry_and_parameter_counts():
     assert isinstance(e.value, GraspbenchError)
 
 
-LAYER_SIZES = {
-    "ggcnn": [("conv1", 100), ("conv2", 50), ("conv3", 25), ("convt1", 50), ("convt2", 100), ("convt3", 301),
-              ("pos_output", 300)],
+LAYER_SIZES = {  # output side of each layer at the design input size (the reference's tables)
+    "ggcnn": [("conv1", 100), ("conv2", 50), ("conv3", 25), ("convt1", 50), ("convt2", 100), ("convt3", 301)],
     "ggcnn2": [("features.0", 300), ("features.2", 300), ("features.4", 150), ("features.5", 150),
                ("features.7", 150), ("features.9", 75), ("features.10", 75), ("features.12", 75),
-               ("features.14", 150), ("features.15", 150), ("features.17", 300), ("features.18", 300),
-               ("pos_output", 300)],
+               ("features.14", 150), ("features.15", 150), ("features.17", 300), ("features.18", 300)],
     "grconvnet16": [("conv1", 224), ("conv2", 112), ("conv3", 56), ("res.4", 56), ("conv4", 113), ("conv5", 225),
-                    ("conv6", 225), ("pos_output", 224)],
+                    ("conv6", 225)],
 }
 
 
@@ -460,6 +458,37 @@ def test_fused_batch_norm_gives_the_same_outputs():
 
 
 @needs_torch
+def test_inference_optimisations_give_the_same_outputs():
+    """Stacked heads = the four heads; sub-pixel transposed convolutions, folded batch norms and
+    channels-last = the plain network (eval mode), at non-square sizes too."""
+    from graspbench.nets import build_net
+    from graspbench.nets.base import SubPixelConvTranspose2d
+
+    torch.manual_seed(0)
+    for name, h, w in (("ggcnn", 96, 60), ("ggcnn2", 32, 48), ("grconvnet16", 36, 20)):
+        net = build_net(name).eval()
+        x = torch.randn(2, net.spec.in_channels, h, w)
+        with torch.inference_mode():
+            ref = net(x)
+            heads = (net.pos_output, net.cos_output, net.sin_output, net.width_output)
+            feats = {}
+            last = list(net.named_children())[-5][1]  # the layer before the four heads
+            hook = last.register_forward_hook(lambda m, i, o: feats.__setitem__("x", o))
+            net(x)
+            hook.remove()
+            f = feats["x"] if name != "ggcnn" else torch.relu(feats["x"])
+            for r, hd in zip(ref, heads):
+                assert torch.allclose(r, hd(f), atol=1e-5), name
+            strided = sum(isinstance(m, torch.nn.ConvTranspose2d) and m.stride[0] > 1 for m in net.modules())
+            net.optimise_for_inference()
+            assert sum(isinstance(m, SubPixelConvTranspose2d) for m in net.modules()) == strided
+            assert not any(isinstance(m, torch.nn.BatchNorm2d) or
+                           (isinstance(m, torch.nn.ConvTranspose2d) and m.stride[0] > 1) for m in net.modules())
+            out = net(x.contiguous(memory_format=torch.channels_last))
+        for r, o in zip(ref, out):
+            assert o.shape == r.shape and torch.allclose(r, o, atol=1e-4, rtol=1e-4), name
+
+
 def test_losses_are_the_references():
     from graspbench.nets import build_net, grasp_loss
 

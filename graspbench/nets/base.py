@@ -79,6 +79,42 @@ def fold_batchnorm(conv: nn.Conv2d | nn.ConvTranspose2d, bn: nn.BatchNorm2d) -> 
     return fused
 
 
+class SubPixelConvTranspose2d(nn.Module):
+    """A stride-s ConvTranspose2d computed as one ordinary convolution with s^2 x the output
+    channels, a pixel shuffle and a crop (the same result to float rounding, and faster on CPU).
+
+    With K = ceil(k / s) and the kernel zero-padded to K s taps, output pixel o of phase
+    r = (o + p) mod s is sum_m x[(o + p) // s - (K - 1) + m] w[r + s (K - 1 - m)], m = 0..K-1:
+    a K x K correlation of the input padded by K - 1, one output channel per (channel, phase).
+    """
+
+    def __init__(self, ct: nn.ConvTranspose2d):
+        super().__init__()
+        if ct.groups != 1 or ct.dilation != (1, 1) or ct.stride[0] != ct.stride[1] or ct.padding_mode != "zeros":
+            raise ValueError("only square-stride, undilated, ungrouped transposed convolutions are converted")
+        s, (kh, kw), (ph, pw), (oh, ow) = ct.stride[0], ct.kernel_size, ct.padding, ct.output_padding
+        kk = -(-max(kh, kw) // s)
+        if max(kh + oh - ph, kw + ow - pw) > s * kk:
+            raise ValueError("the output reaches past the shuffled convolution")
+        with torch.no_grad():
+            w = F.pad(ct.weight, (0, s * kk - kw, 0, s * kk - kh))  # in, out, s K, s K
+            cin, cout = w.shape[:2]
+            w = w.reshape(cin, cout, kk, s, kk, s).flip(2, 4)  # tap m s + r -> m reversed
+            w = w.permute(1, 3, 5, 0, 2, 4).reshape(cout * s * s, cin, kk, kk)
+            self.conv = nn.Conv2d(cin, cout * s * s, kk, padding=kk - 1, bias=True)
+            self.conv.weight.copy_(w)
+            bias = ct.bias if ct.bias is not None else torch.zeros(cout)
+            self.conv.bias.copy_(bias.repeat_interleave(s * s))
+        self.s, self.k, self.p, self.op = s, (kh, kw), (ph, pw), (oh, ow)
+
+    def forward(self, x):
+        h, w = x.shape[-2:]
+        ho = (h - 1) * self.s - 2 * self.p[0] + self.k[0] + self.op[0]
+        wo = (w - 1) * self.s - 2 * self.p[1] + self.k[1] + self.op[1]
+        y = F.pixel_shuffle(self.conv(x), self.s)
+        return y[..., self.p[0]:self.p[0] + ho, self.p[1]:self.p[1] + wo]
+
+
 class GraspNet(nn.Module):
     """Base of the grasp-map networks. Subclasses set ``name``, ``loss_kind`` and ``self.spec``
     and implement ``_forward``."""
@@ -129,6 +165,39 @@ class GraspNet(nn.Module):
 
     def _bn_pairs(self) -> list[tuple[str, str]]:
         return []
+
+    def subpixel_transposed(self) -> "GraspNet":
+        """Replace every transposed convolution of stride > 1 by :class:`SubPixelConvTranspose2d`,
+        in place (inference only: the parameters are copied, not shared). Returns self."""
+        for name, m in list(self.named_modules()):
+            if isinstance(m, nn.ConvTranspose2d) and m.stride[0] > 1:
+                parent, _, leaf = name.rpartition(".")
+                setattr(self.get_submodule(parent) if parent else self, leaf, SubPixelConvTranspose2d(m))
+        return self
+
+    def optimise_for_inference(self, fuse_bn: bool = True, subpixel: bool = True,
+                               channels_last: bool = True) -> "GraspNet":
+        """Eval mode, batch norms folded, sub-pixel transposed convolutions, channels-last weights
+        (feed it channels-last inputs: ``x.contiguous(memory_format=torch.channels_last)``).
+        Outputs equal the plain network's to float rounding. In place; returns self."""
+        self.eval()
+        if fuse_bn:
+            self.fuse_batchnorm()
+        if subpixel:
+            self.subpixel_transposed()
+        if channels_last:
+            self.to(memory_format=torch.channels_last)
+        return self
+
+    def _heads(self, x: torch.Tensor, dropout: float = 0.0):
+        """The four linear heads (pos, cos, sin, width); without dropout they run as one
+        convolution of the stacked head weights (the same result, one pass over x)."""
+        heads = (self.pos_output, self.cos_output, self.sin_output, self.width_output)
+        if self.training and dropout > 0:  # a dropout mask of its own for each head
+            return tuple(h(F.dropout(x, dropout, True)) for h in heads)
+        w = torch.cat([h.weight for h in heads])
+        b = torch.cat([h.bias for h in heads])
+        return tuple(F.conv2d(x, w, b).split(1, dim=1))
 
     @torch.inference_mode()
     def predict_maps(self, x: np.ndarray | torch.Tensor) -> np.ndarray:

@@ -36,4 +36,4 @@ class GGCNN(GraspNet):
     def _forward(self, x):
         for layer in (self.conv1, self.conv2, self.conv3, self.convt1, self.convt2, self.convt3):
             x = F.relu(layer(x))
-        return self.pos_output(x), self.cos_output(x), self.sin_output(x), self.width_output(x)
+        return self._heads(x)

@@ -46,4 +46,4 @@ class GGCNN2(GraspNet):
 
     def _forward(self, x):
         x = self.features(x)
-        return self.pos_output(x), self.cos_output(x), self.sin_output(x), self.width_output(x)
+        return self._heads(x)

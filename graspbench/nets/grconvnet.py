@@ -72,6 +72,4 @@ class GRConvNet(GraspNet):
         x = F.relu(self.bn4(self.conv4(x)))
         x = F.relu(self.bn5(self.conv5(x)))
         x = self.conv6(x)
-        p, train = self.dropout, self.training
-        return (self.pos_output(F.dropout(x, p, train)), self.cos_output(F.dropout(x, p, train)),
-                self.sin_output(F.dropout(x, p, train)), self.width_output(F.dropout(x, p, train)))
+        return self._heads(x, self.dropout)
