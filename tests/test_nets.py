@@ -576,7 +576,10 @@ def test_time_inference():
     ms = time_inference("ggcnn", repeats=2, size=48, warmup=1, threads=1)
     assert 0 < ms < 1000
     assert torch.get_num_threads() == before
-    assert time_inference("grconvnet16", repeats=1, size=32, warmup=0, fuse_bn=True, channels_last=True) > 0
+    assert time_inference("grconvnet16", repeats=1, size=32, warmup=0, fuse_bn=True, channels_last=True,
+                          subpixel=True, bfloat16=True) > 0
+    with pytest.raises(ValueError):
+        time_inference("ggcnn", repeats=0)
 
 
 @needs_torch

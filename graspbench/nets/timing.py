@@ -20,15 +20,17 @@ def available_threads() -> int:
 
 
 def time_inference(name: str, repeats: int = 30, *, size: int | None = None, batch: int = 1,
-                   channels_last: bool = False, fuse_bn: bool = False, subpixel: bool = False, threads: int | None = None,
-                   warmup: int = 3, device: str = "cpu") -> float:
+                   channels_last: bool = False, fuse_bn: bool = False, subpixel: bool = False,
+                   bfloat16: bool = False, threads: int | None = None, warmup: int = 3,
+                   device: str = "cpu") -> float:
     """Median milliseconds of one forward pass of network ``name`` (eval mode, inference mode,
     random weights and a random input of batch x C x size x size, size = the net's design size
     by default) over ``repeats`` timed passes after ``warmup`` untimed ones. ``channels_last``
     uses the channels-last memory format, ``fuse_bn`` folds batch norms into the convolutions,
     ``subpixel`` runs strided transposed convolutions as convolution + pixel shuffle (all three:
-    :meth:`GraspNet.optimise_for_inference`).
-    torch's thread count is set to ``threads`` (default: the cores this process has) for the
+    :meth:`GraspNet.optimise_for_inference`); ``bfloat16`` runs weights and input in bfloat16
+    (outputs then differ from float32 by about 1% of their range; fast only on CPUs with
+    AVX512-BF16 or AMX). torch's thread count is set to ``threads`` (default: the cores this process has) for the
     measurement and restored after it."""
     if repeats < 1:
         raise ValueError("repeats must be >= 1")
@@ -46,6 +48,8 @@ def time_inference(name: str, repeats: int = 30, *, size: int | None = None, bat
         s = size or net.spec.size
         x = torch.randn(batch, net.spec.in_channels, s, s, generator=gen)
         net, x = net.to(device), x.to(device)
+        if bfloat16:
+            net, x = net.to(torch.bfloat16), x.to(torch.bfloat16)
         if channels_last:
             net = net.to(memory_format=torch.channels_last)
             x = x.contiguous(memory_format=torch.channels_last)
