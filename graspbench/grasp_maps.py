@@ -25,7 +25,8 @@ Inputs (:func:`network_input`), channels first, float32:
   "rgbd" stacks depth first, then R, G, B (GR-ConvNet's channel order).
 
 Post-processing (:func:`maps_to_grasps`): quality = Gaussian(pos, sigma 2); angle = atan2(sin, cos)/2
-after a Gaussian (sigma 2) of the cos and sin maps; width = Gaussian(150 x width, sigma 1). The
+after a Gaussian (sigma 2) of the cos and sin maps; width = Gaussian(150 x width, sigma 1)
+(Gaussians truncated at 4 sigma, borders extended with the nearest pixel, as scikit-image's). The
 reference filters the angle map itself; on the wrap at +-pi/2 (a closing axis along v) that
 averages +pi/2 and -pi/2 into 0, the perpendicular grasp, so the smoothing here is done in the
 doubled-angle space (``angle_smoothing="circular"``; ``"raw"`` is the reference's). Peaks of the
@@ -200,14 +201,15 @@ def post_process(pos: np.ndarray, cos: np.ndarray, sin: np.ndarray, width: np.nd
                  angle_smoothing: str = "circular") -> PostProcessed:
     """The network's four maps (H x W each) -> filtered quality, angle and width maps."""
     pos, cos, sin, width = (np.asarray(m, dtype=np.float64).squeeze() for m in (pos, cos, sin, width))
-    q = ndimage.gaussian_filter(pos, QUALITY_SIGMA)
+    q = ndimage.gaussian_filter(pos, QUALITY_SIGMA, mode="nearest")
     if angle_smoothing == "circular":
-        ang = np.arctan2(ndimage.gaussian_filter(sin, ANGLE_SIGMA), ndimage.gaussian_filter(cos, ANGLE_SIGMA)) / 2
+        ang = np.arctan2(ndimage.gaussian_filter(sin, ANGLE_SIGMA, mode="nearest"),
+                         ndimage.gaussian_filter(cos, ANGLE_SIGMA, mode="nearest")) / 2
     elif angle_smoothing == "raw":
-        ang = ndimage.gaussian_filter(np.arctan2(sin, cos) / 2, ANGLE_SIGMA)
+        ang = ndimage.gaussian_filter(np.arctan2(sin, cos) / 2, ANGLE_SIGMA, mode="nearest")
     else:
         raise ValueError(f"angle_smoothing must be 'circular' or 'raw', got {angle_smoothing!r}")
-    w = ndimage.gaussian_filter(decode_width(width), WIDTH_SIGMA)
+    w = ndimage.gaussian_filter(decode_width(width), WIDTH_SIGMA, mode="nearest")
     return PostProcessed(q, ang, w)
 
 
