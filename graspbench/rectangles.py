@@ -103,7 +103,10 @@ def angle_difference(t1: float, t2: float) -> float:
 def rectangle_iou(a: GraspRectangle | ImageGrasp, b: GraspRectangle | ImageGrasp) -> float:
     """IoU of two rectangles rasterised on one canvas that holds both (no angle gate)."""
     a, b = _as_rect(a), _as_rect(b)
-    pts = np.vstack([a.corners(), b.corners()])
+    ca, cb = a.corners(), b.corners()
+    if (ca.max(axis=0) < cb.min(axis=0)).any() or (cb.max(axis=0) < ca.min(axis=0)).any():
+        return 0.0  # bounding boxes apart: no common pixel (and no canvas the size of the gap)
+    pts = np.vstack([ca, cb])
     lo = np.floor(pts.min(axis=0)).astype(int) - 1
     hi = np.ceil(pts.max(axis=0)).astype(int) + 1
     shape = (int(hi[1] - lo[1] + 1), int(hi[0] - lo[0] + 1))
