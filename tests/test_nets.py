@@ -489,6 +489,21 @@ def test_inference_optimisations_give_the_same_outputs():
             assert o.shape == r.shape and torch.allclose(r, o, atol=1e-4, rtol=1e-4), name
 
 
+@needs_torch
+def test_sub_pixel_transposed_convolution_matches_pytorch_s():
+    from graspbench.nets.base import SubPixelConvTranspose2d
+
+    torch.manual_seed(0)
+    for cin, cout, k, s, p, op, h, w in ((3, 5, 9, 3, 3, 1, 7, 9), (3, 4, 5, 3, 1, 2, 6, 5), (2, 3, 4, 2, 1, 1, 8, 3),
+                                         (2, 3, 4, 2, 2, 1, 5, 6), (2, 2, 3, 2, 0, 0, 4, 4), (2, 2, (3, 5), 2, (1, 2), 1, 5, 4)):
+        ct = torch.nn.ConvTranspose2d(cin, cout, k, s, p, op)
+        x = torch.randn(2, cin, h, w)
+        with torch.no_grad():
+            ref, out = ct(x), SubPixelConvTranspose2d(ct)(x)
+        assert out.shape == ref.shape and torch.allclose(out, ref, atol=1e-5), (k, s, p, op)
+
+
+@needs_torch
 def test_losses_are_the_references():
     from graspbench.nets import build_net, grasp_loss
 
