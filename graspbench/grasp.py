@@ -116,9 +116,12 @@ def plan_grasp(world: World, target: GraspTarget, params: TrialParams | None = N
     return None
 
 
+STOP_AFTER = (None, "hold")  # where ``execute_grasp`` may stop: the full cycle, or once success is decided
+
+
 def execute_grasp(world: World, target: GraspTarget, params: TrialParams | None = None, *,
                   plan: GraspPlan | None = None, on_stage: StageCallback | None = None,
-                  executor: Executor | None = None) -> GraspOutcome:
+                  executor: Executor | None = None, stop_after: str | None = None) -> GraspOutcome:
     """Execute a grasp at ``target`` and return its outcome; the arm ends at home.
 
     From home (driven there first if an earlier motion left it elsewhere): open to the target
@@ -131,7 +134,15 @@ def execute_grasp(world: World, target: GraspTarget, params: TrialParams | None 
     stage, e.g. to take keyframes. ``executor``: continue the stage clocks of an executor already
     driving this world (the trial's return home before its capture counts in the same attempt);
     ``params`` then defaults to the executor's.
+
+    ``stop_after="hold"``: stop as soon as success is decided, i.e. after the hold is judged,
+    or at an abort before it, with no place, release, recovery or return home (the arm and the
+    object are left where they are). The outcome's success, failure and lift / slip / turn
+    are those of the full cycle; only the later stages' clocks stay at zero. For labelling
+    grasps on a restored scene state (``dataset_generate``); trials use the full cycle (None).
     """
+    if stop_after not in STOP_AFTER:
+        raise ValueError(f"execute_grasp: stop_after must be None or 'hold', got {stop_after!r}")
     if executor is not None and executor.world is not world:
         raise ValueError("execute_grasp: the executor drives another world")
     params = params or (executor.params if executor is not None else TrialParams())
@@ -145,20 +156,21 @@ def execute_grasp(world: World, target: GraspTarget, params: TrialParams | None 
     else:
         out.plan = plan
         try:
-            _execute(ex, world, target, plan, params, out, on_stage)
+            _execute(ex, world, target, plan, params, out, on_stage, stop_after)
         except TrialAbort as abort:
             if out.success:  # decided at the end of the hold; a later abort does not undo it
                 out.detail = f"after the hold: {abort.failure.value}: {abort.detail}"[:300]
             else:
                 out.failure, out.detail = abort.failure, abort.detail
-            _recover_home(ex, params, abort.failure)
+            if stop_after is None:
+                _recover_home(ex, params, abort.failure)
     out.stage_s = dict(ex.stage_s)
     out.motion_s = ex.clock
     return out
 
 
 def _execute(ex: Executor, world: World, target: GraspTarget, plan: GraspPlan, params: TrialParams,
-             out: GraspOutcome, on_stage: StageCallback | None) -> None:
+             out: GraspOutcome, on_stage: StageCallback | None, stop_after: str | None = None) -> None:
     def stage_done(name: str) -> None:
         if on_stage is not None:
             on_stage(name, world)
@@ -196,6 +208,8 @@ def _execute(ex: Executor, world: World, target: GraspTarget, plan: GraspPlan, p
     out.success = verdict.success
     if not out.success:
         out.failure, out.detail = Failure.SLIPPED, verdict.why
+    if stop_after == "hold":
+        return
     # place and return home (part of the cycle either way)
     ex.stage = "place"
     _place(ex, world, plan, params)
