@@ -250,6 +250,19 @@ def _cmd_dataset(args) -> int:
     from graspbench.dataset import SPLITS, Dataset
     from graspbench.dataset_formats import export_dataset, import_dataset, parse_split
 
+    if args.dataset_command == "generate":
+        from graspbench.dataset_generate import generate
+
+        try:
+            summary = generate(args.suite, args.scenes, args.out, seed=args.seed, workers=args.workers,
+                               resume=args.resume, candidates_per_object=args.candidates_per_object,
+                               split_objects=args.split_objects, progress=not args.no_progress)
+        except KeyboardInterrupt:
+            print(f"graspbench dataset: interrupted; the scenes labelled so far are in {args.out}, "
+                  f"continue with --resume", file=sys.stderr)
+            return 130
+        print(json.dumps(summary))
+        return 0
     if args.dataset_command == "info":
         info = Dataset(args.dir).info()
         if args.json:
@@ -344,8 +357,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="folder for the PNGs")
     s.set_defaults(func=_cmd_render_trial)
 
-    s = sub.add_parser("dataset", help="grasp datasets: info, import/export of Cornell and Jacquard folders")
+    s = sub.add_parser("dataset", help="grasp datasets: generate, info, import/export of Cornell and Jacquard folders")
     dsub = s.add_subparsers(dest="dataset_command", required=True)
+    d = dsub.add_parser("generate", help="label grasp candidates of seeded scenes by simulated grasps")
+    d.add_argument("--suite", required=True)
+    d.add_argument("--scenes", type=_int_at_least(1), required=True)
+    d.add_argument("--out", required=True)
+    d.add_argument("--seed", type=_int_at_least(0), default=0, help="base seed (scene k: runner.trial_seed(seed, k))")
+    d.add_argument("--workers", type=_int_at_least(1), default=1, help="worker processes, one scene each")
+    d.add_argument("--resume", action="store_true", help="complete a dataset generated into --out")
+    d.add_argument("--candidates-per-object", type=_int_at_least(1), default=None, metavar="K")
+    d.add_argument("--split-objects", default=None, metavar="test=A,B;val=C",
+                   help="objects held out (the rest train; default: a fixed choice per category)")
+    d.add_argument("--no-progress", action="store_true")
     d = dsub.add_parser("info", help="scene, image, positive and negative counts per split")
     d.add_argument("dir")
     d.add_argument("--json", action="store_true")

@@ -374,7 +374,7 @@ def _check_existing(out: Path, resume: bool, meta) -> None:
 
 
 def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, workers: int = 1, resume: bool = False,
-             candidates_per_object: int = DEFAULT_CANDIDATES_PER_OBJECT, split_objects: str | None = None,
+             candidates_per_object: int | None = DEFAULT_CANDIDATES_PER_OBJECT, split_objects: str | None = None,
              progress: bool = True, scenes_per_shard: int = DEFAULT_SCENES_PER_SHARD,
              max_scenes: int | None = None) -> dict[str, Any]:
     """Generate (or, with ``resume``, complete) a dataset of scenes 0..``scenes``-1 of ``suite``
@@ -386,6 +386,8 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
     from graspbench.objects import get_object_set
     from graspbench.runner import trial_seed
 
+    if candidates_per_object is None:
+        candidates_per_object = DEFAULT_CANDIDATES_PER_OBJECT
     for name, v, lo in (("scenes", scenes, 1), ("seed", seed, 0), ("workers", workers, 1),
                         ("candidates per object", candidates_per_object, 1)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:

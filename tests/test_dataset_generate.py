@@ -1,0 +1,150 @@
+"""`graspbench dataset generate`: candidates labelled by simulated arm grasps, written as a dataset;
+deterministic, resumable, object-wise split, and labels that re-execute as labelled."""
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+from graspbench.cli import main
+from graspbench.dataset import Dataset
+from graspbench.dataset_generate import (GenerateError, default_split, generate, parse_split_objects,
+                                         scene_observation, scene_split, _suite)
+from graspbench.grasp import execute_grasp
+from graspbench.grasp_frame import to_world
+from graspbench.objects import get_object_set
+from graspbench.params import TrialParams
+from graspbench.policies.api import ImageGrasp
+from graspbench.runner import trial_seed
+from tests.helpers import box_object, single_box_world
+from tests.test_grasp import truth_target
+
+SUITE = "seed000-single"
+K = 6  # candidates per object
+
+
+def _labels(path) -> dict[int, np.ndarray]:
+    return {sc.seed: sc.grasps for sc in Dataset(path).scenes(images=False)}
+
+
+@pytest.fixture(scope="module")
+def generated(tmp_path_factory):
+    out = tmp_path_factory.mktemp("gen") / "ds"
+    summary = generate(SUITE, 2, out, seed=0, workers=1, candidates_per_object=K, progress=False)
+    return out, summary
+
+
+def test_a_tiny_generation_has_positives_and_negatives(generated):
+    out, summary = generated
+    info = Dataset(out).info()
+    assert info["total"]["scenes"] == 2 and info["total"]["images"] == 2
+    assert info["total"]["positives"] > 0 and info["total"]["negatives"] > 0
+    assert summary["written"] == 2 and summary["candidates"] == info["total"]["positives"] + info["total"]["negatives"]
+    meta = json.loads((out / "dataset.json").read_text())
+    assert meta["suite"] == SUITE and meta["seeds"]["base"] == 0 and meta["metadata"]["base_seed"] == 0
+    assert meta["split"] == default_split(get_object_set("builtin"))
+    ds = Dataset(out)
+    assert sorted(ds.seeds) == sorted(trial_seed(0, k) for k in range(2))
+    for sc in ds:
+        assert sc.rgb.shape == (sc.depth.shape[0], sc.depth.shape[1], 3) and np.all(np.isfinite(sc.K))
+        g = sc.grasps
+        h, w = sc.depth.shape
+        assert np.all((g[:, 0] >= -0.5) & (g[:, 0] < w - 0.5) & (g[:, 1] >= -0.5) & (g[:, 1] < h - 0.5))
+        assert np.all(g[:, 3] > 0) and np.all(g[:, 4] > 0)
+        assert sc.split == scene_split(sc.objects, {o: s for s, ns in meta["split"].items() for o in ns})
+
+
+def test_the_same_seeds_give_the_same_labels_with_two_workers(generated, tmp_path):
+    out, _ = generated
+    generate(SUITE, 2, tmp_path / "b", seed=0, workers=2, candidates_per_object=K, progress=False)
+    a, b = _labels(out), _labels(tmp_path / "b")
+    assert a.keys() == b.keys()
+    for s in a:
+        assert np.array_equal(a[s], b[s])
+
+
+def test_a_stopped_generation_resumes_to_the_uninterrupted_result(generated, tmp_path):
+    out, _ = generated
+    first = generate(SUITE, 2, tmp_path / "r", seed=0, candidates_per_object=K, progress=False, max_scenes=1)
+    assert first["written"] == 1 and len(Dataset(tmp_path / "r")) == 1
+    with pytest.raises(GenerateError, match="--resume"):
+        generate(SUITE, 2, tmp_path / "r", seed=0, candidates_per_object=K, progress=False)
+    with pytest.raises(GenerateError, match="candidates per object"):
+        generate(SUITE, 2, tmp_path / "r", seed=0, candidates_per_object=K + 1, resume=True, progress=False)
+    second = generate(SUITE, 2, tmp_path / "r", seed=0, candidates_per_object=K, resume=True, progress=False)
+    assert second["already"] == 1 and second["written"] == 1
+    a, b = _labels(out), _labels(tmp_path / "r")
+    assert a.keys() == b.keys() and all(np.array_equal(a[s], b[s]) for s in a)
+
+
+def test_labels_re_execute_as_labelled_from_the_image_rectangle(generated):
+    """A few positives and negatives, re-executed on the freshly built seeded scene through
+    to_world + execute_grasp (full cycle), give their labels; the stored images are the capture."""
+    out, _ = generated
+    suite = _suite(SUITE)
+    spec, params = suite.scene, suite.trial
+    checked = {0: 0, 1: 0}
+    for sc in Dataset(out):
+        world, obs = scene_observation(suite, sc.seed)
+        assert np.array_equal(obs.depth, sc.depth) and np.array_equal(obs.rgb, sc.rgb)
+        kind = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(world.model, kind))
+        mujoco.mj_getState(world.model, world.data, state, kind)
+        for g in sc.grasps:
+            label = int(g[5])
+            if checked[label] >= 2:
+                continue
+            mujoco.mj_setState(world.model, world.data, state, kind)
+            mujoco.mj_forward(world.model, world.data)
+            target = to_world(ImageGrasp(*g[:4]), obs, grasp_depth_m=params.grasp_depth_m,
+                              fingertip_below_tcp_m=spec.gripper.fingertip_below_tcp_m,
+                              width_margin_m=params.width_margin_m)
+            outcome = execute_grasp(world, target, params)
+            assert outcome.success == bool(label), (sc.seed, g, outcome.failure, outcome.detail)
+            checked[label] += 1
+    assert checked[1] >= 1 and checked[0] >= 1
+
+
+def test_stop_after_hold_decides_as_the_full_cycle():
+    for dx in (0.0, 0.1):  # a success and a miss
+        full_world = single_box_world(obj=box_object(size=(0.05, 0.10, 0.06), mass_kg=0.4))
+        short_world = single_box_world(obj=box_object(size=(0.05, 0.10, 0.06), mass_kg=0.4))
+        full = execute_grasp(full_world, truth_target(full_world, dx=dx), TrialParams())
+        short = execute_grasp(short_world, truth_target(short_world, dx=dx), TrialParams(), stop_after="hold")
+        assert (short.success, short.failure) == (full.success, full.failure)
+        assert short.lift_m == full.lift_m or (np.isnan(short.lift_m) and np.isnan(full.lift_m))
+        assert short.stage_s["place"] == 0.0 and short.stage_s["return"] == 0.0
+        assert full.stage_s["return"] > 0.0  # the default still runs the whole cycle
+    with pytest.raises(ValueError, match="stop_after"):
+        execute_grasp(full_world, truth_target(full_world), TrialParams(), stop_after="lift")
+
+
+def test_the_object_wise_split():
+    lib = get_object_set("builtin")
+    split = default_split(lib)
+    assert split == default_split(lib)
+    names = [n for s in split.values() for n in s]
+    assert sorted(names) == sorted(lib) and len(set(names)) == len(names)
+    assert split["test"] and split["val"] and len(split["train"]) > len(split["test"])
+    given = parse_split_objects("test=mug,banana;val=apple", lib)
+    assert given["test"] == ["banana", "mug"] and given["val"] == ["apple"] and len(given["train"]) == len(lib) - 3
+    with pytest.raises(GenerateError, match="did you mean mug"):
+        parse_split_objects("test=mugg", lib)
+    with pytest.raises(GenerateError, match="both"):
+        parse_split_objects("test=mug;val=mug", lib)
+    assert scene_split(["mug", "apple"], {"mug": "train", "apple": "test"}) is None  # such a scene is skipped
+    assert scene_split(["mug", "bowl"], {"apple": "test"}) == "train"
+
+
+def test_the_command_line(tmp_path, capsys):
+    assert main(["dataset", "generate", "--suite", SUITE, "--scenes", "1", "--out", str(tmp_path / "c"),
+                 "--candidates-per-object", "2", "--no-progress"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["written"] == 1
+    assert main(["dataset", "generate", "--suite", SUITE, "--scenes", "1", "--out", str(tmp_path / "c")]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main(["dataset", "generate", "--suite", SUITE, "--scenes", "1", "--out", str(tmp_path / "d"),
+                 "--split-objects", "test=nothing_like_it"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("graspbench dataset: --split-objects: unknown object") and err.count("\n") == 1
