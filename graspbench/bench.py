@@ -3,7 +3,9 @@
 Prints, for this machine: scene build + settle wall time per suite, mj_step rate with the arm
 still, RGB and depth render times of the scene's own camera at its full sensor size and at the
 policy's crop, trial throughput (median wall time per trial, trials per minute, real-time
-factor, resident memory) with 1 and 2 workers, and how long a large user mesh takes to become
+factor, resident memory) with 1 and 2 workers, dataset labelling throughput (labelled grasp
+candidates per second, 1 and 2 workers) and the precision of the positive labels re-executed
+as full trials, and how long a large user mesh takes to become
 an object the first time and from the cache. Medians over repeats; every figure of one table
 comes from the same run. ``--quick`` takes fewer repeats; ``--smoke`` is the smallest setting
 that still runs every section (the tests run it).
@@ -179,7 +181,29 @@ def bench_meshes(subdivisions: int, max_faces: int | None = None) -> None:
             os.environ["GRASPBENCH_CACHE"] = old_cache
 
 
-SECTIONS = ("scenes", "physics", "render", "trials", "meshes")
+def bench_labels(scenes: int, per_object: int, replay: int) -> None:
+    """``dataset generate`` throughput, and positive labels re-executed as full trials."""
+    from graspbench.dataset_generate import generate, replay_labels
+
+    print(f"\n## Dataset labels (seed000-single, {scenes} scenes x {per_object} candidates per object; "
+          f"worker start-up included)")
+    print("| workers | labelled candidates | positives | wall s | candidates / s | share of labelling time in execute_grasp |")
+    print("|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as tmp:
+        for workers in (1, 2):
+            out = os.path.join(tmp, f"w{workers}")
+            r = generate("seed000-single", scenes, out, seed=100, workers=workers, candidates_per_object=per_object,
+                         progress=False)
+            busy = sum(r["times"].values()) or 1.0
+            print(f"| {workers} | {r['candidates']} | {r['positives']} | {r['wall_s']:.1f} | {r['candidates_per_s']:.1f} | "
+                  f"{r['times'].get('execute_s', 0.0) / busy:.0%} |")
+        if r["positives"]:
+            p = replay_labels(out, n=replay, seed=0, progress=False)
+            print(f"\nlabel precision: {p['succeeded']} of {p['n']} positive labels succeed as full trials "
+                  f"({p['fraction']:.1%})")
+
+
+SECTIONS = ("scenes", "physics", "render", "trials", "labels", "meshes")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -201,6 +225,8 @@ def main(argv: list[str] | None = None) -> int:
         bench_render(pick(2, 5, 20))
     if a.only in (None, "trials"):
         bench_trials(pick(1, 6, 30), a.policy)
+    if a.only in (None, "labels"):
+        bench_labels(*pick((1, 4, 2), (6, 16, 20), (40, 32, 200)))
     if a.only in (None, "meshes"):
         # smoke: 20k triangles simplified to 1000 for CoACD; quick and full: 1.3M triangles
         bench_meshes(*pick((5, 1000), (8, None), (8, None)))
