@@ -575,6 +575,13 @@ class DatasetWriter:
             "split": {s: list(m.split[s]) for s in SPLITS}, "suite": m.suite, "seeds": m.seeds, "source": m.source,
             "counts": _count(self._shards), "metadata": m.metadata})
 
+    def update_metadata(self, items: Mapping[str, Any]) -> None:
+        """Merge ``items`` into the free ``metadata`` and rewrite dataset.json now."""
+        if self._closed:
+            raise DatasetError("the writer is closed")
+        self.meta.metadata.update(items)
+        self._write_meta()
+
     def close(self) -> None:
         """Complete the open shard and release the folder."""
         if self._closed:

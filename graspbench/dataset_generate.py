@@ -38,7 +38,8 @@ trial k of ``graspbench run`` meets):
 Object-wise split: every object of the suite's object set is train, val or test (``--split-
 objects``, or ``default_split``: a fixed, seeded choice of one test and one val object per
 category of the set). A scene's split is the split of its objects; a scene mixing objects of
-two splits is skipped (counted, and listed in the metadata). dataset.json records the suite,
+two splits is skipped (counted, and listed with its reason in the metadata's ``skipped``, as is
+a seed with no valid scene layout). dataset.json records the suite,
 the base seed, the split and how the labels were made.
 
 Deterministic per seed: a scene's labels depend only on (suite, seed, candidates_per_object),
@@ -272,13 +273,16 @@ def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigne
 
     from graspbench.grasp import execute_grasp, plan_grasp
     from graspbench.grasp_frame import InvalidPrediction, to_world
-    from graspbench.scene import build_world, ik_solver
+    from graspbench.scene import SceneError, build_world, ik_solver
 
     suite = _suite(suite_name)
     spec, params = suite.scene, suite.trial
     t = {"build_s": 0.0, "render_s": 0.0, "sample_s": 0.0, "plan_s": 0.0, "execute_s": 0.0}
     t0 = time.perf_counter()
-    world = build_world(spec, seed)
+    try:
+        world = build_world(spec, seed)
+    except SceneError as exc:  # a trial records this seed as a harness error; a dataset skips it
+        return SceneLabels(index, seed, [], None, skipped=f"no valid scene: {exc}"[:200], times=t)
     objects = list(dict.fromkeys(ob.model.name for ob in world.objects))
     split = scene_split(objects, assigned)
     t["build_s"] = time.perf_counter() - t0
@@ -421,9 +425,10 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
             todo = todo[:max_scenes]
         for res in _map(todo, workers, progress, suite_obj.name, summary):
             if res.skipped:
-                summary["skipped"][res.skipped] = summary["skipped"].get(res.skipped, 0) + 1
+                why = res.skipped.split(":")[0]
+                summary["skipped"][why] = summary["skipped"].get(why, 0) + 1
                 skipped_meta[str(res.seed)] = res.skipped
-                writer.meta.metadata["skipped"] = skipped_meta
+                writer.update_metadata({"skipped": skipped_meta})
                 continue
             writer.add_scene(res.rgb, res.depth, res.K, res.T_world_camera, res.grasps, res.objects,
                              seed=res.seed, split=res.split)

@@ -148,3 +148,20 @@ def test_the_command_line(tmp_path, capsys):
                  "--split-objects", "test=nothing_like_it"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("graspbench dataset: --split-objects: unknown object") and err.count("\n") == 1
+
+
+def test_a_scene_mixing_splits_is_skipped(tmp_path):
+    lib = sorted(get_object_set("builtin"))
+    held = ",".join(lib[::2])  # every other object to test: a 3-5 object scene nearly always mixes
+    r = generate("seed000-multi", 2, tmp_path / "m", seed=0, candidates_per_object=1, split_objects=f"test={held}",
+                 progress=False)
+    meta = json.loads((tmp_path / "m" / "dataset.json").read_text())
+    skipped = meta["metadata"].get("skipped", {})
+    assert r["skipped"].get("mixed split", 0) == len(skipped) >= 1 and r["written"] + len(skipped) == 2
+    assert set(skipped.values()) == {"mixed split"}
+    assigned = {o: s for s, ns in meta["split"].items() for o in ns}
+    for sc in Dataset(tmp_path / "m").scenes(images=False):
+        assert {assigned[o] for o in sc.objects} == {sc.split}
+    again = generate("seed000-multi", 2, tmp_path / "m", seed=0, candidates_per_object=1,
+                     split_objects=f"test={held}", resume=True, progress=False)
+    assert again["already"] == 2 and again["written"] == 0  # skipped seeds are not built again
