@@ -17,8 +17,9 @@ trial k of ``graspbench run`` meets):
 3. Each candidate becomes an image-plane rectangle (``candidate_to_image``): centre (u, v) =
    the projection of the grasp centre on the object's top, angle = the image direction of the
    closing axis (from +u towards +v, as ``ImageGrasp``), opening px = the jaw opening before
-   the trial's width margin projected at that point (``ImageGrasp.width_px``), jaw px = the pad
-   width projected there. A candidate is kept only if its centre and the four ends of its
+   the trial's width margin projected at that point (``ImageGrasp.width_px``; the opening
+   commanded is ``to_world``'s, this plus ``width_margin_m``, at most the stroke, exactly as a
+   policy's prediction would be), jaw px = the pad width projected there. A candidate is kept only if its centre and the four ends of its
    rectangle's axes lie inside the image.
 4. Labelling: the rectangle (angle wrapped as stored) is turned into the world target by
    ``grasp_frame.to_world`` on the noisy observation with the suite's trial parameters, i.e.
