@@ -424,7 +424,8 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
                 todo.append((suite_obj.path, k, s, candidates_per_object, assigned))
         if max_scenes is not None:
             todo = todo[:max_scenes]
-        for res in _map(todo, workers, progress, suite_obj.name, summary):
+        results = _map(todo, workers, progress, suite_obj.name, summary)
+        for res in results:
             if res.skipped:
                 why = res.skipped.split(":")[0]
                 summary["skipped"][why] = summary["skipped"].get(why, 0) + 1
@@ -435,6 +436,8 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
                              seed=res.seed, split=res.split)
             summary["written"] += 1
     finally:
+        if "results" in locals():
+            results.close()  # stops the workers now, wherever the loop was left
         writer.close()  # completes the open shard (also on Ctrl-C: every scene added is whole)
     wall = time.perf_counter() - wall0
     summary["wall_s"] = round(wall, 3)
@@ -442,6 +445,13 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
     summary["failures"] = dict(summary["failures"])
     summary["times"] = {k: round(v, 3) for k, v in summary["times"].items()}
     return summary
+
+
+def _ignore_sigint() -> None:
+    """Pool workers leave Ctrl-C to the parent, which stops the pool and completes the shard."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _map(todo: list, workers: int, progress: bool, desc: str, summary: dict):
@@ -473,7 +483,7 @@ def _map(todo: list, workers: int, progress: bool, desc: str, summary: dict):
         else:
             import multiprocessing as mp
 
-            with mp.get_context("spawn").Pool(min(workers, len(todo))) as pool:
+            with mp.get_context("spawn").Pool(min(workers, len(todo)), initializer=_ignore_sigint) as pool:
                 for res in pool.imap(_label_task, todo, chunksize=1):
                     yield account(res)
     finally:
