@@ -165,3 +165,31 @@ def test_a_scene_mixing_splits_is_skipped(tmp_path):
     again = generate("seed000-multi", 2, tmp_path / "m", seed=0, candidates_per_object=1,
                      split_objects=f"test={held}", resume=True, progress=False)
     assert again["already"] == 2 and again["written"] == 0  # skipped seeds are not built again
+
+
+def test_ctrl_c_keeps_the_finished_scenes_and_resume_continues(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "i"
+    cmd = [sys.executable, "-m", "graspbench.cli", "dataset", "generate", "--suite", SUITE, "--scenes", "40",
+           "--out", str(out), "--workers", "2", "--candidates-per-object", "2", "--no-progress"]
+    p = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(3.5)
+    os.killpg(p.pid, signal.SIGINT)
+    try:
+        _, err = p.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        raise
+    if p.returncode == 0:
+        pytest.skip("the generation ended before the interrupt")
+    assert p.returncode == 130 and "--resume" in err
+    done = len(Dataset(out))
+    assert done < 40
+    r = generate(SUITE, 40, out, seed=0, candidates_per_object=2, resume=True, progress=False, max_scenes=2)
+    assert r["already"] == done and r["written"] == 2 and len(Dataset(out)) == done + 2
