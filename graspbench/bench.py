@@ -203,7 +203,25 @@ def bench_labels(scenes: int, per_object: int, replay: int) -> None:
                   f"({p['fraction']:.1%})")
 
 
-SECTIONS = ("scenes", "physics", "render", "trials", "labels", "meshes")
+def bench_nets(repeats: int) -> None:
+    """CPU inference time of each network at batch 1 (random weights: the time does not depend on them)."""
+    try:
+        from graspbench.nets import available_nets, net_info, time_inference
+    except ImportError as exc:  # torch missing: the section says so instead of failing
+        print(f"\n## Network inference: skipped ({exc})")
+        return
+    print(f"\n## Network inference (CPU, batch 1, ms, median of {repeats}; eager float32)")
+    print("| net | input | plain ms | channels-last + fused BN + sub-pixel ms | bfloat16 ms |")
+    print("|---|---|---|---|---|")
+    for name in available_nets():
+        info = net_info(name)
+        plain = time_inference(name, repeats)
+        fast = time_inference(name, repeats, channels_last=True, fuse_bn=True, subpixel=True)
+        bf16 = time_inference(name, repeats, channels_last=True, fuse_bn=True, subpixel=True, bfloat16=True)
+        print(f"| {name} | {info.channels} {info.input_size}x{info.input_size} | {plain:.1f} | {fast:.1f} | {bf16:.1f} |")
+
+
+SECTIONS = ("scenes", "physics", "render", "trials", "labels", "meshes", "nets")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -230,6 +248,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.only in (None, "meshes"):
         # smoke: 20k triangles simplified to 1000 for CoACD; quick and full: 1.3M triangles
         bench_meshes(*pick((5, 1000), (8, None), (8, None)))
+    if a.only in (None, "nets"):
+        bench_nets(pick(2, 10, 30))
     return 0
 
 

@@ -16,6 +16,7 @@ HEADERS = {
     "trials": "## Trials",
     "labels": "## Dataset labels",
     "meshes": "## Large mesh",
+    "nets": "## Network inference (",
 }
 
 
