@@ -195,9 +195,9 @@ def as_grasp_array(grasps: Any) -> np.ndarray:
 
 
 def _write_json_atomic(path: Path, obj: Any) -> None:
-    tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=2) + "\n")
-    os.replace(tmp, path)
+    from graspbench.results import _atomic_write_bytes  # tmp file + fsync + rename + directory fsync
+
+    _atomic_write_bytes(path, (json.dumps(obj, indent=2) + "\n").encode("utf-8"))
 
 
 def _save_rgb(path: Path, rgb: np.ndarray) -> None:
@@ -401,8 +401,11 @@ class DatasetWriter:
         if self.root.is_dir() and not (self.root / "dataset.json").exists() and (
                 any(p.name not in ("shards", ".lock") for p in self.root.iterdir()) or _shard_dirs(self.root)):
             raise DatasetError(f"{self.root} is not empty and holds no dataset.json: not writing a dataset into it")
-        (self.root / "shards").mkdir(parents=True, exist_ok=True)
-        self._lock = open(self.root / ".lock", "a")
+        try:
+            (self.root / "shards").mkdir(parents=True, exist_ok=True)
+            self._lock = open(self.root / ".lock", "a")
+        except OSError as exc:
+            raise DatasetError(f"cannot write a dataset in {self.root}: {exc.strerror or exc}") from None
         try:
             fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:

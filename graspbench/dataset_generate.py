@@ -413,14 +413,18 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
                                "negatives": 0, "dropped": 0, "failures": Counter(), "times": Counter()}
     wall0 = time.perf_counter()
     writer = DatasetWriter(out, meta, scenes_per_shard=scenes_per_shard)
+    results = None
     try:
         skipped_meta = dict(writer.meta.metadata.get("skipped") or {})
-        todo = []
+        todo, planned = [], set()
         for k in range(scenes):
             s = trial_seed(seed, k)
             if s in writer or str(s) in skipped_meta:
                 summary["already"] += 1
+            elif s in planned:  # two scene indices drew the same 32-bit seed: the scene exists once
+                summary["skipped"]["duplicate seed"] = summary["skipped"].get("duplicate seed", 0) + 1
             else:
+                planned.add(s)
                 todo.append((suite_obj.path, k, s, candidates_per_object, assigned))
         if max_scenes is not None:
             todo = todo[:max_scenes]
@@ -436,7 +440,7 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
                              seed=res.seed, split=res.split)
             summary["written"] += 1
     finally:
-        if "results" in locals():
+        if results is not None:
             results.close()  # stops the workers now, wherever the loop was left
         writer.close()  # completes the open shard (also on Ctrl-C: every scene added is whole)
     wall = time.perf_counter() - wall0
@@ -482,10 +486,24 @@ def _map(todo: list, workers: int, progress: bool, desc: str, summary: dict):
                 yield account(_label_task(task))
         else:
             import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+            from concurrent.futures.process import BrokenProcessPool
 
-            with mp.get_context("spawn").Pool(min(workers, len(todo)), initializer=_ignore_sigint) as pool:
-                for res in pool.imap(_label_task, todo, chunksize=1):
+            pool = ProcessPoolExecutor(min(workers, len(todo)), mp_context=mp.get_context("spawn"),
+                                       initializer=_ignore_sigint)
+            finished = False
+            try:
+                for res in pool.map(_label_task, todo):
                     yield account(res)
+                finished = True
+            except BrokenProcessPool:  # a worker died (a crash, out of memory): stop, keep what is written
+                raise GenerateError("a labelling worker process died (a crash or out of memory); the scenes "
+                                    "written so far are kept: run again with --resume") from None
+            finally:
+                if not finished:  # stopped early (Ctrl-C, an error): end the scenes in flight now
+                    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                        proc.terminate()
+                pool.shutdown(wait=True, cancel_futures=True)
     finally:
         bar.close()
 

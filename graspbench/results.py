@@ -564,19 +564,13 @@ def frame_from_rows(rows: list[dict[str, Any]]) -> pd.DataFrame:
     Each row is validated by :func:`check_row` (InvalidRecordError naming the row and field);
     missing optional fields take their TrialRecord default.
     """
-    seen: set[tuple] = set()
-    kept: list[dict[str, Any]] = []
+    checked = []
     for i, r in enumerate(rows):
         try:
-            full = check_row(r, keep_extra=True)
+            checked.append(check_row(r, keep_extra=True))
         except InvalidRecordError as exc:
             raise InvalidRecordError(f"record {i}: {exc}", exc.field) from None
-        key = tuple(full[k] for k in KEY)
-        if key in seen:
-            continue
-        seen.add(key)
-        kept.append(full)
-    return _frame(kept)
+    return _frame(_first_of_each_key(checked))
 
 
 def _frame(kept: list[dict[str, Any]]) -> pd.DataFrame:

@@ -19,6 +19,7 @@ the parent process is gone.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing as mp
 import os
@@ -30,6 +31,7 @@ from multiprocessing.connection import wait
 from typing import Iterable, Iterator, Sequence
 
 from graspbench.backends.base import Backend, BackendError, Outcome, Task
+from graspbench.backends.worker import THREAD_VARS
 from graspbench.policies.registry import PolicyLoadError, PolicySpec
 from graspbench.record import Failure
 
@@ -54,6 +56,21 @@ def describe_exit(code: int | None) -> str:
 # ----------------------------------------------------------------------------- the worker process
 
 
+@contextlib.contextmanager
+def _worker_environment():
+    """The environment a worker starts with: one BLAS/OpenMP thread (parallelism is across
+    workers) and EGL rendering, unless the user set them; the parent's own is left as it was."""
+    saved = dict(os.environ)
+    for var in THREAD_VARS:
+        os.environ.setdefault(var, "1")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        yield
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+
+
 def _watch_parent(parent_pid: int) -> None:
     while True:
         time.sleep(1.0)
@@ -62,6 +79,7 @@ def _watch_parent(parent_pid: int) -> None:
 
 
 def _worker_main(conn, parent_pid: int, in_policy) -> None:
+    os.setpgrp()  # its own process group: killing the worker also ends what its policy started
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
     from graspbench.backends import worker
@@ -111,7 +129,8 @@ class _Worker:
         self.in_policy = ctx.Value("b", 0, lock=False)  # 1 while the worker runs policy code
         self.proc = ctx.Process(target=_worker_main, args=(child_conn, os.getpid(), self.in_policy), daemon=False,
                                 name=f"graspbench-worker-{index}")
-        self.proc.start()
+        with _worker_environment():  # BLAS/OpenMP read their thread counts when numpy is first imported
+            self.proc.start()
         child_conn.close()
         self.conn = parent_conn
         self.ready = False
@@ -154,6 +173,10 @@ class _Worker:
         return self.gone or self.proc.exitcode is not None
 
     def kill(self) -> None:
+        try:  # the worker and any process its policy started (they share its process group)
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
         if self.proc.exitcode is None:
             self.proc.kill()
         self.proc.join(EXIT_GRACE_S)

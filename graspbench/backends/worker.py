@@ -17,9 +17,14 @@ from graspbench.record import Failure
 _CACHE: dict = {}
 
 
+#: Thread-count variables a worker sets to 1 (parallelism is across workers) unless the user set them.
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def setup_process() -> None:
-    """One BLAS/OpenMP thread per worker (parallelism is across workers) and EGL rendering."""
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    """One BLAS/OpenMP thread per worker and EGL rendering (in ``os.environ``; a backend that can
+    also sets them before the process starts, since BLAS reads them when numpy is imported)."""
+    for var in THREAD_VARS:
         os.environ.setdefault(var, "1")
     os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -87,7 +92,11 @@ def load_policy(spec: PolicySpec):
 
     key = ("policy", spec)
     if key not in _CACHE:
-        _CACHE[key] = _Watched(build(spec))
+        IN_POLICY.value = 1  # the constructor is the policy's own code too
+        try:
+            _CACHE[key] = _Watched(build(spec))
+        finally:
+            IN_POLICY.value = 0
     return _CACHE[key]
 
 
@@ -125,8 +134,3 @@ def run(task: Task) -> Outcome:
     except (Exception, SystemExit) as exc:  # run_trial records its own failures; this is a harness bug
         return Outcome.failed(Failure.ERROR, f"{type(exc).__name__}: {exc}")
     return Outcome.done(r.to_row() for r in records)
-
-
-def execute(task: Task) -> Outcome:
-    """Prepare and run one task in this process."""
-    return prepare(task) or run(task)
