@@ -111,3 +111,53 @@ def test_backend_reports_a_policy_that_hangs_while_loading(tmp_path):
     with LocalBackend(workers=1, load_timeout_s=2) as backend:
         with pytest.raises(PolicyLoadError, match="did not load within 2 s"):
             backend.load([parse_policy(f"{tmp_path / 'slow.py'}:Slow")])
+
+
+def test_a_timed_out_worker_takes_the_processes_its_policy_started_along(tmp_path, monkeypatch):
+    pid_file = tmp_path / "child.pid"
+    action = (f"import subprocess; p = subprocess.Popen(['sleep', '1000']); "
+              f"open({str(pid_file)!r}, 'w').write(str(p.pid)); time.sleep(1e6)")
+    spec = policy_file(tmp_path, "Spawner", action)
+    victim(monkeypatch, 0, 0)
+    out = run("seed000-single", [spec], 1, seed=0, workers=1, out=tmp_path / "run", progress=False,
+              trial_timeout_s=3)
+    assert list(load(out)["failure"]) == ["timeout"]
+    pid = int(pid_file.read_text())
+    import os
+
+    deadline = time.time() + 5
+    while time.time() < deadline:
+        try:
+            os.kill(pid, 0)  # still there?
+        except ProcessLookupError:
+            break
+        try:  # reaped by nobody: a zombie of init counts as gone
+            if open(f"/proc/{pid}/stat").read().split()[2] == "Z":
+                break
+        except FileNotFoundError:
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail(f"the policy's child process {pid} outlived its killed worker")
+
+
+def test_policy_code_runs_under_the_policy_flag_constructor_included(tmp_path, monkeypatch):
+    """The flag a backend reads when a worker dies is up in the constructor, reset and predict only."""
+    from graspbench.backends import worker
+    from graspbench.policies.registry import parse_policy
+
+    class Flag:
+        value = 0
+
+    flag = Flag()
+    monkeypatch.setattr(worker, "IN_POLICY", flag)
+    monkeypatch.setattr(worker, "_CACHE", {})
+    (tmp_path / "spy.py").write_text(
+        "from graspbench.backends import worker\nfrom graspbench.policies.random_policy import RandomPolicy\n"
+        "class Spy(RandomPolicy):\n    name = 'spy'\n    def __init__(self):\n"
+        "        self.seen = [worker.IN_POLICY.value]\n        super().__init__()\n"
+        "    def reset(self, seed):\n        self.seen.append(worker.IN_POLICY.value)\n        super().reset(seed)\n")
+    policy = worker.load_policy(parse_policy(f"{tmp_path / 'spy.py'}:Spy"))
+    assert flag.value == 0
+    policy.reset(3)
+    assert policy.seen == [1, 1] and flag.value == 0
