@@ -1,4 +1,5 @@
-"""The ``graspbench`` command line: objects, suites, policies, nets, scene, run, table, compare, render-trial, dataset.
+"""The ``graspbench`` command line: objects, suites, policies, nets, scene, run, table, compare, render-trial, dataset,
+train, evaluate-offline.
 
 ``graspbench run`` takes each policy as ``--policy NAME[:key=value,...]``: a built-in or plugin
 name, or ``path/to/file.py:Class``, optionally followed by constructor options
@@ -302,6 +303,38 @@ def _cmd_dataset(args) -> int:
     return 0
 
 
+def _cmd_train(args) -> int:
+    from graspbench.training import train
+
+    try:
+        summary = train(args.net, args.data, args.out, args.epochs, batch_size=args.batch_size, lr=args.lr,
+                        device=args.device, resume=args.resume, seed=args.seed, progress=not args.no_progress,
+                        max_steps=args.max_steps, input_size=args.input_size)
+    except KeyboardInterrupt:
+        print(f"graspbench train: interrupted; {args.out} holds the last completed epoch, continue with --resume",
+              file=sys.stderr)
+        return 130
+    last = summary["history"][-1] if summary["history"] else {}
+    print(json.dumps({k: v for k, v in summary.items() if k != "history"} | {"last_epoch": last}))
+    return 0
+
+
+def _cmd_evaluate_offline(args) -> int:
+    from graspbench.training import evaluate_offline
+
+    res = evaluate_offline(args.ckpt, args.data, split=args.split, device=args.device)
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return 0
+    print(f"{res['net']} on {res['split']} ({res['images']} images): accuracy {res['accuracy']:.3f} "
+          f"(top-1, IoU > {res['iou_threshold']}, angle {res['angle_threshold_deg']:.0f} deg)")
+    sw = res["sweep"]
+    print("angle \\ IoU " + " ".join(f"{t:>6.2f}" for t in sw["iou_thresholds"]))
+    for a, row in zip(sw["angle_thresholds_deg"], sw["accuracy"]):
+        print(f"{a:>9.0f}   " + " ".join(f"{x:>6.3f}" for x in row))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from graspbench.objects import DEFAULT_DENSITY_KG_M3
 
@@ -404,6 +437,30 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("dir")
     d.add_argument("dst")
     s.set_defaults(func=_cmd_dataset)
+
+    s = sub.add_parser("train", help="train a grasp network on a dataset folder (needs graspbench[learned])")
+    s.add_argument("--net", required=True, help="a name of `graspbench nets`")
+    s.add_argument("--data", required=True, help="a dataset folder (graspbench dataset generate/import)")
+    s.add_argument("--out", required=True, help="checkpoint file, rewritten after every epoch")
+    s.add_argument("--epochs", type=_int_at_least(1), default=50, help="epochs in all (a resumed run counts its own)")
+    s.add_argument("--batch-size", type=_int_at_least(1), default=8)
+    s.add_argument("--lr", type=float, default=1e-3)
+    s.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
+    s.add_argument("--resume", action="store_true", help="continue from --out (same net and dataset)")
+    s.add_argument("--seed", type=_int_at_least(0), default=0)
+    s.add_argument("--max-steps", type=_int_at_least(1), default=None, help="batches per epoch at most")
+    s.add_argument("--input-size", type=_int_at_least(1), default=None, metavar="PX",
+                   help="network input side (default: the network's design size)")
+    s.add_argument("--no-progress", action="store_true")
+    s.set_defaults(func=_cmd_train)
+
+    s = sub.add_parser("evaluate-offline", help="rectangle metric and threshold sweeps of a checkpoint on a split")
+    s.add_argument("--ckpt", required=True, help="a checkpoint written by graspbench train")
+    s.add_argument("--data", required=True)
+    s.add_argument("--split", default="test", choices=["train", "val", "test"])
+    s.add_argument("--device", default="cpu")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=_cmd_evaluate_offline)
     return p
 
 

@@ -1,0 +1,369 @@
+"""Training and offline evaluation of the grasp-map networks (needs torch: ``graspbench[learned]``).
+
+Samples. Each scene of a split with at least one positive label gives one sample (scenes without a
+positive are skipped in training; negatives are never drawn: the targets are those of
+:func:`graspbench.grasp_maps.grasp_targets` from the POSITIVE rectangles). A sample is made in
+image pixels only, so the camera intrinsics are not used: a scene whose K is unknown (an imported
+Cornell or Jacquard image) is handled exactly like a simulated one. The steps:
+
+1. square crop centred on the image centre, side ``round(zoom * min(H, W))`` (zoom = 1 without
+   augmentation: the largest centred square);
+2. :func:`~graspbench.grasp_maps.network_input` of the crop (holes filled, mean removed), then a
+   bilinear resize (OpenCV, pixel-centre aligned) to the network's input size S;
+3. a rotation by k x 90 deg (``np.rot90``, exact on the pixel grid);
+4. the rectangles go through the same map: u' = (u - x0 + 0.5) S / side - 0.5 (v likewise),
+   opening and jaw x S / side, then the rotation (u, v) -> (v, S - 1 - u) and angle - pi/2 per
+   quarter turn; rectangles whose centre leaves the crop are dropped; the targets are rasterised
+   from the transformed rectangles at S x S.
+
+Augmentation (training only, the reference's): k uniform in {0, 1, 2, 3} and zoom ~ U(0.5, 1.0),
+drawn from ``numpy.random.default_rng([seed, epoch])``, which also draws the epoch's order of
+the scenes; validation and evaluation use k = 0, zoom = 1.
+
+Optimisation: Adam (``lr`` 1e-3, PyTorch's default), batches of ``batch_size`` (8) in the epoch's
+order (the last batch may be smaller), the network's own loss (:meth:`GraspNet.compute_loss`).
+``max_steps`` caps the batches of one epoch (None: one pass over the training scenes).
+
+Determinism: ``torch.manual_seed(seed)`` before the network is built (its initialisation) and
+the torch RNG state (dropout) saved in every checkpoint and restored on resume; the sample order
+and augmentation of epoch e depend on (seed, e) only. On one machine and device a run stopped
+after epoch e and resumed gives the same weights as an uninterrupted one (tested).
+
+Checkpoint (``torch.save`` of plain types, written to a temporary file and ``os.replace``-d, at
+the end of every epoch): ``format``, ``format_version``, ``net`` (registry name), ``input_spec``
+(channels, size, multiple), ``state_dict``, ``optimizer``, ``epoch`` (epochs completed),
+``step`` (optimiser steps), ``epochs`` (planned), ``rng`` (torch CPU state, and CUDA states when
+used), ``dataset`` (path, name, sha256 of dataset.json and every shard's two tables), ``git``
+(commit, dirty), ``config`` (batch_size, lr, seed, val_split, max_steps, device), ``history``
+(per epoch: mean training loss, seconds, validation metrics: rectangle-metric accuracy, top-1,
+IoU > 0.25, angle 30 deg, on the ``val_split`` scenes), ``torch`` (version).
+
+Offline evaluation (:func:`evaluate_offline`): the top-1 grasp of every scene of a split (with at
+least one positive) against its positive rectangles, in the network's input frame (the same
+crop and resize as validation), by the rectangle metric and seed 001's Table 2 sweeps.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from graspbench.errors import GraspbenchError, TorchMissing
+from graspbench.grasp_maps import grasp_targets, network_input
+from graspbench.rectangles import ANGLE_THRESHOLD, IOU_THRESHOLD, GraspRectangle, accuracy, sweep
+
+CHECKPOINT_FORMAT = "graspbench-checkpoint"
+CHECKPOINT_VERSION = 1
+ZOOM_RANGE = (0.5, 1.0)
+
+
+class TrainingError(GraspbenchError):
+    """A checkpoint that does not fit the run (another net or dataset), or data that cannot train."""
+
+
+def _torch():
+    try:
+        import torch
+    except ImportError:
+        raise TorchMissing("training needs torch: pip install 'graspbench[learned]' (torch==2.13.0)") from None
+    return torch
+
+
+# ------------------------------------------------------------------------------------------ samples
+
+
+def scene_rectangles(grasps: np.ndarray) -> list[GraspRectangle]:
+    """GraspRectangles of label rows [u, v, angle, opening, jaw, outcome]."""
+    return [GraspRectangle(float(g[0]), float(g[1]), float(g[2]), float(g[3]), float(g[4])) for g in grasps]
+
+
+def transform_rectangles(rects, image_shape: tuple[int, int], size: int, zoom: float = 1.0,
+                         rot: int = 0) -> list[GraspRectangle]:
+    """The rectangles of an H x W image in the frame of :func:`make_sample`'s S x S output."""
+    h, w = image_shape
+    side, x0, y0 = _crop(h, w, zoom)
+    s = size / side
+    out = []
+    for r in rects:
+        u = (r.u - x0 + 0.5) * s - 0.5
+        v = (r.v - y0 + 0.5) * s - 0.5
+        if not (-0.5 <= u < size - 0.5 and -0.5 <= v < size - 0.5):
+            continue  # its centre left the crop
+        a = r.angle
+        for _ in range(rot % 4):  # np.rot90 (counter-clockwise on screen): (u, v) -> (v, S - 1 - u)
+            u, v, a = v, size - 1 - u, a - math.pi / 2
+        a = (a + math.pi / 2) % math.pi - math.pi / 2
+        out.append(GraspRectangle(u, v, a, r.length * s, r.jaw * s))
+    return out
+
+
+def _crop(h: int, w: int, zoom: float) -> tuple[int, int, int]:
+    side = max(1, int(round(zoom * min(h, w))))
+    return side, (w - side) // 2, (h - side) // 2
+
+
+def make_sample(depth: np.ndarray, rgb: np.ndarray | None, grasps: np.ndarray, channels: str, size: int,
+                zoom: float = 1.0, rot: int = 0) -> tuple[np.ndarray, np.ndarray, list[GraspRectangle]]:
+    """(C x S x S input, 4 x S x S targets, transformed positive rectangles) of one scene (see the
+    module docstring); ``grasps`` the scene's label rows (negatives are ignored)."""
+    import cv2
+
+    h, w = depth.shape
+    side, x0, y0 = _crop(h, w, zoom)
+    d = depth[y0:y0 + side, x0:x0 + side]
+    c = rgb[y0:y0 + side, x0:x0 + side] if (rgb is not None and channels == "rgbd") else None
+    x = network_input(d, c, channels)
+    if side != size:
+        interp = cv2.INTER_AREA if side > size else cv2.INTER_LINEAR
+        x = np.stack([cv2.resize(ch, (size, size), interpolation=interp) for ch in x])
+    if rot % 4:
+        x = np.rot90(x, rot % 4, axes=(1, 2))
+    pos = grasps[grasps[:, 5] == 1] if len(grasps) else grasps
+    rects = transform_rectangles(scene_rectangles(pos), (h, w), size, zoom, rot)
+    y = grasp_targets(rects, (size, size)).stack()
+    return np.ascontiguousarray(x, dtype=np.float32), y, rects
+
+
+def _split_indices(ds, split: str) -> list[int]:
+    """Dataset indices of a split's scenes that have at least one positive label."""
+    return [i for i, s in enumerate(ds.scenes(images=False)) if s.split == split and len(s.positives)]
+
+
+def dataset_hash(data_dir: str | os.PathLike) -> str:
+    """sha256 of dataset.json and every complete shard's scenes.parquet and grasps.parquet."""
+    root = Path(data_dir)
+    h = hashlib.sha256()
+    files = [root / "dataset.json"] + [p / t for p in sorted((root / "shards").glob("shard-*")) if p.is_dir()
+                                       for t in ("scenes.parquet", "grasps.parquet")]
+    for f in files:
+        h.update(str(f.relative_to(root)).encode() + b"\0")
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+# ------------------------------------------------------------------------------------------ metrics
+
+
+def _predict_split(net, ds, indices, size: int, device) -> tuple[list, list]:
+    """Top-1 predictions and ground truths (network frame) of the listed scenes."""
+    torch = _torch()
+    preds, truths = [], []
+    was_training = net.training
+    net.eval()
+    with torch.no_grad():
+        for i in indices:
+            sc = ds[i]
+            x, _, rects = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size)
+            preds.append(net.predict_grasps(torch.from_numpy(x).to(device), num_grasps=1)[0])
+            truths.append(rects)
+    net.train(was_training)
+    return preds, truths
+
+
+def _metrics(preds, truths) -> dict[str, Any]:
+    acc = accuracy(preds, truths) if preds else None
+    return {"images": len(preds), "accuracy": acc, "top_k": 1, "iou_threshold": IOU_THRESHOLD,
+            "angle_threshold_deg": math.degrees(ANGLE_THRESHOLD)}
+
+
+# ------------------------------------------------------------------------------------------ training
+
+
+def _git() -> dict[str, Any]:
+    from graspbench.results import _git_state
+
+    return _git_state(Path(__file__).resolve().parent)
+
+
+def _save_atomic(obj: dict, path: Path) -> None:
+    torch = _torch()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """A checkpoint written by :func:`train`, on the CPU (a TrainingError if it is not one)."""
+    torch = _torch()
+    p = Path(path)
+    if not p.is_file():
+        raise TrainingError(f"no checkpoint at {p}")
+    try:
+        ck = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise TrainingError(f"{p} is not a readable checkpoint ({type(exc).__name__}: {exc})") from None
+    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
+        raise TrainingError(f"{p} is not a graspbench checkpoint")
+    if ck.get("format_version") != CHECKPOINT_VERSION:
+        raise TrainingError(f"{p}: checkpoint version {ck.get('format_version')!r}, this graspbench reads "
+                            f"{CHECKPOINT_VERSION}")
+    return ck
+
+
+def net_from_checkpoint(ck: dict[str, Any], device: str = "cpu"):
+    """The checkpoint's network with its weights, in eval mode, on ``device``."""
+    from graspbench.nets import build_net
+
+    spec = ck["input_spec"]
+    net = build_net(ck["net"], channels=spec["channels"], size=spec["size"])
+    net.load_state_dict(ck["state_dict"])
+    return net.to(device).eval()
+
+
+def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLike, epochs: int,
+          batch_size: int = 8, lr: float = 1e-3, device: str = "cpu", resume: bool = False, seed: int = 0,
+          val_split: str = "val", progress: bool = True, max_steps: int | None = None,
+          input_size: int | None = None, augment: bool = True) -> dict[str, Any]:
+    """Train ``net_name`` on the train split of ``data_dir`` for ``epochs`` epochs (in all, counting
+    those of a resumed checkpoint), writing ``out_ckpt`` after every epoch. ``input_size``
+    overrides the network's design size (a positive multiple of its ``spec.multiple``; small for
+    tests); ``augment=False`` trains on the unaugmented samples (zoom 1, no rotation). Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
+    torch = _torch()
+    from graspbench.dataset import Dataset
+    from graspbench.nets import build_net, net_info
+
+    if epochs < 1 or batch_size < 1:
+        raise TrainingError(f"epochs and batch size must be >= 1 (got {epochs}, {batch_size})")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise TrainingError(f"device {device!r} asked for, but torch sees no CUDA device")
+    info = net_info(net_name)
+    ds = Dataset(data_dir)
+    dhash = dataset_hash(data_dir)
+    out = Path(out_ckpt)
+    train_idx = _split_indices(ds, "train")
+    if not train_idx:
+        raise TrainingError(f"{data_dir}: no train scene with a positive grasp label")
+    val_idx = _split_indices(ds, val_split) if val_split else []
+
+    ck = None
+    if resume and out.is_file():
+        ck = load_checkpoint(out)
+        if ck["net"] != net_name:
+            raise TrainingError(f"{out} is a checkpoint of {ck['net']!r}, not {net_name!r}: not resuming")
+        if ck["dataset"]["hash"] != dhash:
+            raise TrainingError(f"{out} was trained on another dataset (hash {ck['dataset']['hash'][:12]}, "
+                                f"{data_dir} is {dhash[:12]}): not resuming")
+        size = int(ck["input_spec"]["size"])
+        if input_size is not None and int(input_size) != size:
+            raise TrainingError(f"{out} was trained at {size} px, not {input_size}: not resuming")
+    else:
+        size = int(input_size or info.input_size)
+
+    torch.manual_seed(seed)
+    net = build_net(net_name, size=size)
+    m = net.spec.multiple
+    if size < m or size % m:
+        raise TrainingError(f"{net_name}: input size {size} px is not a positive multiple of {m}")
+    net.to(device).train()
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    history: list[dict[str, Any]] = []
+    start_epoch, step = 0, 0
+    if ck is not None:
+        net.load_state_dict(ck["state_dict"])
+        opt.load_state_dict(ck["optimizer"])
+        start_epoch, step, history = int(ck["epoch"]), int(ck["step"]), list(ck["history"])
+        torch.set_rng_state(ck["rng"]["torch"])
+        if device.startswith("cuda") and ck["rng"].get("cuda"):
+            torch.cuda.set_rng_state_all(ck["rng"]["cuda"])
+
+    n = len(train_idx)
+    steps_per_epoch = math.ceil(n / batch_size)
+    if max_steps is not None:
+        steps_per_epoch = max(1, min(steps_per_epoch, int(max_steps)))
+    spec = {"channels": net.spec.channels, "size": size, "multiple": m}
+    config = {"batch_size": batch_size, "lr": lr, "seed": seed, "augment": augment, "val_split": val_split, "max_steps": max_steps,
+              "device": device}
+    git = _git()
+
+    def checkpoint(epoch: int) -> None:
+        rng = {"torch": torch.get_rng_state()}
+        if device.startswith("cuda"):
+            rng["cuda"] = torch.cuda.get_rng_state_all()
+        _save_atomic({
+            "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "net": net_name, "input_spec": spec,
+            "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
+            "optimizer": opt.state_dict(), "epoch": epoch, "step": step, "epochs": epochs, "rng": rng,
+            "dataset": {"path": str(Path(data_dir).resolve()), "name": ds.meta.name, "hash": dhash},
+            "git": git, "config": config, "history": history, "torch": str(torch.__version__)}, out)
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=epochs * steps_per_epoch, initial=min(start_epoch, epochs) * steps_per_epoch,
+               desc=f"train {net_name}", unit="batch", disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    loss_value = float("nan")
+    try:
+        for epoch in range(start_epoch, epochs):
+            t0 = time.perf_counter()
+            rng = np.random.default_rng([seed, epoch])
+            order = rng.permutation(n)
+            rots = rng.integers(0, 4, size=n)
+            zooms = rng.uniform(*ZOOM_RANGE, size=n)
+            if not augment:
+                rots, zooms = np.zeros(n, int), np.ones(n)
+            losses = []
+            for b in range(steps_per_epoch):
+                pick = order[b * batch_size:(b + 1) * batch_size]
+                xs, ys = [], []
+                for j in pick:
+                    sc = ds[train_idx[j]]
+                    x, y, _ = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size,
+                                          float(zooms[j]), int(rots[j]))
+                    xs.append(x)
+                    ys.append(y)
+                xb = torch.from_numpy(np.stack(xs)).to(device)
+                yb = torch.from_numpy(np.stack(ys)).to(device)
+                opt.zero_grad(set_to_none=True)
+                loss, _ = net.compute_loss(xb, yb)
+                loss.backward()
+                opt.step()
+                step += 1
+                loss_value = float(loss.detach())
+                losses.append(loss_value)
+                bar.set_postfix(epoch=f"{epoch + 1}/{epochs}", loss=f"{loss_value:.4f}")
+                bar.update(1)
+            rng_state = torch.get_rng_state()  # validation draws nothing, but keep the stream exact
+            val = _metrics(*_predict_split(net, ds, val_idx, size, device)) if val_idx else None
+            torch.set_rng_state(rng_state)
+            history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "steps": len(losses),
+                            "seconds": time.perf_counter() - t0, "images": int(min(n, steps_per_epoch * batch_size)),
+                            "val": val})
+            checkpoint(epoch + 1)
+    finally:
+        bar.close()
+    if ck is not None and start_epoch >= epochs and not out.is_file():  # pragma: no cover - defensive
+        checkpoint(start_epoch)
+    return {"net": net_name, "checkpoint": str(out), "epochs": len(history), "steps": step, "last_loss": loss_value,
+            "train_scenes": n, "val_scenes": len(val_idx), "input_size": size, "dataset_hash": dhash,
+            "history": history}
+
+
+# ------------------------------------------------------------------------------------------ evaluation
+
+
+def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split: str = "test",
+                     device: str = "cpu") -> dict[str, Any]:
+    """The rectangle metric (top-1, IoU > 0.25, angle 30 deg) and seed 001's Table 2 sweeps of a
+    checkpoint's network on the scenes of ``split`` that have a positive label."""
+    from graspbench.dataset import Dataset
+
+    ck = load_checkpoint(ckpt)
+    ds = Dataset(data_dir)
+    net = net_from_checkpoint(ck, device)
+    idx = _split_indices(ds, split)
+    if not idx:
+        raise TrainingError(f"{data_dir}: no {split} scene with a positive grasp label")
+    preds, truths = _predict_split(net, ds, idx, int(ck["input_spec"]["size"]), device)
+    out = {"checkpoint": str(ckpt), "net": ck["net"], "data": str(data_dir), "split": split,
+           **_metrics(preds, truths), "sweep": sweep(preds, truths),
+           "no_prediction": sum(1 for p in preds if not p),
+           "trained_on_this_dataset": ck["dataset"]["hash"] == dataset_hash(data_dir),
+           "checkpoint_epoch": ck["epoch"]}
+    return out

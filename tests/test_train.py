@@ -1,0 +1,165 @@
+"""Training and offline evaluation of the grasp networks on a tiny synthetic dataset (needs torch)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from graspbench.cli import main  # noqa: E402
+from graspbench.dataset import DatasetMeta, DatasetWriter  # noqa: E402
+from graspbench.errors import GraspbenchError  # noqa: E402
+from graspbench.grasp_maps import grasp_targets  # noqa: E402
+from graspbench.rectangles import GraspRectangle  # noqa: E402
+from graspbench.training import (  # noqa: E402
+    dataset_hash, evaluate_offline, load_checkpoint, make_sample, train, transform_rectangles)
+
+H, W = 60, 80  # not square: the sample is a centred crop
+SIZE = 48  # network input side in these tests (GG-CNN needs a multiple of 12)
+SPLITS = {"train": ["a", "b", "c"], "val": ["d"], "test": ["e"]}
+
+
+def _scene(rng):
+    """Depth of a table at 0.7 m with one raised bar at 0.6 m; a positive grasp across the bar,
+    a negative one along it."""
+    depth = np.full((H, W), 0.7, np.float32)
+    u, v = rng.uniform(30, 50), rng.uniform(20, 40)
+    a = rng.uniform(-math.pi / 2, math.pi / 2)
+    bar = GraspRectangle(u, v, a + math.pi / 2, 24, 8)  # the bar's long axis across the closing axis
+    depth[bar.mask((H, W))] = 0.6
+    depth[0, 0] = 0.0  # a hole
+    rgb = (rng.uniform(0, 255, (H, W, 3))).astype(np.uint8)
+    grasps = np.array([[u, v, a, 16, 8, 1], [u, v, a + math.pi / 2, 16, 8, 0]])
+    return rgb, depth, grasps
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    root = tmp_path_factory.mktemp("data") / "tiny"
+    rng = np.random.default_rng(0)
+    nan_k = np.full((3, 3), np.nan)  # K-less, as an imported dataset
+    with DatasetWriter(root, DatasetMeta(name="tiny", split=SPLITS), scenes_per_shard=4) as w:
+        seed = 0
+        for split, objs in SPLITS.items():
+            for o in objs:
+                for _ in range(2):
+                    rgb, depth, grasps = _scene(rng)
+                    w.add_scene(rgb, depth, nan_k, None, grasps, [o], seed=seed, split=split)
+                    seed += 1
+    return root
+
+
+def _scene_arrays(seed=1):
+    return _scene(np.random.default_rng(seed))
+
+
+@pytest.mark.parametrize("rot", [1, 2, 3])
+@pytest.mark.parametrize("zoom", [1.0, 0.7])
+def test_rotated_sample_is_the_rotated_original(rot, zoom):
+    rgb, depth, grasps = _scene_arrays()
+    x0, y0, r0 = make_sample(depth, rgb, grasps, "rgbd", SIZE, zoom, 0)
+    xk, yk, rk = make_sample(depth, rgb, grasps, "rgbd", SIZE, zoom, rot)
+    assert len(r0) == len(rk) == 1  # the negative is not drawn
+    np.testing.assert_array_equal(xk, np.rot90(x0, rot, axes=(1, 2)))
+    turned = np.rot90(y0, rot, axes=(1, 2))
+    sign = -1.0 if rot % 2 else 1.0  # a quarter turn adds pi/2 to theta: 2 theta changes by pi
+    assert (yk[0] != turned[0]).sum() <= 2  # pixel-boundary rounding of the rasteriser at most
+    inside = (yk[0] > 0) & (turned[0] > 0)
+    np.testing.assert_allclose(yk[1][inside], sign * turned[1][inside], atol=1e-5)
+    np.testing.assert_allclose(yk[2][inside], sign * turned[2][inside], atol=1e-5)
+    np.testing.assert_allclose(yk[3][inside], turned[3][inside], atol=1e-6)
+
+
+def test_targets_follow_the_zoom_and_crop():
+    rgb, depth, grasps = _scene_arrays()
+    zoom = 0.5
+    _, y, rects = make_sample(depth, rgb, grasps, "depth", SIZE, zoom, 0)
+    side = round(zoom * H)
+    x0, y0 = (W - side) // 2, (H - side) // 2
+    s = SIZE / side
+    r = rects[0]
+    u, v, a, op, jaw, _ = grasps[0]
+    assert r.u == pytest.approx((u - x0 + 0.5) * s - 0.5) and r.v == pytest.approx((v - y0 + 0.5) * s - 0.5)
+    assert r.length == pytest.approx(op * s) and r.jaw == pytest.approx(jaw * s)
+    np.testing.assert_array_equal(y, grasp_targets(rects, (SIZE, SIZE)).stack())
+    # a rectangle whose centre leaves the crop is dropped
+    assert transform_rectangles([GraspRectangle(1, 1, 0, 10, 5)], (H, W), SIZE, 0.5) == []
+
+
+def test_a_few_steps_lower_the_loss(tiny, tmp_path):
+    out = tmp_path / "a.pt"
+    # one batch of all six train scenes, unaugmented: each epoch's loss is that of one fixed batch
+    s = train("ggcnn", tiny, out, epochs=5, batch_size=6, progress=False, input_size=SIZE, augment=False)
+    losses = [h["loss"] for h in s["history"]]
+    assert s["steps"] == 5 and losses[-1] < 0.8 * losses[0], losses
+
+
+def test_checkpoint_contents(tiny, tmp_path):
+    out = tmp_path / "b.pt"
+    s = train("ggcnn2", tiny, out, epochs=2, progress=False, input_size=SIZE)
+    assert s["epochs"] == 2 and s["train_scenes"] == 6 and s["val_scenes"] == 2
+    ck = load_checkpoint(out)
+    for key in ("net", "input_spec", "state_dict", "optimizer", "epoch", "step", "rng", "dataset", "git",
+                "config", "history", "torch"):
+        assert key in ck, key
+    assert ck["net"] == "ggcnn2" and ck["epoch"] == 2 and ck["step"] == 2
+    assert ck["input_spec"] == {"channels": "depth", "size": SIZE, "multiple": 4}
+    assert ck["dataset"]["hash"] == dataset_hash(tiny) and len(ck["dataset"]["hash"]) == 64
+    assert "commit" in ck["git"]
+    assert [h["epoch"] for h in ck["history"]] == [1, 2]
+    for h in ck["history"]:
+        assert h["val"]["images"] == 2 and 0.0 <= h["val"]["accuracy"] <= 1.0
+        assert h["val"]["iou_threshold"] == 0.25 and h["val"]["angle_threshold_deg"] == pytest.approx(30)
+    assert not list(tmp_path.glob("*.tmp-*"))  # written atomically
+
+
+def test_resume_gives_the_uninterrupted_weights(tiny, tmp_path):
+    kw = dict(batch_size=4, progress=False, input_size=SIZE, seed=3)
+    full, part = tmp_path / "full.pt", tmp_path / "part.pt"
+    train("grconvnet16", tiny, full, epochs=2, **kw)  # dropout and batch norm: RNG state must carry over
+    train("grconvnet16", tiny, part, epochs=1, **kw)
+    assert load_checkpoint(part)["epoch"] == 1
+    train("grconvnet16", tiny, part, epochs=2, resume=True, **kw)
+    a, b = load_checkpoint(full), load_checkpoint(part)
+    assert b["epoch"] == 2 and b["step"] == a["step"]
+    for k, v in a["state_dict"].items():
+        assert torch.allclose(v.float(), b["state_dict"][k].float(), atol=1e-6), k
+    assert [h["loss"] for h in a["history"]] == pytest.approx([h["loss"] for h in b["history"]], abs=1e-6)
+
+
+def test_resume_refuses_another_net(tiny, tmp_path):
+    out = tmp_path / "c.pt"
+    train("ggcnn", tiny, out, epochs=1, max_steps=1, progress=False, input_size=SIZE)
+    with pytest.raises(GraspbenchError, match="checkpoint of 'ggcnn', not 'ggcnn2'"):
+        train("ggcnn2", tiny, out, epochs=2, resume=True, progress=False, input_size=SIZE)
+
+
+def test_evaluate_offline(tiny, tmp_path):
+    out = tmp_path / "d.pt"
+    train("ggcnn", tiny, out, epochs=1, max_steps=1, progress=False, input_size=SIZE)
+    res = evaluate_offline(out, tiny, split="test")
+    assert res["images"] == 2 and 0.0 <= res["accuracy"] <= 1.0 and res["trained_on_this_dataset"]
+    sw = res["sweep"]
+    assert sw["iou_thresholds"] == [0.20, 0.25, 0.30, 0.35, 0.40]
+    assert sw["angle_thresholds_deg"] == [10.0, 15.0, 20.0, 25.0, 30.0]
+    assert len(sw["accuracy"]) == 5 and all(len(r) == 5 and all(0 <= x <= 1 for x in r) for r in sw["accuracy"])
+
+
+def test_cli_train_and_evaluate(tiny, tmp_path, capsys):
+    out = tmp_path / "e.pt"
+    assert main(["train", "--net", "ggcnn", "--data", str(tiny), "--out", str(out), "--epochs", "1",
+                 "--max-steps", "1", "--input-size", str(SIZE), "--no-progress"]) == 0
+    assert json.loads(capsys.readouterr().out)["epochs"] == 1
+    assert main(["evaluate-offline", "--ckpt", str(out), "--data", str(tiny), "--json"]) == 0
+    assert 0 <= json.loads(capsys.readouterr().out)["accuracy"] <= 1
+    assert main(["evaluate-offline", "--ckpt", str(out), "--data", str(tiny)]) == 0
+    assert "accuracy" in capsys.readouterr().out
+    assert main(["train", "--net", "ggcnn2", "--data", str(tiny), "--out", str(out), "--resume",
+                 "--input-size", str(SIZE), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not resuming" in err[0]
+    assert main(["evaluate-offline", "--ckpt", str(tmp_path / "none.pt"), "--data", str(tiny)]) == 2
