@@ -170,7 +170,7 @@ def _predict_split(net, ds, indices, size: int, device) -> tuple[list, list]:
 def _metrics(preds, truths) -> dict[str, Any]:
     acc = accuracy(preds, truths) if preds else None
     return {"images": len(preds), "accuracy": acc, "top_k": 1, "iou_threshold": IOU_THRESHOLD,
-            "angle_threshold_deg": math.degrees(ANGLE_THRESHOLD)}
+            "angle_threshold_deg": round(math.degrees(ANGLE_THRESHOLD), 9)}
 
 
 # ------------------------------------------------------------------------------------------ training

@@ -127,7 +127,7 @@ def test_resume_gives_the_uninterrupted_weights(tiny, tmp_path):
     a, b = load_checkpoint(full), load_checkpoint(part)
     assert b["epoch"] == 2 and b["step"] == a["step"]
     for k, v in a["state_dict"].items():
-        assert torch.allclose(v.float(), b["state_dict"][k].float(), atol=1e-6), k
+        assert torch.equal(v, b["state_dict"][k]), k  # bitwise
     assert [h["loss"] for h in a["history"]] == pytest.approx([h["loss"] for h in b["history"]], abs=1e-6)
 
 
@@ -163,3 +163,26 @@ def test_cli_train_and_evaluate(tiny, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not resuming" in err[0]
     assert main(["evaluate-offline", "--ckpt", str(tmp_path / "none.pt"), "--data", str(tiny)]) == 2
+
+
+def test_overfitting_one_image_predicts_its_label(tmp_path):
+    side = 72
+    u, v, a = 37.3, 34.6, 0.6
+    depth = np.full((side, side), 0.7, np.float32)
+    depth[GraspRectangle(u, v, a + math.pi / 2, 30, 10).mask((side, side))] = 0.6
+    root = tmp_path / "one"
+    with DatasetWriter(root, DatasetMeta(name="one", split={"train": ["a"], "val": [], "test": []})) as w:
+        w.add_scene(np.zeros((side, side, 3), np.uint8), depth, np.full((3, 3), np.nan), None, [[u, v, a, 20, 10, 1]],
+                    ["a"], seed=0, split="train")
+    out = tmp_path / "one.pt"
+    train("ggcnn", root, out, epochs=120, batch_size=1, progress=False, input_size=side, augment=False,
+          val_split=None)
+    from graspbench.training import make_sample, net_from_checkpoint
+
+    net = net_from_checkpoint(load_checkpoint(out))
+    x, _, _ = make_sample(depth, None, np.array([[u, v, a, 20, 10, 1]]), "depth", side)
+    g = net.predict_grasps(x)[0][0]
+    assert abs(g.u - u) <= 3 and abs(g.v - v) <= 3
+    assert math.degrees(abs((g.angle - a + math.pi / 2) % math.pi - math.pi / 2)) < 10
+    assert abs(g.width_px - 20) < 4
+    assert evaluate_offline(out, root, split="train")["accuracy"] == 1.0
