@@ -225,7 +225,10 @@ def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLik
     """Train ``net_name`` on the train split of ``data_dir`` for ``epochs`` epochs (in all, counting
     those of a resumed checkpoint), writing ``out_ckpt`` after every epoch. ``input_size``
     overrides the network's design size (a positive multiple of its ``spec.multiple``; small for
-    tests); ``augment=False`` trains on the unaugmented samples (zoom 1, no rotation). Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
+    tests); ``resume=True`` continues from ``out_ckpt`` when it exists (refusing one of another net,
+    dataset or input size) and starts afresh when it does not; ``augment=False`` trains on the
+    unaugmented samples (zoom 1, no rotation). Returns a summary (net, epochs, steps, last loss,
+    history, checkpoint path)."""
     torch = _torch()
     from graspbench.dataset import Dataset
     from graspbench.nets import build_net, net_info
@@ -252,6 +255,11 @@ def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLik
             raise TrainingError(f"{out} was trained on another dataset (hash {ck['dataset']['hash'][:12]}, "
                                 f"{data_dir} is {dhash[:12]}): not resuming")
         size = int(ck["input_spec"]["size"])
+        was = ck["config"]
+        for key, now in (("seed", seed), ("batch_size", batch_size), ("max_steps", max_steps), ("augment", augment)):
+            if was.get(key) != now:
+                raise TrainingError(f"{out} was trained with {key} {was.get(key)!r}, not {now!r}: not resuming "
+                                    f"(the run would not be the one it continues)")
         if input_size is not None and int(input_size) != size:
             raise TrainingError(f"{out} was trained at {size} px, not {input_size}: not resuming")
     else:
@@ -279,8 +287,8 @@ def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLik
     if max_steps is not None:
         steps_per_epoch = max(1, min(steps_per_epoch, int(max_steps)))
     spec = {"channels": net.spec.channels, "size": size, "multiple": m}
-    config = {"batch_size": batch_size, "lr": lr, "seed": seed, "augment": augment, "val_split": val_split, "max_steps": max_steps,
-              "device": device}
+    config = {"batch_size": batch_size, "lr": lr, "seed": seed, "augment": augment, "val_split": val_split,
+              "max_steps": max_steps, "device": device}
     git = _git()
 
     def checkpoint(epoch: int) -> None:
@@ -338,8 +346,6 @@ def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLik
             checkpoint(epoch + 1)
     finally:
         bar.close()
-    if ck is not None and start_epoch >= epochs and not out.is_file():  # pragma: no cover - defensive
-        checkpoint(start_epoch)
     return {"net": net_name, "checkpoint": str(out), "epochs": len(history), "steps": step, "last_loss": loss_value,
             "train_scenes": n, "val_scenes": len(val_idx), "input_size": size, "dataset_hash": dhash,
             "history": history}

@@ -136,6 +136,8 @@ def test_resume_refuses_another_net(tiny, tmp_path):
     train("ggcnn", tiny, out, epochs=1, max_steps=1, progress=False, input_size=SIZE)
     with pytest.raises(GraspbenchError, match="checkpoint of 'ggcnn', not 'ggcnn2'"):
         train("ggcnn2", tiny, out, epochs=2, resume=True, progress=False, input_size=SIZE)
+    with pytest.raises(GraspbenchError, match="seed 0, not 5: not resuming"):
+        train("ggcnn", tiny, out, epochs=2, resume=True, progress=False, input_size=SIZE, max_steps=1, seed=5)
 
 
 def test_evaluate_offline(tiny, tmp_path):
@@ -175,7 +177,7 @@ def test_overfitting_one_image_predicts_its_label(tmp_path):
         w.add_scene(np.zeros((side, side, 3), np.uint8), depth, np.full((3, 3), np.nan), None, [[u, v, a, 20, 10, 1]],
                     ["a"], seed=0, split="train")
     out = tmp_path / "one.pt"
-    train("ggcnn", root, out, epochs=120, batch_size=1, progress=False, input_size=side, augment=False,
+    train("ggcnn", root, out, epochs=60, lr=2e-3, batch_size=1, progress=False, input_size=side, augment=False,
           val_split=None)
     from graspbench.training import make_sample, net_from_checkpoint
 
