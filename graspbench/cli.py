@@ -114,20 +114,12 @@ def _cmd_nets(args) -> int:
 def _cmd_scene(args) -> int:
     import numpy as np
 
-    from graspbench.camera import RGBDRenderer
-    from graspbench.capture import observe
     from graspbench.render import depth_to_colour, overview, save_png, side_by_side
-    from graspbench.scene import build_world
     from graspbench.suite import load_suite
-    from graspbench.trial import trial_seeds
+    from graspbench.trial import first_observation
 
     suite = load_suite(args.suite)
-    world = build_world(suite.scene, args.seed)
-    renderer = RGBDRenderer(world.model, suite.scene.camera_spec(), suite.scene.camera_name)
-    try:
-        obs = observe(world, renderer, noise_rng=trial_seeds(args.seed)[1], want_rgb=True)
-    finally:
-        renderer.close()
+    world, obs = first_observation(suite.scene, args.seed)
     img = side_by_side([obs.rgb, depth_to_colour(obs.depth), overview(world.model, world.data)],
                        labels=[f"{suite.name} seed {args.seed}: RGB", "depth", "overview"])
     if args.out:

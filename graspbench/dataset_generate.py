@@ -251,21 +251,10 @@ def _candidate_rng(seed: int) -> np.random.Generator:
 
 
 def scene_observation(suite, seed: int, world=None):
-    """(world, observation) of a scene as its trial's first capture: the settled world (built
-    here unless ``world``, freshly built from ``seed``, is given) and the RGB-D render with the
-    trial's depth noise and the true object geometry attached."""
-    from graspbench.camera import RGBDRenderer
-    from graspbench.capture import observe
-    from graspbench.scene import build_world
-    from graspbench.trial import trial_seeds
+    """(world, observation) of a scene as its trial's first capture, true geometry attached."""
+    from graspbench.trial import first_observation
 
-    world = world if world is not None else build_world(suite.scene, seed)
-    renderer = RGBDRenderer(world.model, suite.scene.camera_spec(), suite.scene.camera_name)
-    try:
-        obs = observe(world, renderer, trial_seeds(seed)[1], want_rgb=True, with_truth=True)
-    finally:
-        renderer.close()
-    return world, obs
+    return first_observation(suite.scene, seed, world, with_truth=True)
 
 
 def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigned: dict[str, str]) -> SceneLabels:
@@ -389,13 +378,13 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
     """
     from graspbench.dataset import DatasetWriter
     from graspbench.objects import get_object_set
-    from graspbench.runner import trial_seed
+    from graspbench.runner import _is_int, trial_seed
 
     if candidates_per_object is None:
         candidates_per_object = DEFAULT_CANDIDATES_PER_OBJECT
     for name, v, lo in (("scenes", scenes, 1), ("seed", seed, 0), ("workers", workers, 1),
                         ("candidates per object", candidates_per_object, 1)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+        if not _is_int(v) or v < lo:
             raise GenerateError(f"{name} must be an integer >= {lo}, got {v!r}")
     suite_obj = _suite(str(suite))
     sc = suite_obj.scene

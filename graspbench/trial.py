@@ -33,7 +33,7 @@ from graspbench.policies.api import Policy
 from graspbench.record import Failure, TrialRecord
 from graspbench.scene import SETTLE_CHUNK_S, PlacedObject, SceneSpec, World, at_rest, build_world, diverged
 
-__all__ = ["TrialParams", "attempt_grasp", "object_truth", "observe", "run_trial", "trial_seeds"]
+__all__ = ["TrialParams", "attempt_grasp", "first_observation", "object_truth", "observe", "run_trial", "trial_seeds"]
 
 # called with the observation and the target about to be executed, once per executed attempt
 GraspCallback = Callable[[Observation, GraspTarget], None]
@@ -153,6 +153,20 @@ def trial_seeds(seed: int) -> tuple[int, np.random.Generator]:
     ss = np.random.SeedSequence([seed, 0x9E37])
     policy_ss, noise_ss = ss.spawn(2)
     return int(policy_ss.generate_state(1)[0]), np.random.default_rng(noise_ss)
+
+
+def first_observation(spec: SceneSpec, seed: int, world: World | None = None,
+                      with_truth: bool = False) -> tuple[World, Observation]:
+    """(world, observation) of trial ``seed``'s first capture: the settled scene (built here unless
+    ``world``, freshly built from ``seed``, is given) and its RGB-D render with the trial's own
+    depth noise (``trial_seeds``), the true object geometry attached when ``with_truth``."""
+    world = world if world is not None else build_world(spec, seed)
+    renderer = RGBDRenderer(world.model, spec.camera_spec(), spec.camera_name)
+    try:
+        obs = observe(world, renderer, trial_seeds(seed)[1], want_rgb=True, with_truth=with_truth)
+    finally:
+        renderer.close()
+    return world, obs
 
 
 def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_name: str, trial_id: str,
