@@ -8,7 +8,7 @@ DEMO_SUITE ?= seed000-single
 DEMO_TRIALS ?= 50
 DEMO_POLICIES := --policy oracle --policy antipodal-depth --policy centroid-pca --policy random
 
-.PHONY: setup demo test bench scenes clean
+.PHONY: setup demo test bench scenes weights gates clean
 
 $(VENV)/.graspbench-installed: pyproject.toml policies/example_plugin/pyproject.toml scripts/setup.sh
 	bash scripts/setup.sh
@@ -37,6 +37,40 @@ bench: setup
 scenes: setup
 	mkdir -p results/scenes
 	for s in $$($(GB) suites | awk '{print $$1}'); do $(GB) scene --suite $$s --seed 0 --out results/scenes/$$s.png; done
+
+# The learned policies' weights (graspbench/trained/): a dataset labelled by simulated grasps on
+# seed000-single scenes of base seed 1000 (the gates run seed 0), then each network trained on
+# its train split (the val split picks the epoch). Resumable: run it again after a stop.
+WEIGHTS_DATA ?= runs/data/single-s1000
+WEIGHTS_SCENES ?= 1000
+EPOCHS_ggcnn ?= 25
+EPOCHS_ggcnn2 ?= 25
+EPOCHS_grconvnet16 ?= 15
+weights: setup
+	$(GB) dataset generate --suite seed000-single --scenes $(WEIGHTS_SCENES) --seed 1000 --workers 2 \
+		--out $(WEIGHTS_DATA) --resume
+	$(GB) train --net ggcnn --data $(WEIGHTS_DATA) --out runs/train/ggcnn.ckpt --epochs $(EPOCHS_ggcnn) --resume
+	$(GB) export-weights --ckpt runs/train/ggcnn.ckpt --out graspbench/trained/ggcnn.pt
+	$(GB) train --net ggcnn2 --data $(WEIGHTS_DATA) --out runs/train/ggcnn2.ckpt --epochs $(EPOCHS_ggcnn2) --resume
+	$(GB) export-weights --ckpt runs/train/ggcnn2.ckpt --out graspbench/trained/ggcnn2.pt
+	$(GB) train --net grconvnet16 --data $(WEIGHTS_DATA) --out runs/train/grconvnet16.ckpt \
+		--epochs $(EPOCHS_grconvnet16) --resume
+	$(GB) export-weights --ckpt runs/train/grconvnet16.ckpt --out graspbench/trained/grconvnet16.pt
+
+# The learned networks' gates: paired trials of the three nets and the four baselines, seed 0,
+# on seed000-single, on the objects held out from training (heldout-single) and on clutter-high.
+GATE_POLICIES := --policy ggcnn --policy ggcnn2 --policy grconvnet $(DEMO_POLICIES)
+GATE_WORKERS ?= 2
+gates: setup
+	$(GB) run --suite seed000-single $(GATE_POLICIES) --trials 60 --seed 0 --workers $(GATE_WORKERS) --out runs/gates/seed000-single --resume
+	$(GB) run --suite heldout-single $(GATE_POLICIES) --trials 60 --seed 0 --workers $(GATE_WORKERS) --out runs/gates/heldout-single --resume
+	$(GB) run --suite clutter-high $(GATE_POLICIES) --trials 30 --seed 0 --workers $(GATE_WORKERS) --out runs/gates/clutter-high --resume
+	mkdir -p results/learned
+	for s in seed000-single heldout-single clutter-high; do \
+		$(GB) table runs/gates/$$s --detail --format md --out results/learned/$$s.md --plot results/learned/$$s.png || exit 1; \
+		for p in ggcnn ggcnn2 grconvnet; do $(GB) compare runs/gates/$$s $$p centroid-pca || exit 1; done \
+			> results/learned/$$s-mcnemar.txt; \
+	done
 
 clean:
 	rm -rf runs .pytest_cache

@@ -211,14 +211,49 @@ def bench_nets(repeats: int) -> None:
         print(f"\n## Network inference: skipped ({exc})")
         return
     print(f"\n## Network inference (CPU, batch 1, ms, median of {repeats}; eager float32)")
-    print("| net | input | plain ms | channels-last + fused BN + sub-pixel ms | bfloat16 ms |")
-    print("|---|---|---|---|---|")
+    print("| net | input | plain ms | channels-last + fused BN + sub-pixel ms | bfloat16 ms | published (GPU) |")
+    print("|---|---|---|---|---|---|")
     for name in available_nets():
         info = net_info(name)
         plain = time_inference(name, repeats)
         fast = time_inference(name, repeats, channels_last=True, fuse_bn=True, subpixel=True)
         bf16 = time_inference(name, repeats, channels_last=True, fuse_bn=True, subpixel=True, bfloat16=True)
-        print(f"| {name} | {info.channels} {info.input_size}x{info.input_size} | {plain:.1f} | {fast:.1f} | {bf16:.1f} |")
+        print(f"| {name} | {info.channels} {info.input_size}x{info.input_size} | {plain:.1f} | {fast:.1f} | {bf16:.1f} "
+              f"| {PUBLISHED_GPU_MS.get(name, '-')} |")
+    bench_learned_policies(repeats)
+
+
+# per-image times the authors report on a GPU, for scale (not comparable hardware)
+PUBLISHED_GPU_MS = {"ggcnn": "19 ms (Morrison et al. 2018)", "grconvnet": "20 ms (Kumra et al. 2020, via seed 001)"}
+
+
+def bench_learned_policies(repeats: int) -> None:
+    """A learned policy's whole predict (network input, the net, post-processing, back to image
+    pixels) with the shipped weights, on seed000-single's first observation."""
+    from graspbench.policies.registry import load_policy
+    from graspbench.runner import trial_seed
+    from graspbench.suite import load_suite
+    from graspbench.trial import first_observation
+
+    suite = load_suite("seed000-single")
+    _, obs = first_observation(suite.scene, trial_seed(0, 0))
+    print(f"\n## Learned policies: whole predict on a seed000-single observation (ms, median of {repeats}; "
+          f"shipped weights, default options)")
+    print("| policy | net | predict ms | grasps |")
+    print("|---|---|---|---|")
+    for name in ("ggcnn", "ggcnn2", "grconvnet"):
+        try:
+            policy = load_policy(name)
+        except GraspbenchError as exc:  # no shipped weights yet (or no torch): say so, the other sections stand
+            print(f"| {name} | - | skipped: {str(exc).splitlines()[0][:80]} | - |")
+            continue
+        grasps = policy.predict(obs)  # warm-up
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            policy.predict(obs)
+            times.append((time.perf_counter() - t0) * 1e3)
+        print(f"| {name} | {policy.meta['net']} | {float(np.median(times)):.1f} | {len(grasps)} |")
 
 
 SECTIONS = ("scenes", "physics", "render", "trials", "labels", "meshes", "nets")

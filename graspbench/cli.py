@@ -1,5 +1,5 @@
 """The ``graspbench`` command line: objects, suites, policies, nets, scene, run, table, compare, render-trial, dataset,
-train, evaluate-offline.
+train, evaluate-offline, export-weights.
 
 ``graspbench run`` takes each policy as ``--policy NAME[:key=value,...]``: a built-in or plugin
 name, or ``path/to/file.py:Class``, optionally followed by constructor options
@@ -10,7 +10,7 @@ Values read as int, float, bool (true/false) or string; a policy with options is
 ``trial_timeout_s``, else 300 s); a trial past it is recorded as ``timeout`` and the run goes on.
 
 Bad input is one line on stderr, ``graspbench COMMAND: message``, and exit status 2; Ctrl-C
-during a run exits 130 and says how to continue. Only graspbench's own errors are caught this
+(or SIGTERM) during a run exits 130 and says how to continue. Only graspbench's own errors are caught this
 way: a bug shows its traceback.
 """
 
@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
+import threading
 import warnings
 from pathlib import Path
 
@@ -314,7 +316,20 @@ def _cmd_train(args) -> int:
 def _cmd_evaluate_offline(args) -> int:
     from graspbench.training import evaluate_offline
 
-    res = evaluate_offline(args.ckpt, args.data, split=args.split, device=args.device)
+    source = args.ckpt
+    if args.policy is not None:
+        from graspbench.policies.learned import GraspNetPolicy
+        from graspbench.policies.registry import parse_policy, policy_class
+
+        spec = parse_policy(args.policy)
+        cls = policy_class(spec)
+        if not issubclass(cls, GraspNetPolicy):
+            raise UsageError(f"--policy {spec.name!r} is not a grasp-map network policy; the offline metric "
+                             f"runs ggcnn, ggcnn2, grconvnet or a subclass of GraspNetPolicy")
+        from graspbench.weights import TRAINED_DIR
+
+        source = spec.kwargs.get("weights") or str(TRAINED_DIR / cls.weights_file)
+    res = evaluate_offline(source, args.data, split=args.split, device=args.device)
     if args.json:
         print(json.dumps(res, indent=2))
         return 0
@@ -324,6 +339,17 @@ def _cmd_evaluate_offline(args) -> int:
     print("angle \\ IoU " + " ".join(f"{t:>6.2f}" for t in sw["iou_thresholds"]))
     for a, row in zip(sw["angle_thresholds_deg"], sw["accuracy"]):
         print(f"{a:>9.0f}   " + " ".join(f"{x:>6.3f}" for x in row))
+    return 0
+
+
+def _cmd_export_weights(args) -> int:
+    from graspbench.weights import export_weights
+
+    meta = export_weights(args.ckpt, args.out, pick=args.pick)
+    acc = (meta["val"] or {}).get("accuracy")
+    print(f"{args.out}: {meta['net']}, epoch {meta['epoch']} of {meta['trained']['epochs']} ({meta['pick']}), "
+          f"validation accuracy {'n/a' if acc is None else f'{acc:.3f}'}, dataset {meta['trained']['dataset']['name']} "
+          f"{meta['trained']['dataset']['hash'][:12]}")
     return 0
 
 
@@ -446,13 +472,22 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-progress", action="store_true")
     s.set_defaults(func=_cmd_train)
 
-    s = sub.add_parser("evaluate-offline", help="rectangle metric and threshold sweeps of a checkpoint on a split")
-    s.add_argument("--ckpt", required=True, help="a checkpoint written by graspbench train")
+    s = sub.add_parser("evaluate-offline", help="rectangle metric and threshold sweeps of a network on a split")
+    g = s.add_mutually_exclusive_group(required=True)
+    g.add_argument("--ckpt", help="a checkpoint of graspbench train or a weights file of export-weights")
+    g.add_argument("--policy", help="a learned policy (ggcnn, ggcnn2, grconvnet[:weights=FILE]): its weights")
     s.add_argument("--data", required=True)
     s.add_argument("--split", default="test", choices=["train", "val", "test"])
     s.add_argument("--device", default="cpu")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=_cmd_evaluate_offline)
+
+    s = sub.add_parser("export-weights", help="the weights file a learned policy loads, from a training checkpoint")
+    s.add_argument("--ckpt", required=True, help="a checkpoint written by graspbench train")
+    s.add_argument("--out", required=True, help="weights file to write (graspbench/trained/NET.pt are the shipped ones)")
+    s.add_argument("--pick", default="best", choices=["best", "last"],
+                   help="the epoch of highest validation accuracy (default) or the last")
+    s.set_defaults(func=_cmd_export_weights)
     return p
 
 
@@ -467,6 +502,7 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # -h, or a bad argument already reported in one line
         return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+    previous = _stop_on_sigterm()
     try:
         return int(args.func(args) or 0)
     except GraspbenchError as exc:  # bad input or an unusable run: one clear line, no traceback
@@ -475,6 +511,22 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"graspbench {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _stop_on_sigterm():
+    """Make SIGTERM (``kill PID``, a batch system's stop) stop a command exactly as Ctrl-C does:
+    what is whole is kept, the command says how to continue, exit 130. Returns the handler it
+    replaced (None off the main thread, where signals cannot be handled)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _interrupt)
 
 
 if __name__ == "__main__":

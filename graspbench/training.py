@@ -4,17 +4,11 @@ Samples. Each scene of a split with at least one positive label gives one sample
 positive are skipped in training; negatives are never drawn: the targets are those of
 :func:`graspbench.grasp_maps.grasp_targets` from the POSITIVE rectangles). A sample is made in
 image pixels only, so the camera intrinsics are not used: a scene whose K is unknown (an imported
-Cornell or Jacquard image) is handled exactly like a simulated one. The steps:
-
-1. square crop centred on the image centre, side ``round(zoom * min(H, W))`` (zoom = 1 without
-   augmentation: the largest centred square);
-2. :func:`~graspbench.grasp_maps.network_input` of the crop (holes filled, mean removed), then a
-   bilinear resize (OpenCV, pixel-centre aligned) to the network's input size S;
-3. a rotation by k x 90 deg (``np.rot90``, exact on the pixel grid);
-4. the rectangles go through the same map: u' = (u - x0 + 0.5) S / side - 0.5 (v likewise),
-   opening and jaw x S / side, then the rotation (u, v) -> (v, S - 1 - u) and angle - pi/2 per
-   quarter turn; rectangles whose centre leaves the crop are dropped; the targets are rasterised
-   from the transformed rectangles at S x S.
+Cornell or Jacquard image) is handled exactly like a simulated one. The geometry (centred square
+crop of side zoom x min(H, W), network input, resize to the network's size S, k quarter turns; the
+rectangles through the same map, those whose centre leaves the crop dropped) is
+:mod:`graspbench.net_frame`'s, the one the learned policies run; the targets are rasterised from
+the transformed rectangles at S x S.
 
 Augmentation (training only, the reference's): k uniform in {0, 1, 2, 3} and zoom ~ U(0.5, 1.0),
 drawn from ``numpy.random.default_rng([seed, epoch])``, which also draws the epoch's order of
@@ -56,7 +50,8 @@ from typing import Any
 import numpy as np
 
 from graspbench.errors import GraspbenchError, TorchMissing
-from graspbench.grasp_maps import grasp_targets, network_input
+from graspbench.grasp_maps import grasp_targets
+from graspbench.net_frame import image_to_net, rects_to_net
 from graspbench.rectangles import ANGLE_THRESHOLD, IOU_THRESHOLD, GraspRectangle, accuracy, sweep
 
 CHECKPOINT_FORMAT = "graspbench-checkpoint"
@@ -66,6 +61,11 @@ ZOOM_RANGE = (0.5, 1.0)
 
 class TrainingError(GraspbenchError):
     """A checkpoint that does not fit the run (another net or dataset), or data that cannot train."""
+
+
+def _first_line(exc: BaseException) -> str:
+    """The first non-empty line of an exception's message (torch's load errors run to pages)."""
+    return next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "")
 
 
 def _torch():
@@ -87,48 +87,18 @@ def scene_rectangles(grasps: np.ndarray) -> list[GraspRectangle]:
 def transform_rectangles(rects, image_shape: tuple[int, int], size: int, zoom: float = 1.0,
                          rot: int = 0) -> list[GraspRectangle]:
     """The rectangles of an H x W image in the frame of :func:`make_sample`'s S x S output."""
-    h, w = image_shape
-    side, x0, y0 = _crop(h, w, zoom)
-    s = size / side
-    out = []
-    for r in rects:
-        u = (r.u - x0 + 0.5) * s - 0.5
-        v = (r.v - y0 + 0.5) * s - 0.5
-        if not (-0.5 <= u < size - 0.5 and -0.5 <= v < size - 0.5):
-            continue  # its centre left the crop
-        a = r.angle
-        for _ in range(rot % 4):  # np.rot90 (counter-clockwise on screen): (u, v) -> (v, S - 1 - u)
-            u, v, a = v, size - 1 - u, a - math.pi / 2
-        a = (a + math.pi / 2) % math.pi - math.pi / 2
-        out.append(GraspRectangle(u, v, a, r.length * s, r.jaw * s))
-    return out
-
-
-def _crop(h: int, w: int, zoom: float) -> tuple[int, int, int]:
-    side = max(1, int(round(zoom * min(h, w))))
-    return side, (w - side) // 2, (h - side) // 2
+    return rects_to_net(rects, image_shape, size, zoom, rot)
 
 
 def make_sample(depth: np.ndarray, rgb: np.ndarray | None, grasps: np.ndarray, channels: str, size: int,
                 zoom: float = 1.0, rot: int = 0) -> tuple[np.ndarray, np.ndarray, list[GraspRectangle]]:
     """(C x S x S input, 4 x S x S targets, transformed positive rectangles) of one scene (see the
     module docstring); ``grasps`` the scene's label rows (negatives are ignored)."""
-    import cv2
-
-    h, w = depth.shape
-    side, x0, y0 = _crop(h, w, zoom)
-    d = depth[y0:y0 + side, x0:x0 + side]
-    c = rgb[y0:y0 + side, x0:x0 + side] if (rgb is not None and channels == "rgbd") else None
-    x = network_input(d, c, channels)
-    if side != size:
-        interp = cv2.INTER_AREA if side > size else cv2.INTER_LINEAR
-        x = np.stack([cv2.resize(ch, (size, size), interpolation=interp) for ch in x])
-    if rot % 4:
-        x = np.rot90(x, rot % 4, axes=(1, 2))
+    x = image_to_net(depth, rgb, channels, size, zoom, rot)
     pos = grasps[grasps[:, 5] == 1] if len(grasps) else grasps
-    rects = transform_rectangles(scene_rectangles(pos), (h, w), size, zoom, rot)
+    rects = rects_to_net(scene_rectangles(pos), depth.shape, size, zoom, rot)
     y = grasp_targets(rects, (size, size)).stack()
-    return np.ascontiguousarray(x, dtype=np.float32), y, rects
+    return x, y, rects
 
 
 def _split_indices(ds, split: str) -> list[int]:
@@ -199,7 +169,7 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     try:
         ck = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as exc:
-        raise TrainingError(f"{p} is not a readable checkpoint ({type(exc).__name__}: {exc})") from None
+        raise TrainingError(f"{p} is not a readable checkpoint ({type(exc).__name__}: {_first_line(exc)})") from None
     if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
         raise TrainingError(f"{p} is not a graspbench checkpoint")
     if ck.get("format_version") != CHECKPOINT_VERSION:
@@ -273,11 +243,13 @@ def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLik
     net.to(device).train()
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     history: list[dict[str, Any]] = []
+    best: dict[str, Any] | None = None  # the epoch of highest validation accuracy and its weights
     start_epoch, step = 0, 0
     if ck is not None:
         net.load_state_dict(ck["state_dict"])
         opt.load_state_dict(ck["optimizer"])
         start_epoch, step, history = int(ck["epoch"]), int(ck["step"]), list(ck["history"])
+        best = ck.get("best")
         torch.set_rng_state(ck["rng"]["torch"])
         if device.startswith("cuda") and ck["rng"].get("cuda"):
             torch.cuda.set_rng_state_all(ck["rng"]["cuda"])
@@ -300,7 +272,7 @@ def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLik
             "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
             "optimizer": opt.state_dict(), "epoch": epoch, "step": step, "epochs": epochs, "rng": rng,
             "dataset": {"path": str(Path(data_dir).resolve()), "name": ds.meta.name, "hash": dhash},
-            "git": git, "config": config, "history": history, "torch": str(torch.__version__)}, out)
+            "git": git, "config": config, "history": history, "best": best, "torch": str(torch.__version__)}, out)
 
     from tqdm import tqdm
 
@@ -343,6 +315,9 @@ def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLik
             history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "steps": len(losses),
                             "seconds": time.perf_counter() - t0, "images": int(min(n, steps_per_epoch * batch_size)),
                             "val": val})
+            if val is not None and (best is None or val["accuracy"] > best["val"]["accuracy"]):
+                best = {"epoch": epoch + 1, "val": val,
+                        "state_dict": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}}
             checkpoint(epoch + 1)
     finally:
         bar.close()
@@ -356,20 +331,23 @@ def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLik
 
 def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split: str = "test",
                      device: str = "cpu") -> dict[str, Any]:
-    """The rectangle metric (top-1, IoU > 0.25, angle 30 deg) and seed 001's Table 2 sweeps of a
-    checkpoint's network on the scenes of ``split`` that have a positive label."""
+    """The rectangle metric (top-1, IoU > 0.25, angle 30 deg) and seed 001's Table 2 sweeps of the
+    network of ``ckpt`` (a training checkpoint or a :mod:`graspbench.weights` file) on the scenes
+    of ``split`` that have a positive label."""
     from graspbench.dataset import Dataset
+    from graspbench.weights import load_weights, net_from_weights
 
-    ck = load_checkpoint(ckpt)
+    w = load_weights(ckpt)
     ds = Dataset(data_dir)
-    net = net_from_checkpoint(ck, device)
+    net = net_from_weights(w, device)
     idx = _split_indices(ds, split)
     if not idx:
         raise TrainingError(f"{data_dir}: no {split} scene with a positive grasp label")
-    preds, truths = _predict_split(net, ds, idx, int(ck["input_spec"]["size"]), device)
-    out = {"checkpoint": str(ckpt), "net": ck["net"], "data": str(data_dir), "split": split,
+    preds, truths = _predict_split(net, ds, idx, int(w["input_spec"]["size"]), device)
+    trained_on = (w.get("dataset") or w.get("trained", {}).get("dataset") or {}).get("hash")
+    out = {"checkpoint": str(ckpt), "net": w["net"], "data": str(data_dir), "split": split,
            **_metrics(preds, truths), "sweep": sweep(preds, truths),
            "no_prediction": sum(1 for p in preds if not p),
-           "trained_on_this_dataset": ck["dataset"]["hash"] == dataset_hash(data_dir),
-           "checkpoint_epoch": ck["epoch"]}
+           "trained_on_this_dataset": trained_on == dataset_hash(data_dir),
+           "checkpoint_epoch": w["epoch"]}
     return out

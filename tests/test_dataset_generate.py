@@ -137,6 +137,15 @@ def test_the_object_wise_split():
     assert scene_split(["mug", "bowl"], {"apple": "test"}) == "train"
 
 
+def test_the_held_out_suite_holds_exactly_the_default_test_objects():
+    from graspbench.suite import load_suite
+
+    split = default_split(get_object_set("builtin"))
+    held, single = load_suite("heldout-single"), load_suite("seed000-single")
+    assert sorted(held.scene.object_names) == sorted(split["test"])
+    assert held.trial == single.trial and held.scene.arm == single.scene.arm and held.scene.camera == single.scene.camera
+
+
 def test_the_command_line(tmp_path, capsys):
     assert main(["dataset", "generate", "--suite", SUITE, "--scenes", "1", "--out", str(tmp_path / "c"),
                  "--candidates-per-object", "2", "--no-progress"]) == 0
@@ -167,7 +176,8 @@ def test_a_scene_mixing_splits_is_skipped(tmp_path):
     assert again["already"] == 2 and again["written"] == 0  # skipped seeds are not built again
 
 
-def test_ctrl_c_keeps_the_finished_scenes_and_resume_continues(tmp_path):
+@pytest.mark.parametrize("how", ["SIGINT to the group (Ctrl-C)", "SIGTERM to the command"])
+def test_ctrl_c_keeps_the_finished_scenes_and_resume_continues(tmp_path, how):
     import os
     import signal
     import subprocess
@@ -180,7 +190,10 @@ def test_ctrl_c_keeps_the_finished_scenes_and_resume_continues(tmp_path):
     p = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(3.5)
-    os.killpg(p.pid, signal.SIGINT)
+    if how.startswith("SIGINT"):
+        os.killpg(p.pid, signal.SIGINT)
+    else:
+        os.kill(p.pid, signal.SIGTERM)
     try:
         _, err = p.communicate(timeout=60)
     except subprocess.TimeoutExpired:

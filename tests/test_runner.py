@@ -291,13 +291,14 @@ def test_a_second_run_into_a_locked_folder_refuses_and_the_lock_dies_with_its_ho
     assert len(load(out)) == n  # trial 0 was on disk: nothing re-run, the lock was free
 
 
-def test_ctrl_c_stops_the_run_in_one_line_and_ends_its_workers(tmp_path):
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_ctrl_c_stops_the_run_in_one_line_and_ends_its_workers(tmp_path, sig):
     import signal
     import time
 
     out = tmp_path / "run"
     proc = _start_cli_run(tmp_path, out)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(getattr(signal, sig))  # Ctrl-C, or `kill PID`
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130
     assert "interrupted:" in err and "of 20 trials recorded" in err and "--resume" in err and "Traceback" not in err

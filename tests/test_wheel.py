@@ -8,6 +8,8 @@ repository: the suites, the 46 objects and a trial must all work from the instal
 
 from __future__ import annotations
 
+import json
+
 import os
 import shutil
 import subprocess
@@ -81,6 +83,9 @@ def test_wheel_holds_the_suites_and_the_assets(installed):
     shipped = sorted(str(p.relative_to(package.parent.parent)) for p in package.parent.rglob("*.py")
                      if "__pycache__" not in p.parts)
     assert shipped == source
+    # the learned policies' weights, byte for byte
+    trained = sorted((REPO / "graspbench" / "trained").glob("*.pt"))
+    assert trained and all((package.parent / "trained" / f.name).read_bytes() == f.read_bytes() for f in trained)
 
 
 def test_installed_command_lists_suites_and_objects_and_runs_a_trial(installed):
@@ -95,6 +100,11 @@ def test_installed_command_lists_suites_and_objects_and_runs_a_trial(installed):
           "--out", str(work / "run"), "--no-progress"], cwd=work, env=env)
     records = (work / "run" / "trials.jsonl").read_text().splitlines()
     assert len(records) == 1
+    policies = _run([gb, "policies"], cwd=work, env=env)
+    assert {"ggcnn", "ggcnn2", "grconvnet"} <= {line.split()[0] for line in policies.splitlines() if line.strip()}
+    _run([gb, "run", "--suite", "seed000-single", "--policy", "ggcnn", "--trials", "1", "--workers", "1",
+          "--out", str(work / "run-ggcnn"), "--no-progress"], cwd=work, env=env)
+    assert json.loads((work / "run-ggcnn" / "trials.jsonl").read_text().splitlines()[0])["policy"] == "ggcnn"
 
 
 # import name of each declared dependency; None: used without an import, for the reason given

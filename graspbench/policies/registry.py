@@ -1,7 +1,8 @@
 """Finding policies by name: built-ins, installed plugins and policy files, with options.
 
 A policy is named in one of three ways:
-  - a built-in name: ``random``, ``centroid-pca``, ``antipodal-depth``, ``oracle``;
+  - a built-in name: the baselines ``random``, ``centroid-pca``, ``antipodal-depth``, ``oracle``, and the
+    learned networks ``ggcnn``, ``ggcnn2``, ``grconvnet`` (:mod:`graspbench.policies.learned`; need torch);
   - the name of an entry point in the group ``graspbench.policies`` of any installed package
     (``[project.entry-points."graspbench.policies"] my-net = "my_pkg.policy:MyNet"``);
   - ``path/to/file.py:ClassName`` to load a class straight from a file.
@@ -34,6 +35,9 @@ BUILTINS: dict[str, str] = {
     "centroid-pca": "graspbench.policies.centroid_pca:CentroidPCAPolicy",
     "antipodal-depth": "graspbench.policies.antipodal_depth:AntipodalDepthPolicy",
     "oracle": "graspbench.policies.oracle:OraclePolicy",
+    "ggcnn": "graspbench.policies.learned:GGCNNPolicy",
+    "ggcnn2": "graspbench.policies.learned:GGCNN2Policy",
+    "grconvnet": "graspbench.policies.learned:GRConvNetPolicy",
 }
 
 _OPTIONS_START = re.compile(r":(?=[A-Za-z_][A-Za-z0-9_]*=)")  # the ':' before the first key=

@@ -1,0 +1,40 @@
+"""The network frame: image pixels <-> a network's S x S input, one geometry for training and policies."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from graspbench.net_frame import crop_box, grasp_to_image, image_to_net, rects_to_net
+from graspbench.policies.api import ImageGrasp
+from graspbench.rectangles import GraspRectangle
+
+
+@pytest.mark.parametrize("shape,size", [((60, 80), 48), ((300, 300), 300), ((480, 640), 224), ((90, 40), 36)])
+def test_grasp_to_image_inverts_rects_to_net(shape, size):
+    rng = np.random.default_rng(3)
+    h, w = shape
+    side, x0, y0 = crop_box(h, w)
+    for _ in range(50):
+        u, v = x0 + rng.uniform(0, side - 1), y0 + rng.uniform(0, side - 1)
+        r = GraspRectangle(u, v, rng.uniform(-math.pi / 2, math.pi / 2), rng.uniform(5, 40), 8.0)
+        (n,) = rects_to_net([r], shape, size)
+        back = grasp_to_image(ImageGrasp(n.u, n.v, n.angle, n.length, 0.5), shape, size)
+        assert back.u == pytest.approx(u, abs=1e-9) and back.v == pytest.approx(v, abs=1e-9)
+        assert back.width_px == pytest.approx(r.length) and back.angle == pytest.approx(r.angle)
+        assert back.quality == 0.5
+
+
+def test_crop_is_the_centred_square_and_the_input_is_its_resize():
+    assert crop_box(60, 80) == (60, 10, 0) and crop_box(80, 60) == (60, 0, 10) and crop_box(60, 80, 0.5) == (30, 25, 15)
+    depth = np.full((60, 80), 0.7, np.float32)
+    depth[:, :10] = 0.3  # outside the crop: must not reach the input
+    depth[20:40, 30:50] = 0.6  # the centre of the image
+    x = image_to_net(depth, None, "depth", 30)
+    assert x.shape == (1, 30, 30) and x.dtype == np.float32
+    assert x[0, 15, 15] < x[0, 2, 2]  # the raised block, nearer than the table, at the centre
+    assert np.allclose(x[0, :, :3], x[0, 0, 0])  # no trace of the left strip
+    rgb = np.zeros((60, 80, 3), np.uint8)
+    assert image_to_net(depth, rgb, "rgbd", 30).shape == (4, 30, 30)
