@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graspbench.catalogue import BUILTIN_SPECS
+from graspbench.catalogue import BUILTIN_SPECS, Body, ObjectSpec
 from graspbench.decomposition import COACD_PARAMS, _hull_vertices, _hull_volume, decompose
 from graspbench.object_model import (
     ASSET_FORMAT,
@@ -42,7 +42,18 @@ def _quantise(parts: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
 def _build_builtin(name: str, cache: bool = True) -> tuple[dict, list[np.ndarray]]:
     """Build one catalogue object: (index entry, quantised parts in micrometres)."""
     spec = next(s for s in BUILTIN_SPECS if s.name == name)
-    bodies = spec.build()
+    return build_bodies(spec, spec.build(), cache=cache)
+
+
+def build_bodies(spec: ObjectSpec, bodies: list[Body], cache: bool = True) -> tuple[dict, list[np.ndarray]]:
+    """Set ``bodies`` (design frame, m) down on their stable facet, decompose and check them.
+
+    Convex bodies become one hull each, the others go through CoACD (cached); ``spec`` gives
+    the name, category and physical constants (``spec.build`` is not called). Returns the index
+    entry and the parts as integer micrometres; raises RuntimeError naming the object when it
+    breaks the library's sizing rules. Shared by the catalogue and :mod:`graspbench.procedural`.
+    """
+    name = spec.name
     vols, coms = [], []
     for i, b in enumerate(bodies):
         if not is_closed_manifold(b.faces):
