@@ -335,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("objects", help="list the object library")
     s.add_argument("--json", action="store_true")
-    s.add_argument("--set", default="builtin", help="'builtin' or a folder of OBJ/STL/PLY/GLB meshes")
+    s.add_argument("--set", default="builtin", help="'builtin', 'procedural:N:SEED' (N seeded random objects) or a folder of OBJ/STL/PLY/GLB meshes")
     s.add_argument("--scale", type=float, default=1.0, help="metres per mesh unit of a folder (0.001 for mm)")
     s.add_argument("--density", type=float, default=DEFAULT_DENSITY_KG_M3, help="kg/m^3 for the masses of a folder's meshes")
     s.set_defaults(func=_cmd_objects)

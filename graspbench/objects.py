@@ -117,16 +117,26 @@ def _object_set_cached(path: str, stamp: tuple, scale: float, density_kg_m3: flo
 
 
 def get_object_set(name_or_path: str, *, scale: float = 1.0, density_kg_m3: float = DEFAULT_DENSITY_KG_M3) -> dict[str, ObjectModel]:
-    """"builtin" -> :func:`builtin_library`; a directory path -> :func:`load_object_set` (with
-    ``scale``: metres per mesh unit, and ``density_kg_m3``)."""
+    """The object set a suite's ``[scene] object_set`` names, by object name.
+
+    ``"builtin"`` -> :func:`builtin_library`; ``"procedural:N:SEED"`` -> ``N`` seeded random
+    objects (:func:`graspbench.procedural.generate_objects`: ``proc-00000`` ..., masses from
+    ``density_kg_m3``; ``scale`` must stay 1); a directory path -> :func:`load_object_set` (with
+    ``scale``: metres per mesh unit, and ``density_kg_m3``). Anything else, a misspelt
+    procedural set included, raises a one-line :class:`ObjectSetError` naming the valid forms.
+    """
     if name_or_path == "builtin":
         return builtin_library()
+    from graspbench import procedural
+
+    if procedural.is_procedural_spelling(name_or_path) and not Path(name_or_path).is_dir():
+        return procedural.object_set(name_or_path, scale=scale, density_kg_m3=density_kg_m3)
     path = Path(name_or_path)
     if path.is_dir():
         # cached per process: a run builds one scene per trial from the same folder
         stamp = tuple(sorted((f.name, f.stat().st_mtime_ns, f.stat().st_size) for f in path.iterdir() if f.is_file()))
         return _object_set_cached(str(path.resolve()), stamp, float(scale), float(density_kg_m3))
-    raise ObjectSetError(f"unknown object set {name_or_path!r}: use 'builtin' or a directory of mesh files")
+    raise ObjectSetError(f"unknown object set {name_or_path!r}: use {procedural.VALID_FORMS}")
 
 
 def select(
@@ -206,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--no-cache", action="store_true", help="ignore the CoACD disk cache")
     b.add_argument("--jobs", type=int, default=None, help="worker processes (default: CPU count)")
     ls = sub.add_parser("list", help="print the objects of a set")
-    ls.add_argument("set", nargs="?", default="builtin", help="'builtin' or a mesh folder")
+    ls.add_argument("set", nargs="?", default="builtin", help="'builtin', 'procedural:N:SEED' or a mesh folder")
     args = ap.parse_args(argv)
     if args.cmd == "build-assets":
         from graspbench.asset_build import build_assets

@@ -78,7 +78,7 @@ class SceneSpec:
     camera_mount: str = "wrist"  # "wrist" (eye-in-hand) or "fixed" (eye-to-hand)
     # fixed camera: position relative to the workspace centre (m), looking at the centre
     fixed_camera_offset: tuple[float, float, float] = (0.42, 0.0, 0.50)
-    object_set: str = "builtin"  # or a folder of OBJ/STL/PLY/GLB meshes
+    object_set: str = "builtin"  # or "procedural:N:SEED", or a folder of OBJ/STL/PLY/GLB meshes
     object_scale: float = 1.0  # metres per mesh unit of a user folder (0.001 for millimetres)
     object_density_kg_m3: float = DEFAULT_DENSITY_KG_M3  # mass of user meshes = density x volume
     categories: tuple[str, ...] | None = None
