@@ -42,7 +42,7 @@ scenes: setup
 # seed000-single scenes of base seed 1000 (the gates run seed 0), then each network trained on
 # its train split (the val split picks the epoch). Resumable: run it again after a stop.
 WEIGHTS_DATA ?= runs/data/single-s1000
-WEIGHTS_SCENES ?= 1000
+WEIGHTS_SCENES ?= 640
 EPOCHS_ggcnn ?= 25
 EPOCHS_ggcnn2 ?= 25
 EPOCHS_grconvnet16 ?= 15

@@ -458,7 +458,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("train", help="train a grasp network on a dataset folder (needs graspbench[learned])")
     s.add_argument("--net", required=True, help="a name of `graspbench nets`")
-    s.add_argument("--data", required=True, help="a dataset folder (graspbench dataset generate/import)")
+    s.add_argument("--data", required=True, action="append",
+                   help="a dataset folder (graspbench dataset generate/import); repeat to train on several")
     s.add_argument("--out", required=True, help="checkpoint file, rewritten after every epoch")
     s.add_argument("--epochs", type=_int_at_least(1), default=50, help="epochs in all (a resumed run counts its own)")
     s.add_argument("--batch-size", type=_int_at_least(1), default=8)

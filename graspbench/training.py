@@ -27,7 +27,9 @@ Checkpoint (``torch.save`` of plain types, written to a temporary file and ``os.
 the end of every epoch): ``format``, ``format_version``, ``net`` (registry name), ``input_spec``
 (channels, size, multiple), ``state_dict``, ``optimizer``, ``epoch`` (epochs completed),
 ``step`` (optimiser steps), ``epochs`` (planned), ``rng`` (torch CPU state, and CUDA states when
-used), ``dataset`` (path, name, sha256 of dataset.json and every shard's two tables), ``git``
+used), ``dataset`` (paths, name, sha256 of dataset.json and every shard's two tables; for several folders
+the sha256 of their hashes, each listed in ``parts``), ``best`` (the epoch of highest validation
+accuracy, its metrics and weights; what ``graspbench export-weights`` ships by default), ``git``
 (commit, dirty), ``config`` (batch_size, lr, seed, val_split, max_steps, device), ``history``
 (per epoch: mean training loss, seconds, validation metrics: rectangle-metric accuracy, top-1,
 IoU > 0.25, angle 30 deg, on the ``val_split`` scenes), ``torch`` (version).
@@ -118,6 +120,40 @@ def dataset_hash(data_dir: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
+class _Datasets:
+    """Several dataset folders read as one: scene indices run through the folders in the order given."""
+
+    def __init__(self, dirs: list[Path]):
+        from graspbench.dataset import Dataset
+
+        self.parts = [Dataset(d) for d in dirs]
+        self._starts = np.cumsum([0] + [len(p) for p in self.parts])
+        self.name = "+".join(p.meta.name for p in self.parts)
+        hashes = [dataset_hash(d) for d in dirs]
+        self.hashes = hashes
+        self.hash = hashes[0] if len(hashes) == 1 else hashlib.sha256("\n".join(hashes).encode()).hexdigest()
+
+    def __len__(self) -> int:
+        return int(self._starts[-1])
+
+    def __getitem__(self, k: int):
+        j = int(np.searchsorted(self._starts, k, side="right")) - 1
+        return self.parts[j][int(k - self._starts[j])]
+
+    def scenes(self, images: bool = False):
+        for p in self.parts:
+            yield from p.scenes(images=images)
+
+
+def _data_dirs(data_dir) -> list[Path]:
+    dirs = [Path(data_dir)] if isinstance(data_dir, (str, os.PathLike)) else [Path(d) for d in data_dir]
+    if not dirs:
+        raise TrainingError("no dataset folder given")
+    if len(set(d.resolve() for d in dirs)) != len(dirs):
+        raise TrainingError("a dataset folder is given twice")
+    return dirs
+
+
 # ------------------------------------------------------------------------------------------ metrics
 
 
@@ -188,11 +224,12 @@ def net_from_checkpoint(ck: dict[str, Any], device: str = "cpu"):
     return net.to(device).eval()
 
 
-def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLike, epochs: int,
+def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], out_ckpt: str | os.PathLike, epochs: int,
           batch_size: int = 8, lr: float = 1e-3, device: str = "cpu", resume: bool = False, seed: int = 0,
           val_split: str = "val", progress: bool = True, max_steps: int | None = None,
           input_size: int | None = None, augment: bool = True) -> dict[str, Any]:
-    """Train ``net_name`` on the train split of ``data_dir`` for ``epochs`` epochs (in all, counting
+    """Train ``net_name`` on the train split of ``data_dir`` (a dataset folder, or a list of them read
+    as one: their train scenes train, their ``val_split`` scenes validate) for ``epochs`` epochs (in all, counting
     those of a resumed checkpoint), writing ``out_ckpt`` after every epoch. ``input_size``
     overrides the network's design size (a positive multiple of its ``spec.multiple``; small for
     tests); ``resume=True`` continues from ``out_ckpt`` when it exists (refusing one of another net,
@@ -200,7 +237,6 @@ def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLik
     unaugmented samples (zoom 1, no rotation). Returns a summary (net, epochs, steps, last loss,
     history, checkpoint path)."""
     torch = _torch()
-    from graspbench.dataset import Dataset
     from graspbench.nets import build_net, net_info
 
     if epochs < 1 or batch_size < 1:
@@ -208,12 +244,13 @@ def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLik
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise TrainingError(f"device {device!r} asked for, but torch sees no CUDA device")
     info = net_info(net_name)
-    ds = Dataset(data_dir)
-    dhash = dataset_hash(data_dir)
+    dirs = _data_dirs(data_dir)
+    ds = _Datasets(dirs)
+    dhash = ds.hash
     out = Path(out_ckpt)
     train_idx = _split_indices(ds, "train")
     if not train_idx:
-        raise TrainingError(f"{data_dir}: no train scene with a positive grasp label")
+        raise TrainingError(f"{', '.join(map(str, dirs))}: no train scene with a positive grasp label")
     val_idx = _split_indices(ds, val_split) if val_split else []
 
     ck = None
@@ -223,7 +260,7 @@ def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLik
             raise TrainingError(f"{out} is a checkpoint of {ck['net']!r}, not {net_name!r}: not resuming")
         if ck["dataset"]["hash"] != dhash:
             raise TrainingError(f"{out} was trained on another dataset (hash {ck['dataset']['hash'][:12]}, "
-                                f"{data_dir} is {dhash[:12]}): not resuming")
+                                f"{ds.name} is {dhash[:12]}): not resuming")
         size = int(ck["input_spec"]["size"])
         was = ck["config"]
         for key, now in (("seed", seed), ("batch_size", batch_size), ("max_steps", max_steps), ("augment", augment)):
@@ -271,7 +308,8 @@ def train(net_name: str, data_dir: str | os.PathLike, out_ckpt: str | os.PathLik
             "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "net": net_name, "input_spec": spec,
             "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
             "optimizer": opt.state_dict(), "epoch": epoch, "step": step, "epochs": epochs, "rng": rng,
-            "dataset": {"path": str(Path(data_dir).resolve()), "name": ds.meta.name, "hash": dhash},
+            "dataset": {"path": [str(d.resolve()) for d in dirs], "name": ds.name, "hash": dhash,
+                        "parts": [{"name": p.meta.name, "hash": h} for p, h in zip(ds.parts, ds.hashes)]},
             "git": git, "config": config, "history": history, "best": best, "torch": str(torch.__version__)}, out)
 
     from tqdm import tqdm

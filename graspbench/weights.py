@@ -56,7 +56,8 @@ def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = 
     meta = {"format": WEIGHTS_FORMAT, "format_version": WEIGHTS_VERSION, "net": ck["net"],
             "input_spec": dict(ck["input_spec"]), "epoch": epoch, "pick": pick, "val": val,
             "trained": {"epochs": int(ck["epoch"]), "steps": int(ck["step"]),
-                        "dataset": {"name": ck["dataset"]["name"], "hash": ck["dataset"]["hash"]},
+                        "dataset": {"name": ck["dataset"]["name"], "hash": ck["dataset"]["hash"],
+                                    "parts": ck["dataset"].get("parts", [])},
                         "git": ck["git"], "config": ck["config"], "history": history, "torch": ck["torch"]}}
     _save_atomic({**meta, "state_dict": {k: v.detach().to(torch.float32).cpu().clone() if v.is_floating_point()
                                          else v.cpu().clone() for k, v in state.items()}}, Path(out))

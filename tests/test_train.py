@@ -188,3 +188,26 @@ def test_overfitting_one_image_predicts_its_label(tmp_path):
     assert math.degrees(abs((g.angle - a + math.pi / 2) % math.pi - math.pi / 2)) < 10
     assert abs(g.width_px - 20) < 4
     assert evaluate_offline(out, root, split="train")["accuracy"] == 1.0
+
+
+def test_training_on_two_folders_reads_them_as_one(tiny, tmp_path):
+    import shutil
+
+    other = tmp_path / "other"
+    shutil.copytree(tiny, other)
+    meta = json.loads((other / "dataset.json").read_text())
+    meta["name"] = "tiny-copy"
+    (other / "dataset.json").write_text(json.dumps(meta))
+    one = train("ggcnn", tiny, tmp_path / "one.pt", epochs=1, batch_size=4, progress=False, input_size=SIZE)
+    two = train("ggcnn", [tiny, other], tmp_path / "two.pt", epochs=1, batch_size=4, progress=False,
+                input_size=SIZE)
+    assert two["train_scenes"] == 2 * one["train_scenes"] and two["val_scenes"] == 2 * one["val_scenes"]
+    ck = load_checkpoint(tmp_path / "two.pt")
+    assert ck["dataset"]["name"] == "tiny+tiny-copy" and [p["hash"] for p in ck["dataset"]["parts"]] == [
+        dataset_hash(tiny), dataset_hash(other)]
+    assert ck["dataset"]["hash"] not in (dataset_hash(tiny), dataset_hash(other))
+    with pytest.raises(GraspbenchError, match="trained on another dataset"):
+        train("ggcnn", [other, tiny], tmp_path / "two.pt", epochs=2, batch_size=4, progress=False, resume=True,
+              input_size=SIZE)
+    with pytest.raises(GraspbenchError, match="given twice"):
+        train("ggcnn", [tiny, tiny], tmp_path / "x.pt", epochs=1, progress=False, input_size=SIZE)
