@@ -38,22 +38,25 @@ scenes: setup
 	mkdir -p results/scenes
 	for s in $$($(GB) suites | awk '{print $$1}'); do $(GB) scene --suite $$s --seed 0 --out results/scenes/$$s.png; done
 
-# The learned policies' weights (graspbench/trained/): a dataset labelled by simulated grasps on
-# seed000-single scenes of base seed 1000 (the gates run seed 0), then each network trained on
-# its train split (the val split picks the epoch). Resumable: run it again after a stop.
-WEIGHTS_DATA ?= runs/data/single-s1000
-WEIGHTS_SCENES ?= 640
-EPOCHS_ggcnn ?= 25
-EPOCHS_ggcnn2 ?= 25
-EPOCHS_grconvnet16 ?= 15
+# The learned policies' weights (graspbench/trained/): two datasets labelled by simulated grasps,
+# seed000-single scenes (the built-in objects' train split) and procedural-single scenes (200
+# seeded random shapes), base seeds 1000 and 2000 (the gates run seed 0); each network trained
+# on both train splits, the val splits picking the epoch; the built-in test objects never seen
+# (heldout-single). Resumable: run it again after a stop.
+WEIGHTS_DATA := --data runs/data/single-s1000 --data runs/data/procedural-s2000
+EPOCHS_ggcnn ?= 12
+EPOCHS_ggcnn2 ?= 8
+EPOCHS_grconvnet16 ?= 12
 weights: setup
-	$(GB) dataset generate --suite seed000-single --scenes $(WEIGHTS_SCENES) --seed 1000 --workers 2 \
-		--out $(WEIGHTS_DATA) --resume
-	$(GB) train --net ggcnn --data $(WEIGHTS_DATA) --out runs/train/ggcnn.ckpt --epochs $(EPOCHS_ggcnn) --resume
+	$(GB) dataset generate --suite seed000-single --scenes 640 --seed 1000 --workers 2 \
+		--out runs/data/single-s1000 --resume
+	$(GB) dataset generate --suite procedural-single --scenes 400 --seed 2000 --workers 2 \
+		--out runs/data/procedural-s2000 --resume
+	$(GB) train --net ggcnn $(WEIGHTS_DATA) --out runs/train/ggcnn.ckpt --epochs $(EPOCHS_ggcnn) --resume
 	$(GB) export-weights --ckpt runs/train/ggcnn.ckpt --out graspbench/trained/ggcnn.pt
-	$(GB) train --net ggcnn2 --data $(WEIGHTS_DATA) --out runs/train/ggcnn2.ckpt --epochs $(EPOCHS_ggcnn2) --resume
+	$(GB) train --net ggcnn2 $(WEIGHTS_DATA) --out runs/train/ggcnn2.ckpt --epochs $(EPOCHS_ggcnn2) --resume
 	$(GB) export-weights --ckpt runs/train/ggcnn2.ckpt --out graspbench/trained/ggcnn2.pt
-	$(GB) train --net grconvnet16 --data $(WEIGHTS_DATA) --out runs/train/grconvnet16.ckpt \
+	$(GB) train --net grconvnet16 $(WEIGHTS_DATA) --out runs/train/grconvnet16.ckpt \
 		--epochs $(EPOCHS_grconvnet16) --resume
 	$(GB) export-weights --ckpt runs/train/grconvnet16.ckpt --out graspbench/trained/grconvnet16.pt
 
@@ -70,6 +73,9 @@ gates: setup
 		$(GB) table runs/gates/$$s --detail --format md --out results/learned/$$s.md --plot results/learned/$$s.png || exit 1; \
 		for p in ggcnn ggcnn2 grconvnet; do $(GB) compare runs/gates/$$s $$p centroid-pca || exit 1; done \
 			> results/learned/$$s-mcnemar.txt; \
+	done
+	for p in ggcnn ggcnn2 grconvnet; do \
+		$(GB) evaluate-offline --policy $$p --data runs/data/single-s1000 --split test | tee results/learned/offline-$$p.txt || exit 1; \
 	done
 
 clean:

@@ -22,6 +22,7 @@ import signal
 import sys
 import threading
 import warnings
+from collections import Counter
 from pathlib import Path
 
 from graspbench.errors import GraspbenchError
@@ -284,6 +285,18 @@ def _cmd_dataset(args) -> int:
             objects = sum(v["objects"] for v in info["splits"].values()) if s == "total" else c["objects"]
             print(f"{s:<6} {objects:>8} {c['scenes']:>8} {c['images']:>8} {c['positives']:>10} {c['negatives']:>10}")
         return 0
+    if args.dataset_command == "replay":
+        from graspbench.dataset_generate import replay_labels
+
+        res = replay_labels(args.dir, n=args.n, seed=args.seed, outcome=1 if args.outcome == "positive" else 0,
+                            progress=not args.no_progress)
+        if args.json:
+            print(json.dumps(res, indent=2))
+            return 0
+        fails = Counter(r["failure"] for r in res["records"] if not r["success"])
+        print(f"{res['succeeded']} of {res['n']} {args.outcome} labels of {args.dir} succeed as full trials "
+              f"({res['fraction']:.1%}); failures: {dict(fails) or 'none'}")
+        return 0
     if args.dataset_command == "import":
         summary = import_dataset(args.format, args.src, args.dir, split=parse_split(args.split))
     else:
@@ -438,6 +451,13 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--candidates-per-object", type=_int_at_least(1), default=None, metavar="K")
     d.add_argument("--split-objects", default=None, metavar="test=A,B;val=C",
                    help="objects held out (the rest train; default: a fixed choice per category)")
+    d.add_argument("--no-progress", action="store_true")
+    d = dsub.add_parser("replay", help="label precision: re-run a random sample of labels as full arm trials")
+    d.add_argument("dir")
+    d.add_argument("--n", type=_int_at_least(1), default=200, help="labels to re-run (default 200)")
+    d.add_argument("--outcome", choices=["positive", "negative"], default="positive")
+    d.add_argument("--seed", type=_int_at_least(0), default=0, help="seed of the sample")
+    d.add_argument("--json", action="store_true")
     d.add_argument("--no-progress", action="store_true")
     d = dsub.add_parser("info", help="scene, image, positive and negative counts per split")
     d.add_argument("dir")

@@ -206,3 +206,14 @@ def test_ctrl_c_keeps_the_finished_scenes_and_resume_continues(tmp_path, how):
     assert done < 40
     r = generate(SUITE, 40, out, seed=0, candidates_per_object=2, resume=True, progress=False, max_scenes=2)
     assert r["already"] == done and r["written"] == 2 and len(Dataset(out)) == done + 2
+
+
+def test_the_replay_command_re_runs_labels_as_full_trials(generated, capsys):
+    out, _ = generated
+    assert main(["dataset", "replay", str(out), "--n", "3", "--no-progress", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["n"] == 3 and res["outcome"] == 1 and res["succeeded"] == sum(r["success"] for r in res["records"])
+    positives = {sc.seed for sc in Dataset(out).scenes(images=False) if len(sc.positives)}
+    assert {r["seed"] for r in res["records"]} <= positives
+    assert main(["dataset", "replay", str(out), "--n", "2", "--outcome", "negative", "--no-progress"]) == 0
+    assert "of 2 negative labels" in capsys.readouterr().out
