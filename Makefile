@@ -44,8 +44,8 @@ scenes: setup
 # on both train splits, the val splits picking the epoch; the built-in test objects never seen
 # (heldout-single). Resumable: run it again after a stop.
 WEIGHTS_DATA := --data runs/data/single-s1000 --data runs/data/procedural-s2000
-EPOCHS_ggcnn ?= 12
-EPOCHS_ggcnn2 ?= 8
+EPOCHS_ggcnn ?= 20
+EPOCHS_ggcnn2 ?= 10
 EPOCHS_grconvnet16 ?= 12
 weights: setup
 	$(GB) dataset generate --suite seed000-single --scenes 640 --seed 1000 --workers 2 \
@@ -75,7 +75,8 @@ gates: setup
 			> results/learned/$$s-mcnemar.txt; \
 	done
 	for p in ggcnn ggcnn2 grconvnet; do \
-		$(GB) evaluate-offline --policy $$p --data runs/data/single-s1000 --split test | tee results/learned/offline-$$p.txt || exit 1; \
+		$(GB) evaluate-offline --policy $$p --data runs/data/single-s1000 --split test > results/learned/offline-$$p.txt \
+			|| exit 1; cat results/learned/offline-$$p.txt; \
 	done
 
 clean:

@@ -26,6 +26,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from graspbench.errors import GraspbenchError  # noqa: E402
+
 
 def _median_time(fn, repeats: int) -> float:
     times = []
@@ -204,7 +206,8 @@ def bench_labels(scenes: int, per_object: int, replay: int) -> None:
 
 
 def bench_nets(repeats: int) -> None:
-    """CPU inference time of each network at batch 1 (random weights: the time does not depend on them)."""
+    """CPU inference time of each network at batch 1 (random weights: the time does not depend on
+    them), then the learned policies' whole predict with the shipped weights."""
     try:
         from graspbench.nets import available_nets, net_info, time_inference
     except ImportError as exc:  # torch missing: the section says so instead of failing

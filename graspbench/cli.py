@@ -342,6 +342,11 @@ def _cmd_evaluate_offline(args) -> int:
         from graspbench.weights import TRAINED_DIR
 
         source = spec.kwargs.get("weights") or str(TRAINED_DIR / cls.weights_file)
+        from graspbench.weights import load_weights
+
+        net = load_weights(source)["net"]
+        if net not in cls.nets:
+            raise UsageError(f"--policy {spec.name}: {source} holds {net!r} weights; {spec.name} runs {', '.join(cls.nets)}")
     res = evaluate_offline(source, args.data, split=args.split, device=args.device)
     if args.json:
         print(json.dumps(res, indent=2))
@@ -523,7 +528,7 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # -h, or a bad argument already reported in one line
         return int(exc.code or 0) if not isinstance(exc.code, str) else 2
-    previous = _stop_on_sigterm()
+    installed, previous = _stop_on_sigterm()
     try:
         return int(args.func(args) or 0)
     except GraspbenchError as exc:  # bad input or an unusable run: one clear line, no traceback
@@ -533,8 +538,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"graspbench {args.command}: interrupted", file=sys.stderr)
         return 130
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        if installed:  # put back what was there (None: a handler set outside Python; the default then)
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 def _interrupt(signum, frame):
@@ -543,11 +548,11 @@ def _interrupt(signum, frame):
 
 def _stop_on_sigterm():
     """Make SIGTERM (``kill PID``, a batch system's stop) stop a command exactly as Ctrl-C does:
-    what is whole is kept, the command says how to continue, exit 130. Returns the handler it
-    replaced (None off the main thread, where signals cannot be handled)."""
+    what is whole is kept, the command says how to continue, exit 130. Returns (installed, the
+    handler it replaced); nothing is installed off the main thread, where signals cannot be handled."""
     if threading.current_thread() is not threading.main_thread():
-        return None
-    return signal.signal(signal.SIGTERM, _interrupt)
+        return False, None
+    return True, signal.signal(signal.SIGTERM, _interrupt)
 
 
 if __name__ == "__main__":

@@ -263,7 +263,8 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
                                 f"{ds.name} is {dhash[:12]}): not resuming")
         size = int(ck["input_spec"]["size"])
         was = ck["config"]
-        for key, now in (("seed", seed), ("batch_size", batch_size), ("max_steps", max_steps), ("augment", augment)):
+        for key, now in (("seed", seed), ("batch_size", batch_size), ("max_steps", max_steps), ("augment", augment),
+                         ("val_split", val_split)):
             if was.get(key) != now:
                 raise TrainingError(f"{out} was trained with {key} {was.get(key)!r}, not {now!r}: not resuming "
                                     f"(the run would not be the one it continues)")
@@ -375,6 +376,11 @@ def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split
     from graspbench.dataset import Dataset
     from graspbench.weights import load_weights, net_from_weights
 
+    torch = _torch()
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise TrainingError(f"device {device!r} asked for, but torch sees no CUDA device")
+    if not (device == "cpu" or device.startswith("cuda")):
+        raise TrainingError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}")
     w = load_weights(ckpt)
     ds = Dataset(data_dir)
     net = net_from_weights(w, device)
@@ -382,10 +388,12 @@ def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split
     if not idx:
         raise TrainingError(f"{data_dir}: no {split} scene with a positive grasp label")
     preds, truths = _predict_split(net, ds, idx, int(w["input_spec"]["size"]), device)
-    trained_on = (w.get("dataset") or w.get("trained", {}).get("dataset") or {}).get("hash")
+    trained = w.get("dataset") or w.get("trained", {}).get("dataset") or {}
+    here = dataset_hash(data_dir)
+    trained_on = here == trained.get("hash") or any(here == p.get("hash") for p in trained.get("parts", []))
     out = {"checkpoint": str(ckpt), "net": w["net"], "data": str(data_dir), "split": split,
            **_metrics(preds, truths), "sweep": sweep(preds, truths),
            "no_prediction": sum(1 for p in preds if not p),
-           "trained_on_this_dataset": trained_on == dataset_hash(data_dir),
+           "trained_on_this_dataset": bool(trained_on),
            "checkpoint_epoch": w["epoch"]}
     return out

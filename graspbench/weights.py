@@ -12,7 +12,7 @@ size, multiple), ``state_dict`` (float32, CPU), ``epoch`` (the epoch whose weigh
 ``pick`` ("best": the epoch of highest validation accuracy; "last": the final epoch), ``val``
 (that epoch's validation metrics), ``trained`` (epochs and optimiser steps run, dataset name and
 hash, git commit, training config, per-epoch loss / seconds / validation accuracy, torch
-version). No machine-local path is stored.
+version; ``planned_epochs``, the run's ``--epochs``, exceeds ``epochs`` for a run stopped early). No machine-local path is stored.
 
 :func:`load_weights` reads a weights file or a training checkpoint alike.
 """
@@ -55,7 +55,7 @@ def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = 
                 "val_accuracy": None if h.get("val") is None else h["val"]["accuracy"]} for h in ck["history"]]
     meta = {"format": WEIGHTS_FORMAT, "format_version": WEIGHTS_VERSION, "net": ck["net"],
             "input_spec": dict(ck["input_spec"]), "epoch": epoch, "pick": pick, "val": val,
-            "trained": {"epochs": int(ck["epoch"]), "steps": int(ck["step"]),
+            "trained": {"epochs": int(ck["epoch"]), "planned_epochs": int(ck["epochs"]), "steps": int(ck["step"]),
                         "dataset": {"name": ck["dataset"]["name"], "hash": ck["dataset"]["hash"],
                                     "parts": ck["dataset"].get("parts", [])},
                         "git": ck["git"], "config": ck["config"], "history": history, "torch": ck["torch"]}}
@@ -86,6 +86,9 @@ def load_weights(path: str | os.PathLike) -> dict[str, Any]:
         raise WeightsError(f"{p} is neither a graspbench weights file nor a training checkpoint")
     if w.get("format_version") != WEIGHTS_VERSION:
         raise WeightsError(f"{p}: weights version {w.get('format_version')!r}, this graspbench reads {WEIGHTS_VERSION}")
+    missing = [k for k in ("net", "input_spec", "state_dict", "epoch") if k not in w]
+    if missing:
+        raise WeightsError(f"{p}: a damaged weights file (no {', '.join(missing)})")
     return w
 
 

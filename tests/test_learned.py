@@ -39,7 +39,8 @@ def overfit(tmp_path_factory):
     with DatasetWriter(root / "one", DatasetMeta(name="one", split={"train": ["a"], "val": [], "test": []})) as w:
         w.add_scene(np.zeros((H, W, 3), np.uint8), depth, np.full((3, 3), np.nan), None,
                     [[U, V, A, OPENING, 10, 1]], ["a"], seed=0, split="train")
-    train("ggcnn", root / "one", root / "one.ckpt", epochs=60, lr=2e-3, batch_size=1, progress=False, input_size=H,
+    # the network sees the 72 x 72 centre at 48 x 48: the policy must undo both the crop and the scale
+    train("ggcnn", root / "one", root / "one.ckpt", epochs=60, lr=2e-3, batch_size=1, progress=False, input_size=48,
           augment=False, val_split=None)
     export_weights(root / "one.ckpt", root / "one.pt", pick="last")
     return root / "one.pt", depth

@@ -38,3 +38,20 @@ def test_crop_is_the_centred_square_and_the_input_is_its_resize():
     assert np.allclose(x[0, :, :3], x[0, 0, 0])  # no trace of the left strip
     rgb = np.zeros((60, 80, 3), np.uint8)
     assert image_to_net(depth, rgb, "rgbd", 30).shape == (4, 30, 30)
+
+
+@pytest.mark.parametrize("shape,size,zoom", [((60, 80), 48, 1.0), ((120, 90), 36, 1.0), ((100, 100), 120, 0.7)])
+def test_a_point_lands_in_the_input_where_its_rectangle_goes(shape, size, zoom):
+    """The pixels themselves: a blob drawn at (u, v) in the image peaks in the network input at
+    the centre rects_to_net gives its rectangle (so the two cannot share a wrong convention)."""
+    h, w = shape
+    side, x0, y0 = crop_box(h, w, zoom)
+    for u, v in ((x0 + 0.3 * side, y0 + 0.6 * side), (x0 + 0.71 * side, y0 + 0.25 * side)):
+        vv, uu = np.mgrid[0:h, 0:w]
+        depth = (0.7 - 0.1 * np.exp(-((uu - u) ** 2 + (vv - v) ** 2) / (2 * (0.08 * side) ** 2))).astype(np.float32)
+        x = -image_to_net(depth, None, "depth", size, zoom)[0]  # nearer = higher
+        (n,) = rects_to_net([GraspRectangle(u, v, 0.0, 10, 5)], shape, size, zoom)
+        wts = np.clip(x - np.percentile(x, 90), 0, None)
+        r, c = np.mgrid[0:size, 0:size]
+        assert (wts * c).sum() / wts.sum() == pytest.approx(n.u, abs=0.15)
+        assert (wts * r).sum() / wts.sum() == pytest.approx(n.v, abs=0.15)

@@ -11,7 +11,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from graspbench.cli import main  # noqa: E402
-from graspbench.dataset import DatasetMeta, DatasetWriter  # noqa: E402
+from graspbench.dataset import Dataset, DatasetMeta, DatasetWriter  # noqa: E402
 from graspbench.errors import GraspbenchError  # noqa: E402
 from graspbench.grasp_maps import grasp_targets  # noqa: E402
 from graspbench.rectangles import GraspRectangle  # noqa: E402
@@ -129,6 +129,8 @@ def test_resume_gives_the_uninterrupted_weights(tiny, tmp_path):
     for k, v in a["state_dict"].items():
         assert torch.equal(v, b["state_dict"][k]), k  # bitwise
     assert [h["loss"] for h in a["history"]] == pytest.approx([h["loss"] for h in b["history"]], abs=1e-6)
+    assert a["best"]["epoch"] == b["best"]["epoch"]  # the best epoch survives the stop
+    assert all(torch.equal(v, b["best"]["state_dict"][k]) for k, v in a["best"]["state_dict"].items())
 
 
 def test_resume_refuses_another_net(tiny, tmp_path):
@@ -211,3 +213,20 @@ def test_training_on_two_folders_reads_them_as_one(tiny, tmp_path):
               input_size=SIZE)
     with pytest.raises(GraspbenchError, match="given twice"):
         train("ggcnn", [tiny, tiny], tmp_path / "x.pt", epochs=1, progress=False, input_size=SIZE)
+
+
+def test_several_folders_index_through_each_in_order(tiny, tmp_path):
+    from graspbench.training import _Datasets
+
+    rng = np.random.default_rng(5)
+    other = tmp_path / "other"
+    with DatasetWriter(other, DatasetMeta(name="other", split=SPLITS), scenes_per_shard=2) as w:
+        for k in range(3):
+            rgb, depth, grasps = _scene(rng)
+            w.add_scene(rgb, depth, np.full((3, 3), np.nan), None, grasps, ["a"], seed=100 + k, split="train")
+    both = _Datasets([tiny, other])
+    first = [sc.seed for sc in Dataset(tiny)]
+    assert len(both) == len(first) + 3
+    assert [both[k].seed for k in range(len(both))] == first + [100, 101, 102]
+    assert [s.seed for s in both.scenes()] == first + [100, 101, 102]
+    assert np.array_equal(both[len(first) + 1].depth, Dataset(other)[1].depth)

@@ -41,6 +41,8 @@ def test_export_picks_the_best_validation_epoch_or_the_last(ckpt, tmp_path):
     accs = [h["val"]["accuracy"] for h in ck["history"]]
     best_epoch = 1 + int(np.argmax(accs))  # the first epoch of the highest accuracy
     assert ck["best"]["epoch"] == best_epoch
+    if best_epoch < 4:  # the best epoch's weights are a copy, not the live (last) ones
+        assert any(not torch.equal(v, ck["state_dict"][k]) for k, v in ck["best"]["state_dict"].items())
     best = export_weights(path, tmp_path / "best.pt")
     last = export_weights(path, tmp_path / "last.pt", pick="last")
     assert best["epoch"] == best_epoch and last["epoch"] == 4 and best["val"]["accuracy"] == max(accs)

@@ -9,7 +9,6 @@ repository: the suites, the 46 objects and a trial must all work from the instal
 from __future__ import annotations
 
 import json
-
 import os
 import shutil
 import subprocess

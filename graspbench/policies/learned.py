@@ -5,16 +5,18 @@ trained and validated (:mod:`graspbench.net_frame`): the largest centred square 
 the network input of the reference (holes filled, mean removed; depth, or depth + RGB), a resize
 to the network's size, the four maps, the reference post-processing
 (:func:`graspbench.grasp_maps.maps_to_grasps`: Gaussian filters, peaks at least 20 px apart),
-and the peaks mapped back to the image's pixels: ranked ImageGrasps, quality in [0, 1].
+and the peaks (found in the network's frame) mapped back to the image's pixels: ranked
+ImageGrasps, quality in [0, 1].
 
 Weights: by default the file graspbench ships in ``graspbench/trained/`` (made by ``make weights``
 from graspbench's own simulated-trial dataset; :mod:`graspbench.weights`); ``weights=PATH``
-loads another weights file or a training checkpoint of the same network family. ``grconvnet``
+loads another weights file (``graspbench export-weights``) or a training checkpoint of the same
+network family (a checkpoint's weights are those of its last epoch, not its best). ``grconvnet``
 ships the 16-channel GR-ConvNet (479,156 parameters; CPU-trained), and runs 32-channel weights
 given with ``weights=``.
 
 Options (``graspbench run --policy ggcnn:device=cuda,num_grasps=5``):
-  ``weights``     a weights file or checkpoint (default: the shipped file);
+  ``weights``     a weights file or a checkpoint (its last epoch) (default: the shipped file);
   ``device``      "cpu" (default), "cuda" or "cuda:N";
   ``num_grasps``  ranked grasps returned (the trial tries up to its ``max_candidates``; default 3);
   ``threads``     torch CPU threads in this process (default: torch's own choice);
