@@ -74,6 +74,8 @@ gates: setup
 		for p in ggcnn ggcnn2 grconvnet; do $(GB) compare runs/gates/$$s $$p centroid-pca || exit 1; done \
 			> results/learned/$$s-mcnemar.txt; \
 	done
+	$(GB) render-grasps --suite heldout-single --policy ggcnn --policy ggcnn2 --policy grconvnet --policy centroid-pca \
+		--trials 5 --out results/learned/heldout-single-grasps.png
 	for p in ggcnn ggcnn2 grconvnet; do \
 		$(GB) evaluate-offline --policy $$p --data runs/data/single-s1000 --split test > results/learned/offline-$$p.txt \
 			|| exit 1; cat results/learned/offline-$$p.txt; \

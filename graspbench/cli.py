@@ -1,4 +1,4 @@
-"""The ``graspbench`` command line: objects, suites, policies, nets, scene, run, table, compare, render-trial, dataset,
+"""The ``graspbench`` command line: objects, suites, policies, nets, scene, run, table, compare, render-trial, render-grasps, dataset,
 train, evaluate-offline, export-weights.
 
 ``graspbench run`` takes each policy as ``--policy NAME[:key=value,...]``: a built-in or plugin
@@ -256,6 +256,44 @@ def _cmd_render_trial(args) -> int:
     return 0
 
 
+def _cmd_render_grasps(args) -> int:
+    """A sheet of executed grasps: a row per trial, a column per policy, each tile the capture the
+    policy saw with the grasp the trial executed and how the trial ended."""
+    import numpy as np
+
+    from graspbench.policies.registry import load_policy, policy_label
+    from graspbench.render import draw_grasp, save_png, side_by_side
+    from graspbench.runner import trial_id, trial_seed
+    from graspbench.suite import load_suite
+    from graspbench.trial import run_trial
+
+    suite = load_suite(args.suite)
+    policies = [(policy_label(p), load_policy(p)) for p in args.policy]
+    rows = []
+    for k in range(args.trials):
+        seed = trial_seed(args.seed, k)
+        tiles, labels = [], []
+        for label, policy in policies:
+            seen: dict[str, object] = {}
+
+            def on_grasp(obs, target, seen=seen):
+                seen["img"] = draw_grasp(obs.rgb, obs, target) if target is not None else obs.rgb
+
+            rec = run_trial(suite.scene, suite.name, seed, policy, label, trial_id(suite.name, args.seed, k),
+                            suite.trial, on_grasp=on_grasp, always_rgb=True)[0]
+            img = seen.get("img")
+            if img is None:  # nothing executed (no grasp, invalid, unreachable): the scene as it was seen
+                from graspbench.trial import first_observation
+
+                img = first_observation(suite.scene, seed)[1].rgb
+            tiles.append(img)
+            labels.append(f"{label}: {'success' if rec.success else rec.failure}")
+        rows.append(side_by_side(tiles, height=args.size, labels=labels))
+    path = save_png(args.out, np.vstack(rows))
+    print(f"wrote {path} ({args.trials} trials x {len(policies)} policies, {suite.name}, seed {args.seed})")
+    return 0
+
+
 def _cmd_dataset(args) -> int:
     from graspbench.dataset import SPLITS, Dataset
     from graspbench.dataset_formats import export_dataset, import_dataset, parse_split
@@ -443,6 +481,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--index", type=int, default=0, help="trial index within the run")
     s.add_argument("--out", required=True, help="folder for the PNGs")
     s.set_defaults(func=_cmd_render_trial)
+
+    s = sub.add_parser("render-grasps", help="a PNG sheet of the grasps policies execute on the same trials")
+    s.add_argument("--suite", required=True)
+    s.add_argument("--policy", required=True, action="append", help="repeat for each column")
+    s.add_argument("--seed", type=_int_at_least(0), default=0, help="base seed of the run")
+    s.add_argument("--trials", type=_int_at_least(1), default=4, help="rows: trials 0..N-1 of the run")
+    s.add_argument("--size", type=_int_at_least(32), default=220, help="tile height (px)")
+    s.add_argument("--out", required=True, help="PNG file")
+    s.set_defaults(func=_cmd_render_grasps)
 
     s = sub.add_parser("dataset", help="grasp datasets: generate, info, import/export of Cornell and Jacquard folders")
     dsub = s.add_subparsers(dest="dataset_command", required=True)

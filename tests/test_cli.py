@@ -1,8 +1,9 @@
-"""The command line as a user runs it: objects, scene, table, render-trial."""
+"""The command line as a user runs it: objects, scene, table, render-trial, render-grasps."""
 
 import json
 
 import cv2
+import numpy as np
 import pytest
 
 from graspbench.cli import main
@@ -59,6 +60,28 @@ def test_render_trial_writes_keyframes(tmp_path, capsys):
     assert rec["policy"] == "oracle"
     for name in ("observation", "approach", "close", "lift", "place", "keyframes"):
         assert cv2.imread(str(tmp_path / f"{name}.png")) is not None, name
+
+
+def test_render_grasps_is_a_row_per_trial_and_a_column_per_policy(tmp_path, capsys):
+    from graspbench.runner import trial_seed
+    from graspbench.suite import load_suite
+    from graspbench.trial import first_observation
+
+    out = tmp_path / "sheet.png"
+    assert main(["render-grasps", "--suite", "seed000-single", "--policy", "oracle", "--policy", "random:n_grasps=1",
+                 "--trials", "2", "--size", "100", "--out", str(out)]) == 0
+    assert "2 trials x 2 policies" in capsys.readouterr().out
+    img = cv2.imread(str(out))[:, :, ::-1]
+    assert img.shape == (200, 200, 3)
+    spec = load_suite("seed000-single").scene
+    t0, t1 = (cv2.resize(first_observation(spec, trial_seed(0, k))[1].rgb, (100, 100), interpolation=cv2.INTER_AREA)
+              .astype(float) for k in (0, 1))
+    # where the two trials' captures differ (their objects), the second row is trial 1's capture
+    differ = np.abs(t1 - t0).max(axis=2) > 40
+    differ[:25] = False  # under the label box
+    assert differ.sum() > 20
+    row = img[100:, :100].astype(float)
+    assert np.abs(row - t1)[differ].mean() < 0.5 * np.abs(row - t0)[differ].mean()
 
 
 def test_broken_user_mesh_is_one_clear_line(tmp_path, capsys):
