@@ -365,7 +365,7 @@ def _cmd_train(args) -> int:
 
 
 def _cmd_evaluate_offline(args) -> int:
-    from graspbench.training import evaluate_offline
+    from graspbench.offline import evaluate_offline
 
     source = args.ckpt
     if args.policy is not None:

@@ -34,9 +34,7 @@ accuracy, its metrics and weights; what ``graspbench export-weights`` ships by d
 (per epoch: mean training loss, seconds, validation metrics: rectangle-metric accuracy, top-1,
 IoU > 0.25, angle 30 deg, on the ``val_split`` scenes), ``torch`` (version).
 
-Offline evaluation (:func:`evaluate_offline`): the top-1 grasp of every scene of a split (with at
-least one positive) against its positive rectangles, in the network's input frame (the same
-crop and resize as validation), by the rectangle metric and seed 001's Table 2 sweeps.
+Offline evaluation of a trained network is :mod:`graspbench.offline`'s.
 """
 
 from __future__ import annotations
@@ -54,7 +52,7 @@ import numpy as np
 from graspbench.errors import GraspbenchError, TorchMissing
 from graspbench.grasp_maps import grasp_targets
 from graspbench.net_frame import image_to_net, rects_to_net
-from graspbench.rectangles import ANGLE_THRESHOLD, IOU_THRESHOLD, GraspRectangle, accuracy, sweep
+from graspbench.rectangles import ANGLE_THRESHOLD, IOU_THRESHOLD, GraspRectangle, accuracy
 
 CHECKPOINT_FORMAT = "graspbench-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -363,37 +361,3 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     return {"net": net_name, "checkpoint": str(out), "epochs": len(history), "steps": step, "last_loss": loss_value,
             "train_scenes": n, "val_scenes": len(val_idx), "input_size": size, "dataset_hash": dhash,
             "history": history}
-
-
-# ------------------------------------------------------------------------------------------ evaluation
-
-
-def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split: str = "test",
-                     device: str = "cpu") -> dict[str, Any]:
-    """The rectangle metric (top-1, IoU > 0.25, angle 30 deg) and seed 001's Table 2 sweeps of the
-    network of ``ckpt`` (a training checkpoint or a :mod:`graspbench.weights` file) on the scenes
-    of ``split`` that have a positive label."""
-    from graspbench.dataset import Dataset
-    from graspbench.weights import load_weights, net_from_weights
-
-    torch = _torch()
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise TrainingError(f"device {device!r} asked for, but torch sees no CUDA device")
-    if not (device == "cpu" or device.startswith("cuda")):
-        raise TrainingError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}")
-    w = load_weights(ckpt)
-    ds = Dataset(data_dir)
-    net = net_from_weights(w, device)
-    idx = _split_indices(ds, split)
-    if not idx:
-        raise TrainingError(f"{data_dir}: no {split} scene with a positive grasp label")
-    preds, truths = _predict_split(net, ds, idx, int(w["input_spec"]["size"]), device)
-    trained = w.get("dataset") or w.get("trained", {}).get("dataset") or {}
-    here = dataset_hash(data_dir)
-    trained_on = here == trained.get("hash") or any(here == p.get("hash") for p in trained.get("parts", []))
-    out = {"checkpoint": str(ckpt), "net": w["net"], "data": str(data_dir), "split": split,
-           **_metrics(preds, truths), "sweep": sweep(preds, truths),
-           "no_prediction": sum(1 for p in preds if not p),
-           "trained_on_this_dataset": bool(trained_on),
-           "checkpoint_epoch": w["epoch"]}
-    return out

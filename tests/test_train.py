@@ -16,7 +16,8 @@ from graspbench.errors import GraspbenchError  # noqa: E402
 from graspbench.grasp_maps import grasp_targets  # noqa: E402
 from graspbench.rectangles import GraspRectangle  # noqa: E402
 from graspbench.training import (  # noqa: E402
-    dataset_hash, evaluate_offline, load_checkpoint, make_sample, train, transform_rectangles)
+    dataset_hash, load_checkpoint, make_sample, train, transform_rectangles)
+from graspbench.offline import evaluate_offline  # noqa: E402
 
 H, W = 60, 80  # not square: the sample is a centred crop
 SIZE = 48  # network input side in these tests (GG-CNN needs a multiple of 12)
