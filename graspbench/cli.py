@@ -8,6 +8,8 @@ Values read as int, float, bool (true/false) or string; a policy with options is
 ``ggcnn[ckpt=weights/a.pt,device=cuda:0]``, so two option sets of one policy are two policies.
 ``--trial-timeout SECONDS`` bounds each trial's wall-clock time (default: the suite's
 ``trial_timeout_s``, else 300 s); a trial past it is recorded as ``timeout`` and the run goes on.
+``--backend ray`` runs the trials in Ray actors (``graspbench[ray]``): on a Ray instance of its
+own with ``--workers`` CPUs, or with ``--address HOST:PORT`` on a running Ray cluster.
 
 Bad input is one line on stderr, ``graspbench COMMAND: message``, and exit status 2; Ctrl-C
 (or SIGTERM) during a run exits 130 and says how to continue. Only graspbench's own errors are caught this
@@ -142,7 +144,8 @@ def _cmd_run(args) -> int:
 
     try:
         out = run(args.suite, args.policy, args.trials, seed=args.seed, workers=args.workers, out=args.out,
-                  resume=args.resume, progress=not args.no_progress, trial_timeout_s=args.trial_timeout)
+                  resume=args.resume, progress=not args.no_progress, trial_timeout_s=args.trial_timeout,
+                  backend=args.backend, address=args.address)
     except Interrupted as exc:
         print(f"graspbench run: {exc}", file=sys.stderr)
         return 130
@@ -409,10 +412,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--trials", type=_int_at_least(1), default=20)
     s.add_argument("--seed", type=_int_at_least(0), default=0)
     s.add_argument("--workers", type=_int_at_least(1), default=None,
-                   help="worker processes (default: CPU cores; 1 = one worker, trials in series)")
+                   help="worker processes (default: CPU cores; 1 = one worker, trials in series; with "
+                        "--backend ray --address: the cluster's CPUs)")
     s.add_argument("--trial-timeout", type=_seconds, default=None, metavar="SECONDS",
                    help="wall-clock limit of one trial and of loading a policy; a trial past it is recorded as "
                         "`timeout` (default: the suite's trial_timeout_s, else 300)")
+    s.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="where trials run: local worker processes, or Ray actors (pip install 'graspbench[ray]')")
+    s.add_argument("--address", default=None, metavar="HOST:PORT",
+                   help="with --backend ray: a running Ray cluster to join (`ray start --head` prints it; 'auto' finds "
+                        "one on this machine); default: a Ray instance of its own with --workers CPUs")
     s.add_argument("--out", default="runs/latest")
     s.add_argument("--resume", action="store_true", help="complete an interrupted run in --out")
     s.add_argument("--no-progress", action="store_true")

@@ -14,3 +14,7 @@ class GraspbenchError(Exception):
 
 class TorchMissing(GraspbenchError, ImportError):
     """The learned-network parts need torch, which is an optional extra (graspbench[learned])."""
+
+
+class RayMissing(GraspbenchError, ImportError):
+    """``--backend ray`` needs Ray, which is an optional extra (graspbench[ray])."""

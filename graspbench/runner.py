@@ -6,8 +6,8 @@ scenes and results pair up by ``trial_id``.
 
 The runner decides what to run and writes every record; a :class:`~graspbench.backends.Backend`
 only executes (by default :class:`~graspbench.backends.LocalBackend`, spawned worker processes,
-also for ``workers=1``). The runner hands it :class:`~graspbench.backends.Task` values and
-receives ``(task, outcome)`` pairs as trials end; it appends each trial's records, fsynced, as
+also for ``workers=1``; with ``backend="ray"`` :class:`~graspbench.backends.ray_backend.RayBackend`,
+Ray actors). The runner hands it :class:`~graspbench.backends.Task` values and receives ``(task, outcome)`` pairs as trials end; it appends each trial's records, fsynced, as
 it arrives, so a run killed at any moment loses no finished trial and ``resume=True`` completes
 it with every (trial_id, policy) present exactly once. A trial past its wall-clock limit is
 recorded as ``timeout``, one that kills its worker twice as ``error``; the run goes on.
@@ -83,14 +83,17 @@ def _is_int(v) -> bool:
 
 def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int = 0, workers: int | None = None,
         out: str | Path = "runs/latest", resume: bool = False, progress: bool = True,
-        trial_timeout_s: float | None = None, backend: Backend | None = None) -> Path:
+        trial_timeout_s: float | None = None, backend: Backend | str | None = None, address: str | None = None) -> Path:
     """Run ``trials`` paired trials of every policy on ``suite``; returns the output folder.
 
     ``policies``: names as the registry takes them, each optionally with options
     (``"ggcnn:ckpt=a.pt"``, see :mod:`graspbench.policies.registry`). ``trial_timeout_s``: the
     wall-clock limit of one trial (s; default: the suite's ``trial_timeout_s``, else
     ``DEFAULT_TRIAL_TIMEOUT_S``), also the time a policy gets to load. ``backend``: where the
-    trials run (default ``LocalBackend(workers)``); the run closes it.
+    trials run, a :class:`~graspbench.backends.Backend` or a name of
+    :data:`~graspbench.backends.BACKENDS` (default ``"local"``: ``LocalBackend(workers)``);
+    ``address``: the Ray cluster to join with ``backend="ray"`` (None: a Ray instance of its
+    own with ``workers`` CPUs). The run closes the backend.
     """
     from graspbench.policies.registry import check_policy_name, parse_policy
     from graspbench.suite import load_suite
@@ -114,13 +117,18 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
         seen.add(str(s))
         check_policy_name(s)  # fail early on an unknown policy, listing the known ones
     timeout = float(trial_timeout_s or getattr(suite_obj, "trial_timeout_s", None) or DEFAULT_TRIAL_TIMEOUT_S)
+    if backend is None or isinstance(backend, str):  # before the output folder: a missing Ray is one line
+        from graspbench.backends import make_backend
+
+        backend = make_backend(backend or "local", workers, load_timeout_s=timeout, address=address)
+    elif address is not None:
+        raise RunError("address is for backend='ray'; a Backend object given is used as it is")
     out = _prepare_out(Path(out))
     with _OutputLock(out):
         return _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, progress, timeout, backend)
 
 
 def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, progress, timeout, backend) -> Path:
-    from graspbench.backends.local import LocalBackend
     from graspbench.results import ResultStore
 
     store = ResultStore(out, trial=suite_obj.trial)
@@ -137,7 +145,6 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
         store.repair()  # bad lines out (the old file kept as a backup), so their trials run again
     total = trials * len(specs)
     recorded = None  # trials on disk, once the policies' labels are known
-    backend = backend or LocalBackend(workers, load_timeout_s=timeout)
     try:
         with backend:
             labels = backend.load(specs)  # every policy loads, or one line before any trial
@@ -160,7 +167,7 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
                         tasks.append(Task(suite=suite, policy=s, label=labels[s], trial_id=tid, seed=tseed, index=k,
                                           timeout_s=timeout))
             n_workers = min(getattr(backend, "workers", 1) or 1, len(tasks) or 1)
-            _write_manifest(store, manifest, resume, config, n_workers, len(tasks))
+            _write_manifest(store, manifest, resume, config, n_workers, len(tasks), _backend_name(backend))
             bar = _progress(len(tasks), progress, suite_obj.name)
             try:
                 for task, outcome in backend.map(tasks):
@@ -279,17 +286,22 @@ def _check_resume(out: Path, store, rows: list[dict], config: dict) -> dict | No
     return manifest
 
 
-def _write_manifest(store, manifest: dict | None, resume: bool, config: dict, workers: int, tasks_left: int) -> None:
+def _backend_name(backend: Backend) -> str:
+    return str(getattr(backend, "name", type(backend).__name__))
+
+
+def _write_manifest(store, manifest: dict | None, resume: bool, config: dict, workers: int, tasks_left: int,
+                    backend: str) -> None:
     try:
         if resume and manifest is not None:
             store.record_resume({"policies": config["policies"], "policy_options": config["policy_options"],
-                                 "trials": config["trials"], "workers": workers, "trial_timeout_s": config["trial_timeout_s"],
-                                 "tasks_left": tasks_left})
+                                 "trials": config["trials"], "workers": workers, "backend": backend,
+                                 "trial_timeout_s": config["trial_timeout_s"], "tasks_left": tasks_left})
         elif resume and store.path.exists():
-            store.write_manifest({**config, "workers": workers,
+            store.write_manifest({**config, "workers": workers, "backend": backend,
                                   "note": "written by --resume: the run's own manifest was missing"})
         else:
-            store.write_manifest({**config, "workers": workers})
+            store.write_manifest({**config, "workers": workers, "backend": backend})
     except OSError as exc:
         raise RunError(f"cannot write {store.manifest_path} ({exc.strerror or exc})") from None
 

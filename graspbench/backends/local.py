@@ -195,6 +195,8 @@ class LocalBackend(Backend):
     constructor included); by default the runner passes the trial limit.
     """
 
+    name = "local"
+
     def __init__(self, workers: int | None = None, load_timeout_s: float = 300.0) -> None:
         workers = (os.cpu_count() or 1) if workers is None else int(workers)
         if workers < 1:

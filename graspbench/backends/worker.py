@@ -106,14 +106,18 @@ def policy_label(spec: PolicySpec) -> str:
     return label(spec)
 
 
-def prepare(task: Task) -> Outcome | None:
-    """Load the task's suite and policy; None when ready, else the outcome that ends the task."""
+def prepare(task: Task, build_suite=None) -> Outcome | None:
+    """Load the task's suite and policy; None when ready, else the outcome that ends the task.
+
+    ``build_suite``: a function of no arguments that returns the suite ``task.suite`` names, for
+    a backend whose workers build it from what travelled with the task (default: ``load_suite``).
+    """
     from graspbench.suite import load_suite
 
     key = ("suite", task.suite)
     try:
         if key not in _CACHE:
-            _CACHE[key] = load_suite(task.suite)
+            _CACHE[key] = build_suite() if build_suite is not None else load_suite(task.suite)
     except (Exception, SystemExit) as exc:
         return Outcome.failed(Failure.ERROR, f"suite failed to load: {type(exc).__name__}: {exc}")
     try:

@@ -1,0 +1,409 @@
+"""The Ray backend: trials in Ray actors, on this machine or across a Ray cluster, one trial per actor at a time.
+
+``RayBackend(workers)`` starts a Ray instance of its own on this machine with ``workers`` CPUs
+(``ray.init(address="local", num_cpus=workers)``) and ends it in :meth:`close`;
+``RayBackend(workers, address="HOST:6379")`` (or ``"auto"``) joins a running cluster
+(``ray start --head`` on one machine, ``ray start --address=HOST:6379`` on the others) and
+leaves it running; ``workers`` then defaults to the cluster's CPUs. A process that has already
+called ``ray.init`` has its Ray used as it is. Each worker is one actor
+(:class:`~graspbench.backends.ray_worker.TrialActor`, one CPU, never restarted by Ray, no
+method re-run by Ray) that runs one trial at a time, so the backend knows which trial each
+actor holds and since when, as the local backend does with its processes:
+
+  - a trial past its wall-clock limit has its actor killed (``ray.kill``: Ray ends the actor's
+    process at once, even in a hung call; ``ray.cancel(force=True)`` is refused for actor
+    calls) and replaced, and is reported as ``timeout``;
+  - a trial whose actor dies (``os._exit``, a segfault, the OOM killer, a lost node) is re-run
+    once, alone on an otherwise idle pool; a second death is ``policy_error`` when it came inside
+    the policy's own code, else ``error``. Ray says only that the process died, not its exit
+    code; the backend tells where it died from a flag file the actor keeps on its machine
+    (:class:`~graspbench.backends.ray_worker.FileFlag`), read after the death on that machine.
+    When that node is gone with it, the death is reported as ``error``.
+
+An actor goes through three phases, each with its own limit (seconds):
+  starting  scheduled, importing MuJoCo and graspbench     ``STARTUP_TIMEOUT_S`` (while no actor is up)
+  loading   unpacking and building the suite and policy   ``load_timeout_s``
+  running   the trial itself                              ``task.timeout_s``
+
+Each task travels with its suite's text, the suite's object-set folder and a policy file
+(:mod:`graspbench.backends.portable`), so a cluster node needs graspbench installed (the same
+version) and nothing else; big object folders go to Ray's object store once per run.
+Processes a policy starts itself are not ended with its actor (Ray ends the actor's process only).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import re
+import time
+from collections import deque
+from dataclasses import replace
+from typing import Iterable, Iterator, Sequence
+
+from graspbench.backends.base import Backend, BackendError, Outcome, Task
+from graspbench.backends.portable import PackedPolicy, PackedSuite, pack_policy, pack_suite
+from graspbench.backends.worker import THREAD_VARS
+from graspbench.errors import RayMissing
+from graspbench.policies.registry import PolicyLoadError, PolicySpec
+from graspbench.record import Failure
+
+#: Seconds a new actor may take to be scheduled and import MuJoCo and graspbench, while no other is up.
+STARTUP_TIMEOUT_S = 120.0
+#: Seconds to wait for an actor's machine to say where the actor died, or for an idle actor to stop.
+ASK_TIMEOUT_S = 20.0
+
+
+def import_ray():
+    """The ``ray`` module, or :class:`RayMissing` in one line saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise RayMissing("--backend ray needs Ray: pip install 'graspbench[ray]'") from None
+    return ray
+
+
+def _ray_says(exc: BaseException) -> str:
+    """The short reason Ray gives for a dead actor (its 'worker exit type'), else its first line."""
+    text = str(exc)
+    m = re.search(r"Worker exit type: (\w+)", text)
+    if m:
+        return f"Ray: worker exit type {m[1]}"
+    if "ray.kill" in text:
+        return "Ray: killed by ray.kill"
+    first = next((line.strip() for line in text.splitlines() if line.strip()), type(exc).__name__)
+    return f"Ray: {first[:120]}"
+
+
+class _Actor:
+    """One actor as the backend sees it: its handle, its task, the call it waits on, phase and deadline."""
+
+    def __init__(self, handle) -> None:
+        self.handle = handle
+        self.ref = handle.ready.remote()  # the call whose answer is awaited
+        self.run_ref = None  # a trial's ``run`` call, queued behind its ``prepare``
+        self.info: dict | None = None  # what ``ready`` said: node, pid, flag
+        self.task: Task | None = None
+        self.t_task = 0.0
+        self.phase, self.t_phase, self.limit_s = "starting", time.monotonic(), STARTUP_TIMEOUT_S
+
+    @property
+    def deadline(self) -> float:
+        return self.t_phase + self.limit_s
+
+    def enter(self, phase: str, limit_s: float) -> None:
+        self.phase, self.t_phase, self.limit_s = phase, time.monotonic(), float(limit_s)
+
+    @property
+    def idle(self) -> bool:
+        return self.info is not None and self.task is None
+
+
+class RayBackend(Backend):
+    """Trials in up to ``workers`` Ray actors (see the module docstring).
+
+    ``workers``: actors at once (default: ``os.cpu_count()`` for a Ray instance of its own, the
+    cluster's CPUs with ``address``). ``address``: a running cluster's address (``HOST:PORT`` or
+    ``auto``); None starts a local instance. ``load_timeout_s``: seconds an actor may take to
+    build a suite and a policy; by default the runner passes the trial limit.
+    """
+
+    name = "ray"
+
+    def __init__(self, workers: int | None = None, *, address: str | None = None, load_timeout_s: float = 300.0) -> None:
+        self._ray = import_ray()
+        if workers is not None and int(workers) < 1:
+            raise BackendError(f"workers must be >= 1, got {workers}")
+        if not load_timeout_s > 0:
+            raise BackendError(f"load_timeout_s must be > 0, got {load_timeout_s}")
+        self.workers = None if workers is None else int(workers)
+        self.address = address
+        self.load_timeout_s = float(load_timeout_s)
+        self._started_ray = False
+        self._actor_cls = None
+        self._node = ""
+        self._pool: list[_Actor] = []
+        self._suites: dict[str, PackedSuite] = {}
+        self._policies: dict[PolicySpec, PackedPolicy] = {}
+
+    # ------------------------------------------------------------------ Ray, actors, packing
+
+    def _connect(self) -> None:
+        if self._actor_cls is not None:
+            return
+        ray = self._ray
+        if not ray.is_initialized():
+            kw = dict(include_dashboard=False, logging_level=logging.WARNING)
+            try:
+                if self.address is None:
+                    ray.init(address="local", num_cpus=self.workers or os.cpu_count() or 1, **kw)
+                else:
+                    ray.init(address=self.address, **kw)
+            except Exception as exc:  # ConnectionError, a bad address, ...: one line
+                where = "start a local Ray instance" if self.address is None else f"connect to Ray at {self.address}"
+                first = next((s for s in str(exc).splitlines() if s.strip()), type(exc).__name__)
+                raise BackendError(f"cannot {where}: {first[:200]}") from None
+            self._started_ray = True
+        if self.workers is None:
+            self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        from graspbench.backends.ray_worker import TrialActor
+
+        env = {var: os.environ.get(var, "1") for var in THREAD_VARS}  # read before numpy is imported
+        env["MUJOCO_GL"] = os.environ.get("MUJOCO_GL", "egl")
+        self._actor_cls = ray.remote(TrialActor).options(num_cpus=1, max_restarts=0, max_task_retries=0,
+                                                         runtime_env={"env_vars": env})
+        self._node = ray.get_runtime_context().get_node_id()
+
+    def _spawn(self) -> _Actor:
+        a = _Actor(self._actor_cls.remote())
+        self._pool.append(a)
+        return a
+
+    def _forget_flag(self, a: _Actor) -> int | None:
+        """Read and remove a gone actor's flag file on its own machine (None: it cannot be read)."""
+        if not a.info:
+            return None
+        from graspbench.backends.ray_worker import read_flag
+
+        if a.info["node"] == self._node:
+            return read_flag(a.info["flag"])
+        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+        ray = self._ray
+        try:
+            ref = ray.remote(read_flag).options(
+                num_cpus=0, max_retries=0,
+                scheduling_strategy=NodeAffinitySchedulingStrategy(node_id=a.info["node"], soft=False)).remote(a.info["flag"])
+            return ray.get(ref, timeout=ASK_TIMEOUT_S)
+        except Exception:  # the node is gone, or too busy to answer
+            return None
+
+    def _drop(self, a: _Actor, *, kill: bool = True) -> None:
+        if kill:
+            try:
+                self._ray.kill(a.handle, no_restart=True)
+            except Exception:
+                pass
+        if a in self._pool:
+            self._pool.remove(a)
+
+    def _packed_suite(self, source: str) -> PackedSuite:
+        if source not in self._suites:
+            packed = pack_suite(source)
+            if packed.objects is not None:  # the files go to the object store once; tasks carry a reference
+                packed = replace(packed, objects=self._ray.put(packed.objects))
+            self._suites[source] = packed
+        return self._suites[source]
+
+    def _packed_policy(self, spec: PolicySpec) -> PackedPolicy:
+        if spec not in self._policies:
+            self._policies[spec] = pack_policy(spec)
+        return self._policies[spec]
+
+    def _await_start(self, a: _Actor) -> None:
+        """Wait for ``a`` to be up; a BackendError if it dies or does not start in time."""
+        ready, _ = self._ray.wait([a.ref], timeout=STARTUP_TIMEOUT_S)
+        if not ready:
+            self._drop(a)
+            raise BackendError(f"no Ray worker started within {STARTUP_TIMEOUT_S:g} s: does the cluster have a free CPU "
+                               f"(ray status)?")
+        try:
+            a.info = self._ray.get(a.ref)
+        except Exception as exc:
+            self._drop(a)
+            raise BackendError(self._start_failure(exc)) from None
+        a.ref = None
+        a.enter("idle", math.inf)
+
+    @staticmethod
+    def _start_failure(exc: BaseException) -> str:
+        return f"a Ray worker could not start ({_ray_says(exc)}); is this graspbench installed on every node?"
+
+    # ------------------------------------------------------------------ loading
+
+    def load(self, policies: Sequence[PolicySpec]) -> dict[PolicySpec, str]:
+        specs = list(policies)
+        if not specs:
+            return {}
+        self._connect()
+        packed = [self._packed_policy(s) for s in specs]
+        a = next((a for a in self._pool if a.idle), None)
+        if a is None:
+            a = self._spawn()
+            self._await_start(a)
+        labels: dict[PolicySpec, str] = {}
+        for spec, p in zip(specs, packed):
+            ref = a.handle.load.remote(p)
+            ready, _ = self._ray.wait([ref], timeout=self.load_timeout_s)
+            if not ready:
+                self._drop(a)
+                self._forget_flag(a)
+                raise PolicyLoadError(f"policy {str(spec)!r} did not load within {self.load_timeout_s:g} s "
+                                      f"(the limit is --trial-timeout)")
+            try:
+                kind, value = self._ray.get(ref)
+            except Exception as exc:  # the actor died while loading
+                self._drop(a)
+                self._forget_flag(a)
+                raise PolicyLoadError(f"policy {str(spec)!r} ended its process while loading ({_ray_says(exc)})") from None
+            if kind == "failed":
+                self._drop(a)
+                self._forget_flag(a)
+                raise PolicyLoadError(value)
+            labels[spec] = value
+        return labels
+
+    # ------------------------------------------------------------------ running
+
+    def map(self, tasks: Iterable[Task]) -> Iterator[tuple[Task, Outcome]]:
+        queue = deque(tasks)
+        if not queue:
+            return
+        self._connect()
+        retry: deque[Task] = deque()  # tasks whose actor died once: re-run alone
+        retried: set[Task] = set()
+        capacity = min(self.workers, len(queue))
+        while queue or retry or any(a.task is not None for a in self._pool):
+            self._fill(queue, retry, retried, capacity)
+            done = self._wait()
+            for a in list(self._pool):
+                yield from self._service(a, done, retry, retried)
+
+    def _fill(self, queue: deque, retry: deque, retried: set, capacity: int) -> None:
+        """Start actors up to ``capacity`` and hand tasks to the idle ones (a re-run waits for an idle pool)."""
+        while len(self._pool) < (capacity if queue else 1 if retry else 0):
+            self._spawn()
+        busy = [a for a in self._pool if a.task is not None]
+        if retry:
+            if not busy:
+                a = next((a for a in self._pool if a.idle), None)
+                if a is not None:
+                    self._assign(a, retry.popleft())
+        elif not any(a.task in retried for a in busy):  # nothing beside a trial re-run alone
+            for a in self._pool:
+                if not queue:
+                    break
+                if a.idle:
+                    self._assign(a, queue.popleft())
+
+    def _assign(self, a: _Actor, task: Task) -> None:
+        suite, policy = self._packed_suite(task.suite), self._packed_policy(task.policy)
+        a.task, a.t_task = task, time.monotonic()
+        a.ref = a.handle.prepare.remote(task, suite, policy)
+        a.run_ref = a.handle.run.remote()  # queued behind prepare: no round trip between them
+        a.enter("loading", self.load_timeout_s)
+
+    def _wait(self) -> set:
+        """Block until an awaited call answers or a deadline passes; returns the answered refs."""
+        ray = self._ray
+        refs = [a.ref for a in self._pool if a.ref is not None]
+        if not refs:
+            return set()
+        deadlines = [a.deadline for a in self._pool if a.ref is not None]
+        timeout = max(0.0, min(deadlines) - time.monotonic())
+        ray.wait(refs, num_returns=1, timeout=None if math.isinf(timeout) else timeout)
+        ready, _ = ray.wait(refs, num_returns=len(refs), timeout=0)
+        return set(ready)
+
+    def _service(self, a: _Actor, done: set, retry: deque, retried: set) -> Iterator[tuple[Task, Outcome]]:
+        """Handle what one actor answered or failed to answer in time since the last look."""
+        ray = self._ray
+        task, now = a.task, time.monotonic()
+        if a.ref is not None and a.ref in done:
+            ref, a.ref = a.ref, None
+            try:
+                value = ray.get(ref)
+            except (ray.exceptions.RayActorError, ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
+                    ray.exceptions.OutOfMemoryError) as exc:
+                yield from self._died(a, exc, retry, retried)
+                return
+            except Exception as exc:  # a call that raised (nothing graspbench does): end the task, replace the actor
+                self._drop(a)
+                if a.phase == "starting":
+                    raise BackendError(self._start_failure(exc)) from None
+                if task is not None:
+                    yield task, Outcome.failed(Failure.ERROR, f"the Ray worker failed: {_ray_says(exc)}", now - a.t_task)
+                return
+            if a.phase == "starting":
+                a.info = value
+                a.enter("idle", math.inf)
+            elif a.phase == "loading" and value is None:  # prepared: the trial's own clock starts
+                a.ref, a.run_ref = a.run_ref, None
+                a.enter("running", task.timeout_s)
+            else:  # the trial's outcome, or prepare's when it ended the task
+                a.task, a.run_ref = None, None
+                a.enter("idle", math.inf)
+                if value is None:
+                    value = Outcome.failed(Failure.ERROR, "the Ray worker held no prepared trial", now - a.t_task)
+                yield task, value
+        elif now >= a.deadline:
+            if a.phase == "starting":
+                if not any(b.info is not None for b in self._pool):
+                    self._drop(a)
+                    raise BackendError(f"no Ray worker started within {STARTUP_TIMEOUT_S:g} s: does the cluster have "
+                                       f"a free CPU (ray status)?")
+                a.enter("starting", STARTUP_TIMEOUT_S)  # others are up: let it join when it can
+                return
+            if task is None:
+                return
+            phase, limit = a.phase, a.limit_s
+            self._drop(a)
+            self._forget_flag(a)
+            if phase == "running":
+                yield task, Outcome.failed(
+                    Failure.TIMEOUT, f"the trial ran past its {limit:g} s wall-clock limit; its Ray worker was "
+                                     f"killed and replaced", now - a.t_task)
+            else:
+                yield task, Outcome.failed(
+                    Failure.TIMEOUT, f"loading the suite and policy took longer than {limit:g} s; the Ray worker "
+                                     f"was killed and replaced", now - a.t_task)
+
+    def _died(self, a: _Actor, exc: BaseException, retry: deque, retried: set) -> Iterator[tuple[Task, Outcome]]:
+        task, phase = a.task, a.phase
+        self._drop(a)
+        if phase == "starting":
+            raise BackendError(self._start_failure(exc))
+        in_policy = self._forget_flag(a)
+        if task is None:
+            return
+        if task not in retried:
+            retried.add(task)
+            retry.append(task)
+            return
+        wall = time.monotonic() - a.t_task
+        why = _ray_says(exc)
+        if in_policy == 1:  # the policy's own constructor, reset or predict ended its process
+            yield task, Outcome.failed(
+                Failure.POLICY_ERROR, f"the policy ended its Ray worker process ({why}) inside its own code, again "
+                                      f"when re-run alone", wall)
+            return
+        where = ("outside the policy's code" if in_policy == 0
+                 else "its node could not say whether inside the policy's code")
+        yield task, Outcome.failed(
+            Failure.ERROR, f"the Ray worker process died during this trial ({why}; {where}: a crash, out of memory "
+                           f"or a lost node), again when re-run alone", wall)
+
+    # ------------------------------------------------------------------ shutdown
+
+    def close(self, *, abort: bool = False) -> None:
+        pool, self._pool = self._pool, []
+        if self._actor_cls is not None:
+            ray = self._ray
+            if not abort:  # idle actors remove their flag files themselves
+                stops = [a.handle.stop.remote() for a in pool if a.idle]
+                if stops:
+                    try:
+                        ray.wait(stops, num_returns=len(stops), timeout=ASK_TIMEOUT_S)
+                    except Exception:
+                        pass
+            for a in pool:
+                self._drop(a)
+                if not abort and not a.idle:
+                    self._forget_flag(a)
+                elif abort and a.info and a.info["node"] == self._node:
+                    self._forget_flag(a)
+        if self._started_ray:
+            self._started_ray = False
+            self._actor_cls = None
+            self._ray.shutdown()

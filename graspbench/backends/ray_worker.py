@@ -1,0 +1,143 @@
+"""The Ray backend's worker: one actor process that loads policies and runs trials, one at a time.
+
+:class:`TrialActor` is a plain class (this module imports no Ray at its top, so it imports
+anywhere); :class:`~graspbench.backends.ray_backend.RayBackend` makes it an actor with
+``ray.remote``, one CPU each. It unpacks what travelled with a task (:mod:`graspbench.backends.portable`)
+and then does exactly what a local worker does (:mod:`graspbench.backends.worker`): the same
+cached suite and policy instances, the same trial function, so the records match a local run's.
+
+While the policy's own code runs (its constructor, ``reset`` and ``predict``) the actor keeps a
+one-byte file on its machine set to 1 (:class:`FileFlag`). The page cache keeps a written byte
+after its process is gone, so when an actor dies the backend reads the file (:func:`read_flag`,
+on the actor's own node) to tell a policy that ended its process from a harness failure, as the
+local backend does with memory shared between parent and worker.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+from graspbench.backends import worker
+from graspbench.backends.base import Outcome, Task
+from graspbench.backends.portable import PackedPolicy, PackedSuite, unpack_policy, unpack_suite
+from graspbench.record import Failure
+
+
+def flag_dir() -> Path:
+    """Where actors on this machine keep their policy flags."""
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    return Path(tempfile.gettempdir()) / f"graspbench-ray-flags-{uid}"
+
+
+class FileFlag:
+    """An integer 0/1 ``value`` kept in a one-byte file, readable after its process has died."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self._fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o600)
+        os.pwrite(self._fd, b"0", 0)
+
+    @property
+    def value(self) -> int:
+        return 1 if os.pread(self._fd, 1, 0) == b"1" else 0
+
+    @value.setter
+    def value(self, v: int) -> None:
+        os.pwrite(self._fd, b"1" if v else b"0", 0)
+
+    def remove(self) -> None:
+        try:
+            os.close(self._fd)
+            os.unlink(self.path)
+        except OSError:
+            pass
+
+
+def read_flag(path: str) -> int | None:
+    """A dead actor's flag (1: it died inside policy code, 0: outside), None when it is not there;
+    the file is removed. Runs on the actor's node."""
+    try:
+        with open(path, "rb") as f:
+            value = f.read(1)
+        os.unlink(path)
+    except OSError:
+        return None
+    return 1 if value == b"1" else 0
+
+
+class TrialActor:
+    """One Ray worker process: ``ready`` once, ``load`` per policy, then ``prepare`` + ``run`` per trial."""
+
+    def __init__(self) -> None:
+        self._task: Task | None = None  # the prepared trial, with the unpacked suite and policy
+        self._flag: FileFlag | None = None
+        self._paths: dict[str, str] = {}  # an unpacked policy file -> the path the run named
+
+    def ready(self) -> dict:
+        """Set the process up (threads, EGL, the policy flag) and import the trial machinery.
+
+        Returns ``{"node": Ray node id, "pid": process id, "flag": the flag file's path}``."""
+        import ray
+
+        worker.setup_process()
+        ctx = ray.get_runtime_context()
+        self._flag = FileFlag(flag_dir() / f"{ctx.get_actor_id()}")
+        worker.watch_policy_calls(self._flag)
+        worker.warm_up()
+        return {"node": ctx.get_node_id(), "pid": os.getpid(), "flag": str(self._flag.path)}
+
+    def _spec(self, packed: PackedPolicy):
+        spec = unpack_policy(packed)
+        if spec.name != packed.spec.name:
+            self._paths[spec.name.rpartition(":")[0]] = packed.spec.name.rpartition(":")[0]
+        return spec
+
+    def _words(self, text: str) -> str:
+        """``text`` naming the files as the run named them, not their unpacked copies."""
+        for local, original in self._paths.items():
+            text = text.replace(local, original)
+        return text
+
+    def load(self, packed: PackedPolicy) -> tuple[str, str]:
+        """Load one policy: ``("loaded", its record label)`` or ``("failed", one line saying why)``."""
+        try:
+            spec = self._spec(packed)
+            worker.load_policy(spec)
+            return "loaded", worker.policy_label(spec)
+        except (Exception, SystemExit) as exc:
+            return "failed", self._words(worker.describe_load_error(packed.spec, exc))
+
+    def prepare(self, task: Task, suite: PackedSuite, policy: PackedPolicy) -> Outcome | None:
+        """Build the task's suite and policy (cached); None when ready to ``run``, else the outcome."""
+        self._task = None
+        try:
+            spec = self._spec(policy)
+        except (Exception, SystemExit) as exc:
+            return Outcome.failed(Failure.ERROR, f"the policy file could not be unpacked: {type(exc).__name__}: {exc}")
+        local = replace(task, suite=suite.key, policy=spec)
+        outcome = worker.prepare(local, build_suite=lambda: unpack_suite(suite, self._objects(suite)))
+        if outcome is not None:
+            return replace(outcome, detail=self._words(outcome.detail))
+        self._task = local
+        return None
+
+    @staticmethod
+    def _objects(suite: PackedSuite):
+        import ray
+
+        return ray.get(suite.objects) if isinstance(suite.objects, ray.ObjectRef) else suite.objects
+
+    def run(self) -> Outcome | None:
+        """Run the prepared trial (None when ``prepare`` ended the task)."""
+        task, self._task = self._task, None
+        return None if task is None else worker.run(task)
+
+    def stop(self) -> None:
+        """Remove the flag file (before the backend ends this actor)."""
+        if self._flag is not None:
+            self._flag.remove()
+            self._flag = None

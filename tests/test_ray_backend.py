@@ -1,0 +1,193 @@
+"""The Ray backend: a local run's records, a hung trial times out, a dying worker is re-run once then
+recorded, what travels with a task, loading failures and a missing Ray in one line.
+
+One Ray instance (2 CPUs) serves the whole module; the backend uses a Ray already started in
+its process as it is. Without Ray installed only the missing-Ray and packing tests run.
+"""
+
+import json
+import logging
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from graspbench.results import load
+from graspbench.runner import run, trial_seed
+from graspbench.trial import trial_seeds
+from tests.test_runner import _key
+
+# A policy that misbehaves on one trial only, the one whose policy seed is {victim} (written into
+# the file: Ray workers do not see environment variables set after Ray started).
+MISBEHAVE = """
+import os
+import time
+from graspbench.policies.random_policy import RandomPolicy
+
+class {cls}(RandomPolicy):
+    name = "{name}"
+
+    def reset(self, seed):
+        super().reset(seed)
+        self.seed = seed
+
+    def predict(self, observation):
+        if self.seed == {victim}:
+            {action}
+        return super().predict(observation)
+"""
+
+
+def policy_file(tmp_path, cls: str, action: str, base_seed: int, index: int) -> tuple[str, int]:
+    """``(path:Class, scene seed)`` of a policy that does ``action`` in trial ``index`` only."""
+    seed = trial_seed(base_seed, index)
+    path = tmp_path / f"{cls.lower()}.py"
+    path.write_text(MISBEHAVE.format(cls=cls, name=cls.lower(), action=action, victim=trial_seeds(seed)[0]))
+    return f"{path}:{cls}", seed
+
+
+@pytest.fixture(scope="module")
+def ray_instance(tmp_path_factory):
+    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'graspbench[ray]')")
+    saved = os.environ.get("GRASPBENCH_CACHE")
+    os.environ["GRASPBENCH_CACHE"] = str(tmp_path_factory.mktemp("cache"))  # the workers inherit it
+    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+    yield ray
+    ray.shutdown()
+    if saved is None:
+        os.environ.pop("GRASPBENCH_CACHE", None)
+    else:
+        os.environ["GRASPBENCH_CACHE"] = saved
+
+
+def _graspbench_lines(err: str) -> list[str]:
+    """stderr less what Ray's own threads print (a dead worker's notice, ...)."""
+    return [line for line in err.splitlines() if line.strip() and "(raylet)" not in line and " -- " not in line]
+
+
+def test_records_match_a_local_run(tmp_path, ray_instance):
+    kw = dict(seed=3, workers=2, progress=False)
+    local = _key(load(run("seed000-single", ["random", "centroid-pca"], 3, out=tmp_path / "local", **kw)))
+    out = run("seed000-single", ["random", "centroid-pca"], 3, out=tmp_path / "ray", backend="ray", **kw)
+    assert _key(load(out)).equals(local)
+    assert len(local) >= 6 and not local["failure"].isin(["error", "timeout", "policy_error"]).any()
+    assert json.loads((out / "manifest.json").read_text())["config"]["backend"] == "ray"
+
+
+def _mesh_suite(root: Path) -> Path:
+    """A suite file drawing from a folder of meshes beside it (given relative to the file)."""
+    import trimesh
+
+    (root / "meshes").mkdir(parents=True)
+    trimesh.creation.box(extents=(0.05, 0.04, 0.03)).export(root / "meshes" / "block.stl")
+    trimesh.creation.cylinder(radius=0.02, height=0.06, sections=24).export(root / "meshes" / "rod.stl")
+    (root / "mine.toml").write_text('[suite]\nname = "mine"\n[scene]\nobject_set = "meshes"\n')
+    (root / "mine.py").write_text("from graspbench.policies.centroid_pca import CentroidPCAPolicy\n\n"
+                                  "class Mine(CentroidPCAPolicy):\n    name = 'mine'\n")
+    return root
+
+
+def test_a_suite_file_its_meshes_and_a_policy_file_travel_with_the_task(tmp_path, monkeypatch):
+    from graspbench.backends.portable import pack_policy, pack_suite, unpack_policy, unpack_root, unpack_suite
+    from graspbench.policies.registry import load_policy, parse_policy, policy_label
+
+    monkeypatch.setenv("GRASPBENCH_CACHE", str(tmp_path / "cache"))
+    src = _mesh_suite(tmp_path / "src")
+    suite, policy = pack_suite(str(src / "mine.toml")), pack_policy(parse_policy(f"{src / 'mine.py'}:Mine:max_grasps=4"))
+    assert sorted(suite.objects) == ["block.stl", "rod.stl"] and policy.source
+    shutil.rmtree(src)  # the worker's machine has none of the files
+    built = unpack_suite(suite)
+    assert built.name == "mine" and Path(built.scene.object_set).parent == unpack_root()
+    assert built.path == str(src / "mine.toml")  # errors still name the file the run named
+    spec = unpack_policy(policy)
+    assert spec.name.startswith(str(unpack_root())) and spec.options == (("max_grasps", 4),)
+    assert type(load_policy(spec)).__name__ == "Mine" and policy_label(spec) == "mine[max_grasps=4]"
+
+
+def test_a_suite_file_and_a_policy_file_run_on_ray_as_locally(tmp_path, ray_instance):
+    src = _mesh_suite(tmp_path / "src")
+    args = (str(src / "mine.toml"), [f"{src / 'mine.py'}:Mine"], 2)
+    local = _key(load(run(*args, seed=1, workers=1, out=tmp_path / "local", progress=False)))
+    ray_df = load(run(*args, seed=1, workers=1, out=tmp_path / "ray", progress=False, backend="ray"))
+    assert _key(ray_df).equals(local) and set(ray_df["object"]) <= {"block", "rod"}
+
+
+def test_a_hung_trial_times_out_and_the_run_goes_on(tmp_path, ray_instance):
+    spec, hung = policy_file(tmp_path, "Hang", "time.sleep(1e6)", 0, 1)
+    t0 = time.perf_counter()
+    out = run("seed000-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False,
+              trial_timeout_s=3, backend="ray")
+    assert time.perf_counter() - t0 < 60
+    df = load(out)
+    assert len(df) == 3 and not df.duplicated(["trial_id"]).any()
+    row = df[df["seed"] == hung].iloc[0]
+    assert row["failure"] == "timeout" and "3 s wall-clock limit" in row["detail"] and "Ray worker" in row["detail"]
+    assert row["wall_s"] >= 3
+    assert not df[df["seed"] != hung]["failure"].isin(["timeout", "error"]).any()
+
+
+def test_a_trial_that_kills_its_worker_is_rerun_once_then_recorded_and_resume_completes(tmp_path, ray_instance):
+    spec, dead_seed = policy_file(tmp_path, "Killer", "os._exit(3)", 0, 1)
+    out = run("seed000-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False, backend="ray")
+    df = load(out)
+    assert len(df) == 3 and not df.duplicated(["trial_id", "policy"]).any()  # re-run, never duplicated
+    dead = df[df["seed"] == dead_seed]
+    # os._exit inside predict, twice: the policy's own failed attempt, not a harness error
+    assert list(dead["failure"]) == ["policy_error"]
+    assert "policy ended its Ray worker process" in dead["detail"].iloc[0] and "re-run alone" in dead["detail"].iloc[0]
+    assert (df[df["seed"] != dead_seed]["failure"] != "policy_error").all()
+    # --resume on Ray neither re-runs the recorded trial nor dies on it; it completes the longer run
+    run("seed000-single", [spec], 4, seed=0, workers=2, out=out, resume=True, progress=False, backend="ray")
+    df = load(out)
+    assert len(df) == 4 and not df.duplicated(["trial_id", "policy"]).any()
+    assert list(df[df["seed"] == dead_seed]["failure"]) == ["policy_error"]
+
+
+BAD_INIT = """
+import os
+from graspbench.policies.random_policy import RandomPolicy
+
+class Bad(RandomPolicy):
+    def __init__(self):
+        {action}
+"""
+
+
+@pytest.mark.parametrize("action,needle", [("raise RuntimeError('no weights here')", "RuntimeError: no weights here"),
+                                           ("os._exit(5)", "ended its process while loading")])
+def test_a_policy_that_fails_to_load_is_one_line_before_any_trial(tmp_path, capsys, ray_instance, action, needle):
+    from graspbench.cli import main
+
+    (tmp_path / "bad.py").write_text(BAD_INIT.format(action=action))
+    out = tmp_path / "run"
+    assert main(["run", "--suite", "seed000-single", "--policy", "random", "--policy", f"{tmp_path / 'bad.py'}:Bad",
+                 "--trials", "2", "--workers", "1", "--backend", "ray", "--out", str(out), "--no-progress"]) == 2
+    lines = _graspbench_lines(capsys.readouterr().err)
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("graspbench run: ") and needle in lines[0] and "bad.py" in lines[0]
+    assert "Traceback" not in lines[0]
+    assert not (out / "trials.jsonl").exists()
+
+
+def test_without_ray_the_backend_is_one_line_saying_how_to_install_it(tmp_path, capsys, monkeypatch):
+    from graspbench.cli import main
+    from graspbench.errors import GraspbenchError, RayMissing
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` now fails as if it were not installed
+    out = tmp_path / "run"
+    assert main(["run", "--suite", "seed000-single", "--policy", "random", "--trials", "1", "--backend", "ray",
+                 "--out", str(out), "--no-progress"]) == 2
+    assert capsys.readouterr().err == "graspbench run: --backend ray needs Ray: pip install 'graspbench[ray]'\n"
+    assert not out.exists()
+    assert issubclass(RayMissing, GraspbenchError)
+
+
+def test_an_address_needs_the_ray_backend(tmp_path, capsys):
+    from graspbench.cli import main
+
+    assert main(["run", "--suite", "seed000-single", "--policy", "random", "--address", "auto",
+                 "--out", str(tmp_path / "run"), "--no-progress"]) == 2
+    assert "--address" in capsys.readouterr().err
