@@ -7,9 +7,10 @@ scenes and results pair up by ``trial_id``.
 The runner decides what to run and writes every record; a :class:`~graspbench.backends.Backend`
 only executes (by default :class:`~graspbench.backends.LocalBackend`, spawned worker processes,
 also for ``workers=1``; with ``backend="ray"`` :class:`~graspbench.backends.ray_backend.RayBackend`,
-Ray actors). The runner hands it :class:`~graspbench.backends.Task` values and receives ``(task, outcome)`` pairs as trials end; it appends each trial's records, fsynced, as
-it arrives, so a run killed at any moment loses no finished trial and ``resume=True`` completes
-it with every (trial_id, policy) present exactly once. A trial past its wall-clock limit is
+Ray actors). The runner hands it :class:`~graspbench.backends.Task` values and receives
+``(task, outcome)`` pairs as trials end; it appends each trial's records, fsynced, as it
+arrives, so a run killed at any moment loses no finished trial and ``resume=True`` completes it
+with every (trial_id, policy) present exactly once. A trial past its wall-clock limit is
 recorded as ``timeout``, one that kills its worker twice as ``error``; the run goes on.
 
 The output folder is locked (``flock`` on ``OUT/.graspbench.lock``) for the whole run: a second
