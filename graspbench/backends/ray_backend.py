@@ -161,7 +161,7 @@ class RayBackend(Backend):
         return a
 
     def _forget_flag(self, a: _Actor) -> int | None:
-        """Read and remove a gone actor's flag file on its own machine (None: it cannot be read)."""
+        """Read and remove a gone actor's flag file on its own machine (None: its machine does not answer)."""
         if not a.info:
             return None
         from graspbench.backends.ray_worker import read_flag

@@ -33,39 +33,45 @@ def flag_dir() -> Path:
 
 
 class FileFlag:
-    """An integer 0/1 ``value`` kept in a one-byte file, readable after its process has died."""
+    """An integer 0/1 ``value`` kept in a one-byte file, readable after its process has died.
+
+    The file is made on the first ``value = ...``: an actor that never ran policy code leaves none."""
 
     def __init__(self, path: Path) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
-        self._fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o600)
-        os.pwrite(self._fd, b"0", 0)
+        self._fd: int | None = None
 
     @property
     def value(self) -> int:
-        return 1 if os.pread(self._fd, 1, 0) == b"1" else 0
+        return 1 if self._fd is not None and os.pread(self._fd, 1, 0) == b"1" else 0
 
     @value.setter
     def value(self, v: int) -> None:
+        if self._fd is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o600)
         os.pwrite(self._fd, b"1" if v else b"0", 0)
 
     def remove(self) -> None:
+        if self._fd is None:
+            return
         try:
             os.close(self._fd)
             os.unlink(self.path)
         except OSError:
             pass
+        self._fd = None
 
 
-def read_flag(path: str) -> int | None:
-    """A dead actor's flag (1: it died inside policy code, 0: outside), None when it is not there;
+def read_flag(path: str) -> int:
+    """A dead actor's flag, 1 when it died inside policy code, else 0 (no file: it never ran any);
     the file is removed. Runs on the actor's node."""
     try:
         with open(path, "rb") as f:
             value = f.read(1)
         os.unlink(path)
     except OSError:
-        return None
+        return 0
     return 1 if value == b"1" else 0
 
 
