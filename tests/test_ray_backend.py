@@ -146,6 +146,41 @@ def test_a_trial_that_kills_its_worker_is_rerun_once_then_recorded_and_resume_co
     assert list(df[df["seed"] == dead_seed]["failure"]) == ["policy_error"]
 
 
+# A policy that makes the harness itself die on one scene: it wraps the scene builder, which runs
+# outside the policy's own code, so the death is the harness's, not the policy's.
+HARNESS_KILLER = """
+import os
+import graspbench.trial
+from graspbench.policies.random_policy import RandomPolicy
+
+class Saboteur(RandomPolicy):
+    name = "saboteur"
+
+    def __init__(self):
+        super().__init__()
+        build = graspbench.trial.build_world
+
+        def build_world(spec, seed):
+            if seed == {victim}:
+                os._exit(7)
+            return build(spec, seed)
+
+        graspbench.trial.build_world = build_world
+"""
+
+
+def test_a_worker_that_dies_twice_outside_the_policy_is_a_harness_error(tmp_path, ray_instance):
+    victim = trial_seed(0, 0)
+    (tmp_path / "saboteur.py").write_text(HARNESS_KILLER.format(victim=victim))
+    out = run("seed000-single", [f"{tmp_path / 'saboteur.py'}:Saboteur"], 2, seed=0, workers=1, out=tmp_path / "run",
+              progress=False, backend="ray")
+    df = load(out)
+    assert len(df) == 2
+    dead = df[df["seed"] == victim].iloc[0]
+    assert dead["failure"] == "error" and "outside the policy's code" in dead["detail"], dead["detail"]
+    assert df[df["seed"] != victim]["failure"].iloc[0] != "error"
+
+
 BAD_INIT = """
 import os
 from graspbench.policies.random_policy import RandomPolicy
