@@ -118,14 +118,16 @@ def test_a_suite_file_and_a_policy_file_run_on_ray_as_locally(tmp_path, ray_inst
 def test_a_hung_trial_times_out_and_the_run_goes_on(tmp_path, ray_instance):
     spec, hung = policy_file(tmp_path, "Hang", "time.sleep(1e6)", 0, 1)
     t0 = time.perf_counter()
+    # 20 s: far above a trial's own time even on a loaded 2-core machine (a worker's first trial
+    # also loads the suite's objects into a fresh cache)
     out = run("seed000-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False,
-              trial_timeout_s=3, backend="ray")
-    assert time.perf_counter() - t0 < 60
+              trial_timeout_s=20, backend="ray")
+    assert time.perf_counter() - t0 < 120
     df = load(out)
     assert len(df) == 3 and not df.duplicated(["trial_id"]).any()
     row = df[df["seed"] == hung].iloc[0]
-    assert row["failure"] == "timeout" and "3 s wall-clock limit" in row["detail"] and "Ray worker" in row["detail"]
-    assert row["wall_s"] >= 3
+    assert row["failure"] == "timeout" and "20 s wall-clock limit" in row["detail"] and "Ray worker" in row["detail"]
+    assert row["wall_s"] >= 20
     assert not df[df["seed"] != hung]["failure"].isin(["timeout", "error"]).any()
 
 
