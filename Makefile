@@ -44,9 +44,9 @@ scenes: setup
 # on both train splits, the val splits picking the epoch; the built-in test objects never seen
 # (heldout-single). Resumable: run it again after a stop.
 WEIGHTS_DATA := --data runs/data/single-s1000 --data runs/data/procedural-s2000
-EPOCHS_ggcnn ?= 20
+EPOCHS_ggcnn ?= 16
 EPOCHS_ggcnn2 ?= 10
-EPOCHS_grconvnet16 ?= 12
+EPOCHS_grconvnet16 ?= 10
 weights: setup
 	$(GB) dataset generate --suite seed000-single --scenes 640 --seed 1000 --workers 2 \
 		--out runs/data/single-s1000 --resume
