@@ -194,16 +194,27 @@ def _save_atomic(obj: dict, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
-    """A checkpoint written by :func:`train`, on the CPU (a TrainingError if it is not one)."""
+def torch_file(path: str | os.PathLike, error: type[GraspbenchError], what: str) -> Any:
+    """``torch.load`` of a file of plain types on the CPU; ``error`` (one line) when the file is
+    missing or unreadable, ``what`` naming the kind of file in the message."""
     torch = _torch()
     p = Path(path)
     if not p.is_file():
-        raise TrainingError(f"no checkpoint at {p}")
+        raise error(f"no {what} at {p}")
     try:
-        ck = torch.load(p, map_location="cpu", weights_only=True)
+        return torch.load(p, map_location="cpu", weights_only=True)
     except Exception as exc:
-        raise TrainingError(f"{p} is not a readable checkpoint ({type(exc).__name__}: {_first_line(exc)})") from None
+        raise error(f"{p} is not a readable {what} file ({type(exc).__name__}: {_first_line(exc)})") from None
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """A checkpoint written by :func:`train`, on the CPU (a TrainingError if it is not one)."""
+    return check_checkpoint(torch_file(path, TrainingError, "checkpoint"), path)
+
+
+def check_checkpoint(ck: Any, path: str | os.PathLike) -> dict[str, Any]:
+    """``ck`` (loaded from ``path``) if it is a checkpoint this graspbench reads, else a TrainingError."""
+    p = Path(path)
     if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
         raise TrainingError(f"{p} is not a graspbench checkpoint")
     if ck.get("format_version") != CHECKPOINT_VERSION:

@@ -67,19 +67,13 @@ def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = 
 def load_weights(path: str | os.PathLike) -> dict[str, Any]:
     """A weights file (or a training checkpoint) as a dict with at least ``net``, ``input_spec``
     and ``state_dict``; a one-line WeightsError when it is neither."""
-    from graspbench.training import CHECKPOINT_FORMAT, TrainingError, _first_line, _torch, load_checkpoint
+    from graspbench.training import CHECKPOINT_FORMAT, TrainingError, check_checkpoint, torch_file
 
-    torch = _torch()
     p = Path(path)
-    if not p.is_file():
-        raise WeightsError(f"no weights at {p}")
-    try:
-        w = torch.load(p, map_location="cpu", weights_only=True)
-    except Exception as exc:
-        raise WeightsError(f"{p} is not a readable weights file ({type(exc).__name__}: {_first_line(exc)})") from None
+    w = torch_file(p, WeightsError, "weights")
     if isinstance(w, dict) and w.get("format") == CHECKPOINT_FORMAT:
         try:
-            return load_checkpoint(p)
+            return check_checkpoint(w, p)
         except TrainingError as exc:
             raise WeightsError(str(exc)) from None
     if not isinstance(w, dict) or w.get("format") != WEIGHTS_FORMAT:
