@@ -247,13 +247,16 @@ class Slow(RandomPolicy):
 
 def _start_cli_run(tmp_path, out, trials=20):
     """A `graspbench run` of a slow policy in its own process; returns it once a record is on disk."""
+    import signal
     import time
 
     (tmp_path / "slow.py").write_text(SLOW)
     env = _cli_env(GB_PIDS=str(tmp_path / "pids.txt"))
     cmd = [sys.executable, "-m", "graspbench.cli", "run", "--suite", "seed000-single", "--policy",
            f"{tmp_path / 'slow.py'}:Slow", "--trials", str(trials), "--workers", "1", "--out", str(out), "--no-progress"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True)
+    # SIGINT restored to its default: a test run started in the background inherits it ignored
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
     while time.time() < deadline and proc.poll() is None:
         if (out / "trials.jsonl").exists() and (out / "trials.jsonl").read_text().count("\n") >= 1:
