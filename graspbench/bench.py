@@ -123,6 +123,39 @@ def bench_trials(trials: int, policy: str) -> None:
         print(f"| {name} | 2 vs 1 | | {per_min[2] / per_min[1]:.2f}x | | | |")
 
 
+def bench_backends(trials: int, policy: str) -> None:
+    """Trials per minute of the local pool and of Ray on this machine, 2 workers each, the same
+    seed000-single trials back to back: for the whole run (start-up included, Ray's own start
+    too) and for the trials' own wall time per worker (their summed ``wall_s`` / 2), and whether
+    the records' deterministic columns equal the local pool's."""
+    from graspbench.results import load
+    from graspbench.runner import run
+
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        print("\n## Backends: skipped (Ray is not installed: pip install 'graspbench[ray]')")
+        return
+    print(f"\n## Backends ({policy}; {trials} seed000-single trials, 2 workers, one run each, back to back)")
+    print("| backend | wall s | trials / min | trial s per worker | trials / min of trial time | success | records as local |")
+    print("|---|---|---|---|---|---|---|")
+    ref, rates = None, {}
+    for backend in ("local", "ray"):
+        with tempfile.TemporaryDirectory() as out:
+            t = time.perf_counter()
+            run("seed000-single", [policy], trials, seed=200, workers=2, out=out, progress=False, backend=backend)
+            wall = time.perf_counter() - t
+            df = load(out).sort_values("trial_id").reset_index(drop=True)
+        phase = float(df["wall_s"].sum()) / 2  # trial time per worker, without start-up
+        key = df[["trial_id", "success", "failure", "motion_s"]]
+        same = "-" if ref is None else ("yes" if key.equals(ref) else "NO")
+        ref = key if ref is None else ref
+        rates[backend] = (trials / wall * 60, trials / phase * 60 if phase > 0 else float("nan"))
+        print(f"| {backend} | {wall:.1f} | {rates[backend][0]:.1f} | {phase:.1f} | {rates[backend][1]:.1f} | "
+              f"{df['success'].mean():.2f} | {same} |")
+    print(f"| ray / local | | {rates['ray'][0] / rates['local'][0]:.2f}x | | {rates['ray'][1] / rates['local'][1]:.2f}x | | |")
+
+
 def _blob_mesh(subdivisions: int):
     """A smooth, non-convex duck-like solid (two ellipsoids on a flat base, m, about 8 x 6 x 8
     cm) with 20 * 4^subdivisions triangles, like a dense scan."""
@@ -259,7 +292,7 @@ def bench_learned_policies(repeats: int) -> None:
         print(f"| {name} | {policy.meta['net']} | {float(np.median(times)):.1f} | {len(grasps)} |")
 
 
-SECTIONS = ("scenes", "physics", "render", "trials", "labels", "meshes", "nets")
+SECTIONS = ("scenes", "physics", "render", "trials", "backends", "labels", "meshes", "nets")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -281,6 +314,8 @@ def main(argv: list[str] | None = None) -> int:
         bench_render(pick(2, 5, 20))
     if a.only in (None, "trials"):
         bench_trials(pick(1, 6, 30), a.policy)
+    if a.only in (None, "backends"):
+        bench_backends(pick(4, 40, 120), "centroid-pca")
     if a.only in (None, "labels"):
         bench_labels(*pick((1, 4, 2), (6, 16, 20), (40, 32, 200)))
     if a.only in (None, "meshes"):

@@ -14,6 +14,7 @@ HEADERS = {
     "physics": "## Physics, arm still at home",
     "render": "## Rendering",
     "trials": "## Trials",
+    "backends": "## Backends",
     "labels": "## Dataset labels",
     "meshes": "## Large mesh",
     "nets": "## Network inference (",
