@@ -51,6 +51,7 @@ the open shard first.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
@@ -447,6 +448,25 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored in this process while worker processes are started, so that they are born
+    ignoring it (an ignored signal stays ignored across exec, and Python then installs no
+    handler): a Ctrl-C while a worker is still importing cannot kill it before
+    :func:`_ignore_sigint` runs. A no-op off the main thread."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def _map(todo: list, workers: int, progress: bool, desc: str, summary: dict):
     """Label the scenes of ``todo`` (in order), in ``workers`` spawned processes (1: here)."""
     from tqdm import tqdm
@@ -482,17 +502,27 @@ def _map(todo: list, workers: int, progress: bool, desc: str, summary: dict):
                                        initializer=_ignore_sigint)
             finished = False
             try:
-                for res in pool.map(_label_task, todo):
+                with _sigint_ignored():  # the workers start (in submit) already deaf to Ctrl-C
+                    results = pool.map(_label_task, todo)
+                for res in results:
                     yield account(res)
                 finished = True
             except BrokenProcessPool:  # a worker died (a crash, out of memory): stop, keep what is written
                 raise GenerateError("a labelling worker process died (a crash or out of memory); the scenes "
                                     "written so far are kept: run again with --resume") from None
             finally:
-                if not finished:  # stopped early (Ctrl-C, an error): end the scenes in flight now
-                    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                if finished:
+                    pool.shutdown(wait=True)
+                else:  # stopped early (Ctrl-C, an error): end the scenes in flight now, wait for no queue
+                    procs = list((getattr(pool, "_processes", None) or {}).values())
+                    for proc in procs:
                         proc.terminate()
-                pool.shutdown(wait=True, cancel_futures=True)
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    for proc in procs:
+                        proc.join(5.0)
+                        if proc.is_alive():
+                            proc.kill()
+                            proc.join(5.0)
     finally:
         bar.close()
 

@@ -201,7 +201,7 @@ def test_ctrl_c_keeps_the_finished_scenes_and_resume_continues(tmp_path, how):
         raise
     if p.returncode == 0:
         pytest.skip("the generation ended before the interrupt")
-    assert p.returncode == 130 and "--resume" in err
+    assert p.returncode == 130 and "--resume" in err, err[-2000:]
     done = len(Dataset(out))
     assert done < 40
     r = generate(SUITE, 40, out, seed=0, candidates_per_object=2, resume=True, progress=False, max_scenes=2)
