@@ -6,45 +6,11 @@ import pytest
 
 from graspbench.results import load
 from graspbench.runner import run, trial_id, trial_seed
-from graspbench.trial import trial_seeds
-
-# A policy that misbehaves on one trial only: the one whose policy seed is in $GB_VICTIM
-# (spawned workers inherit the environment).
-MISBEHAVE = """
-import os
-import time
-from graspbench.policies.random_policy import RandomPolicy
-
-class {cls}(RandomPolicy):
-    name = "{name}"
-
-    def reset(self, seed):
-        super().reset(seed)
-        self.seed = seed
-
-    def predict(self, observation):
-        if os.environ.get("GB_VICTIM") == str(self.seed):
-            {action}
-        return super().predict(observation)
-"""
-
-
-def policy_file(tmp_path, cls: str, action: str) -> str:
-    path = tmp_path / f"{cls.lower()}.py"
-    path.write_text(MISBEHAVE.format(cls=cls, name=cls.lower(), action=action))
-    return f"{path}:{cls}"
-
-
-def victim(monkeypatch, base_seed: int, index: int) -> int:
-    seed = trial_seed(base_seed, index)
-    monkeypatch.setenv("GB_VICTIM", str(trial_seeds(seed)[0]))
-    return seed
-
+from tests.misbehaving import policy_file
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_hung_trial_times_out_and_the_run_goes_on(tmp_path, monkeypatch, workers):
-    spec = policy_file(tmp_path, "Hang", "time.sleep(1e6)")
-    hung = victim(monkeypatch, 0, 1)
+    spec, hung = policy_file(tmp_path, "Hang", "time.sleep(1e6)", 0, 1)
     t0 = time.perf_counter()
     out = run("seed000-single", [spec], 3, seed=0, workers=workers, out=tmp_path / "run", progress=False,
               trial_timeout_s=3)
@@ -60,8 +26,7 @@ def test_a_hung_trial_times_out_and_the_run_goes_on(tmp_path, monkeypatch, worke
 def test_a_suite_sets_the_trial_timeout(tmp_path, monkeypatch):
     suite = tmp_path / "s.toml"
     suite.write_text('[suite]\nname = "s"\ntrial_timeout_s = 3\n')
-    spec = policy_file(tmp_path, "Hang", "time.sleep(1e6)")
-    victim(monkeypatch, 0, 0)
+    spec, _ = policy_file(tmp_path, "Hang", "time.sleep(1e6)", 0, 0)
     out = run(str(suite), [spec], 1, seed=0, workers=1, out=tmp_path / "run", progress=False)
     assert list(load(out)["failure"]) == ["timeout"]
     import json
@@ -70,8 +35,7 @@ def test_a_suite_sets_the_trial_timeout(tmp_path, monkeypatch):
 
 
 def test_serial_run_isolates_a_trial_that_kills_its_worker_and_resume_completes(tmp_path, monkeypatch):
-    spec = policy_file(tmp_path, "Killer", "os._exit(3)")
-    dead_seed = victim(monkeypatch, 0, 1)
+    spec, dead_seed = policy_file(tmp_path, "Killer", "os._exit(3)", 0, 1)
     out = run("seed000-single", [spec], 3, seed=0, workers=1, out=tmp_path / "run", progress=False)
     df = load(out)
     assert len(df) == 3
@@ -117,8 +81,7 @@ def test_a_timed_out_worker_takes_the_processes_its_policy_started_along(tmp_pat
     pid_file = tmp_path / "child.pid"
     action = (f"import subprocess; p = subprocess.Popen(['sleep', '1000']); "
               f"open({str(pid_file)!r}, 'w').write(str(p.pid)); time.sleep(1e6)")
-    spec = policy_file(tmp_path, "Spawner", action)
-    victim(monkeypatch, 0, 0)
+    spec, _ = policy_file(tmp_path, "Spawner", action, 0, 0)
     out = run("seed000-single", [spec], 1, seed=0, workers=1, out=tmp_path / "run", progress=False,
               trial_timeout_s=3)
     assert list(load(out)["failure"]) == ["timeout"]

@@ -17,37 +17,8 @@ import pytest
 
 from graspbench.results import load
 from graspbench.runner import run, trial_seed
-from graspbench.trial import trial_seeds
+from tests.misbehaving import policy_file
 from tests.test_runner import _key
-
-# A policy that misbehaves on one trial only, the one whose policy seed is {victim} (written into
-# the file: Ray workers do not see environment variables set after Ray started).
-MISBEHAVE = """
-import os
-import time
-from graspbench.policies.random_policy import RandomPolicy
-
-class {cls}(RandomPolicy):
-    name = "{name}"
-
-    def reset(self, seed):
-        super().reset(seed)
-        self.seed = seed
-
-    def predict(self, observation):
-        if self.seed == {victim}:
-            {action}
-        return super().predict(observation)
-"""
-
-
-def policy_file(tmp_path, cls: str, action: str, base_seed: int, index: int) -> tuple[str, int]:
-    """``(path:Class, scene seed)`` of a policy that does ``action`` in trial ``index`` only."""
-    seed = trial_seed(base_seed, index)
-    path = tmp_path / f"{cls.lower()}.py"
-    path.write_text(MISBEHAVE.format(cls=cls, name=cls.lower(), action=action, victim=trial_seeds(seed)[0]))
-    return f"{path}:{cls}", seed
-
 
 @pytest.fixture(scope="module")
 def ray_instance(tmp_path_factory):

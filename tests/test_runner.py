@@ -151,32 +151,12 @@ def test_resume_refuses_a_changed_suite(tmp_path):
     assert man["config"]["trials"] == 1 and len(man["resumes"]) == 1  # the original config is kept
 
 
-KILLER = """
-import os
-from graspbench.policies.random_policy import RandomPolicy
+def test_a_trial_that_kills_its_worker_is_recorded_and_the_run_goes_on(tmp_path):
+    from tests.misbehaving import policy_file
 
-class Killer(RandomPolicy):
-    name = "killer"
-
-    def reset(self, seed):
-        super().reset(seed)
-        self.seed = seed
-
-    def predict(self, observation):
-        if os.environ.get("GB_VICTIM") == str(self.seed):
-            os._exit(3)  # the worker process dies mid-trial, as on a segfault
-        return super().predict(observation)
-"""
-
-
-def test_a_trial_that_kills_its_worker_is_recorded_and_the_run_goes_on(tmp_path, monkeypatch):
-    from graspbench.trial import trial_seeds
-
-    victim = trial_seed(0, 2)
-    (tmp_path / "killer.py").write_text(KILLER)
-    monkeypatch.setenv("GB_VICTIM", str(trial_seeds(victim)[0]))  # spawned workers inherit it
-    out = run("seed000-single", [f"{tmp_path / 'killer.py'}:Killer"], 4, seed=0, workers=2, out=tmp_path / "run",
-              progress=False)
+    # the worker process dies mid-trial, as on a segfault
+    spec, victim = policy_file(tmp_path, "Killer", "os._exit(3)", 0, 2)
+    out = run("seed000-single", [spec], 4, seed=0, workers=2, out=tmp_path / "run", progress=False)
     df = load(out)
     assert len(df) == 4 and not df.duplicated(["trial_id"]).any()
     dead = df[df["seed"] == victim]
