@@ -109,10 +109,11 @@ def _cmd_nets(args) -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
-    print(f"{'name':<12} {'parameters':>10} {'channels':<9} {'input':<9} description")
+    print(f"{'name':<14} {'parameters':>10} {'channels':<9} {'input':<9} {'paper':>10}  description")
     for r in rows:
         size = f"{r['input_size']}x{r['input_size']}"
-        print(f"{r['name']:<12} {r['parameters']:>10,} {r['channels']:<9} {size:<9} {r['description']}")
+        paper = f"{r['paper_parameters']:,}" if r["paper_parameters"] else "-"
+        print(f"{r['name']:<14} {r['parameters']:>10,} {r['channels']:<9} {size:<9} {paper:>10}  {r['description']}")
     return 0
 
 

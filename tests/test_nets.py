@@ -603,7 +603,7 @@ def test_nets_command(capsys):
 
     assert main(["nets"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    assert lines[0].split()[:4] == ["name", "parameters", "channels", "input"]
+    assert lines[0].split()[:5] == ["name", "parameters", "channels", "input", "paper"]
     assert [ln.split()[:4] for ln in lines[1:]] == [
         [n, f"{p:,}", c, f"{s}x{s}"] for n, (p, c, _, s) in EXPECTED.items()]
     assert main(["nets", "--json"]) == 0

@@ -45,15 +45,19 @@ class InputSpec:
         return CHANNELS[self.channels]
 
 
-def grasp_loss(pred, target, kind: str = "mse") -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-    """Sum of four per-map losses, "mse" (GG-CNN, GG-CNN2) or "smooth_l1" (GR-ConvNet), each the
-    mean over its map. ``pred`` the forward's 4-tuple; ``target`` a 4-tuple or a B x 4 x H x W
-    tensor in the order (pos, cos, sin, width). Returns (total, {name: term})."""
+LOSS_TERMS = ("pos", "cos", "sin", "width")
+
+
+def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0)) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Weighted sum of four per-map losses, "mse" (GG-CNN, GG-CNN2) or "smooth_l1" (GR-ConvNet,
+    Grasp-DSC), each the mean over its map. ``pred`` the forward's 4-tuple; ``target`` a 4-tuple
+    or a B x 4 x H x W tensor in the order (pos, cos, sin, width); ``weights`` one per term in
+    that order. Returns (total, {name: unweighted term})."""
     fn = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}[kind]
     if isinstance(target, torch.Tensor):
         target = target.split(1, dim=1)
-    terms = {name: fn(p, t) for name, p, t in zip(("pos", "cos", "sin", "width"), pred, target)}
-    return sum(terms.values()), terms
+    terms = {name: fn(p, t) for name, p, t in zip(LOSS_TERMS, pred, target)}
+    return sum(w * t for w, t in zip(weights, terms.values())), terms
 
 
 def xavier_init(module: nn.Module) -> None:
@@ -116,11 +120,12 @@ class SubPixelConvTranspose2d(nn.Module):
 
 
 class GraspNet(nn.Module):
-    """Base of the grasp-map networks. Subclasses set ``name``, ``loss_kind`` and ``self.spec``
-    and implement ``_forward``."""
+    """Base of the grasp-map networks. Subclasses set ``name``, ``loss_kind`` (and, if not all 1,
+    ``loss_weights``) and ``self.spec``, and implement ``_forward``."""
 
     name: str = "graspnet"
     loss_kind: str = "mse"
+    loss_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)  # pos, cos, sin, width
 
     def __init__(self, spec: InputSpec):
         super().__init__()
@@ -146,7 +151,7 @@ class GraspNet(nn.Module):
 
     def compute_loss(self, x: torch.Tensor, target) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """(total loss, per-map terms) of the batch ``x`` against ``target`` (see :func:`grasp_loss`)."""
-        return grasp_loss(self(x), target, self.loss_kind)
+        return grasp_loss(self(x), target, self.loss_kind, self.loss_weights)
 
     def parameter_count(self) -> int:
         return sum(p.numel() for p in self.parameters())

@@ -19,7 +19,8 @@ class UnknownNet(GraspbenchError, KeyError):
 
 @dataclass(frozen=True)
 class NetInfo:
-    """``parameters`` is the published count (tests assert the built network has exactly it)."""
+    """``parameters``: the built network's count (tests assert it exactly); ``paper_parameters``:
+    the count its paper or the reference states (None where none is stated), shown beside it."""
 
     name: str
     cls: type[GraspNet]
@@ -28,18 +29,19 @@ class NetInfo:
     input_size: int
     description: str
     kwargs: dict[str, Any] = field(default_factory=dict)
+    paper_parameters: int | None = None
 
     def build(self, **overrides) -> GraspNet:
         return self.cls(**{"channels": self.channels, "size": self.input_size, **self.kwargs, **overrides})
 
 
 _NETS = {n.name: n for n in (
-    NetInfo("ggcnn", GGCNN, 62_420, "depth", 300, "GG-CNN (Morrison et al. 2018)"),
-    NetInfo("ggcnn2", GGCNN2, 66_676, "depth", 300, "GG-CNN2 (Morrison et al. 2020)"),
+    NetInfo("ggcnn", GGCNN, 62_420, "depth", 300, "GG-CNN (Morrison et al. 2018)", paper_parameters=62_420),
+    NetInfo("ggcnn2", GGCNN2, 66_676, "depth", 300, "GG-CNN2 (Morrison et al. 2020)", paper_parameters=66_676),
     NetInfo("grconvnet", GRConvNet, 1_900_900, "rgbd", 224, "GR-ConvNet, 32 channels (Kumra et al. 2020)",
-            {"channel_size": 32}),
+            {"channel_size": 32}, paper_parameters=1_900_900),
     NetInfo("grconvnet16", GRConvNet, 479_156, "rgbd", 224, "GR-ConvNet, 16 channels (Kumra et al. 2020)",
-            {"channel_size": 16}),
+            {"channel_size": 16}, paper_parameters=479_156),
 )}
 
 
@@ -60,12 +62,13 @@ def build_net(name: str, **overrides) -> GraspNet:
 
 
 def nets_table() -> list[dict[str, Any]]:
-    """One row per network: name, parameters (counted on a built network), channels, in_channels,
-    input_size, description."""
+    """One row per network: name, parameters (counted on a built network), paper_parameters (the
+    stated count or None), channels, in_channels, input_size, description."""
     rows = []
     for info in _NETS.values():
         net = info.build()
-        rows.append({"name": info.name, "parameters": net.parameter_count(), "channels": info.channels,
+        rows.append({"name": info.name, "parameters": net.parameter_count(),
+                     "paper_parameters": info.paper_parameters, "channels": info.channels,
                      "in_channels": net.spec.in_channels, "input_size": info.input_size,
                      "description": info.description})
     return rows
