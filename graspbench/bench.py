@@ -302,7 +302,37 @@ def bench_learned_policies(repeats: int) -> None:
               f"| {per_image[0]:.1f} | {per_image[1]:.1f} |")
 
 
-SECTIONS = ("scenes", "physics", "render", "trials", "backends", "labels", "meshes", "nets")
+def bench_policy_server(trials: int, policy: str = "grconvnet") -> None:
+    """Trials per minute of a learned policy with and without the policy server (2 workers, the
+    same seed000-single trials, one run each, back to back), the server's batch sizes, and
+    whether the records' deterministic columns are the same."""
+    from graspbench.results import load
+    from graspbench.runner import run
+
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        print("\n## Policy server: skipped (torch is not installed: pip install 'graspbench[learned]')")
+        return
+    print(f"\n## Policy server ({policy}; {trials} seed000-single trials, 2 workers, one run each, back to back)")
+    print("| server | wall s | trials / min | predict s (median) | records as without |")
+    print("|---|---|---|---|---|")
+    ref, rates = None, {}
+    for served in (False, True):
+        with tempfile.TemporaryDirectory() as out:
+            t = time.perf_counter()
+            run("seed000-single", [policy], trials, seed=300, workers=2, out=out, progress=False, policy_server=served)
+            wall = time.perf_counter() - t
+            df = load(out).sort_values("trial_id").reset_index(drop=True)
+        key = df[["trial_id", "success", "failure", "motion_s", "grasp_x", "grasp_yaw"]]
+        same = "-" if ref is None else ("yes" if key.equals(ref) else "NO")
+        ref = key if ref is None else ref
+        rates[served] = trials / wall * 60
+        print(f"| {'yes' if served else 'no'} | {wall:.1f} | {rates[served]:.1f} | {df['predict_s'].median():.3f} | {same} |")
+    print(f"| with / without | | {rates[True] / rates[False]:.2f}x | | |")
+
+
+SECTIONS = ("scenes", "physics", "render", "trials", "backends", "server", "labels", "meshes", "nets")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -326,6 +356,8 @@ def main(argv: list[str] | None = None) -> int:
         bench_trials(pick(1, 6, 30), a.policy)
     if a.only in (None, "backends"):
         bench_backends(pick(4, 40, 120), "centroid-pca")
+    if a.only in (None, "server"):
+        bench_policy_server(pick(2, 20, 60))
     if a.only in (None, "labels"):
         bench_labels(*pick((1, 4, 2), (6, 16, 20), (40, 32, 200)))
     if a.only in (None, "meshes"):

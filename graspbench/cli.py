@@ -146,7 +146,8 @@ def _cmd_run(args) -> int:
     try:
         out = run(args.suite, args.policy, args.trials, seed=args.seed, workers=args.workers, out=args.out,
                   resume=args.resume, progress=not args.no_progress, trial_timeout_s=args.trial_timeout,
-                  backend=args.backend, address=args.address)
+                  backend=args.backend, address=args.address, policy_server=args.policy_server,
+                  server_batch=args.server_batch)
     except Interrupted as exc:
         print(f"graspbench run: {exc}", file=sys.stderr)
         return 130
@@ -485,6 +486,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--address", default=None, metavar="HOST:PORT",
                    help="with --backend ray: a running Ray cluster to join (`ray start --head` prints it; 'auto' finds "
                         "one on this machine); default: a Ray instance of its own with --workers CPUs")
+    s.add_argument("--policy-server", action="store_true",
+                   help="run the learned policies in one server process on this machine that batches the workers' "
+                        "predictions (the records are the same)")
+    s.add_argument("--server-batch", type=_int_at_least(1), default=None, metavar="N",
+                   help="with --policy-server: images per batch at most (default: --workers)")
     s.add_argument("--out", default="runs/latest")
     s.add_argument("--resume", action="store_true", help="complete an interrupted run in --out")
     s.add_argument("--no-progress", action="store_true")

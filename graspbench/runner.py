@@ -84,7 +84,8 @@ def _is_int(v) -> bool:
 
 def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int = 0, workers: int | None = None,
         out: str | Path = "runs/latest", resume: bool = False, progress: bool = True,
-        trial_timeout_s: float | None = None, backend: Backend | str | None = None, address: str | None = None) -> Path:
+        trial_timeout_s: float | None = None, backend: Backend | str | None = None, address: str | None = None,
+        policy_server: bool = False, server_batch: int | None = None, server_wait_s: float = 0.005) -> Path:
     """Run ``trials`` paired trials of every policy on ``suite``; returns the output folder.
 
     ``policies``: names as the registry takes them, each optionally with options
@@ -95,6 +96,12 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
     :data:`~graspbench.backends.BACKENDS` (default ``"local"``: ``LocalBackend(workers)``);
     ``address``: the Ray cluster to join with ``backend="ray"`` (None: a Ray instance of its
     own with ``workers`` CPUs). The run closes the backend.
+
+    ``policy_server``: run the policies that batch (the learned networks) in one
+    :class:`~graspbench.backends.policy_server.PolicyServer` process that batches the workers' requests
+    (at most ``server_batch`` images, default the worker count; waiting ``server_wait_s`` s for
+    more after the first); the other policies run in the workers as usual. The records are the
+    same either way; the manifest names the served policies.
     """
     from graspbench.policies.registry import check_policy_name, parse_policy
     from graspbench.suite import load_suite
@@ -118,6 +125,19 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
         seen.add(str(s))
         check_policy_name(s)  # fail early on an unknown policy, listing the known ones
     timeout = float(trial_timeout_s or getattr(suite_obj, "trial_timeout_s", None) or DEFAULT_TRIAL_TIMEOUT_S)
+    if server_batch is not None and (not _is_int(server_batch) or server_batch < 1):
+        raise RunError(f"the server batch must be an integer >= 1, got {server_batch!r}")
+    if not (isinstance(server_wait_s, (int, float)) and 0 <= server_wait_s < 10):
+        raise RunError(f"the server wait must be a number of seconds in [0, 10), got {server_wait_s!r}")
+    server = None
+    if policy_server and address not in (None, "auto", "local") and not str(address).startswith(("127.", "localhost")):
+        raise RunError(f"the policy server serves workers on this machine only; the Ray cluster at {address} may "
+                       f"place workers elsewhere: run without --policy-server there")
+    if policy_server:
+        from graspbench.backends.policy_server import PolicyServer
+
+        batch = int(server_batch or workers or os.cpu_count() or 1)
+        server = PolicyServer(specs, max_batch=batch, wait_s=float(server_wait_s), start_timeout_s=timeout)
     if backend is None or isinstance(backend, str):  # before the output folder: a missing Ray is one line
         from graspbench.backends import make_backend
 
@@ -126,10 +146,12 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
         raise RunError("address is for backend='ray'; a Backend object given is used as it is")
     out = _prepare_out(Path(out))
     with _OutputLock(out):
-        return _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, progress, timeout, backend)
+        return _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, progress, timeout, backend,
+                           server)
 
 
-def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, progress, timeout, backend) -> Path:
+def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, progress, timeout, backend,
+                server=None) -> Path:
     from graspbench.results import ResultStore
 
     store = ResultStore(out, trial=suite_obj.trial)
@@ -147,7 +169,7 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
     total = trials * len(specs)
     recorded = None  # trials on disk, once the policies' labels are known
     try:
-        with backend:
+        with backend, (server if server is not None else _no_server()):
             labels = backend.load(specs)  # every policy loads, or one line before any trial
             by_label: dict[str, PolicySpec] = {}
             for s in specs:
@@ -158,6 +180,7 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
             config["policies"] = [labels[s] for s in specs]
             config["policy_options"] = {labels[s]: s.kwargs for s in specs if s.options}
             done = store.done_keys() if resume else set()
+            served = set(server.served) if server is not None else set()
             tasks, recorded = [], 0
             for k in range(trials):
                 tid, tseed = trial_id(suite_obj.name, seed, k), trial_seed(seed, k)
@@ -166,9 +189,10 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
                         recorded += 1
                     else:
                         tasks.append(Task(suite=suite, policy=s, label=labels[s], trial_id=tid, seed=tseed, index=k,
-                                          timeout_s=timeout))
+                                          timeout_s=timeout, server=server.address if s in served else None))
             n_workers = min(getattr(backend, "workers", 1) or 1, len(tasks) or 1)
-            _write_manifest(store, manifest, resume, config, n_workers, len(tasks), _backend_name(backend))
+            _write_manifest(store, manifest, resume, config, n_workers, len(tasks), _backend_name(backend),
+                            _server_note(server))
             bar = _progress(len(tasks), progress, suite_obj.name)
             try:
                 for task, outcome in backend.map(tasks):
@@ -309,18 +333,32 @@ def _backend_name(backend: Backend) -> str:
     return str(getattr(backend, "name", type(backend).__name__))
 
 
+def _no_server():
+    import contextlib
+
+    return contextlib.nullcontext()
+
+
+def _server_note(server) -> dict | None:
+    """What the manifest says of the policy server: the served policies and its batching."""
+    if server is None:
+        return None
+    return {"served": sorted(server.served.values()), "max_batch": server.max_batch, "wait_s": server.wait_s}
+
+
 def _write_manifest(store, manifest: dict | None, resume: bool, config: dict, workers: int, tasks_left: int,
-                    backend: str) -> None:
+                    backend: str, server: dict | None = None) -> None:
+    extra = {"workers": workers, "backend": backend, **({"policy_server": server} if server else {})}
     try:
         if resume and manifest is not None:
             store.record_resume({"policies": config["policies"], "policy_options": config["policy_options"],
-                                 "trials": config["trials"], "workers": workers, "backend": backend,
+                                 "trials": config["trials"], **extra,
                                  "trial_timeout_s": config["trial_timeout_s"], "tasks_left": tasks_left})
         elif resume and store.path.exists():
-            store.write_manifest({**config, "workers": workers, "backend": backend,
+            store.write_manifest({**config, **extra,
                                   "note": "written by --resume: the run's own manifest was missing"})
         else:
-            store.write_manifest({**config, "workers": workers, "backend": backend})
+            store.write_manifest({**config, **extra})
     except OSError as exc:
         raise RunError(f"cannot write {store.manifest_path} ({exc.strerror or exc})") from None
 

@@ -15,6 +15,7 @@ HEADERS = {
     "render": "## Rendering",
     "trials": "## Trials",
     "backends": "## Backends",
+    "server": "## Policy server",
     "labels": "## Dataset labels",
     "meshes": "## Large mesh",
     "nets": "## Network inference (",
@@ -36,5 +37,7 @@ def test_every_bench_section_prints_its_table():
         assert len(rows) >= 2, f"section {section!r} has a header but no rows:\n{block}"  # header + data
     render = next(b for b in blocks if b.startswith(HEADERS["render"]))
     assert "d435i wrist | 300x300" in render and "d435i wrist | 640x480" in render
+    server = next(b for b in blocks if b.startswith(HEADERS["server"]))
+    assert "| with / without |" in server and "| NO |" not in server  # same records with the server
     mesh = next(b for b in blocks if b.startswith(HEADERS["meshes"]))
     assert "| first load" in mesh and "| from the cache" in mesh

@@ -339,7 +339,8 @@ def _threads():
 
 
 EXPECTED = {"ggcnn": (62_420, "depth", 1, 300), "ggcnn2": (66_676, "depth", 1, 300),
-            "grconvnet": (1_900_900, "rgbd", 4, 224), "grconvnet16": (479_156, "rgbd", 4, 224)}
+            "grconvnet": (1_900_900, "rgbd", 4, 224), "grconvnet16": (479_156, "rgbd", 4, 224),
+            "grasp-dsc": (36_388, "rgbd", 4, 300)}
 
 
 @needs_torch
@@ -535,7 +536,8 @@ def _synthetic_scene(size: int, rng: np.random.Generator, rgbd: bool = False):
 
 
 @needs_torch
-@pytest.mark.parametrize("name,size", [("ggcnn", 48), ("ggcnn2", 48), ("grconvnet", 32), ("grconvnet16", 32)])
+@pytest.mark.parametrize("name,size", [("ggcnn", 48), ("ggcnn2", 48), ("grconvnet", 32), ("grconvnet16", 32),
+                                       ("grasp-dsc", 48)])
 def test_a_few_adam_steps_lower_the_loss(name, size):
     from graspbench.nets import build_net
 

@@ -3,6 +3,8 @@
 ``local`` runs trials in spawned worker processes on this machine; ``ray`` runs them in Ray
 actors, on a Ray instance of its own or across a running Ray cluster (``graspbench[ray]``).
 Both implement the same ``Backend`` interface; :func:`make_backend` picks one by name.
+:mod:`~graspbench.backends.policy_server` runs the learned policies of a run in one process
+that batches the workers' predictions.
 """
 
 from graspbench.backends.base import Backend, BackendError, Outcome, Task

@@ -27,8 +27,21 @@ from graspbench.errors import GraspbenchError
 from graspbench.policies.registry import PolicySpec
 
 
+#: Thread-count variables a worker sets to 1 (parallelism is across workers) unless the user set them.
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 class BackendError(GraspbenchError):
     """A backend that cannot run at all (no worker process starts, ...)."""
+
+
+@dataclass(frozen=True)
+class ServerAddress:
+    """Where a worker reaches a policy server (:mod:`graspbench.backends.policy_server`): a Unix socket
+    path on this machine and the key it must present."""
+
+    path: str
+    authkey: bytes
 
 
 @dataclass(frozen=True)
@@ -42,6 +55,7 @@ class Task:
     seed: int  # the trial seed the scene is built from
     index: int  # trial index within the run
     timeout_s: float  # wall-clock limit of the trial itself, loading excluded (s)
+    server: ServerAddress | None = None  # the policy server that predicts for this task's policy, if any
 
 
 @dataclass(frozen=True)

@@ -29,8 +29,7 @@ import time
 from multiprocessing.connection import wait
 from typing import Iterable, Iterator, Sequence
 
-from graspbench.backends.base import Backend, BackendError, Outcome, Schedule, Task
-from graspbench.backends.worker import THREAD_VARS
+from graspbench.backends.base import THREAD_VARS, Backend, BackendError, Outcome, Schedule, Task
 from graspbench.policies.registry import PolicyLoadError, PolicySpec
 from graspbench.record import Failure
 

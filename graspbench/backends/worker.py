@@ -10,16 +10,12 @@ from __future__ import annotations
 import os
 import warnings
 
-from graspbench.backends.base import Outcome, Task
+from graspbench.backends.base import THREAD_VARS, Outcome, Task
 from graspbench.errors import GraspbenchError
 from graspbench.policies.registry import PolicySpec
 from graspbench.record import Failure
 
 _CACHE: dict = {}
-
-
-#: Thread-count variables a worker sets to 1 (parallelism is across workers) unless the user set them.
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def setup_process() -> None:
@@ -101,6 +97,19 @@ def load_policy(spec: PolicySpec):
     return _CACHE[key]
 
 
+def policy_for(task: Task):
+    """The policy a task's trial runs: the cached instance, or, when the task names a policy
+    server, the cached :class:`~graspbench.backends.policy_server.ServedPolicy` that asks it."""
+    if task.server is None:
+        return load_policy(task.policy)
+    from graspbench.backends.policy_server import ServedPolicy
+
+    key = ("served", task.policy, task.server)
+    if key not in _CACHE:
+        _CACHE[key] = _Watched(ServedPolicy(task.policy, task.server))
+    return _CACHE[key]
+
+
 def policy_label(spec: PolicySpec) -> str:
     from graspbench.policies.registry import policy_label as label
 
@@ -126,7 +135,7 @@ def prepare(task: Task, build_suite=None) -> Outcome | None:
     except (Exception, SystemExit) as exc:
         return Outcome.failed(Failure.ERROR, f"suite failed to load: {type(exc).__name__}: {exc}")
     try:
-        load_policy(task.policy)
+        policy_for(task)
     except (Exception, SystemExit) as exc:
         return Outcome.failed(Failure.POLICY_ERROR, describe_load_error(task.policy, exc))
     return None
@@ -137,7 +146,7 @@ def run(task: Task) -> Outcome:
     from graspbench.trial import run_trial
 
     suite = _CACHE[("suite", task.suite)]
-    policy = load_policy(task.policy)
+    policy = policy_for(task)
     try:
         records = run_trial(suite.scene, suite.name, task.seed, policy, task.label, task.trial_id, suite.trial)
     except (Exception, SystemExit) as exc:  # run_trial records its own failures; this is a harness bug

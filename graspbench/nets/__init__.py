@@ -1,4 +1,4 @@
-"""Learned grasp-map networks (GG-CNN, GG-CNN2, GR-ConvNet): needs torch (``pip install 'graspbench[learned]'``).
+"""Learned grasp-map networks (GG-CNN, GG-CNN2, GR-ConvNet, the seed papers' networks): needs torch (``pip install 'graspbench[learned]'``).
 
 One module per network, each a :class:`GraspNet` with a declared :class:`InputSpec`; the
 registry (:func:`available_nets`, :func:`net_info`, :func:`build_net`) names them. The torch-free
@@ -20,9 +20,10 @@ except ImportError:
 from graspbench.nets.base import GraspNet, InputSpec, NetInputError, fold_batchnorm, grasp_loss  # noqa: E402
 from graspbench.nets.ggcnn import GGCNN  # noqa: E402
 from graspbench.nets.ggcnn2 import GGCNN2  # noqa: E402
+from graspbench.nets.grasp_dsc import GraspDSC  # noqa: E402
 from graspbench.nets.grconvnet import GRConvNet  # noqa: E402
 from graspbench.nets.registry import NetInfo, UnknownNet, available_nets, build_net, net_info, nets_table  # noqa: E402
 from graspbench.nets.timing import time_inference  # noqa: E402
 
-__all__ = ["GGCNN", "GGCNN2", "GRConvNet", "GraspNet", "InputSpec", "NetInfo", "NetInputError", "UnknownNet",
+__all__ = ["GGCNN", "GGCNN2", "GRConvNet", "GraspDSC", "GraspNet", "InputSpec", "NetInfo", "NetInputError", "UnknownNet",
            "available_nets", "build_net", "fold_batchnorm", "grasp_loss", "net_info", "nets_table", "time_inference"]

@@ -1,4 +1,4 @@
-"""Learned grasp-map policies: GG-CNN, GG-CNN2 and GR-ConvNet with graspbench's trained weights.
+"""Learned grasp-map policies: GG-CNN, GG-CNN2, GR-ConvNet and Grasp-DSC with graspbench's trained weights.
 
 Each policy runs one network of :mod:`graspbench.nets` on the observation, exactly as it was
 trained and validated (:mod:`graspbench.net_frame`): the largest centred square of the image,
@@ -126,3 +126,12 @@ class GRConvNetPolicy(GraspNetPolicy):
     inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
     nets = ("grconvnet16", "grconvnet")
     weights_file = "grconvnet16.pt"
+
+
+class GraspDSCPolicy(GraspNetPolicy):
+    """Grasp-DSC (Duan et al. 2025, seed 000) on RGB-D, 300 x 300."""
+
+    name: ClassVar[str] = "grasp-dsc"
+    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
+    nets = ("grasp-dsc",)
+    weights_file = "grasp-dsc.pt"
