@@ -235,46 +235,57 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _frame_rate(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected frames per second > 0, got {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected frames per second > 0, got {text!r}")
+    return value
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels (640x480), got {text!r}") from None
+    if w < 16 or h < 16:
+        raise argparse.ArgumentTypeError(f"expected a width and a height of at least 16 px, got {text!r}")
+    return w, h
+
+
 def _cmd_render_trial(args) -> int:
-    from graspbench.render import depth_to_colour, draw_grasp, overview, save_png, side_by_side
-    from graspbench.policies.registry import load_policy, policy_label
-    from graspbench.runner import trial_id, trial_seed
-    from graspbench.suite import load_suite
-    from graspbench.trial import run_trial
+    from graspbench.trial_pictures import rerun_trial, write_keyframes
 
-    suite = load_suite(args.suite)
-    seed = trial_seed(args.seed, args.index)
-    frames: dict[str, object] = {}
+    if not args.out and not args.video:
+        raise UsageError("say where the pictures go: --out FOLDER (keyframes), --video FILE.mp4, or both")
+    video = None
+    if args.video:
+        from graspbench.video import TrialVideo
 
-    def on_grasp(obs, target):  # the capture the policy saw, and the grasp about to be executed
-        frames["observation"] = side_by_side([draw_grasp(obs.rgb, obs, target), depth_to_colour(obs.depth)],
-                                             labels=["observation + grasp", "depth"])
-
-    def on_stage(stage, world):
-        centre = world.data.site_xpos[world.model.site("workspace").id].copy()
-        centre[2] += 0.15
-        frames[stage] = overview(world.model, world.data, lookat=centre, distance=1.0, azimuth=150.0, elevation=-22.0)
-
-    policy = load_policy(args.policy)
-    recs = run_trial(suite.scene, suite.name, seed, policy, policy_label(args.policy),
-                     trial_id(suite.name, args.seed, args.index), suite.trial,
-                     on_stage=on_stage, on_grasp=on_grasp, always_rgb=True)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    rec = recs[0]
-    written = []
-    for stage, img in frames.items():
-        written.append(save_png(out / f"{stage}.png", img))
-    keys = [k for k in ("approach", "close", "lift", "place") if k in frames]
-    if keys:
-        sheet = side_by_side([frames[k] for k in keys], height=300, labels=keys)
-        written.append(save_png(out / "keyframes.png", sheet))
+        video = TrialVideo(args.video, fps=args.fps, size=args.video_size)
+    try:
+        pictures = rerun_trial(args.suite, args.policy, args.seed, args.index, on_step=video)
+    finally:
+        frames_written = video.close() if video is not None else 0
+    rec = pictures.records[0]
+    frames = pictures.attempts[-1] if pictures.attempts else {}
+    if args.out:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+    written = write_keyframes(frames, args.out) if args.out else []
     print(json.dumps({k: v for k, v in rec.to_row().items() if k in (
         "trial_id", "policy", "success", "failure", "object", "cycle_s", "motion_s", "perception_s", "detail")}, indent=2))
     if "approach" not in frames:
         print("no motion was executed (see failure); wrote no keyframes", file=sys.stderr)
     for p in written:
         print(f"wrote {p}", file=sys.stderr)
+    if video is not None:
+        if frames_written:
+            print(f"wrote {args.video} ({frames_written} frames at {args.fps:g} fps, {video.size[0]}x{video.size[1]}, "
+                  f"{video.duration_s:.2f} s simulated)", file=sys.stderr)
+        else:
+            print("the trial moved nothing: no video written", file=sys.stderr)
     return 0
 
 
@@ -522,12 +533,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("policy_b")
     s.set_defaults(func=_cmd_compare)
 
-    s = sub.add_parser("render-trial", help="keyframes (PNG) of one trial")
+    s = sub.add_parser("render-trial", help="keyframes (PNG) and a video (MP4) of one trial")
     s.add_argument("--suite", required=True)
     s.add_argument("--policy", required=True)
     s.add_argument("--seed", type=int, default=0, help="base seed of the run")
     s.add_argument("--index", type=int, default=0, help="trial index within the run")
-    s.add_argument("--out", required=True, help="folder for the PNGs")
+    s.add_argument("--out", help="folder for the PNGs")
+    s.add_argument("--video", metavar="FILE.mp4", help="also film the trial's simulation (MP4, mp4v codec)")
+    s.add_argument("--fps", type=_frame_rate, default=25.0, help="video frames per simulated second (default 25)")
+    s.add_argument("--video-size", type=_size, default=(640, 480), metavar="WIDTHxHEIGHT",
+                   help="video frame size in pixels (default 640x480)")
     s.set_defaults(func=_cmd_render_trial)
 
     s = sub.add_parser("render-grasps", help="a PNG sheet of the grasps policies execute on the same trials")

@@ -10,6 +10,7 @@ on: hard contact of the hand with the table (``collision``), an IK failure along
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -20,7 +21,10 @@ from graspbench.params import PAD_CONTACT_MIN_FORCE_N, TrialParams
 from graspbench.record import Failure
 from graspbench.scene import World, diverged, ik_solver
 
-__all__ = ["PAD_CONTACT_MIN_FORCE_N", "STAGES", "Executor", "TrialAbort"]
+__all__ = ["PAD_CONTACT_MIN_FORCE_N", "STAGES", "Executor", "StepCallback", "TrialAbort"]
+
+#: Called with the world after every physics step an executor takes; reads the state only.
+StepCallback = Callable[[World], None]
 
 
 class TrialAbort(Exception):
@@ -41,10 +45,14 @@ class Executor:
     Every physics step adds its time to the current ``stage`` in ``stage_s`` and moves
     ``q_now`` (the commanded joint targets), so an abort part-way through a motion keeps both
     the simulated time spent and where the arm was sent.
+
+    ``on_step(world)``, when given, is called after every physics step (e.g. to take video
+    frames at a fixed simulated rate); it must only read the state, never change it.
     """
 
-    def __init__(self, world: World, params: TrialParams):
+    def __init__(self, world: World, params: TrialParams, on_step: StepCallback | None = None):
         self.world, self.params = world, params
+        self.on_step = on_step
         self.m, self.d = world.model, world.data
         self.dt = self.m.opt.timestep
         self.ik = ik_solver(world.spec)
@@ -81,6 +89,8 @@ class Executor:
                 self.finger_now = finger_targets[i]
             mujoco.mj_step(m, d)
             self.stage_s[self.stage] += self.dt
+            if self.on_step is not None:
+                self.on_step(w)
             if watch_table and i % 5 == 0:
                 self._check_table_collision()
             if i % 100 == 99:

@@ -23,17 +23,46 @@ def depth_to_colour(depth: np.ndarray) -> np.ndarray:
     return out
 
 
+class CellCamera:
+    """A free camera on one model with its renderer kept open, for many frames of one world.
+
+    ``lookat`` (world, m), ``distance`` (m), ``azimuth`` and ``elevation`` (deg) place the camera
+    as ``mujoco.MjvCamera`` does; ``height`` x ``width`` is the image size (px). ``close`` frees
+    the render context.
+    """
+
+    def __init__(self, model: mujoco.MjModel, height: int = 480, width: int = 640, lookat=(0.35, 0.0, 0.15),
+                 distance: float = 1.5, azimuth: float = 145.0, elevation: float = -28.0) -> None:
+        self._renderer = mujoco.Renderer(model, height, width)
+        self._cam = mujoco.MjvCamera()
+        self._cam.lookat[:] = lookat
+        self._cam.distance, self._cam.azimuth, self._cam.elevation = distance, azimuth, elevation
+
+    def render(self, data: mujoco.MjData) -> np.ndarray:
+        """The RGB uint8 image (height x width x 3) of ``data``'s current state."""
+        self._renderer.update_scene(data, self._cam)
+        return self._renderer.render().copy()
+
+    def close(self) -> None:
+        self._renderer.close()
+
+
 def overview(model: mujoco.MjModel, data: mujoco.MjData, height: int = 480, width: int = 640,
              lookat=(0.35, 0.0, 0.15), distance: float = 1.5, azimuth: float = 145.0, elevation: float = -28.0) -> np.ndarray:
     """An RGB view of the whole cell from a free camera."""
-    r = mujoco.Renderer(model, height, width)
-    cam = mujoco.MjvCamera()
-    cam.lookat[:] = lookat
-    cam.distance, cam.azimuth, cam.elevation = distance, azimuth, elevation
-    r.update_scene(data, cam)
-    img = r.render().copy()
-    r.close()
-    return img
+    cam = CellCamera(model, height, width, lookat, distance, azimuth, elevation)
+    try:
+        return cam.render(data)
+    finally:
+        cam.close()
+
+
+def trial_view(world) -> dict:
+    """The camera of a trial's keyframes and video: ``overview``/``CellCamera`` keyword arguments
+    looking at a point 15 cm above the workspace centre from 1 m away."""
+    centre = world.data.site_xpos[world.model.site("workspace").id].copy()
+    centre[2] += 0.15
+    return dict(lookat=centre, distance=1.0, azimuth=150.0, elevation=-22.0)
 
 
 def _fit(img: np.ndarray, h: int) -> np.ndarray:

@@ -24,7 +24,7 @@ import numpy as np
 
 from graspbench.camera import RGBDRenderer
 from graspbench.capture import object_truth, observe
-from graspbench.executor import STAGES, Executor, TrialAbort
+from graspbench.executor import STAGES, Executor, StepCallback, TrialAbort
 from graspbench.grasp import GraspOutcome, StageCallback, execute_grasp, plan_grasp
 from graspbench.grasp_frame import GraspTarget
 from graspbench.observation import Observation
@@ -55,18 +55,19 @@ def _candidate_list(candidates, limit: int) -> tuple[list | None, str]:
 
 def attempt_grasp(world: World, policy: Policy, renderer: RGBDRenderer, params: TrialParams, rec: TrialRecord,
                   noise_rng: np.random.Generator | None = None, *, on_stage: StageCallback | None = None,
-                  on_grasp: GraspCallback | None = None,
+                  on_grasp: GraspCallback | None = None, on_step: StepCallback | None = None,
                   always_rgb: bool = False) -> tuple[TrialRecord, GraspOutcome | None]:
     """Observe, predict and execute one grasp from home back to home.
 
     Fills ``rec`` and returns it with the execution's outcome (None when no candidate was
     executed). ``on_grasp(observation, target)`` is called before the chosen target is
-    executed, ``on_stage`` after each stage of the execution (``grasp.execute_grasp``);
-    ``always_rgb`` renders the colour image even for a depth-only policy (for pictures).
+    executed, ``on_stage`` after each stage of the execution (``grasp.execute_grasp``),
+    ``on_step(world)`` after every physics step of the attempt (``Executor``); ``always_rgb``
+    renders the colour image even for a depth-only policy (for pictures).
     """
     from graspbench.grasp_frame import InvalidPrediction, to_world
 
-    ex = Executor(world, params)
+    ex = Executor(world, params, on_step=on_step)
     ex.go_home()  # an earlier attempt could not get home
     remaining = [ob for ob in world.objects if not ob.removed]
     if len(remaining) == 1:  # the record names the object even when no grasp is executed
@@ -171,11 +172,13 @@ def first_observation(spec: SceneSpec, seed: int, world: World | None = None,
 
 def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_name: str, trial_id: str,
               params: TrialParams | None = None, *, on_stage: StageCallback | None = None,
-              on_grasp: GraspCallback | None = None, always_rgb: bool = False) -> list[TrialRecord]:
+              on_grasp: GraspCallback | None = None, on_step: StepCallback | None = None,
+              always_rgb: bool = False) -> list[TrialRecord]:
     """Run one trial (single pick, or a clutter-removal round) and return its records.
 
-    ``on_stage``, ``on_grasp`` and ``always_rgb`` are passed to every attempt
-    (``attempt_grasp``), e.g. for keyframes; none of them changes the physics or the records.
+    ``on_stage``, ``on_grasp``, ``on_step`` and ``always_rgb`` are passed to every attempt
+    (``attempt_grasp``), e.g. for keyframes or a video; none of them changes the physics or the
+    records.
     """
     params = params or TrialParams()
     wall0 = time.perf_counter()
@@ -194,7 +197,7 @@ def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_nam
     renderer = None
     try:
         renderer = RGBDRenderer(world.model, spec.camera_spec(), spec.camera_name)
-        hooks = dict(on_stage=on_stage, on_grasp=on_grasp, always_rgb=always_rgb)
+        hooks = dict(on_stage=on_stage, on_grasp=on_grasp, on_step=on_step, always_rgb=always_rgb)
         if params.mode == "single":
             rec, _ = _safe_attempt(world, policy, renderer, params, TrialRecord(**base, n_objects=n_obj), noise_rng, hooks)
             records.append(rec)

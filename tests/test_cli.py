@@ -62,6 +62,61 @@ def test_render_trial_writes_keyframes(tmp_path, capsys):
         assert cv2.imread(str(tmp_path / f"{name}.png")) is not None, name
 
 
+def _video_frames(path) -> list:
+    cap = cv2.VideoCapture(str(path))
+    assert cap.isOpened(), f"cv2 cannot open {path}"
+    frames = []
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        frames.append(frame.astype(float))
+    cap.release()
+    return frames
+
+
+def test_render_trial_video_films_the_keyframes_trial(tmp_path, capsys):
+    from graspbench.policies.registry import load_policy
+    from graspbench.runner import trial_seed
+    from graspbench.suite import load_suite
+    from graspbench.trial import run_trial
+
+    video, frames_dir = tmp_path / "trial.mp4", tmp_path / "frames"
+    assert main(["render-trial", "--suite", "seed000-single", "--policy", "oracle", "--index", "1",
+                 "--out", str(frames_dir), "--video", str(video), "--fps", "10", "--video-size", "320x240"]) == 0
+    captured = capsys.readouterr()
+    rec = json.loads(captured.out)
+    assert rec["success"] and f"wrote {video} (" in captured.err
+    frames = _video_frames(video)
+    # one frame every 0.1 simulated seconds of the whole motion, home -> home
+    assert len(frames) > 40 and abs(len(frames) - rec["motion_s"] * 10) <= 2
+    assert all(f.shape == (240, 320, 3) for f in frames)
+    steps = [np.abs(frames[i + 5] - frames[i]).mean() for i in range(0, len(frames) - 5, 5)]
+    assert max(steps) > 3.0 and sum(s > 0.5 for s in steps) >= len(steps) // 2  # the arm moves
+    # the video's last frame is the keyframes' "home" of the same trial: the object placed, the arm back
+    home = cv2.resize(cv2.imread(str(frames_dir / "home.png")), (320, 240), interpolation=cv2.INTER_AREA).astype(float)
+    moved = np.abs(frames[0] - home).max(axis=2) > 40  # where the object stood, and where it was placed
+    assert moved.sum() > 50
+    assert np.abs(frames[-1] - home).max(axis=2)[moved].mean() < 0.3 * np.abs(frames[0] - home).max(axis=2)[moved].mean()
+    # filming changes nothing: the trial run without a camera gives the same record
+    suite = load_suite("seed000-single")
+    plain = run_trial(suite.scene, suite.name, trial_seed(0, 1), load_policy("oracle"), "oracle", rec["trial_id"],
+                      suite.trial)[0]
+    assert (plain.success, plain.object, plain.motion_s) == (rec["success"], rec["object"], rec["motion_s"])
+
+
+def test_render_trial_needs_somewhere_to_write(tmp_path, capsys):
+    assert main(["render-trial", "--suite", "seed000-single", "--policy", "oracle"]) == 2
+    assert "--out FOLDER" in _one_line(capsys)
+    assert main(["render-trial", "--suite", "seed000-single", "--policy", "oracle", "--video", str(tmp_path / "v.mp4"),
+                 "--fps", "0"]) == 2
+    assert "--fps" in _one_line(capsys)
+    from graspbench.video import TrialVideo, VideoError
+
+    with pytest.raises(VideoError, match="size"):
+        TrialVideo(tmp_path / "v.mp4", size=(8, 8))
+
+
 def test_render_grasps_is_a_row_per_trial_and_a_column_per_policy(tmp_path, capsys):
     from graspbench.runner import trial_seed
     from graspbench.suite import load_suite
