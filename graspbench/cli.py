@@ -1,4 +1,4 @@
-"""The ``graspbench`` command line: objects, suites, policies, nets, scene, run, table, compare, render-trial, render-grasps, dataset,
+"""The ``graspbench`` command line: objects, suites, policies, nets, scene, run, table, report, compare, render-trial, render-grasps, dataset,
 train, evaluate-offline, export-weights, reproduce.
 
 ``graspbench run`` takes each policy as ``--policy NAME[:key=value,...]``: a built-in or plugin
@@ -211,6 +211,16 @@ def _cmd_table(args) -> int:
 
         plot_calibration(df, args.calibration)
         print(f"wrote {args.calibration}", file=sys.stderr)
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from graspbench.html_report import build_report
+
+    res = build_report(args.dirs, args.out, gallery=args.gallery, progress=not args.no_progress)
+    gallery = (f", gallery {len(res.gallery)} trial(s), {res.reproduced} reproduced by their re-run"
+               if args.gallery else "")
+    print(f"wrote {res.index} and {res.markdown} ({len(res.figures)} figures{gallery}) in {res.seconds:.1f} s")
     return 0
 
 
@@ -512,6 +522,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--plot", help="also write a summary plot (PNG)")
     s.add_argument("--calibration", help="also write a reliability diagram of confidence vs success (PNG)")
     s.set_defaults(func=_cmd_table)
+
+    s = sub.add_parser("report", help="a static HTML page (and Markdown) of run folders: tables, figures, gallery")
+    s.add_argument("dirs", nargs="+", metavar="RUN_DIR", help="run folders (graspbench run --out)")
+    s.add_argument("--out", required=True, help="folder for index.html, report.md and the figures")
+    s.add_argument("--gallery", type=_int_at_least(0), default=2, metavar="N",
+                   help="re-render up to N failed trials per policy and run (default 2; 0: no gallery)")
+    s.add_argument("--no-progress", action="store_true")
+    s.set_defaults(func=_cmd_report)
 
     s = sub.add_parser("reproduce", help="rerun a seed paper's table and print it beside the published figures")
     s.add_argument("name", metavar="NAME", help="seed000-table4, seed000-table5, seed001-table6, seed003-table3 or seed004-fig5")

@@ -293,13 +293,179 @@ def plot_calibration(df: pd.DataFrame, path: str | os.PathLike[str], bins: int =
                         color=colour, elinewidth=0.8, label=f"{p} (ECE {ece[p]:.3f}, n={int(t['n'].sum())}{note})")
             full = table[table["policy"] == p]
             ax_h.bar(full["bin_lo"] + (i + 0.5) * width, full["n"], width=width, color=colour, label=p)
-    ax.set_xlim(0, 1)
+    ax.set_xlim(-0.02, 1.02)  # a point at confidence 1 stays in view
     ax.set_ylim(-0.02, 1.02)
     ax.set_ylabel("empirical success rate")
     ax.set_title("Reliability diagram")
-    ax.legend(fontsize=8, loc="upper left")
+    fig.legend(*ax.get_legend_handles_labels(), fontsize=8, loc="outside lower center")  # off the points
     ax.grid(alpha=0.3)
     ax_h.set_xlabel("predicted grasp confidence")
     ax_h.set_ylabel("attempts")
     ax_h.grid(axis="y", alpha=0.3)
     return _save(fig, path)
+
+
+#: The latency stack of :func:`plot_latency`: (label, record columns summed, measured where).
+LATENCY_PARTS = (
+    ("perception (capture + predict)", ("capture_s", "predict_s"), "host"),
+    ("candidate selection", ("select_s",), "host"),
+    ("approach", ("approach_s",), "simulated"),
+    ("close", ("close_s",), "simulated"),
+    ("lift", ("lift_s",), "simulated"),
+    ("hold", ("hold_s",), "simulated"),
+    ("place", ("place_s",), "simulated"),
+    ("return home", ("return_s",), "simulated"),
+)
+
+
+def latency_table(df: pd.DataFrame) -> pd.DataFrame:
+    """Mean seconds per :data:`LATENCY_PARTS` part, one row per policy (results-table order),
+    over the policy's attempts with a recorded cycle (as the tables' mean cycle): the parts of a
+    row add up to its ``mean_cycle_s``. Columns: policy, the part labels, mean_cycle_s."""
+    order = list(_ranked(metrics.summarize(df))["policy"])
+    timed = metrics.timed_mask(df) & metrics.attempt_mask(df)
+    rows = []
+    for p in order:
+        t = df[timed & (df["policy"].astype(str) == p)]
+        row = {"policy": p}
+        for label, cols, _ in LATENCY_PARTS:
+            row[label] = float(sum(t[c].astype(float) for c in cols).mean()) if len(t) else math.nan
+        row["mean_cycle_s"] = float(t["cycle_s"].mean()) if len(t) else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows, columns=["policy", *[p[0] for p in LATENCY_PARTS], "mean_cycle_s"])
+
+
+def plot_latency(df: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
+    """PNG of the mean cycle per policy split into its parts (:data:`LATENCY_PARTS`), stacked:
+    (a) the whole cycle in seconds, (b) the host-measured parts alone in milliseconds (too short
+    to see in (a)). Capture, predict and select are measured on the host; the stage durations
+    are simulated time (``motion_s``)."""
+    t = latency_table(df)
+    policies = list(t["policy"])
+    y = np.arange(len(policies))
+    fig = _new_figure(12.0, 2.6 + 0.55 * max(1, len(policies)))
+    ax_a, ax_b = fig.subplots(1, 2, width_ratios=[3, 2])
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab10"]
+    for ax, parts, scale in ((ax_a, LATENCY_PARTS, 1.0),
+                             (ax_b, [p for p in LATENCY_PARTS if p[2] == "host"], 1000.0)):
+        left = np.zeros(len(policies))
+        for label, _, where in parts:
+            i = [p[0] for p in LATENCY_PARTS].index(label)
+            w = np.nan_to_num(scale * t[label].to_numpy(dtype=float))
+            ax.barh(y, w, left=left, color=cmap(i % 10), label=f"{label} ({where})",
+                    hatch="//" if where == "host" else None, edgecolor="white", lw=0.5)
+            left += w
+        for yi, total in zip(y, left):
+            ax.text(total, yi, f" {total:.2f}" if scale == 1.0 else f" {total:.1f}", va="center", fontsize=8)
+        ax.set_yticks(y)
+        ax.set_yticklabels(policies)
+        ax.invert_yaxis()
+        ax.set_xlim(0, max(1e-3, left.max()) * 1.18)
+        ax.grid(axis="x", alpha=0.3)
+    ax_a.set_xlabel("mean cycle home -> home (s)")
+    ax_a.set_title("(a) cycle per stage (host-measured hatched, the stages simulated)")
+    ax_a.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=4)
+    ax_b.set_xlabel("host-measured time (ms)")
+    ax_b.set_title("(b) perception and selection (host)")
+    ax_b.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1)
+    return _save(fig, path)
+
+
+def plot_categories(df: pd.DataFrame, path: str | os.PathLike[str], confidence: float = 0.95) -> Path:
+    """PNG of the success rate per object category (grouped bars, one per policy, in
+    results-table order) with Wilson intervals; n (attempts) under each category name.
+    Records without a category are left out; writes a note when none has one."""
+    pc = metrics.per_category(df, confidence=confidence)
+    pc = pc[(pc["category"].astype(str) != "") & (pc["n"] > 0)]
+    order = [p for p in _ranked(metrics.summarize(df, confidence=confidence))["policy"] if p in set(pc["policy"])]
+    cats = sorted(pc["category"].unique())
+    fig = _new_figure(min(14.0, max(7.0, 3.0 + len(cats) * (0.5 + 0.3 * len(order)))), 4.8)
+    ax = fig.subplots()
+    if not cats:
+        ax.text(0.5, 0.5, "no record names an object category", ha="center", va="center", transform=ax.transAxes)
+        return _save(fig, path)
+    x = np.arange(len(cats))
+    width = 0.8 / max(1, len(order))
+    for i, p in enumerate(order):
+        g = pc[pc["policy"] == p].set_index("category").reindex(cats)
+        rate = 100.0 * g["success_rate"].to_numpy(dtype=float)
+        lo = 100.0 * g["ci_lo"].to_numpy(dtype=float)
+        hi = 100.0 * g["ci_hi"].to_numpy(dtype=float)
+        xi = x - 0.4 + (i + 0.5) * width
+        ax.bar(xi, np.nan_to_num(rate), width=width * 0.95, color=f"C{i % 10}", label=p)
+        ax.errorbar(xi, rate, yerr=np.nan_to_num(np.vstack([rate - lo, hi - rate])), fmt="none", ecolor="black",
+                    capsize=2, lw=0.8)
+    n = pc.groupby("category")["n"].max().reindex(cats)
+    ax.set_xticks(x)
+    ax.set_xticklabels([f"{c}\n(n={int(k)})" for c, k in zip(cats, n)], fontsize=9)
+    ax.set_ylim(0, 110)
+    ax.set_ylabel("success rate (%)")
+    ax.set_title(f"Success per object category ({round(100 * confidence)}% Wilson CI; n: attempts per policy, at most)")
+    ax.legend(fontsize=8, ncol=min(4, max(1, len(order))), loc="upper center", bbox_to_anchor=(0.5, -0.18))
+    ax.grid(axis="y", alpha=0.3)
+    return _save(fig, path)
+
+
+def clutter_points(df: pd.DataFrame, by: str = "suite", confidence: float = 0.95) -> pd.DataFrame:
+    """One row per (policy, ``by`` group): the clutter level, success k/n with Wilson CI.
+
+    The clutter level is the records' ``n_objects`` (the objects in the trial's scene): its
+    mean over the group's attempts as ``level``, and ``level_min``/``level_max`` (a suite
+    draws a range, e.g. 3-5). Harness errors are left out, as in every rate.
+    """
+    metrics._require(df, ["policy", by, "n_objects", "success", "failure"])
+    att = df[metrics.attempt_mask(df)]
+    rows = []
+    for (policy, group), g in att.groupby([att["policy"].astype(str), att[by].astype(str)], sort=True):
+        n, k = len(g), int(g["success"].astype(bool).sum())
+        lo, hi = metrics.wilson_interval(k, n, confidence)
+        lv = g["n_objects"].astype(float)
+        rows.append({"policy": policy, by: group, "level": float(lv.mean()), "level_min": int(lv.min()),
+                     "level_max": int(lv.max()), "n": n, "successes": k, "success_rate": k / n, "ci_lo": lo,
+                     "ci_hi": hi})
+    return pd.DataFrame(rows, columns=["policy", by, "level", "level_min", "level_max", "n", "successes",
+                                       "success_rate", "ci_lo", "ci_hi"])
+
+
+def plot_clutter(df: pd.DataFrame, path: str | os.PathLike[str], by: str = "suite", confidence: float = 0.95) -> Path:
+    """PNG of success rate against clutter level (:func:`clutter_points`): a point per policy
+    and ``by`` group (a run's suite) with its Wilson interval, a policy's points joined in order
+    of level; with a single level it is one column of points. Policies are offset a little
+    sideways so that their intervals do not overlap."""
+    pts = clutter_points(df, by=by, confidence=confidence)
+    order = [p for p in _ranked(metrics.summarize(df, confidence=confidence))["policy"] if p in set(pts["policy"])]
+    fig = _new_figure(7.5, 4.8)
+    ax = fig.subplots()
+    if pts.empty:
+        ax.text(0.5, 0.5, "no attempts", ha="center", va="center", transform=ax.transAxes)
+        return _save(fig, path)
+    levels = sorted(pts["level"].unique())
+    span = (max(levels) - min(levels)) or 1.0
+    step = 0.012 * span * (len(levels) > 1) + 0.04 * (len(levels) == 1)
+    for i, p in enumerate(order):
+        g = pts[pts["policy"] == p].sort_values("level")
+        x = g["level"].to_numpy() + (i - (len(order) - 1) / 2) * step
+        rate = 100.0 * g["success_rate"].to_numpy()
+        yerr = np.vstack([rate - 100.0 * g["ci_lo"].to_numpy(), 100.0 * g["ci_hi"].to_numpy() - rate])
+        ax.errorbar(x, rate, yerr=yerr, marker="o", capsize=3, color=f"C{i % 10}", label=p, lw=1.2)
+    groups = pts.drop_duplicates(by).sort_values("level")
+    ax.set_xticks(levels)
+    ax.set_xticklabels([_level_label(groups[groups["level"] == lv]) for lv in levels], fontsize=8)
+    pad = 0.15 * span if len(levels) > 1 else 0.5
+    ax.set_xlim(min(levels) - pad, max(levels) + pad)
+    ax.set_ylim(-2, 105)
+    ax.set_xlabel("clutter level: objects in the scene (suite)")
+    ax.set_ylabel("success rate (%)")
+    ax.set_title(f"Success against clutter ({round(100 * confidence)}% Wilson CI)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def _level_label(groups: pd.DataFrame) -> str:
+    """Tick text of one clutter level: its object count (a range when drawn) and the suites."""
+    r = groups.iloc[0]
+    count = f"{r['level_min']}" if r["level_min"] == r["level_max"] else f"{r['level_min']}-{r['level_max']}"
+    return count + "\n" + "\n".join(str(s) for s in groups.iloc[:, 1])

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Set up graspbench on a fresh machine: system EGL for offscreen rendering, a venv, the package.
+# Set up graspbench on a fresh machine: system EGL for offscreen rendering, chromium for the
+# report's browser test, a venv, the package.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
@@ -11,6 +12,16 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1' || ! ls /usr/share/glvnd/eg
   SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
   $SUDO apt-get update -qq || true
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq libegl1 libegl-mesa0 libgl1 libgles2 >/dev/null
+fi
+
+# The report's browser test (tests/test_html_report.py) opens the page in headless chromium
+# (about 77 MB); the test is skipped where it is missing.
+if ! command -v chromium >/dev/null 2>&1; then
+  echo "setup: installing chromium (headless browser for the report test)" >&2
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq || true
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null \
+    || echo "setup: could not install chromium; the report's browser test will be skipped" >&2
 fi
 
 if [ ! -x "$VENV/bin/python" ]; then

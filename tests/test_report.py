@@ -230,3 +230,24 @@ def test_cli_table_names_bad_lines_and_unpaired_trials(tmp_path: Path) -> None:
     assert "1 unpaired trial(s)" in proc.stderr
     assert "  t001: no record from fast_net (has: good_net, slow_net)" in proc.stderr
     assert "| good_net |" in proc.stdout
+
+
+# --------------------------------------------------------------------------- the report's figures
+
+
+def test_latency_category_and_clutter_plots(tmp_path: Path) -> None:
+    df = frame().assign(category=["box" if i % 2 else "can" for i in range(150)], n_objects=1,
+                        approach_s=1.5, close_s=0.5, capture_s=0.1, predict_s=0.1, select_s=0.05)
+    w, h = png_size(report.plot_latency(df, tmp_path / "lat.png"))
+    assert w > 2 * h > 300
+    w, h = png_size(report.plot_categories(df, tmp_path / "cat.png"))
+    assert w > h > 300
+    png_size(report.plot_categories(frame(), tmp_path / "no_cat.png"))  # no category: a note, still a PNG
+    pts = report.clutter_points(df)
+    assert list(pts["level"]) == [1.0, 1.0, 1.0] and list(pts["successes"]) == [30, 49, 45]
+    w, h = png_size(report.plot_clutter(df, tmp_path / "clutter.png"))  # one level: one column of points
+    assert w > h > 300
+    lat = report.latency_table(df).set_index("policy")
+    assert list(lat.index) == ORDER
+    assert lat.loc["good_net", "perception (capture + predict)"] == pytest.approx(0.2)
+    assert lat.loc["good_net", "mean_cycle_s"] == pytest.approx(4.0)
