@@ -168,7 +168,9 @@ def mcnemar_table(df: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
             except ValueError as exc:
                 notes.append(f"{a} vs {b}: no test ({exc})")
                 continue
-        notes += [str(w.message) for w in caught if str(w.message) not in notes]
+        for w in caught:
+            if str(w.message) not in notes:
+                notes.append(str(w.message))
         rows.append({"Policy A": a, "Policy B": b, "Paired trials": str(r["n"]),
                      "A (%)": f"{100 * r['rate_a']:.1f}", "B (%)": f"{100 * r['rate_b']:.1f}",
                      "Only A succeeded": str(r["b10"]), "Only B succeeded": str(r["b01"]),
@@ -249,9 +251,11 @@ class GalleryItem:
         return not self.error and not self.differences
 
 
-def render_gallery_item(run: Run, row: dict, out: Path, folder: str) -> GalleryItem:
+def render_gallery_item(run: Run, row: dict, out: Path, folder: str, cache: dict | None = None) -> GalleryItem:
     """Re-run one recorded attempt from its seed, write its keyframes into ``out/folder`` and
-    compare the re-run's record with the recorded one."""
+    compare the re-run's record with the recorded one. ``cache`` keeps re-runs by (run folder,
+    suite, policy, seed, index), the last one only, so two attempts of one clutter round given one
+    after the other are simulated once."""
     from graspbench.runner import parse_trial_id
     from graspbench.trial_pictures import outcome_differences, rerun_trial, write_keyframes
 
@@ -265,8 +269,14 @@ def render_gallery_item(run: Run, row: dict, out: Path, folder: str) -> GalleryI
         item.error = f"the manifest does not say how to run policy {row['policy']!r}"
         return item
     _, base_seed, index = parsed
+    suite = _suite_ref(run, str(row["suite"]))
+    key = (str(run.path), suite, spec, base_seed, index)
+    cache = {} if cache is None else cache
     try:
-        pictures = rerun_trial(_suite_ref(run, str(row["suite"])), spec, base_seed, index)
+        if key not in cache:
+            cache.clear()  # one re-run kept: its frames are large
+            cache[key] = rerun_trial(suite, spec, base_seed, index)
+        pictures = cache[key]
     except GraspbenchError as exc:
         item.error = f"could not re-run: {exc}"
         return item
@@ -453,7 +463,7 @@ def _run_section(run: Run, i: int, out: Path, figures: list[Path]) -> list[Block
     figures.append(report.plot_categories(df, out / sub / "categories.png"))
     blocks.append(Figure(f"{sub}/categories.png", "Success rate per object category (the category of the object "
                          "lifted, or of the one nearest the grasp on a failure) with 95% Wilson intervals.",
-                         "success per category"))
+                         "success per category", narrow=len(set(df["category"].astype(str)) - {""}) <= 4))
     blocks.append(Table(_frame(report.category_table(df, fmt="csv")), caption="Success per category: rate (k/n)."))
     return blocks
 
@@ -461,12 +471,17 @@ def _run_section(run: Run, i: int, out: Path, figures: list[Path]) -> list[Block
 def _render_gallery(picks: list[tuple[int, Run, dict]], out: Path, progress: bool) -> list[GalleryItem]:
     from tqdm import tqdm
 
-    items = []
+    first: dict[tuple, int] = {}
+    for k, (i, _, row) in enumerate(picks):  # a round's attempts next to each other (one re-run)
+        first.setdefault((i, str(row["policy"]), str(row["trial_id"])), k)
+    picks = sorted(picks, key=lambda p: first[(p[0], str(p[2]["policy"]), str(p[2]["trial_id"]))])
+    items: list[GalleryItem] = []
+    cache: dict = {}
     with tqdm(total=len(picks), desc="report gallery", unit="trial", disable=not progress or not picks,
               dynamic_ncols=True) as bar:
         for i, run, row in picks:
             folder = f"run-{i}/gallery/{_slug(str(row['policy']))}-{_slug(str(row['trial_id']))}-a{int(row['attempt'])}"
-            items.append(render_gallery_item(run, row, out, folder))
+            items.append(render_gallery_item(run, row, out, folder, cache))
             bar.update(1)
     return items
 
@@ -493,7 +508,8 @@ def _gallery_blocks(items: list[GalleryItem], runs: list[Run], per_policy: int) 
                 why = "no failed attempt" if n == k else f"{int(n - k)} failed attempt(s), none of which executed a grasp"
                 blocks.append(Para(f"{run.label}: {p}: {why}; nothing to show."))
     for it in items:
-        blocks.append(Heading(3, f"{it.run}: {it.row['policy']}, {it.row['trial_id']}"))
+        attempt = f", attempt {int(it.row['attempt'])}" if str(it.row.get("mode")) == "clutter" else ""
+        blocks.append(Heading(3, f"{it.run}: {it.row['policy']}, {it.row['trial_id']}{attempt}"))
         status = _gallery_status(it)
         blocks.append(Para(status, note=not it.reproduced))
         if it.observation:

@@ -373,6 +373,12 @@ def plot_latency(df: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
     return _save(fig, path)
 
 
+def _policy_colours(policies: Sequence[str]) -> dict[str, str]:
+    """A policy's colour in every per-policy plot: its place in name order, as
+    :func:`plot_calibration` colours them."""
+    return {p: f"C{i % 10}" for i, p in enumerate(sorted(policies))}
+
+
 def plot_categories(df: pd.DataFrame, path: str | os.PathLike[str], confidence: float = 0.95) -> Path:
     """PNG of the success rate per object category (grouped bars, one per policy, in
     results-table order) with Wilson intervals; n (attempts) under each category name.
@@ -388,13 +394,14 @@ def plot_categories(df: pd.DataFrame, path: str | os.PathLike[str], confidence: 
         return _save(fig, path)
     x = np.arange(len(cats))
     width = 0.8 / max(1, len(order))
+    colour = _policy_colours(order)
     for i, p in enumerate(order):
         g = pc[pc["policy"] == p].set_index("category").reindex(cats)
         rate = 100.0 * g["success_rate"].to_numpy(dtype=float)
         lo = 100.0 * g["ci_lo"].to_numpy(dtype=float)
         hi = 100.0 * g["ci_hi"].to_numpy(dtype=float)
         xi = x - 0.4 + (i + 0.5) * width
-        ax.bar(xi, np.nan_to_num(rate), width=width * 0.95, color=f"C{i % 10}", label=p)
+        ax.bar(xi, np.nan_to_num(rate), width=width * 0.95, color=colour[p], label=p)
         ax.errorbar(xi, rate, yerr=np.nan_to_num(np.vstack([rate - lo, hi - rate])), fmt="none", ecolor="black",
                     capsize=2, lw=0.8)
     n = pc.groupby("category")["n"].max().reindex(cats)
@@ -444,12 +451,13 @@ def plot_clutter(df: pd.DataFrame, path: str | os.PathLike[str], by: str = "suit
     levels = sorted(pts["level"].unique())
     span = (max(levels) - min(levels)) or 1.0
     step = 0.012 * span * (len(levels) > 1) + 0.04 * (len(levels) == 1)
+    colour = _policy_colours(order)
     for i, p in enumerate(order):
         g = pts[pts["policy"] == p].sort_values("level")
         x = g["level"].to_numpy() + (i - (len(order) - 1) / 2) * step
         rate = 100.0 * g["success_rate"].to_numpy()
         yerr = np.vstack([rate - 100.0 * g["ci_lo"].to_numpy(), 100.0 * g["ci_hi"].to_numpy() - rate])
-        ax.errorbar(x, rate, yerr=yerr, marker="o", capsize=3, color=f"C{i % 10}", label=p, lw=1.2)
+        ax.errorbar(x, rate, yerr=yerr, marker="o", capsize=3, color=colour[p], label=p, lw=1.2)
     groups = pts.drop_duplicates(by).sort_values("level")
     ax.set_xticks(levels)
     ax.set_xticklabels([_level_label(groups[groups["level"] == lv]) for lv in levels], fontsize=8)

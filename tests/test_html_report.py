@@ -95,6 +95,19 @@ def test_worst_failures_are_the_most_confident_executed_failures():
     assert html_report.worst_failures(df, 0).empty
 
 
+def test_the_keyframes_of_a_clutter_round_s_attempts():
+    from graspbench.trial_pictures import TrialPictures
+
+    recs = [TrialRecord(trial_id="t", policy="p", suite="s", arm="ur5", seed=0, mode="clutter", attempt=k,
+                        failure=f, grasp_x=x) for k, (f, x) in enumerate([("missed", 0.5), ("unreachable", float("nan")),
+                                                                          ("slipped", 0.4)])]
+    pics = TrialPictures(recs, attempts=[{"approach": np.zeros((2, 2, 3))}, {"approach": np.ones((2, 2, 3))}])
+    assert pics.frames_of(0)["approach"].max() == 0  # the first executed attempt
+    assert pics.frames_of(1) == {}  # executed nothing
+    assert pics.frames_of(2)["approach"].max() == 1  # the second executed attempt
+    assert pics.record(2) is recs[2] and pics.record(3) is None
+
+
 def test_report_of_two_clutter_levels(two_levels, tmp_path):
     res = html_report.build_report(two_levels, tmp_path / "rep", gallery=0, progress=False)
     page, md = res.index.read_text(), res.markdown.read_text()
