@@ -26,6 +26,7 @@ demo: setup
 	$(GB) table runs/demo --by-category --format md --out results/$(DEMO_SUITE)-categories.md
 	$(GB) compare runs/demo oracle centroid-pca | tee results/$(DEMO_SUITE)-mcnemar.txt
 	cp runs/demo/manifest.json results/$(DEMO_SUITE)-manifest.json
+	$(GB) report runs/demo --out results/report --no-progress
 
 test: setup
 	$(PY) -m pytest -q

@@ -86,22 +86,26 @@ def test_a_timed_out_worker_takes_the_processes_its_policy_started_along(tmp_pat
               trial_timeout_s=3)
     assert list(load(out)["failure"]) == ["timeout"]
     pid = int(pid_file.read_text())
+    assert _gone_soon(pid), f"the policy's child process {pid} outlived its killed worker"
+
+
+def _gone_soon(pid: int, within_s: float = 5.0) -> bool:
+    """Whether process ``pid`` ends (or is a zombie nobody reaps yet) within ``within_s`` seconds."""
     import os
 
-    deadline = time.time() + 5
+    deadline = time.time() + within_s
     while time.time() < deadline:
         try:
             os.kill(pid, 0)  # still there?
         except ProcessLookupError:
-            break
+            return True
         try:  # reaped by nobody: a zombie of init counts as gone
             if open(f"/proc/{pid}/stat").read().split()[2] == "Z":
-                break
+                return True
         except FileNotFoundError:
-            break
+            return True
         time.sleep(0.1)
-    else:
-        pytest.fail(f"the policy's child process {pid} outlived its killed worker")
+    return False
 
 
 def test_policy_code_runs_under_the_policy_flag_constructor_included(tmp_path, monkeypatch):

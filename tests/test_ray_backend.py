@@ -102,6 +102,20 @@ def test_a_hung_trial_times_out_and_the_run_goes_on(tmp_path, ray_instance):
     assert not df[df["seed"] != hung]["failure"].isin(["timeout", "error"]).any()
 
 
+def test_a_timed_out_actor_takes_the_processes_its_policy_started_along(tmp_path, ray_instance):
+    """Ray (2.60) itself ends a killed actor's child processes; this holds it to that."""
+    from tests.test_backends import _gone_soon
+
+    pid_file = tmp_path / "child.pid"
+    action = (f"import subprocess; p = subprocess.Popen(['sleep', '1000']); "
+              f"open({str(pid_file)!r}, 'w').write(str(p.pid)); time.sleep(1e6)")
+    spec, _ = policy_file(tmp_path, "Spawner", action, 0, 0)
+    out = run("seed000-single", [spec], 1, seed=0, workers=1, out=tmp_path / "run", progress=False,
+              trial_timeout_s=20, backend="ray")
+    assert list(load(out)["failure"]) == ["timeout"]
+    assert _gone_soon(int(pid_file.read_text())), "the policy's child process outlived its killed Ray actor"
+
+
 def test_a_trial_that_kills_its_worker_is_rerun_once_then_recorded_and_resume_completes(tmp_path, ray_instance):
     spec, dead_seed = policy_file(tmp_path, "Killer", "os._exit(3)", 0, 1)
     out = run("seed000-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False, backend="ray")
