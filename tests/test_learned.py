@@ -76,25 +76,29 @@ def test_options_and_their_errors(overfit, tmp_path):
         load_policy(f"ggcnn2:weights={tmp_path / 'none.pt'}")
 
 
-@pytest.mark.parametrize("policy,net", [("ggcnn", "ggcnn"), ("ggcnn2", "ggcnn2"), ("grconvnet", "grconvnet16")])
+@pytest.mark.parametrize("policy,net", [("ggcnn", "ggcnn"), ("ggcnn2", "ggcnn2"), ("grconvnet", "grconvnet16"),
+                                        ("grasp-dsc", "grasp-dsc")])
 def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     p = load_policy(policy)
     assert isinstance(p, GraspNetPolicy) and p.weights_path.parent == TRAINED_DIR
     w = load_weights(p.weights_path)
-    # GG-CNN2 ships the last epoch of a fine-tune (with clutter data) of its best single-object epoch
-    assert w["net"] == net and w["pick"] == ("last" if policy == "ggcnn2" else "best") and w["val"]["images"] > 0
+    # GG-CNN2 and Grasp-DSC ship the last epoch of a fine-tune (with clutter data) of their best
+    # single-object epoch
+    fine_tuned = policy in ("ggcnn2", "grasp-dsc")
+    assert w["net"] == net and w["pick"] == ("last" if fine_tuned else "best") and w["val"]["images"] > 0
     init = w["trained"]["config"].get("init")
-    assert (init is not None and init["net"] == net) if policy == "ggcnn2" else init is None
+    assert (init is not None and init["net"] == net) if fine_tuned else init is None
     assert sum(v.numel() for v in w["state_dict"].values() if v.is_floating_point()) >= net_info(net).parameters
     t = w["trained"]
     assert t["dataset"]["name"].startswith("seed000-single") and len(t["dataset"]["hash"]) == 64
     assert t["epochs"] >= w["epoch"] >= 1 and t["git"]["commit"]
-    assert p.size == net_info(net).input_size and p.inputs == ({"rgb", "depth"} if net.startswith("grconv") else {"depth"})
+    assert p.size == net_info(net).input_size
+    assert p.inputs == ({"rgb", "depth"} if net_info(net).channels == "rgbd" else {"depth"})
 
 
 def test_shipped_weights_are_small():
     files = sorted(TRAINED_DIR.glob("*.pt"))
-    assert [f.name for f in files] == ["ggcnn.pt", "ggcnn2.pt", "grconvnet16.pt"]
+    assert [f.name for f in files] == ["ggcnn.pt", "ggcnn2.pt", "grasp-dsc.pt", "grconvnet16.pt"]
     assert sum(f.stat().st_size for f in files) < 15e6
 
 
@@ -123,7 +127,7 @@ def test_evaluate_offline_takes_a_learned_policy(overfit, tmp_path, capsys):
 def test_graspbench_policies_lists_the_nets(capsys):
     assert main(["policies"]) == 0
     out = capsys.readouterr().out
-    for name in ("ggcnn ", "ggcnn2 ", "grconvnet "):
+    for name in ("ggcnn ", "ggcnn2 ", "grconvnet ", "grasp-dsc "):
         line = next(ln for ln in out.splitlines() if ln.startswith(name))
         assert "weights, device, num_grasps" in line
 
