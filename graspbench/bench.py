@@ -260,7 +260,8 @@ def bench_nets(repeats: int) -> None:
 
 
 # per-image times the authors report on a GPU, for scale (not comparable hardware)
-PUBLISHED_GPU_MS = {"ggcnn": "19 ms (Morrison et al. 2018)", "grconvnet": "20 ms (Kumra et al. 2020, via seed 001)"}
+PUBLISHED_GPU_MS = {"ggcnn": "19 ms (Morrison et al. 2018)", "grconvnet": "20 ms (Kumra et al. 2020, via seed 001)",
+                    "dcsfc-grasp": "22 ms (seed 001, Table 1)"}
 
 
 def bench_learned_policies(repeats: int) -> None:

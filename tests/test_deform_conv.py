@@ -144,3 +144,19 @@ def test_bad_inputs_are_one_clear_line():
         assert "\n" not in str(e.value)
     with pytest.raises(NetInputError, match="smaller than the kernel"):
         ModulatedDeformConv2d(3, 4, 3)(torch.zeros(1, 3, 2, 2), offset, mask)
+
+
+def test_bfloat16_samples_at_float32_positions():
+    """Pixel positions do not fit bfloat16's 8-bit mantissa: the sampling runs in float32."""
+    torch.manual_seed(0)
+    dcn = ModulatedDeformConv2d(2, 2, 1, bias=False)
+    with torch.no_grad():
+        dcn.weight.copy_(torch.eye(2)[:, :, None, None])
+    x = torch.randn(1, 2, 4, 300)
+    off = torch.zeros(1, 2, 4, 300)
+    off[:, 1] = 0.25
+    with torch.no_grad():
+        ref = dcn(x, off)
+        out = dcn.to(torch.bfloat16)(x.bfloat16(), off.bfloat16())
+    assert out.dtype == torch.bfloat16
+    assert torch.allclose(out.float(), ref, atol=0.05)

@@ -339,7 +339,8 @@ def _threads():
 
 
 EXPECTED = {"ggcnn": (62_420, "depth", 1, 300), "ggcnn2": (66_676, "depth", 1, 300),
-            "grconvnet": (1_900_900, "rgbd", 4, 224), "grconvnet16": (479_156, "rgbd", 4, 224)}
+            "grconvnet": (1_900_900, "rgbd", 4, 224), "grconvnet16": (479_156, "rgbd", 4, 224),
+            "dcsfc-grasp": (3_033_750, "rgbd", 4, 224)}
 
 
 @needs_torch
@@ -369,6 +370,8 @@ LAYER_SIZES = {  # output side of each layer at the design input size (the refer
                ("features.14", 150), ("features.15", 150), ("features.17", 300), ("features.18", 300)],
     "grconvnet16": [("conv1", 224), ("conv2", 112), ("conv3", 56), ("res.4", 56), ("conv4", 113), ("conv5", 225),
                     ("conv6", 225)],
+    "dcsfc-grasp": [("dcn1", 224), ("down1", 112), ("dcn2", 112), ("down2", 56), ("sfc", 56), ("res.4", 56),
+                    ("up1", 112), ("up2", 224), ("final", 224)],
 }
 
 

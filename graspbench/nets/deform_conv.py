@@ -80,6 +80,8 @@ class ModulatedDeformConv2d(nn.Module):
             raise NetInputError(f"deformable convolution: mask must be {(b, k, ho, wo)}, got {tuple(mask.shape)}")
         (kh, kw), (sh, sw), (ph, pw), (dh, dw) = self.kernel_size, self.stride, self.padding, self.dilation
         dev, dt = x.device, x.dtype
+        if dt in (torch.float16, torch.bfloat16):  # positions need more than 8 bits of mantissa: sample in float32
+            return self.sample(x.float(), offset.float(), None if mask is None else mask.float()).to(dt)
         # regular sampling positions of each tap and output pixel in grid_sample's [-1, 1]: pixel
         # centre i sits at (2 i + 1) / n - 1 (align_corners=False); K x Ho x Wo x 2, (x, y) last
         rows = (torch.arange(ho, device=dev, dtype=dt) * sh - ph)[None, :] \

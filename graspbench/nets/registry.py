@@ -7,6 +7,7 @@ from typing import Any
 
 from graspbench.errors import GraspbenchError
 from graspbench.nets.base import GraspNet
+from graspbench.nets.dcsfc import DCSFCGrasp
 from graspbench.nets.ggcnn import GGCNN
 from graspbench.nets.ggcnn2 import GGCNN2
 from graspbench.nets.grconvnet import GRConvNet
@@ -42,6 +43,8 @@ _NETS = {n.name: n for n in (
             {"channel_size": 32}, paper_parameters=1_900_900),
     NetInfo("grconvnet16", GRConvNet, 479_156, "rgbd", 224, "GR-ConvNet, 16 channels (Kumra et al. 2020)",
             {"channel_size": 16}, paper_parameters=479_156),
+    NetInfo("dcsfc-grasp", DCSFCGrasp, 3_033_750, "rgbd", 224,
+            "DCSFC-Grasp, deformable conv + spatial feature centre + CARAFE (seed 001, 2023)", {"channel_size": 32}),
 )}
 
 
