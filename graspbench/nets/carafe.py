@@ -59,9 +59,8 @@ def reassemble(x: torch.Tensor, kernels: torch.Tensor, scale: int) -> torch.Tens
     # nearest-upsampled, zero-padded input: tap (a, b) of output pixel (i, j) is xu[i + s a, j + s b]
     xu = F.interpolate(F.pad(x, (r, r, r, r)), scale_factor=scale, mode="nearest")
     sh, sw = scale * h, scale * w
-    out = None
-    for t in range(kk):
+    out = xu[:, :, :sh, :sw] * kernels[:, :1]
+    for t in range(1, kk):
         a, bb = divmod(t, k)
-        term = xu[:, :, scale * a:scale * a + sh, scale * bb:scale * bb + sw] * kernels[:, t:t + 1]
-        out = term if out is None else out.add_(term)
+        out.addcmul_(xu[:, :, scale * a:scale * a + sh, scale * bb:scale * bb + sw], kernels[:, t:t + 1])
     return out
