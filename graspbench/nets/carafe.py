@@ -21,7 +21,7 @@ from graspbench.nets.base import NetInputError
 
 class CARAFE(nn.Module):
     """B x C x H x W -> B x C x (sigma H) x (sigma W). Defaults: k_up 5, k_enc 3, C_m 64, sigma 2.
-    Encoder weights start as N(0, 0.001^2) (near-uniform kernels), as the CARAFE paper's."""
+    Encoder weights start as N(0, 0.001^2) (near-uniform kernels), the CARAFE authors' initialisation."""
 
     def __init__(self, channels: int, scale: int = 2, up_kernel: int = 5, encoder_kernel: int = 3,
                  compressed_channels: int = 64):

@@ -29,7 +29,7 @@ Choices where the paper is silent (one line each; the SFC's own are in graspbenc
 - each CARAFE (k_up 5, k_enc 3, C_m 64, x2) follows a 3x3 conv that halves the channels (cheaper than after it).
 - a final 3x3 conv + BN + ReLU at full size, then dropout 0.1 and 1x1 heads (GR-ConvNet's dropout).
 - initialisation: Xavier-uniform convolutions and DCN weights (as GR-ConvNet here); the offset/mask
-  projections start at zero (offsets 0, masks 0.5); CARAFE encoders N(0, 0.001^2), as the CARAFE paper's.
+  projections start at zero (offsets 0, masks 0.5); CARAFE encoders N(0, 0.001^2), the CARAFE authors'.
 Sides must be multiples of 4 px.
 """
 
