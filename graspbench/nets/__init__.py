@@ -1,4 +1,6 @@
-"""Learned grasp-map networks (GG-CNN, GG-CNN2, GR-ConvNet, DCSFC-Grasp): needs torch (``pip install 'graspbench[learned]'``).
+"""Learned grasp-map networks (GG-CNN, GG-CNN2, GR-ConvNet, DCSFC-Grasp).
+
+Needs torch (``pip install 'graspbench[learned]'``).
 
 One module per network, each a :class:`GraspNet` with a declared :class:`InputSpec`; the
 registry (:func:`available_nets`, :func:`net_info`, :func:`build_net`) names them. The torch-free
