@@ -7,6 +7,7 @@ from typing import Any
 
 from graspbench.errors import GraspbenchError
 from graspbench.nets.base import GraspNet
+from graspbench.nets.dcsfc import DCSFCGrasp
 from graspbench.nets.ggcnn import GGCNN
 from graspbench.nets.ggcnn2 import GGCNN2
 from graspbench.nets.grasp_dsc import GraspDSC
@@ -44,7 +45,9 @@ _NETS = {n.name: n for n in (
     NetInfo("grconvnet16", GRConvNet, 479_156, "rgbd", 224, "GR-ConvNet, 16 channels (Kumra et al. 2020)",
             {"channel_size": 16}, paper_parameters=479_156),
     NetInfo("grasp-dsc", GraspDSC, 36_388, "rgbd", 300,
-            "Grasp-DSC (Duan et al. 2025)"),
+            "Grasp-DSC (seed 000, Duan et al. 2025)"),
+    NetInfo("dcsfc-grasp", DCSFCGrasp, 3_033_750, "rgbd", 224,
+            "DCSFC-Grasp (seed 001, 2023)", {"channel_size": 32}),
 )}
 
 
