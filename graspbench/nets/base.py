@@ -69,12 +69,13 @@ def xavier_init(module: nn.Module) -> None:
 
 @torch.no_grad()
 def fold_batchnorm(conv: nn.Conv2d | nn.ConvTranspose2d, bn: nn.BatchNorm2d) -> nn.Conv2d | nn.ConvTranspose2d:
-    """A copy of ``conv`` (groups 1) with the eval-mode ``bn`` after it folded into its weight and bias."""
-    if conv.groups != 1:
-        raise ValueError("only groups=1 convolutions are folded")
+    """A copy of ``conv`` (groups 1; any groups for a Conv2d, depthwise included) with the
+    eval-mode ``bn`` after it folded into its weight and bias."""
+    if conv.groups != 1 and isinstance(conv, nn.ConvTranspose2d):
+        raise ValueError("only groups=1 transposed convolutions are folded")
     scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
     fused = type(conv)(conv.in_channels, conv.out_channels, conv.kernel_size, stride=conv.stride,
-                       padding=conv.padding, dilation=conv.dilation, bias=True,
+                       padding=conv.padding, dilation=conv.dilation, groups=conv.groups, bias=True,
                        **({"output_padding": conv.output_padding} if isinstance(conv, nn.ConvTranspose2d) else {}))
     shape = (1, -1, 1, 1) if isinstance(conv, nn.ConvTranspose2d) else (-1, 1, 1, 1)
     fused.weight.copy_(conv.weight * scale.reshape(shape))
@@ -195,14 +196,15 @@ class GraspNet(nn.Module):
         return self
 
     def _heads(self, x: torch.Tensor, dropout: float = 0.0):
-        """The four linear heads (pos, cos, sin, width); without dropout they run as one
-        convolution of the stacked head weights (the same result, one pass over x)."""
+        """The four linear heads (pos, cos, sin, width; convolutions of one kernel size and padding,
+        all with or all without bias); without dropout they run as one convolution of the
+        stacked head weights (the same result, one pass over x)."""
         heads = (self.pos_output, self.cos_output, self.sin_output, self.width_output)
         if self.training and dropout > 0:  # a dropout mask of its own for each head
             return tuple(h(F.dropout(x, dropout, True)) for h in heads)
         w = torch.cat([h.weight for h in heads])
-        b = torch.cat([h.bias for h in heads])
-        return tuple(F.conv2d(x, w, b).split(1, dim=1))
+        b = None if heads[0].bias is None else torch.cat([h.bias for h in heads])
+        return tuple(F.conv2d(x, w, b, padding=heads[0].padding).split(1, dim=1))
 
     @torch.inference_mode()
     def predict_maps(self, x: np.ndarray | torch.Tensor) -> np.ndarray:
