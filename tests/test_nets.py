@@ -339,7 +339,9 @@ def _threads():
 
 
 EXPECTED = {"ggcnn": (62_420, "depth", 1, 300), "ggcnn2": (66_676, "depth", 1, 300),
-            "grconvnet": (1_900_900, "rgbd", 4, 224), "grconvnet16": (479_156, "rgbd", 4, 224)}
+            "grconvnet": (1_900_900, "rgbd", 4, 224), "grconvnet16": (479_156, "rgbd", 4, 224),
+            "se-resunet": (16_318_308, "rgbd", 4, 224), "tf-grasp": (6_812_108, "rgbd", 4, 224),
+            "sgnet": (1_118_144, "rgbd", 4, 224)}
 
 
 @needs_torch

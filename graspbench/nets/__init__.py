@@ -1,4 +1,5 @@
-"""Learned grasp-map networks (GG-CNN, GG-CNN2, GR-ConvNet): needs torch (``pip install 'graspbench[learned]'``).
+"""Learned grasp-map networks (GG-CNN, GG-CNN2, GR-ConvNet, SE-ResUNet, TF-Grasp, SGNet): needs torch
+(``pip install 'graspbench[learned]'``).
 
 One module per network, each a :class:`GraspNet` with a declared :class:`InputSpec`; the
 registry (:func:`available_nets`, :func:`net_info`, :func:`build_net`) names them. The torch-free
@@ -21,8 +22,12 @@ from graspbench.nets.base import GraspNet, InputSpec, NetInputError, fold_batchn
 from graspbench.nets.ggcnn import GGCNN  # noqa: E402
 from graspbench.nets.ggcnn2 import GGCNN2  # noqa: E402
 from graspbench.nets.grconvnet import GRConvNet  # noqa: E402
+from graspbench.nets.se_resunet import SEResUNet  # noqa: E402
+from graspbench.nets.sgnet import SGNet  # noqa: E402
+from graspbench.nets.tf_grasp import TFGrasp  # noqa: E402
 from graspbench.nets.registry import NetInfo, UnknownNet, available_nets, build_net, net_info, nets_table  # noqa: E402
 from graspbench.nets.timing import time_inference  # noqa: E402
 
-__all__ = ["GGCNN", "GGCNN2", "GRConvNet", "GraspNet", "InputSpec", "NetInfo", "NetInputError", "UnknownNet",
-           "available_nets", "build_net", "fold_batchnorm", "grasp_loss", "net_info", "nets_table", "time_inference"]
+__all__ = ["GGCNN", "GGCNN2", "GRConvNet", "GraspNet", "InputSpec", "NetInfo", "NetInputError", "SEResUNet", "SGNet",
+           "TFGrasp", "UnknownNet", "available_nets", "build_net", "fold_batchnorm", "grasp_loss", "net_info",
+           "nets_table", "time_inference"]

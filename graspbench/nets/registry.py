@@ -10,6 +10,9 @@ from graspbench.nets.base import GraspNet
 from graspbench.nets.ggcnn import GGCNN
 from graspbench.nets.ggcnn2 import GGCNN2
 from graspbench.nets.grconvnet import GRConvNet
+from graspbench.nets.se_resunet import SEResUNet
+from graspbench.nets.sgnet import SGNet
+from graspbench.nets.tf_grasp import TFGrasp
 
 
 class UnknownNet(GraspbenchError, KeyError):
@@ -42,6 +45,12 @@ _NETS = {n.name: n for n in (
             {"channel_size": 32}, paper_parameters=1_900_900),
     NetInfo("grconvnet16", GRConvNet, 479_156, "rgbd", 224, "GR-ConvNet, 16 channels (Kumra et al. 2020)",
             {"channel_size": 16}, paper_parameters=479_156),
+    NetInfo("se-resunet", SEResUNet, 16_318_308, "rgbd", 224, "SE-ResUNet, 32 channels (Yu et al. 2022)",
+            {"channel_size": 32}, paper_parameters=16_400_000),  # about 16.4 M, counted from the released code
+    NetInfo("tf-grasp", TFGrasp, 6_812_108, "rgbd", 224, "TF-Grasp, Swin-UNet C 48 (Wang et al. 2022)",
+            paper_parameters=6_810_000),  # about 6.81 M, counted from the released configuration
+    NetInfo("sgnet", SGNet, 1_118_144, "rgbd", 224, "SGNet, context + spatial paths (seed 002)",
+            paper_parameters=1_072_180),  # the seed's Table 3
 )}
 
 
