@@ -238,9 +238,10 @@ def bench_labels(scenes: int, per_object: int, replay: int) -> None:
                   f"({p['fraction']:.1%})")
 
 
-def bench_nets(repeats: int) -> None:
+def bench_nets(repeats: int, size: int | None = None, warmup: int = 3) -> None:
     """CPU inference time of each network at batch 1 (random weights: the time does not depend on
-    them), then the learned policies' whole predict with the shipped weights."""
+    them), at its design size or ``size`` px square (a multiple every network takes), then the
+    learned policies' whole predict with the shipped weights."""
     try:
         from graspbench.nets import available_nets, net_info, time_inference
     except ImportError as exc:  # torch missing: the section says so instead of failing
@@ -251,16 +252,19 @@ def bench_nets(repeats: int) -> None:
     print("|---|---|---|---|---|---|")
     for name in available_nets():
         info = net_info(name)
-        plain = time_inference(name, repeats)
-        fast = time_inference(name, repeats, channels_last=True, fuse_bn=True, subpixel=True)
-        bf16 = time_inference(name, repeats, channels_last=True, fuse_bn=True, subpixel=True, bfloat16=True)
-        print(f"| {name} | {info.channels} {info.input_size}x{info.input_size} | {plain:.1f} | {fast:.1f} | {bf16:.1f} "
-              f"| {PUBLISHED_GPU_MS.get(name, '-')} |")
+        s = size or info.input_size
+        kw = {"size": s, "warmup": warmup}
+        plain = time_inference(name, repeats, **kw)
+        fast = time_inference(name, repeats, channels_last=True, fuse_bn=True, subpixel=True, **kw)
+        bf16 = time_inference(name, repeats, channels_last=True, fuse_bn=True, subpixel=True, bfloat16=True, **kw)
+        print(f"| {name} | {info.channels} {s}x{s} | {plain:.1f} | {fast:.1f} | {bf16:.1f} "
+              f"| {PUBLISHED_GPU_MS.get(name, '-') if s == info.input_size else '-'} |")
     bench_learned_policies(repeats)
 
 
 # per-image times the authors report on a GPU, for scale (not comparable hardware)
-PUBLISHED_GPU_MS = {"ggcnn": "19 ms (Morrison et al. 2018)", "grconvnet": "20 ms (Kumra et al. 2020, via seed 001)"}
+PUBLISHED_GPU_MS = {"ggcnn": "19 ms (Morrison et al. 2018)", "grconvnet": "20 ms (Kumra et al. 2020, via seed 001)",
+                    "tf-grasp": "41.6 ms, RTX 3090 (via seed 002)", "sgnet": "12.5 ms, RTX 3070 (seed 002)"}
 
 
 def bench_learned_policies(repeats: int) -> None:
@@ -332,7 +336,8 @@ def main(argv: list[str] | None = None) -> int:
         # smoke: 20k triangles simplified to 1000 for CoACD; quick and full: 1.3M triangles
         bench_meshes(*pick((5, 1000), (8, None), (8, None)))
     if a.only in (None, "nets"):
-        bench_nets(pick(2, 10, 30))
+        # smoke: 96 x 96 px (a multiple of every network's), one warm-up pass
+        bench_nets(pick(2, 10, 30), *pick((96, 1), (None, 3), (None, 3)))
     return 0
 
 
