@@ -38,8 +38,8 @@ def test_layer_shapes_at_224_and_at_a_smaller_size():
 def test_parameter_count_and_the_shared_se_modules():
     """The decoder reuses the encoder's seres3 and seres2 (as the released code): 6 SE bottleneck
     calls, 4 modules, each parameter counted once. 16,318,308 built against the reference's about
-    16.4 M: 81,692 (0.50%) fewer, within the 1% the rounded figure and the unstated details (biases
-    of the double convolutions, 2,976 parameters if present) allow."""
+    16.4 M: 81,692 (0.50%) fewer; a figure rounded to 16.4 M leaves at least 32 K unexplained by the
+    reference's table (see the module docstring), hence a 1% tolerance."""
     net = SEResUNet()
     n = net.parameter_count()
     assert n == net_info("se-resunet").parameters == 16_318_308

@@ -20,7 +20,11 @@ conv 1x1-BN, squeeze-excitation (global average pool -> linear C/16 no bias -> R
 no bias -> sigmoid -> channel scale), identity add, ReLU. Double conv: (conv 3x3 p1 no bias + BN
 + ReLU) x 2 (bias-free: the reference does not say, a batch norm follows each). Weights Xavier-uniform
 (every Conv2d); linear layers and batch norms as PyTorch's default. Loss: four smooth-L1 terms.
-Parameters: 16,441,796 with c = 32 (the reference: about 16.4 M counted from the released code).
+Parameters: 16,318,308 with c = 32, RGB-D (16,310,532 depth only): 81,692 (0.5%) under the
+reference's "about 16.4 M" counted from the released code. A figure rounded to 16.4 M means at
+least 16.35 M, so some 32 K are not accounted for by the reference's table (biases in the double
+convolutions would add only 2,976). The decoder's middle widths (half the input's) are not in the
+table either: they follow from the count (middle width = output width would give 12,400,548).
 Sides must be multiples of 16 px (the stem halves twice, the two max-pools twice more).
 """
 

@@ -6,6 +6,7 @@ a multiple of ws is zero-padded to one, and padded tokens are masked out of ever
 attention. A shifted block rolls the map by -shift along each side longer than ws (no shift
 along a side of at most ws tokens: one window covers it) and masks pairs of tokens that the roll
 brought together from opposite edges, so attention never crosses a window of the shifted grid.
+Masked pairs get -inf before the softmax (Swin adds -100): their attention weight is exactly 0.
 """
 
 from __future__ import annotations
