@@ -38,12 +38,13 @@ from graspbench.nets.base import GraspNet, InputSpec, xavier_init
 
 
 class SqueezeExcitation(nn.Module):
-    """Channel gate of a B x C x H x W map: x * sigmoid(W2 relu(W1 mean_hw(x))), W1 C -> C / r, no biases."""
+    """Channel gate of a B x C x H x W map: x * sigmoid(W2 relu(W1 mean_hw(x))), W1 C -> C / r
+    (no biases as SE-ResUNet's code, or with them as SENet's)."""
 
-    def __init__(self, channels: int, reduction: int = 16):
+    def __init__(self, channels: int, reduction: int = 16, bias: bool = False):
         super().__init__()
-        self.fc1 = nn.Linear(channels, channels // reduction, bias=False)
-        self.fc2 = nn.Linear(channels // reduction, channels, bias=False)
+        self.fc1 = nn.Linear(channels, channels // reduction, bias=bias)
+        self.fc2 = nn.Linear(channels // reduction, channels, bias=bias)
 
     def forward(self, x):
         g = torch.sigmoid(self.fc2(F.relu(self.fc1(x.mean(dim=(2, 3))))))
@@ -90,17 +91,21 @@ class DoubleConv(nn.Module):
     bn_pairs = (("conv1", "bn1"), ("conv2", "bn2"))
 
 
+def upsample2(x: torch.Tensor) -> torch.Tensor:
+    """Bilinear x2 with align_corners=True (the released code's upsampling)."""
+    return F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=True)
+
+
 class Up(nn.Module):
-    """Both inputs (the running map and its skip, each at side n) upsampled bilinearly x2
-    (align_corners=True), concatenated [skip, x], then a double conv of middle width C_in / 2: -> side 2n."""
+    """Both inputs (the running map and its skip, each at side n) upsampled x2 (:func:`upsample2`),
+    concatenated [skip, x], then a double conv of middle width C_in / 2: -> side 2n."""
 
     def __init__(self, cin: int, cout: int):
         super().__init__()
         self.conv = DoubleConv(cin, cout, cin // 2)
 
     def forward(self, x, skip):
-        up = lambda t: F.interpolate(t, scale_factor=2, mode="bilinear", align_corners=True)  # noqa: E731
-        return self.conv(torch.cat([up(skip), up(x)], dim=1))
+        return self.conv(torch.cat([upsample2(skip), upsample2(x)], dim=1))
 
 
 class SEResUNet(GraspNet):

@@ -31,7 +31,7 @@ Where the paper (whose Figures 1 and 2 are not in the text) is silent, chosen (o
 - Up = bilinear x2 (align_corners=False); Cbs = conv 1x1 (no bias) + BN + sigmoid.
 - FCM's conv1x1 = conv 1x1 with bias, C2's width in and out.
 - MFM's conv3x3 = conv 3x3 (no bias) + BN + ReLU, 192 -> 64.
-- SE-ResNet module = basic block conv3x3-BN-ReLU-conv3x3-BN, SE (reduction 16), + identity, ReLU.
+- SE-ResNet module = basic block conv3x3-BN-ReLU-conv3x3-BN, SE (reduction 16, biases), + identity, ReLU.
 - TConv = transposed conv 4/2 p1 (no bias) + BN + ReLU, 64 -> 32.
 - heads = conv 3x3 p1 with bias, linear (the outputs are signed).
 - initialisation: PyTorch's defaults.
@@ -45,6 +45,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from graspbench.nets.base import GraspNet, InputSpec
+from graspbench.nets.se_resunet import SqueezeExcitation
 
 
 class ConvBNAct(nn.Module):
@@ -169,18 +170,6 @@ class FCM(nn.Module):
         return self.conv(s) * self.cbs(up)
 
 
-class SqueezeExcitation(nn.Module):
-    """x * sigmoid(W2 relu(W1 mean_hw(x))), W1 C -> C / r, biases as SENet's."""
-
-    def __init__(self, channels: int, reduction: int = 16):
-        super().__init__()
-        self.fc1 = nn.Linear(channels, channels // reduction)
-        self.fc2 = nn.Linear(channels // reduction, channels)
-
-    def forward(self, x):
-        return x * torch.sigmoid(self.fc2(F.relu(self.fc1(x.mean(dim=(2, 3))))))[:, :, None, None]
-
-
 class SEBasicBlock(nn.Module):
     """SE-ResNet basic block, C -> C: relu(x + SE(BN conv3x3 relu(BN conv3x3 x)))."""
 
@@ -188,7 +177,7 @@ class SEBasicBlock(nn.Module):
         super().__init__()
         self.conv1 = cbr(channels, channels, 3)
         self.conv2 = ConvBNAct(channels, channels, 3)
-        self.se = SqueezeExcitation(channels)
+        self.se = SqueezeExcitation(channels, bias=True)
 
     def forward(self, x):
         return F.relu(x + self.se(self.conv2(self.conv1(x))))
