@@ -1,4 +1,5 @@
-"""Learned grasp-map networks (GG-CNN, GG-CNN2, GR-ConvNet and the seed papers' networks).
+"""Learned grasp-map networks (GG-CNN, GG-CNN2, GR-ConvNet and the seed papers' networks: Grasp-DSC,
+DCSFC-Grasp, SE-ResUNet, TF-Grasp, SGNet).
 
 Needs torch (``pip install 'graspbench[learned]'``).
 
@@ -25,8 +26,12 @@ from graspbench.nets.ggcnn import GGCNN  # noqa: E402
 from graspbench.nets.ggcnn2 import GGCNN2  # noqa: E402
 from graspbench.nets.grasp_dsc import GraspDSC  # noqa: E402
 from graspbench.nets.grconvnet import GRConvNet  # noqa: E402
+from graspbench.nets.se_resunet import SEResUNet  # noqa: E402
+from graspbench.nets.sgnet import SGNet  # noqa: E402
+from graspbench.nets.tf_grasp import TFGrasp  # noqa: E402
 from graspbench.nets.registry import NetInfo, UnknownNet, available_nets, build_net, net_info, nets_table  # noqa: E402
 from graspbench.nets.timing import time_inference  # noqa: E402
 
 __all__ = ["DCSFCGrasp", "GGCNN", "GGCNN2", "GRConvNet", "GraspDSC", "GraspNet", "InputSpec", "NetInfo",
-           "NetInputError", "UnknownNet", "available_nets", "build_net", "fold_batchnorm", "grasp_loss", "net_info", "nets_table", "time_inference"]
+           "NetInputError", "SEResUNet", "SGNet", "TFGrasp", "UnknownNet", "available_nets", "build_net",
+           "fold_batchnorm", "grasp_loss", "net_info", "nets_table", "time_inference"]
