@@ -70,3 +70,11 @@ def test_grasp_dsc_optimised_for_inference_gives_the_same_maps():
         ref = torch.cat(net(x), dim=1)
         fast = torch.cat(net.optimise_for_inference()(x.contiguous(memory_format=torch.channels_last)), dim=1)
     assert torch.allclose(ref, fast, atol=1e-5)
+
+
+def test_a_training_batch_of_one_image_runs():
+    """A dataset's last batch may hold one image; its threshold net's batch norm then uses the running statistics."""
+    net = build_net("grasp-dsc").train()
+    loss, _ = net.compute_loss(torch.randn(1, 4, 48, 48), torch.zeros(1, 4, 48, 48))
+    loss.backward()
+    assert torch.isfinite(loss)

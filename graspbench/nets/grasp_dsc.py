@@ -73,7 +73,13 @@ class ShrinkageUnit(nn.Module):
     def threshold(self, x: torch.Tensor) -> torch.Tensor:
         """B x C x 1 x 1 thresholds (>= 0, at most the channel's mean |x|)."""
         a = x.abs().mean(dim=(2, 3))
-        alpha = torch.sigmoid(self.fc2(F.relu(self.bn_fc(self.fc1(a)))))
+        h = self.fc1(a)
+        if self.training and h.shape[0] == 1:  # one image has no batch statistics: the running ones serve
+            bn = self.bn_fc
+            h = F.batch_norm(h, bn.running_mean, bn.running_var, bn.weight, bn.bias, False, 0.0, bn.eps)
+        else:
+            h = self.bn_fc(h)
+        alpha = torch.sigmoid(self.fc2(F.relu(h)))
         return (alpha * a)[..., None, None]
 
     def forward(self, x):
