@@ -86,26 +86,31 @@ _SEED003_OBJECTS = (("Milk carton", "milk_carton"), ("Ballpoint pen", "ballpoint
                     ("Tape", "tape_roll"), ("Screwdriver", "screwdriver"), ("Pliers", "pliers"))
 _SIM_UR5 = "simulated UR5 and 2F-85-class jaw in MuJoCo, wrist D435i-like camera with the VGN 'dex' depth noise"
 _PERCEPTION = "perception time measured on this host"
+_SEED000_NETS = ("grasp-dsc runs graspbench's own weights (trained on simulated scenes), not the authors'; ggcnn2, "
+                 "the network Grasp-DSC is built on (the paper's Table 1 ablation), runs beside the baselines")
+_SEED000_BASELINES = ("ggcnn2",) + BASELINES
 
 REPRODUCTIONS: dict[str, Reproduction] = {r.table_id: r for r in (
     Reproduction(
         "seed000-table4", (Part("seed000-table4", "1 object", "seed000-table4"),),
-        {"UPG": None, "Faster R-CNN + CBAM": None, "Grasp-DSC": None},
+        {"UPG": None, "Faster R-CNN + CBAM": None, "Grasp-DSC": "grasp-dsc"},
         100, "the paper's 100 attempts per algorithm",
         hold=("not kept (hold_s = 0 in scenes/seed000-table4.toml): seed 000 times one grasp home -> home and its "
               "success is grasp-and-place, with no hold; success is judged as the 12 cm lift ends"),
         differs=(f"{_SIM_UR5} (the paper: a real UR5 on an MR2000 mobile base, RealSense D435i); graspbench's 46 "
                  "procedural objects, one dropped in any pose (the paper's objects are not listed); a drop while "
-                 f"carrying to the place site is not a failure; {_PERCEPTION}")),
+                 f"carrying to the place site is not a failure; {_PERCEPTION}; {_SEED000_NETS}"),
+        baselines=_SEED000_BASELINES),
     Reproduction(
         "seed000-table5", (Part("seed000-table5", "3-5 objects", "seed000-table5"),),
-        {"UPG": None, "Faster R-CNN + CBAM": None, "Grasp-DSC": None},
+        {"UPG": None, "Faster R-CNN + CBAM": None, "Grasp-DSC": "grasp-dsc"},
         100, "the paper's 100 attempts per algorithm",
         hold=("not kept (hold_s = 0 in scenes/seed000-table5.toml): seed 000 times one grasp home -> home and its "
               "success is grasp-and-place, with no hold; success is judged as the 12 cm lift ends"),
         differs=(f"{_SIM_UR5}; 3-5 of graspbench's procedural objects scattered 3 cm apart, any one lifted counts "
                  "(the paper's scenes are not described); a drop while carrying to the place site is not a failure; "
-                 f"{_PERCEPTION}")),
+                 f"{_PERCEPTION}; {_SEED000_NETS}"),
+        baselines=_SEED000_BASELINES),
     Reproduction(
         "seed001-table6", (Part("seed001-rm65", "1 object", "seed001-rm65"),),
         {"GG-CNN": "ggcnn", "GR-ConvNet": "grconvnet", "TF-Grasp": None, "SE-ResUNet": None, "Ours": None},

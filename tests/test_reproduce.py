@@ -213,7 +213,7 @@ def test_each_table_maps_every_paper_row_and_runs_loadable_suites(tmp_path):
         methods = {r.method for r in repro.published.rows}
         assert set(repro.policies) == methods, tid
         assert set(repro.graspbench_policies()) <= set(known_policies())
-        assert repro.graspbench_policies()[-4:] == list(BASELINES)
+        assert repro.graspbench_policies()[-4:] == list(BASELINES) and list(repro.baselines[-4:]) == list(BASELINES)
         conditions = {p.condition for p in repro.parts} | ({repro.total} if repro.total else set())
         assert conditions == set(repro.published.conditions()), tid
         for part in repro.parts:
@@ -222,7 +222,10 @@ def test_each_table_maps_every_paper_row_and_runs_loadable_suites(tmp_path):
                 assert suite.scene.object_names == (part.object,)
     assert REPRODUCTIONS["seed001-table6"].policies["GG-CNN"] == "ggcnn"
     assert REPRODUCTIONS["seed001-table6"].policies["GR-ConvNet"] == "grconvnet"
-    assert REPRODUCTIONS["seed000-table4"].policies["Grasp-DSC"] is None
+    for t in ("seed000-table4", "seed000-table5"):
+        assert REPRODUCTIONS[t].policies["Grasp-DSC"] == "grasp-dsc"
+        assert REPRODUCTIONS[t].graspbench_policies() == ["grasp-dsc", "ggcnn2", *BASELINES]
+    assert REPRODUCTIONS["seed001-table6"].policies["Ours"] is None
     assert [REPRODUCTIONS[t].default_trials for t in TABLE_IDS] == [100, 100, 200, 20, 100]
 
 
@@ -271,18 +274,21 @@ def test_reproduce_prints_the_paper_beside_graspbench(table4):
     cell = [dict(zip(header, r)) for r in rows]
     dsc = next(r for r in cell if r["Method (paper)"] == "Grasp-DSC")
     assert (dsc["Paper k/n"], dsc["Paper %"], dsc["Paper time (s)"], dsc["Paper FS"]) == ("98/100", "98", "4.08", "10.4")
-    assert dsc["graspbench policy"] == NOT_BUILT and dsc["graspbench k/n"] == dsc["graspbench FS"] == ""
+    assert dsc["graspbench policy"] == "grasp-dsc" and dsc["graspbench k/n"].endswith("/2")
+    upg = next(r for r in cell if r["Method (paper)"] == "UPG")
+    assert upg["graspbench policy"] == NOT_BUILT and upg["graspbench k/n"] == upg["graspbench FS"] == ""
     assert [r["Method (paper)"] for r in cell[:3]] == ["UPG", "Faster R-CNN + CBAM", "Grasp-DSC"]
     df = load(out / "seed000-table4")
-    assert len(df) == 8 and set(df["suite"]) == {"seed000-table4"}
-    for r in cell[3:]:  # the baselines: graspbench's numbers, no published column
-        assert r["Paper k/n"] == r["Method (paper)"] == ""
+    assert len(df) == 12 and set(df["suite"]) == {"seed000-table4"}
+    for r in [dsc] + cell[3:]:  # the built row and the baselines: graspbench's numbers
+        if r is not dsc:
+            assert r["Paper k/n"] == r["Method (paper)"] == ""
         mine = df[df["policy"] == r["graspbench policy"]]
         k = int(mine["success"].sum())
         assert r["graspbench k/n"] == f"{k}/2" and r["graspbench %"] == f"{50.0 * k:.1f}"
         fs = final_score(k / 2, mine["cycle_s"].mean(), "physical")
         assert r["graspbench FS"] == f"{fs:.1f}" and r["graspbench cycle (s)"] == f"{mine['cycle_s'].mean():.2f}"
-    assert [r["graspbench policy"] for r in cell[3:]] == list(BASELINES)
+    assert [r["graspbench policy"] for r in cell[3:]] == ["ggcnn2", *BASELINES]
     manifest = json.loads((out / "seed000-table4" / "manifest.json").read_text())
     assert manifest["config"]["trial"]["hold_s"] == 0
     assert "Protocol differs: simulated UR5" in stdout and "Hold: not kept" in stdout
@@ -303,8 +309,9 @@ def test_csv_format_is_one_csv_table(table4, tmp_path):
     assert rows[0] == ["Condition", "Method (paper)", "Paper k/n", "Paper %", "Paper 95% CI", "Paper time (s)",
                        "Paper FS", "graspbench policy", "graspbench k/n", "graspbench %", "graspbench 95% CI",
                        "graspbench cycle (s)", "graspbench FS"]
-    assert len(rows) == 1 + 3 + 4 and all(len(r) == len(rows[0]) for r in rows)
-    assert rows[3][:8] == ["1 object", "Grasp-DSC", "98/100", "98", "93.0-99.4", "4.08", "10.4", NOT_BUILT]
+    assert len(rows) == 1 + 3 + 5 and all(len(r) == len(rows[0]) for r in rows)
+    assert rows[3][:8] == ["1 object", "Grasp-DSC", "98/100", "98", "93.0-99.4", "4.08", "10.4", "grasp-dsc"]
+    assert rows[1][7] == NOT_BUILT
     assert "Protocol differs" in stderr and (out / "table.csv").read_text() == stdout
 
 
