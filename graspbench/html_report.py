@@ -277,8 +277,9 @@ def render_gallery_item(run: Run, row: dict, out: Path, folder: str, cache: dict
             cache.clear()  # one re-run kept: its frames are large
             cache[key] = rerun_trial(suite, spec, base_seed, index)
         pictures = cache[key]
-    except GraspbenchError as exc:
-        item.error = f"could not re-run: {exc}"
+    except Exception as exc:  # one trial that cannot be re-run leaves its gallery slot saying so
+        why = str(exc) if isinstance(exc, GraspbenchError) else f"{type(exc).__name__}: {exc}"
+        item.error = f"could not re-run: {why}"
         return item
     attempt = int(row["attempt"])
     item.differences = outcome_differences(row, pictures.record(attempt))

@@ -525,6 +525,15 @@ class ResultStore:
         _atomic_write_bytes(self.manifest_path, (text + "\n").encode("utf-8"))
         return manifest
 
+    def record_extra(self, key: str, value: Any) -> dict[str, Any]:
+        """Set ``manifest[key] = value`` (what a run learns only as it ends, e.g. the policy
+        server's batch sizes), keeping everything else; atomic like the other writes."""
+        manifest = self.read_manifest()
+        manifest[key] = value
+        text = json.dumps(manifest, indent=2, sort_keys=False, default=str)
+        _atomic_write_bytes(self.manifest_path, (text + "\n").encode("utf-8"))
+        return manifest
+
     def read_manifest(self) -> dict[str, Any]:
         """Read manifest.json (FileNotFoundError if the run never wrote one)."""
         return json.loads(self.manifest_path.read_text(encoding="utf-8"))

@@ -170,7 +170,9 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
     recorded = None  # trials on disk, once the policies' labels are known
     try:
         with backend, (server if server is not None else _no_server()):
-            labels = backend.load(specs)  # every policy loads, or one line before any trial
+            served = dict(server.served) if server is not None else {}  # loaded in the server only
+            labels = backend.load([s for s in specs if s not in served])  # every policy loads, or one line
+            labels.update(served)
             by_label: dict[str, PolicySpec] = {}
             for s in specs:
                 if labels[s] in by_label:
@@ -180,7 +182,6 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
             config["policies"] = [labels[s] for s in specs]
             config["policy_options"] = {labels[s]: s.kwargs for s in specs if s.options}
             done = store.done_keys() if resume else set()
-            served = set(server.served) if server is not None else set()
             tasks, recorded = [], 0
             for k in range(trials):
                 tid, tseed = trial_id(suite_obj.name, seed, k), trial_seed(seed, k)
@@ -207,6 +208,8 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
                     bar.update(1)
             finally:
                 bar.close()
+            if server is not None and tasks:
+                _record_server_batches(store, server)
     except KeyboardInterrupt:
         if recorded is None:
             raise Interrupted(f"interrupted while loading the policies, before any trial ran; run again"
@@ -337,6 +340,16 @@ def _no_server():
     import contextlib
 
     return contextlib.nullcontext()
+
+
+def _record_server_batches(store, server) -> None:
+    """The manifest's ``policy_server_batches``: {batch size: predict_batch calls} of this run's server."""
+    from graspbench.backends.policy_server import PolicyServerError
+
+    try:
+        store.record_extra("policy_server_batches", {str(k): v for k, v in sorted(server.stats().items())})
+    except (PolicyServerError, OSError, ValueError):  # a convenience: the records are what counts
+        pass
 
 
 def _server_note(server) -> dict | None:

@@ -80,6 +80,8 @@ def attempt_grasp(world: World, policy: Policy, renderer: RGBDRenderer, params: 
     try:
         candidates = policy.predict(obs)
         cand_list, why = _candidate_list(candidates, max(1, params.max_candidates) * 3)
+    except TrialAbort:  # the harness in the policy's place (a lost policy server): its failure, not the policy's
+        raise
     except (Exception, SystemExit) as exc:  # a policy that raises gets a named failure, never stops the run
         rec.predict_s = time.perf_counter() - t1
         rec.perception_s = rec.capture_s + rec.predict_s

@@ -26,6 +26,11 @@ DEFAULT_SIZE = (640, 480)  # width, height (px)
 FOURCC = "mp4v"
 
 
+#: Frames per simulated second at most: a frame is taken after a physics step (2 ms), so a
+#: higher rate could not keep the video's clock simulated time.
+MAX_FPS = 240
+
+
 class VideoError(GraspbenchError):
     """A video that cannot be written: a bad frame rate or size, or no writer for the path."""
 
@@ -33,7 +38,7 @@ class VideoError(GraspbenchError):
 class TrialVideo:
     """Frames of one trial's simulation every ``1 / fps`` simulated seconds, into an MP4 file.
 
-    ``path``: the file (its folder is created); ``fps``: frames per simulated second (> 0);
+    ``path``: the file (its folder is created); ``fps``: frames per simulated second (0 < fps <= 240);
     ``size``: (width, height) in pixels, each at least 16. Pass the instance as ``on_step`` to
     ``run_trial`` and call :meth:`close` afterwards; ``frames`` counts what was written and
     ``duration_s`` the simulated seconds filmed.
@@ -41,8 +46,8 @@ class TrialVideo:
 
     def __init__(self, path: str | os.PathLike[str], fps: float = DEFAULT_FPS,
                  size: tuple[int, int] = DEFAULT_SIZE) -> None:
-        if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
-            raise VideoError(f"the video's frame rate must be a number > 0, got {fps!r}")
+        if not (isinstance(fps, (int, float)) and math.isfinite(fps) and 0 < fps <= MAX_FPS):
+            raise VideoError(f"the video's frame rate must be a number in (0, {MAX_FPS}], got {fps!r}")
         width, height = size
         if not all(isinstance(v, int) and v >= 16 for v in (width, height)):
             raise VideoError(f"the video's size must be two integers >= 16 (width, height), got {size!r}")

@@ -17,7 +17,7 @@ def test_parallel_dsc_keeps_the_size_and_is_lighter_than_a_plain_3x3_convolution
     plain = torch.nn.Conv2d(128, 256, 3, padding=1)
     params = sum(p.numel() for p in block.parameters())
     # the paper's comparison (128 channels in, 256 out): the parallel block costs less than one 3 x 3 conv
-    assert params < 0.7 * sum(p.numel() for p in plain.parameters())  # 201,984 vs 295,168
+    assert params < 0.7 * sum(p.numel() for p in plain.parameters())  # 201,728 vs 295,168
     assert (block.dw3.groups, block.dw5.groups) == (128, 128)
     assert (block.dw3.kernel_size, block.dw5.kernel_size) == ((3, 3), (5, 5))
     dilated = ParallelDSC(8, 8, dilation=4)

@@ -10,7 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from graspbench.executor import TrialAbort
 from graspbench.observation import Observation
+from graspbench.record import Failure
 from graspbench.policies.registry import load_policy, parse_policy
 from graspbench.backends.policy_server import PolicyServer, PolicyServerError, ServedPolicy
 
@@ -53,9 +55,29 @@ def test_the_server_batches_requests_of_several_workers_and_answers_each_its_own
         assert max(stats) > 1 and max(stats) <= 3  # batches were formed, none over max_batch
         with pytest.raises(PolicyServerError, match="is not served here"):
             ServedPolicy(parse_policy("centroid-pca"), server.address)
+        bad = _observation(rng)
+        bad.depth[0, 0] = np.nan
+        answers.clear()
+
+        def ask_bad(i):
+            barrier.wait()
+            try:
+                answers[i] = clients[i].predict(bad if i == 1 else obs[i][0])
+            except PolicyServerError as exc:
+                answers[i] = exc
+
+        threads = [threading.Thread(target=ask_bad, args=(i,)) for i in range(3)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(30)
+        # the bad image fails alone: the others of its batch are answered as unserved
+        assert isinstance(answers[1], PolicyServerError) and "a depth image with NaN" in str(answers[1])
+        assert answers[0] == direct.predict(obs[0][0]) and answers[2] == direct.predict(obs[2][0])
         address = server.address
-    with pytest.raises(PolicyServerError, match="gone"):
+    with pytest.raises(TrialAbort, match="gone") as lost:  # the harness's failure, not the policy's
         clients[0].predict(obs[0][0])
+    assert lost.value.failure == Failure.ERROR
     with pytest.raises(PolicyServerError, match="cannot reach the policy server"):
         ServedPolicy(spec, address)
 
@@ -84,6 +106,8 @@ def test_a_run_with_the_server_records_what_a_run_without_it_does(tmp_path):
         manifest = json.loads((out / "manifest.json").read_text())["config"]
         if served:
             assert manifest["policy_server"]["served"] == ["ggcnn2"] and manifest["policy_server"]["max_batch"] == 2
+            batches = json.loads((out / "manifest.json").read_text())["policy_server_batches"]
+            assert sum(int(n) * k for n, k in batches.items()) >= 3  # every ggcnn2 prediction went through it
         else:
             assert "policy_server" not in manifest
     assert len(frames[True]) == 6 and "grasp_yaw" in frames[True] and "detail" in frames[True]

@@ -13,12 +13,7 @@ from tests.net_checks import adam_losses, output_sides, randomise_batchnorm, tin
 REFERENCE_PARAMETERS = 16_400_000  # "about 16.4 M", counted from the released code
 
 
-@pytest.fixture(autouse=True)
-def _two_threads():
-    before = torch.get_num_threads()
-    torch.set_num_threads(2)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("two_torch_threads")
 
 
 def test_layer_shapes_at_224_and_at_a_smaller_size():

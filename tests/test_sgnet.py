@@ -14,12 +14,7 @@ from tests.net_checks import adam_losses, output_sides, randomise_batchnorm, tin
 PAPER_PARAMETERS = 1_072_180  # Table 3 ("1M" in the abstract)
 
 
-@pytest.fixture(autouse=True)
-def _two_threads():
-    before = torch.get_num_threads()
-    torch.set_num_threads(2)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("two_torch_threads")
 
 
 def test_feature_sizes_of_the_paper_at_224_and_a_smaller_size():

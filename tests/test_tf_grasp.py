@@ -14,12 +14,7 @@ from tests.net_checks import adam_losses, output_sides, tiny_batch  # noqa: E402
 REFERENCE_PARAMETERS = 6_810_000  # "about 6.81 M", counted from the released configuration
 
 
-@pytest.fixture(autouse=True)
-def _two_threads():
-    before = torch.get_num_threads()
-    torch.set_num_threads(2)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("two_torch_threads")
 
 
 def test_token_map_shapes_at_224_and_at_a_smaller_size():

@@ -13,8 +13,10 @@ maps equal single-image ones to float rounding; tests compare the records).
 
 The server listens on a Unix socket (an ``authkey`` guards it) in a folder of its own, so it
 serves workers on this machine: the local backend's, or a Ray instance on this machine. It
-lives as long as the :class:`PolicyServer` context; a worker whose server is gone gets a
-:class:`PolicyServerError` from ``predict``, recorded as the trial's ``policy_error``.
+lives as long as the :class:`PolicyServer` context; a worker whose server is gone records the
+trial as the harness's ``error`` (not the policy's failed attempt); a prediction that raised in
+the server is the policy's ``policy_error``, for that image alone (a batch that raises is re-run
+image by image). The run's manifest records the server's batch sizes.
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ import multiprocessing as mp
 import os
 import secrets
 import shutil
+import signal
+import sys
 import tempfile
 import threading
 import time
@@ -51,6 +55,7 @@ class PolicyServerError(GraspbenchError, RuntimeError):
 def _serve(path: str, authkey: bytes, specs: list[PolicySpec], max_batch: int, wait_s: float, threads: int | None,
            conn) -> None:
     """The server process: load ``specs``, report which batch, then answer requests until told to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the run, which ends the server
     for var in THREAD_VARS:  # before torch is imported: it reads them then
         if threads is not None:
             os.environ[var] = str(threads)
@@ -80,16 +85,28 @@ def _serve(path: str, authkey: bytes, specs: list[PolicySpec], max_batch: int, w
         while True:
             try:
                 c = listener.accept()
-            except (OSError, EOFError):
-                return
-            except Exception:  # a client that failed the key check
+            except (EOFError, ConnectionError, mp.AuthenticationError):  # one client's handshake failed
                 continue
+            except OSError:  # the listener is closed: the server is ending
+                return
             with lock:
                 clients.append(c)
             wake_w.send(1)
 
     threading.Thread(target=accept, daemon=True).start()
     batch_sizes: Counter = Counter()
+
+    def drop(c) -> None:
+        with lock:
+            if c in clients:
+                clients.remove(c)
+        c.close()
+
+    def reply(c, msg) -> None:
+        try:
+            c.send(msg)
+        except (OSError, EOFError):  # the worker left before its answer: nothing to tell it
+            drop(c)
 
     def receive(ready, pending) -> None:
         for c in ready:
@@ -100,20 +117,18 @@ def _serve(path: str, authkey: bytes, specs: list[PolicySpec], max_batch: int, w
                 continue
             try:
                 msg = c.recv()
-            except (EOFError, OSError):  # a worker gone (killed, replaced): forget it
-                with lock:
-                    if c in clients:
-                        clients.remove(c)
+            except Exception:  # a worker gone (killed, replaced) or a torn message: forget it
+                drop(c)
                 continue
             if msg[0] == "predict":
                 pending.append((c, msg[1], msg[2], msg[3]))
             elif msg[0] == "hello":
                 spec = msg[1]
                 p = policies.get(spec)
-                c.send(("hello", p.name, sorted(p.inputs), p.needs_ground_truth) if p is not None
-                       else ("error", f"policy {str(spec)!r} is not served here"))
+                reply(c, ("hello", p.name, sorted(p.inputs), p.needs_ground_truth) if p is not None
+                      else ("error", f"policy {str(spec)!r} is not served here"))
             elif msg[0] == "stats":
-                c.send(("stats", dict(batch_sizes)))
+                reply(c, ("stats", dict(batch_sizes)))
 
     while True:
         with lock:
@@ -141,15 +156,20 @@ def _serve(path: str, authkey: bytes, specs: list[PolicySpec], max_batch: int, w
             for start in range(0, len(reqs), max_batch):
                 chunk = reqs[start:start + max_batch]
                 batch_sizes[len(chunk)] += 1
-                try:
-                    answers = [("ok", r[1], g) for r, g in zip(chunk, policies[spec].predict_batch([r[3] for r in chunk]))]
-                except Exception as exc:
-                    answers = [("error", r[1], f"{type(exc).__name__}: {exc}") for r in chunk]
-                for r, a in zip(chunk, answers):
-                    try:
-                        r[0].send(a)
-                    except (OSError, EOFError):
-                        pass
+                for r, a in zip(chunk, _answers(policies[spec], chunk)):
+                    reply(r[0], a)
+
+
+def _answers(policy: Policy, chunk: list) -> list[tuple]:
+    """``("ok", id, grasps)`` or ``("error", id, why)`` for each request of ``chunk``: one batch;
+    if it raises, each request alone, so one bad image fails only its own trial, as unserved."""
+    try:
+        return [("ok", r[1], g) for r, g in zip(chunk, policy.predict_batch([r[3] for r in chunk]))]
+    except Exception:
+        if len(chunk) == 1:
+            exc = sys.exc_info()[1]
+            return [("error", chunk[0][1], f"{type(exc).__name__}: {exc}")]
+    return [a for r in chunk for a in _answers(policy, [r])]
 
 
 # ----------------------------------------------------------------------------- the driver's handle
@@ -194,22 +214,25 @@ class PolicyServer:
         self._proc.start()
         child.close()
         self._conn = parent
-        if not parent.poll(self.start_timeout_s):
+        try:
+            return self._wait_ready(parent, ServerAddress(path, key))
+        except BaseException:  # the timeout, a failed load, Ctrl-C while waiting: nothing left behind
             self.close()
+            raise
+
+    def _wait_ready(self, parent, address: ServerAddress) -> "PolicyServer":
+        if not parent.poll(self.start_timeout_s):
             raise PolicyServerError(f"the policy server did not start within {self.start_timeout_s:g} s")
         try:
             msg = parent.recv()
         except (EOFError, OSError):
             self._proc.join(2.0)
-            code = self._proc.exitcode
-            self.close()
-            raise PolicyServerError(f"the policy server ended while starting (exit code {code})") from None
+            raise PolicyServerError(f"the policy server ended while starting (exit code {self._proc.exitcode})") from None
         if msg[0] == "failed":
-            self.close()
             raise PolicyServerError(f"the policy server could not load its policies: {msg[1]}")
         by_str = {str(s): s for s in self.specs}
         self.served = {by_str[s]: label for label, s in zip(msg[1], msg[2])}
-        self.address = ServerAddress(path, key)
+        self.address = address
         return self
 
     def stats(self) -> dict[int, int]:
@@ -251,8 +274,8 @@ class PolicyServer:
 class ServedPolicy(Policy):
     """What a worker runs in place of a served policy: ``predict`` asks the server.
 
-    ``reset`` does nothing (a served policy promises not to depend on it); a lost server or a
-    failed prediction raises :class:`PolicyServerError`.
+    ``reset`` does nothing (a served policy promises not to depend on it); see :meth:`predict`
+    for what a lost server or a failed prediction raises.
     """
 
     name: ClassVar[str] = "served"
@@ -273,14 +296,19 @@ class ServedPolicy(Policy):
         self.needs_ground_truth = bool(msg[3])
 
     def predict(self, observation):
+        """The served policy's grasps; a lost server or a garbled answer is the harness's failure
+        (the trial's ``error``, raised as a TrialAbort), a prediction that raised is the policy's."""
+        from graspbench.executor import TrialAbort
+        from graspbench.record import Failure
+
         rid = next(self._ids)
         try:
             self._conn.send(("predict", rid, self.spec, observation))
             msg = self._conn.recv()
         except (OSError, EOFError):
-            raise PolicyServerError("the policy server is gone") from None
+            raise TrialAbort(Failure.ERROR, "the policy server is gone") from None
+        if msg[1] != rid:
+            raise TrialAbort(Failure.ERROR, f"the policy server answered request {msg[1]}, not {rid}")
         if msg[0] == "error":
             raise PolicyServerError(f"the policy server's {self.name}: {msg[2]}")
-        if msg[1] != rid:
-            raise PolicyServerError(f"the policy server answered request {msg[1]}, not {rid}")
         return msg[2]

@@ -21,6 +21,9 @@ Choices where the paper is silent, one line each:
   also says "global max-pooling");
 - the loss is smooth-L1 over the four maps with weights (1, 1, 1, 1): the paper weights its
   terms but gives no values;
+- the parallel block has no ReLU of its own after its pointwise convolutions (the paper's DSC
+  has one): inside the pre-activation unit the next BN + ReLU follows; its 1 x 1 convolutions
+  carry biases (the paper's parameter count leaves them out);
 - the first two convolutions and the decoder are GG-CNN2's unchanged; no dropout;
 - Xavier-uniform weights as GG-CNN's; batch norm and linear layers as PyTorch's default.
 The paper states no parameter count (its Table 1: 14.4 ms per image on its GPU).

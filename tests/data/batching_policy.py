@@ -1,5 +1,5 @@
 """A cheap policy that batches (for the policy-server tests): one grasp at the depth image's
-nearest pixel, the same alone or in a batch."""
+nearest pixel, the same alone or in a batch; a depth image holding NaN raises."""
 
 from __future__ import annotations
 
@@ -18,6 +18,8 @@ class NearestPixel(Policy):
     def predict_batch(self, observations):
         out = []
         for o in observations:
+            if not np.all(np.isfinite(o.depth)):
+                raise ValueError("a depth image with NaN")
             v, u = np.unravel_index(int(np.argmin(o.depth)), o.depth.shape)
             out.append([ImageGrasp(float(u), float(v), 0.0, 40.0, 1.0)])
         return out
