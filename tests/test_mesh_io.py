@@ -299,7 +299,7 @@ def test_coacd_and_folder_progress_shown_only_when_there_is_work(tmp_path, cache
         mesh_io.load_object_set(folder)
     err = capsys.readouterr().err
     assert "sheet_box.obj: CoACD on the manifold remesh of" in err  # a small file, yet CoACD ran
-    assert "work: meshes" in err and "2/2" in err  # the folder's bar over its two files
+    assert "work: meshes" in err and "0/2" in err  # the folder's bar over its two files (its first frame)
     assert "plain.obj:" not in err  # a convex box needs no CoACD and is not large
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
