@@ -48,6 +48,20 @@ def test_records_match_a_local_run(tmp_path, ray_instance):
     assert json.loads((out / "manifest.json").read_text())["config"]["backend"] == "ray"
 
 
+def test_a_policy_server_serves_ray_actors_on_this_machine(tmp_path, ray_instance):
+    """The same records as a local run without the server, for a built-in net and a policy file."""
+    pytest.importorskip("torch")
+    policies = ["ggcnn2", f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel"]
+    kw = dict(seed=4, workers=2, progress=False)
+    local = _key(load(run("seed000-single", policies, 2, out=tmp_path / "local", **kw)))
+    out = run("seed000-single", policies, 2, out=tmp_path / "ray", backend="ray", policy_server=True, **kw)
+    assert _key(load(out)).equals(local)
+    assert not local["failure"].isin(["error", "timeout", "policy_error"]).any()
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["config"]["policy_server"]["served"] == ["ggcnn2", "nearest-pixel"]
+    assert sum(int(n) * k for n, k in manifest["policy_server_batches"].items()) >= 4
+
+
 def _mesh_suite(root: Path) -> Path:
     """A suite file drawing from a folder of meshes beside it (given relative to the file)."""
     import trimesh

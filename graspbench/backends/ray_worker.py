@@ -124,7 +124,8 @@ class TrialActor:
             spec = self._spec(policy)
         except (Exception, SystemExit) as exc:
             return Outcome.failed(Failure.ERROR, f"the policy file could not be unpacked: {type(exc).__name__}: {exc}")
-        local = replace(task, suite=suite.key, policy=spec)
+        # a served policy runs in the policy server, which knows it by the run's own spec
+        local = replace(task, suite=suite.key, policy=spec if task.server is None else task.policy)
         outcome = worker.prepare(local, build_suite=lambda: unpack_suite(suite, self._objects(suite)))
         if outcome is not None:
             return replace(outcome, detail=self._words(outcome.detail))
