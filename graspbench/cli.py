@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
@@ -338,6 +339,22 @@ def _cmd_render_grasps(args) -> int:
     return 0
 
 
+def _is_console_script() -> bool:
+    """Whether this process is the ``graspbench`` command (not a caller of :func:`main`)."""
+    return os.path.basename(sys.argv[0]) == "graspbench"
+
+
+def _leave_if_pool_abandoned(code: int) -> None:
+    """End the command now if it ended a labelling pool mid-scene (its shards are written and
+    closed by then), since Python's own exit could wait forever on a torn worker message."""
+    from graspbench.dataset_generate import pool_abandoned
+
+    if pool_abandoned():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+
 def _cmd_dataset(args) -> int:
     from graspbench.dataset import SPLITS, Dataset
     from graspbench.dataset_formats import export_dataset, import_dataset, parse_split
@@ -352,6 +369,8 @@ def _cmd_dataset(args) -> int:
         except KeyboardInterrupt:
             print(f"graspbench dataset: interrupted; the scenes labelled so far are in {args.out}, "
                   f"continue with --resume", file=sys.stderr)
+            if __name__ == "__main__" or _is_console_script():
+                _leave_if_pool_abandoned(130)
             return 130
         print(json.dumps(summary))
         return 0

@@ -521,6 +521,8 @@ def _map(todo: list, workers: int, progress: bool, desc: str, summary: dict):
                 if finished:
                     pool.shutdown(wait=True)
                 else:  # stopped early (Ctrl-C, an error): end the scenes in flight now, wait for no queue
+                    global _POOL_ABANDONED
+                    _POOL_ABANDONED = True
                     procs = list((getattr(pool, "_processes", None) or {}).values())
                     for proc in procs:
                         proc.terminate()
@@ -532,6 +534,18 @@ def _map(todo: list, workers: int, progress: bool, desc: str, summary: dict):
                             proc.join(5.0)
     finally:
         bar.close()
+
+
+#: Set once a labelling pool was ended with scenes in flight (see :func:`pool_abandoned`).
+_POOL_ABANDONED = False
+
+
+def pool_abandoned() -> bool:
+    """Whether this process ended a labelling pool's workers mid-scene. A worker ended while it
+    sends a result leaves a torn message that Python's exit then waits on forever (the
+    ``concurrent.futures`` manager thread's read); a command that sees this leaves with
+    ``os._exit`` once everything is written."""
+    return _POOL_ABANDONED
 
 
 # ----------------------------------------------------------------------------- label precision
