@@ -120,8 +120,10 @@ def _serve(path: str, authkey: bytes, specs: list[PolicySpec], max_batch: int, w
             except Exception:  # a worker gone (killed, replaced) or a torn message: forget it
                 drop(c)
                 continue
-            if msg[0] == "predict":
+            if msg[0] == "predict" and msg[2] in policies:
                 pending.append((c, msg[1], msg[2], msg[3]))
+            elif msg[0] == "predict":
+                reply(c, ("error", msg[1], f"policy {str(msg[2])!r} is not served here"))
             elif msg[0] == "hello":
                 spec = msg[1]
                 p = policies.get(spec)
