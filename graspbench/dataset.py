@@ -56,12 +56,15 @@ T_world_camera, grasps, rgb, depth, source), ``scenes(split)``, ``split(name)``,
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import json
 import math
 import os
 import re
 import shutil
+import signal
+import threading
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -377,6 +380,28 @@ class Dataset:
                 "splits": {s: {**counts[s], "objects": objects[s]} for s in SPLITS}, "total": total}
 
 
+@contextlib.contextmanager
+def _interrupts_deferred():
+    """Hold SIGINT and SIGTERM while the block runs (in the main thread; elsewhere signals do not
+    reach Python code), then deliver the first that came to its own handler."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+
+    def hold(signum, frame):
+        caught.append(signum)
+
+    previous = {s: signal.signal(s, hold) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, signal.SIG_DFL if handler is None else handler)
+        if caught:
+            signal.raise_signal(caught[0])
+
+
 class DatasetWriter:
     """Appends scenes to a dataset folder, a shard at a time, atomically.
 
@@ -557,14 +582,15 @@ class DatasetWriter:
                            **{c: pa.array(g[:, i + 1], pa.float64()) for i, c in enumerate(GRASP_COLUMNS[:5])},
                            "outcome": pa.array(g[:, 6].astype(np.int8), pa.int8())})
         assert self._tmp is not None
-        pq.write_table(scenes, self._tmp / "scenes.parquet")
-        pq.write_table(grasps, self._tmp / "grasps.parquet")
-        final = self.root / "shards" / f"shard-{self._next:05d}"
-        os.rename(self._tmp, final)  # the shard appears whole or not at all
-        self._shards.append(_Shard(final))
-        self._next += 1
-        self._tmp, self._rows, self._grasps = None, [], []
-        self._write_meta()
+        with _interrupts_deferred():  # a Ctrl-C between the rename and the bookkeeping would flush twice
+            pq.write_table(scenes, self._tmp / "scenes.parquet")
+            pq.write_table(grasps, self._tmp / "grasps.parquet")
+            final = self.root / "shards" / f"shard-{self._next:05d}"
+            os.rename(self._tmp, final)  # the shard appears whole or not at all
+            self._shards.append(_Shard(final))
+            self._next += 1
+            self._tmp, self._rows, self._grasps = None, [], []
+            self._write_meta()
 
     def _write_meta(self) -> None:
         m = self.meta

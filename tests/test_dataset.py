@@ -323,6 +323,30 @@ def test_writer_reader_round_trip_and_info(tmp_path):
     assert raw["metadata"] == {"note": "x"}
 
 
+def test_a_ctrl_c_while_a_shard_is_written_comes_after_it(tmp_path, monkeypatch):
+    """Ctrl-C between a shard's rename and the writer's bookkeeping used to make close() write it
+    again into the renamed folder; now it is held until the shard is whole and counted."""
+    import signal
+
+    from graspbench import dataset as dataset_module
+
+    rename = os.rename
+
+    def interrupted_rename(src, dst):
+        rename(src, dst)
+        os.kill(os.getpid(), signal.SIGINT)  # arrives just after the shard is renamed into place
+
+    w = DatasetWriter(tmp_path / "ds", {"name": "toy"}, scenes_per_shard=2)
+    _add(w, 0, ["a"], split="train")
+    monkeypatch.setattr(dataset_module.os, "rename", interrupted_rename)
+    with pytest.raises(KeyboardInterrupt):
+        _add(w, 1, ["a"], split="train")  # the second scene completes the shard
+    monkeypatch.setattr(dataset_module.os, "rename", rename)
+    w.close()  # nothing left to write twice
+    ds = Dataset(tmp_path / "ds")
+    assert ds.seeds == [0, 1] and ds.info()["shards"] == 1
+
+
 def test_writer_is_atomic_and_resumes(tmp_path):
     root = tmp_path / "ds"
     w = DatasetWriter(root, {"name": "toy"}, scenes_per_shard=2)
