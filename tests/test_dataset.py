@@ -339,8 +339,12 @@ def test_a_ctrl_c_while_a_shard_is_written_comes_after_it(tmp_path, monkeypatch)
     w = DatasetWriter(tmp_path / "ds", {"name": "toy"}, scenes_per_shard=2)
     _add(w, 0, ["a"], split="train")
     monkeypatch.setattr(dataset_module.os, "rename", interrupted_rename)
-    with pytest.raises(KeyboardInterrupt):
-        _add(w, 1, ["a"], split="train")  # the second scene completes the shard
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # Python's own Ctrl-C, whatever ran before
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            _add(w, 1, ["a"], split="train")  # the second scene completes the shard
+    finally:
+        signal.signal(signal.SIGINT, before)
     monkeypatch.setattr(dataset_module.os, "rename", rename)
     w.close()  # nothing left to write twice
     ds = Dataset(tmp_path / "ds")
