@@ -20,6 +20,8 @@ import statistics
 import tempfile
 import time
 import warnings
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -27,6 +29,9 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from graspbench.errors import GraspbenchError  # noqa: E402
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def _median_time(fn, repeats: int) -> float:
@@ -123,14 +128,28 @@ def bench_trials(trials: int, policy: str) -> None:
         print(f"| {name} | 2 vs 1 | | {per_min[2] / per_min[1]:.2f}x | | | |")
 
 
+def _timed_run(policy: str, trials: int, seed: int, **run_options) -> tuple[float, pd.DataFrame, dict]:
+    """One 2-worker run of ``policy`` on seed000-single into a temporary folder: (wall s, the
+    records sorted by trial id, the manifest); ``run_options`` go to :func:`graspbench.runner.run`."""
+    import json
+
+    from graspbench.results import MANIFEST_FILE, load
+    from graspbench.runner import run
+
+    with tempfile.TemporaryDirectory() as out:
+        t = time.perf_counter()
+        run("seed000-single", [policy], trials, seed=seed, workers=2, out=out, progress=False, **run_options)
+        wall = time.perf_counter() - t
+        df = load(out).sort_values("trial_id").reset_index(drop=True)
+        manifest = json.loads((Path(out) / MANIFEST_FILE).read_text())
+    return wall, df, manifest
+
+
 def bench_backends(trials: int, policy: str) -> None:
     """Trials per minute of the local pool and of Ray on this machine, 2 workers each, the same
     seed000-single trials back to back: for the whole run (start-up included, Ray's own start
     too) and for the trials' own wall time per worker (their summed ``wall_s`` / 2), and whether
     the records' deterministic columns equal the local pool's."""
-    from graspbench.results import load
-    from graspbench.runner import run
-
     try:
         import ray  # noqa: F401
     except ImportError:
@@ -141,11 +160,7 @@ def bench_backends(trials: int, policy: str) -> None:
     print("|---|---|---|---|---|---|---|")
     ref, rates = None, {}
     for backend in ("local", "ray"):
-        with tempfile.TemporaryDirectory() as out:
-            t = time.perf_counter()
-            run("seed000-single", [policy], trials, seed=200, workers=2, out=out, progress=False, backend=backend)
-            wall = time.perf_counter() - t
-            df = load(out).sort_values("trial_id").reset_index(drop=True)
+        wall, df, _ = _timed_run(policy, trials, 200, backend=backend)
         phase = float(df["wall_s"].sum()) / 2  # trial time per worker, without start-up
         key = df[["trial_id", "success", "failure", "motion_s"]]
         same = "-" if ref is None else ("yes" if key.equals(ref) else "NO")
@@ -311,30 +326,26 @@ def bench_policy_server(trials: int, policy: str = "grconvnet") -> None:
     """Trials per minute of a learned policy with and without the policy server (2 workers, the
     same seed000-single trials, one run each, back to back), the server's batch sizes, and
     whether the records' deterministic columns are the same."""
-    from graspbench.results import load
-    from graspbench.runner import run
-
     try:
         import torch  # noqa: F401
     except ImportError:
         print("\n## Policy server: skipped (torch is not installed: pip install 'graspbench[learned]')")
         return
     print(f"\n## Policy server ({policy}; {trials} seed000-single trials, 2 workers, one run each, back to back)")
-    print("| server | wall s | trials / min | predict s (median) | records as without |")
-    print("|---|---|---|---|---|")
+    print("| server | wall s | trials / min | predict s (median) | batches (size: calls) | records as without |")
+    print("|---|---|---|---|---|---|")
     ref, rates = None, {}
     for served in (False, True):
-        with tempfile.TemporaryDirectory() as out:
-            t = time.perf_counter()
-            run("seed000-single", [policy], trials, seed=300, workers=2, out=out, progress=False, policy_server=served)
-            wall = time.perf_counter() - t
-            df = load(out).sort_values("trial_id").reset_index(drop=True)
+        wall, df, manifest = _timed_run(policy, trials, 300, policy_server=served)
+        batches = manifest.get("policy_server_batches", {})
         key = df[["trial_id", "success", "failure", "motion_s", "grasp_x", "grasp_yaw"]]
         same = "-" if ref is None else ("yes" if key.equals(ref) else "NO")
         ref = key if ref is None else ref
         rates[served] = trials / wall * 60
-        print(f"| {'yes' if served else 'no'} | {wall:.1f} | {rates[served]:.1f} | {df['predict_s'].median():.3f} | {same} |")
-    print(f"| with / without | | {rates[True] / rates[False]:.2f}x | | |")
+        sizes = ", ".join(f"{n}: {k}" for n, k in batches.items()) or "-"
+        print(f"| {'yes' if served else 'no'} | {wall:.1f} | {rates[served]:.1f} | {df['predict_s'].median():.3f} "
+              f"| {sizes} | {same} |")
+    print(f"| with / without | | {rates[True] / rates[False]:.2f}x | | | |")
 
 
 SECTIONS = ("scenes", "physics", "render", "trials", "backends", "server", "labels", "meshes", "nets")
