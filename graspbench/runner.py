@@ -20,6 +20,7 @@ however it ends. Everything this module refuses is a :class:`RunError`, one line
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 from collections import Counter
@@ -169,7 +170,7 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
     total = trials * len(specs)
     recorded = None  # trials on disk, once the policies' labels are known
     try:
-        with backend, (server if server is not None else _no_server()):
+        with backend, (server if server is not None else contextlib.nullcontext()):
             served = dict(server.served) if server is not None else {}  # loaded in the server only
             labels = backend.load([s for s in specs if s not in served])  # every policy loads, or one line
             labels.update(served)
@@ -334,12 +335,6 @@ def _same_setting(old, new, defaults: dict | None) -> bool:
 
 def _backend_name(backend: Backend) -> str:
     return str(getattr(backend, "name", type(backend).__name__))
-
-
-def _no_server():
-    import contextlib
-
-    return contextlib.nullcontext()
 
 
 def _record_server_batches(store, server) -> None:
