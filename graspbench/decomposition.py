@@ -46,7 +46,8 @@ def _hull_vertices(points: np.ndarray, max_vertices: int = MAX_PART_VERTICES) ->
     """Vertices (m) of the convex hull of ``points``, thinned to at most ``max_vertices``.
 
     Thinning keeps a farthest-point subset of the hull vertices, so the reduced hull lies
-    inside the original. Raises ValueError for degenerate (flat) point sets.
+    inside the original. Raises scipy's QhullError for a flat point set (or fewer than four
+    points) and ValueError for none or non-finite ones.
     """
     from scipy.spatial import ConvexHull
 
@@ -109,6 +110,7 @@ def decompose(
     (m, same frame), each with at most ``MAX_PART_VERTICES`` vertices. The result is cached
     under ``cache_dir()/coacd`` keyed by sha256 of the float64 vertex bytes, int64 face bytes and
     every CoACD parameter (``COACD_PARAMS`` plus ``threshold`` and ``max_convex_hull``).
+    Raises RuntimeError when CoACD returns no part with volume (its way of failing on a mesh).
 
     CoACD's time grows with the triangle count (minutes for 80k triangles), so a mesh of more
     than ``max_faces`` (default :data:`COACD_MAX_FACES`) triangles is first simplified to that
@@ -146,6 +148,7 @@ def decompose(
             pass  # unreadable cache entry: recompute and overwrite it
 
     import coacd
+    from scipy.spatial import QhullError
 
     if before_run is not None:
         before_run(len(f))
@@ -157,8 +160,8 @@ def decompose(
     for part_vertices, _ in raw:
         try:
             hv = _hull_vertices(part_vertices)
-        except Exception:
-            continue  # a flat sliver: no volume, nothing to collide with
+        except (QhullError, ValueError):
+            continue  # a flat sliver or an empty part: no volume, nothing to collide with
         if _hull_volume(hv) > 1e-12:
             parts.append(hv)
     if not parts:

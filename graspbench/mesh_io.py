@@ -322,7 +322,7 @@ def _enclosure(v: np.ndarray, f: np.ndarray, label: np.ndarray, resolution: int 
     scan with holes, low for fins and sheets.
     """
     from scipy import ndimage
-    from scipy.spatial import ConvexHull
+    from scipy.spatial import ConvexHull, QhullError
 
     surface, origin, h = _surface_voxels(v, f, resolution)
     thick = ndimage.binary_dilation(surface)
@@ -336,7 +336,7 @@ def _enclosure(v: np.ndarray, f: np.ndarray, label: np.ndarray, resolution: int 
             body = body[rng.choice(len(body), 20000, replace=False)]
         try:
             hull = ConvexHull(body)
-        except Exception:
+        except QhullError:
             continue  # a flat body: no hull boundary to cover
         tri = body[hull.simplices]
         area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
@@ -406,13 +406,15 @@ def _broken_parts(path: Path, v: np.ndarray, f: np.ndarray, defect: str, thresho
     half of its hull. Closed bodies that overlap (``overlapping``) fall back to one hull of them
     all, not a hull each (nested hulls would count their shared volume twice).
     """
+    from scipy.spatial import QhullError
+
     from graspbench.decomposition import _hull_vertices, decompose
     from graspbench.primitives import hull_volume
 
     extent = float(np.max(v.max(axis=0) - v.min(axis=0)))
     try:
         hull_vol = hull_volume(v)
-    except Exception:
+    except QhullError:  # all vertices in one plane (or on one line)
         hull_vol = 0.0
     if not hull_vol > 1e-6 * extent**3:
         raise MeshError(f"{path}: encloses no volume (flat: {defect}); a surface, not a solid")
@@ -427,7 +429,7 @@ def _broken_parts(path: Path, v: np.ndarray, f: np.ndarray, defect: str, thresho
 
         try:
             parts = decompose(v, f, threshold=threshold, max_convex_hull=max_parts, remesh=True, before_run=show)
-        except Exception as exc:
+        except RuntimeError as exc:  # CoACD returned no part with volume
             how = f"CoACD failed ({type(exc).__name__}: {exc}); "
         else:
             got = sum(hull_volume(p) for p in parts)
@@ -448,7 +450,7 @@ def _broken_parts(path: Path, v: np.ndarray, f: np.ndarray, defect: str, thresho
         pts = v[np.unique(f[label == k])]
         try:
             hv = _hull_vertices(pts)
-        except Exception:
+        except QhullError:
             continue  # a flat body: nothing to collide with
         if hull_volume(hv) > 1e-12:
             parts.append(hv)

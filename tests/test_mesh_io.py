@@ -207,6 +207,32 @@ def test_thin_closed_shell_keeps_the_volume_of_its_walls(tmp_path, cache, monkey
     np.testing.assert_allclose(sorted(o.size_m), [0.06, 0.06, 0.08], atol=0.001)
 
 
+@pytest.mark.parametrize("module, name, mesh", [
+    ("graspbench.decomposition", "decompose", "sheet_box"),  # CoACD on the manifold remesh
+    ("graspbench.decomposition", "_hull_vertices", "sheet_box"),  # the hulls of CoACD's parts
+    ("graspbench.decomposition", "_hull_vertices", "scan"),  # each body's hull, the fallback
+    ("graspbench.primitives", "hull_volume", "scan"),  # is the surface flat?
+    ("scipy.spatial", "ConvexHull", "scan"),  # how much of its hull the surface covers
+])
+def test_a_bug_in_a_hull_or_coacd_call_is_raised_not_a_fallback(tmp_path, cache, monkeypatch, module, name, mesh):
+    import importlib
+
+    import coacd
+
+    def bug(*args, **kwargs):
+        raise TypeError("a bug, not bad geometry")
+
+    def one_part(m, **kw):  # CoACD's answer for a box, at once
+        return [(np.asarray(m.vertices), np.asarray(m.indices))]
+
+    monkeypatch.setattr(coacd, "run_coacd", one_part)
+    monkeypatch.setattr(importlib.import_module(module), name, bug)
+    v, f = _box_with_sheet() if mesh == "sheet_box" else _box_with_touching_holes()
+    path = _write(tmp_path / "set" / f"{mesh}.obj", v, f)
+    with pytest.raises(TypeError, match="a bug, not bad geometry"):
+        mesh_io.load_mesh_object(path)
+
+
 def test_flat_non_manifold_sheet_is_rejected_naming_the_file(tmp_path, cache):
     # a square with a third face on one of its edges, all in one plane
     v = [[0, 0, 0], [0.05, 0, 0], [0.05, 0.05, 0], [0, 0.05, 0], [0.025, -0.03, 0], [0.025, 0.03, 0]]
