@@ -198,6 +198,42 @@ def test_committed_convex_parts_rebuild_identically(name, cache):
     assert [p.reshape(-1).tolist() for p in q] == stored
 
 
+def test_build_assets_writes_the_committed_files_and_sweeps_stale_ones(tmp_path, cache, monkeypatch, capsys):
+    names = ["ballpoint_pen", "soda_can", "hammer"]  # convex bodies only: no CoACD
+    specs = tuple(s for s in catalogue.BUILTIN_SPECS if s.name in names)
+    monkeypatch.setattr(asset_build, "BUILTIN_SPECS", specs)
+    out = tmp_path / "objects"
+    out.mkdir()
+    (out / "gone.json").write_text("{}")  # an object no longer in the catalogue
+    (out / "notes.txt").write_text("not an object file")
+    entries = asset_build.build_assets(out, jobs=2)
+    committed = {e["name"]: e for e in json.loads((objects.ASSETS_DIR / "index.json").read_text())["objects"]}
+    assert entries == [committed[s.name] for s in specs]  # catalogue order
+    assert sorted(p.name for p in out.iterdir()) == sorted([f"{n}.json" for n in names] + ["index.json", "notes.txt"])
+    for n in names:
+        assert (out / f"{n}.json").read_text() == (objects.ASSETS_DIR / f"{n}.json").read_text()
+    index = json.loads((out / "index.json").read_text())
+    assert index["objects"] == entries and index["format"] == 1 and index["coacd"] == json.loads(
+        (objects.ASSETS_DIR / "index.json").read_text())["coacd"]
+    printed = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in printed[:3]] == [s.name for s in specs]
+    assert printed[3].startswith(f"3 objects written to {out} in ")
+
+
+def test_build_assets_writes_nothing_when_an_object_fails(tmp_path, monkeypatch):
+    def broken(name, cache=True):
+        raise RuntimeError(f"{name}: too wide" if name == "soda_can" else "no part")
+
+    monkeypatch.setattr(asset_build, "BUILTIN_SPECS", catalogue.BUILTIN_SPECS[:14])  # milk_carton ... soda_can
+    monkeypatch.setattr(asset_build, "_build_builtin", broken)
+    with pytest.raises(RuntimeError) as err:
+        asset_build.build_assets(tmp_path / "out", jobs=1, verbose=False)
+    lines = str(err.value).splitlines()
+    assert lines[0] == "build-assets failed (nothing written):" and len(lines) == 15
+    assert lines[1] == "  milk_carton: RuntimeError: no part" and "  soda_can: too wide" in lines
+    assert list((tmp_path / "out").iterdir()) == []
+
+
 def test_committed_coacd_parts_match_a_rebuild(cache):
     # CoACD is seeded, but allow for floating-point differences between machines
     entry, q = asset_build._build_builtin("u_bracket")
