@@ -4,39 +4,30 @@
 :class:`~graspbench.catalogue.ObjectSpec` is built, set down on its stable facet, decomposed
 (convex bodies become one hull, the others go through CoACD) and written to ``assets/objects/``
 as ``index.json`` plus one ``<name>.json`` of convex parts per object, vertex coordinates stored
-as integer micrometres. The build is deterministic; loading the library only reads the files.
+as integer micrometres (:mod:`graspbench.asset_folder`). The build is deterministic; loading the
+library only reads the files.
 """
 
 from __future__ import annotations
 
-import json
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 
+from graspbench.asset_folder import build_each, quantise, write_index, write_parts_file
 from graspbench.catalogue import BUILTIN_SPECS, Body, ObjectSpec
 from graspbench.decomposition import COACD_PARAMS, _hull_vertices, _hull_volume, decompose
 from graspbench.object_model import (
     ASSET_FORMAT,
     ASSETS_DIR,
     CATEGORIES,
-    INDEX_NAME,
     MAX_PART_VERTICES,
     MAX_PARTS,
     UNIT_M,
 )
 from graspbench.primitives import is_closed_manifold, mesh_centroid, mesh_volume
 from graspbench.rest_pose import rest_rotation, support_margin
-
-
-def _quantise(parts: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
-    """Parts as integer micrometres re-centred on their joint bounding box, and that centre."""
-    q = [np.round(p / UNIT_M).astype(np.int64) for p in parts]
-    allq = np.concatenate(q)
-    ctr = (allq.min(axis=0) + allq.max(axis=0)) // 2
-    return [p - ctr for p in q], ctr
 
 
 def _build_builtin(name: str, cache: bool = True) -> tuple[dict, list[np.ndarray]]:
@@ -89,7 +80,7 @@ def build_bodies(spec: ObjectSpec, bodies: list[Body], cache: bool = True) -> tu
         raise RuntimeError(f"{name}: collision parts rest {tilt:.1f} deg away from the mesh's pose")
     parts = [p @ R2.T for p in parts]
     com = R2 @ com
-    q, ctr = _quantise(parts)
+    q, ctr = quantise(parts)
     com = com - ctr * UNIT_M  # the parts were re-centred on their own box
     allq = np.concatenate(q)
     size = (allq.max(axis=0) - allq.min(axis=0)) * UNIT_M
@@ -149,19 +140,6 @@ def _check_entry(e: dict, q: list[np.ndarray]) -> None:
         raise RuntimeError(f"{n}: " + "; ".join(problems))
 
 
-def _write_parts_file(path: Path, name: str, q: list[np.ndarray]) -> None:
-    lines = [
-        "{",
-        f'"name": {json.dumps(name)},',
-        f'"unit_m": {UNIT_M},',
-        '"parts": [',
-        ",\n".join(json.dumps(p.reshape(-1).tolist(), separators=(",", ":")) for p in q),
-        "]",
-        "}",
-    ]
-    path.write_text("\n".join(lines) + "\n")
-
-
 def build_assets(
     out_dir: str | Path | None = None, *, cache: bool = True, jobs: int | None = None, verbose: bool = True
 ) -> list[dict]:
@@ -170,54 +148,34 @@ def build_assets(
     Writes ``<out_dir>/index.json`` and one ``<name>.json`` per object (default
     ``assets/objects``), deleting stale object files there. Returns the index entries.
     """
-    from concurrent.futures import ProcessPoolExecutor
-
     out = Path(out_dir) if out_dir is not None else ASSETS_DIR
     out.mkdir(parents=True, exist_ok=True)
     names = [s.name for s in BUILTIN_SPECS]
     if len(set(names)) != len(names):
         raise RuntimeError("duplicate names in the catalogue")
-    jobs = jobs or min(len(names), os.cpu_count() or 1)
     t0 = time.perf_counter()
-    from tqdm import tqdm
-
     # minutes of CoACD without a cache: a bar over the objects as they finish
-    bar = tqdm(total=len(names), desc="build-assets", unit="object", disable=not verbose, leave=False)
-    if jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            results = []
-            for r in pool.map(_build_or_report, names, [cache] * len(names)):
-                results.append(r)
-                bar.update(1)
-    else:
-        results = []
-        for n in names:
-            results.append(_build_or_report(n, cache))
-            bar.update(1)
-    bar.close()
+    results = build_each(_build_or_report, names, [cache] * len(names), jobs=jobs, desc="build-assets",
+                         unit="object", show=verbose, leave=False)
     failures = [msg for _, _, msg in results if msg]
     if failures:
         raise RuntimeError("build-assets failed (nothing written):\n  " + "\n  ".join(failures))
     entries = []
     for entry, q, _ in results:
-        _write_parts_file(out / entry["file"], entry["name"], q)
+        write_parts_file(out / entry["file"], entry["name"], q)
         entries.append(entry)
         if verbose:
             print(
                 f"{entry['name']:>16s} {entry['category']:>6s} size {entry['size_m']} m "
                 f"mass {entry['mass_kg']:.3f} kg parts {entry['n_parts']}"
             )
-    keep = {e["file"] for e in entries} | {INDEX_NAME}
-    for stale in out.glob("*.json"):
-        if stale.name not in keep:
-            stale.unlink()
     index = {
         "format": ASSET_FORMAT,
         "generator": "python -m graspbench.objects build-assets",
         "coacd": COACD_PARAMS,
         "objects": entries,
     }
-    (out / INDEX_NAME).write_text(json.dumps(index, indent=1) + "\n")
+    write_index(out, index)
     if verbose:
         print(f"{len(entries)} objects written to {out} in {time.perf_counter() - t0:.1f} s")
     return entries

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
 import os
 import sys
 import time
@@ -23,6 +22,7 @@ from typing import Sequence
 
 import numpy as np
 
+from graspbench.asset_folder import build_each, quantise, write_index, write_parts_file
 from graspbench.errors import GraspbenchError
 from graspbench.object_model import ASSET_FORMAT, INDEX_NAME, UNIT_M
 from graspbench.ycb import (
@@ -41,7 +41,6 @@ def _rgba(name: str) -> list[float]:
 
 def build_object(name: str, path: Path | None = None) -> tuple[dict, list[np.ndarray]]:
     """Load one YCB mesh and make its index entry and integer-micrometre parts (raises MeshError)."""
-    from graspbench.asset_build import _quantise
     from graspbench.decomposition import _hull_volume
     from graspbench.mesh_io import load_mesh_object
 
@@ -51,7 +50,7 @@ def build_object(name: str, path: Path | None = None) -> tuple[dict, list[np.nda
         warnings.simplefilter("always")
         obj = load_mesh_object(path, category=spec.category, friction=FRICTION, cache=False)  # never a stale object cache
     notes = sorted({str(w.message).split(": ", 1)[-1] for w in caught})
-    q, _ = _quantise(list(obj.parts))
+    q, _ = quantise(list(obj.parts))
     allq = np.concatenate(q)
     size = (allq.max(axis=0) - allq.min(axis=0)) * UNIT_M
     volume = float(obj.volume_m3)
@@ -96,11 +95,7 @@ def build_assets(out_dir: str | Path | None = None, *, names: Sequence[str] | No
     The scene check (:func:`scene_check`) runs only when building the committed folder (it reads
     the set through ``object_set = "ycb"``); another ``out_dir`` gets the parts unchecked.
     """
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
     from tqdm import tqdm
-
-    from graspbench.asset_build import _write_parts_file
 
     out = Path(out_dir) if out_dir is not None else ASSETS_DIR
     todo = list(TABLE) if names is None else list(names)
@@ -118,30 +113,15 @@ def build_assets(out_dir: str | Path | None = None, *, names: Sequence[str] | No
     objects = {e["name"]: e for e in old["objects"] if e["name"] not in paths}
     skipped = {s["name"]: s for s in old.get("skipped", []) if s["name"] not in paths}
     t0 = time.perf_counter()
-    jobs = max(1, min(len(todo), jobs or os.cpu_count() or 1))
-    bar = tqdm(total=len(todo), desc="ycb build", unit="mesh", disable=not progress, file=sys.stderr)
+    results = build_each(_build_or_report, todo, [paths[n] for n in todo], jobs=jobs, desc="ycb build", unit="mesh",
+                         show=progress)
     seconds = {}
-    results = []
-    if jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futs = [pool.submit(_build_or_report, n, paths[n]) for n in todo]
-            for f in as_completed(futs):
-                results.append(f.result())
-                bar.set_postfix_str(results[-1][0])
-                bar.update(1)
-    else:
-        for n in todo:
-            results.append(_build_or_report(n, paths[n]))
-            bar.set_postfix_str(n)
-            bar.update(1)
-    bar.close()
     for name, entry, q, msg, sec in results:
         seconds[name] = sec
-        if entry is None:
+        if entry is None:  # its old file, if any, goes with the stale ones
             skipped[name] = {"name": name, "reason": msg, "mesh_sha256": _sha256(Path(paths[name]))}
-            (out / f"{name}.json").unlink(missing_ok=True)
         else:
-            _write_parts_file(out / entry["file"], name, q)
+            write_parts_file(out / entry["file"], name, q)
             objects[name] = entry
     order = list(TABLE)
     index = {
@@ -150,11 +130,7 @@ def build_assets(out_dir: str | Path | None = None, *, names: Sequence[str] | No
         "objects": [objects[n] for n in order if n in objects],
         "skipped": [skipped[n] for n in order if n in skipped],
     }
-    keep = {e["file"] for e in index["objects"]} | {INDEX_NAME}
-    for stale in out.glob("*.json"):
-        if stale.name not in keep:
-            stale.unlink()
-    (out / INDEX_NAME).write_text(json.dumps(index, indent=1) + "\n")
+    write_index(out, index)
     if out.resolve() == ASSETS_DIR.resolve():  # usable in a scene: alone on the table, settled, valid
         unusable = {}
         for e in tqdm(index["objects"], desc="ycb scene check", unit="object", disable=not progress, file=sys.stderr):
@@ -166,9 +142,8 @@ def build_assets(out_dir: str | Path | None = None, *, names: Sequence[str] | No
             index["objects"] = [e for e in index["objects"] if e["name"] not in unusable]
             for name, why in unusable.items():
                 skipped[name] = {"name": name, "reason": why, "mesh_sha256": _sha256(Path(paths[name]))}
-                (out / f"{name}.json").unlink(missing_ok=True)
             index["skipped"] = [skipped[n] for n in order if n in skipped]
-            (out / INDEX_NAME).write_text(json.dumps(index, indent=1) + "\n")
+            write_index(out, index)  # deletes their files
     index["build_seconds"] = time.perf_counter() - t0
     index["seconds"] = seconds
     return index
