@@ -51,6 +51,8 @@ EPOCHS_ggcnn2_ft ?= 8
 EPOCHS_grconvnet16 ?= 10
 EPOCHS_grasp_dsc ?= 5
 EPOCHS_grasp_dsc_ft ?= 3
+EPOCHS_cascade_detector ?= 10
+EPOCHS_angle_net ?= 8
 weights: setup
 	$(GB) dataset generate --suite seed000-single --scenes 640 --seed 1000 --workers 2 \
 		--out runs/data/single-s1000 --resume
@@ -75,12 +77,20 @@ weights: setup
 	$(GB) train --net grasp-dsc $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --init runs/train/grasp-dsc-single.pt \
 		--out runs/train/grasp-dsc-ft.ckpt --epochs $(EPOCHS_grasp_dsc_ft) --resume
 	$(GB) export-weights --ckpt runs/train/grasp-dsc-ft.ckpt --out graspbench/trained/grasp-dsc.pt --pick last
+	# seed 003's cascade: the 4-class detector and Angle-Net, each on all three datasets; the detector's
+	# last epoch ships (its validation sees no clutter), Angle-Net's best-validation epoch
+	$(GB) train --net cascade-detector $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 \
+		--out runs/train/cascade-detector.ckpt --epochs $(EPOCHS_cascade_detector) --resume
+	$(GB) export-weights --ckpt runs/train/cascade-detector.ckpt --out graspbench/trained/cascade-detector.pt --pick last
+	$(GB) train --net angle-net $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 \
+		--out runs/train/angle-net.ckpt --epochs $(EPOCHS_angle_net) --resume
+	$(GB) export-weights --ckpt runs/train/angle-net.ckpt --out graspbench/trained/angle-net.pt
 
 # The learned networks' gates: paired trials of the four nets and the four baselines, seed 0,
 # on seed000-single, on the objects held out from training (heldout-single) and on clutter-high.
 # The committed reports leave the gallery out (its keyframes are about 0.5 MB a trial; `graspbench
 # report ... --gallery 2` adds it).
-GATE_NETS := ggcnn ggcnn2 grconvnet grasp-dsc
+GATE_NETS := ggcnn ggcnn2 grconvnet grasp-dsc cascaded-angle
 GATE_POLICIES := $(foreach p,$(GATE_NETS),--policy $(p)) $(DEMO_POLICIES)
 GATE_WORKERS ?= 2
 gates: setup

@@ -272,7 +272,8 @@ def bench_nets(repeats: int, size: int | None = None, warmup: int = 3) -> None:
         plain = time_inference(name, repeats, **kw)
         fast = time_inference(name, repeats, channels_last=True, fuse_bn=True, subpixel=True, **kw)
         bf16 = time_inference(name, repeats, channels_last=True, fuse_bn=True, subpixel=True, bfloat16=True, **kw)
-        print(f"| {name} | {info.channels} {s}x{s} | {plain:.1f} | {fast:.1f} | {bf16:.1f} "
+        shape = f"{s}x{s}" if getattr(info.cls, "family", "maps") == "maps" else "32x32 patch"
+        print(f"| {name} | {info.channels} {shape} | {plain:.1f} | {fast:.1f} | {bf16:.1f} "
               f"| {PUBLISHED_GPU_MS.get(name, '-') if s == info.input_size else '-'} |")
     bench_learned_policies(repeats)
 
@@ -297,7 +298,7 @@ def bench_learned_policies(repeats: int) -> None:
           f"shipped weights, default options)")
     print("| policy | net | predict ms | grasps | predict_batch ms per image, batch 4 | batch 8 |")
     print("|---|---|---|---|---|---|")
-    for name in ("ggcnn", "ggcnn2", "grconvnet"):
+    for name in ("ggcnn", "ggcnn2", "grconvnet", "grasp-dsc", "cascaded-angle"):
         try:
             policy = load_policy(name)
         except GraspbenchError as exc:  # no shipped weights yet (or no torch): say so, the other sections stand

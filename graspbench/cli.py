@@ -430,25 +430,35 @@ def _cmd_train(args) -> int:
 def _cmd_evaluate_offline(args) -> int:
     from graspbench.offline import evaluate_offline
 
-    source = args.ckpt
+    source, cascade = args.ckpt, {}
     if args.policy is not None:
-        from graspbench.policies.learned import GraspNetPolicy
+        from graspbench.policies.learned import CascadedAnglePolicy, GraspNetPolicy
         from graspbench.policies.registry import parse_policy, policy_class
 
         spec = parse_policy(args.policy)
         cls = policy_class(spec)
-        if not issubclass(cls, GraspNetPolicy):
+        if issubclass(cls, CascadedAnglePolicy):
+            from graspbench.weights import TRAINED_DIR
+
+            source = spec.kwargs.get("detector") or str(TRAINED_DIR / "cascade-detector.pt")
+            if spec.kwargs.get("refine", True) is False:
+                cascade = {"coarse_angles": True}
+            else:
+                cascade = {"angle_net": spec.kwargs.get("angle_net") or str(TRAINED_DIR / "angle-net.pt")}
+        elif not issubclass(cls, GraspNetPolicy):
             raise UsageError(f"--policy {spec.name!r} is not a grasp-map network policy; the offline metric "
-                             f"runs ggcnn, ggcnn2, grconvnet or a subclass of GraspNetPolicy")
+                             f"runs the learned policies (ggcnn, ggcnn2, grconvnet, grasp-dsc, cascaded-angle) "
+                             f"and subclasses of GraspNetPolicy")
         from graspbench.weights import TRAINED_DIR
 
-        source = spec.kwargs.get("weights") or str(TRAINED_DIR / cls.weights_file)
-        from graspbench.weights import load_weights
+        if not cascade:
+            source = spec.kwargs.get("weights") or str(TRAINED_DIR / cls.weights_file)
+            from graspbench.weights import load_weights
 
-        net = load_weights(source)["net"]
-        if net not in cls.nets:
-            raise UsageError(f"--policy {spec.name}: {source} holds {net!r} weights; {spec.name} runs {', '.join(cls.nets)}")
-    res = evaluate_offline(source, args.data, split=args.split, device=args.device)
+            net = load_weights(source)["net"]
+            if net not in cls.nets:
+                raise UsageError(f"--policy {spec.name}: {source} holds {net!r} weights; {spec.name} runs {', '.join(cls.nets)}")
+    res = evaluate_offline(source, args.data, split=args.split, device=args.device, **cascade)
     if args.json:
         print(json.dumps(res, indent=2))
         return 0

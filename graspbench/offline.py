@@ -16,10 +16,14 @@ from graspbench.training import TrainingError, _metrics, _predict_split, _split_
 
 
 def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split: str = "test",
-                     device: str = "cpu") -> dict[str, Any]:
+                     device: str = "cpu", angle_net: str | os.PathLike | None = None,
+                     coarse_angles: bool = False) -> dict[str, Any]:
     """The rectangle metric (top-1, IoU > 0.25, angle 30 deg) and seed 001's Table 2 sweeps of the
     network of ``ckpt`` (a training checkpoint or a :mod:`graspbench.weights` file) on the scenes
-    of ``split`` that have a positive label."""
+    of ``split`` that have a positive label. For seed 003's cascade, ``ckpt`` is the detector's
+    and ``angle_net`` Angle-Net's weights: each top-1 grasp then has the cascade's angle
+    (:func:`graspbench.policies.learned.cascade_angles`); ``coarse_angles`` scores the coarse
+    class angles instead (no ``angle_net``)."""
     from graspbench.dataset import Dataset
     from graspbench.weights import load_weights, net_from_weights
 
@@ -34,7 +38,22 @@ def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split
     idx = _split_indices(ds, split)
     if not idx:
         raise TrainingError(f"{data_dir}: no {split} scene with a positive grasp label")
-    preds, truths, angles = _predict_split(net, ds, idx, int(w["input_spec"]["size"]), device)
+    post = None
+    if angle_net is not None or coarse_angles:
+        from graspbench.policies.learned import cascade_angles
+
+        if w["net"] != "cascade-detector":
+            raise TrainingError(f"{ckpt} holds {w['net']!r} weights; the cascade's angles need the cascade-detector's")
+        an = None
+        if angle_net is not None:
+            wa = load_weights(angle_net)
+            if wa["net"] != "angle-net":
+                raise TrainingError(f"{angle_net} holds {wa['net']!r} weights, not angle-net's")
+            an = net_from_weights(wa, device)
+
+        def post(x, grasps):
+            return cascade_angles(an, x[None], [grasps])[0]
+    preds, truths, angles = _predict_split(net, ds, idx, int(w["input_spec"]["size"]), device, post)
     trained = w.get("dataset") or w.get("trained", {}).get("dataset") or {}
     here = dataset_hash(data_dir)
     trained_on = here == trained.get("hash") or any(here == p.get("hash") for p in trained.get("parts", []))
@@ -42,5 +61,6 @@ def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split
            **_metrics(preds, truths, angles), "sweep": sweep(preds, truths),
            "no_prediction": sum(1 for p in preds if not p),
            "trained_on_this_dataset": bool(trained_on),
-           "checkpoint_epoch": w["epoch"]}
+           "checkpoint_epoch": w["epoch"],
+           "angles": "cascade, refined" if angle_net is not None else "cascade, coarse" if coarse_angles else "network"}
     return out

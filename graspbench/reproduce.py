@@ -124,13 +124,16 @@ REPRODUCTIONS: dict[str, Reproduction] = {r.table_id: r for r in (
     Reproduction(
         "seed003-table3",
         tuple(Part(obj, f"{cat} ({obj})", "seed003-table3", condition=cat, object=obj) for cat, obj in _SEED003_OBJECTS),
-        {"cascaded R-FCN + Angle-Net": None},
+        {"cascaded R-FCN + Angle-Net": "cascaded-angle"},
         20, "the paper's 20 grasps per object category",
         hold=("kept (2 s, scenes/seed003-table3.toml): seed 003 gives no success criterion and no time, so "
               "graspbench's own criterion (seed 004's lift and hold) applies"),
         differs=(f"the paper names no robot or camera: {_SIM_UR5}; graspbench's procedural milk_carton, "
-                 "ballpoint_pen, plate, tape_roll, screwdriver and pliers stand for the paper's objects"),
-        total="Total"),
+                 "ballpoint_pen, plate, tape_roll, screwdriver and pliers stand for the paper's objects; "
+                 "cascaded-angle runs graspbench's own weights (trained on simulated scenes) with a dense 4-class "
+                 "grasp detector in the R-FCN's role; cascaded-angle[refine=false], the coarse stage alone (the "
+                 "paper's Fig. 5 comparison), runs beside the baselines"),
+        total="Total", baselines=("cascaded-angle:refine=false",) + BASELINES),
     Reproduction(
         "seed004-fig5",
         tuple(Part(f"clutter-{lvl}", f"{lvl} (clutter-{lvl})", f"clutter-{lvl}", condition=lvl)

@@ -34,6 +34,14 @@ accuracy, its metrics and weights; what ``graspbench export-weights`` ships by d
 (per epoch: mean training loss, seconds, validation metrics: rectangle-metric accuracy, top-1,
 IoU > 0.25, angle 30 deg, on the ``val_split`` scenes), ``torch`` (version).
 
+Patch networks (a net whose ``family`` is "patches": seed 003's Angle-Net) train in the same
+loop on the same samples, cut into patches: each scene's network input and positive rectangles
+(zoom and rotation as above) give up to ``PATCHES_PER_IMAGE`` rotated patches and their residual
+angles (:func:`patch_sample`, :mod:`graspbench.angle_patches`; the patches and reference
+offsets drawn from ``default_rng([seed, epoch, scene position])``); a batch holds the patches
+of ``batch_size`` scenes; validation is :func:`_validate_patches`. Adam's weight decay is the
+network's ``weight_decay`` (0 for the grasp-map networks).
+
 Offline evaluation of a trained network is :mod:`graspbench.offline`'s.
 """
 
@@ -101,6 +109,62 @@ def make_sample(depth: np.ndarray, rgb: np.ndarray | None, grasps: np.ndarray, c
     return x, y, rects
 
 
+def patch_sample(depth: np.ndarray, rgb: np.ndarray | None, grasps: np.ndarray, net, size: int, zoom: float,
+                 rot: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(K x C x P x P patches, K residual targets) of one scene for a patch network (Angle-Net):
+    the scene's network input and positive rectangles as :func:`make_sample` makes them, then
+    :func:`graspbench.angle_patches.angle_pairs` with ``rng``."""
+    from graspbench.angle_patches import angle_pairs
+
+    x = image_to_net(depth, rgb, net.spec.channels, size, zoom, rot)
+    pos = grasps[grasps[:, 5] == 1] if len(grasps) else grasps
+    rects = rects_to_net(scene_rectangles(pos), depth.shape, size, zoom, rot)
+    patches, targets, _ = angle_pairs(x, rects, rng, PATCHES_PER_IMAGE, net.window, net.patch)
+    return patches, targets
+
+
+#: Positive rectangles a scene gives a patch network per epoch (at most).
+PATCHES_PER_IMAGE = 8
+#: A patch network's validation accuracy counts residuals within this many degrees.
+PATCH_ACCURACY_DEG = 10.0
+
+
+def _validate_patches(net, ds, indices, size: int, device) -> dict[str, Any]:
+    """A patch network's validation: the patches of every listed scene (unaugmented, reference
+    offsets drawn from ``default_rng([0, scene index])``); mean |residual error| in degrees, the
+    error of the reference angles themselves, and ``accuracy``: the fraction within
+    ``PATCH_ACCURACY_DEG``."""
+    torch = _torch()
+    errs, ref_errs = [], []
+    was_training = net.training
+    net.eval()
+    with torch.no_grad():
+        for i in indices:
+            sc = ds[i]
+            x, y = patch_sample(sc.depth, sc.rgb, sc.grasps, net, size, 1.0, 0, np.random.default_rng([0, i]))
+            if not len(x):
+                continue
+            pred = net(torch.from_numpy(x).to(device)).float().cpu().numpy()
+            errs.append(np.abs(pred - y))
+            ref_errs.append(np.abs(y))
+    net.train(was_training)
+    if not errs:
+        return {"patches": 0, "accuracy": None, "angle_error_deg": None, "reference_error_deg": None}
+    e = np.degrees(np.concatenate(errs))
+    return {"patches": int(e.size), "accuracy": float(np.mean(e <= PATCH_ACCURACY_DEG)),
+            "accuracy_within_deg": PATCH_ACCURACY_DEG, "angle_error_deg": round(float(e.mean()), 2),
+            "reference_error_deg": round(float(np.degrees(np.concatenate(ref_errs)).mean()), 2)}
+
+
+def validate(net, ds, indices, size: int, device) -> dict[str, Any]:
+    """Validation metrics of ``net`` on the listed scenes: the rectangle metric and angle
+    diagnostics of a grasp-map network, :func:`_validate_patches` of a patch network; both hold
+    ``accuracy`` (higher is better), which picks the best epoch."""
+    if getattr(net, "family", "maps") == "patches":
+        return _validate_patches(net, ds, indices, size, device)
+    return _metrics(*_predict_split(net, ds, indices, size, device))
+
+
 def _split_indices(ds, split: str) -> list[int]:
     """Dataset indices of a split's scenes that have at least one positive label."""
     return [i for i, s in enumerate(ds.scenes(images=False)) if s.split == split and len(s.positives)]
@@ -155,9 +219,10 @@ def _data_dirs(data_dir) -> list[Path]:
 # ------------------------------------------------------------------------------------------ metrics
 
 
-def _predict_split(net, ds, indices, size: int, device) -> tuple[list, list, dict[str, Any]]:
+def _predict_split(net, ds, indices, size: int, device, post=None) -> tuple[list, list, dict[str, Any]]:
     """Top-1 predictions and ground truths (network frame) of the listed scenes, and the angle
-    heads' diagnostics (:func:`angle_diagnostics`) over the same images."""
+    heads' diagnostics (:func:`angle_diagnostics`) over the same images. ``post(x, grasps)``,
+    if given, turns each image's predictions (with its C x S x S input) into the ones scored."""
     torch = _torch()
     preds, truths, maps, targets = [], [], [], []
     was_training = net.training
@@ -167,7 +232,8 @@ def _predict_split(net, ds, indices, size: int, device) -> tuple[list, list, dic
             sc = ds[i]
             x, y, rects = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size)
             m = net.predict_maps(torch.from_numpy(x).to(device))[0]
-            preds.append(maps_to_grasps(*m, num_grasps=1))
+            g = maps_to_grasps(*m, num_grasps=1)
+            preds.append(post(x, g) if post is not None else g)
             truths.append(rects)
             maps.append(m[1:3])
             targets.append(y[:3])
@@ -345,7 +411,8 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
                                 f"{net_name!r} at {size} px")
         net.load_state_dict(w["state_dict"])
     net.to(device).train()
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=getattr(net, "weight_decay", 0.0))
+    patches = getattr(net, "family", "maps") == "patches"
     history: list[dict[str, Any]] = []
     best: dict[str, Any] | None = None  # the epoch of highest validation accuracy and its weights
     start_epoch, step = 0, 0
@@ -399,12 +466,20 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
                 xs, ys = [], []
                 for j in pick:
                     sc = ds[train_idx[j]]
-                    x, y, _ = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size,
-                                          float(zooms[j]), int(rots[j]))
+                    if patches:
+                        x, y = patch_sample(sc.depth, sc.rgb, sc.grasps, net, size, float(zooms[j]), int(rots[j]),
+                                            np.random.default_rng([seed, epoch, int(j)]))
+                    else:
+                        x, y, _ = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size,
+                                              float(zooms[j]), int(rots[j]))
+                        x, y = x[None], y[None]
                     xs.append(x)
                     ys.append(y)
-                xb = torch.from_numpy(np.stack(xs)).to(device)
-                yb = torch.from_numpy(np.stack(ys)).to(device)
+                xb = torch.from_numpy(np.concatenate(xs)).to(device)
+                yb = torch.from_numpy(np.concatenate(ys)).to(device)
+                if not len(xb):  # a patch batch whose scenes lost every rectangle to the zoom
+                    bar.update(1)
+                    continue
                 opt.zero_grad(set_to_none=True)
                 loss, _ = net.compute_loss(xb, yb)
                 loss.backward()
@@ -415,12 +490,12 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
                 bar.set_postfix(epoch=f"{epoch + 1}/{epochs}", loss=f"{loss_value:.4f}")
                 bar.update(1)
             rng_state = torch.get_rng_state()  # validation draws nothing, but keep the stream exact
-            val = _metrics(*_predict_split(net, ds, val_idx, size, device)) if val_idx else None
+            val = validate(net, ds, val_idx, size, device) if val_idx else None
             torch.set_rng_state(rng_state)
             history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "steps": len(losses),
                             "seconds": time.perf_counter() - t0, "images": int(min(n, steps_per_epoch * batch_size)),
                             "val": val})
-            if val is not None and (best is None or val["accuracy"] > best["val"]["accuracy"]):
+            if val is not None and val["accuracy"] is not None and (best is None or val["accuracy"] > best["val"]["accuracy"]):
                 best = {"epoch": epoch + 1, "val": val,
                         "state_dict": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}}
             checkpoint(epoch + 1)

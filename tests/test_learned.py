@@ -25,6 +25,12 @@ H, W = 72, 96  # wider than high: the policy sees the centred 72 x 72 square, x0
 U, V, A, OPENING = 49.3, 34.6, 0.6, 20.0  # the one label, in the image's pixels
 
 
+def replace_obs(obs: Observation, rgb: np.ndarray) -> Observation:
+    from dataclasses import replace
+
+    return replace(obs, rgb=rgb)
+
+
 def _observation(depth: np.ndarray) -> Observation:
     return Observation(rgb=np.zeros((*depth.shape, 3), np.uint8), depth=depth, K=np.eye(3), T_world_camera=np.eye(4),
                        table_height=0.0, workspace_min=np.zeros(3), workspace_max=np.ones(3))
@@ -163,3 +169,94 @@ def test_predict_batch_equals_predict_one_by_one(name):
             assert (g.u, g.v) == (h.u, h.v)  # the same peaks
             assert g.angle == pytest.approx(h.angle, abs=1e-4) and g.width_px == pytest.approx(h.width_px, abs=1e-3)
             assert g.quality == pytest.approx(h.quality, abs=1e-5)
+
+
+# ------------------------------------------------------------------ seed 003's cascade (cascaded-angle)
+
+BAR_SIDE = 64
+
+
+def _bar_scene(angle: float):
+    """(rgb, depth) of a bar through the centre of a BAR_SIDE-px top view along ``angle``."""
+    s = BAR_SIDE
+    depth = np.full((s, s), 0.7, np.float32)
+    mask = GraspRectangle(s / 2, s / 2, angle, 44, 12).mask((s, s))
+    depth[mask] = 0.62
+    return np.where(mask[..., None], 200, 60).astype(np.uint8).repeat(3, axis=2), depth
+
+
+@pytest.fixture(scope="module")
+def cascade(tmp_path_factory):
+    """A detector and an Angle-Net trained on 20 bars at random angles, each labelled with three
+    grasps across it, as weights files."""
+    root = tmp_path_factory.mktemp("cascade")
+    rng = np.random.default_rng(0)
+    names = [f"bar{i}" for i in range(20)]
+    with DatasetWriter(root / "bars", DatasetMeta(name="bars", split={"train": names, "val": [], "test": []})) as w:
+        for i, name in enumerate(names):
+            a = float(rng.uniform(-math.pi / 2, math.pi / 2))
+            rgb, depth = _bar_scene(a)
+            c = BAR_SIDE / 2
+            labels = [[c + t * math.cos(a), c + t * math.sin(a), a + math.pi / 2, 24, 8, 1] for t in (-10, 0, 10)]
+            w.add_scene(rgb, depth, np.full((3, 3), np.nan), None, labels, [name], seed=i, split="train")
+    kw = dict(batch_size=4, progress=False, input_size=BAR_SIDE, val_split=None)
+    train("cascade-detector", root / "bars", root / "det.ckpt", epochs=20, lr=3e-3, **kw)
+    train("angle-net", root / "bars", root / "an.ckpt", epochs=15, lr=5e-4, **kw)
+    export_weights(root / "det.ckpt", root / "det.pt", pick="last")
+    export_weights(root / "an.ckpt", root / "an.pt", pick="last")
+    return root / "det.pt", root / "an.pt"
+
+
+def _axis_error_deg(a: float, b: float) -> float:
+    return math.degrees(abs((a - b + math.pi / 2) % math.pi - math.pi / 2))
+
+
+def test_the_cascade_refines_the_coarse_class_angle(cascade):
+    det, an = cascade
+    fine = load_policy(f"cascaded-angle:detector={det},angle_net={an}")
+    coarse = load_policy(f"cascaded-angle:detector={det},angle_net={an},refine=false")
+    errors = {"fine": [], "coarse": []}
+    for a in np.radians([12.0, 33.0, -58.0, 77.0]):
+        rgb, depth = _bar_scene(float(a))
+        obs = replace_obs(_observation(depth), rgb)
+        gf, gc = fine.predict(obs), coarse.predict(obs)
+        assert len(gf) == len(gc) >= 1
+        for f, c in zip(gf, gc):
+            assert (f.u, f.v, f.width_px, f.quality) == (c.u, c.v, c.width_px, c.quality)  # the detector's
+            assert abs(c.angle / (math.pi / 4) - round(c.angle / (math.pi / 4))) < 1e-9  # a coarse class
+            assert _axis_error_deg(f.angle, c.angle) <= 45 + 1e-6  # refine_angle's bound
+        assert abs(gf[0].u - BAR_SIDE / 2) < 8 and abs(gf[0].v - BAR_SIDE / 2) < 8
+        errors["fine"].append(_axis_error_deg(gf[0].angle, a + math.pi / 2))
+        errors["coarse"].append(_axis_error_deg(gc[0].angle, a + math.pi / 2))
+    # Angle-Net corrects the coarse class where the class is within its 45 deg (the coarse angle
+    # stands where it is not: refine_angle's fallback)
+    assert np.mean(errors["fine"]) < np.mean(errors["coarse"]) and np.median(errors["fine"]) < 5, errors
+
+
+def test_cascade_options_and_their_errors(cascade, overfit):
+    det, an = cascade
+    with pytest.raises(PolicyLoadError, match="refine must be true or false"):
+        load_policy(f"cascaded-angle:detector={det},angle_net={an},refine=2")
+    with pytest.raises(PolicyLoadError, match="holds 'angle-net' weights; this policy runs cascade-detector"):
+        load_policy(f"cascaded-angle:detector={an},angle_net={an}")
+    with pytest.raises(PolicyLoadError, match="holds 'ggcnn' weights; this policy runs angle-net"):
+        load_policy(f"cascaded-angle:detector={det},angle_net={overfit[0]}")
+    with pytest.raises(PolicyLoadError, match="num_grasps must be an integer >= 1"):
+        load_policy(f"cascaded-angle:detector={det},angle_net={an},num_grasps=0")
+
+
+def test_evaluate_offline_scores_the_cascade_with_its_refined_or_coarse_angles(cascade, capsys):
+    det, an = cascade
+    data = det.parent / "bars"
+    res = {}
+    for refine in ("true", "false"):
+        assert main(["evaluate-offline", "--policy", f"cascaded-angle:detector={det},angle_net={an},refine={refine}",
+                     "--data", str(data), "--split", "train", "--json"]) == 0
+        res[refine] = json.loads(capsys.readouterr().out)
+    assert res["true"]["angles"] == "cascade, refined" and res["false"]["angles"] == "cascade, coarse"
+    assert res["true"]["net"] == "cascade-detector" and res["true"]["images"] == res["false"]["images"] == 20
+    # at the sweep's strictest angle (10 deg, IoU 0.20) the refined angles match more labels than
+    # the coarse classes, which are up to 22.5 deg off when right
+    sweeps = {k: r["sweep"] for k, r in res.items()}
+    assert sweeps["true"]["angle_thresholds_deg"][0] == 10 and sweeps["true"]["iou_thresholds"][0] == 0.2
+    assert sweeps["true"]["accuracy"][0][0] > sweeps["false"]["accuracy"][0][0], sweeps

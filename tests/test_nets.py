@@ -343,7 +343,9 @@ EXPECTED = {"ggcnn": (62_420, "depth", 1, 300), "ggcnn2": (66_676, "depth", 1, 3
             "grasp-dsc": (36_388, "rgbd", 4, 300),
             "dcsfc-grasp": (3_033_750, "rgbd", 4, 224),
             "se-resunet": (16_318_308, "rgbd", 4, 224), "tf-grasp": (6_812_108, "rgbd", 4, 224),
-            "sgnet": (1_118_144, "rgbd", 4, 224)}
+            "sgnet": (1_118_144, "rgbd", 4, 224),
+            "cascade-detector": (72_501, "rgbd", 4, 300), "angle-net": (2_202_929, "rgbd", 4, 300)}
+MAP_NETS = [n for n in EXPECTED if n != "angle-net"]  # angle-net takes patches (tests/test_angle_net.py)
 
 
 @needs_torch
@@ -379,7 +381,7 @@ LAYER_SIZES = {  # output side of each layer at the design input size (the refer
 
 
 @needs_torch
-@pytest.mark.parametrize("name", list(EXPECTED))
+@pytest.mark.parametrize("name", MAP_NETS)
 def test_output_shapes_at_the_stated_input_size(name):
     from graspbench.nets import build_net
 

@@ -212,7 +212,7 @@ def test_each_table_maps_every_paper_row_and_runs_loadable_suites(tmp_path):
     for tid, repro in REPRODUCTIONS.items():
         methods = {r.method for r in repro.published.rows}
         assert set(repro.policies) == methods, tid
-        assert set(repro.graspbench_policies()) <= set(known_policies())
+        assert {p.split(":")[0] for p in repro.graspbench_policies()} <= set(known_policies())
         assert repro.graspbench_policies()[-4:] == list(BASELINES) and list(repro.baselines[-4:]) == list(BASELINES)
         conditions = {p.condition for p in repro.parts} | ({repro.total} if repro.total else set())
         assert conditions == set(repro.published.conditions()), tid
@@ -225,6 +225,8 @@ def test_each_table_maps_every_paper_row_and_runs_loadable_suites(tmp_path):
     for t in ("seed000-table4", "seed000-table5"):
         assert REPRODUCTIONS[t].policies["Grasp-DSC"] == "grasp-dsc"
         assert REPRODUCTIONS[t].graspbench_policies() == ["grasp-dsc", "ggcnn2", *BASELINES]
+    assert REPRODUCTIONS["seed003-table3"].graspbench_policies() == ["cascaded-angle", "cascaded-angle:refine=false",
+                                                                     *BASELINES]
     assert REPRODUCTIONS["seed001-table6"].policies["Ours"] is None
     assert [REPRODUCTIONS[t].default_trials for t in TABLE_IDS] == [100, 100, 200, 20, 100]
 

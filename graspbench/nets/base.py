@@ -125,6 +125,7 @@ class GraspNet(nn.Module):
     ``loss_weights``) and ``self.spec``, and implement ``_forward``."""
 
     name: str = "graspnet"
+    family: str = "maps"  # trained on grasp-map targets (graspbench.training.make_sample)
     loss_kind: str = "mse"
     loss_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)  # pos, cos, sin, width
 
@@ -156,6 +157,11 @@ class GraspNet(nn.Module):
 
     def parameter_count(self) -> int:
         return sum(p.numel() for p in self.parameters())
+
+    def example_input(self, batch: int = 1, size: int | None = None, generator=None) -> torch.Tensor:
+        """A random B x C x size x size input (``size`` defaults to the design size)."""
+        s = size or self.spec.size
+        return torch.randn(batch, self.spec.in_channels, s, s, generator=generator)
 
     def fuse_batchnorm(self) -> "GraspNet":
         """Fold every (conv, batch norm) pair into the conv, in place, for inference (eval mode);

@@ -6,7 +6,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from graspbench.errors import GraspbenchError
+from graspbench.nets.angle_net import AngleNet
 from graspbench.nets.base import GraspNet
+from graspbench.nets.cascade_detector import CascadeDetector
 from graspbench.nets.dcsfc import DCSFCGrasp
 from graspbench.nets.ggcnn import GGCNN
 from graspbench.nets.ggcnn2 import GGCNN2
@@ -28,7 +30,7 @@ class NetInfo:
     the count its paper or the reference states (None where none is stated), shown beside it."""
 
     name: str
-    cls: type[GraspNet]
+    cls: type[GraspNet] | type[AngleNet]
     parameters: int
     channels: str
     input_size: int
@@ -57,6 +59,10 @@ _NETS = {n.name: n for n in (
             paper_parameters=6_810_000),  # about 6.81 M, counted from the released configuration
     NetInfo("sgnet", SGNet, 1_118_144, "rgbd", 224, "SGNet, context + spatial paths (seed 002)",
             paper_parameters=1_072_180),  # the seed's Table 3
+    NetInfo("cascade-detector", CascadeDetector, 72_501, "rgbd", 300,
+            "seed 003's coarse stage: dense grasp-region detector, 4 angle classes (GG-CNN2 layout)"),
+    NetInfo("angle-net", AngleNet, 2_202_929, "rgbd", 300,
+            "seed 003's Angle-Net: the grasp angle from a 32 x 32 patch of the 300 px frame"),
 )}
 
 

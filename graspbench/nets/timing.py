@@ -45,8 +45,7 @@ def time_inference(name: str, repeats: int = 30, *, size: int | None = None, bat
             net.fuse_batchnorm()
         if subpixel:
             net.subpixel_transposed()
-        s = size or net.spec.size
-        x = torch.randn(batch, net.spec.in_channels, s, s, generator=gen)
+        x = net.example_input(batch, size, generator=gen)
         net, x = net.to(device), x.to(device)
         if bfloat16:
             net, x = net.to(torch.bfloat16), x.to(torch.bfloat16)

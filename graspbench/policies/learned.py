@@ -1,4 +1,4 @@
-"""Learned grasp-map policies: GG-CNN, GG-CNN2, GR-ConvNet and Grasp-DSC with graspbench's trained weights.
+"""Learned grasp policies: GG-CNN, GG-CNN2, GR-ConvNet, Grasp-DSC and seed 003's cascade, with graspbench's trained weights.
 
 Each policy runs one network of :mod:`graspbench.nets` on the observation, exactly as it was
 trained and validated (:mod:`graspbench.net_frame`): the largest centred square of the image,
@@ -43,6 +43,41 @@ class LearnedPolicyError(GraspbenchError, ValueError):
     """A bad option of a learned policy (weights of another network, a device torch cannot use)."""
 
 
+def _common_options(name: str, device, num_grasps, threads):
+    """(torch, device) after checking the options every learned policy takes (one-line errors)."""
+    from graspbench.training import _torch
+
+    torch = _torch()
+    if not isinstance(num_grasps, int) or isinstance(num_grasps, bool) or num_grasps < 1:
+        raise LearnedPolicyError(f"{name}: num_grasps must be an integer >= 1, got {num_grasps!r}")
+    device = str(device)
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise LearnedPolicyError(f"{name}: device {device!r} asked for, but torch sees no CUDA device")
+    if not (device == "cpu" or device.startswith("cuda")):
+        raise LearnedPolicyError(f"{name}: device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}")
+    if threads is not None:
+        if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
+            raise LearnedPolicyError(f"{name}: threads must be an integer >= 1, got {threads!r}")
+        torch.set_num_threads(threads)
+    return torch, device
+
+
+def _load_net(name: str, weights: str | None, default_file: str, nets: tuple[str, ...], device: str, optimise: bool):
+    """(network, path, metadata) of a weights file (default: ``default_file`` in graspbench/trained/)
+    holding one of ``nets``; optimised for the CPU when ``optimise``."""
+    from graspbench.weights import TRAINED_DIR, load_weights, net_from_weights
+
+    path = Path(weights) if weights else TRAINED_DIR / default_file
+    w = load_weights(path)
+    if w["net"] not in nets:
+        raise LearnedPolicyError(f"{name}: {path} holds {w['net']!r} weights; this policy runs {', '.join(nets)}")
+    meta = {k: v for k, v in w.items() if k not in ("state_dict", "optimizer", "best", "rng")}
+    net = net_from_weights(w, device)
+    if optimise:
+        net.optimise_for_inference()
+    return net, path, meta
+
+
 class GraspNetPolicy(Policy):
     """Base class of the grasp-map network policies; a subclass names its networks and weights."""
 
@@ -51,34 +86,12 @@ class GraspNetPolicy(Policy):
 
     def __init__(self, weights: str | None = None, device: str = "cpu", num_grasps: int = 3,
                  threads: int | None = None, optimise: bool = True):
-        from graspbench.training import _torch
-        from graspbench.weights import TRAINED_DIR, load_weights, net_from_weights
-
-        torch = _torch()
-        if not isinstance(num_grasps, int) or isinstance(num_grasps, bool) or num_grasps < 1:
-            raise LearnedPolicyError(f"{self.name}: num_grasps must be an integer >= 1, got {num_grasps!r}")
-        device = str(device)
-        if device.startswith("cuda") and not torch.cuda.is_available():
-            raise LearnedPolicyError(f"{self.name}: device {device!r} asked for, but torch sees no CUDA device")
-        if not (device == "cpu" or device.startswith("cuda")):
-            raise LearnedPolicyError(f"{self.name}: device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}")
-        if threads is not None:
-            if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
-                raise LearnedPolicyError(f"{self.name}: threads must be an integer >= 1, got {threads!r}")
-            torch.set_num_threads(threads)
-        path = Path(weights) if weights else TRAINED_DIR / self.weights_file
-        w = load_weights(path)
-        if w["net"] not in self.nets:
-            raise LearnedPolicyError(f"{self.name}: {path} holds {w['net']!r} weights; this policy runs "
-                                     f"{', '.join(self.nets)}")
-        self.weights_path = path
-        self.meta = {k: v for k, v in w.items() if k not in ("state_dict", "optimizer", "best", "rng")}
-        self.net = net_from_weights(w, device)
-        self.device = device
+        torch, device = _common_options(self.name, device, num_grasps, threads)
         self.channels_last = bool(optimise) and device == "cpu"
-        if self.channels_last:
-            self.net.optimise_for_inference()
-        self.size = int(w["input_spec"]["size"])
+        self.net, self.weights_path, self.meta = _load_net(self.name, weights, self.weights_file, self.nets, device,
+                                                           self.channels_last)
+        self.device = device
+        self.size = int(self.meta["input_spec"]["size"])
         self.num_grasps = num_grasps
         self._torch = torch
 
@@ -135,3 +148,78 @@ class GraspDSCPolicy(GraspNetPolicy):
     inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
     nets = ("grasp-dsc",)
     weights_file = "grasp-dsc.pt"
+
+
+class CascadedAnglePolicy(Policy):
+    """Seed 003's coarse-to-fine cascade on RGB-D, 300 x 300: the grasp-region detector
+    (:mod:`graspbench.nets.cascade_detector`) finds grasp points, widths and a coarse angle class
+    (0, 45, 90, 135 deg); Angle-Net (:mod:`graspbench.nets.angle_net`) refines each angle from a
+    patch turned by the coarse angle; :func:`graspbench.angle_patches.refine_angle` gives the
+    angle tried (the fine one while within 45 deg of the coarse, else the coarse).
+
+    The detector's peaks are its four-map output's (quality = the sum of the class maps, the
+    reference post-processing); a peak's coarse class is the class nearest its smoothed angle
+    (a vote of the classes around it). Options as the other learned policies' (``device``,
+    ``num_grasps``, ``threads``, ``optimise``), plus ``detector`` and ``angle_net`` (weights
+    files; default the shipped ``cascade-detector.pt`` and ``angle-net.pt``) and ``refine``
+    (default true; false tries the coarse angle: seed 003's coarse-only ablation).
+    """
+
+    name: ClassVar[str] = "cascaded-angle"
+    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
+
+    def __init__(self, detector: str | None = None, angle_net: str | None = None, refine: bool = True,
+                 device: str = "cpu", num_grasps: int = 3, threads: int | None = None, optimise: bool = True):
+        torch, device = _common_options(self.name, device, num_grasps, threads)
+        if not isinstance(refine, bool):
+            raise LearnedPolicyError(f"{self.name}: refine must be true or false, got {refine!r}")
+        self.channels_last = bool(optimise) and device == "cpu"
+        self.net, self.weights_path, self.meta = _load_net(self.name, detector, "cascade-detector.pt",
+                                                           ("cascade-detector",), device, self.channels_last)
+        self.angle_net, self.angle_path, self.angle_meta = _load_net(self.name, angle_net, "angle-net.pt",
+                                                                     ("angle-net",), device, bool(optimise))
+        self.size = int(self.meta["input_spec"]["size"])
+        if int(self.angle_meta["input_spec"]["size"]) != self.size:
+            raise LearnedPolicyError(f"{self.name}: Angle-Net cuts its patches from a {self.angle_meta['input_spec']['size']} "
+                                     f"px frame, the detector's is {self.size} px")
+        self.refine, self.device, self.num_grasps, self._torch = refine, device, num_grasps, torch
+
+    def predict(self, observation: Observation) -> list[ImageGrasp]:
+        return self.predict_batch([observation])[0]
+
+    def predict_batch(self, observations) -> list[list[ImageGrasp]]:
+        """One detector pass over all ``observations``, one Angle-Net pass over all their peaks."""
+        from graspbench.net_frame import grasp_to_image, image_to_net
+
+        if not observations:
+            return []
+        xs = np.stack([image_to_net(o.depth, o.rgb, "rgbd", self.size) for o in observations])
+        x = self._torch.from_numpy(xs)
+        if self.channels_last:
+            x = x.contiguous(memory_format=self._torch.channels_last)
+        found = cascade_angles(self.angle_net if self.refine else None, xs,
+                               self.net.predict_grasps(x, num_grasps=self.num_grasps))
+        return [[grasp_to_image(g, o.depth.shape, self.size) for g in gs] for o, gs in zip(observations, found)]
+
+
+def cascade_angles(angle_net, xs: np.ndarray, found: list[list[ImageGrasp]]) -> list[list[ImageGrasp]]:
+    """The detector's grasps ``found`` on the B x C x S x S inputs ``xs`` (network frame) with
+    the cascade's angles: each grasp's coarse class (the class nearest its angle), refined by
+    ``angle_net`` (:func:`graspbench.angle_patches.refine_angle`; one pass over all the
+    patches), or the coarse class itself when ``angle_net`` is None."""
+    from dataclasses import replace
+
+    import torch
+
+    from graspbench.angle_patches import refine_angle, rotated_patch, wrap_angle
+    from graspbench.nets.cascade_detector import CLASS_ANGLES
+
+    coarse = [[float(wrap_angle(CLASS_ANGLES[int(round(g.angle / (np.pi / 4))) % 4])) for g in gs] for gs in found]
+    if angle_net is not None and any(found):
+        patches = np.stack([rotated_patch(xs[i], g.u, g.v, c, angle_net.window, angle_net.patch)
+                            for i, gs in enumerate(found) for g, c in zip(gs, coarse[i])])
+        with torch.inference_mode():
+            p = next(angle_net.parameters())
+            res = iter(angle_net(torch.from_numpy(patches).to(p.device)).float().cpu().numpy().tolist())
+        coarse = [[refine_angle(c, next(res)) for c in cs] for cs in coarse]
+    return [[replace(g, angle=a) for g, a in zip(gs, az)] for gs, az in zip(found, coarse)]
