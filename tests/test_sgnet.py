@@ -100,3 +100,17 @@ def test_a_few_adam_steps_lower_the_loss():
     x, y = tiny_batch(32, n=2)
     losses = adam_losses(build_net("sgnet"), x, y, steps=8)
     assert sum(losses[-3:]) / 3 < 0.8 * losses[0], losses
+
+
+def test_a_training_batch_of_one_image_runs_and_leaves_the_srm_statistics():
+    """A dataset's last batch may hold one image: SRM's batch norm then uses its running statistics."""
+    net = build_net("sgnet").train()
+    srm = next(m for m in net.modules() if type(m).__name__ == "SRM")
+    with torch.no_grad():
+        srm.cfc.normal_()  # (its weights start at 0, which gives every image the same statistics)
+    before = srm.bn.running_mean.clone()
+    loss, _ = net.compute_loss(torch.randn(1, 4, 32, 32), torch.zeros(1, 4, 32, 32))
+    loss.backward()
+    assert torch.isfinite(loss) and torch.equal(srm.bn.running_mean, before)
+    net.compute_loss(torch.randn(2, 4, 32, 32), torch.zeros(2, 4, 32, 32))  # a batch of two updates them
+    assert not torch.equal(srm.bn.running_mean, before)

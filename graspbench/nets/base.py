@@ -60,6 +60,14 @@ def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0)) ->
     return sum(w * t for w, t in zip(weights, terms.values())), terms
 
 
+def vector_batch_norm(bn: nn.BatchNorm1d, h: torch.Tensor) -> torch.Tensor:
+    """``bn(h)`` of a B x C batch of vectors; a training batch of one vector, which has no batch
+    statistics (PyTorch raises), is normalised with the running ones and leaves them unchanged."""
+    if bn.training and h.shape[0] == 1:
+        return F.batch_norm(h, bn.running_mean, bn.running_var, bn.weight, bn.bias, False, 0.0, bn.eps)
+    return bn(h)
+
+
 def xavier_init(module: nn.Module) -> None:
     """Xavier-uniform weights (gain 1) for every Conv2d and ConvTranspose2d; biases as PyTorch's default."""
     for m in module.modules():

@@ -36,7 +36,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from graspbench.nets.base import GraspNet, InputSpec, xavier_init
+from graspbench.nets.base import GraspNet, InputSpec, vector_batch_norm, xavier_init
 
 
 class ParallelDSC(nn.Module):
@@ -77,11 +77,7 @@ class ShrinkageUnit(nn.Module):
         """B x C x 1 x 1 thresholds (>= 0, at most the channel's mean |x|)."""
         a = x.abs().mean(dim=(2, 3))
         h = self.fc1(a)
-        if self.training and h.shape[0] == 1:  # one image has no batch statistics: the running ones serve
-            bn = self.bn_fc
-            h = F.batch_norm(h, bn.running_mean, bn.running_var, bn.weight, bn.bias, False, 0.0, bn.eps)
-        else:
-            h = self.bn_fc(h)
+        h = vector_batch_norm(self.bn_fc, h)  # a batch of one image: the running statistics
         alpha = torch.sigmoid(self.fc2(F.relu(h)))
         return (alpha * a)[..., None, None]
 

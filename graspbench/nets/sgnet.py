@@ -23,7 +23,7 @@ Where the paper (whose Figures 1 and 2 are not in the text) is silent, chosen (o
 - one MobileNetV2 block before each DSFormer; the second of stride 1 (both DSFormers are 56 x 56).
 - DSC = depthwise 3x3 + BN + ReLU, then pointwise 1x1 + BN + ReLU.
 - SRM = mean and std per channel, 2 weights per channel (starting at 0), BN, sigmoid (Lee et al. 2019).
-- SRM's batch norm needs training batches of at least 2.
+- SRM's batch norm normalises a training batch of one image with its running statistics.
 - Cbr = conv 1x1 (no bias) + BN + ReLU; eqs. 4 and 6 each have their own Cbr(F_in) (widths differ).
 - transformer unfolding as MobileViT's: the pixels at one place of every 2 x 2 patch attend to each other.
 - transformer pre-norm; its residuals add F2, its input (eq. 5's F_in has another width).
@@ -44,7 +44,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from graspbench.nets.base import GraspNet, InputSpec
+from graspbench.nets.base import GraspNet, InputSpec, vector_batch_norm
 from graspbench.nets.se_resunet import SqueezeExcitation
 
 
@@ -90,7 +90,7 @@ class SRM(nn.Module):
         flat = x.flatten(2)
         mean, std = flat.mean(-1), torch.sqrt(flat.var(-1, unbiased=False) + 1e-5)
         z = self.cfc[:, 0] * mean + self.cfc[:, 1] * std  # B x C
-        return x * torch.sigmoid(self.bn(z))[:, :, None, None]
+        return x * torch.sigmoid(vector_batch_norm(self.bn, z))[:, :, None, None]
 
 
 class InvertedResidual(nn.Module):
