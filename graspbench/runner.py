@@ -101,8 +101,9 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
     ``policy_server``: run the policies that batch (the learned networks) in one
     :class:`~graspbench.backends.policy_server.PolicyServer` process that batches the workers' requests
     (at most ``server_batch`` images, default the worker count; waiting ``server_wait_s`` s for
-    more after the first); the other policies run in the workers as usual. The records are the
-    same either way; the manifest names the served policies.
+    more after the first; a batch running past a quarter of the trial limit is taken for hung);
+    the other policies run in the workers as usual. The records are the same either way, for a
+    policy that hangs or kills its process too; the manifest names the served policies.
     """
     from graspbench.policies.registry import check_policy_name, parse_policy
     from graspbench.suite import load_suite
@@ -138,7 +139,8 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
         from graspbench.backends.policy_server import PolicyServer
 
         batch = int(server_batch or workers or os.cpu_count() or 1)
-        server = PolicyServer(specs, max_batch=batch, wait_s=float(server_wait_s), start_timeout_s=timeout)
+        server = PolicyServer(specs, max_batch=batch, wait_s=float(server_wait_s), start_timeout_s=timeout,
+                              hang_s=timeout / 4)
     if backend is None or isinstance(backend, str):  # before the output folder: a missing Ray is one line
         from graspbench.backends import make_backend
 

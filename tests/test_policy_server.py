@@ -1,5 +1,6 @@
 """The policy server: batches from several clients, answers equal to the policy's own, the
-records of a run equal without it, and one-line errors."""
+records of a run equal without it (also when one prediction hangs or kills the server's
+predictor), and one-line errors."""
 
 from __future__ import annotations
 
@@ -82,6 +83,58 @@ def test_the_server_batches_requests_of_several_workers_and_answers_each_its_own
         ServedPolicy(spec, address)
 
 
+def test_a_batch_that_hangs_or_kills_the_predictor_is_re_run_image_by_image_and_the_server_goes_on(tmp_path,
+                                                                                                      monkeypatch):
+    import graspbench.backends.policy_server as server_module
+    from tests.misbehaving_served import name_by_depth, policy_file
+
+    class Mirrored(Exception):
+        pass
+
+    def end_as(code):  # in place of ending this process as the predictor ended
+        raise Mirrored(code)
+
+    monkeypatch.setattr(server_module, "_end_as", end_as)
+    folder = tmp_path / "policy"
+    spec = parse_policy(policy_file(folder, "Victim", "hang", -1))
+    direct = load_policy(spec)
+    rng = np.random.default_rng(1)
+    obs = [_observation(rng) for _ in range(3)]
+    expected = [direct.predict(o) for o in obs]
+    with PolicyServer([spec], max_batch=3, wait_s=0.5, hang_s=1.0) as server:
+        clients = [ServedPolicy(spec, server.address) for _ in range(3)]
+        barrier = threading.Barrier(3)
+
+        def ask_all(waited=(0, 1, 2)) -> dict:
+            answers: dict = {}
+
+            def ask(i):
+                barrier.wait()
+                try:
+                    answers[i] = clients[i].predict(obs[i])
+                except Exception as exc:
+                    answers[i] = exc
+
+            threads = [threading.Thread(target=ask, args=(i,), daemon=True) for i in range(3)]
+            for t in threads:
+                t.start()
+            for i in waited:
+                threads[i].join(8)
+            return answers
+
+        name_by_depth(folder, "exit", obs[1].depth)
+        answers = ask_all()  # one batch of 3 that ends the predictor: re-run alone, only image 1 ends it again
+        assert isinstance(answers[1], Mirrored) and answers[1].args == (3,)
+        assert answers[0] == expected[0] and answers[2] == expected[2]
+        name_by_depth(folder, "hang", obs[1].depth)
+        hung = ask_all(waited=(0, 2))  # image 1 hangs alone too: never answered
+        assert 1 not in hung and hung[0] == expected[0] and hung[2] == expected[2]
+        name_by_depth(folder, "none", obs[1].depth)
+        clients[1] = ServedPolicy(spec, server.address)  # in place of the worker the backend would end
+        assert ask_all() == dict(enumerate(expected))  # a fresh predictor batches as before
+        assert server.stats() == {3: 3, 1: 6}  # the two failed batches of 3 were re-run as 3 of 1 each
+
+
 def test_bad_server_settings_and_a_policy_that_cannot_load_are_one_line_errors():
     with pytest.raises(PolicyServerError, match="max_batch must be an integer >= 1"):
         PolicyServer([parse_policy(POLICY)], max_batch=0)
@@ -117,3 +170,46 @@ def test_a_run_with_the_server_records_what_a_run_without_it_does(tmp_path):
     with pytest.raises(RunError, match="serves workers on this machine only"):
         run("seed000-single", policies, 1, out=tmp_path / "y", policy_server=True, backend="ray",
             address="10.0.0.5:6379")
+
+
+def _runs_with_a_victim(tmp_path, action: str, timeout_s: float) -> tuple[dict, int]:
+    """The records of a 4-trial 2-worker run of a policy that does ``action`` in trial 1 only,
+    without the server and with it (host-timed columns dropped), and the victim's scene seed."""
+    from graspbench.results import load
+    from graspbench.runner import run, trial_seed
+    from graspbench.trial import trial_seeds
+    from tests.misbehaving_served import name_by_observation, policy_file
+
+    seed = trial_seed(0, 1)
+    folder = tmp_path / "policy"
+    spec = policy_file(folder, "Victim", action, trial_seeds(seed)[0])
+    frames = {}
+    for served in (False, True):
+        out = run("seed000-single", [spec], 4, seed=0, workers=2, out=tmp_path / str(served), progress=False,
+                  trial_timeout_s=timeout_s, policy_server=served)
+        frames[served] = load(out).sort_values("trial_id").reset_index(drop=True).drop(columns=HOST_TIMED)
+        if served:
+            assert json.loads((out / "manifest.json").read_text())["config"]["policy_server"]["served"] == ["victim"]
+        else:  # the same trial, named by its observation for the server
+            name_by_observation(folder, action, trial_seeds(seed)[0])
+    return frames, seed
+
+
+def test_a_served_prediction_that_hangs_costs_its_trial_the_time_limit_and_no_other_trial(tmp_path):
+    frames, victim = _runs_with_a_victim(tmp_path, "hang", 6)
+    served = frames[True]
+    row = served[served["seed"] == victim].iloc[0]
+    assert row["failure"] == "timeout" and "6 s wall-clock limit" in row["detail"]
+    assert not served[served["seed"] != victim]["failure"].isin(["timeout", "error"]).any()
+    assert served.equals(frames[False])  # the hung trial's record too, and every other to the last bit
+
+
+def test_a_served_prediction_that_kills_the_server_is_the_policy_error_it_is_unserved(tmp_path):
+    frames, victim = _runs_with_a_victim(tmp_path, "exit", 30)
+    served = frames[True]
+    row = served[served["seed"] == victim].iloc[0]
+    # as a policy that kills its worker: re-run once alone, then the policy's failed attempt
+    assert row["failure"] == "policy_error" and "policy ended its worker process (exit code 3)" in row["detail"]
+    assert "again when re-run alone" in row["detail"]
+    assert not served[served["seed"] != victim]["failure"].isin(["timeout", "error", "policy_error"]).any()
+    assert served.equals(frames[False])

@@ -13,10 +13,29 @@ maps equal single-image ones to float rounding; tests compare the records).
 
 The server listens on a Unix socket (an ``authkey`` guards it) in a folder of its own, so it
 serves workers on this machine: the local backend's, or a Ray instance on this machine. It
-lives as long as the :class:`PolicyServer` context; a worker whose server is gone records the
-trial as the harness's ``error`` (not the policy's failed attempt); a prediction that raised in
-the server is the policy's ``policy_error``, for that image alone (a batch that raises is re-run
-image by image). The run's manifest records the server's batch sizes.
+lives as long as the :class:`PolicyServer` context. The server process runs no policy code: a
+predictor process of its own loads the policies and runs each batch, and the server replaces it
+(loading the policies again) when it dies or hangs. So a prediction that misbehaves costs its
+own trial what it costs without the server, and the server goes on:
+
+  - a prediction that raises is the policy's ``policy_error``, for that image alone (a batch
+    that raises is re-run image by image);
+  - a prediction that ends the predictor process (``os._exit``, a segfault) ends the worker
+    that asked for it the same way (the same exit code or signal, inside the policy's call), so
+    the backend does what it does for a policy that kills its worker: it re-runs the trial once,
+    alone, and records a second death as ``policy_error``. A batch that ends the predictor is
+    re-run image by image first, so only an image that ends it alone is blamed;
+  - a batch still running after ``hang_s`` seconds is taken for hung: the predictor is killed
+    and replaced and the batch re-run image by image; an image that hangs alone is never
+    answered, so its trial ends at its own wall-clock limit as the backend's ``timeout``, as
+    without the server.
+
+The other trials of such a batch, and those whose requests wait behind it, get the answers they
+get without the server, later: by up to two ``hang_s`` and two predictor starts (a run's
+``hang_s`` is a quarter of its trial limit), which their records do not show unless it takes a
+trial past its own limit. One prediction alone that takes longer than ``hang_s`` counts as a
+hang. A worker whose server is gone, or whose predictor cannot be started again, records the
+trial as the harness's ``error``. The run's manifest records the server's batch sizes.
 """
 
 from __future__ import annotations
@@ -28,11 +47,10 @@ import os
 import secrets
 import shutil
 import signal
-import sys
 import tempfile
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from multiprocessing.connection import Client, Listener, wait
 from typing import ClassVar, Sequence
 
@@ -43,39 +61,191 @@ from graspbench.policies.registry import PolicySpec
 
 #: Seconds the server may take to start and load its policies, unless the run says otherwise.
 START_TIMEOUT_S = 300.0
+#: Seconds the server's processes get to leave after being asked to, before they are killed.
+EXIT_GRACE_S = 2.0
 
 
 class PolicyServerError(GraspbenchError, RuntimeError):
     """The server could not start, load a policy, or answer a request; one line saying why."""
 
 
-# ----------------------------------------------------------------------------- the server process
+def _describe_exit(code: int | None) -> str:
+    if code is not None and code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
 
 
-def _serve(path: str, authkey: bytes, specs: list[PolicySpec], max_batch: int, wait_s: float, threads: int | None,
-           conn) -> None:
-    """The server process: load ``specs``, report which batch, then answer requests until told to stop."""
+def _watch_parent(parent_pid: int) -> None:
+    while True:
+        time.sleep(1.0)
+        if os.getppid() != parent_pid:  # the parent died (SIGKILL, ...): do not outlive it
+            os._exit(1)
+
+
+# ----------------------------------------------------------------------------- the predictor process
+
+
+def _predict_main(conn, specs: list[PolicySpec], threads: int | None, parent_pid: int) -> None:
+    """The predictor: load the batching policies among ``specs``, report them, then run each
+    ``(spec, observations)`` it is sent and send back ``("ok", answers)`` or ``("raised", why)``."""
+    os.setpgrp()  # its own process group: killing it also ends what its policies started
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the run, which ends the server
+    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
     for var in THREAD_VARS:  # before torch is imported: it reads them then
         if threads is not None:
             os.environ[var] = str(threads)
         else:
             os.environ.setdefault(var, "1")
+    os.environ.setdefault("MUJOCO_GL", "egl")
     from graspbench.policies.api import batches
     from graspbench.policies.registry import load_policy, policy_label
 
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    policies: dict[PolicySpec, Policy] = {}
+    policies = {}
     try:
         for spec in specs:
             p = load_policy(spec)
             if batches(p):
                 policies[spec] = p
-        listener = Listener(path, family="AF_UNIX", authkey=authkey)
     except (Exception, SystemExit) as exc:
         conn.send(("failed", f"{type(exc).__name__}: {exc}"))
         return
-    conn.send(("ready", [policy_label(s) for s in policies], [str(s) for s in policies]))
+    conn.send(("ready", [policy_label(s) for s in policies], [str(s) for s in policies],
+               {str(s): (p.name, sorted(p.inputs), p.needs_ground_truth) for s, p in policies.items()}))
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            msg = None
+        if msg is None:  # the server is ending
+            os._exit(0)
+        spec, observations = msg
+        try:
+            answers = list(policies[spec].predict_batch(observations))
+            if len(answers) != len(observations):
+                raise ValueError(f"predict_batch returned {len(answers)} answers for {len(observations)} images")
+            conn.send(("ok", answers))
+        except (Exception, SystemExit) as exc:  # a policy that raises, or answers that cannot be sent
+            conn.send(("raised", f"{type(exc).__name__}: {exc}"))
+
+
+class _Predictor:
+    """The server's view of its predictor process: start it, run one batch on it with a time
+    limit, and replace it when it dies or hangs."""
+
+    def __init__(self, specs: list[PolicySpec], threads: int | None, start_timeout_s: float, stop) -> None:
+        self.specs, self.threads, self.start_timeout_s = specs, threads, start_timeout_s
+        self.stop = stop  # the server's pipe from its owner: readable when the server is to end
+        self.proc = self.conn = None
+        self.broken = ""  # why no predictor can be started, once one could not be
+
+    def start(self) -> tuple:
+        """Start a predictor; its ready message, or raise PolicyServerError saying why not."""
+        ctx = mp.get_context("spawn")
+        parent, child = ctx.Pipe(duplex=True)
+        self.proc = ctx.Process(target=_predict_main, args=(child, self.specs, self.threads, os.getpid()),
+                                daemon=True, name="graspbench-policy-predictor")
+        self.proc.start()
+        child.close()
+        self.conn = parent
+        if not parent.poll(self.start_timeout_s):
+            self.kill()
+            raise PolicyServerError(f"took longer than {self.start_timeout_s:g} s to load its policies")
+        try:
+            msg = parent.recv()
+        except (EOFError, OSError):
+            self.proc.join(EXIT_GRACE_S)
+            code = self.proc.exitcode
+            self.kill()
+            raise PolicyServerError(f"ended while loading its policies ({_describe_exit(code)})") from None
+        if msg[0] == "failed":
+            self.kill()
+            raise PolicyServerError(f"could not load its policies: {msg[1]}")
+        return msg
+
+    def _replace(self) -> None:
+        self.kill()
+        try:
+            self.start()
+        except PolicyServerError as exc:
+            self.broken = f"could not start its predictor again: {exc}"
+
+    def run(self, spec: PolicySpec, observations: list, hang_s: float | None) -> tuple:
+        """One ``predict_batch`` call: ``("ok", answers)``, ``("raised", why)``, ``("died", exit code)``,
+        ``("hung",)`` after ``hang_s`` seconds, ``("lost", why)`` without a predictor, or ``("stop",)``."""
+        if not self.broken and (self.proc is None or self.proc.exitcode is not None):
+            self._replace()  # it died between batches (a thread of the policy's): not this batch's doing
+        if self.broken:
+            return ("lost", self.broken)
+        try:
+            self.conn.send((spec, observations))
+        except (OSError, EOFError):  # it died just now, before this batch reached it
+            self._replace()
+            if self.broken:
+                return ("lost", self.broken)
+            self.conn.send((spec, observations))
+        ready = wait([self.conn, self.proc.sentinel, self.stop], hang_s)
+        if self.stop in ready:
+            return ("stop",)
+        if not ready:
+            self._replace()
+            return ("hung",)
+        try:
+            if self.conn in ready:  # (its answer is in the pipe before it can end)
+                return self.conn.recv()
+        except (EOFError, OSError):
+            pass
+        self.proc.join(EXIT_GRACE_S)
+        code = self.proc.exitcode
+        self._replace()
+        return ("died", code)
+
+    def kill(self) -> None:
+        if self.proc is not None:
+            try:  # the predictor and any process its policies started (they share its process group)
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+            if self.proc.exitcode is None:
+                self.proc.kill()
+            self.proc.join(EXIT_GRACE_S)
+        if self.conn is not None:
+            self.conn.close()
+        self.proc = self.conn = None
+
+    def close(self) -> None:
+        """Ask the predictor to leave; kill it if it does not."""
+        if self.conn is not None and self.proc is not None and self.proc.exitcode is None:
+            try:
+                self.conn.send(None)
+            except (OSError, EOFError):
+                pass
+            self.proc.join(EXIT_GRACE_S)
+        self.kill()
+
+
+# ----------------------------------------------------------------------------- the server process
+
+
+def _serve(path: str, authkey: bytes, specs: list[PolicySpec], max_batch: int, wait_s: float, hang_s: float | None,
+           start_timeout_s: float, threads: int | None, conn) -> None:
+    """The server process: start the predictor, report which policies it serves, then answer
+    requests until told to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the run, which ends the server
+    os.setpgrp()  # its own process group: the owner can end it and its predictor together
+    predictor = _Predictor(specs, threads, start_timeout_s, conn)
+    try:
+        _, labels, served, about = predictor.start()
+        listener = Listener(path, family="AF_UNIX", authkey=authkey)
+    except (Exception, SystemExit) as exc:
+        predictor.kill()
+        why = str(exc) if isinstance(exc, PolicyServerError) else f"could not start: {type(exc).__name__}: {exc}"
+        conn.send(("failed", why))
+        return
+    policies = {s: about[str(s)] for s in specs if str(s) in served}
+    conn.send(("ready", labels, served))
 
     clients: list = []
     lock = threading.Lock()
@@ -95,6 +265,7 @@ def _serve(path: str, authkey: bytes, specs: list[PolicySpec], max_batch: int, w
 
     threading.Thread(target=accept, daemon=True).start()
     batch_sizes: Counter = Counter()
+    alone: deque = deque()  # requests of a batch that failed, each to be predicted on its own
 
     def drop(c) -> None:
         with lock:
@@ -125,53 +296,72 @@ def _serve(path: str, authkey: bytes, specs: list[PolicySpec], max_batch: int, w
             elif msg[0] == "predict":
                 reply(c, ("error", msg[1], f"policy {str(msg[2])!r} is not served here"))
             elif msg[0] == "hello":
-                spec = msg[1]
-                p = policies.get(spec)
-                reply(c, ("hello", p.name, sorted(p.inputs), p.needs_ground_truth) if p is not None
-                      else ("error", f"policy {str(spec)!r} is not served here"))
+                about_spec = policies.get(msg[1])
+                reply(c, ("hello", *about_spec) if about_spec is not None
+                      else ("error", f"policy {str(msg[1])!r} is not served here"))
             elif msg[0] == "stats":
                 reply(c, ("stats", dict(batch_sizes)))
 
-    while True:
-        with lock:
-            watched = [conn, wake_r, *clients]
-        ready = wait(watched)
-        if conn in ready:
-            return  # the parent asked us to stop (or is gone)
-        pending: list = []
-        receive(ready, pending)
-        t_end = time.monotonic() + wait_s
-        while pending and len(pending) < max_batch:  # a little longer for the other workers' requests
-            left = t_end - time.monotonic()
-            if left <= 0:
-                break
-            with lock:
-                watched = [wake_r, *clients]
-            more = wait(watched, left)
-            if not more:
-                break
-            receive(more, pending)
-        by_spec: dict[PolicySpec, list] = {}
-        for req in pending:
-            by_spec.setdefault(req[2], []).append(req)
-        for spec, reqs in by_spec.items():
-            for start in range(0, len(reqs), max_batch):
-                chunk = reqs[start:start + max_batch]
-                batch_sizes[len(chunk)] += 1
-                for r, a in zip(chunk, _answers(policies[spec], chunk)):
-                    reply(r[0], a)
+    def predict(chunk: list) -> bool:
+        """Run one batch and answer it (False: the server is to end)."""
+        batch_sizes[len(chunk)] += 1
+        result = predictor.run(chunk[0][2], [r[3] for r in chunk], hang_s)
+        kind = result[0]
+        if kind == "stop":
+            return False
+        if kind == "ok":
+            for r, answer in zip(chunk, result[1]):
+                reply(r[0], ("ok", r[1], answer))
+        elif kind == "lost":
+            for r in chunk:
+                reply(r[0], ("lost", r[1], result[1]))
+        elif len(chunk) > 1:  # raised, died or hung: find the image it was, each alone
+            alone.extend(chunk)
+        elif kind == "raised":
+            reply(chunk[0][0], ("error", chunk[0][1], result[1]))
+        elif kind == "died":
+            reply(chunk[0][0], ("died", chunk[0][1], result[1]))
+        # hung alone: never answered; the trial ends at its own wall-clock limit, as unserved
+        return True
 
-
-def _answers(policy: Policy, chunk: list) -> list[tuple]:
-    """``("ok", id, grasps)`` or ``("error", id, why)`` for each request of ``chunk``: one batch;
-    if it raises, each request alone, so one bad image fails only its own trial, as unserved."""
+    pending: list = []  # requests not yet in a batch
     try:
-        return [("ok", r[1], g) for r, g in zip(chunk, policy.predict_batch([r[3] for r in chunk]))]
-    except Exception:
-        if len(chunk) == 1:
-            exc = sys.exc_info()[1]
-            return [("error", chunk[0][1], f"{type(exc).__name__}: {exc}")]
-    return [a for r in chunk for a in _answers(policy, [r])]
+        while True:
+            with lock:
+                watched = [conn, wake_r, *clients]
+            ready = wait(watched, 0 if alone or pending else None)
+            if conn in ready:
+                return  # the owner asked us to stop (or is gone)
+            receive(ready, pending)
+            if alone:  # before new batches: these requests are the oldest
+                r = alone.popleft()
+                with lock:
+                    here = r[0] in clients
+                if here and not predict([r]):  # a worker since gone (its trial timed out) is skipped
+                    return
+                continue
+            t_end = time.monotonic() + wait_s
+            while pending and len(pending) < max_batch:  # a little longer for the other workers' requests
+                left = t_end - time.monotonic()
+                if left <= 0:
+                    break
+                with lock:
+                    watched = [wake_r, *clients]
+                more = wait(watched, left)
+                if not more:
+                    break
+                receive(more, pending)
+            by_spec: dict[PolicySpec, list] = {}
+            for req in pending:
+                by_spec.setdefault(req[2], []).append(req)
+            pending = []
+            for reqs in by_spec.values():
+                for start in range(0, len(reqs), max_batch):
+                    if not predict(reqs[start:start + max_batch]):
+                        return
+    finally:
+        listener.close()
+        predictor.close()
 
 
 # ----------------------------------------------------------------------------- the driver's handle
@@ -181,24 +371,30 @@ class PolicyServer:
     """Start a server for the batching policies among ``specs`` (a context manager).
 
     ``max_batch``: images per ``predict_batch`` call at most (>= 1); ``wait_s``: how long the
-    server waits for more requests after the first of a batch (s, >= 0); ``threads``: the CPU
-    threads its torch uses (default: one, as a worker's, unless ``OMP_NUM_THREADS`` says
-    otherwise; the same thread count gives the workers' own floating-point results, and on a
-    GPU it does not matter). After ``start``, ``served`` maps each served spec to its record
-    label and ``address`` is what workers need.
+    server waits for more requests after the first of a batch (s, >= 0); ``hang_s``: how long a
+    batch may run before it is taken for hung (s, > 0; None: as long as it takes; the run passes
+    a quarter of its trial limit); ``threads``: the CPU threads its torch uses (default: one, as a
+    worker's, unless ``OMP_NUM_THREADS`` says otherwise; the same thread count gives the workers'
+    own floating-point results, and on a GPU it does not matter). ``start_timeout_s`` bounds
+    each start of the predictor (s). After ``start``, ``served`` maps each served spec to its
+    record label and ``address`` is what workers need.
     """
 
     def __init__(self, specs: Sequence[PolicySpec], max_batch: int = 8, wait_s: float = 0.005,
-                 start_timeout_s: float = START_TIMEOUT_S, threads: int | None = None) -> None:
+                 start_timeout_s: float = START_TIMEOUT_S, threads: int | None = None,
+                 hang_s: float | None = None) -> None:
         if not isinstance(max_batch, int) or isinstance(max_batch, bool) or max_batch < 1:
             raise PolicyServerError(f"the server's max_batch must be an integer >= 1, got {max_batch!r}")
         if not (isinstance(wait_s, (int, float)) and math.isfinite(wait_s) and wait_s >= 0):
             raise PolicyServerError(f"the server's wait must be a number of seconds >= 0, got {wait_s!r}")
         if threads is not None and (not isinstance(threads, int) or isinstance(threads, bool) or threads < 1):
             raise PolicyServerError(f"the server's threads must be an integer >= 1, got {threads!r}")
+        if hang_s is not None and not (isinstance(hang_s, (int, float)) and math.isfinite(hang_s) and hang_s > 0):
+            raise PolicyServerError(f"the server's hang limit must be a number of seconds > 0, got {hang_s!r}")
         self.threads = threads
         self.specs = list(specs)
         self.max_batch, self.wait_s, self.start_timeout_s = max_batch, float(wait_s), float(start_timeout_s)
+        self.hang_s = None if hang_s is None else float(hang_s)
         self.served: dict[PolicySpec, str] = {}
         self.address: ServerAddress | None = None
         self._proc = None
@@ -211,8 +407,10 @@ class PolicyServer:
         path = os.path.join(self._dir, "socket")
         key = secrets.token_bytes(16)
         parent, child = ctx.Pipe(duplex=True)
-        self._proc = ctx.Process(target=_serve, args=(path, key, self.specs, self.max_batch, self.wait_s, self.threads, child),
-                                 daemon=True, name="graspbench-policy-server")
+        # not daemonic: it starts the predictor process; it ends itself when this process is gone
+        self._proc = ctx.Process(target=_serve, args=(path, key, self.specs, self.max_batch, self.wait_s, self.hang_s,
+                                                      self.start_timeout_s, self.threads, child),
+                                 daemon=False, name="graspbench-policy-server")
         self._proc.start()
         child.close()
         self._conn = parent
@@ -223,27 +421,34 @@ class PolicyServer:
             raise
 
     def _wait_ready(self, parent, address: ServerAddress) -> "PolicyServer":
-        if not parent.poll(self.start_timeout_s):
+        if not parent.poll(self.start_timeout_s + EXIT_GRACE_S):
             raise PolicyServerError(f"the policy server did not start within {self.start_timeout_s:g} s")
         try:
             msg = parent.recv()
         except (EOFError, OSError):
-            self._proc.join(2.0)
-            raise PolicyServerError(f"the policy server ended while starting (exit code {self._proc.exitcode})") from None
+            self._proc.join(EXIT_GRACE_S)
+            why = _describe_exit(self._proc.exitcode)
+            raise PolicyServerError(f"the policy server ended while starting ({why})") from None
         if msg[0] == "failed":
-            raise PolicyServerError(f"the policy server could not load its policies: {msg[1]}")
+            raise PolicyServerError(f"the policy server {msg[1]}")
         by_str = {str(s): s for s in self.specs}
         self.served = {by_str[s]: label for label, s in zip(msg[1], msg[2])}
         self.address = address
         return self
 
-    def stats(self) -> dict[int, int]:
-        """How many ``predict_batch`` calls the server made, by batch size."""
+    def stats(self, timeout_s: float = 10.0) -> dict[int, int]:
+        """How many ``predict_batch`` calls the server made, by batch size (it answers between
+        batches: within ``timeout_s`` seconds, or PolicyServerError)."""
         if self.address is None:
             raise PolicyServerError("the policy server is not running")
-        with Client(self.address.path, family="AF_UNIX", authkey=self.address.authkey) as c:
-            c.send(("stats",))
-            return c.recv()[1]
+        try:
+            with Client(self.address.path, family="AF_UNIX", authkey=self.address.authkey) as c:
+                c.send(("stats",))
+                if not c.poll(timeout_s):
+                    raise PolicyServerError(f"the policy server did not answer within {timeout_s:g} s")
+                return c.recv()[1]
+        except (OSError, EOFError) as exc:
+            raise PolicyServerError(f"cannot reach the policy server: {exc}") from None
 
     def close(self) -> None:
         if self._conn is not None:
@@ -252,10 +457,13 @@ class PolicyServer:
             except (OSError, EOFError):
                 pass
         if self._proc is not None:
-            self._proc.join(2.0)
+            self._proc.join(2 * EXIT_GRACE_S + 1.0)  # it asks its predictor to leave first
             if self._proc.exitcode is None:
-                self._proc.kill()
-                self._proc.join(2.0)
+                try:  # the server and its predictor (they share its process group)
+                    os.killpg(self._proc.pid, signal.SIGKILL)
+                except (ProcessLookupError, PermissionError):
+                    self._proc.kill()
+                self._proc.join(EXIT_GRACE_S)
         if self._conn is not None:
             self._conn.close()
         if self._dir is not None:
@@ -273,11 +481,27 @@ class PolicyServer:
 # ----------------------------------------------------------------------------- the workers' side
 
 
+def _end_as(code: int | None) -> None:
+    """End this process as the predictor ended: the same exit code, or the same signal (no core file)."""
+    if code is not None and code < 0:
+        try:
+            import resource
+
+            resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+            signal.signal(-code, signal.SIG_DFL)
+            os.kill(os.getpid(), -code)
+            time.sleep(1.0)
+        except (OSError, ValueError):
+            pass
+        os._exit(128 - code)
+    os._exit(1 if code is None else code)
+
+
 class ServedPolicy(Policy):
     """What a worker runs in place of a served policy: ``predict`` asks the server.
 
     ``reset`` does nothing (a served policy promises not to depend on it); see :meth:`predict`
-    for what a lost server or a failed prediction raises.
+    for what a lost server or a failed prediction does.
     """
 
     name: ClassVar[str] = "served"
@@ -298,8 +522,11 @@ class ServedPolicy(Policy):
         self.needs_ground_truth = bool(msg[3])
 
     def predict(self, observation):
-        """The served policy's grasps; a lost server or a garbled answer is the harness's failure
-        (the trial's ``error``, raised as a TrialAbort), a prediction that raised is the policy's."""
+        """The served policy's grasps. A prediction that raised raises PolicyServerError (the
+        policy's failure); one that ended the predictor process ends this process the same way;
+        one that hung never returns (the backend ends the trial at its limit). A lost server, a
+        predictor that cannot start again or a garbled answer is the harness's failure (the
+        trial's ``error``, raised as a TrialAbort)."""
         from graspbench.executor import TrialAbort
         from graspbench.record import Failure
 
@@ -313,4 +540,8 @@ class ServedPolicy(Policy):
             raise TrialAbort(Failure.ERROR, f"the policy server answered request {msg[1]}, not {rid}")
         if msg[0] == "error":
             raise PolicyServerError(f"the policy server's {self.name}: {msg[2]}")
+        if msg[0] == "died":  # the policy's own code ended its process: this worker's policy call ends alike
+            _end_as(msg[2])
+        if msg[0] == "lost":
+            raise TrialAbort(Failure.ERROR, f"the policy server {msg[2]}")
         return msg[2]
