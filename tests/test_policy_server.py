@@ -5,6 +5,8 @@ predictor), and one-line errors."""
 from __future__ import annotations
 
 import json
+import multiprocessing
+import signal
 import threading
 from pathlib import Path
 
@@ -133,6 +135,16 @@ def test_a_batch_that_hangs_or_kills_the_predictor_is_re_run_image_by_image_and_
         clients[1] = ServedPolicy(spec, server.address)  # in place of the worker the backend would end
         assert ask_all() == dict(enumerate(expected))  # a fresh predictor batches as before
         assert server.stats() == {3: 3, 1: 6}  # the two failed batches of 3 were re-run as 3 of 1 each
+
+
+@pytest.mark.parametrize("code", [3, -signal.SIGSEGV])
+def test_a_worker_whose_prediction_ended_the_predictor_ends_the_same_way(code):
+    from graspbench.backends.policy_server import _end_as
+
+    proc = multiprocessing.get_context("spawn").Process(target=_end_as, args=(code,))
+    proc.start()
+    proc.join(30)
+    assert proc.exitcode == code
 
 
 def test_bad_server_settings_and_a_policy_that_cannot_load_are_one_line_errors():

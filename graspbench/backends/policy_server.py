@@ -55,6 +55,7 @@ from multiprocessing.connection import Client, Listener, wait
 from typing import ClassVar, Sequence
 
 from graspbench.backends.base import THREAD_VARS, ServerAddress
+from graspbench.backends.local import describe_exit
 from graspbench.errors import GraspbenchError
 from graspbench.policies.api import Policy
 from graspbench.policies.registry import PolicySpec
@@ -67,15 +68,6 @@ EXIT_GRACE_S = 2.0
 
 class PolicyServerError(GraspbenchError, RuntimeError):
     """The server could not start, load a policy, or answer a request; one line saying why."""
-
-
-def _describe_exit(code: int | None) -> str:
-    if code is not None and code < 0:
-        try:
-            return f"killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    return f"exit code {code}"
 
 
 def _watch_parent(parent_pid: int) -> None:
@@ -159,7 +151,7 @@ class _Predictor:
             self.proc.join(EXIT_GRACE_S)
             code = self.proc.exitcode
             self.kill()
-            raise PolicyServerError(f"ended while loading its policies ({_describe_exit(code)})") from None
+            raise PolicyServerError(f"ended while loading its policies ({describe_exit(code)})") from None
         if msg[0] == "failed":
             self.kill()
             raise PolicyServerError(f"could not load its policies: {msg[1]}")
@@ -427,7 +419,7 @@ class PolicyServer:
             msg = parent.recv()
         except (EOFError, OSError):
             self._proc.join(EXIT_GRACE_S)
-            why = _describe_exit(self._proc.exitcode)
+            why = describe_exit(self._proc.exitcode)
             raise PolicyServerError(f"the policy server ended while starting ({why})") from None
         if msg[0] == "failed":
             raise PolicyServerError(f"the policy server {msg[1]}")
