@@ -3,7 +3,9 @@
 Prints, for this machine: scene build + settle wall time per suite, mj_step rate with the arm
 still, RGB and depth render times of the scene's own camera at its full sensor size and at the
 policy's crop, trial throughput (median wall time per trial, trials per minute, real-time
-factor, resident memory) with 1 and 2 workers, dataset labelling throughput (labelled grasp
+factor, resident memory) with 1 and 2 workers, the harness's overhead (a whole seed000-single
+trial against raw ``mj_step`` for its number of physics steps, and where the rest of its wall
+time goes), dataset labelling throughput (labelled grasp
 candidates per second, 1 and 2 workers) and the precision of the positive labels re-executed
 as full trials, and how long a large user mesh takes to become
 an object the first time and from the cache. Medians over repeats; every figure of one table
@@ -126,6 +128,61 @@ def bench_trials(trials: int, policy: str) -> None:
             print(f"| {name} | {workers} | {df['wall_s'].median():.3f} | {per_min[workers]:.1f} | "
                   f"{sim / wall:.1f}x | {df['success'].mean():.2f} | {rss:.0f} |")
         print(f"| {name} | 2 vs 1 | | {per_min[2] / per_min[1]:.2f}x | | | |")
+
+
+def bench_overhead(trials: int, policy: str) -> None:
+    """A whole seed000-single trial against raw ``mj_step`` for the same number of steps.
+
+    Each trial runs in this process, one after another (after one warm-up trial): once clean
+    for its wall time, once instrumented (``trial_profile``) for its physics steps (settle and
+    motion) and where its wall time goes, once recording its actuator commands. Raw stepping
+    runs on the trial's own model, built and settled afresh: ``nstep`` steps in one call with
+    the arm holding home, and the trial's recorded commands replayed one step at a time (the
+    floor of any harness that sends a new target every step). Ratios are wall / raw."""
+    from graspbench.policies.registry import load_policy
+    from graspbench.runner import trial_seed
+    from graspbench.suite import load_suite
+    from graspbench.trial_profile import (MOTION_STEPS, PARTS, SETTLE_STEPS, clean_trial_wall, profile_trial,
+                                          raw_step_time, replay_step_time, trial_controls)
+
+    suite, pol = load_suite("seed000-single"), load_policy(policy)
+    clean_trial_wall(suite, trial_seed(0, trials), pol)  # warm-up: caches, the GL context, imports
+    print(f"\n## Harness overhead ({policy}; {trials} seed000-single trials in one process, after a warm-up trial)")
+    print("| trial | physics steps (motion) | trial wall ms | raw mj_step ms, at rest (nstep) | wall / raw | "
+          "raw mj_step ms, the trial's commands replayed | wall / replay | mj_step inside the trial ms | "
+          "replay ends as the trial | success |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    rows, profiles = [], []
+    for k in range(trials):
+        seed = trial_seed(0, k)
+        wall, records = clean_trial_wall(suite, seed, pol)
+        prof = profile_trial(suite, seed, pol)
+        raw = raw_step_time(suite, seed, prof.steps)
+        ctrls, final = trial_controls(suite, seed, pol)
+        replay, replay_final = replay_step_time(suite, seed, ctrls)
+        replay += prof.parts_s[SETTLE_STEPS]  # the settle's steps are one nstep call in the trial too
+        inside = prof.parts_s[SETTLE_STEPS] + prof.parts_s[MOTION_STEPS]
+        same = "yes" if np.array_equal(final, replay_final) else "no"
+        rows.append((prof.steps, wall, raw, replay, inside))
+        profiles.append(prof)
+        print(f"| {k} | {prof.steps} ({prof.motion_steps}) | {wall * 1e3:.1f} | {raw * 1e3:.1f} | {wall / raw:.2f}x | "
+              f"{replay * 1e3:.1f} | {wall / replay:.2f}x | {inside * 1e3:.1f} | {same} | {records[0].success} |")
+    steps, wall, raw, replay, inside = (sum(col) for col in zip(*rows))
+    print(f"| all | {steps} | {wall * 1e3:.1f} | {raw * 1e3:.1f} | {wall / raw:.2f}x | {replay * 1e3:.1f} | "
+          f"{wall / replay:.2f}x | {inside * 1e3:.1f} | | |")
+    print(f"| median | | | | {statistics.median(r[1] / r[2] for r in rows):.2f}x | | "
+          f"{statistics.median(r[1] / r[3] for r in rows):.2f}x | | | |")
+    inst = sum(p.wall_s for p in profiles)
+    print(f"\nThe trial's own commands replayed take {replay / raw:.2f}x the raw steps at rest (the arm moves, "
+          f"the pads press the object): the least wall / raw a harness could reach.")
+    print(f"\nWhere the time goes (instrumented runs, {inst * 1e3 / trials:.1f} ms a trial; "
+          f"{(inst - wall) * 1e3 / trials:+.1f} ms a trial against the clean runs)")
+    print("| part | ms / trial | share of the trial | calls / trial |")
+    print("|---|---|---|---|")
+    for part in PARTS:
+        t = sum(p.parts_s[part] for p in profiles)
+        n = sum(p.calls[part] for p in profiles)
+        print(f"| {part} | {t * 1e3 / trials:.2f} | {t / inst:.1%} | {n / trials:.0f} |")
 
 
 def _timed_run(policy: str, trials: int, seed: int, **run_options) -> tuple[float, pd.DataFrame, dict]:
@@ -349,7 +406,7 @@ def bench_policy_server(trials: int, policy: str = "grconvnet") -> None:
     print(f"| with / without | | {rates[True] / rates[False]:.2f}x | | | |")
 
 
-SECTIONS = ("scenes", "physics", "render", "trials", "backends", "server", "labels", "meshes", "nets")
+SECTIONS = ("scenes", "physics", "render", "trials", "overhead", "backends", "server", "labels", "meshes", "nets")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -371,6 +428,8 @@ def main(argv: list[str] | None = None) -> int:
         bench_render(pick(2, 5, 20))
     if a.only in (None, "trials"):
         bench_trials(pick(1, 6, 30), a.policy)
+    if a.only in (None, "overhead"):
+        bench_overhead(pick(1, 5, 20), a.policy)
     if a.only in (None, "backends"):
         bench_backends(pick(4, 40, 120), "centroid-pca")
     if a.only in (None, "server"):

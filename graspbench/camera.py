@@ -8,7 +8,9 @@ Depth is rendered by MuJoCo as distance along the optical axis, in metres.
 
 from __future__ import annotations
 
+import ctypes
 import math
+import sys
 from dataclasses import dataclass
 
 import mujoco
@@ -94,6 +96,30 @@ def camera_pose_cv(model: mujoco.MjModel, data: mujoco.MjData, camera: str) -> n
 
 
 _GL_CONTEXT = None
+# glibc mallopt parameters, and what a rendering process sets them to (bytes)
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+RENDER_MMAP_THRESHOLD_B = 32 << 20  # the largest glibc takes: a renderer's buffers come from the heap
+RENDER_TRIM_THRESHOLD_B = 64 << 20  # freed heap kept mapped, above the buffers of one MjrContext
+
+
+def _keep_render_buffers_mapped() -> None:
+    """Keep the memory of freed render buffers mapped in this process (glibc only).
+
+    A software OpenGL (EGL on a machine without a GPU) allocates each MjrContext's offscreen
+    buffers, about 16 MB at 640 x 640 with 4 samples, in main memory. With glibc's defaults
+    they are fresh mmaps or a heap just trimmed, faulted in page by page on every new context:
+    10-20 ms a trial. Taking blocks up to ``RENDER_MMAP_THRESHOLD_B`` from the heap and keeping
+    ``RENDER_TRIM_THRESHOLD_B`` of free heap mapped makes the next context reuse those pages.
+    Nothing rendered changes; elsewhere (another C library) this does nothing.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return
+    mallopt(_M_MMAP_THRESHOLD, RENDER_MMAP_THRESHOLD_B)
+    mallopt(_M_TRIM_THRESHOLD, RENDER_TRIM_THRESHOLD_B)
 
 
 def _shared_gl_context():
@@ -104,9 +130,19 @@ def _shared_gl_context():
     """
     global _GL_CONTEXT
     if _GL_CONTEXT is None:
+        _keep_render_buffers_mapped()
         _GL_CONTEXT = mujoco.GLContext(1280, 1024)
     _GL_CONTEXT.make_current()
     return _GL_CONTEXT
+
+
+def scene_capacity(model: mujoco.MjModel) -> int:
+    """Room for every geom ``mjv_updateScene`` draws of ``model`` with the default visual
+    options: one per geom and site, a few per tendon wrap and range finder, and a margin.
+
+    An ``MjvScene`` costs time in proportion to its capacity (10000 geoms take about 25 ms to
+    allocate, 1000 under 1 ms); a scene that still fills up is grown (``RGBDRenderer``)."""
+    return 1000 + 2 * (model.ngeom + model.nsite) + 4 * (model.nwrap + model.nsensor)
 
 
 class RGBDRenderer:
@@ -128,7 +164,7 @@ class RGBDRenderer:
             raise ValueError(f"camera {camera!r} has fovy {fovy:.4f} deg in the model, the spec renders "
                              f"{spec.render_fovy_deg:.4f} deg: intrinsics would not match the image")
         _shared_gl_context()
-        self._scene = mujoco.MjvScene(model, maxgeom=10000)
+        self._scene = mujoco.MjvScene(model, maxgeom=scene_capacity(model))
         self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
         # reversed Z (1 at the near plane, 0 at the far one) keeps float depth precise far away
         self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
@@ -146,6 +182,10 @@ class RGBDRenderer:
     def _draw(self, data: mujoco.MjData, segment: bool) -> None:
         _shared_gl_context()
         mujoco.mjv_updateScene(self.model, data, self._opt, self._pert, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        while self._scene.ngeom >= self._scene.maxgeom:  # full: geoms may have been left out
+            self._scene = mujoco.MjvScene(self.model, maxgeom=4 * self._scene.maxgeom)
+            mujoco.mjv_updateScene(self.model, data, self._opt, self._pert, self._cam, mujoco.mjtCatBit.mjCAT_ALL,
+                                   self._scene)
         self._scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segment
         self._scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segment
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)

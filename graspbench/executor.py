@@ -63,8 +63,14 @@ class Executor:
         object_bodies = {ob.body_id for ob in world.objects}
         robot = [g for g in range(self.m.ngeom)
                  if self.m.geom_bodyid[g] != 0 and self.m.geom_bodyid[g] not in object_bodies]
-        self._robot_mask = np.zeros(self.m.ngeom, dtype=bool)
-        self._robot_mask[robot] = True
+        # per geom: 1 the table, 2 the robot, 0 the rest; a contact's codes sum to 3 only for table + robot
+        self._table_code = np.zeros(self.m.ngeom, dtype=np.int64)
+        self._table_code[robot] = 2
+        self._table_code[self.table_geom] = 1
+        self._ctrl = self.d.ctrl  # a view of the actuator commands, kept for the stepping loop
+        self._arm_ctrl = _index(world.arm_actuators)
+        self._finger_ctrl = _index(world.finger_actuators)
+        self._finger_dof = np.array(self._finger_dofs())
         self.q_now = self.d.qpos[world.arm_qpos_adr].copy()  # start from where the arm really is
         self.finger_now = self.d.ctrl[world.finger_actuators].copy()
         self.stage = "approach"
@@ -78,27 +84,73 @@ class Executor:
 
     # -- primitive stepping
     def run(self, q_targets: np.ndarray, finger_targets: np.ndarray | None = None, watch_table: bool = False) -> float:
-        """Track ``q_targets`` (steps x 6), one row per physics step. Returns simulated seconds."""
-        d, m, w = self.d, self.m, self.world
+        """Track ``q_targets`` (steps x 6), one row per physics step. Returns simulated seconds.
+
+        After step i (from 0) the hand's table contact is checked when ``watch_table`` and i is
+        a multiple of 5, the state's stability when i % 100 == 99, and at the end. Rows that
+        repeat (a hold) are stepped together (``mj_step``'s ``nstep``) up to the next check when
+        no ``on_step`` watches every step: the same steps, the same state after each check.
+        """
+        d, ctrl, dt = self.d, self._ctrl, self.dt
+        arm, fingers = self._arm_ctrl, self._finger_ctrl
         n = len(q_targets)
-        for i in range(n):
-            d.ctrl[w.arm_actuators] = q_targets[i]
-            self.q_now = q_targets[i]
-            if finger_targets is not None:
-                d.ctrl[w.finger_actuators] = finger_targets[i]
-                self.finger_now = finger_targets[i]
-            mujoco.mj_step(m, d)
-            self.stage_s[self.stage] += self.dt
-            if self.on_step is not None:
-                self.on_step(w)
-            if watch_table and i % 5 == 0:
-                self._check_table_collision()
-            if i % 100 == 99:
-                self._check_stable()
-        self.q_now = np.array(self.q_now, dtype=float)
-        self.finger_now = np.array(self.finger_now, dtype=float)
+        i = n - 1
+        clock = self.stage_s[self.stage]
+        try:
+            held = n > 1 and _repeats(q_targets) and (finger_targets is None or _repeats(finger_targets))
+            if held and self.on_step is None:
+                ctrl[arm] = q_targets[0]
+                if finger_targets is not None:
+                    ctrl[fingers] = finger_targets[0]
+                i = -1
+                while i < n - 1:
+                    j = min(n - 1, i + 1 + (98 - i) % 100)  # the next stability check, or the last step
+                    if watch_table:
+                        j = min(j, i + 1 + (-1 - i) % 5)  # the next table check
+                    mujoco.mj_step(self.m, d, nstep=j - i)
+                    for _ in range(j - i):
+                        clock += dt
+                    i = j
+                    if watch_table and i % 5 == 0:
+                        self._check_table_collision()
+                    if i % 100 == 99:
+                        self._check_stable()
+            else:
+                rows = np.repeat(ctrl[None], n, axis=0)  # every actuator's command at each step
+                rows[:, arm] = q_targets
+                if finger_targets is not None:
+                    rows[:, fingers] = finger_targets
+                on_step, w, m, step = self.on_step, self.world, self.m, mujoco.mj_step
+                for i in range(n):
+                    ctrl[:] = rows[i]
+                    step(m, d)
+                    clock += dt
+                    if on_step is not None:
+                        on_step(w)
+                    if watch_table and i % 5 == 0:
+                        self._check_table_collision()
+                    if i % 100 == 99:
+                        self._check_stable()
+        finally:  # an abort keeps the time spent and where the arm and the fingers were sent
+            self.stage_s[self.stage] = clock
+            if n:
+                self.q_now = np.array(q_targets[i], dtype=float)
+                if finger_targets is not None:
+                    self.finger_now = np.array(finger_targets[i], dtype=float)
         self._check_stable()
         return n * self.dt
+
+    def _step_fingers(self, fingers: np.ndarray) -> None:
+        """``run`` of one row: one physics step, the arm held at ``q_now``, the fingers sent to
+        ``fingers``, the state's stability checked after it."""
+        self._ctrl[self._arm_ctrl] = self.q_now
+        self._ctrl[self._finger_ctrl] = fingers
+        self.finger_now = np.array(fingers, dtype=float)
+        mujoco.mj_step(self.m, self.d)
+        self.stage_s[self.stage] += self.dt
+        if self.on_step is not None:
+            self.on_step(self.world)
+        self._check_stable()
 
     def wait(self, seconds: float, fingers: np.ndarray | None = None) -> float:
         steps = max(1, int(round(seconds / self.dt)))
@@ -112,15 +164,15 @@ class Executor:
         d = self.d
         if diverged(d):
             raise TrialAbort(Failure.SIM_UNSTABLE, "the simulation diverged (MuJoCo warning: bad qacc/qpos/qvel)")
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or np.max(np.abs(d.qvel)) > 200:
+        # a NaN or an infinity makes the largest magnitude NaN or infinite: non-finite, not <= 200
+        if not (math.isfinite(np.abs(d.qpos).max()) and np.abs(d.qvel).max() <= 200):
             raise TrialAbort(Failure.SIM_UNSTABLE, "state diverged")
 
     def _check_table_collision(self) -> None:
         d = self.d
         if d.ncon == 0:
             return
-        g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
-        hits = np.nonzero(((g1 == self.table_geom) & self._robot_mask[g2]) | ((g2 == self.table_geom) & self._robot_mask[g1]))[0]
+        hits = np.flatnonzero(self._table_code[d.contact.geom[: d.ncon]].sum(axis=1) == 3)  # table + robot
         for i in hits:
             mujoco.mj_contactForce(self.m, d, int(i), self._f6)
             if abs(self._f6[0]) > self.params.collision_force_n:
@@ -179,20 +231,22 @@ class Executor:
         goal = closed_target(g)
         per_finger_speed = g.closing_speed_m_s / 2
         steps_max = int(round(self.params.close_max_s / self.dt))
-        dofs = self._finger_dofs()
+        # the target after step i: start + speed * (i + 1) * dt, capped at the goal (m)
+        ramp = np.minimum(start + (per_finger_speed * np.arange(1, steps_max + 1) * self.dt)[:, None], goal)
+        at_goal = np.all(ramp >= goal, axis=1)
+        dofs, qpos, qvel = self._finger_dof, d.qpos, d.qvel  # views of the state, current after each step
+        still_steps = int(0.05 / self.dt)
         t0 = self.clock
         still = 0
         for i in range(steps_max):
-            target = np.minimum(start + per_finger_speed * (i + 1) * self.dt, goal)
-            self.run(self.q_now[None], target[None])
-            if np.all(target >= goal):
-                v = np.abs(d.qvel[dofs])
-                still = still + 1 if np.all(v < 0.002) else 0
-                if still > int(0.05 / self.dt):
+            target = ramp[i]
+            self._step_fingers(target)
+            if at_goal[i]:
+                still = still + 1 if (np.abs(qvel[dofs]) < 0.002).all() else 0
+                if still > still_steps:
                     break
             elif i * self.dt > 0.1:
-                pos = d.qpos[w.finger_qpos_adr]
-                if np.all(target - pos > 0.004) and np.all(np.abs(d.qvel[dofs]) < 0.002):
+                if (target - qpos[w.finger_qpos_adr] > 0.004).all() and (np.abs(qvel[dofs]) < 0.002).all():
                     # both fingers stalled on an object: let the squeeze build up, then stop ramping
                     self.wait(0.15, fingers=np.full(2, goal))
                     break
@@ -221,3 +275,17 @@ class Executor:
                 if abs(self._f6[0]) >= min_force_n:
                     bag.add(int(m.geom_bodyid[g2 if g1 == pad else g1]))
         return left, right
+
+
+def _index(ids: np.ndarray) -> slice | np.ndarray:
+    """Consecutive ids as a slice (a plain view, quicker to write through), others unchanged."""
+    ids = np.asarray(ids)
+    if len(ids) and np.array_equal(ids, np.arange(ids[0], ids[0] + len(ids))):
+        return slice(int(ids[0]), int(ids[0]) + len(ids))
+    return ids
+
+
+def _repeats(rows: np.ndarray) -> bool:
+    """Every row of ``rows`` equals the first."""
+    rows = np.asarray(rows)
+    return bool(np.all(rows == rows[0]))

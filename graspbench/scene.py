@@ -50,6 +50,7 @@ LAYOUTS = ("scattered", "pile", "packed")
 # MuJoCo counts these and silently resets a diverged state: any of them means "unstable"
 DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                        mujoco.mjtWarning.mjWARN_BADQVEL)
+_DIVERGENCE_IDS = np.array([int(w) for w in DIVERGENCE_WARNINGS])  # indices into MjData.warning
 PACKED_SPACING_M = 0.003  # gap (m) "packed" and "pile" layouts keep between footprints
 CENTRE_MARGIN_M = 0.03  # object centres are laid out at least this far inside the workspace edge
 # a freshly settled scene is valid only when every object moves slower than these (m/s, rad/s)
@@ -569,7 +570,7 @@ def diverged(data: mujoco.MjData) -> bool:
 
     A valid world starts with no such warning (``check_valid``), so any count above zero
     during its life means the simulation blew up at some point."""
-    return any(data.warning[w].number > 0 for w in DIVERGENCE_WARNINGS)
+    return bool(data.warning.number[_DIVERGENCE_IDS].any())
 
 
 def check_valid(world: World, penetration_tol: float = 0.003) -> tuple[bool, str]:

@@ -14,6 +14,7 @@ HEADERS = {
     "physics": "## Physics, arm still at home",
     "render": "## Rendering",
     "trials": "## Trials",
+    "overhead": "## Harness overhead",
     "backends": "## Backends",
     "server": "## Policy server",
     "labels": "## Dataset labels",
@@ -39,5 +40,8 @@ def test_every_bench_section_prints_its_table():
     assert "d435i wrist | 300x300" in render and "d435i wrist | 640x480" in render
     server = next(b for b in blocks if b.startswith(HEADERS["server"]))
     assert "| with / without |" in server and "| NO |" not in server  # same records with the server
+    overhead = next(b for b in blocks if b.startswith(HEADERS["overhead"]))
+    assert "| all |" in overhead and "| motion: mj_step |" in overhead
+    assert "| no |" not in overhead  # the replayed controls end where the trial ended
     mesh = next(b for b in blocks if b.startswith(HEADERS["meshes"]))
     assert "| first load" in mesh and "| from the cache" in mesh

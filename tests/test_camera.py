@@ -99,3 +99,21 @@ def test_renderer_rejects_a_size_the_model_cannot_render():
     world = single_box_world()
     with pytest.raises(ValueError, match="offscreen buffer"):
         RGBDRenderer(world.model, D435I.with_resolution(2000, 1500, crop=1400), "wrist")
+
+
+def test_a_full_scene_grows_and_renders_the_same_image(monkeypatch):
+    from graspbench import camera
+
+    world = single_box_world()
+    spec = world.spec
+    images = []
+    for capacity in (lambda m: 10000, camera.scene_capacity, lambda m: 3):
+        monkeypatch.setattr(camera, "scene_capacity", capacity)
+        r = RGBDRenderer(world.model, spec.camera_spec(), spec.camera_name)
+        try:
+            images.append(r.render(world.data))
+            assert r._scene.ngeom < r._scene.maxgeom
+        finally:
+            r.close()
+    for rgb, depth in images[1:]:
+        assert np.array_equal(rgb, images[0][0]) and np.array_equal(depth, images[0][1])

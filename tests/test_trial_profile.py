@@ -1,0 +1,50 @@
+"""The trial profiler: it counts every physics step, its parts add up to the wall time, and it
+changes neither the records nor the functions it wraps once it is done."""
+
+import math
+
+import mujoco
+import numpy as np
+
+from graspbench import camera, executor, motion, trial
+from graspbench.physics import TIMESTEP_S
+from graspbench.policies.registry import load_policy
+from graspbench.runner import trial_seed
+from graspbench.suite import load_suite
+from graspbench.trial_profile import (MOTION_STEPS, PARTS, SETTLE_STEPS, clean_trial_wall, profile_trial,
+                                      raw_step_time, replay_step_time, trial_controls)
+
+HOST_COLUMNS = {"wall_s", "perception_s", "predict_s", "capture_s", "select_s", "cycle_s"}
+
+
+def _deterministic(records):
+    return [{k: v for k, v in r.to_row().items() if k not in HOST_COLUMNS} for r in records]
+
+
+def test_profile_counts_every_step_and_changes_nothing():
+    suite, policy = load_suite("seed000-single"), load_policy("oracle")
+    seed = trial_seed(0, 1)
+    originals = (mujoco.mj_step, trial.build_world, trial.observe, trial.plan_grasp, motion.IKSolver.solve,
+                 executor.Executor.run, camera.RGBDRenderer.__init__)
+    _, clean = clean_trial_wall(suite, seed, policy)
+    prof = profile_trial(suite, seed, policy)
+    assert (mujoco.mj_step, trial.build_world, trial.observe, trial.plan_grasp, motion.IKSolver.solve,
+            executor.Executor.run, camera.RGBDRenderer.__init__) == originals
+    assert "predict" not in vars(policy)
+    assert str(_deterministic(prof.records)) == str(_deterministic(clean))  # NaN-safe comparison
+    rec = prof.records[0]
+    assert prof.motion_steps == round(rec.motion_s / TIMESTEP_S)  # every motion step counted once
+    assert prof.steps > prof.motion_steps  # the settle's steps too
+    assert set(prof.parts_s) == set(PARTS)
+    assert math.isclose(sum(prof.parts_s.values()), prof.wall_s, abs_tol=1e-3)  # but the outermost wrapper
+    assert prof.parts_s[MOTION_STEPS] > 0 and prof.parts_s[SETTLE_STEPS] > 0
+
+
+def test_replayed_commands_end_where_the_trial_ended():
+    suite, policy = load_suite("seed000-single"), load_policy("centroid-pca")
+    seed = trial_seed(0, 2)
+    ctrls, final = trial_controls(suite, seed, policy)
+    seconds, replay_final = replay_step_time(suite, seed, ctrls)
+    assert len(ctrls) > 100 and seconds > 0
+    assert np.array_equal(final, replay_final)
+    assert raw_step_time(suite, seed, 10) > 0
