@@ -8,9 +8,7 @@ Depth is rendered by MuJoCo as distance along the optical axis, in metres.
 
 from __future__ import annotations
 
-import ctypes
 import math
-import sys
 from dataclasses import dataclass
 
 import mujoco
@@ -96,32 +94,6 @@ def camera_pose_cv(model: mujoco.MjModel, data: mujoco.MjData, camera: str) -> n
 
 
 _GL_CONTEXT = None
-# glibc mallopt parameters, and what a rendering process sets them to (bytes)
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-RENDER_MMAP_THRESHOLD_B = 32 << 20  # the largest glibc takes: a renderer's buffers come from the heap
-RENDER_TRIM_THRESHOLD_B = 64 << 20  # freed heap kept mapped, above the buffers of one MjrContext
-
-
-def _keep_render_buffers_mapped() -> None:
-    """Keep the memory of freed render buffers mapped in this process (glibc only).
-
-    A software OpenGL (EGL on a machine without a GPU) allocates each MjrContext's offscreen
-    buffers, about 16 MB at 640 x 640 with 4 samples, in main memory. With glibc's defaults
-    they are fresh mmaps or a heap just trimmed, faulted in page by page on every new context:
-    10-20 ms a trial. Taking blocks up to ``RENDER_MMAP_THRESHOLD_B`` from the heap and keeping
-    ``RENDER_TRIM_THRESHOLD_B`` of free heap mapped makes the next context reuse those pages.
-    Nothing rendered changes; elsewhere (another C library) this does nothing.
-    """
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):
-        return
-    mallopt(_M_MMAP_THRESHOLD, RENDER_MMAP_THRESHOLD_B)
-    mallopt(_M_TRIM_THRESHOLD, RENDER_TRIM_THRESHOLD_B)
-
-
 def _shared_gl_context():
     """One offscreen OpenGL context per process, made current.
 
@@ -130,7 +102,6 @@ def _shared_gl_context():
     """
     global _GL_CONTEXT
     if _GL_CONTEXT is None:
-        _keep_render_buffers_mapped()
         _GL_CONTEXT = mujoco.GLContext(1280, 1024)
     _GL_CONTEXT.make_current()
     return _GL_CONTEXT
