@@ -94,8 +94,6 @@ def camera_pose_cv(model: mujoco.MjModel, data: mujoco.MjData, camera: str) -> n
 
 
 _GL_CONTEXT = None
-
-
 def _shared_gl_context():
     """One offscreen OpenGL context per process, made current.
 
@@ -107,6 +105,15 @@ def _shared_gl_context():
         _GL_CONTEXT = mujoco.GLContext(1280, 1024)
     _GL_CONTEXT.make_current()
     return _GL_CONTEXT
+
+
+def scene_capacity(model: mujoco.MjModel) -> int:
+    """Room for every geom ``mjv_updateScene`` draws of ``model`` with the default visual
+    options: one per geom and site, a few per tendon wrap and range finder, and a margin.
+
+    An ``MjvScene`` costs time in proportion to its capacity (10000 geoms take about 25 ms to
+    allocate, 1000 under 1 ms); a scene that still fills up is grown (``RGBDRenderer``)."""
+    return 1000 + 2 * (model.ngeom + model.nsite) + 4 * (model.nwrap + model.nsensor)
 
 
 class RGBDRenderer:
@@ -128,7 +135,7 @@ class RGBDRenderer:
             raise ValueError(f"camera {camera!r} has fovy {fovy:.4f} deg in the model, the spec renders "
                              f"{spec.render_fovy_deg:.4f} deg: intrinsics would not match the image")
         _shared_gl_context()
-        self._scene = mujoco.MjvScene(model, maxgeom=10000)
+        self._scene = mujoco.MjvScene(model, maxgeom=scene_capacity(model))
         self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
         # reversed Z (1 at the near plane, 0 at the far one) keeps float depth precise far away
         self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
@@ -146,6 +153,10 @@ class RGBDRenderer:
     def _draw(self, data: mujoco.MjData, segment: bool) -> None:
         _shared_gl_context()
         mujoco.mjv_updateScene(self.model, data, self._opt, self._pert, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        while self._scene.ngeom >= self._scene.maxgeom:  # full: geoms may have been left out
+            self._scene = mujoco.MjvScene(self.model, maxgeom=4 * self._scene.maxgeom)
+            mujoco.mjv_updateScene(self.model, data, self._opt, self._pert, self._cam, mujoco.mjtCatBit.mjCAT_ALL,
+                                   self._scene)
         self._scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segment
         self._scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segment
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
