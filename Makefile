@@ -52,7 +52,7 @@ EPOCHS_grconvnet16 ?= 10
 EPOCHS_grasp_dsc ?= 5
 EPOCHS_grasp_dsc_ft ?= 3
 EPOCHS_cascade_detector ?= 10
-EPOCHS_angle_net ?= 8
+EPOCHS_angle_net ?= 40
 weights: setup
 	$(GB) dataset generate --suite seed000-single --scenes 640 --seed 1000 --workers 2 \
 		--out runs/data/single-s1000 --resume

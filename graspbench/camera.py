@@ -94,6 +94,8 @@ def camera_pose_cv(model: mujoco.MjModel, data: mujoco.MjData, camera: str) -> n
 
 
 _GL_CONTEXT = None
+
+
 def _shared_gl_context():
     """One offscreen OpenGL context per process, made current.
 

@@ -110,11 +110,11 @@ def _cmd_nets(args) -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
-    print(f"{'name':<14} {'parameters':>10} {'channels':<9} {'input':<9} {'paper':>10}  description")
+    print(f"{'name':<16} {'parameters':>10} {'channels':<9} {'input':<9} {'paper':>10}  description")
     for r in rows:
         size = f"{r['input_size']}x{r['input_size']}"
         paper = f"{r['paper_parameters']:,}" if r["paper_parameters"] else "-"
-        print(f"{r['name']:<14} {r['parameters']:>10,} {r['channels']:<9} {size:<9} {paper:>10}  {r['description']}")
+        print(f"{r['name']:<16} {r['parameters']:>10,} {r['channels']:<9} {size:<9} {paper:>10}  {r['description']}")
     return 0
 
 
@@ -440,6 +440,10 @@ def _cmd_evaluate_offline(args) -> int:
         if issubclass(cls, CascadedAnglePolicy):
             from graspbench.weights import TRAINED_DIR
 
+            extra = sorted(set(spec.kwargs) - {"detector", "angle_net", "refine", "device"})
+            if extra or not isinstance(spec.kwargs.get("refine", True), bool):
+                raise UsageError(f"--policy {spec.name}: the offline metric takes the options detector, angle_net "
+                                 f"and refine (true or false), not {', '.join(extra) or 'refine=' + str(spec.kwargs['refine'])}")
             source = spec.kwargs.get("detector") or str(TRAINED_DIR / "cascade-detector.pt")
             if spec.kwargs.get("refine", True) is False:
                 cascade = {"coarse_angles": True}

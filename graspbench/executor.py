@@ -42,9 +42,9 @@ STAGES = ("approach", "close", "lift", "hold", "place", "return")
 class Executor:
     """Runs motions on a world: joint targets each physics step, contact monitoring.
 
-    Every physics step adds its time to the current ``stage`` in ``stage_s`` and moves
-    ``q_now`` (the commanded joint targets), so an abort part-way through a motion keeps both
-    the simulated time spent and where the arm was sent.
+    Every physics step adds its time to the current ``stage`` in ``stage_s``, and at the end of
+    a motion, or where it aborts, ``q_now`` is the last commanded joint targets, so an abort
+    part-way through a motion keeps both the simulated time spent and where the arm was sent.
 
     ``on_step(world)``, when given, is called after every physics step (e.g. to take video
     frames at a fixed simulated rate); it must only read the state, never change it.
@@ -89,7 +89,8 @@ class Executor:
         After step i (from 0) the hand's table contact is checked when ``watch_table`` and i is
         a multiple of 5, the state's stability when i % 100 == 99, and at the end. Rows that
         repeat (a hold) are stepped together (``mj_step``'s ``nstep``) up to the next check when
-        no ``on_step`` watches every step: the same steps, the same state after each check.
+        neither ``on_step`` nor ``watch_table`` watches every step: the same steps, the same
+        state after each check.
         """
         d, ctrl, dt = self.d, self._ctrl, self.dt
         arm, fingers = self._arm_ctrl, self._finger_ctrl
@@ -97,7 +98,10 @@ class Executor:
         i = n - 1
         clock = self.stage_s[self.stage]
         try:
-            held = n > 1 and _repeats(q_targets) and (finger_targets is None or _repeats(finger_targets))
+            # a watched motion steps one by one: after a divergence MuJoCo resets the state (and
+            # zeroes ctrl) mid-batch, and the table check must see the commands rewritten each step
+            held = (n > 1 and not watch_table and _repeats(q_targets)
+                    and (finger_targets is None or _repeats(finger_targets)))
             if held and self.on_step is None:
                 ctrl[arm] = q_targets[0]
                 if finger_targets is not None:
@@ -105,24 +109,18 @@ class Executor:
                 i = -1
                 while i < n - 1:
                     j = min(n - 1, i + 1 + (98 - i) % 100)  # the next stability check, or the last step
-                    if watch_table:
-                        j = min(j, i + 1 + (-1 - i) % 5)  # the next table check
                     mujoco.mj_step(self.m, d, nstep=j - i)
                     for _ in range(j - i):
                         clock += dt
                     i = j
-                    if watch_table and i % 5 == 0:
-                        self._check_table_collision()
                     if i % 100 == 99:
                         self._check_stable()
             else:
-                rows = np.repeat(ctrl[None], n, axis=0)  # every actuator's command at each step
-                rows[:, arm] = q_targets
-                if finger_targets is not None:
-                    rows[:, fingers] = finger_targets
                 on_step, w, m, step = self.on_step, self.world, self.m, mujoco.mj_step
                 for i in range(n):
-                    ctrl[:] = rows[i]
+                    ctrl[arm] = q_targets[i]  # only the commanded actuators, rewritten every step
+                    if finger_targets is not None:
+                        ctrl[fingers] = finger_targets[i]
                     step(m, d)
                     clock += dt
                     if on_step is not None:

@@ -103,7 +103,9 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
     (at most ``server_batch`` images, default the worker count; waiting ``server_wait_s`` s for
     more after the first; a batch running past a quarter of the trial limit is taken for hung);
     the other policies run in the workers as usual. The records are the same either way, for a
-    policy that hangs or kills its process too; the manifest names the served policies.
+    policy that raises, hangs or kills its process too, unless one prediction alone takes more
+    than a quarter of the trial limit (a hang, with the server); the manifest names the served
+    policies.
     """
     from graspbench.policies.registry import check_policy_name, parse_policy
     from graspbench.suite import load_suite

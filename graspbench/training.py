@@ -492,7 +492,8 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
             rng_state = torch.get_rng_state()  # validation draws nothing, but keep the stream exact
             val = validate(net, ds, val_idx, size, device) if val_idx else None
             torch.set_rng_state(rng_state)
-            history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "steps": len(losses),
+            history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)) if losses else float("nan"),
+                            "steps": len(losses),
                             "seconds": time.perf_counter() - t0, "images": int(min(n, steps_per_epoch * batch_size)),
                             "val": val})
             if val is not None and val["accuracy"] is not None and (best is None or val["accuracy"] > best["val"]["accuracy"]):

@@ -104,8 +104,9 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
 
 def test_shipped_weights_are_small():
     files = sorted(TRAINED_DIR.glob("*.pt"))
-    assert [f.name for f in files] == ["ggcnn.pt", "ggcnn2.pt", "grasp-dsc.pt", "grconvnet16.pt"]
-    assert sum(f.stat().st_size for f in files) < 15e6
+    assert [f.name for f in files] == ["angle-net.pt", "cascade-detector.pt", "ggcnn.pt", "ggcnn2.pt", "grasp-dsc.pt",
+                                       "grconvnet16.pt"]
+    assert sum(f.stat().st_size for f in files) < 15e6  # Angle-Net's 4096-neuron layer is 8.8 MB of it
 
 
 def test_a_learned_policy_runs_through_graspbench_run(tmp_path, capsys):
@@ -231,9 +232,15 @@ def test_the_cascade_refines_the_coarse_class_angle(cascade):
     # Angle-Net corrects the coarse class where the class is within its 45 deg (the coarse angle
     # stands where it is not: refine_angle's fallback)
     assert np.mean(errors["fine"]) < np.mean(errors["coarse"]) and np.median(errors["fine"]) < 5, errors
+    # one pass over a batch gives what one image at a time does (the server batches it)
+    bars = [replace_obs(_observation(_bar_scene(float(a))[1]), _bar_scene(float(a))[0]) for a in (0.3, -1.1, 1.4)]
+    for together, alone in zip(fine.predict_batch(bars), [fine.predict(o) for o in bars]):
+        assert [(g.u, g.v) for g in together] == [(g.u, g.v) for g in alone]
+        assert np.allclose([g.angle for g in together], [g.angle for g in alone], atol=1e-5)
+    assert coarse.angle_net is None  # the coarse stage alone loads no Angle-Net
 
 
-def test_cascade_options_and_their_errors(cascade, overfit):
+def test_cascade_options_and_their_errors(cascade, overfit, capsys):
     det, an = cascade
     with pytest.raises(PolicyLoadError, match="refine must be true or false"):
         load_policy(f"cascaded-angle:detector={det},angle_net={an},refine=2")
@@ -243,6 +250,21 @@ def test_cascade_options_and_their_errors(cascade, overfit):
         load_policy(f"cascaded-angle:detector={det},angle_net={overfit[0]}")
     with pytest.raises(PolicyLoadError, match="num_grasps must be an integer >= 1"):
         load_policy(f"cascaded-angle:detector={det},angle_net={an},num_grasps=0")
+    assert main(["evaluate-offline", "--policy", f"cascaded-angle:detector={det},num_grasps=2", "--data",
+                 str(det.parent / "bars")]) == 2
+    assert "takes the options detector, angle_net and refine (true or false), not num_grasps" in capsys.readouterr().err
+
+
+def test_the_shipped_cascade_loads_and_says_where_it_came_from():
+    p = load_policy("cascaded-angle")
+    assert p.weights_path == TRAINED_DIR / "cascade-detector.pt" and p.angle_path == TRAINED_DIR / "angle-net.pt"
+    det, an = load_weights(p.weights_path), load_weights(p.angle_path)
+    # the detector's last epoch ships (its validation has no clutter), Angle-Net's best-validation one
+    assert (det["net"], det["pick"], an["net"], an["pick"]) == ("cascade-detector", "last", "angle-net", "best")
+    for w in (det, an):
+        assert w["trained"]["dataset"]["name"].startswith("seed000-single") and w["trained"]["git"]["commit"]
+        assert w["val"] is not None and w["input_spec"]["size"] == 300
+    assert an["val"]["angle_error_deg"] < an["val"]["reference_error_deg"]  # it refines, on held-out objects
 
 
 def test_evaluate_offline_scores_the_cascade_with_its_refined_or_coarse_angles(cascade, capsys):

@@ -71,10 +71,15 @@ class PolicyServerError(GraspbenchError, RuntimeError):
 
 
 def _watch_parent(parent_pid: int) -> None:
+    """End this process's group (this process and what it started) once its parent is gone."""
     while True:
         time.sleep(1.0)
         if os.getppid() != parent_pid:  # the parent died (SIGKILL, ...): do not outlive it
-            os._exit(1)
+            try:
+                if os.getpgrp() == os.getpid():  # only a group of its own (never the run's)
+                    os.killpg(os.getpgrp(), signal.SIGKILL)
+            finally:
+                os._exit(1)
 
 
 # ----------------------------------------------------------------------------- the predictor process
@@ -138,7 +143,7 @@ class _Predictor:
         ctx = mp.get_context("spawn")
         parent, child = ctx.Pipe(duplex=True)
         self.proc = ctx.Process(target=_predict_main, args=(child, self.specs, self.threads, os.getpid()),
-                                daemon=True, name="graspbench-policy-predictor")
+                                daemon=False, name="graspbench-policy-predictor")  # its policies may start processes
         self.proc.start()
         child.close()
         self.conn = parent
@@ -196,7 +201,7 @@ class _Predictor:
 
     def kill(self) -> None:
         if self.proc is not None:
-            try:  # the predictor and any process its policies started (they share its process group)
+            try:  # the predictor and any process its policies started (the predictor's own group)
                 os.killpg(self.proc.pid, signal.SIGKILL)
             except (ProcessLookupError, PermissionError):
                 pass
@@ -226,7 +231,7 @@ def _serve(path: str, authkey: bytes, specs: list[PolicySpec], max_batch: int, w
     """The server process: start the predictor, report which policies it serves, then answer
     requests until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the run, which ends the server
-    os.setpgrp()  # its own process group: the owner can end it and its predictor together
+    os.setpgrp()  # its own process group: the owner can end it (its predictor leads another)
     predictor = _Predictor(specs, threads, start_timeout_s, conn)
     try:
         _, labels, served, about = predictor.start()
@@ -451,7 +456,7 @@ class PolicyServer:
         if self._proc is not None:
             self._proc.join(2 * EXIT_GRACE_S + 1.0)  # it asks its predictor to leave first
             if self._proc.exitcode is None:
-                try:  # the server and its predictor (they share its process group)
+                try:  # the server's group; its predictor's group ends when it sees the server gone
                     os.killpg(self._proc.pid, signal.SIGKILL)
                 except (ProcessLookupError, PermissionError):
                     self._proc.kill()
@@ -480,7 +485,8 @@ def _end_as(code: int | None) -> None:
             import resource
 
             resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
-            signal.signal(-code, signal.SIG_DFL)
+            if -code not in (signal.SIGKILL, signal.SIGSTOP):  # those two cannot be caught or reset
+                signal.signal(-code, signal.SIG_DFL)
             os.kill(os.getpid(), -code)
             time.sleep(1.0)
         except (OSError, ValueError):

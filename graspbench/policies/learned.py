@@ -176,12 +176,14 @@ class CascadedAnglePolicy(Policy):
         self.channels_last = bool(optimise) and device == "cpu"
         self.net, self.weights_path, self.meta = _load_net(self.name, detector, "cascade-detector.pt",
                                                            ("cascade-detector",), device, self.channels_last)
-        self.angle_net, self.angle_path, self.angle_meta = _load_net(self.name, angle_net, "angle-net.pt",
-                                                                     ("angle-net",), device, bool(optimise))
         self.size = int(self.meta["input_spec"]["size"])
-        if int(self.angle_meta["input_spec"]["size"]) != self.size:
-            raise LearnedPolicyError(f"{self.name}: Angle-Net cuts its patches from a {self.angle_meta['input_spec']['size']} "
-                                     f"px frame, the detector's is {self.size} px")
+        self.angle_net = self.angle_path = self.angle_meta = None  # the coarse stage alone needs none
+        if refine:
+            self.angle_net, self.angle_path, self.angle_meta = _load_net(self.name, angle_net, "angle-net.pt",
+                                                                         ("angle-net",), device, bool(optimise))
+            if int(self.angle_meta["input_spec"]["size"]) != self.size:
+                raise LearnedPolicyError(f"{self.name}: Angle-Net cuts its patches from a "
+                                         f"{self.angle_meta['input_spec']['size']} px frame, the detector's is {self.size} px")
         self.refine, self.device, self.num_grasps, self._torch = refine, device, num_grasps, torch
 
     def predict(self, observation: Observation) -> list[ImageGrasp]:
@@ -197,7 +199,7 @@ class CascadedAnglePolicy(Policy):
         x = self._torch.from_numpy(xs)
         if self.channels_last:
             x = x.contiguous(memory_format=self._torch.channels_last)
-        found = cascade_angles(self.angle_net if self.refine else None, xs,
+        found = cascade_angles(self.angle_net, xs,
                                self.net.predict_grasps(x, num_grasps=self.num_grasps))
         return [[grasp_to_image(g, o.depth.shape, self.size) for g in gs] for o, gs in zip(observations, found)]
 
