@@ -53,6 +53,7 @@ EPOCHS_grasp_dsc ?= 5
 EPOCHS_grasp_dsc_ft ?= 3
 EPOCHS_cascade_detector ?= 10
 EPOCHS_angle_net ?= 40
+EPOCHS_tf_grasp ?= 6
 weights: setup
 	$(GB) dataset generate --suite seed000-single --scenes 640 --seed 1000 --workers 2 \
 		--out runs/data/single-s1000 --resume
@@ -85,12 +86,16 @@ weights: setup
 	$(GB) train --net angle-net $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 \
 		--out runs/train/angle-net.ckpt --epochs $(EPOCHS_angle_net) --resume
 	$(GB) export-weights --ckpt runs/train/angle-net.ckpt --out graspbench/trained/angle-net.pt
+	# TF-Grasp (seed 001's Table 6): the three datasets, Adam at the Cornell script's 5e-4; its best epoch, as float16
+	$(GB) train --net tf-grasp $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --lr 5e-4 \
+		--out runs/train/tf-grasp.ckpt --epochs $(EPOCHS_tf_grasp) --resume
+	$(GB) export-weights --ckpt runs/train/tf-grasp.ckpt --out graspbench/trained/tf-grasp.pt --half
 
 # The learned networks' gates: paired trials of the four nets and the four baselines, seed 0,
 # on seed000-single, on the objects held out from training (heldout-single) and on clutter-high.
 # The committed reports leave the gallery out (its keyframes are about 0.5 MB a trial; `graspbench
 # report ... --gallery 2` adds it).
-GATE_NETS := ggcnn ggcnn2 grconvnet grasp-dsc cascaded-angle
+GATE_NETS := ggcnn ggcnn2 grconvnet grasp-dsc tf-grasp cascaded-angle
 GATE_POLICIES := $(foreach p,$(GATE_NETS),--policy $(p)) $(DEMO_POLICIES)
 GATE_WORKERS ?= 2
 gates: setup

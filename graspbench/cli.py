@@ -466,7 +466,8 @@ def _cmd_evaluate_offline(args) -> int:
     if args.json:
         print(json.dumps(res, indent=2))
         return 0
-    print(f"{res['net']} on {res['split']} ({res['images']} images): accuracy {res['accuracy']:.3f} "
+    what = res["net"] if res["angles"] == "network" else f"{res['net']} ({res['angles']} angles)"
+    print(f"{what} on {res['split']} ({res['images']} images): accuracy {res['accuracy']:.3f} "
           f"(top-1, IoU > {res['iou_threshold']}, angle {res['angle_threshold_deg']:.0f} deg)")
     if res.get("angle_magnitude") is not None:
         print(f"angle heads inside the labels: |(cos, sin)| {res['angle_magnitude']:.3f} (target 1), "
@@ -481,7 +482,7 @@ def _cmd_evaluate_offline(args) -> int:
 def _cmd_export_weights(args) -> int:
     from graspbench.weights import export_weights
 
-    meta = export_weights(args.ckpt, args.out, pick=args.pick)
+    meta = export_weights(args.ckpt, args.out, pick=args.pick, dtype="float16" if args.half else "float32")
     acc = (meta["val"] or {}).get("accuracy")
     print(f"{args.out}: {meta['net']}, epoch {meta['epoch']} of {meta['trained']['epochs']} ({meta['pick']}), "
           f"validation accuracy {'n/a' if acc is None else f'{acc:.3f}'}, dataset {meta['trained']['dataset']['name']} "
@@ -682,6 +683,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="weights file to write (graspbench/trained/NET.pt are the shipped ones)")
     s.add_argument("--pick", default="best", choices=["best", "last"],
                    help="the epoch of highest validation accuracy (default) or the last")
+    s.add_argument("--half", action="store_true",
+                   help="store the weights as float16 (half the file; the policy computes in float32 on them)")
     s.set_defaults(func=_cmd_export_weights)
     return p
 

@@ -23,7 +23,8 @@ def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split
     of ``split`` that have a positive label. For seed 003's cascade, ``ckpt`` is the detector's
     and ``angle_net`` Angle-Net's weights: each top-1 grasp then has the cascade's angle
     (:func:`graspbench.policies.learned.cascade_angles`); ``coarse_angles`` scores the coarse
-    class angles instead (no ``angle_net``)."""
+    class angles instead (no ``angle_net``). The angle-head diagnostics are then None (they
+    describe a network's angle maps, which are not what the cascade scores)."""
     from graspbench.dataset import Dataset
     from graspbench.weights import load_weights, net_from_weights
 
@@ -54,6 +55,8 @@ def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split
         def post(x, grasps):
             return cascade_angles(an, x[None], [grasps])[0]
     preds, truths, angles = _predict_split(net, ds, idx, int(w["input_spec"]["size"]), device, post)
+    if post is not None:  # the diagnostics describe the detector's maps, not the angles scored
+        angles = {"angle_magnitude": None, "angle_error_deg": None}
     trained = w.get("dataset") or w.get("trained", {}).get("dataset") or {}
     here = dataset_hash(data_dir)
     trained_on = here == trained.get("hash") or any(here == p.get("hash") for p in trained.get("parts", []))

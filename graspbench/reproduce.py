@@ -113,14 +113,14 @@ REPRODUCTIONS: dict[str, Reproduction] = {r.table_id: r for r in (
         baselines=_SEED000_BASELINES),
     Reproduction(
         "seed001-table6", (Part("seed001-rm65", "1 object", "seed001-rm65"),),
-        {"GG-CNN": "ggcnn", "GR-ConvNet": "grconvnet", "TF-Grasp": None, "SE-ResUNet": None, "Ours": None},
+        {"GG-CNN": "ggcnn", "GR-ConvNet": "grconvnet", "TF-Grasp": "tf-grasp", "SE-ResUNet": None, "Ours": None},
         200, "the 200 attempts of the paper's GG-CNN and GR-ConvNet rows",
         hold=("kept (2 s, the seed001-rm65 suite unchanged): seed 001 gives no success criterion and no time, so "
               "graspbench's own criterion (seed 004's lift and hold) applies"),
         differs=("simulated Realman RM65 with a fixed Azure-Kinect-like camera (Kinect depth noise) in MuJoCo; "
-                 "graspbench's procedural objects, not the paper's unseen objects; ggcnn and grconvnet run "
-                 "graspbench's own weights (trained on simulated scenes; GR-ConvNet at 16 channels), not the "
-                 "authors'")),
+                 "graspbench's procedural objects, not the paper's unseen objects; ggcnn, grconvnet and tf-grasp "
+                 "run graspbench's own weights (trained on simulated scenes; GR-ConvNet at 16 channels, TF-Grasp "
+                 "6 epochs on CPU), not the authors'")),
     Reproduction(
         "seed003-table3",
         tuple(Part(obj, f"{cat} ({obj})", "seed003-table3", condition=cat, object=obj) for cat, obj in _SEED003_OBJECTS),
@@ -252,9 +252,12 @@ def _records(out: Path, policies: Sequence[str], trials: int) -> pd.DataFrame:
     from graspbench.results import load
     from graspbench.runner import parse_trial_id
 
+    from graspbench.policies.registry import policy_label
+
     df = load(out)
     index = df["trial_id"].map(lambda t: (parse_trial_id(t) or (None, None, trials))[2])  # unparseable: left out
-    return df[df["policy"].astype(str).isin(list(policies)) & (index < trials)].reset_index(drop=True)
+    labels = [policy_label(p) for p in policies]  # records name a policy with options by its label
+    return df[df["policy"].astype(str).isin(labels) & (index < trials)].reset_index(drop=True)
 
 
 # --------------------------------------------------------------------------- the table
@@ -313,11 +316,14 @@ def _graspbench_cells(policy: str | None, summary: pd.DataFrame, table: Publishe
     if policy is None:
         cells["graspbench policy"] = NOT_BUILT
         return cells
-    cells["graspbench policy"] = policy
+    from graspbench.policies.registry import policy_label
+
+    label = policy_label(policy)  # "cascaded-angle:refine=false" is recorded as "cascaded-angle[refine=false]"
+    cells["graspbench policy"] = label
     if policy not in ran:
         cells["graspbench k/n"] = "not run"
         return cells
-    got = summary[summary["policy"] == policy]
+    got = summary[summary["policy"] == label]
     if not len(got):
         cells["graspbench k/n"] = "0/0"
         return cells

@@ -8,7 +8,8 @@ optimiser, the input spec, and where the weights came from. The ones graspbench 
 
 File (``torch.save`` of plain types, loaded with ``weights_only=True``): ``format``
 ("graspbench-weights"), ``format_version``, ``net`` (registry name), ``input_spec`` (channels,
-size, multiple), ``state_dict`` (float32, CPU), ``epoch`` (the epoch whose weights these are),
+size, multiple), ``state_dict`` (CPU; floating tensors as ``dtype``: "float32", or "float16" where
+``--half`` halved the file), ``epoch`` (the epoch whose weights these are),
 ``pick`` ("best": the epoch of highest validation accuracy; "last": the final epoch), ``val``
 (that epoch's validation metrics), ``trained`` (epochs and optimiser steps run, dataset name and
 hash, git commit, training config, per-epoch loss / seconds / validation accuracy, torch
@@ -34,12 +35,18 @@ class WeightsError(GraspbenchError):
     """A weights file that is missing, unreadable or not of the network asked for."""
 
 
-def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = "best") -> dict[str, Any]:
+def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = "best",
+                   dtype: str = "float32") -> dict[str, Any]:
     """Write the weights of checkpoint ``ckpt`` to ``out``: those of its best-validation epoch
-    (``pick="best"``) or of its last (``"last"``). Returns the file's metadata (no state dict)."""
+    (``pick="best"``) or of its last (``"last"``), their floating tensors stored as ``dtype``
+    ("float32", or "float16" for half the file: a network loads them into its float32
+    parameters, so it computes on the rounded weights). Returns the file's metadata (no state dict)."""
     from graspbench.training import _save_atomic, _torch, load_checkpoint
 
     torch = _torch()
+    if dtype not in ("float32", "float16"):
+        raise WeightsError(f"dtype must be 'float32' or 'float16', got {dtype!r}")
+    store = getattr(torch, dtype)
     ck = load_checkpoint(ckpt)
     if pick == "best":
         best = ck.get("best")
@@ -54,12 +61,12 @@ def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = 
     history = [{"epoch": h["epoch"], "loss": round(float(h["loss"]), 6), "seconds": round(float(h["seconds"]), 1),
                 "val_accuracy": None if h.get("val") is None else h["val"]["accuracy"]} for h in ck["history"]]
     meta = {"format": WEIGHTS_FORMAT, "format_version": WEIGHTS_VERSION, "net": ck["net"],
-            "input_spec": dict(ck["input_spec"]), "epoch": epoch, "pick": pick, "val": val,
+            "input_spec": dict(ck["input_spec"]), "epoch": epoch, "pick": pick, "val": val, "dtype": dtype,
             "trained": {"epochs": int(ck["epoch"]), "planned_epochs": int(ck["epochs"]), "steps": int(ck["step"]),
                         "dataset": {"name": ck["dataset"]["name"], "hash": ck["dataset"]["hash"],
                                     "parts": ck["dataset"].get("parts", [])},
                         "git": ck["git"], "config": ck["config"], "history": history, "torch": ck["torch"]}}
-    _save_atomic({**meta, "state_dict": {k: v.detach().to(torch.float32).cpu().clone() if v.is_floating_point()
+    _save_atomic({**meta, "state_dict": {k: v.detach().to(store).cpu().clone() if v.is_floating_point()
                                          else v.cpu().clone() for k, v in state.items()}}, Path(out))
     return meta
 

@@ -83,7 +83,7 @@ def test_options_and_their_errors(overfit, tmp_path):
 
 
 @pytest.mark.parametrize("policy,net", [("ggcnn", "ggcnn"), ("ggcnn2", "ggcnn2"), ("grconvnet", "grconvnet16"),
-                                        ("grasp-dsc", "grasp-dsc")])
+                                        ("grasp-dsc", "grasp-dsc"), ("tf-grasp", "tf-grasp")])
 def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     p = load_policy(policy)
     assert isinstance(p, GraspNetPolicy) and p.weights_path.parent == TRAINED_DIR
@@ -105,8 +105,10 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
 def test_shipped_weights_are_small():
     files = sorted(TRAINED_DIR.glob("*.pt"))
     assert [f.name for f in files] == ["angle-net.pt", "cascade-detector.pt", "ggcnn.pt", "ggcnn2.pt", "grasp-dsc.pt",
-                                       "grconvnet16.pt"]
-    assert sum(f.stat().st_size for f in files) < 15e6  # Angle-Net's 4096-neuron layer is 8.8 MB of it
+                                       "grconvnet16.pt", "tf-grasp.pt"]
+    # TF-Grasp's 6.8 M parameters ship as float16 (13.6 MB), Angle-Net's 4096-neuron layer is most of its 8.8 MB
+    assert load_weights(TRAINED_DIR / "tf-grasp.pt")["dtype"] == "float16"
+    assert sum(f.stat().st_size for f in files) < 26e6
 
 
 def test_a_learned_policy_runs_through_graspbench_run(tmp_path, capsys):
@@ -134,9 +136,10 @@ def test_evaluate_offline_takes_a_learned_policy(overfit, tmp_path, capsys):
 def test_graspbench_policies_lists_the_nets(capsys):
     assert main(["policies"]) == 0
     out = capsys.readouterr().out
-    for name in ("ggcnn ", "ggcnn2 ", "grconvnet ", "grasp-dsc "):
+    for name in ("ggcnn ", "ggcnn2 ", "grconvnet ", "grasp-dsc ", "tf-grasp ", "cascaded-angle "):
         line = next(ln for ln in out.splitlines() if ln.startswith(name))
-        assert "weights, device, num_grasps" in line
+        assert ("detector, angle_net, refine, device, num_grasps" if name == "cascaded-angle "
+                else "weights, device, num_grasps") in line, line
 
 
 @pytest.mark.parametrize("name", ["ggcnn2", "grconvnet"])

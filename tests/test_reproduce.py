@@ -345,3 +345,17 @@ def test_resume_continues_a_run(table4, tmp_path):
     cell = {r[7]: r for r in _md_rows(stdout)[1:]}
     assert cell["oracle"][8].endswith("/3") and cell["random"][8].endswith("/3")
     assert "centroid-pca" not in cell  # filtered out by --policy
+
+
+def test_a_reference_row_with_options_finds_its_records_by_their_label():
+    """``cascaded-angle:refine=false`` runs as the records' ``cascaded-angle[refine=false]``."""
+    import pandas as pd
+
+    from graspbench.reproduce import _graspbench_cells
+
+    summary = pd.DataFrame([{"policy": "cascaded-angle[refine=false]", "successes": 7, "n": 20, "success_rate": 0.35,
+                             "ci_lo": 0.18, "ci_hi": 0.57, "mean_cycle_s": 7.1, "final_score": 6.0}])
+    table = TABLES["seed003-table3"]
+    cells = _graspbench_cells("cascaded-angle:refine=false", summary, table, ["cascaded-angle:refine=false"])
+    assert cells["graspbench policy"] == "cascaded-angle[refine=false]" and cells["graspbench k/n"] == "7/20"
+    assert cells["graspbench %"] == "35.0"

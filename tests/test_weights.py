@@ -93,3 +93,18 @@ def test_cli_export_weights(ckpt, tmp_path, capsys):
     assert main(["export-weights", "--ckpt", str(path), "--out", str(tmp_path / "w.pt"), "--pick", "last"]) == 0
     out = capsys.readouterr().out
     assert "ggcnn, epoch 4 of 4 (last)" in out and (tmp_path / "w.pt").is_file()
+
+
+def test_half_precision_weights_are_half_the_file_and_load_rounded_into_float32(ckpt, tmp_path, capsys):
+    path, _ = ckpt
+    full, half = tmp_path / "full.pt", tmp_path / "half.pt"
+    assert export_weights(path, full)["dtype"] == "float32"
+    assert main(["export-weights", "--ckpt", str(path), "--out", str(half), "--half"]) == 0
+    w32, w16 = load_weights(full), load_weights(half)
+    assert w16["dtype"] == "float16" and all(v.dtype == torch.float16 for v in w16["state_dict"].values())
+    assert half.stat().st_size < 0.75 * full.stat().st_size
+    net = net_from_weights(w16)
+    for k, p in net.state_dict().items():
+        assert p.dtype == torch.float32 and torch.equal(p, w32["state_dict"][k].half().float()), k
+    with pytest.raises(WeightsError, match="dtype must be 'float32' or 'float16'"):
+        export_weights(path, tmp_path / "x.pt", dtype="int8")

@@ -19,6 +19,8 @@ An outcome is either the trial's own rows or the name of why there are none (``t
 from __future__ import annotations
 
 import abc
+import os
+import signal
 from collections import deque
 from dataclasses import dataclass
 from typing import Iterable, Iterator, Sequence
@@ -137,3 +139,28 @@ class Backend(abc.ABC):
 
     def __exit__(self, exc_type, exc, tb) -> None:
         self.close(abort=exc_type is not None)
+
+
+def describe_exit(code: int | None) -> str:
+    """``exit code 3`` or ``killed by SIGKILL`` for a process's ``exitcode``."""
+    if code is None:
+        return "still running"
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
+
+
+def end_process_group(proc, grace_s: float) -> None:
+    """SIGKILL the process group that ``proc`` (a started multiprocessing process that leads its
+    own group) leads, so whatever it started ends with it; then ``proc`` itself if it is still
+    there, and wait up to ``grace_s`` s for it."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+    if proc.exitcode is None:
+        proc.kill()
+    proc.join(grace_s)

@@ -29,7 +29,8 @@ import time
 from multiprocessing.connection import wait
 from typing import Iterable, Iterator, Sequence
 
-from graspbench.backends.base import THREAD_VARS, Backend, BackendError, Outcome, Schedule, Task
+from graspbench.backends.base import (THREAD_VARS, Backend, BackendError, Outcome, Schedule, Task, describe_exit,
+                                     end_process_group)
 from graspbench.policies.registry import PolicyLoadError, PolicySpec
 from graspbench.record import Failure
 
@@ -37,18 +38,6 @@ from graspbench.record import Failure
 STARTUP_TIMEOUT_S = 120.0
 #: Seconds a worker gets to leave after being asked to, before it is killed.
 EXIT_GRACE_S = 2.0
-
-
-def describe_exit(code: int | None) -> str:
-    """``exit code 3`` or ``killed by SIGKILL`` for a process's ``exitcode``."""
-    if code is None:
-        return "still running"
-    if code < 0:
-        try:
-            return f"killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    return f"exit code {code}"
 
 
 # ----------------------------------------------------------------------------- the worker process
@@ -171,13 +160,7 @@ class _Worker:
         return self.gone or self.proc.exitcode is not None
 
     def kill(self) -> None:
-        try:  # the worker and any process its policy started (they share its process group)
-            os.killpg(self.proc.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
-        if self.proc.exitcode is None:
-            self.proc.kill()
-        self.proc.join(EXIT_GRACE_S)
+        end_process_group(self.proc, EXIT_GRACE_S)  # the worker and any process its policy started
         self.conn.close()
         self.gone = True
 

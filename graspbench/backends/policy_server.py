@@ -54,8 +54,7 @@ from collections import Counter, deque
 from multiprocessing.connection import Client, Listener, wait
 from typing import ClassVar, Sequence
 
-from graspbench.backends.base import THREAD_VARS, ServerAddress
-from graspbench.backends.local import describe_exit
+from graspbench.backends.base import THREAD_VARS, ServerAddress, describe_exit, end_process_group
 from graspbench.errors import GraspbenchError
 from graspbench.policies.api import Policy
 from graspbench.policies.registry import PolicySpec
@@ -200,14 +199,8 @@ class _Predictor:
         return ("died", code)
 
     def kill(self) -> None:
-        if self.proc is not None:
-            try:  # the predictor and any process its policies started (the predictor's own group)
-                os.killpg(self.proc.pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
-            if self.proc.exitcode is None:
-                self.proc.kill()
-            self.proc.join(EXIT_GRACE_S)
+        if self.proc is not None:  # the predictor and any process its policies started (its own group)
+            end_process_group(self.proc, EXIT_GRACE_S)
         if self.conn is not None:
             self.conn.close()
         self.proc = self.conn = None

@@ -1,4 +1,4 @@
-"""Learned grasp policies: GG-CNN, GG-CNN2, GR-ConvNet, Grasp-DSC and seed 003's cascade, with graspbench's trained weights.
+"""Learned grasp policies: GG-CNN, GG-CNN2, GR-ConvNet, Grasp-DSC, TF-Grasp and seed 003's cascade, with graspbench's trained weights.
 
 Each policy runs one network of :mod:`graspbench.nets` on the observation, exactly as it was
 trained and validated (:mod:`graspbench.net_frame`): the largest centred square of the image,
@@ -148,6 +148,15 @@ class GraspDSCPolicy(GraspNetPolicy):
     inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
     nets = ("grasp-dsc",)
     weights_file = "grasp-dsc.pt"
+
+
+class TFGraspPolicy(GraspNetPolicy):
+    """TF-Grasp (Wang et al. 2022; seed 001's Table 6) on RGB-D, 224 x 224."""
+
+    name: ClassVar[str] = "tf-grasp"
+    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
+    nets = ("tf-grasp",)
+    weights_file = "tf-grasp.pt"
 
 
 class CascadedAnglePolicy(Policy):

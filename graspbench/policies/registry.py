@@ -2,7 +2,7 @@
 
 A policy is named in one of three ways:
   - a built-in name: the baselines ``random``, ``centroid-pca``, ``antipodal-depth``, ``oracle``, and the
-    learned networks ``ggcnn``, ``ggcnn2``, ``grconvnet``, ``grasp-dsc``, ``cascaded-angle`` (:mod:`graspbench.policies.learned`; need torch);
+    learned networks ``ggcnn``, ``ggcnn2``, ``grconvnet``, ``grasp-dsc``, ``tf-grasp``, ``cascaded-angle`` (:mod:`graspbench.policies.learned`; need torch);
   - the name of an entry point in the group ``graspbench.policies`` of any installed package
     (``[project.entry-points."graspbench.policies"] my-net = "my_pkg.policy:MyNet"``);
   - ``path/to/file.py:ClassName`` to load a class straight from a file.
@@ -39,6 +39,7 @@ BUILTINS: dict[str, str] = {
     "ggcnn2": "graspbench.policies.learned:GGCNN2Policy",
     "grconvnet": "graspbench.policies.learned:GRConvNetPolicy",
     "grasp-dsc": "graspbench.policies.learned:GraspDSCPolicy",
+    "tf-grasp": "graspbench.policies.learned:TFGraspPolicy",
     "cascaded-angle": "graspbench.policies.learned:CascadedAnglePolicy",
 }
 
