@@ -116,6 +116,8 @@ gates: setup
 		$(GB) evaluate-offline --policy $$p --data runs/data/single-s1000 --split test > results/learned/offline-$$p.txt \
 			|| exit 1; cat results/learned/offline-$$p.txt; \
 	done
+	$(GB) evaluate-offline --policy cascaded-angle:refine=false --data runs/data/single-s1000 --split test \
+		> results/learned/offline-cascaded-angle-coarse.txt
 
 # The seed papers' tables rerun beside their published figures (graspbench reproduce), at the
 # papers' trial counts, into runs/reproduce/ and results/reproduce/.
