@@ -21,6 +21,8 @@ from __future__ import annotations
 import abc
 import os
 import signal
+import threading
+import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Iterable, Iterator, Sequence
@@ -164,3 +166,21 @@ def end_process_group(proc, grace_s: float) -> None:
     if proc.exitcode is None:
         proc.kill()
     proc.join(grace_s)
+
+
+def watch_parent(parent_pid: int) -> None:
+    """In a child process that leads its own process group: a daemon thread that, once the
+    parent ``parent_pid`` is gone (SIGKILL, ...), ends the group (the child and whatever it
+    started) within about a second, so nothing outlives the run."""
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent_pid:
+                try:
+                    if os.getpgrp() == os.getpid():  # only a group of its own (never the run's)
+                        os.killpg(os.getpgrp(), signal.SIGKILL)
+                finally:
+                    os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="graspbench-watch-parent").start()

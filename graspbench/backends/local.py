@@ -24,13 +24,12 @@ import math
 import multiprocessing as mp
 import os
 import signal
-import threading
 import time
 from multiprocessing.connection import wait
 from typing import Iterable, Iterator, Sequence
 
 from graspbench.backends.base import (THREAD_VARS, Backend, BackendError, Outcome, Schedule, Task, describe_exit,
-                                     end_process_group)
+                                     end_process_group, watch_parent)
 from graspbench.policies.registry import PolicyLoadError, PolicySpec
 from graspbench.record import Failure
 
@@ -58,17 +57,10 @@ def _worker_environment():
         os.environ.update(saved)
 
 
-def _watch_parent(parent_pid: int) -> None:
-    while True:
-        time.sleep(1.0)
-        if os.getppid() != parent_pid:  # the parent died (SIGKILL, ...): do not outlive it
-            os._exit(1)
-
-
 def _worker_main(conn, parent_pid: int, in_policy) -> None:
     os.setpgrp()  # its own process group: killing the worker also ends what its policy started
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+    watch_parent(parent_pid)  # the run gone: the worker and what its policy started end
     from graspbench.backends import worker
 
     worker.watch_policy_calls(in_policy)

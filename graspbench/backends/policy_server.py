@@ -54,7 +54,7 @@ from collections import Counter, deque
 from multiprocessing.connection import Client, Listener, wait
 from typing import ClassVar, Sequence
 
-from graspbench.backends.base import THREAD_VARS, ServerAddress, describe_exit, end_process_group
+from graspbench.backends.base import THREAD_VARS, ServerAddress, describe_exit, end_process_group, watch_parent
 from graspbench.errors import GraspbenchError
 from graspbench.policies.api import Policy
 from graspbench.policies.registry import PolicySpec
@@ -69,18 +69,6 @@ class PolicyServerError(GraspbenchError, RuntimeError):
     """The server could not start, load a policy, or answer a request; one line saying why."""
 
 
-def _watch_parent(parent_pid: int) -> None:
-    """End this process's group (this process and what it started) once its parent is gone."""
-    while True:
-        time.sleep(1.0)
-        if os.getppid() != parent_pid:  # the parent died (SIGKILL, ...): do not outlive it
-            try:
-                if os.getpgrp() == os.getpid():  # only a group of its own (never the run's)
-                    os.killpg(os.getpgrp(), signal.SIGKILL)
-            finally:
-                os._exit(1)
-
-
 # ----------------------------------------------------------------------------- the predictor process
 
 
@@ -89,7 +77,7 @@ def _predict_main(conn, specs: list[PolicySpec], threads: int | None, parent_pid
     ``(spec, observations)`` it is sent and send back ``("ok", answers)`` or ``("raised", why)``."""
     os.setpgrp()  # its own process group: killing it also ends what its policies started
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the run, which ends the server
-    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+    watch_parent(parent_pid)  # the server gone: the predictor and what its policies started end
     for var in THREAD_VARS:  # before torch is imported: it reads them then
         if threads is not None:
             os.environ[var] = str(threads)
