@@ -70,3 +70,15 @@ def output_sides(net: torch.nn.Module, x: torch.Tensor, layers: list[str]) -> di
             h.remove()
     assert len(out) == 4 and all(o.shape == (x.shape[0], 1, *x.shape[2:]) for o in out)
     return shapes
+
+
+def plain_and_optimised(net, x: torch.Tensor) -> tuple[tuple[torch.Tensor, ...], tuple[torch.Tensor, ...]]:
+    """(outputs of ``net`` in eval mode, its outputs after ``optimise_for_inference`` on a
+    channels-last ``x``), asserting that no batch norm is left."""
+    net.eval()
+    with torch.inference_mode():
+        ref = net(x)
+        net.optimise_for_inference()
+        assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in net.modules())
+        out = net(x.contiguous(memory_format=torch.channels_last))
+    return ref, out

@@ -9,7 +9,7 @@ torch = pytest.importorskip("torch")
 
 from graspbench.nets import NetInputError, SGNet, build_net, net_info  # noqa: E402
 from graspbench.nets.sgnet import SRM, PatchTransformer  # noqa: E402
-from tests.net_checks import adam_losses, output_sides, randomise_batchnorm, tiny_batch  # noqa: E402
+from tests.net_checks import adam_losses, output_sides, plain_and_optimised, randomise_batchnorm, tiny_batch  # noqa: E402
 
 PAPER_PARAMETERS = 1_072_180  # Table 3 ("1M" in the abstract)
 
@@ -84,13 +84,7 @@ def test_folded_batch_norm_and_inference_optimisations_give_the_same_outputs():
     torch.manual_seed(0)
     net = build_net("sgnet")
     randomise_batchnorm(net)
-    net.eval()
-    x = torch.randn(2, 4, 32, 40)
-    with torch.inference_mode():
-        ref = net(x)
-        net.optimise_for_inference()
-        assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in net.modules())
-        out = net(x.contiguous(memory_format=torch.channels_last))
+    ref, out = plain_and_optimised(net, torch.randn(2, 4, 32, 40))
     for r, o in zip(ref, out):
         assert torch.allclose(r, o, atol=1e-4, rtol=1e-4)
 
