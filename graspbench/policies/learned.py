@@ -223,9 +223,13 @@ def cascade_angles(angle_net, xs: np.ndarray, found: list[list[ImageGrasp]]) -> 
     import torch
 
     from graspbench.angle_patches import refine_angle, rotated_patch, wrap_angle
-    from graspbench.nets.cascade_detector import CLASS_ANGLES
+    from graspbench.nets.cascade_detector import CLASS_ANGLES, angle_class
 
-    coarse = [[float(wrap_angle(CLASS_ANGLES[int(round(g.angle / (np.pi / 4))) % 4])) for g in gs] for gs in found]
+    def classes(gs):  # the coarse class angle of each grasp (the detector's own rule)
+        ks = angle_class(torch.tensor([g.angle for g in gs], dtype=torch.float64)).tolist()
+        return [float(wrap_angle(CLASS_ANGLES[k])) for k in ks]
+
+    coarse = [classes(gs) for gs in found]
     if angle_net is not None and any(found):
         patches = np.stack([rotated_patch(xs[i], g.u, g.v, c, angle_net.window, angle_net.patch)
                             for i, gs in enumerate(found) for g, c in zip(gs, coarse[i])])
