@@ -54,6 +54,7 @@ EPOCHS_grasp_dsc_ft ?= 3
 EPOCHS_cascade_detector ?= 10
 EPOCHS_angle_net ?= 40
 EPOCHS_tf_grasp ?= 6
+EPOCHS_fusion_004 ?= 10
 weights: setup
 	$(GB) dataset generate --suite seed000-single --scenes 640 --seed 1000 --workers 2 \
 		--out runs/data/single-s1000 --resume
@@ -90,13 +91,17 @@ weights: setup
 	$(GB) train --net tf-grasp $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --lr 5e-4 \
 		--out runs/train/tf-grasp.ckpt --epochs $(EPOCHS_tf_grasp) --resume
 	$(GB) export-weights --ckpt runs/train/tf-grasp.ckpt --out graspbench/trained/tf-grasp.pt --half
+	# seed 004's system (detector + grasp maps): the three datasets; its last epoch ships (its validation has no clutter)
+	$(GB) train --net fusion-004 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 \
+		--out runs/train/fusion-004.ckpt --epochs $(EPOCHS_fusion_004) --resume
+	$(GB) export-weights --ckpt runs/train/fusion-004.ckpt --out graspbench/trained/fusion-004.pt --pick last
 
 # The learned networks' gates: paired trials of the four nets and the four baselines, seed 0,
 # on seed000-single, on the objects held out from training (heldout-single) and on clutter-high.
 # The committed reports leave the gallery out (its keyframes are about 0.5 MB a trial; `graspbench
 # report ... --gallery 2` adds it).
-GATE_NETS := ggcnn ggcnn2 grconvnet grasp-dsc tf-grasp cascaded-angle
-GATE_POLICIES := $(foreach p,$(GATE_NETS),--policy $(p)) $(DEMO_POLICIES)
+GATE_NETS := ggcnn ggcnn2 grconvnet grasp-dsc tf-grasp cascaded-angle fusion-004
+GATE_POLICIES := $(foreach p,$(GATE_NETS),--policy $(p)) --policy fusion-004:refine=false $(DEMO_POLICIES)
 GATE_WORKERS ?= 2
 gates: setup
 	$(GB) run --suite seed000-single $(GATE_POLICIES) --trials 60 --seed 0 --workers $(GATE_WORKERS) --out runs/gates/seed000-single --resume
@@ -118,6 +123,10 @@ gates: setup
 	done
 	$(GB) evaluate-offline --policy cascaded-angle:refine=false --data runs/data/single-s1000 --split test \
 		> results/learned/offline-cascaded-angle-coarse.txt
+	for s in seed000-single heldout-single clutter-high; do \
+		echo "## $$s"; $(GB) compare runs/gates/$$s fusion-004 "fusion-004[refine=false]" || exit 1; \
+		$(GB) compare runs/gates/$$s "fusion-004[refine=false]" centroid-pca || exit 1; \
+	done > results/learned/fusion-004-refine-mcnemar.txt
 
 # The seed papers' tables rerun beside their published figures (graspbench reproduce), at the
 # papers' trial counts, into runs/reproduce/ and results/reproduce/.

@@ -355,7 +355,7 @@ def bench_learned_policies(repeats: int) -> None:
           f"shipped weights, default options)")
     print("| policy | net | predict ms | grasps | predict_batch ms per image, batch 4 | batch 8 |")
     print("|---|---|---|---|---|---|")
-    for name in ("ggcnn", "ggcnn2", "grconvnet", "grasp-dsc", "tf-grasp", "cascaded-angle"):
+    for name in ("ggcnn", "ggcnn2", "grconvnet", "grasp-dsc", "tf-grasp", "cascaded-angle", "fusion-004"):
         try:
             policy = load_policy(name)
         except GraspbenchError as exc:  # no shipped weights yet (or no torch): say so, the other sections stand

@@ -451,11 +451,15 @@ def _cmd_evaluate_offline(args) -> int:
                 cascade = {"angle_net": spec.kwargs.get("angle_net") or str(TRAINED_DIR / "angle-net.pt")}
         elif not issubclass(cls, GraspNetPolicy):
             raise UsageError(f"--policy {spec.name!r} is not a grasp-map network policy; the offline metric "
-                             f"runs the learned policies (ggcnn, ggcnn2, grconvnet, grasp-dsc, cascaded-angle) "
+                             f"runs the learned policies (ggcnn, ggcnn2, grconvnet, grasp-dsc, tf-grasp, cascaded-angle, fusion-004) "
                              f"and subclasses of GraspNetPolicy")
         from graspbench.weights import TRAINED_DIR
 
         if not cascade:
+            extra = sorted(set(spec.kwargs) - {"weights", "device"})
+            if extra:
+                raise UsageError(f"--policy {spec.name}: the offline metric scores the network's own top-1 grasp and "
+                                 f"takes the options weights and device, not {', '.join(extra)}")
             source = spec.kwargs.get("weights") or str(TRAINED_DIR / cls.weights_file)
             from graspbench.weights import load_weights
 

@@ -52,6 +52,21 @@ def image_to_net(depth: np.ndarray, rgb: np.ndarray | None, channels: str, size:
     return np.ascontiguousarray(x, dtype=np.float32)
 
 
+def mask_to_net(mask: np.ndarray, size: int, zoom: float = 1.0, rot: int = 0) -> np.ndarray:
+    """S x S bool: an H x W mask of the image (e.g. :func:`graspbench.support_plane.object_mask`)
+    through the same crop, resize (nearest pixel) and quarter turns as :func:`image_to_net`."""
+    import cv2
+
+    h, w = mask.shape
+    side, x0, y0 = crop_box(h, w, zoom)
+    m = np.ascontiguousarray(mask[y0:y0 + side, x0:x0 + side], dtype=np.uint8)
+    if side != size:
+        m = cv2.resize(m, (size, size), interpolation=cv2.INTER_NEAREST_EXACT)  # pixel-centre aligned
+    if rot % 4:
+        m = np.rot90(m, rot % 4)
+    return np.ascontiguousarray(m > 0)
+
+
 def rects_to_net(rects: Iterable[GraspRectangle], image_shape: tuple[int, int], size: int, zoom: float = 1.0,
                  rot: int = 0) -> list[GraspRectangle]:
     """The rectangles of an H x W image in the S x S network frame; those whose centre leaves the

@@ -138,13 +138,18 @@ REPRODUCTIONS: dict[str, Reproduction] = {r.table_id: r for r in (
         "seed004-fig5",
         tuple(Part(f"clutter-{lvl}", f"{lvl} (clutter-{lvl})", f"clutter-{lvl}", condition=lvl)
               for lvl in ("low", "medium", "high")),
-        {"proposed system": None, "Baseline A": None, "Baseline B": None},
+        {"proposed system": "fusion-004", "Baseline A": None, "Baseline B": None},
         100, "100 per clutter level: the paper does not say how many trials",
         hold=("kept (2 s, the clutter suites unchanged): seed 004's success is a lift held stably for several "
               "seconds"),
         differs=(f"{_SIM_UR5} (the paper: a UR5-class six-axis arm); graspbench's clutter levels (3 objects 6 cm "
                  "apart, 6 objects 2 cm apart, 10 packed) since the paper gives no object counts; its figures are "
-                 "approximate fractions read from the text, with no attempt counts")),
+                 "approximate fractions read from the text, with no attempt counts; fusion-004 runs graspbench's "
+                 "own weights (trained on simulated scenes) with a one-class centre-point detector in the object "
+                 "detector's role; fusion-004[refine=false], without the pose refinement (the paper's Fig. 8 "
+                 "ablation step), runs beside the baselines; the paper's Baselines A and B are not described "
+                 "enough to build"),
+        baselines=("fusion-004:refine=false",) + BASELINES),
 )}
 
 

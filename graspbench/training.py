@@ -59,7 +59,7 @@ import numpy as np
 
 from graspbench.errors import GraspbenchError, TorchMissing
 from graspbench.grasp_maps import grasp_targets, maps_to_grasps
-from graspbench.net_frame import image_to_net, rects_to_net
+from graspbench.net_frame import image_to_net, mask_to_net, rects_to_net
 from graspbench.rectangles import ANGLE_THRESHOLD, IOU_THRESHOLD, GraspRectangle, accuracy
 
 CHECKPOINT_FORMAT = "graspbench-checkpoint"
@@ -99,13 +99,23 @@ def transform_rectangles(rects, image_shape: tuple[int, int], size: int, zoom: f
 
 
 def make_sample(depth: np.ndarray, rgb: np.ndarray | None, grasps: np.ndarray, channels: str, size: int,
-                zoom: float = 1.0, rot: int = 0) -> tuple[np.ndarray, np.ndarray, list[GraspRectangle]]:
+                zoom: float = 1.0, rot: int = 0,
+                objects: bool = False) -> tuple[np.ndarray, np.ndarray, list[GraspRectangle]]:
     """(C x S x S input, 4 x S x S targets, transformed positive rectangles) of one scene (see the
-    module docstring); ``grasps`` the scene's label rows (negatives are ignored)."""
+    module docstring); ``grasps`` the scene's label rows (negatives are ignored). ``objects``
+    (a net whose ``object_targets`` is true: seed 004's) appends the three object-box target maps
+    (:func:`graspbench.object_boxes.box_targets`) of the regions standing on the image's support
+    plane (:func:`graspbench.support_plane.object_mask`), through the same crop, zoom and turns."""
     x = image_to_net(depth, rgb, channels, size, zoom, rot)
     pos = grasps[grasps[:, 5] == 1] if len(grasps) else grasps
     rects = rects_to_net(scene_rectangles(pos), depth.shape, size, zoom, rot)
     y = grasp_targets(rects, (size, size)).stack()
+    if objects:
+        from graspbench.object_boxes import box_targets, boxes_of_mask
+        from graspbench.support_plane import object_mask
+
+        boxes = boxes_of_mask(mask_to_net(object_mask(depth), size, zoom, rot))
+        y = np.concatenate([y, box_targets(boxes, size)])
     return x, y, rects
 
 
@@ -413,6 +423,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     net.to(device).train()
     opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=getattr(net, "weight_decay", 0.0))
     patches = getattr(net, "family", "maps") == "patches"
+    objects = bool(getattr(net, "object_targets", False))
     history: list[dict[str, Any]] = []
     best: dict[str, Any] | None = None  # the epoch of highest validation accuracy and its weights
     start_epoch, step = 0, 0
@@ -471,7 +482,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
                                             np.random.default_rng([seed, epoch, int(j)]))
                     else:
                         x, y, _ = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size,
-                                              float(zooms[j]), int(rots[j]))
+                                              float(zooms[j]), int(rots[j]), objects=objects)
                         x, y = x[None], y[None]
                     xs.append(x)
                     ys.append(y)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from graspbench.cli import main  # noqa: E402
 from graspbench.dataset import DatasetMeta, DatasetWriter  # noqa: E402
 from graspbench.nets import net_info  # noqa: E402
 from graspbench.observation import Observation  # noqa: E402
+from graspbench.policies.api import ImageGrasp  # noqa: E402
 from graspbench.policies.learned import GraspNetPolicy  # noqa: E402
 from graspbench.policies.registry import PolicyLoadError, load_policy  # noqa: E402
 from graspbench.rectangles import GraspRectangle  # noqa: E402
@@ -26,8 +28,6 @@ U, V, A, OPENING = 49.3, 34.6, 0.6, 20.0  # the one label, in the image's pixels
 
 
 def replace_obs(obs: Observation, rgb: np.ndarray) -> Observation:
-    from dataclasses import replace
-
     return replace(obs, rgb=rgb)
 
 
@@ -83,15 +83,17 @@ def test_options_and_their_errors(overfit, tmp_path):
 
 
 @pytest.mark.parametrize("policy,net", [("ggcnn", "ggcnn"), ("ggcnn2", "ggcnn2"), ("grconvnet", "grconvnet16"),
-                                        ("grasp-dsc", "grasp-dsc"), ("tf-grasp", "tf-grasp")])
+                                        ("grasp-dsc", "grasp-dsc"), ("tf-grasp", "tf-grasp"),
+                                        ("fusion-004", "fusion-004")])
 def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     p = load_policy(policy)
     assert isinstance(p, GraspNetPolicy) and p.weights_path.parent == TRAINED_DIR
     w = load_weights(p.weights_path)
     # GG-CNN2 and Grasp-DSC ship the last epoch of a fine-tune (with clutter data) of their best
-    # single-object epoch
+    # single-object epoch; fusion-004 the last epoch of its training with the clutter data
     fine_tuned = policy in ("ggcnn2", "grasp-dsc")
-    assert w["net"] == net and w["pick"] == ("last" if fine_tuned else "best") and w["val"]["images"] > 0
+    last = fine_tuned or policy == "fusion-004"
+    assert w["net"] == net and w["pick"] == ("last" if last else "best") and w["val"]["images"] > 0
     init = w["trained"]["config"].get("init")
     assert (init is not None and init["net"] == net) if fine_tuned else init is None
     assert sum(v.numel() for v in w["state_dict"].values() if v.is_floating_point()) >= net_info(net).parameters
@@ -104,11 +106,11 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
 
 def test_shipped_weights_are_small():
     files = sorted(TRAINED_DIR.glob("*.pt"))
-    assert [f.name for f in files] == ["angle-net.pt", "cascade-detector.pt", "ggcnn.pt", "ggcnn2.pt", "grasp-dsc.pt",
-                                       "grconvnet16.pt", "tf-grasp.pt"]
+    assert [f.name for f in files] == ["angle-net.pt", "cascade-detector.pt", "fusion-004.pt", "ggcnn.pt", "ggcnn2.pt",
+                                       "grasp-dsc.pt", "grconvnet16.pt", "tf-grasp.pt"]
     # TF-Grasp's 6.8 M parameters ship as float16 (13.6 MB), Angle-Net's 4096-neuron layer is most of its 8.8 MB
     assert load_weights(TRAINED_DIR / "tf-grasp.pt")["dtype"] == "float16"
-    assert sum(f.stat().st_size for f in files) < 26e6
+    assert sum(f.stat().st_size for f in files) < 28e6
 
 
 def test_a_learned_policy_runs_through_graspbench_run(tmp_path, capsys):
@@ -131,15 +133,18 @@ def test_evaluate_offline_takes_a_learned_policy(overfit, tmp_path, capsys):
     assert res["net"] == "ggcnn" and res["accuracy"] == 1.0 and res["images"] == 1
     assert main(["evaluate-offline", "--policy", "centroid-pca", "--data", str(data)]) == 2
     assert "not a grasp-map network policy" in capsys.readouterr().err
+    assert main(["evaluate-offline", "--policy", f"ggcnn:weights={weights},num_grasps=2", "--data", str(data)]) == 2
+    assert "takes the options weights and device, not num_grasps" in capsys.readouterr().err
 
 
 def test_graspbench_policies_lists_the_nets(capsys):
     assert main(["policies"]) == 0
     out = capsys.readouterr().out
-    for name in ("ggcnn ", "ggcnn2 ", "grconvnet ", "grasp-dsc ", "tf-grasp ", "cascaded-angle "):
+    options = {"cascaded-angle ": "detector, angle_net, refine, device, num_grasps",
+               "fusion-004 ": "weights, refine, max_tilt_deg, detect_threshold, device, num_grasps"}
+    for name in ("ggcnn ", "ggcnn2 ", "grconvnet ", "grasp-dsc ", "tf-grasp ", "cascaded-angle ", "fusion-004 "):
         line = next(ln for ln in out.splitlines() if ln.startswith(name))
-        assert ("detector, angle_net, refine, device, num_grasps" if name == "cascaded-angle "
-                else "weights, device, num_grasps") in line, line
+        assert options.get(name, "weights, device, num_grasps") in line, line
 
 
 @pytest.mark.parametrize("name", ["ggcnn2", "grconvnet"])
@@ -190,10 +195,9 @@ def _bar_scene(angle: float):
 
 
 @pytest.fixture(scope="module")
-def cascade(tmp_path_factory):
-    """A detector and an Angle-Net trained on 20 bars at random angles, each labelled with three
-    grasps across it, as weights files."""
-    root = tmp_path_factory.mktemp("cascade")
+def bars(tmp_path_factory):
+    """A dataset of 20 bars at random angles, each labelled with three grasps across it."""
+    root = tmp_path_factory.mktemp("bars")
     rng = np.random.default_rng(0)
     names = [f"bar{i}" for i in range(20)]
     with DatasetWriter(root / "bars", DatasetMeta(name="bars", split={"train": names, "val": [], "test": []})) as w:
@@ -203,9 +207,16 @@ def cascade(tmp_path_factory):
             c = BAR_SIDE / 2
             labels = [[c + t * math.cos(a), c + t * math.sin(a), a + math.pi / 2, 24, 8, 1] for t in (-10, 0, 10)]
             w.add_scene(rgb, depth, np.full((3, 3), np.nan), None, labels, [name], seed=i, split="train")
+    return root / "bars"
+
+
+@pytest.fixture(scope="module")
+def cascade(bars):
+    """A detector and an Angle-Net trained on the bars, as weights files."""
+    root = bars.parent
     kw = dict(batch_size=4, progress=False, input_size=BAR_SIDE, val_split=None)
-    train("cascade-detector", root / "bars", root / "det.ckpt", epochs=20, lr=3e-3, **kw)
-    train("angle-net", root / "bars", root / "an.ckpt", epochs=15, lr=5e-4, **kw)
+    train("cascade-detector", bars, root / "det.ckpt", epochs=20, lr=3e-3, **kw)
+    train("angle-net", bars, root / "an.ckpt", epochs=15, lr=5e-4, **kw)
     export_weights(root / "det.ckpt", root / "det.pt", pick="last")
     export_weights(root / "an.ckpt", root / "an.pt", pick="last")
     return root / "det.pt", root / "an.pt"
@@ -285,3 +296,88 @@ def test_evaluate_offline_scores_the_cascade_with_its_refined_or_coarse_angles(c
     sweeps = {k: r["sweep"] for k, r in res.items()}
     assert sweeps["true"]["angle_thresholds_deg"][0] == 10 and sweeps["true"]["iou_thresholds"][0] == 0.2
     assert sweeps["true"]["accuracy"][0][0] > sweeps["false"]["accuracy"][0][0], sweeps
+
+
+# ------------------------------------------------------------------ seed 004's system (fusion-004)
+
+
+@pytest.fixture(scope="module")
+def fusion(bars):
+    """fusion-004 trained on the bars (detector and grasp maps), as a weights file; on one torch
+    thread, so that the weights do not depend on the machine's thread count."""
+    root = bars.parent
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        train("fusion-004", bars, root / "fusion.ckpt", epochs=25, lr=3e-3, batch_size=4, progress=False,
+              input_size=BAR_SIDE, val_split=None)
+    finally:
+        torch.set_num_threads(before)
+    export_weights(root / "fusion.ckpt", root / "fusion.pt", pick="last")
+    return root / "fusion.pt"
+
+
+def test_fusion_detects_the_bar_and_grasps_across_it_inside_its_box(fusion):
+    from graspbench.net_frame import image_to_net
+    from graspbench.object_boxes import decode_boxes
+
+    # 25 short epochs leave the tiny detector's heat peaks at 0.1-0.4 (the background's near 0): a
+    # threshold below the default 0.3
+    policy = load_policy(f"fusion-004:weights={fusion},refine=false,detect_threshold=0.05")
+    errors = []
+    for a in np.radians([12.0, 33.0, -58.0, 77.0]):
+        rgb, depth = _bar_scene(float(a))
+        obs = replace_obs(_observation(depth), rgb)
+        maps = policy.net.predict_all(torch.from_numpy(image_to_net(depth, rgb, "rgbd", BAR_SIDE)[None]))
+        heat = maps["heat"][0, 0]
+        assert heat.max() > 0.05 and heat.max() > 10 * np.median(heat), heat.max()  # one hot spot
+        boxes = decode_boxes(heat, maps["box"][0], threshold=0.05)
+        b = boxes[0]  # the bar's box: centred on it, about its extent (44 x 12 px turned by a)
+        assert abs(b.centre[0] - BAR_SIDE / 2) < 4 and abs(b.centre[1] - BAR_SIDE / 2) < 4, b
+        extent = (44 * abs(math.cos(a)) + 12 * abs(math.sin(a)), 44 * abs(math.sin(a)) + 12 * abs(math.cos(a)))
+        ratios = ((b.x1 - b.x0) / extent[0], (b.y1 - b.y0) / extent[1])
+        # sizes learnt across zooms of 1-2x in 25 short epochs: roughly, the long side the bar's
+        assert all(0.5 < r < 2 for r in ratios) and ((b.x1 - b.x0) > (b.y1 - b.y0)) == (extent[0] > extent[1]), (b, extent)
+        grasps = policy.predict(obs)
+        assert 1 <= len(grasps) <= 3 and all(isinstance(g, ImageGrasp) for g in grasps)
+        assert b.contains(grasps[0].u, grasps[0].v)  # the best grasp in the detected region comes first
+        errors.append(_axis_error_deg(grasps[0].angle, a + math.pi / 2))
+    assert np.median(errors) < 15, errors  # its angle heads learnt the angle (the loss on the grasp region)
+    bars_obs = [replace_obs(_observation(_bar_scene(float(a))[1]), _bar_scene(float(a))[0]) for a in (0.3, -1.1)]
+    for together, alone in zip(policy.predict_batch(bars_obs), [policy.predict(o) for o in bars_obs]):
+        assert [(g.u, g.v) for g in together] == [(g.u, g.v) for g in alone]
+
+
+def test_fusion_refines_its_grasps_onto_the_surface_normal(fusion):
+    from graspbench.grasp_frame import to_world
+    from graspbench.policies.api import PoseGrasp
+    from graspbench.surface_normal import surface_normal, tilt_angle
+    from tests import synthetic as syn
+
+    obs = syn.make_observation((syn.Box(0.5, 0.0, 0.30, 0.08, 0.08, yaw=0.3),))  # the bars' size in the 64 px frame
+    top = obs.depth < 0.5
+    u = np.arange(obs.width)[None, :].repeat(obs.height, 0)
+    depth = np.where(top, obs.depth + 5e-4 * (u - 150), obs.depth).astype(np.float32)  # a top 20 deg from flat
+    obs = replace_obs(replace(obs, depth=depth), np.where(top[..., None], 200, 60).astype(np.uint8).repeat(3, axis=2))
+    plain = load_policy(f"fusion-004:weights={fusion},refine=false").predict(obs)
+    refined = load_policy(f"fusion-004:weights={fusion},max_tilt_deg=15").predict(obs)
+    assert len(plain) == len(refined) >= 1
+    for g, r in zip(plain, refined):
+        target = to_world(g, obs)
+        n = surface_normal(obs, g.u, g.v)
+        if n is None:  # no normal found there: the grasp stays as predicted
+            assert r == g
+            continue
+        assert math.degrees(math.acos(n[2])) > 15  # the wedge's top, steeper than the cap
+        assert isinstance(r, PoseGrasp) and r.quality == g.quality
+        assert tilt_angle(r.T_world_tcp[:3, :3]) == pytest.approx(math.radians(15))  # turned, up to the cap
+        assert r.T_world_tcp[:3, 2] @ n < 0  # towards the surface, not away
+        refined_target = to_world(r, obs)
+        assert refined_target.width_m == pytest.approx(target.width_m)  # the margin is not added twice
+    assert any(isinstance(r, PoseGrasp) for r in refined)
+    with pytest.raises(PolicyLoadError, match="refine must be true or false"):
+        load_policy(f"fusion-004:weights={fusion},refine=1")
+    with pytest.raises(PolicyLoadError, match=r"max_tilt_deg must be a number in \[0, 90\]"):
+        load_policy(f"fusion-004:weights={fusion},max_tilt_deg=120")
+    with pytest.raises(PolicyLoadError, match=r"detect_threshold must be a number in \(0, 1\)"):
+        load_policy(f"fusion-004:weights={fusion},detect_threshold=1")

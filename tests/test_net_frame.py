@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from graspbench.net_frame import crop_box, grasp_to_image, image_to_net, rects_to_net
+from graspbench.net_frame import crop_box, grasp_to_image, image_to_net, mask_to_net, rects_to_net
 from graspbench.policies.api import ImageGrasp
 from graspbench.rectangles import GraspRectangle
 
@@ -55,3 +55,20 @@ def test_a_point_lands_in_the_input_where_its_rectangle_goes(shape, size, zoom):
         r, c = np.mgrid[0:size, 0:size]
         assert (wts * c).sum() / wts.sum() == pytest.approx(n.u, abs=0.15)
         assert (wts * r).sum() / wts.sum() == pytest.approx(n.v, abs=0.15)
+
+
+@pytest.mark.parametrize("zoom,rot", [(1.0, 0), (0.7, 1), (0.5, 3)])
+def test_a_mask_goes_where_the_image_and_the_rectangles_go(zoom, rot):
+    """A blob's mask through mask_to_net lands where image_to_net puts the blob's pixels and where
+    rects_to_net puts a rectangle at its centre."""
+    h, w, size = 90, 120, 48
+    mask = np.zeros((h, w), bool)
+    mask[40:52, 55:75] = True  # centre (64.5, 45.5)
+    depth = np.where(mask, 0.6, 0.7).astype(np.float32)
+    m = mask_to_net(mask, size, zoom, rot)
+    x = image_to_net(depth, None, "depth", size, zoom, rot)[0]
+    assert m.shape == (size, size) and m.dtype == bool
+    assert np.mean(m == (x < x.mean())) > 0.97  # the same pixels, to the resampling at the blob's rim
+    (r,) = rects_to_net([GraspRectangle(64.5, 45.5, 0.0, 10, 4)], (h, w), size, zoom, rot)
+    vs, us = np.nonzero(m)
+    assert abs(us.mean() - r.u) < 1.0 and abs(vs.mean() - r.v) < 1.0

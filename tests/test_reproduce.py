@@ -227,6 +227,8 @@ def test_each_table_maps_every_paper_row_and_runs_loadable_suites(tmp_path):
         assert REPRODUCTIONS[t].graspbench_policies() == ["grasp-dsc", "ggcnn2", *BASELINES]
     assert REPRODUCTIONS["seed003-table3"].graspbench_policies() == ["cascaded-angle", "cascaded-angle:refine=false",
                                                                      *BASELINES]
+    assert REPRODUCTIONS["seed004-fig5"].graspbench_policies() == ["fusion-004", "fusion-004:refine=false", *BASELINES]
+    assert REPRODUCTIONS["seed004-fig5"].policies["Baseline A"] is None
     assert REPRODUCTIONS["seed001-table6"].policies["Ours"] is None
     assert [REPRODUCTIONS[t].default_trials for t in TABLE_IDS] == [100, 100, 200, 20, 100]
 

@@ -1,5 +1,5 @@
 """Learned grasp-map networks (GG-CNN, GG-CNN2, GR-ConvNet and the seed papers' networks: Grasp-DSC,
-DCSFC-Grasp, SE-ResUNet, TF-Grasp, SGNet).
+DCSFC-Grasp, SE-ResUNet, TF-Grasp, SGNet, seed 003's cascade, seed 004's fusion network).
 
 Needs torch (``pip install 'graspbench[learned]'``).
 
@@ -22,6 +22,7 @@ except ImportError:
 
 from graspbench.nets.base import GraspNet, InputSpec, NetInputError, fold_batchnorm, grasp_loss  # noqa: E402
 from graspbench.nets.dcsfc import DCSFCGrasp  # noqa: E402
+from graspbench.nets.fusion_grasp import FusionGrasp  # noqa: E402
 from graspbench.nets.ggcnn import GGCNN  # noqa: E402
 from graspbench.nets.ggcnn2 import GGCNN2  # noqa: E402
 from graspbench.nets.grasp_dsc import GraspDSC  # noqa: E402
@@ -32,6 +33,6 @@ from graspbench.nets.tf_grasp import TFGrasp  # noqa: E402
 from graspbench.nets.registry import NetInfo, UnknownNet, available_nets, build_net, net_info, nets_table  # noqa: E402
 from graspbench.nets.timing import time_inference  # noqa: E402
 
-__all__ = ["DCSFCGrasp", "GGCNN", "GGCNN2", "GRConvNet", "GraspDSC", "GraspNet", "InputSpec", "NetInfo",
+__all__ = ["DCSFCGrasp", "FusionGrasp", "GGCNN", "GGCNN2", "GRConvNet", "GraspDSC", "GraspNet", "InputSpec", "NetInfo",
            "NetInputError", "SEResUNet", "SGNet", "TFGrasp", "UnknownNet", "available_nets", "build_net",
            "fold_batchnorm", "grasp_loss", "net_info", "nets_table", "time_inference"]

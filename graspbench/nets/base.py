@@ -128,6 +128,25 @@ class SubPixelConvTranspose2d(nn.Module):
         return y[..., self.p[0]:self.p[0] + ho, self.p[1]:self.p[1] + wo]
 
 
+class ConvBNAct(nn.Module):
+    """conv (no bias) + batch norm + activation (``act`` a module, or None for none)."""
+
+    def __init__(self, cin: int, cout: int, k: int = 3, stride: int = 1, groups: int = 1,
+                 act: nn.Module | None = None):
+        super().__init__()
+        self.conv = nn.Conv2d(cin, cout, k, stride=stride, padding=k // 2, groups=groups, bias=False)
+        self.bn = nn.BatchNorm2d(cout)
+        self.act = act if act is not None else nn.Identity()
+
+    def forward(self, x):
+        return self.act(self.bn(self.conv(x)))
+
+
+def cbr(cin: int, cout: int, k: int = 1, stride: int = 1) -> ConvBNAct:
+    """conv + batch norm + ReLU."""
+    return ConvBNAct(cin, cout, k, stride, act=nn.ReLU())
+
+
 class GraspNet(nn.Module):
     """Base of the grasp-map networks. Subclasses set ``name``, ``loss_kind`` (and, if not all 1,
     ``loss_weights``) and ``self.spec``, and implement ``_forward``."""
@@ -136,6 +155,7 @@ class GraspNet(nn.Module):
     family: str = "maps"  # trained on grasp-map targets (graspbench.training.make_sample)
     loss_kind: str = "mse"
     loss_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)  # pos, cos, sin, width
+    object_targets: bool = False  # True: trained with the object-box targets too (make_sample's objects)
 
     def __init__(self, spec: InputSpec):
         super().__init__()

@@ -10,6 +10,7 @@ from graspbench.nets.angle_net import AngleNet
 from graspbench.nets.base import GraspNet
 from graspbench.nets.cascade_detector import CascadeDetector
 from graspbench.nets.dcsfc import DCSFCGrasp
+from graspbench.nets.fusion_grasp import FusionGrasp
 from graspbench.nets.ggcnn import GGCNN
 from graspbench.nets.ggcnn2 import GGCNN2
 from graspbench.nets.grasp_dsc import GraspDSC
@@ -63,6 +64,8 @@ _NETS = {n.name: n for n in (
             "seed 003's coarse stage: dense grasp-region detector, 4 angle classes (GG-CNN2 layout)"),
     NetInfo("angle-net", AngleNet, 2_202_929, "rgbd", 300,
             "seed 003's Angle-Net: the grasp angle from a 32 x 32 patch of the 300 px frame"),
+    NetInfo("fusion-004", FusionGrasp, 396_761, "rgbd", 224,
+            "seed 004's network: object centres + grasp maps, early/late fusion, cross-modal attention"),
 )}
 
 

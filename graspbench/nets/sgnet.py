@@ -44,26 +44,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from graspbench.nets.base import GraspNet, InputSpec, vector_batch_norm
+from graspbench.nets.base import ConvBNAct, GraspNet, InputSpec, cbr, vector_batch_norm
 from graspbench.nets.se_resunet import SqueezeExcitation
-
-
-class ConvBNAct(nn.Module):
-    """conv (no bias) + batch norm + activation (``act`` a module, or None for none)."""
-
-    def __init__(self, cin: int, cout: int, k: int = 3, stride: int = 1, groups: int = 1,
-                 act: nn.Module | None = None):
-        super().__init__()
-        self.conv = nn.Conv2d(cin, cout, k, stride=stride, padding=k // 2, groups=groups, bias=False)
-        self.bn = nn.BatchNorm2d(cout)
-        self.act = act if act is not None else nn.Identity()
-
-    def forward(self, x):
-        return self.act(self.bn(self.conv(x)))
-
-
-def cbr(cin: int, cout: int, k: int = 1, stride: int = 1) -> ConvBNAct:
-    return ConvBNAct(cin, cout, k, stride, act=nn.ReLU())
 
 
 class DSC(nn.Module):

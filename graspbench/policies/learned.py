@@ -1,4 +1,4 @@
-"""Learned grasp policies: GG-CNN, GG-CNN2, GR-ConvNet, Grasp-DSC, TF-Grasp and seed 003's cascade, with graspbench's trained weights.
+"""Learned grasp policies: GG-CNN, GG-CNN2, GR-ConvNet, Grasp-DSC, TF-Grasp, seed 003's cascade and seed 004's system, with graspbench's trained weights.
 
 Each policy runs one network of :mod:`graspbench.nets` on the observation, exactly as it was
 trained and validated (:mod:`graspbench.net_frame`): the largest centred square of the image,
@@ -157,6 +157,95 @@ class TFGraspPolicy(GraspNetPolicy):
     inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
     nets = ("tf-grasp",)
     weights_file = "tf-grasp.pt"
+
+
+class FusionPolicy(GraspNetPolicy):
+    """Seed 004's system on RGB-D, 224 x 224 (:mod:`graspbench.nets.fusion_grasp`): the network's
+    object detector and grasp maps in one pass, then the grasp selection and pose refinement of
+    its sections 3.1 and 3.5.
+
+    Selection: the grasp map's peaks (the reference post-processing, up to ``CANDIDATES``), those
+    inside a detected object box (:func:`graspbench.object_boxes.decode_boxes`, heat above
+    ``detect_threshold``, default 0.3) first, each group by quality: the best grasp in the
+    detected regions is tried first, the others are fall-backs.
+    Refinement (``refine``, default true): each grasp's top-down target
+    (:func:`graspbench.grasp_frame.to_world` with the default trial parameters) turned to
+    approach against the surface normal at its centre
+    (:func:`graspbench.surface_normal.surface_normal`, eq. 21), the tilt capped at
+    ``max_tilt_deg`` (default 30), backed off where a pad would reach into the table, returned as
+    a PoseGrasp; a grasp whose target or normal cannot be found, or whose normal is within 5 deg
+    of the vertical, stays the ImageGrasp. The top-down target is the one the default trial
+    parameters give (``TrialParams.grasp_depth_m`` and ``width_margin_m``; a policy does not see
+    its suite's): in a suite that sets others, a refined grasp keeps the defaults.
+
+    Options as the other grasp-map policies', plus ``refine``, ``max_tilt_deg`` and
+    ``detect_threshold``; ``refine=false`` is seed 004's ablation without pose optimisation.
+    """
+
+    name: ClassVar[str] = "fusion-004"
+    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
+    nets = ("fusion-004",)
+    weights_file = "fusion-004.pt"
+    CANDIDATES: ClassVar[int] = 10
+
+    def __init__(self, weights: str | None = None, refine: bool = True, max_tilt_deg: float = 30.0,
+                 detect_threshold: float = 0.3, device: str = "cpu", num_grasps: int = 3, threads: int | None = None,
+                 optimise: bool = True):
+        if not isinstance(refine, bool):
+            raise LearnedPolicyError(f"{self.name}: refine must be true or false, got {refine!r}")
+        if isinstance(max_tilt_deg, bool) or not isinstance(max_tilt_deg, (int, float)) or not 0 <= max_tilt_deg <= 90:
+            raise LearnedPolicyError(f"{self.name}: max_tilt_deg must be a number in [0, 90], got {max_tilt_deg!r}")
+        if (isinstance(detect_threshold, bool) or not isinstance(detect_threshold, (int, float))
+                or not 0 < detect_threshold < 1):
+            raise LearnedPolicyError(f"{self.name}: detect_threshold must be a number in (0, 1), got {detect_threshold!r}")
+        super().__init__(weights, device, num_grasps, threads, optimise)
+        self.refine, self.max_tilt_deg, self.detect_threshold = refine, float(max_tilt_deg), float(detect_threshold)
+
+    def predict_batch(self, observations) -> list[list]:
+        """One network pass over all ``observations``, then each image's selection and refinement."""
+        from graspbench.grasp_maps import maps_to_grasps
+        from graspbench.net_frame import grasp_to_image, image_to_net
+        from graspbench.object_boxes import decode_boxes
+
+        if not observations:
+            return []
+        x = self._torch.from_numpy(np.stack([image_to_net(o.depth, o.rgb, "rgbd", self.size) for o in observations]))
+        if self.channels_last:
+            x = x.contiguous(memory_format=self._torch.channels_last)
+        maps = self.net.predict_all(x)
+        out = []
+        for i, o in enumerate(observations):
+            peaks = maps_to_grasps(maps["pos"][i, 0], maps["cos"][i, 0], maps["sin"][i, 0], maps["width"][i, 0],
+                                   num_grasps=max(self.CANDIDATES, self.num_grasps))
+            boxes = decode_boxes(maps["heat"][i, 0], maps["box"][i], threshold=self.detect_threshold)
+            inside = [g for g in peaks if any(b.contains(g.u, g.v) for b in boxes)]
+            ranked = inside + [g for g in peaks if g not in inside]
+            grasps = [grasp_to_image(g, o.depth.shape, self.size) for g in ranked[:self.num_grasps]]
+            out.append([self._refined(g, o) for g in grasps] if self.refine else grasps)
+        return out
+
+    def _refined(self, g: ImageGrasp, obs: Observation):
+        """``g`` as a PoseGrasp approaching against the surface normal (or ``g`` itself)."""
+        import math
+
+        from graspbench.grasp_frame import InvalidPrediction, to_world
+        from graspbench.params import TrialParams
+        from graspbench.policies.api import PoseGrasp
+        from graspbench.surface_normal import surface_normal, tilt_to_normal
+
+        try:
+            target = to_world(g, obs)
+        except InvalidPrediction:
+            return g
+        n = surface_normal(obs, g.u, g.v)
+        if n is None:
+            return g
+        t = tilt_to_normal(target, n, math.radians(self.max_tilt_deg), obs.table_height)
+        if t is target:  # a normal near the vertical: the top-down grasp as predicted
+            return g
+        # to_world adds the width margin to a PoseGrasp's opening again: hand it the opening without
+        return PoseGrasp(T_world_tcp=t.T_world_tcp, width_m=max(1e-4, t.width_m - TrialParams.width_margin_m),
+                         quality=g.quality)
 
 
 class CascadedAnglePolicy(Policy):
