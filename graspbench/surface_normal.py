@@ -15,8 +15,8 @@ closing axis turns with it) and to its position about the surface point under th
 so the TCP stays as deep below the surface along the new approach as it was along the vertical.
 Then, if a corner of a finger pad at the commanded opening would lie lower than
 ``TABLE_CLEARANCE_M`` above the table, the TCP backs off along the approach until none does. A
-normal within ``MIN_TILT_RAD`` of the vertical (depth noise on a flat top) leaves the target as
-it is (top-down, so the trial may still turn the symmetric jaw by pi towards the wrist's home).
+normal within ``MIN_TILT_RAD`` of the vertical (depth noise on a flat top), or a cap below it,
+leaves the target as it is (top-down, so the trial may still turn the symmetric jaw by pi towards the wrist's home).
 
 Units: metres, radians; world frame z up.
 """
@@ -83,9 +83,10 @@ def tilt_to_normal(target: GraspTarget, normal: np.ndarray, max_tilt_rad: float,
     axis = np.cross(down, approach)
     s, c = float(np.linalg.norm(axis)), float(down @ approach)
     tilt = math.atan2(s, c)
-    if tilt < MIN_TILT_RAD or tilt > math.pi / 2:  # vertical, or a normal facing down: keep the target
+    angle = min(tilt, max_tilt_rad)
+    if angle < MIN_TILT_RAD or tilt > math.pi / 2:  # (nearly) vertical, or a normal facing down: keep the target
         return target
-    turn = _axis_angle(axis, min(tilt, max_tilt_rad))
+    turn = _axis_angle(axis, angle)
     R = turn @ target.R_world_tcp
     pivot = np.array([target.position[0], target.position[1], target.surface_z])
     position = pivot + turn @ (np.asarray(target.position) - pivot)

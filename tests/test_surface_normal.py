@@ -80,6 +80,7 @@ def test_a_grasp_turned_onto_the_normal_keeps_its_depth_and_closing_axis():
     assert tilt_to_normal(target, np.array([0.0, 0.0, 1.0]), 1.0, syn.TABLE_Z) is target  # vertical: unchanged
     near = np.array([math.sin(math.radians(4)), 0.0, math.cos(math.radians(4))])
     assert tilt_to_normal(target, near, 1.0, syn.TABLE_Z) is target  # within 5 deg: taken as vertical
+    assert tilt_to_normal(target, n, 0.0, syn.TABLE_Z) is target  # a cap of 0: the top-down grasp
 
 
 def test_a_tilted_jaw_backs_off_rather_than_reach_into_the_table():
