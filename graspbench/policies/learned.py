@@ -98,19 +98,23 @@ class GraspNetPolicy(Policy):
     def predict(self, observation: Observation) -> list[ImageGrasp]:
         return self.predict_batch([observation])[0]
 
-    def predict_batch(self, observations) -> list[list[ImageGrasp]]:
-        """One network pass over all ``observations`` (each its own image size allowed), then each
-        image's post-processing; equal to ``predict`` one by one to float rounding."""
-        from graspbench.net_frame import grasp_to_image, image_to_net
+    def _net_input(self, observations):
+        """The B x C x S x S network input of ``observations`` (channels-last when optimised)."""
+        from graspbench.net_frame import image_to_net
 
-        if not observations:
-            return []
         rgbd = self.net.spec.channels == "rgbd"
         x = self._torch.from_numpy(np.stack([
             image_to_net(o.depth, o.rgb if rgbd else None, self.net.spec.channels, self.size) for o in observations]))
-        if self.channels_last:
-            x = x.contiguous(memory_format=self._torch.channels_last)
-        out = self.net.predict_grasps(x, num_grasps=self.num_grasps)
+        return x.contiguous(memory_format=self._torch.channels_last) if self.channels_last else x
+
+    def predict_batch(self, observations) -> list[list[ImageGrasp]]:
+        """One network pass over all ``observations`` (each its own image size allowed), then each
+        image's post-processing; equal to ``predict`` one by one to float rounding."""
+        from graspbench.net_frame import grasp_to_image
+
+        if not observations:
+            return []
+        out = self.net.predict_grasps(self._net_input(observations), num_grasps=self.num_grasps)
         return [[grasp_to_image(g, o.depth.shape, self.size) for g in grasps] for o, grasps in zip(observations, out)]
 
 
@@ -204,15 +208,12 @@ class FusionPolicy(GraspNetPolicy):
     def predict_batch(self, observations) -> list[list]:
         """One network pass over all ``observations``, then each image's selection and refinement."""
         from graspbench.grasp_maps import maps_to_grasps
-        from graspbench.net_frame import grasp_to_image, image_to_net
+        from graspbench.net_frame import grasp_to_image
         from graspbench.object_boxes import decode_boxes
 
         if not observations:
             return []
-        x = self._torch.from_numpy(np.stack([image_to_net(o.depth, o.rgb, "rgbd", self.size) for o in observations]))
-        if self.channels_last:
-            x = x.contiguous(memory_format=self._torch.channels_last)
-        maps = self.net.predict_all(x)
+        maps = self.net.predict_all(self._net_input(observations))
         out = []
         for i, o in enumerate(observations):
             peaks = maps_to_grasps(maps["pos"][i, 0], maps["cos"][i, 0], maps["sin"][i, 0], maps["width"][i, 0],
