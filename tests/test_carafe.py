@@ -60,6 +60,11 @@ def test_reassembly_equals_the_unfold_of_the_upsampled_input():
         x = torch.randn(2, 3, 4, 6)
         kernels = torch.softmax(torch.randn(2, k * k, scale * 4, scale * 6), dim=1)
         assert torch.allclose(reassemble(x, kernels, scale), _unfold_reference(x, kernels, scale, k), atol=1e-6)
+        # with gradients (the batched-matrix form): the same values, and the gradients of the reference
+        xg, kg = x.double().requires_grad_(), kernels.double().requires_grad_()
+        out = reassemble(xg, kg, scale)
+        assert torch.allclose(out.float(), _unfold_reference(x, kernels, scale, k), atol=1e-6)
+        assert torch.autograd.gradcheck(lambda a, b: reassemble(a, b, scale), (xg[:1, :2], kg[:1]))
     # gradients reach the input and the kernel predictor
     up = CARAFE(3)
     x = torch.randn(1, 3, 4, 4, requires_grad=True)
