@@ -355,7 +355,7 @@ def bench_learned_policies(repeats: int) -> None:
           f"shipped weights, default options)")
     print("| policy | net | predict ms | grasps | predict_batch ms per image, batch 4 | batch 8 |")
     print("|---|---|---|---|---|---|")
-    for name in ("ggcnn", "ggcnn2", "grconvnet", "grasp-dsc", "tf-grasp", "cascaded-angle", "fusion-004"):
+    for name in ("ggcnn", "ggcnn2", "grconvnet", "grasp-dsc", "tf-grasp", "dcsfc-grasp", "cascaded-angle", "fusion-004"):
         try:
             policy = load_policy(name)
         except GraspbenchError as exc:  # no shipped weights yet (or no torch): say so, the other sections stand
@@ -380,30 +380,43 @@ def bench_learned_policies(repeats: int) -> None:
               f"| {per_image[0]:.1f} | {per_image[1]:.1f} |")
 
 
-def bench_policy_server(trials: int, policy: str = "grconvnet") -> None:
+def bench_policy_server(trials: int, policy: str = "grconvnet", on_ray: bool = True) -> None:
     """Trials per minute of a learned policy with and without the policy server (2 workers, the
-    same seed000-single trials, one run each, back to back), the server's batch sizes, and
-    whether the records' deterministic columns are the same."""
+    same seed000-single trials, one run each, back to back), on the local pool and, with Ray
+    installed, on a Ray instance of the run's own (the server then in a Ray actor; Ray's start
+    is in the wall time), the server's batch sizes, and whether the records' deterministic
+    columns are those of the local run without the server. ``on_ray`` False: the local rows only."""
     try:
         import torch  # noqa: F401
     except ImportError:
         print("\n## Policy server: skipped (torch is not installed: pip install 'graspbench[learned]')")
         return
+    try:
+        if not on_ray:
+            raise ImportError
+        import ray  # noqa: F401
+
+        backends = ("local", "ray")
+    except ImportError:
+        backends = ("local",)
     print(f"\n## Policy server ({policy}; {trials} seed000-single trials, 2 workers, one run each, back to back)")
-    print("| server | wall s | trials / min | predict s (median) | batches (size: calls) | records as without |")
-    print("|---|---|---|---|---|---|")
+    print("| backend | server | wall s | trials / min | predict s (median) | batches (size: calls) | records as local without |")
+    print("|---|---|---|---|---|---|---|")
     ref, rates = None, {}
-    for served in (False, True):
-        wall, df, manifest = _timed_run(policy, trials, 300, policy_server=served)
-        batches = manifest.get("policy_server_batches", {})
-        key = df[["trial_id", "success", "failure", "motion_s", "grasp_x", "grasp_yaw"]]
-        same = "-" if ref is None else ("yes" if key.equals(ref) else "NO")
-        ref = key if ref is None else ref
-        rates[served] = trials / wall * 60
-        sizes = ", ".join(f"{n}: {k}" for n, k in batches.items()) or "-"
-        print(f"| {'yes' if served else 'no'} | {wall:.1f} | {rates[served]:.1f} | {df['predict_s'].median():.3f} "
-              f"| {sizes} | {same} |")
-    print(f"| with / without | | {rates[True] / rates[False]:.2f}x | | | |")
+    for backend in backends:
+        for served in (False, True):
+            wall, df, manifest = _timed_run(policy, trials, 300, policy_server=served, backend=backend)
+            batches = manifest.get("policy_server_batches", {})
+            key = df[["trial_id", "success", "failure", "motion_s", "grasp_x", "grasp_yaw"]]
+            same = "-" if ref is None else ("yes" if key.equals(ref) else "NO")
+            ref = key if ref is None else ref
+            rates[backend, served] = trials / wall * 60
+            sizes = ", ".join(f"{n}: {k}" for n, k in batches.items()) or "-"
+            where = "Ray actor" if served and backend == "ray" else "process" if served else "no"
+            print(f"| {backend} | {where} | {wall:.1f} | {rates[backend, served]:.1f} "
+                  f"| {df['predict_s'].median():.3f} | {sizes} | {same} |")
+    for backend in backends:
+        print(f"| {backend} | with / without | | {rates[backend, True] / rates[backend, False]:.2f}x | | | |")
 
 
 SECTIONS = ("scenes", "physics", "render", "trials", "overhead", "backends", "server", "labels", "meshes", "nets")
@@ -433,7 +446,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.only in (None, "backends"):
         bench_backends(pick(4, 40, 120), "centroid-pca")
     if a.only in (None, "server"):
-        bench_policy_server(pick(2, 20, 60))
+        bench_policy_server(pick(2, 20, 60), on_ray=not a.smoke)  # smoke: tests/test_ray_backend.py runs it on Ray
     if a.only in (None, "labels"):
         bench_labels(*pick((1, 4, 2), (6, 16, 20), (40, 32, 200)))
     if a.only in (None, "meshes"):

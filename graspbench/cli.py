@@ -451,7 +451,7 @@ def _cmd_evaluate_offline(args) -> int:
                 cascade = {"angle_net": spec.kwargs.get("angle_net") or str(TRAINED_DIR / "angle-net.pt")}
         elif not issubclass(cls, GraspNetPolicy):
             raise UsageError(f"--policy {spec.name!r} is not a grasp-map network policy; the offline metric "
-                             f"runs the learned policies (ggcnn, ggcnn2, grconvnet, grasp-dsc, tf-grasp, cascaded-angle, fusion-004) "
+                             f"runs the learned policies (ggcnn, ggcnn2, grconvnet, grasp-dsc, tf-grasp, dcsfc-grasp, cascaded-angle, fusion-004) "
                              f"and subclasses of GraspNetPolicy")
         from graspbench.weights import TRAINED_DIR
 
@@ -546,8 +546,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --backend ray: a running Ray cluster to join (`ray start --head` prints it; 'auto' finds "
                         "one on this machine); default: a Ray instance of its own with --workers CPUs")
     s.add_argument("--policy-server", action="store_true",
-                   help="run the learned policies in one server process on this machine that batches the workers' "
-                        "predictions (the records are the same)")
+                   help="run the learned policies in one server process that batches the workers' predictions "
+                        "(the records are the same); with --backend ray in a Ray actor, on a GPU node when the "
+                        "cluster has one (give the policy device=cuda)")
     s.add_argument("--server-batch", type=_int_at_least(1), default=None, metavar="N",
                    help="with --policy-server: images per batch at most (default: --workers)")
     s.add_argument("--out", default="runs/latest")

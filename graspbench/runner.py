@@ -105,7 +105,8 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
     the other policies run in the workers as usual. The records are the same either way, for a
     policy that raises, hangs or kills its process too, unless one prediction alone takes more
     than a quarter of the trial limit (a hang, with the server); the manifest names the served
-    policies.
+    policies. On Ray the server runs in a Ray actor, on a GPU node when the cluster has one
+    (:class:`~graspbench.backends.ray_policy_server.RayPolicyServer`).
     """
     from graspbench.policies.registry import check_policy_name, parse_policy
     from graspbench.suite import load_suite
@@ -133,22 +134,24 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
         raise RunError(f"the server batch must be an integer >= 1, got {server_batch!r}")
     if not (isinstance(server_wait_s, (int, float)) and 0 <= server_wait_s < 10):
         raise RunError(f"the server wait must be a number of seconds in [0, 10), got {server_wait_s!r}")
-    server = None
-    if policy_server and address not in (None, "auto", "local") and not str(address).startswith(("127.", "localhost")):
-        raise RunError(f"the policy server serves workers on this machine only; the Ray cluster at {address} may "
-                       f"place workers elsewhere: run without --policy-server there")
-    if policy_server:
-        from graspbench.backends.policy_server import PolicyServer
-
-        batch = int(server_batch or workers or os.cpu_count() or 1)
-        server = PolicyServer(specs, max_batch=batch, wait_s=float(server_wait_s), start_timeout_s=timeout,
-                              hang_s=timeout / 4)
     if backend is None or isinstance(backend, str):  # before the output folder: a missing Ray is one line
         from graspbench.backends import make_backend
 
         backend = make_backend(backend or "local", workers, load_timeout_s=timeout, address=address)
     elif address is not None:
         raise RunError("address is for backend='ray'; a Backend object given is used as it is")
+    server = None
+    if policy_server:
+        batch = int(server_batch or workers or getattr(backend, "workers", None) or os.cpu_count() or 1)
+        kw = dict(max_batch=batch, wait_s=float(server_wait_s), start_timeout_s=timeout, hang_s=timeout / 4)
+        if getattr(backend, "name", "") == "ray":  # workers anywhere on the cluster: the server in a Ray actor
+            from graspbench.backends.ray_policy_server import RayPolicyServer
+
+            server = RayPolicyServer(backend, specs, **kw)
+        else:
+            from graspbench.backends.policy_server import PolicyServer
+
+            server = PolicyServer(specs, **kw)
     out = _prepare_out(Path(out))
     with _OutputLock(out):
         return _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, progress, timeout, backend,
@@ -355,7 +358,10 @@ def _server_note(server) -> dict | None:
     """What the manifest says of the policy server: the served policies and its batching."""
     if server is None:
         return None
-    return {"served": sorted(server.served.values()), "max_batch": server.max_batch, "wait_s": server.wait_s}
+    note = {"served": sorted(server.served.values()), "max_batch": server.max_batch, "wait_s": server.wait_s}
+    if getattr(server, "where", None):  # a Ray actor's: its node and GPUs
+        note["ray_actor"] = dict(server.where)
+    return note
 
 
 def _write_manifest(store, manifest: dict | None, resume: bool, config: dict, workers: int, tasks_left: int,

@@ -85,6 +85,40 @@ def test_the_server_batches_requests_of_several_workers_and_answers_each_its_own
         ServedPolicy(spec, address)
 
 
+def test_a_server_on_tcp_answers_as_on_a_socket_and_only_to_its_key():
+    """The Ray backend's server (workers on other machines) listens on a TCP port instead."""
+    from dataclasses import replace
+
+    spec = parse_policy(POLICY)
+    direct = load_policy(spec)
+    obs = [_observation(np.random.default_rng(k)) for k in range(3)]
+    with PolicyServer([spec], host="127.0.0.1") as server:
+        a = server.address
+        assert a.path == "" and a.host == "127.0.0.1" and a.port > 0 and a.target == ("127.0.0.1", a.port)
+        client = ServedPolicy(spec, a)
+        assert [client.predict(o) for o in obs] == [direct.predict(o) for o in obs]
+        assert sum(server.stats().values()) == 3
+        with pytest.raises(PolicyServerError, match=f"cannot reach the policy server at 127.0.0.1:{a.port}"):
+            ServedPolicy(spec, replace(a, authkey=b"not the key"))
+        assert client.predict(obs[0]) == direct.predict(obs[0])  # a refused stranger costs the others nothing
+
+
+def test_a_server_loads_a_stand_in_under_the_runs_own_spec(tmp_path):
+    """A policy file unpacked on the server's machine is served under the spec the run named."""
+    import shutil
+
+    spec = parse_policy(POLICY)
+    copy = tmp_path / "elsewhere.py"
+    shutil.copy(POLICY.rpartition(":")[0], copy)
+    local = parse_policy(f"{copy}:NearestPixel")
+    obs = _observation(np.random.default_rng(1))
+    with PolicyServer([spec], load_as={spec: local}) as server:
+        assert server.served == {spec: "nearest-pixel"}
+        assert ServedPolicy(spec, server.address).predict(obs) == load_policy(local).predict(obs)
+    with pytest.raises(PolicyServerError, match="could not load its policies: .*none.py"):
+        PolicyServer([spec], load_as={spec: parse_policy(f"{tmp_path / 'none.py'}:NearestPixel")}).start()
+
+
 def test_a_batch_that_hangs_or_kills_the_predictor_is_re_run_image_by_image_and_the_server_goes_on(tmp_path,
                                                                                                       monkeypatch):
     import graspbench.backends.policy_server as server_module
@@ -179,9 +213,6 @@ def test_a_run_with_the_server_records_what_a_run_without_it_does(tmp_path):
     assert frames[True].equals(frames[False])  # every column but the host's clock, to the last bit
     with pytest.raises(RunError, match="server batch must be an integer >= 1"):
         run("seed000-single", policies, 1, out=tmp_path / "x", policy_server=True, server_batch=0)
-    with pytest.raises(RunError, match="serves workers on this machine only"):
-        run("seed000-single", policies, 1, out=tmp_path / "y", policy_server=True, backend="ray",
-            address="10.0.0.5:6379")
 
 
 def _runs_with_a_victim(tmp_path, action: str, timeout_s: float) -> tuple[dict, int]:

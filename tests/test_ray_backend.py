@@ -48,8 +48,9 @@ def test_records_match_a_local_run(tmp_path, ray_instance):
     assert json.loads((out / "manifest.json").read_text())["config"]["backend"] == "ray"
 
 
-def test_a_policy_server_serves_ray_actors_on_this_machine(tmp_path, ray_instance):
-    """The same records as a local run without the server, for a built-in net and a policy file."""
+def test_a_ray_runs_policy_server_is_a_ray_actor_and_changes_no_record(tmp_path, ray_instance):
+    """The same records as a local run without the server, for a built-in net and a policy file
+    (which travels packed to the server's actor)."""
     pytest.importorskip("torch")
     policies = ["ggcnn2", f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel"]
     kw = dict(seed=4, workers=2, progress=False)
@@ -59,7 +60,37 @@ def test_a_policy_server_serves_ray_actors_on_this_machine(tmp_path, ray_instanc
     assert not local["failure"].isin(["error", "timeout", "policy_error"]).any()
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["config"]["policy_server"]["served"] == ["ggcnn2", "nearest-pixel"]
+    assert manifest["config"]["policy_server"]["ray_actor"] == {"node": ray_instance.get_runtime_context().get_node_id(),
+                                                                "gpus": []}  # no GPU here: any node, no GPU asked
     assert sum(int(n) * k for n, k in manifest["policy_server_batches"].items()) >= 4
+
+
+def test_the_ray_server_listens_on_tcp_serves_a_packed_policy_file_and_fails_in_one_line(tmp_path, ray_instance):
+    import numpy as np
+
+    from graspbench.backends.policy_server import PolicyServerError, ServedPolicy
+    from graspbench.backends.ray_backend import RayBackend
+    from graspbench.backends.ray_policy_server import RayPolicyServer
+    from graspbench.policies.registry import load_policy, parse_policy
+    from tests.test_policy_server import _observation
+
+    src = tmp_path / "mine.py"
+    shutil.copy(Path(__file__).parent / "data" / "batching_policy.py", src)
+    spec = parse_policy(f"{src}:NearestPixel")
+    obs = _observation(np.random.default_rng(2))
+    backend = RayBackend(2)
+    with RayPolicyServer(backend, [spec, parse_policy("centroid-pca")], max_batch=2) as server:
+        a = server.address
+        assert a.path == "" and a.port > 0  # reachable from any node, not a Unix socket
+        assert server.served == {spec: "nearest-pixel"}  # centroid-pca does not batch: it stays in the workers
+        src.unlink()  # the actor serves the copy that travelled with it, not this file
+        assert ServedPolicy(spec, a).predict(obs) == load_policy(parse_policy(
+            f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel")).predict(obs)
+        assert sum(server.stats().values()) == 1
+    with pytest.raises(PolicyServerError, match="could not load its policies: .*no option 'nope'"):
+        RayPolicyServer(backend, [parse_policy("ggcnn2:nope=1")]).start()
+    with pytest.raises(PolicyServerError, match="max_batch must be an integer >= 1"):
+        RayPolicyServer(backend, [spec], max_batch=0)
 
 
 def _mesh_suite(root: Path) -> Path:

@@ -41,11 +41,22 @@ class BackendError(GraspbenchError):
 
 @dataclass(frozen=True)
 class ServerAddress:
-    """Where a worker reaches a policy server (:mod:`graspbench.backends.policy_server`): a Unix socket
-    path on this machine and the key it must present."""
+    """Where a worker reaches a policy server (:mod:`graspbench.backends.policy_server`) and the key
+    it must present: a Unix socket ``path`` on this machine, or (``path`` empty) TCP ``host`` and
+    ``port``, for a server on another machine of a Ray cluster."""
 
     path: str
     authkey: bytes
+    host: str = ""
+    port: int = 0
+
+    @property
+    def target(self) -> str | tuple[str, int]:
+        """The address as ``multiprocessing.connection`` takes it (a str is a Unix socket)."""
+        return self.path if self.path else (self.host, self.port)
+
+    def __str__(self) -> str:
+        return self.path if self.path else f"{self.host}:{self.port}"
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,10 @@ observation alone, not on the other images of a batch nor on ``reset`` (a served
 maps equal single-image ones to float rounding; tests compare the records).
 
 The server listens on a Unix socket (an ``authkey`` guards it) in a folder of its own, so it
-serves workers on this machine: the local backend's, or a Ray instance on this machine. It
-lives as long as the :class:`PolicyServer` context. The server process runs no policy code: a
+serves workers on this machine (the local backend's), or with ``host`` on a TCP port of that
+address, for workers anywhere (the Ray backend's: :mod:`graspbench.backends.ray_policy_server`
+runs it in a Ray actor, on a GPU node when the cluster has one). It lives as long as the
+:class:`PolicyServer` context. The server process runs no policy code: a
 predictor process of its own loads the policies and runs each batch, and the server replaces it
 (loading the policies again) when it dies or hangs. So a prediction that misbehaves costs its
 own trial what it costs without the server, and the server goes on:
@@ -72,9 +74,11 @@ class PolicyServerError(GraspbenchError, RuntimeError):
 # ----------------------------------------------------------------------------- the predictor process
 
 
-def _predict_main(conn, specs: list[PolicySpec], threads: int | None, parent_pid: int) -> None:
-    """The predictor: load the batching policies among ``specs``, report them, then run each
-    ``(spec, observations)`` it is sent and send back ``("ok", answers)`` or ``("raised", why)``."""
+def _predict_main(conn, specs: list[PolicySpec], threads: int | None, parent_pid: int,
+                  load_as: dict[PolicySpec, PolicySpec] | None = None) -> None:
+    """The predictor: load the batching policies among ``specs`` (each as ``load_as`` says, else
+    as it is), report them, then run each ``(spec, observations)`` it is sent and send back
+    ``("ok", answers)`` or ``("raised", why)``."""
     os.setpgrp()  # its own process group: killing it also ends what its policies started
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the run, which ends the server
     watch_parent(parent_pid)  # the server gone: the predictor and what its policies started end
@@ -90,7 +94,7 @@ def _predict_main(conn, specs: list[PolicySpec], threads: int | None, parent_pid
     policies = {}
     try:
         for spec in specs:
-            p = load_policy(spec)
+            p = load_policy((load_as or {}).get(spec, spec))
             if batches(p):
                 policies[spec] = p
     except (Exception, SystemExit) as exc:
@@ -119,8 +123,9 @@ class _Predictor:
     """The server's view of its predictor process: start it, run one batch on it with a time
     limit, and replace it when it dies or hangs."""
 
-    def __init__(self, specs: list[PolicySpec], threads: int | None, start_timeout_s: float, stop) -> None:
-        self.specs, self.threads, self.start_timeout_s = specs, threads, start_timeout_s
+    def __init__(self, specs: list[PolicySpec], threads: int | None, start_timeout_s: float, stop,
+                 load_as: dict[PolicySpec, PolicySpec] | None = None) -> None:
+        self.specs, self.threads, self.start_timeout_s, self.load_as = specs, threads, start_timeout_s, load_as
         self.stop = stop  # the server's pipe from its owner: readable when the server is to end
         self.proc = self.conn = None
         self.broken = ""  # why no predictor can be started, once one could not be
@@ -129,7 +134,7 @@ class _Predictor:
         """Start a predictor; its ready message, or raise PolicyServerError saying why not."""
         ctx = mp.get_context("spawn")
         parent, child = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=_predict_main, args=(child, self.specs, self.threads, os.getpid()),
+        self.proc = ctx.Process(target=_predict_main, args=(child, self.specs, self.threads, os.getpid(), self.load_as),
                                 daemon=False, name="graspbench-policy-predictor")  # its policies may start processes
         self.proc.start()
         child.close()
@@ -207,23 +212,25 @@ class _Predictor:
 # ----------------------------------------------------------------------------- the server process
 
 
-def _serve(path: str, authkey: bytes, specs: list[PolicySpec], max_batch: int, wait_s: float, hang_s: float | None,
-           start_timeout_s: float, threads: int | None, conn) -> None:
-    """The server process: start the predictor, report which policies it serves, then answer
+def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpec], max_batch: int, wait_s: float,
+           hang_s: float | None, start_timeout_s: float, threads: int | None, conn,
+           load_as: dict[PolicySpec, PolicySpec] | None = None) -> None:
+    """The server process: start the predictor, report which policies it serves and where it
+    listens (a Unix socket path, or a TCP (host, port) with port 0 for any free one), then answer
     requests until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the run, which ends the server
     os.setpgrp()  # its own process group: the owner can end it (its predictor leads another)
-    predictor = _Predictor(specs, threads, start_timeout_s, conn)
+    predictor = _Predictor(specs, threads, start_timeout_s, conn, load_as)
     try:
         _, labels, served, about = predictor.start()
-        listener = Listener(path, family="AF_UNIX", authkey=authkey)
+        listener = Listener(address, authkey=authkey)
     except (Exception, SystemExit) as exc:
         predictor.kill()
         why = str(exc) if isinstance(exc, PolicyServerError) else f"could not start: {type(exc).__name__}: {exc}"
         conn.send(("failed", why))
         return
     policies = {s: about[str(s)] for s in specs if str(s) in served}
-    conn.send(("ready", labels, served))
+    conn.send(("ready", labels, served, listener.address))
 
     clients: list = []
     lock = threading.Lock()
@@ -354,13 +361,17 @@ class PolicyServer:
     a quarter of its trial limit); ``threads``: the CPU threads its torch uses (default: one, as a
     worker's, unless ``OMP_NUM_THREADS`` says otherwise; the same thread count gives the workers'
     own floating-point results, and on a GPU it does not matter). ``start_timeout_s`` bounds
-    each start of the predictor (s). After ``start``, ``served`` maps each served spec to its
-    record label and ``address`` is what workers need.
+    each start of the predictor (s). ``host``: listen on TCP at this address of this machine (a
+    free port; for workers on other machines, :mod:`graspbench.backends.ray_policy_server`)
+    instead of a Unix socket. ``load_as``: a spec to load in place of a served one (a policy file
+    unpacked on this machine); requests and labels keep the run's own spec. After ``start``,
+    ``served`` maps each served spec to its record label and ``address`` is what workers need.
     """
 
     def __init__(self, specs: Sequence[PolicySpec], max_batch: int = 8, wait_s: float = 0.005,
                  start_timeout_s: float = START_TIMEOUT_S, threads: int | None = None,
-                 hang_s: float | None = None) -> None:
+                 hang_s: float | None = None, host: str | None = None,
+                 load_as: dict[PolicySpec, PolicySpec] | None = None) -> None:
         if not isinstance(max_batch, int) or isinstance(max_batch, bool) or max_batch < 1:
             raise PolicyServerError(f"the server's max_batch must be an integer >= 1, got {max_batch!r}")
         if not (isinstance(wait_s, (int, float)) and math.isfinite(wait_s) and wait_s >= 0):
@@ -373,6 +384,7 @@ class PolicyServer:
         self.specs = list(specs)
         self.max_batch, self.wait_s, self.start_timeout_s = max_batch, float(wait_s), float(start_timeout_s)
         self.hang_s = None if hang_s is None else float(hang_s)
+        self.host, self.load_as = host, dict(load_as or {})
         self.served: dict[PolicySpec, str] = {}
         self.address: ServerAddress | None = None
         self._proc = None
@@ -381,24 +393,27 @@ class PolicyServer:
 
     def start(self) -> "PolicyServer":
         ctx = mp.get_context("spawn")
-        self._dir = tempfile.mkdtemp(prefix="graspbench-server-")
-        path = os.path.join(self._dir, "socket")
+        if self.host is None:
+            self._dir = tempfile.mkdtemp(prefix="graspbench-server-")
+            where: str | tuple[str, int] = os.path.join(self._dir, "socket")
+        else:
+            where = (self.host, 0)  # the port the system gives; the ready message says which
         key = secrets.token_bytes(16)
         parent, child = ctx.Pipe(duplex=True)
         # not daemonic: it starts the predictor process; it ends itself when this process is gone
-        self._proc = ctx.Process(target=_serve, args=(path, key, self.specs, self.max_batch, self.wait_s, self.hang_s,
-                                                      self.start_timeout_s, self.threads, child),
+        self._proc = ctx.Process(target=_serve, args=(where, key, self.specs, self.max_batch, self.wait_s, self.hang_s,
+                                                      self.start_timeout_s, self.threads, child, self.load_as),
                                  daemon=False, name="graspbench-policy-server")
         self._proc.start()
         child.close()
         self._conn = parent
         try:
-            return self._wait_ready(parent, ServerAddress(path, key))
+            return self._wait_ready(parent, key)
         except BaseException:  # the timeout, a failed load, Ctrl-C while waiting: nothing left behind
             self.close()
             raise
 
-    def _wait_ready(self, parent, address: ServerAddress) -> "PolicyServer":
+    def _wait_ready(self, parent, key: bytes) -> "PolicyServer":
         if not parent.poll(self.start_timeout_s + EXIT_GRACE_S):
             raise PolicyServerError(f"the policy server did not start within {self.start_timeout_s:g} s")
         try:
@@ -411,7 +426,9 @@ class PolicyServer:
             raise PolicyServerError(f"the policy server {msg[1]}")
         by_str = {str(s): s for s in self.specs}
         self.served = {by_str[s]: label for label, s in zip(msg[1], msg[2])}
-        self.address = address
+        where = msg[3]
+        self.address = (ServerAddress(where, key) if isinstance(where, str)
+                        else ServerAddress("", key, host=str(where[0]), port=int(where[1])))
         return self
 
     def stats(self, timeout_s: float = 10.0) -> dict[int, int]:
@@ -420,7 +437,7 @@ class PolicyServer:
         if self.address is None:
             raise PolicyServerError("the policy server is not running")
         try:
-            with Client(self.address.path, family="AF_UNIX", authkey=self.address.authkey) as c:
+            with Client(self.address.target, authkey=self.address.authkey) as c:
                 c.send(("stats",))
                 if not c.poll(timeout_s):
                     raise PolicyServerError(f"the policy server did not answer within {timeout_s:g} s")
@@ -489,11 +506,11 @@ class ServedPolicy(Policy):
     def __init__(self, spec: PolicySpec, address: ServerAddress) -> None:
         self.spec = spec
         try:
-            self._conn = Client(address.path, family="AF_UNIX", authkey=address.authkey)
+            self._conn = Client(address.target, authkey=address.authkey)
             self._conn.send(("hello", spec))
             msg = self._conn.recv()
-        except (OSError, EOFError) as exc:
-            raise PolicyServerError(f"cannot reach the policy server at {address.path}: {exc}") from None
+        except (OSError, EOFError, mp.AuthenticationError) as exc:
+            raise PolicyServerError(f"cannot reach the policy server at {address}: {exc}") from None
         if msg[0] != "hello":
             raise PolicyServerError(msg[1])
         self.name = msg[1]  # instance attributes shadow the class's: the served policy's own

@@ -148,11 +148,31 @@ class RayBackend(Backend):
             self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
         from graspbench.backends.ray_worker import TrialActor
 
+        self._actor_cls = ray.remote(TrialActor).options(num_cpus=1, max_restarts=0, max_task_retries=0,
+                                                         runtime_env={"env_vars": self.actor_env()})
+        self._node = ray.get_runtime_context().get_node_id()
+
+    # the policy server's actor (graspbench.backends.ray_policy_server) starts beside the workers with these
+
+    @property
+    def ray(self):
+        """The ``ray`` module this backend uses."""
+        return self._ray
+
+    def connect(self) -> None:
+        """Start or join Ray now (it is otherwise done on the first ``load`` or ``map``)."""
+        self._connect()
+
+    @staticmethod
+    def actor_env() -> dict[str, str]:
+        """The environment of this run's actors: one thread each unless the user set it, MuJoCo's GL."""
         env = {var: os.environ.get(var, "1") for var in THREAD_VARS}  # read before numpy is imported
         env["MUJOCO_GL"] = os.environ.get("MUJOCO_GL", "egl")
-        self._actor_cls = ray.remote(TrialActor).options(num_cpus=1, max_restarts=0, max_task_retries=0,
-                                                         runtime_env={"env_vars": env})
-        self._node = ray.get_runtime_context().get_node_id()
+        return env
+
+    def packed_policy(self, spec: PolicySpec) -> PackedPolicy:
+        """``spec`` as it travels to another node (a policy file's text with it), packed once per run."""
+        return self._packed_policy(spec)
 
     def _spawn(self) -> _Actor:
         a = _Actor(self._actor_cls.remote())
