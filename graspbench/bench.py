@@ -446,7 +446,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.only in (None, "backends"):
         bench_backends(pick(4, 40, 120), "centroid-pca")
     if a.only in (None, "server"):
-        bench_policy_server(pick(2, 20, 60), on_ray=not a.smoke)  # smoke: tests/test_ray_backend.py runs it on Ray
+        bench_policy_server(pick(2, 20, 60), on_ray=not a.smoke)  # smoke: the local rows (the test suite's time)
     if a.only in (None, "labels"):
         bench_labels(*pick((1, 4, 2), (6, 16, 20), (40, 32, 200)))
     if a.only in (None, "meshes"):

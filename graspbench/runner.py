@@ -142,16 +142,17 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
         raise RunError("address is for backend='ray'; a Backend object given is used as it is")
     server = None
     if policy_server:
-        batch = int(server_batch or workers or getattr(backend, "workers", None) or os.cpu_count() or 1)
-        kw = dict(max_batch=batch, wait_s=float(server_wait_s), start_timeout_s=timeout, hang_s=timeout / 4)
+        batch = server_batch or workers or getattr(backend, "workers", None)
+        kw = dict(wait_s=float(server_wait_s), start_timeout_s=timeout, hang_s=timeout / 4)
         if getattr(backend, "name", "") == "ray":  # workers anywhere on the cluster: the server in a Ray actor
             from graspbench.backends.ray_policy_server import RayPolicyServer
 
-            server = RayPolicyServer(backend, specs, **kw)
+            # batch None (a joined cluster, no --workers): the cluster's CPUs, known once connected
+            server = RayPolicyServer(backend, specs, max_batch=batch, **kw)
         else:
             from graspbench.backends.policy_server import PolicyServer
 
-            server = PolicyServer(specs, **kw)
+            server = PolicyServer(specs, max_batch=int(batch or os.cpu_count() or 1), **kw)
     out = _prepare_out(Path(out))
     with _OutputLock(out):
         return _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, progress, timeout, backend,

@@ -60,7 +60,7 @@ def test_reassembly_equals_the_unfold_of_the_upsampled_input():
         x = torch.randn(2, 3, 4, 6)
         kernels = torch.softmax(torch.randn(2, k * k, scale * 4, scale * 6), dim=1)
         assert torch.allclose(reassemble(x, kernels, scale), _unfold_reference(x, kernels, scale, k), atol=1e-6)
-        # with gradients (the batched-matrix form): the same values, and the gradients of the reference
+        # with gradients (the batched-matrix form): the same values, and gradients that match finite differences
         xg, kg = x.double().requires_grad_(), kernels.double().requires_grad_()
         out = reassemble(xg, kg, scale)
         assert torch.allclose(out.float(), _unfold_reference(x, kernels, scale, k), atol=1e-6)

@@ -17,7 +17,7 @@ from graspbench.executor import TrialAbort
 from graspbench.observation import Observation
 from graspbench.record import Failure
 from graspbench.policies.registry import load_policy, parse_policy
-from graspbench.backends.policy_server import PolicyServer, PolicyServerError, ServedPolicy
+from graspbench.backends.policy_server import PolicyServer, PolicyServerError, ServedPolicy, ServerUnreachable
 
 HOST_TIMED = ["cycle_s", "perception_s", "capture_s", "predict_s", "select_s", "wall_s"]
 POLICY = f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel"
@@ -81,8 +81,16 @@ def test_the_server_batches_requests_of_several_workers_and_answers_each_its_own
     with pytest.raises(TrialAbort, match="gone") as lost:  # the harness's failure, not the policy's
         clients[0].predict(obs[0][0])
     assert lost.value.failure == Failure.ERROR
-    with pytest.raises(PolicyServerError, match="cannot reach the policy server"):
+    with pytest.raises(ServerUnreachable, match="cannot reach the policy server"):
         ServedPolicy(spec, address)
+    # a worker that meets its first served trial after the server is gone records the harness's error too
+    from graspbench.backends import worker
+    from graspbench.backends.base import Task
+
+    task = Task(suite="seed000-single", policy=spec, label="nearest-pixel", trial_id="t", seed=0, index=0,
+                timeout_s=60.0, server=address)
+    outcome = worker.prepare(task)
+    assert outcome.failure == Failure.ERROR and "cannot reach the policy server" in outcome.detail
 
 
 def test_a_server_on_tcp_answers_as_on_a_socket_and_only_to_its_key():
@@ -100,14 +108,19 @@ def test_a_server_on_tcp_answers_as_on_a_socket_and_only_to_its_key():
         assert sum(server.stats().values()) == 3
         with pytest.raises(PolicyServerError, match=f"cannot reach the policy server at 127.0.0.1:{a.port}"):
             ServedPolicy(spec, replace(a, authkey=b"not the key"))
-        assert client.predict(obs[0]) == direct.predict(obs[0])  # a refused stranger costs the others nothing
+        import socket
+
+        with socket.create_connection((a.host, a.port)) as stray:  # not a client at all: bytes, then gone
+            stray.sendall(b"GET / HTTP/1.1\r\n\r\n")
+        assert client.predict(obs[0]) == direct.predict(obs[0])  # strangers cost the others nothing
+        assert ServedPolicy(spec, a).predict(obs[1]) == direct.predict(obs[1])  # and new workers still connect
 
 
 def test_a_server_loads_a_stand_in_under_the_runs_own_spec(tmp_path):
     """A policy file unpacked on the server's machine is served under the spec the run named."""
     import shutil
 
-    spec = parse_policy(POLICY)
+    spec = parse_policy(f"{tmp_path / 'on-the-driver-only.py'}:NearestPixel")  # no such file here
     copy = tmp_path / "elsewhere.py"
     shutil.copy(POLICY.rpartition(":")[0], copy)
     local = parse_policy(f"{copy}:NearestPixel")
@@ -115,7 +128,7 @@ def test_a_server_loads_a_stand_in_under_the_runs_own_spec(tmp_path):
     with PolicyServer([spec], load_as={spec: local}) as server:
         assert server.served == {spec: "nearest-pixel"}
         assert ServedPolicy(spec, server.address).predict(obs) == load_policy(local).predict(obs)
-    with pytest.raises(PolicyServerError, match="could not load its policies: .*none.py"):
+    with pytest.raises(PolicyServerError, match="could not load its policies: .*none.py"):  # one line, no traceback
         PolicyServer([spec], load_as={spec: parse_policy(f"{tmp_path / 'none.py'}:NearestPixel")}).start()
 
 

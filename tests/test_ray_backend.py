@@ -74,19 +74,42 @@ def test_the_ray_server_listens_on_tcp_serves_a_packed_policy_file_and_fails_in_
     from graspbench.policies.registry import load_policy, parse_policy
     from tests.test_policy_server import _observation
 
+    from graspbench.backends.policy_server import ServerUnreachable
+    from graspbench.executor import TrialAbort
+    from graspbench.record import Failure
+
     src = tmp_path / "mine.py"
     shutil.copy(Path(__file__).parent / "data" / "batching_policy.py", src)
     spec = parse_policy(f"{src}:NearestPixel")
     obs = _observation(np.random.default_rng(2))
     backend = RayBackend(2)
+    backend.connect()
+    backend.packed_policy(spec)  # packed as the run packs it; then the file is gone, as on another machine
+    src.unlink()
     with RayPolicyServer(backend, [spec, parse_policy("centroid-pca")], max_batch=2) as server:
         a = server.address
         assert a.path == "" and a.port > 0  # reachable from any node, not a Unix socket
+        assert a.host == ray_instance.util.get_node_ip_address()  # the node's address, not the loopback's
         assert server.served == {spec: "nearest-pixel"}  # centroid-pca does not batch: it stays in the workers
-        src.unlink()  # the actor serves the copy that travelled with it, not this file
-        assert ServedPolicy(spec, a).predict(obs) == load_policy(parse_policy(
+        client = ServedPolicy(spec, a)
+        assert client.predict(obs) == load_policy(parse_policy(
             f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel")).predict(obs)
         assert sum(server.stats().values()) == 1
+        ray_instance.kill(server._actor, no_restart=True)  # the actor lost: its server goes with it
+        with pytest.raises(TrialAbort) as lost:
+            client.predict(obs)
+        assert lost.value.failure == Failure.ERROR
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:  # its server process notices its owner gone and ends
+            try:
+                ServedPolicy(spec, a).predict(obs)
+            except ServerUnreachable:
+                break
+            except TrialAbort:
+                pass
+            time.sleep(0.5)
+        else:
+            pytest.fail("the killed actor's server still answers")
     with pytest.raises(PolicyServerError, match="could not load its policies: .*no option 'nope'"):
         RayPolicyServer(backend, [parse_policy("ggcnn2:nope=1")]).start()
     with pytest.raises(PolicyServerError, match="max_batch must be an integer >= 1"):

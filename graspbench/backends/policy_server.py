@@ -71,6 +71,17 @@ class PolicyServerError(GraspbenchError, RuntimeError):
     """The server could not start, load a policy, or answer a request; one line saying why."""
 
 
+class ServerUnreachable(PolicyServerError):
+    """A worker cannot reach its run's policy server (gone, or its machine is): the harness's
+    failure, recorded as the trial's ``error``, not the policy's."""
+
+
+#: TCP keepalive of a worker's connection to a server on another machine: idle s, probe interval
+#: s, probes. A server whose machine is lost is noticed within about 25 s (the trial's ``error``);
+#: a new connection to a lost machine takes the system's connect timeout (about 2 min on Linux).
+KEEPALIVE = (10, 5, 3)
+
+
 # ----------------------------------------------------------------------------- the predictor process
 
 
@@ -91,16 +102,18 @@ def _predict_main(conn, specs: list[PolicySpec], threads: int | None, parent_pid
     from graspbench.policies.api import batches
     from graspbench.policies.registry import load_policy, policy_label
 
-    policies = {}
+    policies, labels = {}, []
     try:
         for spec in specs:
-            p = load_policy((load_as or {}).get(spec, spec))
+            here = (load_as or {}).get(spec, spec)
+            p = load_policy(here)
             if batches(p):
                 policies[spec] = p
+                labels.append(policy_label(here))  # a stand-in's label is the run's: class name and options
     except (Exception, SystemExit) as exc:
         conn.send(("failed", f"{type(exc).__name__}: {exc}"))
         return
-    conn.send(("ready", [policy_label(s) for s in policies], [str(s) for s in policies],
+    conn.send(("ready", labels, [str(s) for s in policies],
                {str(s): (p.name, sorted(p.inputs), p.needs_ground_truth) for s, p in policies.items()}))
     while True:
         try:
@@ -223,7 +236,7 @@ def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpe
     predictor = _Predictor(specs, threads, start_timeout_s, conn, load_as)
     try:
         _, labels, served, about = predictor.start()
-        listener = Listener(address, authkey=authkey)
+        listener = Listener(address, backlog=128, authkey=authkey)
     except (Exception, SystemExit) as exc:
         predictor.kill()
         why = str(exc) if isinstance(exc, PolicyServerError) else f"could not start: {type(exc).__name__}: {exc}"
@@ -236,14 +249,16 @@ def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpe
     lock = threading.Lock()
     wake_r, wake_w = mp.Pipe(duplex=False)
 
+    closed = threading.Event()
+
     def accept() -> None:
         while True:
             try:
                 c = listener.accept()
-            except (EOFError, ConnectionError, mp.AuthenticationError):  # one client's handshake failed
+            except Exception:  # one client's handshake failed (a wrong key, stray bytes on a TCP port) ...
+                if closed.is_set():  # ... or the listener is closed: the server is ending
+                    return
                 continue
-            except OSError:  # the listener is closed: the server is ending
-                return
             with lock:
                 clients.append(c)
             wake_w.send(1)
@@ -345,6 +360,7 @@ def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpe
                     if not predict(reqs[start:start + max_batch]):
                         return
     finally:
+        closed.set()
         listener.close()
         predictor.close()
 
@@ -493,6 +509,24 @@ def _end_as(code: int | None) -> None:
     os._exit(1 if code is None else code)
 
 
+def _connect(address: ServerAddress):
+    """A connection to the server; on TCP with keepalive probes (:data:`KEEPALIVE`), so that a
+    lost machine ends a worker's wait for its answer instead of holding it to the trial's limit."""
+    conn = Client(address.target, authkey=address.authkey)
+    if not address.path:
+        import socket
+
+        sock = socket.fromfd(conn.fileno(), socket.AF_INET, socket.SOCK_STREAM)  # a second handle, same socket
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
+            for name, value in zip(("TCP_KEEPIDLE", "TCP_KEEPINTVL", "TCP_KEEPCNT"), KEEPALIVE):
+                if hasattr(socket, name):  # Linux; elsewhere the system's keepalive timing
+                    sock.setsockopt(socket.IPPROTO_TCP, getattr(socket, name), value)
+        finally:
+            sock.close()
+    return conn
+
+
 class ServedPolicy(Policy):
     """What a worker runs in place of a served policy: ``predict`` asks the server.
 
@@ -506,11 +540,11 @@ class ServedPolicy(Policy):
     def __init__(self, spec: PolicySpec, address: ServerAddress) -> None:
         self.spec = spec
         try:
-            self._conn = Client(address.target, authkey=address.authkey)
+            self._conn = _connect(address)
             self._conn.send(("hello", spec))
             msg = self._conn.recv()
         except (OSError, EOFError, mp.AuthenticationError) as exc:
-            raise PolicyServerError(f"cannot reach the policy server at {address}: {exc}") from None
+            raise ServerUnreachable(f"cannot reach the policy server at {address}: {exc}") from None
         if msg[0] != "hello":
             raise PolicyServerError(msg[1])
         self.name = msg[1]  # instance attributes shadow the class's: the served policy's own

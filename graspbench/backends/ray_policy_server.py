@@ -7,18 +7,20 @@ own. :class:`RayPolicyServer` (the driver's handle, with the local server's inte
 (the key guards it as it guards the socket); each task carries that address, so a worker on any
 node reaches it. Where it runs:
 
-  - the cluster has a GPU: the actor asks Ray for one, so it runs on a GPU node and Ray sets
-    ``CUDA_VISIBLE_DEVICES`` for it and for the predictor process it starts. The policy still
-    takes its own ``device`` option (``--policy grconvnet:device=cuda``): the option is part of
-    the record's policy name, and the records of a run with and without the server are the same;
-  - no GPU: on any node, asking for no CPU (like the local server, it is a process beside the
+  - a served policy runs on CUDA (``--policy grconvnet:device=cuda``; the option is part of the
+    record's policy name) and the cluster has a GPU: the actor asks Ray for one, so it runs on a
+    GPU node and Ray sets ``CUDA_VISIBLE_DEVICES`` for it and for the predictor process it
+    starts (a GPU's batched results equal single-image ones to float rounding, which can move
+    the last bits);
+  - else on any node, asking for no CPU (like the local server, it is a process beside the
     workers; on a machine with few cores it competes with them).
 
 Policy files travel packed (:mod:`graspbench.backends.portable`) as they do with tasks: the
 server loads the unpacked copy on its node and serves it under the run's own spec. Everything
 the server does for a prediction that raises, hangs or ends its predictor holds (it is the same
-server); the actor lost with its node is what a lost local server is, the ``error`` of the
-trials that ask it.
+server). The actor lost (killed, or its node gone) is the ``error`` of the trials that ask it
+afterwards, as a lost local server is; a worker's wait on a lost node ends within about 25 s
+(TCP keepalive, :data:`~graspbench.backends.policy_server.KEEPALIVE`).
 """
 
 from __future__ import annotations
@@ -75,13 +77,15 @@ class ServerActor:
 class RayPolicyServer:
     """A policy server for the workers of ``backend`` (a :class:`~graspbench.backends.ray_backend.RayBackend`),
     in a Ray actor. The arguments are :class:`~graspbench.backends.policy_server.PolicyServer`'s;
-    ``gpu``: ask for a GPU (default: when the cluster has one). After ``start``, ``where`` says
-    the actor's node and GPUs."""
+    ``max_batch`` None: the backend's worker count once it is connected. ``gpu``: ask for a GPU
+    (default: when a served spec's ``device`` is CUDA and the cluster has a GPU). After
+    ``start``, ``where`` says the actor's node and GPUs."""
 
-    def __init__(self, backend, specs: Sequence[PolicySpec], max_batch: int = 8, wait_s: float = 0.005,
+    def __init__(self, backend, specs: Sequence[PolicySpec], max_batch: int | None = 8, wait_s: float = 0.005,
                  start_timeout_s: float = START_TIMEOUT_S, threads: int | None = None,
                  hang_s: float | None = None, gpu: bool | None = None) -> None:
-        PolicyServer(specs, max_batch, wait_s, start_timeout_s, threads, hang_s)  # the same checks, one line each
+        PolicyServer(specs, 1 if max_batch is None else max_batch, wait_s, start_timeout_s, threads,
+                     hang_s)  # the same checks, one line each
         self.backend, self.specs = backend, list(specs)
         self.max_batch, self.wait_s, self.start_timeout_s = max_batch, float(wait_s), float(start_timeout_s)
         self.options = {"max_batch": max_batch, "wait_s": float(wait_s), "start_timeout_s": float(start_timeout_s),
@@ -95,13 +99,18 @@ class RayPolicyServer:
     def start(self) -> "RayPolicyServer":
         self.backend.connect()
         ray = self.backend.ray
-        gpu = self.gpu if self.gpu is not None else ray.cluster_resources().get("GPU", 0) >= 1
+        if self.max_batch is None:
+            self.max_batch = self.options["max_batch"] = max(1, int(self.backend.workers or 1))
+        gpu = self.gpu
+        if gpu is None:
+            cuda = any(str(s.kwargs.get("device", "")).startswith("cuda") for s in self.specs)
+            gpu = cuda and ray.cluster_resources().get("GPU", 0) >= 1
         packed = [self.backend.packed_policy(s) for s in self.specs]
         cls = ray.remote(ServerActor).options(num_cpus=0, num_gpus=1 if gpu else 0, max_restarts=0,
                                               max_task_retries=0, runtime_env={"env_vars": self.backend.actor_env()})
-        self._actor = cls.remote()
-        ref = self._actor.start.remote(packed, self.options)
         try:
+            self._actor = cls.remote()
+            ref = self._actor.start.remote(packed, self.options)
             ready, _ = ray.wait([ref], timeout=PLACE_TIMEOUT_S + self.start_timeout_s)
             if not ready:
                 raise PolicyServerError(f"the policy server's Ray actor did not start within "
@@ -130,7 +139,9 @@ class RayPolicyServer:
         try:
             return ray.get(self._actor.stats.remote(timeout_s), timeout=timeout_s + STOP_TIMEOUT_S)
         except Exception as exc:
-            raise PolicyServerError(f"cannot reach the policy server's Ray actor: {str(exc).splitlines()[0]}") from None
+            from graspbench.backends.ray_backend import _ray_says
+
+            raise PolicyServerError(f"cannot reach the policy server's Ray actor ({_ray_says(exc)})") from None
 
     def close(self) -> None:
         actor, self._actor = self._actor, None
@@ -142,10 +153,11 @@ class RayPolicyServer:
             ray.get(actor.stop.remote(), timeout=STOP_TIMEOUT_S)
         except Exception:  # gone already, or stuck: the kill below ends it (its server ends with it)
             pass
-        try:
-            ray.kill(actor, no_restart=True)
-        except Exception:
-            pass
+        finally:
+            try:
+                ray.kill(actor, no_restart=True)
+            except Exception:
+                pass
 
     def __enter__(self) -> "RayPolicyServer":
         return self.start()

@@ -137,6 +137,11 @@ def prepare(task: Task, build_suite=None) -> Outcome | None:
     try:
         policy_for(task)
     except (Exception, SystemExit) as exc:
+        if task.server is not None:
+            from graspbench.backends.policy_server import ServerUnreachable
+
+            if isinstance(exc, ServerUnreachable):  # the run's server is gone: the harness's failure
+                return Outcome.failed(Failure.ERROR, str(exc))
         return Outcome.failed(Failure.POLICY_ERROR, describe_load_error(task.policy, exc))
     return None
 
