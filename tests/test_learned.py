@@ -84,7 +84,7 @@ def test_options_and_their_errors(overfit, tmp_path):
 
 @pytest.mark.parametrize("policy,net", [("ggcnn", "ggcnn"), ("ggcnn2", "ggcnn2"), ("grconvnet", "grconvnet16"),
                                         ("grasp-dsc", "grasp-dsc"), ("tf-grasp", "tf-grasp"),
-                                        ("fusion-004", "fusion-004")])
+                                        ("dcsfc-grasp", "dcsfc-grasp"), ("fusion-004", "fusion-004")])
 def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     p = load_policy(policy)
     assert isinstance(p, GraspNetPolicy) and p.weights_path.parent == TRAINED_DIR
@@ -106,11 +106,13 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
 
 def test_shipped_weights_are_small():
     files = sorted(TRAINED_DIR.glob("*.pt"))
-    assert [f.name for f in files] == ["angle-net.pt", "cascade-detector.pt", "fusion-004.pt", "ggcnn.pt", "ggcnn2.pt",
-                                       "grasp-dsc.pt", "grconvnet16.pt", "tf-grasp.pt"]
-    # TF-Grasp's 6.8 M parameters ship as float16 (13.6 MB), Angle-Net's 4096-neuron layer is most of its 8.8 MB
-    assert load_weights(TRAINED_DIR / "tf-grasp.pt")["dtype"] == "float16"
-    assert sum(f.stat().st_size for f in files) < 28e6
+    assert [f.name for f in files] == ["angle-net.pt", "cascade-detector.pt", "dcsfc-grasp.pt", "fusion-004.pt",
+                                       "ggcnn.pt", "ggcnn2.pt", "grasp-dsc.pt", "grconvnet16.pt", "tf-grasp.pt"]
+    # TF-Grasp's 6.8 M parameters ship as float16 (13.6 MB), DCSFC-Grasp's 3.0 M too (6.1 MB); Angle-Net's
+    # 4096-neuron layer is most of its 8.8 MB
+    for half in ("tf-grasp.pt", "dcsfc-grasp.pt"):
+        assert load_weights(TRAINED_DIR / half)["dtype"] == "float16"
+    assert sum(f.stat().st_size for f in files) < 34e6
 
 
 def test_a_learned_policy_runs_through_graspbench_run(tmp_path, capsys):
@@ -142,7 +144,8 @@ def test_graspbench_policies_lists_the_nets(capsys):
     out = capsys.readouterr().out
     options = {"cascaded-angle ": "detector, angle_net, refine, device, num_grasps",
                "fusion-004 ": "weights, refine, max_tilt_deg, detect_threshold, device, num_grasps"}
-    for name in ("ggcnn ", "ggcnn2 ", "grconvnet ", "grasp-dsc ", "tf-grasp ", "cascaded-angle ", "fusion-004 "):
+    for name in ("ggcnn ", "ggcnn2 ", "grconvnet ", "grasp-dsc ", "tf-grasp ", "dcsfc-grasp ", "cascaded-angle ",
+                 "fusion-004 "):
         line = next(ln for ln in out.splitlines() if ln.startswith(name))
         assert options.get(name, "weights, device, num_grasps") in line, line
 

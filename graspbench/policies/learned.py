@@ -163,6 +163,15 @@ class TFGraspPolicy(GraspNetPolicy):
     weights_file = "tf-grasp.pt"
 
 
+class DCSFCGraspPolicy(GraspNetPolicy):
+    """DCSFC-Grasp (seed 001: deformable convolution and spatial feature centre) on RGB-D, 224 x 224."""
+
+    name: ClassVar[str] = "dcsfc-grasp"
+    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
+    nets = ("dcsfc-grasp",)
+    weights_file = "dcsfc-grasp.pt"
+
+
 class FusionPolicy(GraspNetPolicy):
     """Seed 004's system on RGB-D, 224 x 224 (:mod:`graspbench.nets.fusion_grasp`): the network's
     object detector and grasp maps in one pass, then the grasp selection and pose refinement of
