@@ -96,20 +96,17 @@ def test_the_ray_server_listens_on_tcp_serves_a_packed_policy_file_and_fails_in_
             f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel")).predict(obs)
         assert sum(server.stats().values()) == 1
         ray_instance.kill(server._actor, no_restart=True)  # the actor lost: its server goes with it
-        with pytest.raises(TrialAbort) as lost:
-            client.predict(obs)
-        assert lost.value.failure == Failure.ERROR
         deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:  # its server process notices its owner gone and ends
+        while True:  # (the kill takes a moment, then the server process sees its owner gone and ends)
             try:
-                ServedPolicy(spec, a).predict(obs)
-            except ServerUnreachable:
+                client.predict(obs)
+            except TrialAbort as lost:  # the worker already connected: its trial is the harness's error
+                assert lost.failure == Failure.ERROR
                 break
-            except TrialAbort:
-                pass
-            time.sleep(0.5)
-        else:
-            pytest.fail("the killed actor's server still answers")
+            assert time.monotonic() < deadline, "the killed actor's server still answers"
+            time.sleep(0.2)
+        with pytest.raises(ServerUnreachable):  # a worker connecting afterwards: the error too (worker.prepare)
+            ServedPolicy(spec, a)
     with pytest.raises(PolicyServerError, match="could not load its policies: .*no option 'nope'"):
         RayPolicyServer(backend, [parse_policy("ggcnn2:nope=1")]).start()
     with pytest.raises(PolicyServerError, match="max_batch must be an integer >= 1"):
