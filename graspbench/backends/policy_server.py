@@ -258,6 +258,7 @@ def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpe
             except Exception:  # one client's handshake failed (a wrong key, stray bytes on a TCP port) ...
                 if closed.is_set():  # ... or the listener is closed: the server is ending
                     return
+                time.sleep(0.01)  # an error that repeats (no file descriptor left) does not spin
                 continue
             with lock:
                 clients.append(c)
