@@ -310,10 +310,10 @@ def bench_labels(scenes: int, per_object: int, replay: int) -> None:
                   f"({p['fraction']:.1%})")
 
 
-def bench_nets(repeats: int, size: int | None = None, warmup: int = 3) -> None:
+def bench_nets(repeats: int, size: int | None = None, warmup: int = 3, batches: tuple[int, ...] = (4, 8)) -> None:
     """CPU inference time of each network at batch 1 (random weights: the time does not depend on
     them), at its design size or ``size`` px square (a multiple every network takes), then the
-    learned policies' whole predict with the shipped weights."""
+    learned policies' whole predict with the shipped weights (and ``predict_batch`` at ``batches``)."""
     try:
         from graspbench.nets import available_nets, net_info, time_inference
     except ImportError as exc:  # torch missing: the section says so instead of failing
@@ -332,7 +332,7 @@ def bench_nets(repeats: int, size: int | None = None, warmup: int = 3) -> None:
         shape = f"{s}x{s}" if getattr(info.cls, "family", "maps") == "maps" else "32x32 patch"
         print(f"| {name} | {info.channels} {shape} | {plain:.1f} | {fast:.1f} | {bf16:.1f} "
               f"| {PUBLISHED_GPU_MS.get(name, '-') if s == info.input_size else '-'} |")
-    bench_learned_policies(repeats)
+    bench_learned_policies(repeats, batches)
 
 
 # per-image times the authors report on a GPU, for scale (not comparable hardware)
@@ -341,7 +341,7 @@ PUBLISHED_GPU_MS = {"ggcnn": "19 ms (Morrison et al. 2018)", "grconvnet": "20 ms
                     "tf-grasp": "41.6 ms, RTX 3090 (via seed 002)", "sgnet": "12.5 ms, RTX 3070 (seed 002)"}
 
 
-def bench_learned_policies(repeats: int) -> None:
+def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8)) -> None:
     """A learned policy's whole predict (network input, the net, post-processing, back to image
     pixels) with the shipped weights, on seed000-single's first observation."""
     from graspbench.policies.registry import load_policy
@@ -353,8 +353,9 @@ def bench_learned_policies(repeats: int) -> None:
     _, obs = first_observation(suite.scene, trial_seed(0, 0))
     print(f"\n## Learned policies: whole predict on a seed000-single observation (ms, median of {repeats}; "
           f"shipped weights, default options)")
-    print("| policy | net | predict ms | grasps | predict_batch ms per image, batch 4 | batch 8 |")
-    print("|---|---|---|---|---|---|")
+    print("| policy | net | predict ms | grasps | "
+          + " | ".join(f"predict_batch ms per image, batch {b}" for b in batches) + " |")
+    print("|---|---|---|---|" + "---|" * len(batches))
     for name in ("ggcnn", "ggcnn2", "grconvnet", "grasp-dsc", "tf-grasp", "dcsfc-grasp", "cascaded-angle", "fusion-004"):
         try:
             policy = load_policy(name)
@@ -368,16 +369,16 @@ def bench_learned_policies(repeats: int) -> None:
             policy.predict(obs)
             times.append((time.perf_counter() - t0) * 1e3)
         per_image = []
-        for b in (4, 8):
+        for b in batches:
             policy.predict_batch([obs] * b)  # warm-up
             tb = []
-            for _ in range(max(3, repeats // b)):
+            for _ in range(max(3, repeats // b) if repeats >= 3 else 1):  # smoke (repeats 2): one timed call
                 t0 = time.perf_counter()
                 policy.predict_batch([obs] * b)
                 tb.append((time.perf_counter() - t0) * 1e3 / b)
             per_image.append(float(np.median(tb)))
-        print(f"| {name} | {policy.meta['net']} | {float(np.median(times)):.1f} | {len(grasps)} "
-              f"| {per_image[0]:.1f} | {per_image[1]:.1f} |")
+        print(f"| {name} | {policy.meta['net']} | {float(np.median(times)):.1f} | {len(grasps)} | "
+              + " | ".join(f"{t:.1f}" for t in per_image) + " |")
 
 
 def bench_policy_server(trials: int, policy: str = "grconvnet", on_ray: bool = True) -> None:
@@ -454,7 +455,7 @@ def main(argv: list[str] | None = None) -> int:
         bench_meshes(*pick((5, 1000), (8, None), (8, None)))
     if a.only in (None, "nets"):
         # smoke: 96 x 96 px (a multiple of every network's), one warm-up pass
-        bench_nets(pick(2, 10, 30), *pick((96, 1), (None, 3), (None, 3)))
+        bench_nets(pick(2, 10, 30), *pick((96, 1, (2,)), (None, 3, (4, 8)), (None, 3, (4, 8))))
     return 0
 
 
