@@ -105,8 +105,8 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
     the other policies run in the workers as usual. The records are the same either way, for a
     policy that raises, hangs or kills its process too, unless one prediction alone takes more
     than a quarter of the trial limit (a hang, with the server); the manifest names the served
-    policies. On Ray the server runs in a Ray actor, on a GPU node when the cluster has one
-    (:class:`~graspbench.backends.ray_policy_server.RayPolicyServer`).
+    policies. On Ray the server runs in a Ray actor, on a GPU node when the cluster has one and a
+    served policy runs on CUDA (:class:`~graspbench.backends.ray_policy_server.RayPolicyServer`).
     """
     from graspbench.policies.registry import check_policy_name, parse_policy
     from graspbench.suite import load_suite

@@ -14,7 +14,7 @@ maps equal single-image ones to float rounding; tests compare the records).
 The server listens on a Unix socket (an ``authkey`` guards it) in a folder of its own, so it
 serves workers on this machine (the local backend's), or with ``host`` on a TCP port of that
 address, for workers anywhere (the Ray backend's: :mod:`graspbench.backends.ray_policy_server`
-runs it in a Ray actor, on a GPU node when the cluster has one). It lives as long as the
+runs it in a Ray actor, on a GPU node for a CUDA policy). It lives as long as the
 :class:`PolicyServer` context. The server process runs no policy code: a
 predictor process of its own loads the policies and runs each batch, and the server replaces it
 (loading the policies again) when it dies or hangs. So a prediction that misbehaves costs its
