@@ -392,14 +392,14 @@ def bench_policy_server(trials: int, policy: str = "grconvnet", on_ray: bool = T
     except ImportError:
         print("\n## Policy server: skipped (torch is not installed: pip install 'graspbench[learned]')")
         return
-    try:
-        if not on_ray:
-            raise ImportError
-        import ray  # noqa: F401
+    backends = ["local"]
+    if on_ray:
+        try:
+            import ray  # noqa: F401
 
-        backends = ("local", "ray")
-    except ImportError:
-        backends = ("local",)
+            backends.append("ray")
+        except ImportError:  # Ray not installed: the local rows only
+            pass
     print(f"\n## Policy server ({policy}; {trials} seed000-single trials, 2 workers, one run each, back to back)")
     print("| backend | server | wall s | trials / min | predict s (median) | batches (size: calls) | records as local without |")
     print("|---|---|---|---|---|---|---|")

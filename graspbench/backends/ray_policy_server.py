@@ -88,8 +88,7 @@ class RayPolicyServer:
                      hang_s)  # the same checks, one line each
         self.backend, self.specs = backend, list(specs)
         self.max_batch, self.wait_s, self.start_timeout_s = max_batch, float(wait_s), float(start_timeout_s)
-        self.options = {"max_batch": max_batch, "wait_s": float(wait_s), "start_timeout_s": float(start_timeout_s),
-                        "threads": threads, "hang_s": hang_s}
+        self.threads, self.hang_s = threads, hang_s
         self.gpu = gpu
         self.served: dict[PolicySpec, str] = {}
         self.address: ServerAddress | None = None
@@ -100,7 +99,7 @@ class RayPolicyServer:
         self.backend.connect()
         ray = self.backend.ray
         if self.max_batch is None:
-            self.max_batch = self.options["max_batch"] = max(1, int(self.backend.workers or 1))
+            self.max_batch = max(1, int(self.backend.workers or 1))
         gpu = self.gpu
         if gpu is None:
             cuda = any(str(s.kwargs.get("device", "")).startswith("cuda") for s in self.specs)
@@ -110,7 +109,9 @@ class RayPolicyServer:
                                               max_task_retries=0, runtime_env={"env_vars": self.backend.actor_env()})
         try:
             self._actor = cls.remote()
-            ref = self._actor.start.remote(packed, self.options)
+            options = {"max_batch": self.max_batch, "wait_s": self.wait_s, "start_timeout_s": self.start_timeout_s,
+                       "threads": self.threads, "hang_s": self.hang_s}
+            ref = self._actor.start.remote(packed, options)
             ready, _ = ray.wait([ref], timeout=PLACE_TIMEOUT_S + self.start_timeout_s)
             if not ready:
                 raise PolicyServerError(f"the policy server's Ray actor did not start within "
