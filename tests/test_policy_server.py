@@ -114,6 +114,13 @@ def test_a_server_on_tcp_answers_as_on_a_socket_and_only_to_its_key():
             stray.sendall(b"GET / HTTP/1.1\r\n\r\n")
         assert client.predict(obs[0]) == direct.predict(obs[0])  # strangers cost the others nothing
         assert ServedPolicy(spec, a).predict(obs[1]) == direct.predict(obs[1])  # and new workers still connect
+        with socket.create_connection((a.host, a.port)):  # one that connects and says nothing, and stays
+            answers: list = []
+            newcomer = threading.Thread(target=lambda: answers.append(ServedPolicy(spec, a).predict(obs[2])),
+                                        daemon=True)
+            newcomer.start()
+            newcomer.join(5.0)  # others shake hands meanwhile
+            assert answers == [direct.predict(obs[2])]
 
 
 def test_a_server_loads_a_stand_in_under_the_runs_own_spec(tmp_path):

@@ -49,11 +49,13 @@ import os
 import secrets
 import shutil
 import signal
+import socket
+import struct
 import tempfile
 import threading
 import time
 from collections import Counter, deque
-from multiprocessing.connection import Client, Listener, wait
+from multiprocessing.connection import Client, Listener, answer_challenge, deliver_challenge, wait
 from typing import ClassVar, Sequence
 
 from graspbench.backends.base import THREAD_VARS, ServerAddress, describe_exit, end_process_group, watch_parent
@@ -80,6 +82,9 @@ class ServerUnreachable(PolicyServerError):
 #: s, probes. A server whose machine is lost is noticed within about 25 s (the trial's ``error``);
 #: a new connection to a lost machine takes the system's connect timeout (about 2 min on Linux).
 KEEPALIVE = (10, 5, 3)
+#: Seconds a new connection has for each step of its key handshake before the server drops it
+#: (each connection shakes hands on its own thread: a silent one keeps no other worker waiting).
+HANDSHAKE_S = 10.0
 
 
 # ----------------------------------------------------------------------------- the predictor process
@@ -236,7 +241,7 @@ def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpe
     predictor = _Predictor(specs, threads, start_timeout_s, conn, load_as)
     try:
         _, labels, served, about = predictor.start()
-        listener = Listener(address, backlog=128, authkey=authkey)
+        listener = Listener(address, backlog=128)  # no key here: each connection's handshake runs apart
     except (Exception, SystemExit) as exc:
         predictor.kill()
         why = str(exc) if isinstance(exc, PolicyServerError) else f"could not start: {type(exc).__name__}: {exc}"
@@ -255,13 +260,29 @@ def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpe
         while True:
             try:
                 c = listener.accept()
-            except Exception:  # one client's handshake failed (a wrong key, stray bytes on a TCP port) ...
-                if closed.is_set():  # ... or the listener is closed: the server is ending
+            except Exception:
+                if closed.is_set():  # the listener is closed: the server is ending
                     return
                 time.sleep(0.01)  # an error that repeats (no file descriptor left) does not spin
                 continue
-            with lock:
-                clients.append(c)
+            threading.Thread(target=handshake, args=(c,), daemon=True).start()
+
+    def handshake(c) -> None:
+        """Admit a connection that proves the run's key within HANDSHAKE_S a step; drop any other
+        (a wrong key, stray bytes on a TCP port, a client that connects and says nothing)."""
+        try:
+            _receive_timeout(c, HANDSHAKE_S)
+            deliver_challenge(c, authkey)
+            answer_challenge(c, authkey)
+            _receive_timeout(c, 0.0)
+        except Exception:
+            c.close()
+            return
+        with lock:
+            if closed.is_set():
+                c.close()
+                return
+            clients.append(c)
             wake_w.send(1)
 
     threading.Thread(target=accept, daemon=True).start()
@@ -364,6 +385,17 @@ def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpe
         closed.set()
         listener.close()
         predictor.close()
+
+
+def _receive_timeout(conn, seconds: float) -> None:
+    """Make a blocking receive on ``conn``'s socket fail after ``seconds`` (0: wait for ever)."""
+    sock = socket.socket(fileno=os.dup(conn.fileno()))  # the same socket: its options are shared
+    try:
+        whole = int(seconds)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO,
+                        struct.pack("ll", whole, int(round((seconds - whole) * 1e6))))
+    finally:
+        sock.close()
 
 
 # ----------------------------------------------------------------------------- the driver's handle
@@ -515,8 +547,6 @@ def _connect(address: ServerAddress):
     lost machine ends a worker's wait for its answer instead of holding it to the trial's limit."""
     conn = Client(address.target, authkey=address.authkey)
     if not address.path:
-        import socket
-
         sock = socket.fromfd(conn.fileno(), socket.AF_INET, socket.SOCK_STREAM)  # a second handle, same socket
         try:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
