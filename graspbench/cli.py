@@ -417,7 +417,8 @@ def _cmd_train(args) -> int:
     try:
         summary = train(args.net, args.data, args.out, args.epochs, batch_size=args.batch_size, lr=args.lr,
                         device=args.device, resume=args.resume, seed=args.seed, progress=not args.no_progress,
-                        max_steps=args.max_steps, input_size=args.input_size, init=args.init)
+                        max_steps=args.max_steps, input_size=args.input_size, init=args.init,
+                        map_loss=args.map_loss)
     except KeyboardInterrupt:
         print(f"graspbench train: interrupted; {args.out} holds the last completed epoch, continue with --resume",
               file=sys.stderr)
@@ -433,7 +434,7 @@ def _cmd_evaluate_offline(args) -> int:
     source, cascade = args.ckpt, {}
     if args.policy is not None:
         from graspbench.policies.learned import CascadedAnglePolicy, GraspNetPolicy
-        from graspbench.policies.registry import parse_policy, policy_class
+        from graspbench.policies.registry import LEARNED, parse_policy, policy_class
 
         spec = parse_policy(args.policy)
         cls = policy_class(spec)
@@ -451,7 +452,7 @@ def _cmd_evaluate_offline(args) -> int:
                 cascade = {"angle_net": spec.kwargs.get("angle_net") or str(TRAINED_DIR / "angle-net.pt")}
         elif not issubclass(cls, GraspNetPolicy):
             raise UsageError(f"--policy {spec.name!r} is not a grasp-map network policy; the offline metric "
-                             f"runs the learned policies (ggcnn, ggcnn2, grconvnet, grasp-dsc, tf-grasp, dcsfc-grasp, cascaded-angle, fusion-004) "
+                             f"runs the learned policies ({', '.join(LEARNED)}) "
                              f"and subclasses of GraspNetPolicy")
         from graspbench.weights import TRAINED_DIR
 
@@ -670,6 +671,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="network input side (default: the network's design size)")
     s.add_argument("--init", default=None, metavar="WEIGHTS",
                    help="start from this weights file or checkpoint of the same net (fine-tuning)")
+    s.add_argument("--map-loss", choices=["full", "region"], default="full",
+                   help="fit the angle and width maps on every pixel (full, the reference's) or on the grasp "
+                        "region only (four-map networks)")
     s.add_argument("--no-progress", action="store_true")
     s.set_defaults(func=_cmd_train)
 

@@ -15,7 +15,9 @@ drawn from ``numpy.random.default_rng([seed, epoch])``, which also draws the epo
 the scenes; validation and evaluation use k = 0, zoom = 1.
 
 Optimisation: Adam (``lr`` 1e-3, PyTorch's default), batches of ``batch_size`` (8) in the epoch's
-order (the last batch may be smaller), the network's own loss (:meth:`GraspNet.compute_loss`).
+order (the last batch may be smaller), the network's own loss (:meth:`GraspNet.compute_loss`);
+``map_loss="region"`` fits a four-map network's angle and width maps on the grasp region only
+(:func:`graspbench.nets.base.grasp_loss`; "full", the reference's, every pixel).
 ``max_steps`` caps the batches of one epoch (None: one pass over the training scenes).
 
 Determinism: ``torch.manual_seed(seed)`` before the network is built (its initialisation) and
@@ -30,7 +32,7 @@ the end of every epoch): ``format``, ``format_version``, ``net`` (registry name)
 used), ``dataset`` (paths, name, sha256 of dataset.json and every shard's two tables; for several folders
 the sha256 of their hashes, each listed in ``parts``), ``best`` (the epoch of highest validation
 accuracy, its metrics and weights; what ``graspbench export-weights`` ships by default), ``git``
-(commit, dirty), ``config`` (batch_size, lr, seed, val_split, max_steps, device), ``history``
+(commit, dirty), ``config`` (batch_size, lr, seed, val_split, max_steps, device, map_loss), ``history``
 (per epoch: mean training loss, seconds, validation metrics: rectangle-metric accuracy, top-1,
 IoU > 0.25, angle 30 deg, on the ``val_split`` scenes), ``torch`` (version).
 
@@ -357,7 +359,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
           batch_size: int = 8, lr: float = 1e-3, device: str = "cpu", resume: bool = False, seed: int = 0,
           val_split: str = "val", progress: bool = True, max_steps: int | None = None,
           input_size: int | None = None, augment: bool = True,
-          init: str | os.PathLike | None = None) -> dict[str, Any]:
+          init: str | os.PathLike | None = None, map_loss: str = "full") -> dict[str, Any]:
     """Train ``net_name`` on the train split of ``data_dir`` (a dataset folder, or a list of them read
     as one: their train scenes train, their ``val_split`` scenes validate) for ``epochs`` epochs (in all, counting
     those of a resumed checkpoint), writing ``out_ckpt`` after every epoch. ``input_size``
@@ -367,15 +369,22 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     unaugmented samples (zoom 1, no rotation); ``init`` starts from the weights of a weights file
     or checkpoint of the same network and input size (fine-tuning; the optimiser starts afresh; its
     file name, sha256, epoch and datasets are recorded, and a resumed run must name the same
-    file). Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
+    file). ``map_loss``: "full" or "region" (module docstring; a net with a loss of its own takes
+    "full" only). Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
     torch = _torch()
     from graspbench.nets import build_net, net_info
+    from graspbench.nets.base import MAP_LOSSES, GraspNet
 
     if epochs < 1 or batch_size < 1:
         raise TrainingError(f"epochs and batch size must be >= 1 (got {epochs}, {batch_size})")
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise TrainingError(f"device {device!r} asked for, but torch sees no CUDA device")
     info = net_info(net_name)
+    if map_loss not in MAP_LOSSES:
+        raise TrainingError(f"map loss must be one of {', '.join(MAP_LOSSES)}, got {map_loss!r}")
+    if map_loss != "full" and info.cls.compute_loss is not GraspNet.compute_loss:
+        raise TrainingError(f"{net_name} has a loss of its own: map loss {map_loss!r} applies to the four-map "
+                            f"networks' loss only")
     dirs = _data_dirs(data_dir)
     ds = _Datasets(dirs)
     dhash = ds.hash
@@ -396,9 +405,10 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
         size = int(ck["input_spec"]["size"])
         was = ck["config"]
         for key, now in (("seed", seed), ("batch_size", batch_size), ("max_steps", max_steps), ("augment", augment),
-                         ("val_split", val_split)):
-            if was.get(key) != now:
-                raise TrainingError(f"{out} was trained with {key} {was.get(key)!r}, not {now!r}: not resuming "
+                         ("val_split", val_split), ("map_loss", map_loss)):
+            then = was.get(key, "full" if key == "map_loss" else None)  # "full": before the option
+            if then != now:
+                raise TrainingError(f"{out} was trained with {key} {then!r}, not {now!r}: not resuming "
                                     f"(the run would not be the one it continues)")
         if input_size is not None and int(input_size) != size:
             raise TrainingError(f"{out} was trained at {size} px, not {input_size}: not resuming")
@@ -442,7 +452,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
         steps_per_epoch = max(1, min(steps_per_epoch, int(max_steps)))
     spec = {"channels": net.spec.channels, "size": size, "multiple": m}
     config = {"batch_size": batch_size, "lr": lr, "seed": seed, "augment": augment, "val_split": val_split,
-              "max_steps": max_steps, "device": device, "init": init_info}
+              "max_steps": max_steps, "device": device, "init": init_info, "map_loss": map_loss}
     git = _git()
 
     def checkpoint(epoch: int) -> None:
@@ -492,7 +502,8 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
                     bar.update(1)
                     continue
                 opt.zero_grad(set_to_none=True)
-                loss, _ = net.compute_loss(xb, yb)
+                # nets with a loss of their own take no map_loss (refused above unless "full")
+                loss, _ = net.compute_loss(xb, yb, map_loss) if map_loss != "full" else net.compute_loss(xb, yb)
                 loss.backward()
                 opt.step()
                 step += 1

@@ -530,6 +530,33 @@ def test_losses_are_the_references():
     assert build_net("grconvnet16").loss_kind == "smooth_l1"
 
 
+@needs_torch
+def test_the_region_map_loss_fits_angle_and_width_on_the_grasp_region_only():
+    from graspbench.nets import grasp_loss
+
+    target = torch.zeros(2, 4, 8, 8)
+    target[0, 0, 2:4, 3] = 1.0  # the batch's grasp region: 2 pixels of image 0 ...
+    target[0, 1, 2:4, 3] = 0.6  # ... with cos 2t 0.6, sin 2t 0.8 and width 0.5 there
+    target[0, 2, 2:4, 3] = 0.8
+    target[0, 3, 2:4, 3] = 0.5
+    pred = [torch.zeros(2, 1, 8, 8) for _ in range(4)]
+    pred[1][0, 0, 2, 3] = 0.6  # right on one region pixel, 0 on the other
+    pred[2][1] = 5.0  # far off on the background: the region loss does not see it
+    _, full = grasp_loss(pred, target, "mse")
+    total, region = grasp_loss(pred, target, "mse", map_loss="region")
+    assert region["pos"] == full["pos"]  # quality: every pixel either way
+    assert region["cos"].item() == pytest.approx(0.36 / 2)
+    assert region["sin"].item() == pytest.approx(0.64)
+    assert region["width"].item() == pytest.approx(0.25)
+    assert full["sin"].item() == pytest.approx((25 * 64 + 2 * 0.64) / 128)
+    assert total.item() == pytest.approx(sum(t.item() for t in region.values()))
+    empty = torch.zeros(1, 4, 8, 8)
+    _, none = grasp_loss([torch.ones(1, 1, 8, 8)] * 4, empty, "smooth_l1", map_loss="region")
+    assert none["cos"].item() == none["width"].item() == 0.0 and none["pos"].item() > 0
+    with pytest.raises(ValueError, match="map_loss must be one of full, region"):
+        grasp_loss(pred, target, map_loss="masked")
+
+
 def _synthetic_scene(size: int, rng: np.random.Generator, rgbd: bool = False):
     """A box on a table seen from above, labelled with a grasp across its short side."""
     depth = np.full((size, size), 0.70, np.float32) + rng.normal(0, 5e-4, (size, size)).astype(np.float32)

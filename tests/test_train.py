@@ -144,6 +144,21 @@ def test_resume_refuses_another_net(tiny, tmp_path):
         train("ggcnn", tiny, out, epochs=2, resume=True, progress=False, input_size=SIZE, max_steps=1, seed=5)
 
 
+def test_the_region_map_loss_trains_is_recorded_and_must_match_on_resume(tiny, tmp_path):
+    out, kw = tmp_path / "r.pt", dict(max_steps=1, progress=False, input_size=SIZE)
+    train("ggcnn", tiny, out, epochs=1, map_loss="region", **kw)
+    ck = load_checkpoint(out)
+    assert ck["config"]["map_loss"] == "region" and math.isfinite(ck["history"][0]["loss"])
+    with pytest.raises(GraspbenchError, match="map_loss 'region', not 'full': not resuming"):
+        train("ggcnn", tiny, out, epochs=2, resume=True, **kw)
+    train("ggcnn", tiny, out, epochs=2, resume=True, map_loss="region", **kw)
+    assert load_checkpoint(out)["epoch"] == 2
+    with pytest.raises(GraspbenchError, match="fusion-004 has a loss of its own"):
+        train("fusion-004", tiny, tmp_path / "f.pt", epochs=1, map_loss="region", **kw)
+    with pytest.raises(GraspbenchError, match="map loss must be one of full, region"):
+        train("ggcnn", tiny, tmp_path / "g.pt", epochs=1, map_loss="masked", **kw)
+
+
 def test_evaluate_offline(tiny, tmp_path):
     out = tmp_path / "d.pt"
     train("ggcnn", tiny, out, epochs=1, max_steps=1, progress=False, input_size=SIZE)

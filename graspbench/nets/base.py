@@ -46,17 +46,30 @@ class InputSpec:
 
 
 LOSS_TERMS = ("pos", "cos", "sin", "width")
+#: Where the angle and width maps are fitted: "full", every pixel (the reference's GG-CNN and
+#: GR-ConvNet losses), or "region", only the pixels of the grasp region (target pos > 0).
+MAP_LOSSES = ("full", "region")
 
 
-def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0)) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0),
+               map_loss: str = "full") -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """Weighted sum of four per-map losses, "mse" (GG-CNN, GG-CNN2) or "smooth_l1" (GR-ConvNet,
-    Grasp-DSC), each the mean over its map. ``pred`` the forward's 4-tuple; ``target`` a 4-tuple
-    or a B x 4 x H x W tensor in the order (pos, cos, sin, width); ``weights`` one per term in
-    that order. Returns (total, {name: unweighted term})."""
+    Grasp-DSC). ``pred`` the forward's 4-tuple; ``target`` a 4-tuple or a B x 4 x H x W tensor in
+    the order (pos, cos, sin, width); ``weights`` one per term in that order. Each term is the
+    mean over its map, but with ``map_loss="region"`` the cos, sin and width terms are the mean
+    over the batch's grasp-region pixels only (0 for a batch without any), so that the
+    background's zeros do not pull the angle maps to 0 where many angles overlap. Returns (total,
+    {name: unweighted term})."""
     fn = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}[kind]
+    if map_loss not in MAP_LOSSES:
+        raise ValueError(f"map_loss must be one of {', '.join(MAP_LOSSES)}, got {map_loss!r}")
     if isinstance(target, torch.Tensor):
         target = target.split(1, dim=1)
-    terms = {name: fn(p, t) for name, p, t in zip(LOSS_TERMS, pred, target)}
+    terms = {"pos": fn(pred[0], target[0])}
+    region = target[0] > 0
+    n = region.sum().clamp_min(1)
+    for name, p, t in zip(LOSS_TERMS[1:], pred[1:], target[1:]):
+        terms[name] = fn(p, t) if map_loss == "full" else (fn(p, t, reduction="none") * region).sum() / n
     return sum(w * t for w, t in zip(weights, terms.values())), terms
 
 
@@ -179,9 +192,9 @@ class GraspNet(nn.Module):
     def _forward(self, x: torch.Tensor):  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def compute_loss(self, x: torch.Tensor, target) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    def compute_loss(self, x: torch.Tensor, target, map_loss: str = "full") -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """(total loss, per-map terms) of the batch ``x`` against ``target`` (see :func:`grasp_loss`)."""
-        return grasp_loss(self(x), target, self.loss_kind, self.loss_weights)
+        return grasp_loss(self(x), target, self.loss_kind, self.loss_weights, map_loss)
 
     def parameter_count(self) -> int:
         return sum(p.numel() for p in self.parameters())
