@@ -139,7 +139,7 @@ def bench_overhead(trials: int, policy: str) -> None:
     runs on the trial's own model, built and settled afresh: ``nstep`` steps in one call with
     the arm holding home, and the trial's recorded commands replayed one step at a time (the
     floor of any harness that sends a new target every step). Ratios are wall / raw."""
-    from graspbench.policies.registry import load_policy
+    from graspbench.policies.registry import LEARNED, load_policy
     from graspbench.runner import trial_seed
     from graspbench.suite import load_suite
     from graspbench.trial_profile import (MOTION_STEPS, PARTS, SETTLE_STEPS, clean_trial_wall, profile_trial,
@@ -202,30 +202,43 @@ def _timed_run(policy: str, trials: int, seed: int, **run_options) -> tuple[floa
     return wall, df, manifest
 
 
-def bench_backends(trials: int, policy: str) -> None:
+def bench_backends(trials: int, policy: str, ray_up: bool = True) -> None:
     """Trials per minute of the local pool and of Ray on this machine, 2 workers each, the same
     seed000-single trials back to back: for the whole run (start-up included, Ray's own start
     too) and for the trials' own wall time per worker (their summed ``wall_s`` / 2), and whether
-    the records' deterministic columns equal the local pool's."""
+    the records' deterministic columns equal the local pool's. The third row runs on a Ray
+    instance started before the run (as on a cluster that is up: the run pays its actors' start,
+    not Ray's; ``ray_up=False`` leaves it out)."""
     try:
-        import ray  # noqa: F401
+        import ray
     except ImportError:
         print("\n## Backends: skipped (Ray is not installed: pip install 'graspbench[ray]')")
         return
+    import logging
+
     print(f"\n## Backends ({policy}; {trials} seed000-single trials, 2 workers, one run each, back to back)")
     print("| backend | wall s | trials / min | trial s per worker | trials / min of trial time | success | records as local |")
     print("|---|---|---|---|---|---|---|")
     ref, rates = None, {}
-    for backend in ("local", "ray"):
-        wall, df, _ = _timed_run(policy, trials, 200, backend=backend)
+    rows = [("local", "local", False), ("ray", "ray", False)] + ([("ray, Ray already up", "ray", True)] if ray_up else [])
+    for label, backend, up in rows:
+        if up:
+            ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+        try:
+            wall, df, _ = _timed_run(policy, trials, 200, backend=backend)
+        finally:
+            if up:
+                ray.shutdown()
         phase = float(df["wall_s"].sum()) / 2  # trial time per worker, without start-up
         key = df[["trial_id", "success", "failure", "motion_s"]]
         same = "-" if ref is None else ("yes" if key.equals(ref) else "NO")
         ref = key if ref is None else ref
-        rates[backend] = (trials / wall * 60, trials / phase * 60 if phase > 0 else float("nan"))
-        print(f"| {backend} | {wall:.1f} | {rates[backend][0]:.1f} | {phase:.1f} | {rates[backend][1]:.1f} | "
+        rates[label] = (trials / wall * 60, trials / phase * 60 if phase > 0 else float("nan"))
+        print(f"| {label} | {wall:.1f} | {rates[label][0]:.1f} | {phase:.1f} | {rates[label][1]:.1f} | "
               f"{df['success'].mean():.2f} | {same} |")
-    print(f"| ray / local | | {rates['ray'][0] / rates['local'][0]:.2f}x | | {rates['ray'][1] / rates['local'][1]:.2f}x | | |")
+    for label, _, _ in rows[1:]:
+        print(f"| {label} / local | | {rates[label][0] / rates['local'][0]:.2f}x | "
+              f"| {rates[label][1] / rates['local'][1]:.2f}x | | |")
 
 
 def _blob_mesh(subdivisions: int):
@@ -356,7 +369,7 @@ def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8)) -> N
     print("| policy | net | predict ms | grasps | "
           + " | ".join(f"predict_batch ms per image, batch {b}" for b in batches) + " |")
     print("|---|---|---|---|" + "---|" * len(batches))
-    for name in ("ggcnn", "ggcnn2", "grconvnet", "grasp-dsc", "tf-grasp", "dcsfc-grasp", "cascaded-angle", "fusion-004"):
+    for name in LEARNED:
         try:
             policy = load_policy(name)
         except GraspbenchError as exc:  # no shipped weights yet (or no torch): say so, the other sections stand
@@ -445,7 +458,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.only in (None, "overhead"):
         bench_overhead(pick(1, 5, 20), a.policy)
     if a.only in (None, "backends"):
-        bench_backends(pick(4, 40, 120), "centroid-pca")
+        bench_backends(pick(4, 40, 120), "centroid-pca", ray_up=not a.smoke)  # smoke: the test suite's time
     if a.only in (None, "server"):
         bench_policy_server(pick(2, 20, 60), on_ray=not a.smoke)  # smoke: the local rows (the test suite's time)
     if a.only in (None, "labels"):
