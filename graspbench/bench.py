@@ -139,7 +139,7 @@ def bench_overhead(trials: int, policy: str) -> None:
     runs on the trial's own model, built and settled afresh: ``nstep`` steps in one call with
     the arm holding home, and the trial's recorded commands replayed one step at a time (the
     floor of any harness that sends a new target every step). Ratios are wall / raw."""
-    from graspbench.policies.registry import LEARNED, load_policy
+    from graspbench.policies.registry import load_policy
     from graspbench.runner import trial_seed
     from graspbench.suite import load_suite
     from graspbench.trial_profile import (MOTION_STEPS, PARTS, SETTLE_STEPS, clean_trial_wall, profile_trial,
@@ -221,9 +221,14 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True) -> None:
     print("|---|---|---|---|---|---|---|")
     ref, rates = None, {}
     rows = [("local", "local", False), ("ray", "ray", False)] + ([("ray, Ray already up", "ray", True)] if ray_up else [])
-    for label, backend, up in rows:
+    for label, backend, up in list(rows):
         if up:
-            ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+            try:
+                ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+            except Exception as exc:  # the other rows stand
+                print(f"| {label} | skipped: Ray did not start ({type(exc).__name__}) | | | | | |")
+                rows.remove((label, backend, up))
+                continue
         try:
             wall, df, _ = _timed_run(policy, trials, 200, backend=backend)
         finally:
@@ -357,7 +362,7 @@ PUBLISHED_GPU_MS = {"ggcnn": "19 ms (Morrison et al. 2018)", "grconvnet": "20 ms
 def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8)) -> None:
     """A learned policy's whole predict (network input, the net, post-processing, back to image
     pixels) with the shipped weights, on seed000-single's first observation."""
-    from graspbench.policies.registry import load_policy
+    from graspbench.policies.registry import LEARNED, load_policy
     from graspbench.runner import trial_seed
     from graspbench.suite import load_suite
     from graspbench.trial import first_observation

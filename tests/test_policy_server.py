@@ -8,6 +8,7 @@ import json
 import multiprocessing
 import signal
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -100,7 +101,7 @@ def test_a_server_on_tcp_answers_as_on_a_socket_and_only_to_its_key():
     spec = parse_policy(POLICY)
     direct = load_policy(spec)
     obs = [_observation(np.random.default_rng(k)) for k in range(3)]
-    with PolicyServer([spec], host="127.0.0.1") as server:
+    with PolicyServer([spec], host="127.0.0.1", handshake_s=1.0) as server:
         a = server.address
         assert a.path == "" and a.host == "127.0.0.1" and a.port > 0 and a.target == ("127.0.0.1", a.port)
         client = ServedPolicy(spec, a)
@@ -114,13 +115,19 @@ def test_a_server_on_tcp_answers_as_on_a_socket_and_only_to_its_key():
             stray.sendall(b"GET / HTTP/1.1\r\n\r\n")
         assert client.predict(obs[0]) == direct.predict(obs[0])  # strangers cost the others nothing
         assert ServedPolicy(spec, a).predict(obs[1]) == direct.predict(obs[1])  # and new workers still connect
-        with socket.create_connection((a.host, a.port)):  # one that connects and says nothing, and stays
+        t_silent = time.monotonic()
+        with socket.create_connection((a.host, a.port)) as silent:  # connects, says nothing, stays
             answers: list = []
             newcomer = threading.Thread(target=lambda: answers.append(ServedPolicy(spec, a).predict(obs[2])),
                                         daemon=True)
             newcomer.start()
-            newcomer.join(5.0)  # others shake hands meanwhile
+            newcomer.join(30.0)  # others shake hands meanwhile
             assert answers == [direct.predict(obs[2])]
+            silent.settimeout(30.0)
+            heard = b""
+            while chunk := silent.recv(4096):  # the server's challenge, then the end: dropped at 1 s
+                heard += chunk
+            assert heard and time.monotonic() - t_silent < 10.0
 
 
 def test_a_server_loads_a_stand_in_under_the_runs_own_spec(tmp_path):
@@ -206,6 +213,8 @@ def test_bad_server_settings_and_a_policy_that_cannot_load_are_one_line_errors()
         PolicyServer([parse_policy(POLICY)], max_batch=0)
     with pytest.raises(PolicyServerError, match="wait must be a number of seconds >= 0"):
         PolicyServer([parse_policy(POLICY)], wait_s=-1)
+    with pytest.raises(PolicyServerError, match="handshake limit must be a number of seconds > 0"):
+        PolicyServer([parse_policy(POLICY)], handshake_s=0)
     with pytest.raises(PolicyServerError, match="could not load its policies: .*no option 'nope'"):
         PolicyServer([parse_policy("ggcnn2:nope=1")]).start()
 

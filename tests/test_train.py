@@ -153,6 +153,16 @@ def test_the_region_map_loss_trains_is_recorded_and_must_match_on_resume(tiny, t
         train("ggcnn", tiny, out, epochs=2, resume=True, **kw)
     train("ggcnn", tiny, out, epochs=2, resume=True, map_loss="region", **kw)
     assert load_checkpoint(out)["epoch"] == 2
+    full = tmp_path / "full.pt"
+    train("ggcnn", tiny, full, epochs=1, **kw)  # the same seed and batch: only the loss differs
+    a, b = load_checkpoint(full), load_checkpoint(out)
+    assert a["history"][0]["loss"] != b["history"][0]["loss"]
+    ck = load_checkpoint(full)
+    del ck["config"]["map_loss"]  # a checkpoint from before the option trained with the full loss
+    torch.save(ck, full)
+    train("ggcnn", tiny, full, epochs=2, resume=True, **kw)
+    with pytest.raises(GraspbenchError, match="map_loss 'full', not 'region'"):
+        train("ggcnn", tiny, full, epochs=3, resume=True, map_loss="region", **kw)
     with pytest.raises(GraspbenchError, match="fusion-004 has a loss of its own"):
         train("fusion-004", tiny, tmp_path / "f.pt", epochs=1, map_loss="region", **kw)
     with pytest.raises(GraspbenchError, match="map loss must be one of full, region"):

@@ -50,7 +50,6 @@ import secrets
 import shutil
 import signal
 import socket
-import struct
 import tempfile
 import threading
 import time
@@ -82,9 +81,11 @@ class ServerUnreachable(PolicyServerError):
 #: s, probes. A server whose machine is lost is noticed within about 25 s (the trial's ``error``);
 #: a new connection to a lost machine takes the system's connect timeout (about 2 min on Linux).
 KEEPALIVE = (10, 5, 3)
-#: Seconds a new connection has for each step of its key handshake before the server drops it
-#: (each connection shakes hands on its own thread: a silent one keeps no other worker waiting).
+#: Seconds a new connection has to prove the run's key before the server drops it (each
+#: connection shakes hands on a thread of its own: a silent one keeps no other worker waiting).
 HANDSHAKE_S = 10.0
+#: Handshakes in progress at most; further connections wait in the listen backlog meanwhile.
+HANDSHAKES = 64
 
 
 # ----------------------------------------------------------------------------- the predictor process
@@ -232,7 +233,7 @@ class _Predictor:
 
 def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpec], max_batch: int, wait_s: float,
            hang_s: float | None, start_timeout_s: float, threads: int | None, conn,
-           load_as: dict[PolicySpec, PolicySpec] | None = None) -> None:
+           load_as: dict[PolicySpec, PolicySpec] | None = None, handshake_s: float = HANDSHAKE_S) -> None:
     """The server process: start the predictor, report which policies it serves and where it
     listens (a Unix socket path, or a TCP (host, port) with port 0 for any free one), then answer
     requests until told to stop."""
@@ -256,11 +257,16 @@ def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpe
 
     closed = threading.Event()
 
+    wake_lock = threading.Lock()
+    slots = threading.BoundedSemaphore(HANDSHAKES)
+
     def accept() -> None:
         while True:
+            slots.acquire()
             try:
                 c = listener.accept()
             except Exception:
+                slots.release()
                 if closed.is_set():  # the listener is closed: the server is ending
                     return
                 time.sleep(0.01)  # an error that repeats (no file descriptor left) does not spin
@@ -268,21 +274,40 @@ def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpe
             threading.Thread(target=handshake, args=(c,), daemon=True).start()
 
     def handshake(c) -> None:
-        """Admit a connection that proves the run's key within HANDSHAKE_S a step; drop any other
+        """Admit a connection that proves the run's key within ``handshake_s``; drop any other
         (a wrong key, stray bytes on a TCP port, a client that connects and says nothing)."""
+        guard, settled, late = threading.Lock(), threading.Event(), threading.Event()
+
+        def expire() -> None:  # ends a handshake still waiting: its blocked read sees the end of the stream
+            with guard:
+                if not settled.is_set():
+                    late.set()
+                    _shut(c)
+
+        timer = threading.Timer(handshake_s, expire)
+        timer.daemon = True
+        timer.start()
         try:
-            _receive_timeout(c, HANDSHAKE_S)
             deliver_challenge(c, authkey)
             answer_challenge(c, authkey)
-            _receive_timeout(c, 0.0)
+            ok = True
         except Exception:
+            ok = False
+        finally:
+            with guard:  # settled before the timer acts: it no longer touches the connection
+                settled.set()
+                ok = ok and not late.is_set()
+            timer.cancel()
+            slots.release()
+        if ok:
+            with lock:
+                ok = not closed.is_set()
+                if ok:
+                    clients.append(c)
+        if not ok:
             c.close()
             return
-        with lock:
-            if closed.is_set():
-                c.close()
-                return
-            clients.append(c)
+        with wake_lock:
             wake_w.send(1)
 
     threading.Thread(target=accept, daemon=True).start()
@@ -387,13 +412,16 @@ def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpe
         predictor.close()
 
 
-def _receive_timeout(conn, seconds: float) -> None:
-    """Make a blocking receive on ``conn``'s socket fail after ``seconds`` (0: wait for ever)."""
-    sock = socket.socket(fileno=os.dup(conn.fileno()))  # the same socket: its options are shared
+def _shut(conn) -> None:
+    """Shut ``conn``'s socket down both ways (a read blocked on it in another thread returns)."""
     try:
-        whole = int(seconds)
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO,
-                        struct.pack("ll", whole, int(round((seconds - whole) * 1e6))))
+        sock = socket.socket(fileno=os.dup(conn.fileno()))  # the same socket, a second descriptor
+    except OSError:  # already closed
+        return
+    try:
+        sock.shutdown(socket.SHUT_RDWR)
+    except OSError:
+        pass
     finally:
         sock.close()
 
@@ -413,14 +441,15 @@ class PolicyServer:
     each start of the predictor (s). ``host``: listen on TCP at this address of this machine (a
     free port; for workers on other machines, :mod:`graspbench.backends.ray_policy_server`)
     instead of a Unix socket. ``load_as``: a spec to load in place of a served one (a policy file
-    unpacked on this machine); requests and labels keep the run's own spec. After ``start``,
+    unpacked on this machine); requests and labels keep the run's own spec. ``handshake_s``: how
+    long a new connection has to prove the key (s, > 0) before it is dropped. After ``start``,
     ``served`` maps each served spec to its record label and ``address`` is what workers need.
     """
 
     def __init__(self, specs: Sequence[PolicySpec], max_batch: int = 8, wait_s: float = 0.005,
                  start_timeout_s: float = START_TIMEOUT_S, threads: int | None = None,
                  hang_s: float | None = None, host: str | None = None,
-                 load_as: dict[PolicySpec, PolicySpec] | None = None) -> None:
+                 load_as: dict[PolicySpec, PolicySpec] | None = None, handshake_s: float = HANDSHAKE_S) -> None:
         if not isinstance(max_batch, int) or isinstance(max_batch, bool) or max_batch < 1:
             raise PolicyServerError(f"the server's max_batch must be an integer >= 1, got {max_batch!r}")
         if not (isinstance(wait_s, (int, float)) and math.isfinite(wait_s) and wait_s >= 0):
@@ -429,7 +458,10 @@ class PolicyServer:
             raise PolicyServerError(f"the server's threads must be an integer >= 1, got {threads!r}")
         if hang_s is not None and not (isinstance(hang_s, (int, float)) and math.isfinite(hang_s) and hang_s > 0):
             raise PolicyServerError(f"the server's hang limit must be a number of seconds > 0, got {hang_s!r}")
+        if not (isinstance(handshake_s, (int, float)) and math.isfinite(handshake_s) and handshake_s > 0):
+            raise PolicyServerError(f"the server's handshake limit must be a number of seconds > 0, got {handshake_s!r}")
         self.threads = threads
+        self.handshake_s = float(handshake_s)
         self.specs = list(specs)
         self.max_batch, self.wait_s, self.start_timeout_s = max_batch, float(wait_s), float(start_timeout_s)
         self.hang_s = None if hang_s is None else float(hang_s)
@@ -451,7 +483,8 @@ class PolicyServer:
         parent, child = ctx.Pipe(duplex=True)
         # not daemonic: it starts the predictor process; it ends itself when this process is gone
         self._proc = ctx.Process(target=_serve, args=(where, key, self.specs, self.max_batch, self.wait_s, self.hang_s,
-                                                      self.start_timeout_s, self.threads, child, self.load_as),
+                                                      self.start_timeout_s, self.threads, child, self.load_as,
+                                                      self.handshake_s),
                                  daemon=False, name="graspbench-policy-server")
         self._proc.start()
         child.close()

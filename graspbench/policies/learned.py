@@ -172,6 +172,15 @@ class DCSFCGraspPolicy(GraspNetPolicy):
     weights_file = "dcsfc-grasp.pt"
 
 
+class SGNetPolicy(GraspNetPolicy):
+    """SGNet (seed 002: context path with DSFormer, spatial path, one-way fusion) on RGB-D, 224 x 224."""
+
+    name: ClassVar[str] = "sgnet"
+    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
+    nets = ("sgnet",)
+    weights_file = "sgnet.pt"
+
+
 class FusionPolicy(GraspNetPolicy):
     """Seed 004's system on RGB-D, 224 x 224 (:mod:`graspbench.nets.fusion_grasp`): the network's
     object detector and grasp maps in one pass, then the grasp selection and pose refinement of

@@ -2,7 +2,7 @@
 
 A policy is named in one of three ways:
   - a built-in name: the baselines ``random``, ``centroid-pca``, ``antipodal-depth``, ``oracle``, and the
-    learned networks ``ggcnn``, ``ggcnn2``, ``grconvnet``, ``grasp-dsc``, ``tf-grasp``, ``dcsfc-grasp``, ``cascaded-angle``, ``fusion-004`` (:mod:`graspbench.policies.learned`; need torch);
+    learned networks ``ggcnn``, ``ggcnn2``, ``grconvnet``, ``grasp-dsc``, ``tf-grasp``, ``dcsfc-grasp``, ``sgnet``, ``cascaded-angle``, ``fusion-004`` (:mod:`graspbench.policies.learned`; need torch);
   - the name of an entry point in the group ``graspbench.policies`` of any installed package
     (``[project.entry-points."graspbench.policies"] my-net = "my_pkg.policy:MyNet"``);
   - ``path/to/file.py:ClassName`` to load a class straight from a file.
@@ -41,9 +41,13 @@ BUILTINS: dict[str, str] = {
     "grasp-dsc": "graspbench.policies.learned:GraspDSCPolicy",
     "tf-grasp": "graspbench.policies.learned:TFGraspPolicy",
     "dcsfc-grasp": "graspbench.policies.learned:DCSFCGraspPolicy",
+    "sgnet": "graspbench.policies.learned:SGNetPolicy",
     "cascaded-angle": "graspbench.policies.learned:CascadedAnglePolicy",
     "fusion-004": "graspbench.policies.learned:FusionPolicy",
 }
+#: The built-in learned policies (torch and shipped weights), in the order listed.
+LEARNED: tuple[str, ...] = tuple(n for n, target in BUILTINS.items()
+                                 if target.startswith("graspbench.policies.learned:"))
 
 _OPTIONS_START = re.compile(r":(?=[A-Za-z_][A-Za-z0-9_]*=)")  # the ':' before the first key=
 _KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
