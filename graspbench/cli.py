@@ -487,7 +487,8 @@ def _cmd_evaluate_offline(args) -> int:
 def _cmd_export_weights(args) -> int:
     from graspbench.weights import export_weights
 
-    meta = export_weights(args.ckpt, args.out, pick=args.pick, dtype="float16" if args.half else "float32")
+    meta = export_weights(args.ckpt, args.out, pick=args.pick,
+                          dtype="float16" if args.half else "int8" if args.int8 else "float32")
     acc = (meta["val"] or {}).get("accuracy")
     print(f"{args.out}: {meta['net']}, epoch {meta['epoch']} of {meta['trained']['epochs']} ({meta['pick']}), "
           f"validation accuracy {'n/a' if acc is None else f'{acc:.3f}'}, dataset {meta['trained']['dataset']['name']} "
@@ -692,8 +693,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="weights file to write (graspbench/trained/NET.pt are the shipped ones)")
     s.add_argument("--pick", default="best", choices=["best", "last"],
                    help="the epoch of highest validation accuracy (default) or the last")
-    s.add_argument("--half", action="store_true",
-                   help="store the weights as float16 (half the file; the policy computes in float32 on them)")
+    size = s.add_mutually_exclusive_group()
+    size.add_argument("--half", action="store_true",
+                      help="store the weights as float16 (half the file; the policy computes in float32 on them)")
+    size.add_argument("--int8", action="store_true",
+                      help="store convolution and linear weights as int8 with a float32 scale per output channel "
+                           "(about a quarter of the file; the policy computes in float32 on them)")
     s.set_defaults(func=_cmd_export_weights)
     return p
 

@@ -9,11 +9,18 @@ optimiser, the input spec, and where the weights came from. The ones graspbench 
 File (``torch.save`` of plain types, loaded with ``weights_only=True``): ``format``
 ("graspbench-weights"), ``format_version``, ``net`` (registry name), ``input_spec`` (channels,
 size, multiple), ``state_dict`` (CPU; floating tensors as ``dtype``: "float32", or "float16" where
-``--half`` halved the file), ``epoch`` (the epoch whose weights these are),
+``--half`` halved the file, or "int8" where ``--int8`` quartered it: see below), ``epoch`` (the epoch whose weights these are),
 ``pick`` ("best": the epoch of highest validation accuracy; "last": the final epoch), ``val``
 (that epoch's validation metrics), ``trained`` (epochs and optimiser steps run, dataset name and
 hash, git commit, training config, per-epoch loss / seconds / validation accuracy, torch
 version; ``planned_epochs``, the run's ``--epochs``, exceeds ``epochs`` for a run stopped early). No machine-local path is stored.
+
+"int8" files (``format_version`` 2, which a graspbench that reads only version 1 refuses): each
+floating tensor of two or more dimensions (convolution and linear weights) is stored as int8
+``q`` with one float32 scale per output channel (its first dimension) in ``scales``, the value
+being ``q * scale`` with ``scale = max |w| / 127`` over the channel (symmetric, round to
+nearest); the other floating tensors (biases, normalisation) stay float32. :func:`load_weights`
+returns such a file with its state dict already float32 (``q * scale``).
 
 :func:`load_weights` reads a weights file or a training checkpoint alike.
 """
@@ -28,6 +35,8 @@ from graspbench.errors import GraspbenchError
 
 WEIGHTS_FORMAT = "graspbench-weights"
 WEIGHTS_VERSION = 1
+WEIGHTS_VERSION_INT8 = 2  # the version of an int8 file (module docstring)
+DTYPES = ("float32", "float16", "int8")
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
 
 
@@ -39,14 +48,14 @@ def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = 
                    dtype: str = "float32") -> dict[str, Any]:
     """Write the weights of checkpoint ``ckpt`` to ``out``: those of its best-validation epoch
     (``pick="best"``) or of its last (``"last"``), their floating tensors stored as ``dtype``
-    ("float32", or "float16" for half the file: a network loads them into its float32
-    parameters, so it computes on the rounded weights). Returns the file's metadata (no state dict)."""
+    ("float32"; "float16" for half the file; "int8" for about a quarter, per-channel scaled as
+    the module docstring says: a network loads them into its float32 parameters, so it computes
+    on the rounded weights). Returns the file's metadata (no state dict)."""
     from graspbench.training import _save_atomic, _torch, load_checkpoint
 
     torch = _torch()
-    if dtype not in ("float32", "float16"):
-        raise WeightsError(f"dtype must be 'float32' or 'float16', got {dtype!r}")
-    store = getattr(torch, dtype)
+    if dtype not in DTYPES:
+        raise WeightsError(f"dtype must be one of {', '.join(repr(d) for d in DTYPES)}, got {dtype!r}")
     ck = load_checkpoint(ckpt)
     if pick == "best":
         best = ck.get("best")
@@ -60,15 +69,52 @@ def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = 
         raise WeightsError(f"pick must be 'best' or 'last', got {pick!r}")
     history = [{"epoch": h["epoch"], "loss": round(float(h["loss"]), 6), "seconds": round(float(h["seconds"]), 1),
                 "val_accuracy": None if h.get("val") is None else h["val"]["accuracy"]} for h in ck["history"]]
-    meta = {"format": WEIGHTS_FORMAT, "format_version": WEIGHTS_VERSION, "net": ck["net"],
+    meta = {"format": WEIGHTS_FORMAT, "format_version": WEIGHTS_VERSION_INT8 if dtype == "int8" else WEIGHTS_VERSION,
+            "net": ck["net"],
             "input_spec": dict(ck["input_spec"]), "epoch": epoch, "pick": pick, "val": val, "dtype": dtype,
             "trained": {"epochs": int(ck["epoch"]), "planned_epochs": int(ck["epochs"]), "steps": int(ck["step"]),
                         "dataset": {"name": ck["dataset"]["name"], "hash": ck["dataset"]["hash"],
                                     "parts": ck["dataset"].get("parts", [])},
                         "git": ck["git"], "config": ck["config"], "history": history, "torch": ck["torch"]}}
-    _save_atomic({**meta, "state_dict": {k: v.detach().to(store).cpu().clone() if v.is_floating_point()
-                                         else v.cpu().clone() for k, v in state.items()}}, Path(out))
+    extra: dict[str, Any] = {}
+    if dtype == "int8":
+        stored, extra["scales"] = _quantise(torch, state)
+    else:
+        store = getattr(torch, dtype)
+        stored = {k: v.detach().to(store).cpu().clone() if v.is_floating_point() else v.cpu().clone()
+                  for k, v in state.items()}
+    _save_atomic({**meta, **extra, "state_dict": stored}, Path(out))
     return meta
+
+
+def _quantise(torch, state: dict) -> tuple[dict, dict]:
+    """(state dict, scales) of an int8 file (module docstring)."""
+    stored, scales = {}, {}
+    for k, v in state.items():
+        v = v.detach().cpu()
+        if v.is_floating_point() and v.dim() >= 2:
+            w = v.float()
+            scale = w.abs().flatten(1).amax(dim=1) / 127.0
+            scale = torch.where(scale > 0, scale, torch.ones_like(scale))  # an all-zero channel stays 0
+            shape = (-1,) + (1,) * (w.dim() - 1)
+            stored[k] = torch.round(w / scale.view(shape)).clamp(-127, 127).to(torch.int8)
+            scales[k] = scale
+        else:
+            stored[k] = v.float().clone() if v.is_floating_point() else v.clone()
+    return stored, scales
+
+
+def _dequantise(torch, w: dict[str, Any], p: Path) -> dict[str, Any]:
+    """An int8 file's dict with its state dict as float32 (``q * scale``)."""
+    scales, state = w.get("scales"), dict(w["state_dict"])
+    if not isinstance(scales, dict):
+        raise WeightsError(f"{p}: a damaged int8 weights file (no scales)")
+    for k, scale in scales.items():
+        q = state.get(k)
+        if q is None or q.dtype != torch.int8 or scale.shape != q.shape[:1]:
+            raise WeightsError(f"{p}: a damaged int8 weights file ({k!r} does not match its scales)")
+        state[k] = q.float() * scale.float().view((-1,) + (1,) * (q.dim() - 1))
+    return {**w, "state_dict": state}
 
 
 def load_weights(path: str | os.PathLike) -> dict[str, Any]:
@@ -85,11 +131,16 @@ def load_weights(path: str | os.PathLike) -> dict[str, Any]:
             raise WeightsError(str(exc)) from None
     if not isinstance(w, dict) or w.get("format") != WEIGHTS_FORMAT:
         raise WeightsError(f"{p} is neither a graspbench weights file nor a training checkpoint")
-    if w.get("format_version") != WEIGHTS_VERSION:
-        raise WeightsError(f"{p}: weights version {w.get('format_version')!r}, this graspbench reads {WEIGHTS_VERSION}")
+    if w.get("format_version") not in (WEIGHTS_VERSION, WEIGHTS_VERSION_INT8):
+        raise WeightsError(f"{p}: weights version {w.get('format_version')!r}, this graspbench reads "
+                           f"{WEIGHTS_VERSION} and {WEIGHTS_VERSION_INT8}")
     missing = [k for k in ("net", "input_spec", "state_dict", "epoch") if k not in w]
     if missing:
         raise WeightsError(f"{p}: a damaged weights file (no {', '.join(missing)})")
+    if w.get("dtype") == "int8":
+        from graspbench.training import _torch
+
+        return _dequantise(_torch(), w, p)
     return w
 
 

@@ -106,5 +106,37 @@ def test_half_precision_weights_are_half_the_file_and_load_rounded_into_float32(
     net = net_from_weights(w16)
     for k, p in net.state_dict().items():
         assert p.dtype == torch.float32 and torch.equal(p, w32["state_dict"][k].half().float()), k
-    with pytest.raises(WeightsError, match="dtype must be 'float32' or 'float16'"):
-        export_weights(path, tmp_path / "x.pt", dtype="int8")
+    with pytest.raises(WeightsError, match="dtype must be one of 'float32', 'float16', 'int8'"):
+        export_weights(path, tmp_path / "x.pt", dtype="bfloat16")
+
+
+def test_int8_weights_are_a_quarter_of_the_file_and_load_per_channel_scaled(ckpt, tmp_path, capsys):
+    path, data = ckpt
+    full, small = tmp_path / "full.pt", tmp_path / "int8.pt"
+    export_weights(path, full)
+    assert main(["export-weights", "--ckpt", str(path), "--out", str(small), "--int8"]) == 0
+    raw = torch.load(small, weights_only=True)
+    assert raw["format_version"] == 2 and raw["dtype"] == "int8"
+    w32, w8 = load_weights(full), load_weights(small)
+    for k, v in w32["state_dict"].items():
+        q = w8["state_dict"][k]
+        assert q.dtype == v.dtype and q.shape == v.shape, k
+        if v.dim() >= 2:  # per output channel: off by half a step of that channel at most
+            assert raw["state_dict"][k].dtype == torch.int8
+            step = v.abs().flatten(1).amax(1) / 127
+            err = (q - v).abs().flatten(1).amax(1)
+            assert torch.all(err <= step / 2 + 1e-7) and not torch.equal(q, v), k
+        else:
+            assert torch.equal(q, v), k  # biases and the like stay float32
+    net32, net8 = net_from_weights(w32), net_from_weights(w8)
+    x = torch.from_numpy(np.random.default_rng(0).normal(0, 0.05, (1, 1, SIZE, SIZE)).astype(np.float32))
+    with torch.no_grad():
+        for a, b in zip(net32(x), net8(x)):
+            assert torch.allclose(a, b, atol=0.02 * float(a.abs().max()) + 1e-4)
+    assert small.stat().st_size < 0.5 * full.stat().st_size  # GG-CNN's small tensors keep it above a quarter
+    raw["scales"].popitem()
+    torch.save({**raw, "scales": {k: v[:1] for k, v in raw["scales"].items()}}, tmp_path / "bad.pt")
+    with pytest.raises(WeightsError, match="a damaged int8 weights file"):
+        load_weights(tmp_path / "bad.pt")
+    assert main(["export-weights", "--ckpt", str(path), "--out", str(tmp_path / "x.pt"), "--int8", "--half"]) == 2
+    assert "not allowed with" in capsys.readouterr().err
