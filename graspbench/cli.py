@@ -697,7 +697,7 @@ def build_parser() -> argparse.ArgumentParser:
     size.add_argument("--half", action="store_true",
                       help="store the weights as float16 (half the file; the policy computes in float32 on them)")
     size.add_argument("--int8", action="store_true",
-                      help="store convolution and linear weights as int8 with a float32 scale per output channel "
+                      help="store convolution and linear weights as int8 with a float32 scale per channel "
                            "(about a quarter of the file; the policy computes in float32 on them)")
     s.set_defaults(func=_cmd_export_weights)
     return p

@@ -323,6 +323,9 @@ def _read_init(init: str | os.PathLike) -> tuple[dict[str, Any], dict[str, Any]]
         w = check_checkpoint(w, p)
     if not (isinstance(w, dict) and all(k in w for k in ("net", "input_spec", "state_dict", "epoch"))):
         raise TrainingError(f"--init {p}: neither a graspbench weights file nor a training checkpoint")
+    if w.get("dtype") == "int8":
+        raise TrainingError(f"--init {p}: an int8 weights file; start from a float32 or float16 export "
+                            f"(export-weights without --int8) or the checkpoint")
     trained = w.get("trained", {}).get("dataset") or w.get("dataset") or {}
     info = {"file": p.name, "sha256": hashlib.sha256(p.read_bytes()).hexdigest(), "net": w["net"],
             "epoch": int(w["epoch"]), "dataset": trained.get("name"), "dataset_hash": trained.get("hash")}

@@ -16,11 +16,13 @@ hash, git commit, training config, per-epoch loss / seconds / validation accurac
 version; ``planned_epochs``, the run's ``--epochs``, exceeds ``epochs`` for a run stopped early). No machine-local path is stored.
 
 "int8" files (``format_version`` 2, which a graspbench that reads only version 1 refuses): each
-floating tensor of two or more dimensions (convolution and linear weights) is stored as int8
-``q`` with one float32 scale per output channel (its first dimension) in ``scales``, the value
-being ``q * scale`` with ``scale = max |w| / 127`` over the channel (symmetric, round to
+floating tensor of two or more dimensions (convolution and linear weights, and the like) is
+stored as int8 ``q`` with one float32 scale per slice of its first dimension (a convolution's or
+linear layer's output channels, a transposed convolution's input channels) in ``scales``, the
+value being ``q * scale`` with ``scale = max |w| / 127`` over the slice (symmetric, round to
 nearest); the other floating tensors (biases, normalisation) stay float32. :func:`load_weights`
-returns such a file with its state dict already float32 (``q * scale``).
+returns such a file with its state dict already float32 (``q * scale``); ``train --init``
+refuses one (fine-tuning starts from a float32 or float16 export or a checkpoint).
 
 :func:`load_weights` reads a weights file or a training checkpoint alike.
 """
@@ -109,9 +111,12 @@ def _dequantise(torch, w: dict[str, Any], p: Path) -> dict[str, Any]:
     scales, state = w.get("scales"), dict(w["state_dict"])
     if not isinstance(scales, dict):
         raise WeightsError(f"{p}: a damaged int8 weights file (no scales)")
+    quantised = {k for k, v in state.items() if isinstance(v, torch.Tensor) and v.dtype == torch.int8}
+    if quantised != set(scales):
+        raise WeightsError(f"{p}: a damaged int8 weights file (its int8 tensors and its scales differ)")
     for k, scale in scales.items():
-        q = state.get(k)
-        if q is None or q.dtype != torch.int8 or scale.shape != q.shape[:1]:
+        q = state[k]
+        if not isinstance(scale, torch.Tensor) or scale.shape != q.shape[:1]:
             raise WeightsError(f"{p}: a damaged int8 weights file ({k!r} does not match its scales)")
         state[k] = q.float() * scale.float().view((-1,) + (1,) * (q.dim() - 1))
     return {**w, "state_dict": state}
@@ -137,6 +142,9 @@ def load_weights(path: str | os.PathLike) -> dict[str, Any]:
     missing = [k for k in ("net", "input_spec", "state_dict", "epoch") if k not in w]
     if missing:
         raise WeightsError(f"{p}: a damaged weights file (no {', '.join(missing)})")
+    if (w.get("dtype") == "int8") != (w["format_version"] == WEIGHTS_VERSION_INT8):
+        raise WeightsError(f"{p}: a damaged weights file (dtype {w.get('dtype')!r} in a version "
+                           f"{w['format_version']} file)")
     if w.get("dtype") == "int8":
         from graspbench.training import _torch
 

@@ -101,7 +101,7 @@ def test_a_server_on_tcp_answers_as_on_a_socket_and_only_to_its_key():
     spec = parse_policy(POLICY)
     direct = load_policy(spec)
     obs = [_observation(np.random.default_rng(k)) for k in range(3)]
-    with PolicyServer([spec], host="127.0.0.1", handshake_s=1.0) as server:
+    with PolicyServer([spec], host="127.0.0.1", handshake_s=4.0) as server:
         a = server.address
         assert a.path == "" and a.host == "127.0.0.1" and a.port > 0 and a.target == ("127.0.0.1", a.port)
         client = ServedPolicy(spec, a)
@@ -121,13 +121,16 @@ def test_a_server_on_tcp_answers_as_on_a_socket_and_only_to_its_key():
             newcomer = threading.Thread(target=lambda: answers.append(ServedPolicy(spec, a).predict(obs[2])),
                                         daemon=True)
             newcomer.start()
-            newcomer.join(30.0)  # others shake hands meanwhile
-            assert answers == [direct.predict(obs[2])]
+            newcomer.join(30.0)
+            # admitted while the silent one still holds its handshake (one at a time, it would wait 4 s)
+            assert answers == [direct.predict(obs[2])] and time.monotonic() - t_silent < 3.0
             silent.settimeout(30.0)
             heard = b""
-            while chunk := silent.recv(4096):  # the server's challenge, then the end: dropped at 1 s
+            while chunk := silent.recv(4096):  # the server's challenge, then the end: dropped at 4 s
                 heard += chunk
-            assert heard and time.monotonic() - t_silent < 10.0
+            assert heard and 3.5 < time.monotonic() - t_silent < 15.0
+        # a worker admitted long before keeps its connection past its own handshake's time limit
+        assert client.predict(obs[1]) == direct.predict(obs[1])
 
 
 def test_a_server_loads_a_stand_in_under_the_runs_own_spec(tmp_path):

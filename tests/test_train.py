@@ -160,9 +160,11 @@ def test_the_region_map_loss_trains_is_recorded_and_must_match_on_resume(tiny, t
     ck = load_checkpoint(full)
     del ck["config"]["map_loss"]  # a checkpoint from before the option trained with the full loss
     torch.save(ck, full)
-    train("ggcnn", tiny, full, epochs=2, resume=True, **kw)
     with pytest.raises(GraspbenchError, match="map_loss 'full', not 'region'"):
-        train("ggcnn", tiny, full, epochs=3, resume=True, map_loss="region", **kw)
+        train("ggcnn", tiny, full, epochs=2, resume=True, map_loss="region", **kw)
+    assert "map_loss" not in load_checkpoint(full)["config"]  # a refusal leaves it as it was
+    train("ggcnn", tiny, full, epochs=2, resume=True, **kw)
+    assert load_checkpoint(full)["epoch"] == 2
     with pytest.raises(GraspbenchError, match="fusion-004 has a loss of its own"):
         train("fusion-004", tiny, tmp_path / "f.pt", epochs=1, map_loss="region", **kw)
     with pytest.raises(GraspbenchError, match="map loss must be one of full, region"):

@@ -11,6 +11,7 @@ torch = pytest.importorskip("torch")
 
 from graspbench.cli import main  # noqa: E402
 from graspbench.dataset import DatasetMeta, DatasetWriter  # noqa: E402
+from graspbench.errors import GraspbenchError  # noqa: E402
 from graspbench.rectangles import GraspRectangle  # noqa: E402
 from graspbench.training import load_checkpoint, train  # noqa: E402
 from graspbench.weights import WeightsError, export_weights, load_weights, net_from_weights  # noqa: E402
@@ -134,9 +135,18 @@ def test_int8_weights_are_a_quarter_of_the_file_and_load_per_channel_scaled(ckpt
         for a, b in zip(net32(x), net8(x)):
             assert torch.allclose(a, b, atol=0.02 * float(a.abs().max()) + 1e-4)
     assert small.stat().st_size < 0.5 * full.stat().st_size  # GG-CNN's small tensors keep it above a quarter
-    raw["scales"].popitem()
-    torch.save({**raw, "scales": {k: v[:1] for k, v in raw["scales"].items()}}, tmp_path / "bad.pt")
-    with pytest.raises(WeightsError, match="a damaged int8 weights file"):
+    fewer = dict(raw["scales"])
+    fewer.popitem()
+    torch.save({**raw, "scales": fewer}, tmp_path / "bad.pt")  # an int8 tensor without its scale
+    with pytest.raises(WeightsError, match="its int8 tensors and its scales differ"):
         load_weights(tmp_path / "bad.pt")
+    torch.save({**raw, "scales": {k: v[:1] for k, v in raw["scales"].items()}}, tmp_path / "bad.pt")
+    with pytest.raises(WeightsError, match="does not match its scales"):
+        load_weights(tmp_path / "bad.pt")
+    torch.save({**raw, "format_version": 1}, tmp_path / "bad.pt")
+    with pytest.raises(WeightsError, match="dtype 'int8' in a version 1 file"):
+        load_weights(tmp_path / "bad.pt")
+    with pytest.raises(GraspbenchError, match="an int8 weights file; start from a float32 or float16 export"):
+        train("ggcnn", data, tmp_path / "ft.ckpt", epochs=1, progress=False, input_size=SIZE, init=small)
     assert main(["export-weights", "--ckpt", str(path), "--out", str(tmp_path / "x.pt"), "--int8", "--half"]) == 2
     assert "not allowed with" in capsys.readouterr().err

@@ -271,7 +271,12 @@ def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpe
                     return
                 time.sleep(0.01)  # an error that repeats (no file descriptor left) does not spin
                 continue
-            threading.Thread(target=handshake, args=(c,), daemon=True).start()
+            try:
+                threading.Thread(target=handshake, args=(c,), daemon=True).start()
+            except Exception:  # no thread to be had (RuntimeError): refuse this one, go on
+                c.close()
+                slots.release()
+                time.sleep(0.01)
 
     def handshake(c) -> None:
         """Admit a connection that proves the run's key within ``handshake_s``; drop any other
@@ -286,8 +291,8 @@ def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpe
 
         timer = threading.Timer(handshake_s, expire)
         timer.daemon = True
-        timer.start()
         try:
+            timer.start()
             deliver_challenge(c, authkey)
             answer_challenge(c, authkey)
             ok = True
