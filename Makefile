@@ -56,6 +56,7 @@ EPOCHS_angle_net ?= 40
 EPOCHS_tf_grasp ?= 6
 EPOCHS_fusion_004 ?= 10
 EPOCHS_dcsfc_grasp ?= 5
+EPOCHS_sgnet ?= 5
 weights: setup
 	$(GB) dataset generate --suite seed000-single --scenes 640 --seed 1000 --workers 2 \
 		--out runs/data/single-s1000 --resume
@@ -100,12 +101,17 @@ weights: setup
 	$(GB) train --net dcsfc-grasp $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --lr 5e-4 \
 		--out runs/train/dcsfc-grasp.ckpt --epochs $(EPOCHS_dcsfc_grasp) --resume
 	$(GB) export-weights --ckpt runs/train/dcsfc-grasp.ckpt --out graspbench/trained/dcsfc-grasp.pt --half
+	# SGNet (seed 002): the three datasets, Adam at the paper's 1e-3 with its batch of 16; its best epoch, as float16
+	$(GB) train --net sgnet $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --batch-size 16 \
+		--out runs/train/sgnet.ckpt --epochs $(EPOCHS_sgnet) --resume
+	$(GB) export-weights --ckpt runs/train/sgnet.ckpt --out graspbench/trained/sgnet.pt --half
 
-# The learned networks' gates: paired trials of the four nets and the four baselines, seed 0,
+# The learned networks' gates: paired trials of the built-in learned policies (GATE_NETS: those of
+# graspbench.policies.registry.LEARNED) and the four baselines, seed 0,
 # on seed000-single, on the objects held out from training (heldout-single) and on clutter-high.
 # The committed reports leave the gallery out (its keyframes are about 0.5 MB a trial; `graspbench
 # report ... --gallery 2` adds it).
-GATE_NETS := ggcnn ggcnn2 grconvnet grasp-dsc tf-grasp dcsfc-grasp cascaded-angle fusion-004
+GATE_NETS := ggcnn ggcnn2 grconvnet grasp-dsc tf-grasp dcsfc-grasp sgnet cascaded-angle fusion-004
 GATE_POLICIES := $(foreach p,$(GATE_NETS),--policy $(p)) --policy fusion-004:refine=false $(DEMO_POLICIES)
 GATE_WORKERS ?= 2
 gates: setup

@@ -18,7 +18,7 @@ from graspbench.nets import net_info  # noqa: E402
 from graspbench.observation import Observation  # noqa: E402
 from graspbench.policies.api import ImageGrasp  # noqa: E402
 from graspbench.policies.learned import GraspNetPolicy  # noqa: E402
-from graspbench.policies.registry import PolicyLoadError, load_policy  # noqa: E402
+from graspbench.policies.registry import LEARNED, PolicyLoadError, load_policy  # noqa: E402
 from graspbench.rectangles import GraspRectangle  # noqa: E402
 from graspbench.training import train  # noqa: E402
 from graspbench.weights import TRAINED_DIR, export_weights, load_weights  # noqa: E402
@@ -82,9 +82,17 @@ def test_options_and_their_errors(overfit, tmp_path):
         load_policy(f"ggcnn2:weights={tmp_path / 'none.pt'}")
 
 
-@pytest.mark.parametrize("policy,net", [("ggcnn", "ggcnn"), ("ggcnn2", "ggcnn2"), ("grconvnet", "grconvnet16"),
-                                        ("grasp-dsc", "grasp-dsc"), ("tf-grasp", "tf-grasp"),
-                                        ("dcsfc-grasp", "dcsfc-grasp"), ("fusion-004", "fusion-004")])
+#: (policy, its net) of every built-in learned policy but cascaded-angle (two nets:
+#: test_the_shipped_cascade_loads_and_says_where_it_came_from)
+ONE_NET = [("ggcnn", "ggcnn"), ("ggcnn2", "ggcnn2"), ("grconvnet", "grconvnet16"), ("grasp-dsc", "grasp-dsc"),
+           ("tf-grasp", "tf-grasp"), ("dcsfc-grasp", "dcsfc-grasp"), ("sgnet", "sgnet"), ("fusion-004", "fusion-004")]
+
+
+def test_every_learned_policy_is_checked_here():
+    assert {p for p, _ in ONE_NET} | {"cascaded-angle"} == set(LEARNED)
+
+
+@pytest.mark.parametrize("policy,net", ONE_NET)
 def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     p = load_policy(policy)
     assert isinstance(p, GraspNetPolicy) and p.weights_path.parent == TRAINED_DIR
@@ -107,12 +115,12 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
 def test_shipped_weights_are_small():
     files = sorted(TRAINED_DIR.glob("*.pt"))
     assert [f.name for f in files] == ["angle-net.pt", "cascade-detector.pt", "dcsfc-grasp.pt", "fusion-004.pt",
-                                       "ggcnn.pt", "ggcnn2.pt", "grasp-dsc.pt", "grconvnet16.pt", "tf-grasp.pt"]
-    # TF-Grasp's 6.8 M parameters ship as float16 (13.6 MB), DCSFC-Grasp's 3.0 M too (6.1 MB); Angle-Net's
-    # 4096-neuron layer is most of its 8.8 MB
-    for half in ("tf-grasp.pt", "dcsfc-grasp.pt"):
+                                       "ggcnn.pt", "ggcnn2.pt", "grasp-dsc.pt", "grconvnet16.pt", "sgnet.pt", "tf-grasp.pt"]
+    # TF-Grasp's 6.8 M parameters ship as float16 (13.6 MB), DCSFC-Grasp's 3.0 M (6.1 MB) and SGNet's 1.1 M
+    # (2.2 MB) too; Angle-Net's 4096-neuron layer is most of its 8.8 MB
+    for half in ("tf-grasp.pt", "dcsfc-grasp.pt", "sgnet.pt"):
         assert load_weights(TRAINED_DIR / half)["dtype"] == "float16"
-    assert sum(f.stat().st_size for f in files) < 34e6
+    assert sum(f.stat().st_size for f in files) < 36e6
 
 
 def test_a_learned_policy_runs_through_graspbench_run(tmp_path, capsys):
@@ -144,8 +152,9 @@ def test_graspbench_policies_lists_the_nets(capsys):
     out = capsys.readouterr().out
     options = {"cascaded-angle ": "detector, angle_net, refine, device, num_grasps",
                "fusion-004 ": "weights, refine, max_tilt_deg, detect_threshold, device, num_grasps"}
-    for name in ("ggcnn ", "ggcnn2 ", "grconvnet ", "grasp-dsc ", "tf-grasp ", "dcsfc-grasp ", "cascaded-angle ",
-                 "fusion-004 "):
+    assert LEARNED == ("ggcnn", "ggcnn2", "grconvnet", "grasp-dsc", "tf-grasp", "dcsfc-grasp", "sgnet",
+                       "cascaded-angle", "fusion-004")
+    for name in (f"{n} " for n in LEARNED):
         line = next(ln for ln in out.splitlines() if ln.startswith(name))
         assert options.get(name, "weights, device, num_grasps") in line, line
 
