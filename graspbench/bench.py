@@ -264,6 +264,23 @@ def _blob_mesh(subdivisions: int):
     return radial_blob(radius, tuple(p), subdivisions)
 
 
+def _narrowest_width_s() -> float:
+    """Seconds of :func:`graspbench.graspability.narrowest_grasp_width` on 12 convex parts of 64
+    points each in a ring (an object of many CoACD parts), after one warm-up call."""
+    from graspbench.graspability import narrowest_grasp_width
+
+    rng = np.random.default_rng(0)
+    parts = []
+    for k in range(12):
+        d = rng.normal(size=(64, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        parts.append(np.array([0.1 * np.cos(k / 4), 0.1 * np.sin(k / 4), 0.03]) + 0.03 * d)
+    narrowest_grasp_width(parts)
+    t = time.perf_counter()
+    narrowest_grasp_width(parts)
+    return time.perf_counter() - t
+
+
 def bench_meshes(subdivisions: int, max_faces: int | None = None) -> None:
     """A large binary STL through the user-mesh loader: first load (read, repair, rest pose,
     simplification, CoACD) in a fresh cache, then the same file again from the cache."""
@@ -298,6 +315,8 @@ def bench_meshes(subdivisions: int, max_faces: int | None = None) -> None:
                 warnings.simplefilter("ignore")
                 again = mesh_io.load_mesh_object(path)
             print(f"| from the cache ({len(again.parts)} parts) | {time.perf_counter() - t:.3f} |")
+        print(f"| narrowest grasp width, 12 parts of 64 points (the load's too-wide check) | "
+              f"{_narrowest_width_s():.3f} |")
     finally:
         decomposition.COACD_MAX_FACES = saved
         if old_cache is None:

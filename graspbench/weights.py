@@ -3,8 +3,8 @@
 ``graspbench export-weights --ckpt CKPT --out FILE`` turns a training checkpoint
 (:func:`graspbench.training.train`) into a weights file: the network's state dict without the
 optimiser, the input spec, and where the weights came from. The ones graspbench ships, in
-``graspbench/trained/`` (``make weights`` rebuilds them), are what the policies ``ggcnn``,
-``ggcnn2`` and ``grconvnet`` load by default.
+``graspbench/trained/`` (``make weights`` rebuilds them), are what the built-in learned
+policies (:data:`graspbench.policies.registry.LEARNED`) load by default.
 
 File (``torch.save`` of plain types, loaded with ``weights_only=True``): ``format``
 ("graspbench-weights"), ``format_version``, ``net`` (registry name), ``input_spec`` (channels,

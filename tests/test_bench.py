@@ -44,4 +44,4 @@ def test_every_bench_section_prints_its_table():
     assert "| all |" in overhead and "| motion: mj_step |" in overhead
     assert "| no |" not in overhead  # the replayed controls end where the trial ended
     mesh = next(b for b in blocks if b.startswith(HEADERS["meshes"]))
-    assert "| first load" in mesh and "| from the cache" in mesh
+    assert "| first load" in mesh and "| from the cache" in mesh and "| narrowest grasp width" in mesh

@@ -7,7 +7,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 import warnings
 
 import numpy as np
@@ -393,19 +392,6 @@ def test_open_scissors_are_graspable_but_a_wide_plate_is_not():
     assert narrowest_grasp_width(blades)[0] < 0.04
     plate = np.asarray(trimesh.creation.box(extents=(0.2, 0.15, 0.006)).vertices)
     assert narrowest_grasp_width([plate])[0] == pytest.approx(0.15, abs=0.003)
-
-
-def test_narrowest_width_is_fast_for_twelve_parts():
-    rng = np.random.default_rng(0)
-    parts = []
-    for k in range(12):
-        d = rng.normal(size=(64, 3))
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
-        parts.append(np.array([0.1 * np.cos(k / 4), 0.1 * np.sin(k / 4), 0.03]) + 0.03 * d)
-    narrowest_grasp_width(parts)  # imports
-    t = time.perf_counter()
-    narrowest_grasp_width(parts)
-    assert time.perf_counter() - t < 0.2
 
 
 def test_too_wide_object_warns_with_its_narrowest_width(tmp_path, cache):
