@@ -57,9 +57,9 @@ def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0),
     Grasp-DSC). ``pred`` the forward's 4-tuple; ``target`` a 4-tuple or a B x 4 x H x W tensor in
     the order (pos, cos, sin, width); ``weights`` one per term in that order. Each term is the
     mean over its map, but with ``map_loss="region"`` the cos, sin and width terms are the mean
-    over the batch's grasp-region pixels only (0 for a batch without any), so that the
-    background's zeros do not pull the angle maps to 0 where many angles overlap. Returns (total,
-    {name: unweighted term})."""
+    over the batch's grasp-region pixels only (0 for a batch without any): the background's
+    zeros no longer pull the angle and width maps towards 0. Returns (total, {name: unweighted
+    term})."""
     fn = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}[kind]
     if map_loss not in MAP_LOSSES:
         raise ValueError(f"map_loss must be one of {', '.join(MAP_LOSSES)}, got {map_loss!r}")
