@@ -221,13 +221,12 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True) -> None:
     print("|---|---|---|---|---|---|---|")
     ref, rates = None, {}
     rows = [("local", "local", False), ("ray", "ray", False)] + ([("ray, Ray already up", "ray", True)] if ray_up else [])
-    for label, backend, up in list(rows):
+    for label, backend, up in rows:
         if up:
             try:
                 ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
             except Exception as exc:  # the other rows stand
                 print(f"| {label} | skipped: Ray did not start ({type(exc).__name__}) | | | | | |")
-                rows.remove((label, backend, up))
                 continue
         try:
             wall, df, _ = _timed_run(policy, trials, 200, backend=backend)
@@ -241,7 +240,7 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True) -> None:
         rates[label] = (trials / wall * 60, trials / phase * 60 if phase > 0 else float("nan"))
         print(f"| {label} | {wall:.1f} | {rates[label][0]:.1f} | {phase:.1f} | {rates[label][1]:.1f} | "
               f"{df['success'].mean():.2f} | {same} |")
-    for label, _, _ in rows[1:]:
+    for label in [k for k in rates if k != "local"]:  # the rows that ran
         print(f"| {label} / local | | {rates[label][0] / rates['local'][0]:.2f}x | "
               f"| {rates[label][1] / rates['local'][1]:.2f}x | | |")
 

@@ -417,10 +417,16 @@ def _serve(address: str | tuple[str, int], authkey: bytes, specs: list[PolicySpe
         predictor.close()
 
 
+def _second_handle(conn) -> socket.socket:
+    """A socket object on ``conn``'s socket through a second descriptor (its options and state
+    are the connection's; closing it leaves the connection open). OSError once ``conn`` is closed."""
+    return socket.socket(fileno=os.dup(conn.fileno()))
+
+
 def _shut(conn) -> None:
     """Shut ``conn``'s socket down both ways (a read blocked on it in another thread returns)."""
     try:
-        sock = socket.socket(fileno=os.dup(conn.fileno()))  # the same socket, a second descriptor
+        sock = _second_handle(conn)
     except OSError:  # already closed
         return
     try:
@@ -585,7 +591,7 @@ def _connect(address: ServerAddress):
     lost machine ends a worker's wait for its answer instead of holding it to the trial's limit."""
     conn = Client(address.target, authkey=address.authkey)
     if not address.path:
-        sock = socket.fromfd(conn.fileno(), socket.AF_INET, socket.SOCK_STREAM)  # a second handle, same socket
+        sock = _second_handle(conn)
         try:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
             for name, value in zip(("TCP_KEEPIDLE", "TCP_KEEPINTVL", "TCP_KEEPCNT"), KEEPALIVE):

@@ -65,11 +65,14 @@ def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0),
         raise ValueError(f"map_loss must be one of {', '.join(MAP_LOSSES)}, got {map_loss!r}")
     if isinstance(target, torch.Tensor):
         target = target.split(1, dim=1)
-    terms = {"pos": fn(pred[0], target[0])}
-    region = target[0] > 0
-    n = region.sum().clamp_min(1)
-    for name, p, t in zip(LOSS_TERMS[1:], pred[1:], target[1:]):
-        terms[name] = fn(p, t) if map_loss == "full" else (fn(p, t, reduction="none") * region).sum() / n
+    if map_loss == "full":
+        terms = {name: fn(p, t) for name, p, t in zip(LOSS_TERMS, pred, target)}
+    else:
+        region = target[0] > 0
+        n = region.sum().clamp_min(1)
+        terms = {"pos": fn(pred[0], target[0])}
+        for name, p, t in zip(LOSS_TERMS[1:], pred[1:], target[1:]):
+            terms[name] = (fn(p, t, reduction="none") * region).sum() / n
     return sum(w * t for w, t in zip(weights, terms.values())), terms
 
 
