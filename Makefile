@@ -57,6 +57,7 @@ EPOCHS_tf_grasp ?= 6
 EPOCHS_fusion_004 ?= 10
 EPOCHS_dcsfc_grasp ?= 5
 EPOCHS_sgnet ?= 5
+EPOCHS_se_resunet ?= 2
 weights: setup
 	$(GB) dataset generate --suite seed000-single --scenes 640 --seed 1000 --workers 2 \
 		--out runs/data/single-s1000 --resume
@@ -105,13 +106,17 @@ weights: setup
 	$(GB) train --net sgnet $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --batch-size 16 \
 		--out runs/train/sgnet.ckpt --epochs $(EPOCHS_sgnet) --resume
 	$(GB) export-weights --ckpt runs/train/sgnet.ckpt --out graspbench/trained/sgnet.pt --half
+	# SE-ResUNet (seed 001's Table 6): the three datasets, Adam 1e-3, batch 8; its best epoch, as int8 (16.3 M parameters)
+	$(GB) train --net se-resunet $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 \
+		--out runs/train/se-resunet.ckpt --epochs $(EPOCHS_se_resunet) --resume
+	$(GB) export-weights --ckpt runs/train/se-resunet.ckpt --out graspbench/trained/se-resunet.pt --int8
 
 # The learned networks' gates: paired trials of the built-in learned policies (GATE_NETS: those of
 # graspbench.policies.registry.LEARNED) and the four baselines, seed 0,
 # on seed000-single, on the objects held out from training (heldout-single) and on clutter-high.
 # The committed reports leave the gallery out (its keyframes are about 0.5 MB a trial; `graspbench
 # report ... --gallery 2` adds it).
-GATE_NETS := ggcnn ggcnn2 grconvnet grasp-dsc tf-grasp dcsfc-grasp sgnet cascaded-angle fusion-004
+GATE_NETS := ggcnn ggcnn2 grconvnet grasp-dsc tf-grasp se-resunet dcsfc-grasp sgnet cascaded-angle fusion-004
 GATE_POLICIES := $(foreach p,$(GATE_NETS),--policy $(p)) --policy fusion-004:refine=false $(DEMO_POLICIES)
 GATE_WORKERS ?= 2
 gates: setup

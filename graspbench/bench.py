@@ -45,14 +45,15 @@ def _median_time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-def bench_scenes(seeds: int) -> None:
+def bench_scenes(seeds: int, suites: tuple[str, ...] | None = None) -> None:
+    """Build and settle time of each shipped suite's scenes (``suites``: these only)."""
     from graspbench.scene import build_world
     from graspbench.suite import available_suites, load_suite
 
     print(f"\n## Scene build + settle (wall s, median of {seeds} seeds)")
     print("| suite | objects | median s | max s | layout tries (max) |")
     print("|---|---|---|---|---|")
-    for name in available_suites():
+    for name in suites or available_suites():
         s = load_suite(name)
         times, tries, nobj = [], [], 0
         for seed in range(seeds):
@@ -106,15 +107,16 @@ def bench_render(repeats: int) -> None:
             print(f"| {name} | {scene.camera} {scene.camera_name} | {spec.width}x{spec.height} | {rgb_ms:.1f} | {depth_ms:.1f} |")
 
 
-def bench_trials(trials: int, policy: str) -> None:
-    """Throughput of whole runs (worker start-up included, as a user sees it)."""
+def bench_trials(single: int, clutter: int, policy: str) -> None:
+    """Throughput of whole runs (worker start-up included, as a user sees it): ``single``
+    seed000-single and ``clutter`` clutter-high trials on 1 and on 2 workers."""
     from graspbench.results import load
     from graspbench.runner import run
 
-    print(f"\n## Trials ({policy}; {4 * trials} seed000-single and {trials} clutter-high trials per cell; worker start-up included)")
+    print(f"\n## Trials ({policy}; {single} seed000-single and {clutter} clutter-high trials per cell; worker start-up included)")
     print("| suite | workers | median wall s / trial | trials / min | real-time factor | success | peak RSS MiB (largest process) |")
     print("|---|---|---|---|---|---|---|")
-    for name, n in (("seed000-single", 4 * trials), ("clutter-high", trials)):
+    for name, n in (("seed000-single", single), ("clutter-high", clutter)):
         per_min = {}
         for workers in (1, 2):
             with tempfile.TemporaryDirectory() as out:
@@ -202,13 +204,13 @@ def _timed_run(policy: str, trials: int, seed: int, **run_options) -> tuple[floa
     return wall, df, manifest
 
 
-def bench_backends(trials: int, policy: str, ray_up: bool = True) -> None:
+def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool = True) -> None:
     """Trials per minute of the local pool and of Ray on this machine, 2 workers each, the same
     seed000-single trials back to back: for the whole run (start-up included, Ray's own start
     too) and for the trials' own wall time per worker (their summed ``wall_s`` / 2), and whether
     the records' deterministic columns equal the local pool's. The third row runs on a Ray
     instance started before the run (as on a cluster that is up: the run pays its actors' start,
-    not Ray's; ``ray_up=False`` leaves it out)."""
+    not Ray's; ``ray_up=False`` leaves it out; ``on_ray=False`` runs the local row only)."""
     try:
         import ray
     except ImportError:
@@ -220,7 +222,8 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True) -> None:
     print("| backend | wall s | trials / min | trial s per worker | trials / min of trial time | success | records as local |")
     print("|---|---|---|---|---|---|---|")
     ref, rates = None, {}
-    rows = [("local", "local", False), ("ray", "ray", False)] + ([("ray, Ray already up", "ray", True)] if ray_up else [])
+    rows = [("local", "local", False)] + ([("ray", "ray", False)] if on_ray else []) \
+        + ([("ray, Ray already up", "ray", True)] if on_ray and ray_up else [])
     for label, backend, up in rows:
         if up:
             try:
@@ -470,18 +473,19 @@ def main(argv: list[str] | None = None) -> int:
     tier_i = 0 if a.smoke else 1 if a.quick else 2
     pick = lambda *values: values[tier_i]  # noqa: E731  (smoke, quick, full)
     print(f"# graspbench bench (mujoco {mujoco.__version__}, {os.cpu_count()} cores, numpy {np.__version__})")
-    if a.only in (None, "scenes"):
-        bench_scenes(pick(1, 3, 10))
+    if a.only in (None, "scenes"):  # smoke: two suites (tests/test_scene.py builds every suite)
+        bench_scenes(pick(1, 3, 10), pick(("seed000-single", "clutter-high"), None, None))
     if a.only in (None, "physics"):
         bench_physics(pick(200, 1000, 5000))
     if a.only in (None, "render"):
         bench_render(pick(2, 5, 20))
     if a.only in (None, "trials"):
-        bench_trials(pick(1, 6, 30), a.policy)
+        bench_trials(pick(2, 24, 120), pick(1, 6, 30), a.policy)
     if a.only in (None, "overhead"):
         bench_overhead(pick(1, 5, 20), a.policy)
     if a.only in (None, "backends"):
-        bench_backends(pick(4, 40, 120), "centroid-pca", ray_up=not a.smoke)  # smoke: the test suite's time
+        # smoke: the local row (tests/test_ray_backend.py runs Ray against the local pool)
+        bench_backends(pick(4, 40, 120), "centroid-pca", on_ray=not a.smoke)
     if a.only in (None, "server"):
         bench_policy_server(pick(2, 20, 60), on_ray=not a.smoke)  # smoke: the local rows (the test suite's time)
     if a.only in (None, "labels"):

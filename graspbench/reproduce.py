@@ -113,14 +113,15 @@ REPRODUCTIONS: dict[str, Reproduction] = {r.table_id: r for r in (
         baselines=_SEED000_BASELINES),
     Reproduction(
         "seed001-table6", (Part("seed001-rm65", "1 object", "seed001-rm65"),),
-        {"GG-CNN": "ggcnn", "GR-ConvNet": "grconvnet", "TF-Grasp": "tf-grasp", "SE-ResUNet": None, "Ours": "dcsfc-grasp"},
+        {"GG-CNN": "ggcnn", "GR-ConvNet": "grconvnet", "TF-Grasp": "tf-grasp", "SE-ResUNet": "se-resunet",
+         "Ours": "dcsfc-grasp"},
         200, "the 200 attempts of the paper's GG-CNN and GR-ConvNet rows",
         hold=("kept (2 s, the seed001-rm65 suite unchanged): seed 001 gives no success criterion and no time, so "
               "graspbench's own criterion (seed 004's lift and hold) applies"),
         differs=("simulated Realman RM65 with a fixed Azure-Kinect-like camera (Kinect depth noise) in MuJoCo; "
-                 "graspbench's procedural objects, not the paper's unseen objects; ggcnn, grconvnet, tf-grasp and "
-                 "dcsfc-grasp run graspbench's own weights (trained on simulated scenes; GR-ConvNet at 16 channels, "
-                 "TF-Grasp 6 and DCSFC-Grasp 5 epochs on CPU), not the authors'")),
+                 "graspbench's procedural objects, not the paper's unseen objects; ggcnn, grconvnet, tf-grasp, "
+                 "se-resunet and dcsfc-grasp run graspbench's own weights (trained on simulated scenes; GR-ConvNet at "
+                 "16 channels, TF-Grasp 6, SE-ResUNet 2 and DCSFC-Grasp 5 epochs on CPU), not the authors'")),
     Reproduction(
         "seed003-table3",
         tuple(Part(obj, f"{cat} ({obj})", "seed003-table3", condition=cat, object=obj) for cat, obj in _SEED003_OBJECTS),

@@ -85,7 +85,8 @@ def test_options_and_their_errors(overfit, tmp_path):
 #: (policy, its net) of every built-in learned policy but cascaded-angle (two nets:
 #: test_the_shipped_cascade_loads_and_says_where_it_came_from)
 ONE_NET = [("ggcnn", "ggcnn"), ("ggcnn2", "ggcnn2"), ("grconvnet", "grconvnet16"), ("grasp-dsc", "grasp-dsc"),
-           ("tf-grasp", "tf-grasp"), ("dcsfc-grasp", "dcsfc-grasp"), ("sgnet", "sgnet"), ("fusion-004", "fusion-004")]
+           ("tf-grasp", "tf-grasp"), ("se-resunet", "se-resunet"), ("dcsfc-grasp", "dcsfc-grasp"), ("sgnet", "sgnet"),
+           ("fusion-004", "fusion-004")]
 
 
 def test_every_learned_policy_is_checked_here():
@@ -115,12 +116,15 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
 def test_shipped_weights_are_small():
     files = sorted(TRAINED_DIR.glob("*.pt"))
     assert [f.name for f in files] == ["angle-net.pt", "cascade-detector.pt", "dcsfc-grasp.pt", "fusion-004.pt",
-                                       "ggcnn.pt", "ggcnn2.pt", "grasp-dsc.pt", "grconvnet16.pt", "sgnet.pt", "tf-grasp.pt"]
+                                       "ggcnn.pt", "ggcnn2.pt", "grasp-dsc.pt", "grconvnet16.pt", "se-resunet.pt",
+                                       "sgnet.pt", "tf-grasp.pt"]
     # TF-Grasp's 6.8 M parameters ship as float16 (13.6 MB), DCSFC-Grasp's 3.0 M (6.1 MB) and SGNet's 1.1 M
     # (2.2 MB) too; Angle-Net's 4096-neuron layer is most of its 8.8 MB
     for half in ("tf-grasp.pt", "dcsfc-grasp.pt", "sgnet.pt"):
         assert load_weights(TRAINED_DIR / half)["dtype"] == "float16"
-    assert sum(f.stat().st_size for f in files) < 36e6
+    # SE-ResUNet's 16.3 M parameters ship as int8 (16.4 MB; 32.6 MB even as float16)
+    assert load_weights(TRAINED_DIR / "se-resunet.pt")["dtype"] == "int8"
+    assert sum(f.stat().st_size for f in files) < 53e6
 
 
 def test_a_learned_policy_runs_through_graspbench_run(tmp_path, capsys):
@@ -152,7 +156,7 @@ def test_graspbench_policies_lists_the_nets(capsys):
     out = capsys.readouterr().out
     options = {"cascaded-angle ": "detector, angle_net, refine, device, num_grasps",
                "fusion-004 ": "weights, refine, max_tilt_deg, detect_threshold, device, num_grasps"}
-    assert LEARNED == ("ggcnn", "ggcnn2", "grconvnet", "grasp-dsc", "tf-grasp", "dcsfc-grasp", "sgnet",
+    assert LEARNED == ("ggcnn", "ggcnn2", "grconvnet", "grasp-dsc", "tf-grasp", "se-resunet", "dcsfc-grasp", "sgnet",
                        "cascaded-angle", "fusion-004")
     for name in (f"{n} " for n in LEARNED):
         line = next(ln for ln in out.splitlines() if ln.startswith(name))

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 import warnings
 
 import numpy as np
@@ -81,14 +80,12 @@ def test_hull_facets_and_rest_poses_match_the_former_merge_on_the_whole_library(
         np.testing.assert_allclose(margins, ref_margins, atol=1e-12)
 
 
-def test_hull_facets_stay_fast_on_a_dense_mesh():
-    v, f = primitives.icosphere(7)  # 163842 vertices, every hull triangle its own facet
+def test_hull_facets_of_a_dense_sphere_are_its_triangles():
+    # the time on a 1.3 M-triangle mesh is make bench's (its meshes section)
+    v, f = primitives.icosphere(5)  # 10242 vertices, every hull triangle its own facet
     v = v * 0.05
-    t = time.perf_counter()
     facets = rest_pose.hull_facet_table(v)
-    dt = time.perf_counter() - t
     assert len(facets) == len(f)  # a sphere has no coplanar neighbours at this tolerance
-    assert dt < 20.0, f"{dt:.1f} s for {len(f)} hull triangles"
     with pytest.raises(ValueError, match="no stable"):
         rest_pose.rest_rotation(v, np.zeros(3))  # a sphere rolls
 
@@ -164,12 +161,10 @@ def test_large_mesh_is_simplified_shows_progress_and_loads_from_the_cache(tmp_pa
     def boom(*a, **k):
         raise AssertionError("should have come from the cache")
 
-    monkeypatch.setattr(mesh_io, "_compute_object", boom)
-    t = time.perf_counter()
+    monkeypatch.setattr(mesh_io, "_compute_object", boom)  # the cache's speed is make bench's
     with warnings.catch_warnings(record=True) as again_warnings:
         warnings.simplefilter("always")
         again = mesh_io.load_mesh_object(path, density_kg_m3=1000.0)
-    assert time.perf_counter() - t < 1.0
     assert [str(w.message) for w in again_warnings] == [str(w.message) for w in first_warnings]
     assert len(again.parts) == len(first.parts)
     for a, b in zip(first.parts, again.parts):

@@ -151,8 +151,16 @@ def test_a_suite_file_and_a_policy_file_run_on_ray_as_locally(tmp_path, ray_inst
     assert _key(ray_df).equals(local) and set(ray_df["object"]) <= {"block", "rod"}
 
 
-def test_a_hung_trial_times_out_and_the_run_goes_on(tmp_path, ray_instance):
-    spec, hung = policy_file(tmp_path, "Hang", "time.sleep(1e6)", 0, 1)
+def test_a_hung_trial_times_out_the_run_goes_on_and_its_actor_takes_its_processes_along(tmp_path, ray_instance):
+    """One hung trial of three, whose policy started a child process first: the trial is the
+    timeout, the others run, and the child ends with the killed actor (Ray 2.60 ends a killed
+    actor's children itself; this holds it to that). One test, so the suite waits out one limit."""
+    from tests.test_backends import _gone_soon
+
+    pid_file = tmp_path / "child.pid"
+    action = (f"import subprocess; p = subprocess.Popen(['sleep', '1000']); "
+              f"open({str(pid_file)!r}, 'w').write(str(p.pid)); time.sleep(1e6)")
+    spec, hung = policy_file(tmp_path, "Hang", action, 0, 1)
     t0 = time.perf_counter()
     # 20 s: far above a trial's own time even on a loaded 2-core machine (a worker's first trial
     # also loads the suite's objects into a fresh cache)
@@ -165,19 +173,6 @@ def test_a_hung_trial_times_out_and_the_run_goes_on(tmp_path, ray_instance):
     assert row["failure"] == "timeout" and "20 s wall-clock limit" in row["detail"] and "Ray worker" in row["detail"]
     assert row["wall_s"] >= 20
     assert not df[df["seed"] != hung]["failure"].isin(["timeout", "error"]).any()
-
-
-def test_a_timed_out_actor_takes_the_processes_its_policy_started_along(tmp_path, ray_instance):
-    """Ray (2.60) itself ends a killed actor's child processes; this holds it to that."""
-    from tests.test_backends import _gone_soon
-
-    pid_file = tmp_path / "child.pid"
-    action = (f"import subprocess; p = subprocess.Popen(['sleep', '1000']); "
-              f"open({str(pid_file)!r}, 'w').write(str(p.pid)); time.sleep(1e6)")
-    spec, _ = policy_file(tmp_path, "Spawner", action, 0, 0)
-    out = run("seed000-single", [spec], 1, seed=0, workers=1, out=tmp_path / "run", progress=False,
-              trial_timeout_s=20, backend="ray")
-    assert list(load(out)["failure"]) == ["timeout"]
     assert _gone_soon(int(pid_file.read_text())), "the policy's child process outlived its killed Ray actor"
 
 

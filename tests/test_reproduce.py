@@ -230,9 +230,9 @@ def test_each_table_maps_every_paper_row_and_runs_loadable_suites(tmp_path):
     assert REPRODUCTIONS["seed004-fig5"].graspbench_policies() == ["fusion-004", "fusion-004:refine=false", *BASELINES]
     assert REPRODUCTIONS["seed004-fig5"].policies["Baseline A"] is None
     assert REPRODUCTIONS["seed001-table6"].policies["Ours"] == "dcsfc-grasp"
-    assert REPRODUCTIONS["seed001-table6"].policies["SE-ResUNet"] is None
-    assert REPRODUCTIONS["seed001-table6"].graspbench_policies() == ["ggcnn", "grconvnet", "tf-grasp", "dcsfc-grasp",
-                                                                     *BASELINES]
+    assert REPRODUCTIONS["seed001-table6"].policies["SE-ResUNet"] == "se-resunet"
+    assert REPRODUCTIONS["seed001-table6"].graspbench_policies() == ["ggcnn", "grconvnet", "tf-grasp", "se-resunet",
+                                                                     "dcsfc-grasp", *BASELINES]
     assert [REPRODUCTIONS[t].default_trials for t in TABLE_IDS] == [100, 100, 200, 20, 100]
 
 

@@ -163,6 +163,15 @@ class TFGraspPolicy(GraspNetPolicy):
     weights_file = "tf-grasp.pt"
 
 
+class SEResUNetPolicy(GraspNetPolicy):
+    """SE-ResUNet (Yu et al. 2022; seed 001's Table 6) on RGB-D, 224 x 224; its weights ship as int8."""
+
+    name: ClassVar[str] = "se-resunet"
+    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
+    nets = ("se-resunet",)
+    weights_file = "se-resunet.pt"
+
+
 class DCSFCGraspPolicy(GraspNetPolicy):
     """DCSFC-Grasp (seed 001: deformable convolution and spatial feature centre) on RGB-D, 224 x 224."""
 

@@ -2,7 +2,8 @@
 
 A policy is named in one of three ways:
   - a built-in name: the baselines ``random``, ``centroid-pca``, ``antipodal-depth``, ``oracle``, and the
-    learned networks ``ggcnn``, ``ggcnn2``, ``grconvnet``, ``grasp-dsc``, ``tf-grasp``, ``dcsfc-grasp``, ``sgnet``, ``cascaded-angle``, ``fusion-004`` (:mod:`graspbench.policies.learned`; need torch);
+    learned networks ``ggcnn``, ``ggcnn2``, ``grconvnet``, ``grasp-dsc``, ``tf-grasp``, ``se-resunet``,
+    ``dcsfc-grasp``, ``sgnet``, ``cascaded-angle``, ``fusion-004`` (:mod:`graspbench.policies.learned`; need torch);
   - the name of an entry point in the group ``graspbench.policies`` of any installed package
     (``[project.entry-points."graspbench.policies"] my-net = "my_pkg.policy:MyNet"``);
   - ``path/to/file.py:ClassName`` to load a class straight from a file.
@@ -40,6 +41,7 @@ BUILTINS: dict[str, str] = {
     "grconvnet": "graspbench.policies.learned:GRConvNetPolicy",
     "grasp-dsc": "graspbench.policies.learned:GraspDSCPolicy",
     "tf-grasp": "graspbench.policies.learned:TFGraspPolicy",
+    "se-resunet": "graspbench.policies.learned:SEResUNetPolicy",
     "dcsfc-grasp": "graspbench.policies.learned:DCSFCGraspPolicy",
     "sgnet": "graspbench.policies.learned:SGNetPolicy",
     "cascaded-angle": "graspbench.policies.learned:CascadedAnglePolicy",
