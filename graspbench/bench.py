@@ -211,13 +211,14 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
     the records' deterministic columns equal the local pool's. The third row runs on a Ray
     instance started before the run (as on a cluster that is up: the run pays its actors' start,
     not Ray's; ``ray_up=False`` leaves it out; ``on_ray=False`` runs the local row only)."""
-    try:
-        import ray
-    except ImportError:
-        print("\n## Backends: skipped (Ray is not installed: pip install 'graspbench[ray]')")
-        return
     import logging
 
+    missing = None
+    if on_ray:
+        try:
+            import ray
+        except ImportError:  # the local row stands
+            on_ray, missing = False, "Ray is not installed (pip install 'graspbench[ray]'): the local row only."
     print(f"\n## Backends ({policy}; {trials} seed000-single trials, 2 workers, one run each, back to back)")
     print("| backend | wall s | trials / min | trial s per worker | trials / min of trial time | success | records as local |")
     print("|---|---|---|---|---|---|---|")
@@ -246,6 +247,8 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
     for label in [k for k in rates if k != "local"]:  # the rows that ran
         print(f"| {label} / local | | {rates[label][0] / rates['local'][0]:.2f}x | "
               f"| {rates[label][1] / rates['local'][1]:.2f}x | | |")
+    if missing:
+        print(f"\n{missing}")
 
 
 def _blob_mesh(subdivisions: int):
@@ -283,13 +286,15 @@ def _narrowest_width_s() -> float:
     return time.perf_counter() - t
 
 
-def bench_meshes(subdivisions: int, max_faces: int | None = None) -> None:
+def bench_meshes(subdivisions: int, max_faces: int | None = None, sphere: int = 7) -> None:
     """A large binary STL through the user-mesh loader: first load (read, repair, rest pose,
-    simplification, CoACD) in a fresh cache, then the same file again from the cache."""
+    simplification, CoACD) in a fresh cache, then the same file again from the cache; and the
+    hull facets of an icosphere of ``sphere`` subdivisions (every hull triangle its own facet:
+    the facet merge's worst case)."""
     import trimesh
 
-    from graspbench import decomposition, mesh_io
-    from graspbench.rest_pose import hull_facets
+    from graspbench import decomposition, mesh_io, primitives
+    from graspbench.rest_pose import hull_facet_table, hull_facets
 
     v, f = _blob_mesh(subdivisions)
     saved = decomposition.COACD_MAX_FACES
@@ -317,6 +322,10 @@ def bench_meshes(subdivisions: int, max_faces: int | None = None) -> None:
                 warnings.simplefilter("ignore")
                 again = mesh_io.load_mesh_object(path)
             print(f"| from the cache ({len(again.parts)} parts) | {time.perf_counter() - t:.3f} |")
+        ball = primitives.icosphere(sphere)[0] * 0.05
+        t = time.perf_counter()
+        n = len(hull_facet_table(ball))
+        print(f"| hull facets of a sphere, {n} triangles, each its own facet | {time.perf_counter() - t:.2f} |")
         print(f"| narrowest grasp width, 12 parts of 64 points (the load's too-wide check) | "
               f"{_narrowest_width_s():.3f} |")
     finally:
@@ -492,7 +501,7 @@ def main(argv: list[str] | None = None) -> int:
         bench_labels(*pick((1, 4, 2), (6, 16, 20), (40, 32, 200)))
     if a.only in (None, "meshes"):
         # smoke: 20k triangles simplified to 1000 for CoACD; quick and full: 1.3M triangles
-        bench_meshes(*pick((5, 1000), (8, None), (8, None)))
+        bench_meshes(*pick((5, 1000, 5), (8, None, 7), (8, None, 7)))
     if a.only in (None, "nets"):
         # smoke: 96 x 96 px (a multiple of every network's), one warm-up pass
         bench_nets(pick(2, 10, 30), *pick((96, 1, (2,)), (None, 3, (4, 8)), (None, 3, (4, 8))))

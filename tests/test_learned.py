@@ -122,7 +122,7 @@ def test_shipped_weights_are_small():
     # (2.2 MB) too; Angle-Net's 4096-neuron layer is most of its 8.8 MB
     for half in ("tf-grasp.pt", "dcsfc-grasp.pt", "sgnet.pt"):
         assert load_weights(TRAINED_DIR / half)["dtype"] == "float16"
-    # SE-ResUNet's 16.3 M parameters ship as int8 (16.4 MB; 32.6 MB even as float16)
+    # SE-ResUNet's 16.3 M parameters ship as int8 (16.5 MB; 32.6 MB even as float16)
     assert load_weights(TRAINED_DIR / "se-resunet.pt")["dtype"] == "int8"
     assert sum(f.stat().st_size for f in files) < 53e6
 

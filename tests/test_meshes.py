@@ -81,7 +81,7 @@ def test_hull_facets_and_rest_poses_match_the_former_merge_on_the_whole_library(
 
 
 def test_hull_facets_of_a_dense_sphere_are_its_triangles():
-    # the time on a 1.3 M-triangle mesh is make bench's (its meshes section)
+    # the time at 327,680 triangles (subdivision 7) is make bench's meshes section
     v, f = primitives.icosphere(5)  # 10242 vertices, every hull triangle its own facet
     v = v * 0.05
     facets = rest_pose.hull_facet_table(v)
