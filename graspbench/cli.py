@@ -106,15 +106,19 @@ def _cmd_policies(args) -> int:
 def _cmd_nets(args) -> int:
     from graspbench.nets import nets_table  # raises TorchMissing (one line) without torch
 
-    rows = nets_table()
+    rows = nets_table(receptive_field=args.receptive_field)
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
-    print(f"{'name':<16} {'parameters':>10} {'channels':<9} {'input':<9} {'paper':>10}  description")
+    rf = args.receptive_field
+    print(f"{'name':<16} {'parameters':>10} {'channels':<9} {'input':<9} {'paper':>10}  "
+          + ("receptive field  " if rf else "") + "description")
     for r in rows:
         size = f"{r['input_size']}x{r['input_size']}"
         paper = f"{r['paper_parameters']:,}" if r["paper_parameters"] else "-"
-        print(f"{r['name']:<16} {r['parameters']:>10,} {r['channels']:<9} {size:<9} {paper:>10}  {r['description']}")
+        field = (f"{r['receptive_field_px']} px" if r["receptive_field_px"] else "-") if rf else ""
+        print(f"{r['name']:<16} {r['parameters']:>10,} {r['channels']:<9} {size:<9} {paper:>10}  "
+              + (f"{field:<15}  " if rf else "") + r["description"])
     return 0
 
 
@@ -386,6 +390,20 @@ def _cmd_dataset(args) -> int:
             objects = sum(v["objects"] for v in info["splits"].values()) if s == "total" else c["objects"]
             print(f"{s:<6} {objects:>8} {c['scenes']:>8} {c['images']:>8} {c['positives']:>10} {c['negatives']:>10}")
         return 0
+    if args.dataset_command == "angles":
+        from graspbench.label_angles import angle_agreement
+
+        res = angle_agreement(args.dir, radius_px=args.radius, bins=args.bins, split=args.split)
+        if args.json:
+            print(json.dumps(res, indent=2))
+            return 0
+        print(f"labels within {res['radius_px']:g} px of a positive label's centre, by angle difference "
+              f"({res['scenes']} scenes, {res['pairs']} pairs{', split ' + args.split if args.split else ''})")
+        print(f"{'angle (deg)':<12} {'positive':>9} {'negative':>9} {'positive fraction':>18}")
+        e = res["bin_edges_deg"]
+        for i, (a, b, f) in enumerate(zip(res["positive"], res["negative"], res["positive_fraction"])):
+            print(f"{f'{e[i]:g}-{e[i + 1]:g}':<12} {a:>9} {b:>9} {'-' if f is None else f'{f:.3f}':>18}")
+        return 0
     if args.dataset_command == "replay":
         from graspbench.dataset_generate import replay_labels
 
@@ -476,7 +494,9 @@ def _cmd_evaluate_offline(args) -> int:
           f"(top-1, IoU > {res['iou_threshold']}, angle {res['angle_threshold_deg']:.0f} deg)")
     if res.get("angle_magnitude") is not None:
         print(f"angle heads inside the labels: |(cos, sin)| {res['angle_magnitude']:.3f} (target 1), "
-              f"angle error {res['angle_error_deg']:.1f} deg (chance 45)")
+              f"angle error {res['angle_error_deg']:.1f} deg (chance 45)"
+              + (f", {res['angle_error_nearest_deg']:.1f} deg to the nearest label"
+                 if res.get("angle_error_nearest_deg") is not None else ""))
     sw = res["sweep"]
     print("angle \\ IoU " + " ".join(f"{t:>6.2f}" for t in sw["iou_thresholds"]))
     for a, row in zip(sw["angle_thresholds_deg"], sw["accuracy"]):
@@ -520,6 +540,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("nets", help="list the grasp networks (needs graspbench[learned])")
     s.add_argument("--json", action="store_true")
+    s.add_argument("--receptive-field", action="store_true",
+                   help="also the input square (px) one output pixel sees, measured by a backward pass")
     s.set_defaults(func=_cmd_nets)
 
     s = sub.add_parser("scene", help="build a scene and render its observation")
@@ -639,6 +661,13 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=_int_at_least(0), default=0, help="seed of the sample")
     d.add_argument("--json", action="store_true")
     d.add_argument("--no-progress", action="store_true")
+    d = dsub.add_parser("angles", help="how much the labels say about the angle: labels near each positive, "
+                                       "by angle difference")
+    d.add_argument("dir")
+    d.add_argument("--radius", type=float, default=8.0, metavar="PX", help="centre distance (default 8 px)")
+    d.add_argument("--bins", type=_int_at_least(1), default=9, help="bins over 0-90 deg (default 9)")
+    d.add_argument("--split", choices=["train", "val", "test"], default=None, help="one split only")
+    d.add_argument("--json", action="store_true")
     d = dsub.add_parser("info", help="scene, image, positive and negative counts per split")
     d.add_argument("dir")
     d.add_argument("--json", action="store_true")
@@ -672,9 +701,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="network input side (default: the network's design size)")
     s.add_argument("--init", default=None, metavar="WEIGHTS",
                    help="start from this weights file or checkpoint of the same net (fine-tuning)")
-    s.add_argument("--map-loss", choices=["full", "region"], default="full",
-                   help="fit the angle and width maps on every pixel (full, the reference's) or on the grasp "
-                        "region only (four-map networks)")
+    s.add_argument("--map-loss", choices=["full", "region", "nearest", "nearest-region"], default="full",
+                   help="fit the angle and width maps on every pixel (full, the reference's), on the grasp "
+                        "region only (region), or on every pixel against the label nearest the prediction "
+                        "inside the region (nearest), or those targets on the region only "
+                        "(nearest-region); four-map networks")
     s.add_argument("--no-progress", action="store_true")
     s.set_defaults(func=_cmd_train)
 

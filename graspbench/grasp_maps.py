@@ -16,6 +16,12 @@ pixel rule), in order, a later rectangle overwriting an earlier one where they o
 it quality = 1, angle = its angle, width = its opening in px; outside quality 0, angle 0,
 width 0. The network targets are (pos, cos 2 theta, sin 2 theta, encode_width(width)).
 
+Label slots (:func:`label_slots`, for the "nearest" map loss of
+:func:`graspbench.nets.base.grasp_loss`): where several positive rectangles cover a pixel, the
+targets above keep the last one drawn; the slots keep the first ``K`` of them (in order), each
+as (cos 2 theta, sin 2 theta, encoded width, 1), so that a loss can fit the angle of whichever
+label is nearest the prediction instead of one picked by drawing order.
+
 Inputs (:func:`network_input`), channels first, float32:
   depth: holes (0, NaN, inf) are filled by OpenCV's Navier-Stokes inpainting (radius 1 px, on a
   1 px replicated border, as GG-CNN's own camera code does); an image with no valid pixel gives
@@ -108,6 +114,29 @@ def grasp_targets(rects: Iterable[GraspRectangle], shape: tuple[int, int],
     cos = np.where(inside, np.cos(2 * ang), 0.0).astype(np.float32)
     sin = np.where(inside, np.sin(2 * ang), 0.0).astype(np.float32)
     return GraspMaps(pos, cos, sin, encode_width(width).astype(np.float32))
+
+
+def label_slots(rects: Iterable[GraspRectangle], shape: tuple[int, int], slots: int,
+                length_factor: float = COMPACT_LENGTH_FACTOR) -> np.ndarray:
+    """4 K x H x W float32 (K = ``slots`` >= 1): K maps each of cos 2 theta, sin 2 theta, encoded
+    width and validity (1 where slot k holds a label, else 0, and 0 in the other three), slot k of
+    a pixel holding the (k+1)-th of the rectangles covering it (compact, as :func:`rasterise`
+    draws them, in order); rectangles past the K-th at a pixel are not kept there."""
+    if slots < 1:
+        raise ValueError(f"slots must be >= 1, got {slots}")
+    out = np.zeros((4, slots) + tuple(shape), np.float32)
+    count = np.zeros(shape, np.int64)
+    for r in rects:
+        rows, cols = np.nonzero(r.scaled(length_factor=length_factor).mask(shape))
+        k = count[rows, cols]
+        count[rows, cols] += 1
+        keep = k < slots
+        rows, cols, k = rows[keep], cols[keep], k[keep]
+        out[0, k, rows, cols] = math.cos(2 * r.angle)
+        out[1, k, rows, cols] = math.sin(2 * r.angle)
+        out[2, k, rows, cols] = float(encode_width(r.length))
+        out[3, k, rows, cols] = 1.0
+    return out.reshape((4 * slots,) + tuple(shape))
 
 
 def fill_depth_holes(depth: np.ndarray) -> np.ndarray:

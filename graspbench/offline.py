@@ -56,7 +56,7 @@ def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split
             return cascade_angles(an, x[None], [grasps])[0]
     preds, truths, angles = _predict_split(net, ds, idx, int(w["input_spec"]["size"]), device, post)
     if post is not None:  # the diagnostics describe the detector's maps, not the angles scored
-        angles = {"angle_magnitude": None, "angle_error_deg": None}
+        angles = {"angle_magnitude": None, "angle_error_deg": None, "angle_error_nearest_deg": None}
     trained = w.get("dataset") or w.get("trained", {}).get("dataset") or {}
     here = dataset_hash(data_dir)
     trained_on = here == trained.get("hash") or any(here == p.get("hash") for p in trained.get("parts", []))

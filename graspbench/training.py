@@ -16,8 +16,13 @@ the scenes; validation and evaluation use k = 0, zoom = 1.
 
 Optimisation: Adam (``lr`` 1e-3, PyTorch's default), batches of ``batch_size`` (8) in the epoch's
 order (the last batch may be smaller), the network's own loss (:meth:`GraspNet.compute_loss`);
-``map_loss="region"`` fits a four-map network's angle and width maps on the grasp region only
-(:func:`graspbench.nets.base.grasp_loss`; "full", the reference's, every pixel).
+``map_loss="region"`` fits a four-map network's angle and width maps on the grasp region only,
+``"nearest"`` fits every pixel but, inside the grasp region, against the label nearest the
+prediction, ``"nearest-region"`` those targets on the grasp region only (their samples carry
+:data:`~graspbench.nets.base.NEAREST_SLOTS` label slots, :func:`graspbench.grasp_maps.label_slots`);
+see :func:`graspbench.nets.base.grasp_loss` ("full", the reference's, every pixel against the
+drawn targets). Validation also scores the angle heads against the nearest label
+(:func:`angle_diagnostics`), whatever the loss.
 ``max_steps`` caps the batches of one epoch (None: one pass over the training scenes).
 
 Determinism: ``torch.manual_seed(seed)`` before the network is built (its initialisation) and
@@ -60,7 +65,7 @@ from typing import Any
 import numpy as np
 
 from graspbench.errors import GraspbenchError, TorchMissing
-from graspbench.grasp_maps import grasp_targets, maps_to_grasps
+from graspbench.grasp_maps import grasp_targets, label_slots, maps_to_grasps
 from graspbench.net_frame import image_to_net, mask_to_net, rects_to_net
 from graspbench.rectangles import ANGLE_THRESHOLD, IOU_THRESHOLD, GraspRectangle, accuracy
 
@@ -101,13 +106,15 @@ def transform_rectangles(rects, image_shape: tuple[int, int], size: int, zoom: f
 
 
 def make_sample(depth: np.ndarray, rgb: np.ndarray | None, grasps: np.ndarray, channels: str, size: int,
-                zoom: float = 1.0, rot: int = 0,
-                objects: bool = False) -> tuple[np.ndarray, np.ndarray, list[GraspRectangle]]:
+                zoom: float = 1.0, rot: int = 0, objects: bool = False,
+                slots: int = 0) -> tuple[np.ndarray, np.ndarray, list[GraspRectangle]]:
     """(C x S x S input, 4 x S x S targets, transformed positive rectangles) of one scene (see the
     module docstring); ``grasps`` the scene's label rows (negatives are ignored). ``objects``
     (a net whose ``object_targets`` is true: seed 004's) appends the three object-box target maps
     (:func:`graspbench.object_boxes.box_targets`) of the regions standing on the image's support
-    plane (:func:`graspbench.support_plane.object_mask`), through the same crop, zoom and turns."""
+    plane (:func:`graspbench.support_plane.object_mask`), through the same crop, zoom and turns;
+    ``slots`` > 0 appends that many label slots (:func:`graspbench.grasp_maps.label_slots`, 4 maps
+    each) after them."""
     x = image_to_net(depth, rgb, channels, size, zoom, rot)
     pos = grasps[grasps[:, 5] == 1] if len(grasps) else grasps
     rects = rects_to_net(scene_rectangles(pos), depth.shape, size, zoom, rot)
@@ -118,6 +125,8 @@ def make_sample(depth: np.ndarray, rgb: np.ndarray | None, grasps: np.ndarray, c
 
         boxes = boxes_of_mask(mask_to_net(object_mask(depth), size, zoom, rot))
         y = np.concatenate([y, box_targets(boxes, size)])
+    if slots:
+        y = np.concatenate([y, label_slots(rects, (size, size), slots)])
     return x, y, rects
 
 
@@ -236,24 +245,34 @@ def _predict_split(net, ds, indices, size: int, device, post=None) -> tuple[list
     heads' diagnostics (:func:`angle_diagnostics`) over the same images. ``post(x, grasps)``,
     if given, turns each image's predictions (with its C x S x S input) into the ones scored."""
     torch = _torch()
-    preds, truths, maps, targets = [], [], [], []
+    from graspbench.nets.base import NEAREST_SLOTS
+
+    preds, truths, maps, targets, slots = [], [], [], [], []
     was_training = net.training
     net.eval()
     with torch.no_grad():
         for i in indices:
             sc = ds[i]
-            x, y, rects = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size)
+            x, y, rects = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size, slots=NEAREST_SLOTS)
             m = net.predict_maps(torch.from_numpy(x).to(device))[0]
             g = maps_to_grasps(*m, num_grasps=1)
             preds.append(post(x, g) if post is not None else g)
             truths.append(rects)
             maps.append(m[1:3])
             targets.append(y[:3])
+            slots.append(y[-4 * NEAREST_SLOTS:])
     net.train(was_training)
-    return preds, truths, angle_diagnostics(maps, targets)
+    return preds, truths, angle_diagnostics(maps, targets, slots)
 
 
-def angle_diagnostics(maps: list[np.ndarray], targets: list[np.ndarray]) -> dict[str, Any]:
+def _doubled_angle_error_deg(c, s, tc, ts) -> np.ndarray:
+    """|grasp angle of (c, s) - grasp angle of (tc, ts)| in degrees (0-90), from doubled-angle vectors."""
+    d = np.arctan2(s, c) - np.arctan2(ts, tc)
+    return np.degrees(np.abs((d + np.pi) % (2 * np.pi) - np.pi)) / 2
+
+
+def angle_diagnostics(maps: list[np.ndarray], targets: list[np.ndarray],
+                      slots: list[np.ndarray] | None = None) -> dict[str, Any]:
     """How much the angle heads say, over the pixels inside the target rectangles.
 
     ``maps`` are 2 x H x W predicted (cos 2 theta, sin 2 theta), ``targets`` 3 x H x W target
@@ -261,20 +280,30 @@ def angle_diagnostics(maps: list[np.ndarray], targets: list[np.ndarray]) -> dict
     vector (targets have length 1; near 0 means the heads predict no angle, and the post-processed
     angle is then set by the heads' biases: the same angle everywhere), and ``angle_error_deg``:
     the mean difference between the predicted and the target grasp angle (0-90 deg; 45 is chance).
+    With ``slots`` (4 K x H x W label slots per image, :func:`graspbench.grasp_maps.label_slots`)
+    also ``angle_error_nearest_deg``: the mean difference to the nearest of the labels covering
+    each pixel (the target's angle is only the last one drawn there; a network that picks another
+    label's grasp is right by this figure and wrong by the first).
     """
-    mags, errs = [], []
-    for m, y in zip(maps, targets):
+    mags, errs, near = [], [], []
+    for n, (m, y) in enumerate(zip(maps, targets)):
         inside = y[0] > 0
         if not inside.any():
             continue
         c, s = m[0][inside], m[1][inside]
         mags.append(np.hypot(c, s))
-        d = np.arctan2(s, c) - np.arctan2(y[2][inside], y[1][inside])  # doubled angles
-        errs.append(np.degrees(np.abs((d + np.pi) % (2 * np.pi) - np.pi)) / 2)
-    if not mags:
-        return {"angle_magnitude": None, "angle_error_deg": None}
-    return {"angle_magnitude": round(float(np.concatenate(mags).mean()), 4),
-            "angle_error_deg": round(float(np.concatenate(errs).mean()), 2)}
+        errs.append(_doubled_angle_error_deg(c, s, y[1][inside], y[2][inside]))
+        if slots is not None:
+            cs, ss, _, valid = np.split(slots[n], 4)
+            e = _doubled_angle_error_deg(c[None], s[None], cs[:, inside], ss[:, inside])
+            near.append(np.where(valid[:, inside] > 0, e, np.inf).min(axis=0))
+    out = {"angle_magnitude": None, "angle_error_deg": None}
+    if mags:
+        out = {"angle_magnitude": round(float(np.concatenate(mags).mean()), 4),
+               "angle_error_deg": round(float(np.concatenate(errs).mean()), 2)}
+    if slots is not None:
+        out["angle_error_nearest_deg"] = round(float(np.concatenate(near).mean()), 2) if near else None
+    return out
 
 
 def _metrics(preds, truths, angles: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -376,7 +405,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     "full" only). Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
     torch = _torch()
     from graspbench.nets import build_net, net_info
-    from graspbench.nets.base import MAP_LOSSES, GraspNet
+    from graspbench.nets.base import MAP_LOSSES, NEAREST_LOSSES, NEAREST_SLOTS, GraspNet
 
     if epochs < 1 or batch_size < 1:
         raise TrainingError(f"epochs and batch size must be >= 1 (got {epochs}, {batch_size})")
@@ -437,6 +466,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=getattr(net, "weight_decay", 0.0))
     patches = getattr(net, "family", "maps") == "patches"
     objects = bool(getattr(net, "object_targets", False))
+    slots = NEAREST_SLOTS if map_loss in NEAREST_LOSSES else 0
     history: list[dict[str, Any]] = []
     best: dict[str, Any] | None = None  # the epoch of highest validation accuracy and its weights
     start_epoch, step = 0, 0
@@ -495,7 +525,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
                                             np.random.default_rng([seed, epoch, int(j)]))
                     else:
                         x, y, _ = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size,
-                                              float(zooms[j]), int(rots[j]), objects=objects)
+                                              float(zooms[j]), int(rots[j]), objects=objects, slots=slots)
                         x, y = x[None], y[None]
                     xs.append(x)
                     ys.append(y)

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from graspbench.grasp_maps import (
-    WIDTH_SCALE_PX, decode_width, encode_width, fill_depth_holes, find_peaks, grasp_targets, maps_to_grasps,
-    network_input, normalise_depth, normalise_rgb, targets_to_grasps)
+    WIDTH_SCALE_PX, decode_width, encode_width, fill_depth_holes, find_peaks, grasp_targets, label_slots,
+    maps_to_grasps, network_input, normalise_depth, normalise_rgb, targets_to_grasps)
 from graspbench.policies.api import ImageGrasp
 from graspbench.rectangles import (
     GraspRectangle, accuracy, angle_difference, from_image_grasp, is_success, match, max_match, rectangle_iou, sweep)
@@ -555,6 +555,84 @@ def test_the_region_map_loss_fits_angle_and_width_on_the_grasp_region_only():
     assert none["cos"].item() == none["width"].item() == 0.0 and none["pos"].item() > 0
     with pytest.raises(ValueError, match="map_loss must be one of full, region"):
         grasp_loss(pred, target, map_loss="masked")
+
+
+def test_label_slots_keep_every_label_covering_a_pixel_in_order():
+    a = GraspRectangle(20, 20, 0.0, 30, 12)  # compact: 10 x 12 px around (20, 20)
+    b = GraspRectangle(20, 20, math.pi / 2, 30, 12)  # the same centre, turned 90 deg
+    c = GraspRectangle(60, 20, 0.3, 45, 12)  # elsewhere
+    shape = (40, 80)
+    slots = label_slots([a, b, c], shape, 2).reshape(4, 2, *shape)
+    cs, ss, ws, valid = slots
+    assert valid[:, 20, 20].tolist() == [1, 1]  # both labels at the shared centre, a first
+    assert cs[:, 20, 20] == pytest.approx([1.0, -1.0]) and ss[:, 20, 20] == pytest.approx([0.0, 0.0], abs=1e-6)
+    assert ws[:, 20, 20] == pytest.approx(encode_width([30, 30]))
+    assert valid[:, 20, 60].tolist() == [1, 0] and cs[0, 20, 60] == pytest.approx(math.cos(0.6))
+    assert ss[0, 20, 60] == pytest.approx(math.sin(0.6)) and ws[0, 20, 60] == pytest.approx(encode_width(45))
+    assert valid[:, 0, 0].tolist() == [0, 0] and not cs[:, 0, 0].any() and not ws[:, 0, 0].any()
+    drawn = grasp_targets([a, b, c], shape)
+    assert ((valid[0] > 0) == (drawn.pos > 0)).all()  # slot 0 covers exactly the drawn region
+    one = label_slots([a, b], shape, 1).reshape(4, 1, *shape)  # past the K-th label: not kept
+    assert one[0, 0, 20, 20] == pytest.approx(1.0) and one[3, 0].sum() == valid[0][:, :40].sum()
+    with pytest.raises(ValueError, match="slots must be >= 1"):
+        label_slots([a], shape, 0)
+
+
+@needs_torch
+def test_the_nearest_map_loss_fits_the_label_nearest_the_prediction():
+    from graspbench.nets import grasp_loss
+    from graspbench.nets.base import nearest_label_targets
+
+    # one pixel, two labels 90 deg apart (opposite doubled angles) of widths 0.2 and 0.6; the drawn
+    # target holds the second (drawn last)
+    target = torch.zeros(1, 4 + 4 * 2, 4, 4)
+    target[0, :4, 1, 1] = torch.tensor([1.0, -1.0, 0.0, 0.6])
+    target[0, 4:, 1, 1] = torch.tensor([1.0, -1.0, 0.0, 0.0, 0.2, 0.6, 1.0, 1.0])  # cos k, sin k, width k, valid k
+    pred = [torch.zeros(1, 1, 4, 4) for _ in range(4)]
+    pred[1][0, 0, 1, 1] = 0.9  # near the first label
+    pos, cos, sin, width = nearest_label_targets(pred, target)
+    assert cos[0, 0, 1, 1] == 1.0 and width[0, 0, 1, 1] == pytest.approx(0.2) and pos[0, 0, 1, 1] == 1.0
+    assert cos.abs().sum() == 1.0 and width.sum() == pytest.approx(0.2)  # 0 outside the grasp region
+    _, near = grasp_loss(pred, target, "mse", map_loss="nearest")
+    _, full = grasp_loss(pred, target[:, :4], "mse")
+    assert near["cos"].item() == pytest.approx(0.01 / 16) and full["cos"].item() == pytest.approx(1.9 ** 2 / 16)
+    _, region = grasp_loss(pred, target, "mse", map_loss="nearest-region")  # the one region pixel only
+    assert region["cos"].item() == pytest.approx(0.01) and region["width"].item() == pytest.approx(0.04)
+    assert region["pos"] == near["pos"]
+    pred[1][0, 0, 1, 1] = -0.9  # near the second: the drawn one
+    _, near = grasp_loss(pred, target, "mse", map_loss="nearest")
+    assert near["cos"].item() == pytest.approx(0.01 / 16) and near["width"].item() == pytest.approx(0.36 / 16)
+    target[0, 4 + 7, 1, 1] = 0.0  # the second slot empty: only the first label is there
+    assert nearest_label_targets(pred, target)[1][0, 0, 1, 1] == 1.0
+    with pytest.raises(ValueError, match="label slots"):
+        grasp_loss(pred, target[:, :4], map_loss="nearest")
+    with pytest.raises(ValueError, match="label slots"):
+        grasp_loss(pred, tuple(target.split(1, dim=1)), map_loss="nearest")
+
+
+@needs_torch
+def test_receptive_field_of_stacked_convolutions_by_hand():
+    from torch import nn
+
+    from graspbench.nets import GraspNet, InputSpec, build_net
+    from graspbench.nets.base import receptive_field_px
+
+    class Stack(GraspNet):
+        def __init__(self, *layers):
+            super().__init__(InputSpec("depth", 32, 1))
+            self.body = nn.Sequential(*layers)
+
+        def _forward(self, x):
+            y = self.body(x)
+            return y, y, y, y
+
+    assert receptive_field_px(Stack(nn.Conv2d(1, 1, 3, padding=1))) == 3
+    assert receptive_field_px(Stack(nn.Conv2d(1, 2, 3, padding=1), nn.Conv2d(2, 1, 5, padding=2))) == 7
+    # a 3 x 3 after a stride-2 3 x 3: 3 + 2 x 2 = 7 input pixels, and the upsampling back adds none here
+    down = Stack(nn.Conv2d(1, 2, 3, stride=2, padding=1), nn.Conv2d(2, 1, 3, padding=1), nn.Upsample(scale_factor=2))
+    assert receptive_field_px(down) == 7
+    net = build_net("ggcnn").train()
+    assert receptive_field_px(net) < receptive_field_px(build_net("ggcnn2")) and net.training  # mode restored
 
 
 def _synthetic_scene(size: int, rng: np.random.Generator, rgbd: bool = False):

@@ -171,6 +171,29 @@ def test_the_region_map_loss_trains_is_recorded_and_must_match_on_resume(tiny, t
         train("ggcnn", tiny, tmp_path / "g.pt", epochs=1, map_loss="masked", **kw)
 
 
+def test_the_nearest_map_loss_trains_on_label_slots_and_is_recorded(tiny, tmp_path):
+    from graspbench.nets.base import NEAREST_SLOTS
+
+    rgb, depth, grasps = _scene_arrays()
+    two = np.concatenate([grasps, grasps[:1]])
+    two[2, 2] += math.pi / 2  # a second positive at the first's centre, turned 90 deg
+    _, y, rects = make_sample(depth, rgb, two, "depth", SIZE, slots=NEAREST_SLOTS)
+    assert y.shape == (4 + 4 * NEAREST_SLOTS, SIZE, SIZE) and len(rects) == 2
+    valid = y[4 + 3 * NEAREST_SLOTS:]
+    assert valid[1].any() and not valid[2].any()  # two labels cover the shared centre, no third
+    _, y0, _ = make_sample(depth, rgb, two, "depth", SIZE)
+    assert np.array_equal(y[:4], y0)  # the drawn maps are those of every other loss
+    out, kw = tmp_path / "n.pt", dict(max_steps=1, progress=False, input_size=SIZE)
+    train("ggcnn", tiny, out, epochs=1, map_loss="nearest", **kw)
+    ck = load_checkpoint(out)
+    assert ck["config"]["map_loss"] == "nearest" and math.isfinite(ck["history"][0]["loss"])
+    assert 0 <= ck["history"][0]["val"]["angle_error_nearest_deg"] <= ck["history"][0]["val"]["angle_error_deg"]
+    with pytest.raises(GraspbenchError, match="map_loss 'nearest', not 'full': not resuming"):
+        train("ggcnn", tiny, out, epochs=2, resume=True, **kw)
+    with pytest.raises(GraspbenchError, match="fusion-004 has a loss of its own"):
+        train("fusion-004", tiny, tmp_path / "f.pt", epochs=1, map_loss="nearest", **kw)
+
+
 def test_evaluate_offline(tiny, tmp_path):
     out = tmp_path / "d.pt"
     train("ggcnn", tiny, out, epochs=1, max_steps=1, progress=False, input_size=SIZE)
@@ -216,6 +239,21 @@ def test_angle_diagnostics_tell_collapsed_heads_from_right_and_wrong_ones():
     outside[:, 2:5, 2:5] = right[:, 2:5, 2:5]
     assert angle_diagnostics([outside], [y])["angle_magnitude"] == pytest.approx(1.0)
     assert angle_diagnostics([right], [np.zeros_like(y)]) == {"angle_magnitude": None, "angle_error_deg": None}
+
+
+def test_the_nearest_label_angle_error_counts_any_label_at_a_pixel():
+    from graspbench.grasp_maps import label_slots
+
+    a, b = GraspRectangle(4, 4, 0.0, 9, 3), GraspRectangle(4, 4, math.pi / 2, 9, 3)  # one centre, 90 deg apart
+    y = grasp_targets([a, b], (8, 8)).stack()[:3]  # the drawn target: b's angle, drawn last
+    slots = label_slots([a, b], (8, 8), 2)
+    pred_a = np.stack([np.ones((8, 8)), np.zeros((8, 8))])  # a's grasp everywhere
+    d = angle_diagnostics([pred_a], [y], [slots])
+    inside_b_only = (y[0] > 0) & (slots[6] == 0)  # pixels of b's compact rectangle that a does not cover
+    share = inside_b_only.sum() / (y[0] > 0).sum()
+    assert d["angle_error_deg"] > 80 and d["angle_error_nearest_deg"] == pytest.approx(90 * share, abs=1e-3)
+    assert angle_diagnostics([-pred_a], [y], [slots])["angle_error_nearest_deg"] == pytest.approx(0.0, abs=1e-3)
+    assert "angle_error_nearest_deg" not in angle_diagnostics([pred_a], [y])
 
 
 def test_overfitting_one_image_predicts_its_label(tmp_path):

@@ -46,9 +46,41 @@ class InputSpec:
 
 
 LOSS_TERMS = ("pos", "cos", "sin", "width")
-#: Where the angle and width maps are fitted: "full", every pixel (the reference's GG-CNN and
-#: GR-ConvNet losses), or "region", only the pixels of the grasp region (target pos > 0).
-MAP_LOSSES = ("full", "region")
+#: How the angle and width maps are fitted: "full", every pixel against the drawn targets (the
+#: reference's GG-CNN and GR-ConvNet losses); "region", only the pixels of the grasp region
+#: (target pos > 0); "nearest", every pixel as "full", but inside the grasp region against the
+#: label nearest the prediction (:func:`nearest_label_targets`); "nearest-region", those targets
+#: on the grasp region only.
+MAP_LOSSES = ("full", "region", "nearest", "nearest-region")
+NEAREST_LOSSES = ("nearest", "nearest-region")  # the map losses whose targets carry label slots
+#: Label slots a "nearest" target carries per pixel (:func:`graspbench.grasp_maps.label_slots`).
+NEAREST_SLOTS = 8
+
+
+def nearest_label_targets(pred, target: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """(pos, cos, sin, width) targets where each grasp-region pixel takes the angle and width of
+    the label, among those covering it, whose (cos 2 theta, sin 2 theta) is nearest the predicted
+    one (squared distance; the first on a tie); outside the region 0, as the drawn targets.
+    ``target`` is B x (4 + 4 K) x H x W: the four drawn maps, then the K label slots of
+    :func:`graspbench.grasp_maps.label_slots`. The choice is not differentiated.
+
+    Why: where labels of several angles cover a pixel (a box held across either pair of faces,
+    90 deg apart: opposite (cos 2 theta, sin 2 theta)), the drawn targets keep whichever was
+    drawn last, and over many images least squares fits their mean, which is near 0: a network
+    whose angle heads say nothing. Fitting the nearest label fits one of the grasps there. (What
+    it does to the shipped networks' trials is measured in the README's gates section.)"""
+    if target.dim() != 4 or target.shape[1] < 8 or (target.shape[1] - 4) % 4:
+        raise ValueError(f"a nearest-label target holds label slots, B x (4 + 4 K) x H x W; got shape "
+                         f"{tuple(target.shape)}")
+    k = (target.shape[1] - 4) // 4
+    pos = target[:, :1]
+    cs, ss, ws, valid = target[:, 4:].split(k, dim=1)
+    with torch.no_grad():
+        d = (pred[1].detach() - cs) ** 2 + (pred[2].detach() - ss) ** 2
+        j = d.masked_fill(valid <= 0, float("inf")).argmin(dim=1, keepdim=True)
+    inside = pos > 0
+    zero = torch.zeros_like(pos)
+    return (pos, *(torch.where(inside, m.gather(1, j), zero) for m in (cs, ss, ws)))
 
 
 def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0),
@@ -58,14 +90,20 @@ def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0),
     the order (pos, cos, sin, width); ``weights`` one per term in that order. Each term is the
     mean over its map, but with ``map_loss="region"`` the cos, sin and width terms are the mean
     over the batch's grasp-region pixels only (0 for a batch without any): the background's
-    zeros no longer pull the angle and width maps towards 0. Returns (total, {name: unweighted
+    zeros no longer pull the angle and width maps towards 0; ``map_loss="nearest"`` and
+    ``"nearest-region"`` take a B x (4 + 4 K) x H x W target with label slots and are "full" and
+    "region" on the targets of :func:`nearest_label_targets`. Returns (total, {name: unweighted
     term})."""
     fn = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}[kind]
     if map_loss not in MAP_LOSSES:
         raise ValueError(f"map_loss must be one of {', '.join(MAP_LOSSES)}, got {map_loss!r}")
-    if isinstance(target, torch.Tensor):
+    if map_loss in NEAREST_LOSSES:
+        if not isinstance(target, torch.Tensor):
+            raise ValueError("the nearest map loss takes a target tensor with label slots")
+        target = nearest_label_targets(pred, target)
+    elif isinstance(target, torch.Tensor):
         target = target.split(1, dim=1)
-    if map_loss == "full":
+    if map_loss in ("full", "nearest"):
         terms = {name: fn(p, t) for name, p, t in zip(LOSS_TERMS, pred, target)}
     else:
         region = target[0] > 0
@@ -74,6 +112,25 @@ def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0),
         for name, p, t in zip(LOSS_TERMS[1:], pred[1:], target[1:]):
             terms[name] = (fn(p, t, reduction="none") * region).sum() / n
     return sum(w * t for w, t in zip(weights, terms.values())), terms
+
+
+def receptive_field_px(net: "GraspNet", size: int | None = None) -> int:
+    """Side in px of the input square that the centre output pixel of a grasp-map network's four
+    maps depends on: the extent of the nonzero gradient of their sum there with respect to two
+    random inputs of side ``size`` (default the design size), in eval mode (the network's mode
+    is restored). A property of the architecture (trained weights change it only where they
+    are exactly zero); an input side larger than the result shows it exactly."""
+    s = int(size or net.spec.size)
+    was_training = net.training
+    net.eval()
+    try:
+        x = torch.randn(2, net.spec.in_channels, s, s, generator=torch.Generator().manual_seed(0), requires_grad=True)
+        with torch.enable_grad():
+            sum(m[:, 0, s // 2, s // 2].sum() for m in net(x)).backward()
+    finally:
+        net.train(was_training)
+    rows, cols = torch.nonzero(x.grad.abs().sum(dim=(0, 1)), as_tuple=True)
+    return int(max(rows.max() - rows.min(), cols.max() - cols.min()) + 1)
 
 
 def vector_batch_norm(bn: nn.BatchNorm1d, h: torch.Tensor) -> torch.Tensor:

@@ -85,9 +85,13 @@ def build_net(name: str, **overrides) -> GraspNet:
     return net_info(name).build(**overrides)
 
 
-def nets_table() -> list[dict[str, Any]]:
+def nets_table(receptive_field: bool = False) -> list[dict[str, Any]]:
     """One row per network: name, parameters (counted on a built network), paper_parameters (the
-    stated count or None), channels, in_channels, input_size, description."""
+    stated count or None), channels, in_channels, input_size, description; with
+    ``receptive_field`` also receptive_field_px (:func:`graspbench.nets.base.receptive_field_px`
+    at the design size; None for a network that predicts no grasp maps)."""
+    from graspbench.nets.base import receptive_field_px
+
     rows = []
     for info in _NETS.values():
         net = info.build()
@@ -95,4 +99,7 @@ def nets_table() -> list[dict[str, Any]]:
                      "paper_parameters": info.paper_parameters, "channels": info.channels,
                      "in_channels": net.spec.in_channels, "input_size": info.input_size,
                      "description": info.description})
+        if receptive_field:
+            maps = getattr(net, "family", "maps") == "maps"
+            rows[-1]["receptive_field_px"] = receptive_field_px(net) if maps else None
     return rows
