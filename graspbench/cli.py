@@ -116,7 +116,10 @@ def _cmd_nets(args) -> int:
     for r in rows:
         size = f"{r['input_size']}x{r['input_size']}"
         paper = f"{r['paper_parameters']:,}" if r["paper_parameters"] else "-"
-        field = (f"{r['receptive_field_px']} px" if r["receptive_field_px"] else "-") if rf else ""
+        field = "-"
+        if rf and r["receptive_field_px"]:  # as large as the input: at least that
+            at_least = ">= " if r["receptive_field_px"] >= r["input_size"] else ""
+            field = f"{at_least}{r['receptive_field_px']} px"
         print(f"{r['name']:<16} {r['parameters']:>10,} {r['channels']:<9} {size:<9} {paper:>10}  "
               + (f"{field:<15}  " if rf else "") + r["description"])
     return 0
@@ -399,10 +402,12 @@ def _cmd_dataset(args) -> int:
             return 0
         print(f"labels within {res['radius_px']:g} px of a positive label's centre, by angle difference "
               f"({res['scenes']} scenes, {res['pairs']} pairs{', split ' + args.split if args.split else ''})")
-        print(f"{'angle (deg)':<12} {'positive':>9} {'negative':>9} {'positive fraction':>18}")
         e = res["bin_edges_deg"]
-        for i, (a, b, f) in enumerate(zip(res["positive"], res["negative"], res["positive_fraction"])):
-            print(f"{f'{e[i]:g}-{e[i + 1]:g}':<12} {a:>9} {b:>9} {'-' if f is None else f'{f:.3f}':>18}")
+        names = [f"{lo:.4g}-{hi:.4g}" for lo, hi in zip(e, e[1:])]
+        w = max(12, max(len(n) for n in names) + 1)
+        print(f"{'angle (deg)':<{w}} {'positive':>9} {'negative':>9} {'positive fraction':>18}")
+        for n, a, b, f in zip(names, res["positive"], res["negative"], res["positive_fraction"]):
+            print(f"{n:<{w}} {a:>9} {b:>9} {'-' if f is None else f'{f:.3f}':>18}")
         return 0
     if args.dataset_command == "replay":
         from graspbench.dataset_generate import replay_labels

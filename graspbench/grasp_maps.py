@@ -18,9 +18,11 @@ width 0. The network targets are (pos, cos 2 theta, sin 2 theta, encode_width(wi
 
 Label slots (:func:`label_slots`, for the "nearest" map loss of
 :func:`graspbench.nets.base.grasp_loss`): where several positive rectangles cover a pixel, the
-targets above keep the last one drawn; the slots keep the first ``K`` of them (in order), each
-as (cos 2 theta, sin 2 theta, encoded width, 1), so that a loss can fit the angle of whichever
-label is nearest the prediction instead of one picked by drawing order.
+targets above keep the last one drawn; the slots keep the first ``K`` of them (in order): K maps
+of cos 2 theta, then K of sin 2 theta, K of the encoded width and K of validity (1 where the
+slot holds a label), so that a loss can fit the angle of whichever label is nearest the
+prediction instead of one picked by drawing order. A pixel under more than K labels keeps the
+first K only, which need not include the one drawn last.
 
 Inputs (:func:`network_input`), channels first, float32:
   depth: holes (0, NaN, inf) are filled by OpenCV's Navier-Stokes inpainting (radius 1 px, on a

@@ -33,7 +33,8 @@ def angle_agreement(data_dir: str | os.PathLike, radius_px: float = 8.0, bins: i
     """Labels near each positive label, by angle difference (module docstring). ``radius_px``
     (> 0) the centre distance in image pixels; ``bins`` (>= 1) equal bins over 0-90 deg;
     ``split`` one split's scenes only (None: all). Returns ``scenes`` (those with a positive),
-    ``pairs``, ``bin_edges_deg``, ``positive`` and ``negative`` (neighbour counts per bin) and
+    ``pairs`` (positive-neighbour pairs; two positives near each other count twice, once from
+    each), ``bin_edges_deg``, ``positive`` and ``negative`` (neighbour counts per bin) and
     ``positive_fraction`` (None for an empty bin)."""
     if not radius_px > 0:
         raise GraspbenchError(f"radius must be > 0 px, got {radius_px}")
@@ -52,7 +53,7 @@ def angle_agreement(data_dir: str | os.PathLike, radius_px: float = 8.0, bins: i
         near = dist <= radius_px
         near[np.arange(len(p)), p] = False  # a label is not its own neighbour
         rows, cols = np.nonzero(near)
-        d = angle_differences_deg(g[p[rows], 2], g[cols, 2])
+        d = np.round(angle_differences_deg(g[p[rows], 2], g[cols, 2]), 9)  # a bin edge stays an edge
         k = np.clip(np.searchsorted(edges, d, side="right") - 1, 0, bins - 1)
         good = g[cols, 5] == 1
         pos_counts += np.bincount(k[good], minlength=bins)

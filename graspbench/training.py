@@ -113,8 +113,8 @@ def make_sample(depth: np.ndarray, rgb: np.ndarray | None, grasps: np.ndarray, c
     (a net whose ``object_targets`` is true: seed 004's) appends the three object-box target maps
     (:func:`graspbench.object_boxes.box_targets`) of the regions standing on the image's support
     plane (:func:`graspbench.support_plane.object_mask`), through the same crop, zoom and turns;
-    ``slots`` > 0 appends that many label slots (:func:`graspbench.grasp_maps.label_slots`, 4 maps
-    each) after them."""
+    ``slots`` > 0 appends the 4 x ``slots`` maps of :func:`graspbench.grasp_maps.label_slots`
+    after them."""
     x = image_to_net(depth, rgb, channels, size, zoom, rot)
     pos = grasps[grasps[:, 5] == 1] if len(grasps) else grasps
     rects = rects_to_net(scene_rectangles(pos), depth.shape, size, zoom, rot)
@@ -401,8 +401,8 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     unaugmented samples (zoom 1, no rotation); ``init`` starts from the weights of a weights file
     or checkpoint of the same network and input size (fine-tuning; the optimiser starts afresh; its
     file name, sha256, epoch and datasets are recorded, and a resumed run must name the same
-    file). ``map_loss``: "full" or "region" (module docstring; a net with a loss of its own takes
-    "full" only). Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
+    file). ``map_loss``: one of :data:`~graspbench.nets.base.MAP_LOSSES` (module docstring; a
+    net with a loss of its own takes "full" only). Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
     torch = _torch()
     from graspbench.nets import build_net, net_info
     from graspbench.nets.base import MAP_LOSSES, NEAREST_LOSSES, NEAREST_SLOTS, GraspNet

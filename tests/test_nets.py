@@ -632,7 +632,30 @@ def test_receptive_field_of_stacked_convolutions_by_hand():
     down = Stack(nn.Conv2d(1, 2, 3, stride=2, padding=1), nn.Conv2d(2, 1, 3, padding=1), nn.Upsample(scale_factor=2))
     assert receptive_field_px(down) == 7
     net = build_net("ggcnn").train()
-    assert receptive_field_px(net) < receptive_field_px(build_net("ggcnn2")) and net.training  # mode restored
+    # GG-CNN by hand: 9 x 9 / 3, 5 x 5 / 2, 3 x 3 / 2 down, the transposed ones back up: 45 px at the centre
+    assert receptive_field_px(net) == 45 and net.training  # the mode is restored
+    assert receptive_field_px(build_net("ggcnn2")) > 45
+
+
+@needs_torch
+def test_nets_cli_prints_the_receptive_field_and_marks_one_as_large_as_the_input(monkeypatch, capsys):
+    import graspbench.nets as nets
+    from graspbench.cli import main
+
+    def table(receptive_field=False):
+        row = {"parameters": 10, "paper_parameters": None, "channels": "depth", "in_channels": 1,
+               "input_size": 300, "description": "d"}
+        rows = [dict(row, name="small", receptive_field_px=45), dict(row, name="global", receptive_field_px=300),
+                dict(row, name="patches", receptive_field_px=None)]
+        return rows if receptive_field else [{k: v for k, v in r.items() if k != "receptive_field_px"} for r in rows]
+
+    monkeypatch.setattr(nets, "nets_table", table)
+    assert main(["nets", "--receptive-field"]) == 0
+    lines = {ln.split()[0]: ln for ln in capsys.readouterr().out.splitlines()}
+    assert "receptive field" in lines["name"] and " 45 px " in lines["small"] and ">= 300 px" in lines["global"]
+    assert lines["patches"].split()[5] == "-"
+    assert main(["nets"]) == 0
+    assert "receptive" not in capsys.readouterr().out
 
 
 def _synthetic_scene(size: int, rng: np.random.Generator, rgbd: bool = False):

@@ -244,15 +244,22 @@ def test_angle_diagnostics_tell_collapsed_heads_from_right_and_wrong_ones():
 def test_the_nearest_label_angle_error_counts_any_label_at_a_pixel():
     from graspbench.grasp_maps import label_slots
 
-    a, b = GraspRectangle(4, 4, 0.0, 9, 3), GraspRectangle(4, 4, math.pi / 2, 9, 3)  # one centre, 90 deg apart
-    y = grasp_targets([a, b], (8, 8)).stack()[:3]  # the drawn target: b's angle, drawn last
-    slots = label_slots([a, b], (8, 8), 2)
-    pred_a = np.stack([np.ones((8, 8)), np.zeros((8, 8))])  # a's grasp everywhere
+    # one centre, 90 deg apart, compact 5 x 3 px crosses: each covers pixels the other does not
+    a, b = GraspRectangle(6, 6, 0.0, 15, 3), GraspRectangle(6, 6, math.pi / 2, 15, 3)
+    y = grasp_targets([a, b], (12, 12)).stack()[:3]  # the drawn target: b's angle, drawn last
+    slots = label_slots([a, b], (12, 12), 3)  # valid maps: slots[9:12]; slot 2 never used
+    pred_a = np.stack([np.ones((12, 12)), np.zeros((12, 12))])  # a's grasp everywhere
     d = angle_diagnostics([pred_a], [y], [slots])
-    inside_b_only = (y[0] > 0) & (slots[6] == 0)  # pixels of b's compact rectangle that a does not cover
-    share = inside_b_only.sum() / (y[0] > 0).sum()
-    assert d["angle_error_deg"] > 80 and d["angle_error_nearest_deg"] == pytest.approx(90 * share, abs=1e-3)
-    assert angle_diagnostics([-pred_a], [y], [slots])["angle_error_nearest_deg"] == pytest.approx(0.0, abs=1e-3)
+    inside = y[0] > 0
+    b_only = inside & (slots[10] == 0) & (a.scaled(1 / 3).mask((12, 12)) == 0)  # b's pixels that a does not cover
+    share = b_only.sum() / inside.sum()
+    assert 0 < share < 1 and not slots[11].any()
+    assert d["angle_error_deg"] > 45 and d["angle_error_nearest_deg"] == pytest.approx(90 * share, abs=0.01)
+    pred_b = -pred_a  # b's grasp: right where b is, 90 deg off on a's own pixels; empty slots never count
+    a_only = inside & (b.scaled(1 / 3).mask((12, 12)) == 0)
+    assert a_only.any()
+    near_b = angle_diagnostics([pred_b], [y], [slots])["angle_error_nearest_deg"]
+    assert near_b == pytest.approx(90 * a_only.sum() / inside.sum(), abs=0.01)  # rounded to 0.01 deg
     assert "angle_error_nearest_deg" not in angle_diagnostics([pred_a], [y])
 
 

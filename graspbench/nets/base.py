@@ -53,13 +53,14 @@ LOSS_TERMS = ("pos", "cos", "sin", "width")
 #: on the grasp region only.
 MAP_LOSSES = ("full", "region", "nearest", "nearest-region")
 NEAREST_LOSSES = ("nearest", "nearest-region")  # the map losses whose targets carry label slots
-#: Label slots a "nearest" target carries per pixel (:func:`graspbench.grasp_maps.label_slots`).
+#: Label slots a "nearest" target carries per pixel (:func:`graspbench.grasp_maps.label_slots`):
+#: the first 8 labels covering it (on the seed000-single scenes about 5% of label pixels have more).
 NEAREST_SLOTS = 8
 
 
 def nearest_label_targets(pred, target: torch.Tensor) -> tuple[torch.Tensor, ...]:
     """(pos, cos, sin, width) targets where each grasp-region pixel takes the angle and width of
-    the label, among those covering it, whose (cos 2 theta, sin 2 theta) is nearest the predicted
+    the label, among those in its slots, whose (cos 2 theta, sin 2 theta) is nearest the predicted
     one (squared distance; the first on a tie); outside the region 0, as the drawn targets.
     ``target`` is B x (4 + 4 K) x H x W: the four drawn maps, then the K label slots of
     :func:`graspbench.grasp_maps.label_slots`. The choice is not differentiated.
