@@ -1,8 +1,8 @@
 """How much a dataset's labels say about the grasp angle (no torch).
 
 A grasp-map network learns the angle at a pixel from the positive labels there. Where positives at
-nearly every angle share a centre, the labels say little about which angle to take, and a loss
-fitted to them learns little (see :func:`graspbench.nets.base.nearest_label_targets`).
+many angles share a centre, the labels do not say which one to take (the drawn targets keep the
+last; :func:`graspbench.nets.base.nearest_label_targets` fits the nearest).
 :func:`angle_agreement` measures it: for every positive label, every other label of its scene whose
 centre lies within ``radius_px`` of it, binned by the difference of their grasp angles (0-90 deg,
 angles modulo 180), counted as positive or negative. ``positive_fraction`` per bin is the fraction
