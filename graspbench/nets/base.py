@@ -54,7 +54,8 @@ LOSS_TERMS = ("pos", "cos", "sin", "width")
 MAP_LOSSES = ("full", "region", "nearest", "nearest-region")
 NEAREST_LOSSES = ("nearest", "nearest-region")  # the map losses whose targets carry label slots
 #: Label slots a "nearest" target carries per pixel (:func:`graspbench.grasp_maps.label_slots`):
-#: the first 8 labels covering it (on the seed000-single scenes about 5% of label pixels have more).
+#: the first 8 labels covering it (in 39 training images of the shipped datasets, 4.8% of the label
+#: pixels had more).
 NEAREST_SLOTS = 8
 
 
