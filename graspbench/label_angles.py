@@ -12,7 +12,6 @@ falling with the difference means it does.
 
 from __future__ import annotations
 
-import math
 import os
 from typing import Any
 
@@ -20,12 +19,7 @@ import numpy as np
 
 from graspbench.dataset import Dataset
 from graspbench.errors import GraspbenchError
-
-
-def angle_differences_deg(a, b) -> np.ndarray:
-    """|a - b| of grasp angles (radians, modulo pi), in degrees, in [0, 90]."""
-    d = (np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64) + math.pi / 2) % math.pi - math.pi / 2
-    return np.degrees(np.abs(d))
+from graspbench.rectangles import angle_difference
 
 
 def angle_agreement(data_dir: str | os.PathLike, radius_px: float = 8.0, bins: int = 9,
@@ -53,7 +47,7 @@ def angle_agreement(data_dir: str | os.PathLike, radius_px: float = 8.0, bins: i
         near = dist <= radius_px
         near[np.arange(len(p)), p] = False  # a label is not its own neighbour
         rows, cols = np.nonzero(near)
-        d = np.round(angle_differences_deg(g[p[rows], 2], g[cols, 2]), 9)  # a bin edge stays an edge
+        d = np.round(np.degrees(angle_difference(g[p[rows], 2], g[cols, 2])), 9)  # a bin edge stays an edge
         k = np.clip(np.searchsorted(edges, d, side="right") - 1, 0, bins - 1)
         good = g[cols, 5] == 1
         pos_counts += np.bincount(k[good], minlength=bins)

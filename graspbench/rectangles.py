@@ -95,8 +95,9 @@ def _as_rect(r: GraspRectangle | ImageGrasp) -> GraspRectangle:
     return from_image_grasp(r) if isinstance(r, ImageGrasp) else r
 
 
-def angle_difference(t1: float, t2: float) -> float:
-    """|((t1 - t2 + pi/2) mod pi) - pi/2|: the angle between two closing axes, in [0, pi/2]."""
+def angle_difference(t1, t2):
+    """|((t1 - t2 + pi/2) mod pi) - pi/2|: the angle between two closing axes, in [0, pi/2]
+    (radians; floats, or numpy arrays element-wise)."""
     return abs(((t1 - t2 + math.pi / 2) % math.pi) - math.pi / 2)
 
 

@@ -11,7 +11,7 @@ import pytest
 from graspbench.cli import main
 from graspbench.dataset import DatasetMeta, DatasetWriter
 from graspbench.errors import GraspbenchError
-from graspbench.label_angles import angle_agreement, angle_differences_deg
+from graspbench.label_angles import angle_agreement
 
 D = math.radians
 
@@ -34,12 +34,6 @@ def labelled(tmp_path_factory):
         for seed, (obj, split, grasps) in enumerate(scenes):
             w.add_scene(rgb, depth, k, None, np.array(grasps), [obj], seed=seed, split=split)
     return root
-
-
-def test_angle_differences_are_modulo_180_in_0_to_90():
-    assert angle_differences_deg(D(10), D(170)) == pytest.approx(20.0)
-    assert angle_differences_deg(D(-80), D(80)) == pytest.approx(20.0)
-    assert angle_differences_deg([0.0, D(90)], [D(90), D(-90)]) == pytest.approx([90.0, 0.0])
 
 
 def test_neighbours_of_each_positive_are_binned_by_angle_difference(labelled):

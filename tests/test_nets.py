@@ -71,6 +71,10 @@ def test_angle_difference_is_modulo_pi():
     assert angle_difference(d(89), d(-89)) == pytest.approx(d(2))
     assert angle_difference(d(0), d(90)) == pytest.approx(d(90))
     assert angle_difference(d(30), d(30) + math.pi) == pytest.approx(0.0, abs=1e-12)
+    # element-wise on arrays (graspbench.label_angles bins label pairs with it), in degrees here
+    assert np.degrees(angle_difference(d(10), d(170))) == pytest.approx(20.0)
+    assert np.degrees(angle_difference(d(-80), d(80))) == pytest.approx(20.0)
+    assert np.degrees(angle_difference(np.array([0.0, d(90)]), np.array([d(90), d(-90)]))) == pytest.approx([90.0, 0.0])
 
 
 def test_rectangle_pixels_and_corners():

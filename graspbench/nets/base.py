@@ -78,7 +78,7 @@ def nearest_label_targets(pred, target: torch.Tensor) -> tuple[torch.Tensor, ...
     pos = target[:, :1]
     cs, ss, ws, valid = target[:, 4:].split(k, dim=1)
     with torch.no_grad():
-        d = (pred[1].detach() - cs) ** 2 + (pred[2].detach() - ss) ** 2
+        d = (pred[1] - cs) ** 2 + (pred[2] - ss) ** 2
         j = d.masked_fill(valid <= 0, float("inf")).argmin(dim=1, keepdim=True)
     inside = pos > 0
     zero = torch.zeros_like(pos)

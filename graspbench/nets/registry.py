@@ -7,7 +7,7 @@ from typing import Any
 
 from graspbench.errors import GraspbenchError
 from graspbench.nets.angle_net import AngleNet
-from graspbench.nets.base import GraspNet
+from graspbench.nets.base import GraspNet, receptive_field_px
 from graspbench.nets.cascade_detector import CascadeDetector
 from graspbench.nets.dcsfc import DCSFCGrasp
 from graspbench.nets.fusion_grasp import FusionGrasp
@@ -90,8 +90,6 @@ def nets_table(receptive_field: bool = False) -> list[dict[str, Any]]:
     stated count or None), channels, in_channels, input_size, description; with
     ``receptive_field`` also receptive_field_px (:func:`graspbench.nets.base.receptive_field_px`
     at the design size; None for a network that predicts no grasp maps)."""
-    from graspbench.nets.base import receptive_field_px
-
     rows = []
     for info in _NETS.values():
         net = info.build()
