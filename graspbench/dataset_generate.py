@@ -269,6 +269,7 @@ def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigne
     """Build, render, sample and label one scene (the module docstring's steps 1-4)."""
     import mujoco
 
+    from graspbench.executor import Executor
     from graspbench.grasp import execute_grasp, plan_grasp
     from graspbench.grasp_frame import InvalidPrediction, to_world
     from graspbench.scene import SceneError, build_world, ik_solver
@@ -323,7 +324,8 @@ def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigne
         if plan is None:
             ok, why = False, "unreachable"
         else:
-            out = execute_grasp(world, target, params, plan=plan, stop_after="hold")
+            out = execute_grasp(world, target, params, plan=plan, stop_after="hold",
+                                executor=Executor(world, params, ik=ik))
             ok, why = bool(out.success), ("success" if out.success else out.failure.value)
             t["execute_s"] += time.perf_counter() - t1
         failures[why] += 1

@@ -16,10 +16,10 @@ import mujoco
 import numpy as np
 
 from graspbench.gripper import closed_target, finger_target_for_width
-from graspbench.motion import joint_move_duration, sample_path
+from graspbench.motion import IKSolver, joint_move_duration, sample_path
 from graspbench.params import PAD_CONTACT_MIN_FORCE_N, TrialParams
 from graspbench.record import Failure
-from graspbench.scene import World, diverged, ik_solver
+from graspbench.scene import DIVERGENCE_WARNINGS, World, ik_solver
 
 __all__ = ["PAD_CONTACT_MIN_FORCE_N", "STAGES", "Executor", "StepCallback", "TrialAbort"]
 
@@ -47,23 +47,25 @@ class Executor:
     part-way through a motion keeps both the simulated time spent and where the arm was sent.
 
     ``on_step(world)``, when given, is called after every physics step (e.g. to take video
-    frames at a fixed simulated rate); it must only read the state, never change it.
+    frames at a fixed simulated rate); it must only read the state, never change it. ``ik``: an
+    IK solver on the world's arm to reuse (``scene.ik_solver(world.spec)``; a fresh one when
+    None); its solutions do not depend on what it solved before.
     """
 
-    def __init__(self, world: World, params: TrialParams, on_step: StepCallback | None = None):
+    def __init__(self, world: World, params: TrialParams, on_step: StepCallback | None = None,
+                 ik: IKSolver | None = None):
         self.world, self.params = world, params
         self.on_step = on_step
         self.m, self.d = world.model, world.data
         self.dt = self.m.opt.timestep
-        self.ik = ik_solver(world.spec)
+        self.ik = ik or ik_solver(world.spec)
         self.arm = world.spec.arm_spec()
         self.gripper = world.spec.gripper
         self.pad_geoms = (self.m.geom("pad_left").id, self.m.geom("pad_right").id)
         self.table_geom = self.m.geom("table").id
-        object_bodies = {ob.body_id for ob in world.objects}
-        robot = [g for g in range(self.m.ngeom)
-                 if self.m.geom_bodyid[g] != 0 and self.m.geom_bodyid[g] not in object_bodies]
-        # per geom: 1 the table, 2 the robot, 0 the rest; a contact's codes sum to 3 only for table + robot
+        body = self.m.geom_bodyid
+        robot = (body != 0) & ~np.isin(body, [ob.body_id for ob in world.objects])
+        # per geom: 1 the table, 2 the robot, 0 the rest; a contact's two codes xor to 3 only for table + robot
         self._table_code = np.zeros(self.m.ngeom, dtype=np.int64)
         self._table_code[robot] = 2
         self._table_code[self.table_geom] = 1
@@ -76,6 +78,10 @@ class Executor:
         self.stage = "approach"
         self.stage_s = dict.fromkeys(STAGES, 0.0)
         self._f6 = np.zeros(6)
+        # live views of the state the per-step checks read (MjData's arrays, current after each step)
+        self._qpos, self._qvel = self.d.qpos, self.d.qvel
+        self._warnings = self.d.warning.number
+        self._divergence = [int(w) for w in DIVERGENCE_WARNINGS]
 
     @property
     def clock(self) -> float:
@@ -138,18 +144,6 @@ class Executor:
         self._check_stable()
         return n * self.dt
 
-    def _step_fingers(self, fingers: np.ndarray) -> None:
-        """``run`` of one row: one physics step, the arm held at ``q_now``, the fingers sent to
-        ``fingers``, the state's stability checked after it."""
-        self._ctrl[self._arm_ctrl] = self.q_now
-        self._ctrl[self._finger_ctrl] = fingers
-        self.finger_now = np.array(fingers, dtype=float)
-        mujoco.mj_step(self.m, self.d)
-        self.stage_s[self.stage] += self.dt
-        if self.on_step is not None:
-            self.on_step(self.world)
-        self._check_stable()
-
     def wait(self, seconds: float, fingers: np.ndarray | None = None) -> float:
         steps = max(1, int(round(seconds / self.dt)))
         q = np.repeat(self.q_now[None], steps, axis=0)
@@ -158,20 +152,32 @@ class Executor:
 
     def _check_stable(self) -> None:
         """Abort as ``sim_unstable`` on divergence (MuJoCo resets a diverged state silently and
-        counts a warning; a reset must never pass as an ordinary miss)."""
-        d = self.d
-        if diverged(d):
-            raise TrialAbort(Failure.SIM_UNSTABLE, "the simulation diverged (MuJoCo warning: bad qacc/qpos/qvel)")
+        counts a warning; a reset must never pass as an ordinary miss), a non-finite position or
+        a speed over 200 (rad/s or m/s) on any degree of freedom.
+
+        Runs after every step of the gripper's close, so it is kept cheap: the warning counters
+        are read through a live view, and the squared norms decide when they are small (|v| <=
+        200 for every v when sum(v^2) <= 200^2; a NaN fails that test), the exact test otherwise."""
+        w = self._warnings
+        for i in self._divergence:
+            if w[i]:
+                raise TrialAbort(Failure.SIM_UNSTABLE, "the simulation diverged (MuJoCo warning: bad qacc/qpos/qvel)")
+        qpos, qvel = self._qpos, self._qvel
+        if math.isfinite(qpos @ qpos) and qvel @ qvel <= 40000.0:
+            return
         # a NaN or an infinity makes the largest magnitude NaN or infinite: non-finite, not <= 200
-        if not (math.isfinite(np.abs(d.qpos).max()) and np.abs(d.qvel).max() <= 200):
+        if not (math.isfinite(np.abs(qpos).max()) and np.abs(qvel).max() <= 200):
             raise TrialAbort(Failure.SIM_UNSTABLE, "state diverged")
 
     def _check_table_collision(self) -> None:
         d = self.d
         if d.ncon == 0:
             return
-        hits = np.flatnonzero(self._table_code[d.contact.geom[: d.ncon]].sum(axis=1) == 3)  # table + robot
-        for i in hits:
+        codes = self._table_code.take(d.contact.geom[: d.ncon])  # (ncon, 2): each contact's two geoms
+        pair = codes[:, 0] ^ codes[:, 1]  # 3 only for the table (1) against the robot (2)
+        if pair.max() < 3:
+            return
+        for i in np.flatnonzero(pair == 3):
             mujoco.mj_contactForce(self.m, d, int(i), self._f6)
             if abs(self._f6[0]) > self.params.collision_force_n:
                 self._check_stable()  # a reset diverged state can throw the arm into the table
@@ -223,8 +229,12 @@ class Executor:
         return self.run(sample_path(np.array(qs), T, self.dt), watch_table=watch_table)
 
     def close_gripper(self) -> float:
-        """Ramp both finger targets past "closed" at the closing speed until the fingers stall."""
-        g, w, d = self.gripper, self.world, self.d
+        """Ramp both finger targets past "closed" at the closing speed until the fingers stall.
+
+        One physics step at a time, the arm held at ``q_now``, the state's stability checked
+        after every step (the stall test reads the finger speeds, which a reset diverged state
+        would zero)."""
+        g, w, m, d = self.gripper, self.world, self.m, self.d
         start = self.finger_now.copy()
         goal = closed_target(g)
         per_finger_speed = g.closing_speed_m_s / 2
@@ -232,19 +242,30 @@ class Executor:
         # the target after step i: start + speed * (i + 1) * dt, capped at the goal (m)
         ramp = np.minimum(start + (per_finger_speed * np.arange(1, steps_max + 1) * self.dt)[:, None], goal)
         at_goal = np.all(ramp >= goal, axis=1)
-        dofs, qpos, qvel = self._finger_dof, d.qpos, d.qvel  # views of the state, current after each step
-        still_steps = int(0.05 / self.dt)
+        (dof_l, dof_r), (adr_l, adr_r) = (int(i) for i in self._finger_dof), (int(i) for i in w.finger_qpos_adr)
+        qpos, qvel = self._qpos, self._qvel  # views of the state, current after each step
+        ctrl, arm, fingers, q_arm = self._ctrl, self._arm_ctrl, self._finger_ctrl, self.q_now
+        on_step, dt, step, stage = self.on_step, self.dt, mujoco.mj_step, self.stage
+        still_steps = int(0.05 / dt)
         t0 = self.clock
         still = 0
         for i in range(steps_max):
             target = ramp[i]
-            self._step_fingers(target)
+            ctrl[arm] = q_arm
+            ctrl[fingers] = target
+            self.finger_now = target  # a row of ramp, never written
+            step(m, d)
+            self.stage_s[stage] += dt
+            if on_step is not None:
+                on_step(w)
+            self._check_stable()
+            stopped = abs(qvel[dof_l]) < 0.002 and abs(qvel[dof_r]) < 0.002
             if at_goal[i]:
-                still = still + 1 if (np.abs(qvel[dofs]) < 0.002).all() else 0
+                still = still + 1 if stopped else 0
                 if still > still_steps:
                     break
-            elif i * self.dt > 0.1:
-                if (target - qpos[w.finger_qpos_adr] > 0.004).all() and (np.abs(qvel[dofs]) < 0.002).all():
+            elif i * dt > 0.1:
+                if target[0] - qpos[adr_l] > 0.004 and target[1] - qpos[adr_r] > 0.004 and stopped:
                     # both fingers stalled on an object: let the squeeze build up, then stop ramping
                     self.wait(0.15, fingers=np.full(2, goal))
                     break

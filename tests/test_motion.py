@@ -90,3 +90,19 @@ def test_ik_solver_takes_a_model_and_an_arm():
     assert np.linalg.norm(p - T[:3, 3]) < 1e-4
     with pytest.raises(ValueError, match="arm's joints only"):
         IKSolver(single_box_world().model, arm)
+
+
+def test_a_reused_solver_answers_as_a_fresh_one():
+    """Executors and the dataset labeller share one solver: its answers must not depend on what
+    it solved before."""
+    spec = SceneSpec()
+    home = home_configuration(spec)
+    lo, hi = spec.workspace_bounds()
+    targets = [([lo[0] + 0.05, lo[1] + 0.05, 0.05], 0.3), ([hi[0] - 0.05, hi[1] - 0.05, 0.10], 2.0)]
+    used = ik_solver(spec)
+    for pos, yaw in targets + targets[::-1]:
+        used.solve(pos, top_down_rotation(yaw), home, max_iters=300)
+    for pos, yaw in targets:
+        a = used.solve(pos, top_down_rotation(yaw), home, max_iters=300)
+        b = ik_solver(spec).solve(pos, top_down_rotation(yaw), home, max_iters=300)
+        assert a is not None and np.array_equal(a, b)

@@ -179,6 +179,27 @@ def test_divergence_is_sim_unstable_not_a_miss():
     assert info.value.failure == "sim_unstable"
 
 
+@pytest.mark.parametrize("qvel,aborts", [((150.0, 150.0), False), ((-200.0,), False), ((200.5,), True),
+                                         ((-201.0, 0.0), True), ((float("nan"),), True)])
+def test_stability_check_bounds_every_speed(qvel, aborts):
+    """Speeds up to 200 pass however many there are; one beyond it, or a NaN, aborts."""
+    from graspbench.executor import Executor, TrialAbort
+
+    world = single_box_world()
+    ex = Executor(world, TrialParams())
+    world.data.qvel[: len(qvel)] = qvel
+    if aborts:
+        with pytest.raises(TrialAbort) as info:
+            ex._check_stable()
+        assert info.value.failure == "sim_unstable"
+    else:
+        ex._check_stable()
+    world.data.qvel[:] = 0
+    world.data.qpos[0] = float("inf")
+    with pytest.raises(TrialAbort):
+        ex._check_stable()
+
+
 def test_motion_time_counts_every_simulated_step_even_on_abort():
     world = single_box_world()
     lo, _ = world.spec.workspace_bounds()
