@@ -48,6 +48,7 @@ WEIGHTS_DATA := --data runs/data/single-s1000 --data runs/data/procedural-s2000
 EPOCHS_ggcnn ?= 16
 EPOCHS_ggcnn2 ?= 10
 EPOCHS_ggcnn2_ft ?= 8
+EPOCHS_ggcnn2_packed ?= 6
 EPOCHS_grconvnet16 ?= 10
 EPOCHS_grasp_dsc ?= 5
 EPOCHS_grasp_dsc_ft ?= 3
@@ -72,7 +73,13 @@ weights: setup
 		--out runs/data/procedural-clutter-s3000 --resume
 	$(GB) train --net ggcnn2 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --init runs/train/ggcnn2-single.pt \
 		--out runs/train/ggcnn2-ft.ckpt --epochs $(EPOCHS_ggcnn2_ft) --resume
-	$(GB) export-weights --ckpt runs/train/ggcnn2-ft.ckpt --out graspbench/trained/ggcnn2.pt --pick last
+	$(GB) export-weights --ckpt runs/train/ggcnn2-ft.ckpt --out runs/train/ggcnn2-ft.pt --pick last
+	# ... and then with packed clutter of procedural shapes (clutter-high's layout) added; its last epoch ships
+	$(GB) dataset generate --suite procedural-packed --scenes 250 --seed 4000 --workers 2 --candidates-per-object 6 \
+		--out runs/data/procedural-packed-s4000 --resume
+	$(GB) train --net ggcnn2 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --data runs/data/procedural-packed-s4000 \
+		--init runs/train/ggcnn2-ft.pt --out runs/train/ggcnn2-packed.ckpt --epochs $(EPOCHS_ggcnn2_packed) --resume
+	$(GB) export-weights --ckpt runs/train/ggcnn2-packed.ckpt --out graspbench/trained/ggcnn2.pt --pick last
 	$(GB) train --net grconvnet16 $(WEIGHTS_DATA) --out runs/train/grconvnet16.ckpt \
 		--epochs $(EPOCHS_grconvnet16) --resume
 	$(GB) export-weights --ckpt runs/train/grconvnet16.ckpt --out graspbench/trained/grconvnet16.pt

@@ -18,6 +18,8 @@ def test_all_shipped_suites_load():
     rm = load_suite("seed001-rm65").scene
     assert (rm.arm, rm.camera, rm.camera_mount) == ("rm65", "azure-kinect", "fixed")
     assert load_suite("vgn-pile").mode == "clutter" and load_suite("vgn-pile").scene.layout == "pile"
+    packed = load_suite("procedural-packed").scene  # training clutter laid out as clutter-high's
+    assert (packed.layout, packed.n_objects, packed.object_set) == ("packed", (10, 10), "procedural:200:0")
     counts = [load_suite(f"clutter-{lvl}").scene.n_objects[0] for lvl in ("low", "medium", "high")]
     assert counts == sorted(counts) and counts[0] < counts[-1]
 
