@@ -68,7 +68,7 @@ weights: setup
 	$(GB) export-weights --ckpt runs/train/ggcnn.ckpt --out graspbench/trained/ggcnn.pt
 	$(GB) train --net ggcnn2 $(WEIGHTS_DATA) --out runs/train/ggcnn2.ckpt --epochs $(EPOCHS_ggcnn2) --resume
 	$(GB) export-weights --ckpt runs/train/ggcnn2.ckpt --out runs/train/ggcnn2-single.pt
-	# GG-CNN2 then fine-tuned with clutter scenes of procedural shapes added; its last epoch ships
+	# GG-CNN2 then fine-tuned with clutter scenes of procedural shapes added; its last epoch goes on to the next stage
 	$(GB) dataset generate --suite procedural-clutter --scenes 250 --seed 3000 --workers 2 --candidates-per-object 6 \
 		--out runs/data/procedural-clutter-s3000 --resume
 	$(GB) train --net ggcnn2 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --init runs/train/ggcnn2-single.pt \

@@ -58,7 +58,7 @@ class Executor:
         self.on_step = on_step
         self.m, self.d = world.model, world.data
         self.dt = self.m.opt.timestep
-        self.ik = ik or ik_solver(world.spec)
+        self.ik = ik if ik is not None else ik_solver(world.spec)
         self.arm = world.spec.arm_spec()
         self.gripper = world.spec.gripper
         self.pad_geoms = (self.m.geom("pad_left").id, self.m.geom("pad_right").id)

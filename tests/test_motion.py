@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from graspbench.motion import joint_move_duration, min_jerk, sample_path, top_down_rotation
-from graspbench.params import MotionLimits
+from graspbench.params import MotionLimits, TrialParams
 from graspbench.scene import SceneSpec, home_configuration, home_tcp_target, ik_solver
 
 
@@ -106,3 +106,9 @@ def test_a_reused_solver_answers_as_a_fresh_one():
         a = used.solve(pos, top_down_rotation(yaw), home, max_iters=300)
         b = ik_solver(spec).solve(pos, top_down_rotation(yaw), home, max_iters=300)
         assert a is not None and np.array_equal(a, b)
+    from graspbench.executor import Executor
+    from tests.helpers import single_box_world
+
+    world = single_box_world()
+    shared = ik_solver(world.spec)
+    assert Executor(world, TrialParams(), ik=shared).ik is shared

@@ -180,7 +180,7 @@ def test_divergence_is_sim_unstable_not_a_miss():
 
 
 @pytest.mark.parametrize("qvel,aborts", [((150.0, 150.0), False), ((-200.0,), False), ((200.5,), True),
-                                         ((-201.0, 0.0), True), ((float("nan"),), True)])
+                                         ((200.01,), True), ((-201.0, 0.0), True), ((float("nan"),), True)])
 def test_stability_check_bounds_every_speed(qvel, aborts):
     """Speeds up to 200 pass however many there are; one beyond it, or a NaN, aborts."""
     from graspbench.executor import Executor, TrialAbort
@@ -198,6 +198,20 @@ def test_stability_check_bounds_every_speed(qvel, aborts):
     world.data.qpos[0] = float("inf")
     with pytest.raises(TrialAbort):
         ex._check_stable()
+
+
+def test_a_reset_during_the_close_is_sim_unstable():
+    """MuJoCo resets a state past its limits and zeroes the speeds, which the stall test would
+    take for fingers at rest: the close must stop on the warning instead."""
+    from graspbench.executor import Executor, TrialAbort
+
+    world = single_box_world()
+    ex = Executor(world, TrialParams())
+    ob = world.objects[0]
+    world.data.qvel[world.model.jnt_dofadr[world.model.body_jntadr[ob.body_id]]] = 1e12
+    with pytest.raises(TrialAbort, match="MuJoCo warning") as info:
+        ex.close_gripper()
+    assert info.value.failure == "sim_unstable" and ex.stage_s[ex.stage] == pytest.approx(ex.dt)
 
 
 def test_motion_time_counts_every_simulated_step_even_on_abort():
