@@ -322,7 +322,7 @@ def _cmd_render_grasps(args) -> int:
     suite = load_suite(args.suite)
     policies = [(policy_label(p), load_policy(p)) for p in args.policy]
     rows = []
-    for k in range(args.trials):
+    for k in range(args.first, args.first + args.trials):
         seed = trial_seed(args.seed, k)
         tiles, labels = [], []
         for label, policy in policies:
@@ -342,7 +342,8 @@ def _cmd_render_grasps(args) -> int:
             labels.append(f"{label}: {'success' if rec.success else rec.failure}")
         rows.append(side_by_side(tiles, height=args.size, labels=labels))
     path = save_png(args.out, np.vstack(rows))
-    print(f"wrote {path} ({args.trials} trials x {len(policies)} policies, {suite.name}, seed {args.seed})")
+    first = f" from trial {args.first}" if args.first else ""
+    print(f"wrote {path} ({args.trials} trials{first} x {len(policies)} policies, {suite.name}, seed {args.seed})")
     return 0
 
 
@@ -641,7 +642,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--suite", required=True)
     s.add_argument("--policy", required=True, action="append", help="repeat for each column")
     s.add_argument("--seed", type=_int_at_least(0), default=0, help="base seed of the run")
-    s.add_argument("--trials", type=_int_at_least(1), default=4, help="rows: trials 0..N-1 of the run")
+    s.add_argument("--trials", type=_int_at_least(1), default=4, help="rows: N trials of the run, from --first")
+    s.add_argument("--first", type=_int_at_least(0), default=0, help="the first row's trial index (default 0)")
     s.add_argument("--size", type=_int_at_least(32), default=220, help="tile height (px)")
     s.add_argument("--out", required=True, help="PNG file")
     s.set_defaults(func=_cmd_render_grasps)

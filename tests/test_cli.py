@@ -137,6 +137,12 @@ def test_render_grasps_is_a_row_per_trial_and_a_column_per_policy(tmp_path, caps
     assert differ.sum() > 20
     row = img[100:, :100].astype(float)
     assert np.abs(row - t1)[differ].mean() < 0.5 * np.abs(row - t0)[differ].mean()
+    # --first 1: the sheet starts at trial 1, the same row as the full sheet's second
+    one = tmp_path / "one.png"
+    assert main(["render-grasps", "--suite", "seed000-single", "--policy", "oracle", "--policy", "random:n_grasps=1",
+                 "--first", "1", "--trials", "1", "--size", "100", "--out", str(one)]) == 0
+    assert "1 trials from trial 1 x 2 policies" in capsys.readouterr().out
+    assert np.array_equal(cv2.imread(str(one))[:, :, ::-1], img[100:])
 
 
 def test_broken_user_mesh_is_one_clear_line(tmp_path, capsys):
