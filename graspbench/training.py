@@ -67,7 +67,7 @@ import numpy as np
 from graspbench.errors import GraspbenchError, TorchMissing
 from graspbench.grasp_maps import grasp_targets, label_slots, maps_to_grasps
 from graspbench.net_frame import image_to_net, mask_to_net, rects_to_net
-from graspbench.rectangles import ANGLE_THRESHOLD, IOU_THRESHOLD, GraspRectangle, accuracy
+from graspbench.rectangles import ANGLE_THRESHOLD, IOU_THRESHOLD, GraspRectangle, accuracy, angle_difference
 
 CHECKPOINT_FORMAT = "graspbench-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -266,9 +266,9 @@ def _predict_split(net, ds, indices, size: int, device, post=None) -> tuple[list
 
 
 def _doubled_angle_error_deg(c, s, tc, ts) -> np.ndarray:
-    """|grasp angle of (c, s) - grasp angle of (tc, ts)| in degrees (0-90), from doubled-angle vectors."""
-    d = np.arctan2(s, c) - np.arctan2(ts, tc)
-    return np.degrees(np.abs((d + np.pi) % (2 * np.pi) - np.pi)) / 2
+    """|grasp angle of (c, s) - grasp angle of (tc, ts)| in degrees (0-90), from doubled-angle
+    vectors (:func:`~graspbench.rectangles.angle_difference` of their grasp angles)."""
+    return np.degrees(angle_difference(np.arctan2(s, c) / 2, np.arctan2(ts, tc) / 2))
 
 
 def angle_diagnostics(maps: list[np.ndarray], targets: list[np.ndarray],
