@@ -336,26 +336,31 @@ def bench_meshes(subdivisions: int, max_faces: int | None = None, sphere: int = 
             os.environ["GRASPBENCH_CACHE"] = old_cache
 
 
-def bench_labels(scenes: int, per_object: int, replay: int) -> None:
-    """``dataset generate`` throughput, and positive labels re-executed as full trials."""
+def bench_labels(scenes: int, per_object: int, replay: int, hands: tuple[str, ...] = ("arm", "free")) -> None:
+    """``dataset generate`` throughput with each hand, and positive labels re-executed as full
+    arm trials (the label precision of each hand's 2-worker dataset)."""
     from graspbench.dataset_generate import generate, replay_labels
 
     print(f"\n## Dataset labels (seed000-single, {scenes} scenes x {per_object} candidates per object; "
           f"worker start-up included)")
-    print("| workers | labelled candidates | positives | wall s | candidates / s | share of labelling time in execute_grasp |")
-    print("|---|---|---|---|---|---|")
+    print("| hand | workers | labelled candidates | positives | wall s | candidates / s | "
+          "share of labelling time in execute_grasp |")
+    print("|---|---|---|---|---|---|---|")
+    precision = []
     with tempfile.TemporaryDirectory() as tmp:
-        for workers in (1, 2):
-            out = os.path.join(tmp, f"w{workers}")
-            r = generate("seed000-single", scenes, out, seed=100, workers=workers, candidates_per_object=per_object,
-                         progress=False)
-            busy = sum(r["times"].values()) or 1.0
-            print(f"| {workers} | {r['candidates']} | {r['positives']} | {r['wall_s']:.1f} | {r['candidates_per_s']:.1f} | "
-                  f"{r['times'].get('execute_s', 0.0) / busy:.0%} |")
-        if r["positives"]:
-            p = replay_labels(out, n=replay, seed=0, progress=False)
-            print(f"\nlabel precision: {p['succeeded']} of {p['n']} positive labels succeed as full trials "
-                  f"({p['fraction']:.1%})")
+        for hand in hands:
+            for workers in (1, 2):
+                out = os.path.join(tmp, f"{hand}-w{workers}")
+                r = generate("seed000-single", scenes, out, seed=100, workers=workers, candidates_per_object=per_object,
+                             progress=False, hand=hand)
+                busy = sum(r["times"].values()) or 1.0
+                print(f"| {hand} | {workers} | {r['candidates']} | {r['positives']} | {r['wall_s']:.1f} | "
+                      f"{r['candidates_per_s']:.1f} | {r['times'].get('execute_s', 0.0) / busy:.0%} |")
+            if r["positives"]:
+                precision.append((hand, replay_labels(out, n=replay, seed=0, progress=False)))
+    for hand, p in precision:
+        print(f"\nlabel precision ({hand}): {p['succeeded']} of {p['n']} positive labels succeed as full arm trials "
+              f"({p['fraction']:.1%})")
 
 
 def bench_nets(repeats: int, size: int | None = None, warmup: int = 3, batches: tuple[int, ...] = (4, 8)) -> None:

@@ -373,7 +373,7 @@ def _cmd_dataset(args) -> int:
         try:
             summary = generate(args.suite, args.scenes, args.out, seed=args.seed, workers=args.workers,
                                resume=args.resume, candidates_per_object=args.candidates_per_object,
-                               split_objects=args.split_objects, progress=not args.no_progress)
+                               split_objects=args.split_objects, progress=not args.no_progress, hand=args.hand)
         except KeyboardInterrupt:
             print(f"graspbench dataset: interrupted; the scenes labelled so far are in {args.out}, "
                   f"continue with --resume", file=sys.stderr)
@@ -660,6 +660,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--candidates-per-object", type=_int_at_least(1), default=None, metavar="K")
     d.add_argument("--split-objects", default=None, metavar="test=A,B;val=C",
                    help="objects held out (the rest train; default: a fixed choice per category)")
+    d.add_argument("--hand", choices=["arm", "free"], default="arm",
+                   help="what executes the candidates: the suite's arm from home (default, as a trial) or a "
+                        "free-floating hand on a gantry, started at the pre-grasp (faster)")
     d.add_argument("--no-progress", action="store_true")
     d = dsub.add_parser("replay", help="label precision: re-run a random sample of labels as full arm trials")
     d.add_argument("dir")

@@ -33,6 +33,10 @@ trial k of ``graspbench run`` meets):
    return home, which cannot change the verdict). The label is ``outcome.success``, the
    trials' own decision (``grasp._judge_hold``). Nothing is welded or attached to an object.
    A rectangle that ``to_world`` rejects (no depth under it) is dropped.
+   With ``hand="free"`` (``--hand free``) step 4 runs in ``free_hand.free_hand_world``'s copy of
+   the settled scene, the gripper on a gantry and no arm: ``free_hand.plan_free_grasp`` (closed
+   form), the hand placed at the pre-grasp (a hand that starts inside anything is a negative,
+   ``collision``), then ``execute_grasp(..., start="pregrasp", stop_after="hold")``.
 5. The scene is written with ``dataset.DatasetWriter``: RGB, depth, K, T_world_camera, the
    labels, the object names, the seed and its split.
 
@@ -70,10 +74,16 @@ from graspbench.policies.api import ImageGrasp, Policy
 DEFAULT_CANDIDATES_PER_OBJECT = 32
 DEFAULT_SCENES_PER_SHARD = 16
 DEFAULT_SPLIT_SEED = 20240607  # fixes which objects the default split holds out
-LABELLING = ("arm + mink IK (plan_grasp from home) and the suite's gripper, execute_grasp stages approach, close, "
-             "lift, hold (stop_after='hold'; no place/return); success = the trial's _judge_hold; the settled "
-             "mjSTATE_INTEGRATION state restored before every candidate; target = to_world(label) on the noisy "
-             "observation")
+HANDS = ("arm", "free")  # what labels: the suite's arm from home, or the free-floating hand (free_hand.py)
+_COMMON = ("execute_grasp stages approach, close, lift, hold (stop_after='hold'; no place/return); success = the "
+           "trial's _judge_hold; the settled mjSTATE_INTEGRATION state restored before every candidate; target = "
+           "to_world(label) on the noisy observation")
+LABELLING = {
+    "arm": "arm + mink IK (plan_grasp from home) and the suite's gripper, " + _COMMON,
+    "free": ("free-floating hand: the suite's gripper on a gantry (x, y, z slides, yaw hinge; free_hand.py) in a "
+             "world of the settled objects, no arm, placed at the pre-grasp (start='pregrasp'; a hand starting "
+             "inside anything labels a negative), " + _COMMON),
+}
 
 
 class GenerateError(GraspbenchError, ValueError):
@@ -265,8 +275,10 @@ def scene_observation(suite, seed: int, world=None):
     return first_observation(suite.scene, seed, world, with_truth=True)
 
 
-def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigned: dict[str, str]) -> SceneLabels:
-    """Build, render, sample and label one scene (the module docstring's steps 1-4)."""
+def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigned: dict[str, str],
+                hand: str = "arm") -> SceneLabels:
+    """Build, render, sample and label one scene (the module docstring's steps 1-4) with the
+    arm (``hand="arm"``) or the free-floating hand (``"free"``, ``free_hand.py``)."""
     import mujoco
 
     from graspbench.executor import Executor
@@ -308,25 +320,40 @@ def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigne
             continue
         rects.append((r, target))
     t["sample_s"] = time.perf_counter() - t0
+    if hand == "free":
+        from graspbench.free_hand import (GantryKinematics, free_hand_world, place_at_pregrasp, plan_free_grasp,
+                                          start_contacts)
+
+        t0 = time.perf_counter()
+        world = free_hand_world(world)  # the settled objects, the gripper on the gantry
+        ik = GantryKinematics(spec)
+        t["build_s"] += time.perf_counter() - t0
+    else:
+        ik = ik_solver(spec)
     m, d = world.model, world.data
     kind = mujoco.mjtState.mjSTATE_INTEGRATION
     state = np.empty(mujoco.mj_stateSize(m, kind))
     mujoco.mj_getState(m, d, state, kind)
-    ik = ik_solver(spec)
     rows, failures = [], Counter()
     for r, target in rects:
         mujoco.mj_setState(m, d, state, kind)
         mujoco.mj_forward(m, d)
         t0 = time.perf_counter()
-        plan = plan_grasp(world, target, params, ik=ik)
+        plan = plan_grasp(world, target, params, ik=ik) if hand == "arm" else plan_free_grasp(world, target, params, ik)
         t1 = time.perf_counter()
         t["plan_s"] += t1 - t0
         if plan is None:
             ok, why = False, "unreachable"
         else:
-            out = execute_grasp(world, target, params, plan=plan, stop_after="hold",
-                                executor=Executor(world, params, ik=ik))
-            ok, why = bool(out.success), ("success" if out.success else out.failure.value)
+            if hand == "free":
+                place_at_pregrasp(world, plan, target.width_m)
+            if hand == "free" and start_contacts(world):
+                ok, why = False, "collision"  # the hand would start inside something: no grasp starts there
+            else:
+                out = execute_grasp(world, target, params, plan=plan, stop_after="hold",
+                                    executor=Executor(world, params, ik=ik),
+                                    start="home" if hand == "arm" else "pregrasp")
+                ok, why = bool(out.success), ("success" if out.success else out.failure.value)
             t["execute_s"] += time.perf_counter() - t1
         failures[why] += 1
         rows.append([*r, 1.0 if ok else 0.0])
@@ -341,15 +368,16 @@ def _label_task(args) -> SceneLabels:
 
 # ----------------------------------------------------------------------------- a dataset
 
-def _dataset_meta(suite, base_seed: int, scenes: int, per_object: int, split: dict[str, list[str]], split_rule: str):
+def _dataset_meta(suite, base_seed: int, scenes: int, per_object: int, split: dict[str, list[str]], split_rule: str,
+                  hand: str = "arm"):
     from graspbench.dataset import DatasetMeta
 
     return DatasetMeta(
         name=f"{suite.name}-s{base_seed}", split={k: list(v) for k, v in split.items()}, suite=suite.name,
         seeds={"base": int(base_seed), "count": int(scenes), "rule": "graspbench.runner.trial_seed(base, k)"},
         metadata={"generator": "graspbench dataset generate", "base_seed": int(base_seed),
-                  "candidates_per_object": int(per_object), "split_rule": split_rule, "labelling": LABELLING,
-                  "suite_path": suite.path})
+                  "candidates_per_object": int(per_object), "split_rule": split_rule, "hand": hand,
+                  "labelling": LABELLING[hand], "suite_path": suite.path})
 
 
 def _check_existing(out: Path, resume: bool, meta) -> None:
@@ -366,9 +394,10 @@ def _check_existing(out: Path, resume: bool, meta) -> None:
         raise GenerateError(f"--resume: {path} is not readable ({exc})") from None
     om = old.get("metadata") or {}
     for key, new in (("suite", meta.suite), ("base seed", meta.metadata["base_seed"]),
-                     ("candidates per object", meta.metadata["candidates_per_object"])):
+                     ("candidates per object", meta.metadata["candidates_per_object"]), ("hand", meta.metadata["hand"])):
         was = {"suite": old.get("suite"), "base seed": om.get("base_seed"),
-               "candidates per object": om.get("candidates_per_object")}[key]
+               "candidates per object": om.get("candidates_per_object"),
+               "hand": om.get("hand", "arm")}[key]  # datasets from before --hand were labelled by the arm
         if was != new:
             raise GenerateError(f"--resume: {out} was generated with {key} {was!r}, not {new!r}; use another --out")
     old_split = {s: sorted(v) for s, v in (old.get("split") or {}).items()}
@@ -380,9 +409,12 @@ def _check_existing(out: Path, resume: bool, meta) -> None:
 def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, workers: int = 1, resume: bool = False,
              candidates_per_object: int | None = DEFAULT_CANDIDATES_PER_OBJECT, split_objects: str | None = None,
              progress: bool = True, scenes_per_shard: int = DEFAULT_SCENES_PER_SHARD,
-             max_scenes: int | None = None) -> dict[str, Any]:
+             max_scenes: int | None = None, hand: str = "arm") -> dict[str, Any]:
     """Generate (or, with ``resume``, complete) a dataset of scenes 0..``scenes``-1 of ``suite``
     with base ``seed`` into ``out``; returns a summary (counts, rates, where the time went).
+
+    ``hand``: what executes the candidates, ``"arm"`` (the suite's arm from home, as a trial) or
+    ``"free"`` (the free-floating hand, ``free_hand.py``; faster, see the README's figures).
 
     ``max_scenes``: stop after labelling this many new scenes (the rest is left to a resume).
     """
@@ -396,6 +428,8 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
                         ("candidates per object", candidates_per_object, 1)):
         if not _is_int(v) or v < lo:
             raise GenerateError(f"{name} must be an integer >= {lo}, got {v!r}")
+    if hand not in HANDS:
+        raise GenerateError(f"hand must be one of {', '.join(HANDS)}, got {hand!r}")
     suite_obj = _suite(str(suite))
     sc = suite_obj.scene
     library = get_object_set(sc.object_set, **sc.object_set_options())
@@ -404,7 +438,7 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
     else:
         split, rule = default_split(library), f"default_split(seed={DEFAULT_SPLIT_SEED})"
     assigned = {o: s for s, names in split.items() for o in names}
-    meta = _dataset_meta(suite_obj, seed, scenes, candidates_per_object, split, rule)
+    meta = _dataset_meta(suite_obj, seed, scenes, candidates_per_object, split, rule, hand)
     out = Path(out)
     _check_existing(out, resume, meta)
     summary: dict[str, Any] = {"out": str(out), "suite": suite_obj.name, "seed": seed, "scenes_asked": scenes,
@@ -424,7 +458,7 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
                 summary["skipped"]["duplicate seed"] = summary["skipped"].get("duplicate seed", 0) + 1
             else:
                 planned.add(s)
-                todo.append((suite_obj.path, k, s, candidates_per_object, assigned))
+                todo.append((suite_obj.path, k, s, candidates_per_object, assigned, hand))
         if max_scenes is not None:
             todo = todo[:max_scenes]
         results = _map(todo, workers, progress, suite_obj.name, summary)

@@ -49,7 +49,8 @@ class Executor:
     ``on_step(world)``, when given, is called after every physics step (e.g. to take video
     frames at a fixed simulated rate); it must only read the state, never change it. ``ik``: an
     IK solver on the world's arm to reuse (``scene.ik_solver(world.spec)``; a fresh one when
-    None); its solutions do not depend on what it solved before.
+    None); its solutions do not depend on what it solved before. The labeller's free-hand world
+    passes ``free_hand.GantryKinematics``, which answers the same calls in closed form.
     """
 
     def __init__(self, world: World, params: TrialParams, on_step: StepCallback | None = None,
@@ -59,7 +60,7 @@ class Executor:
         self.m, self.d = world.model, world.data
         self.dt = self.m.opt.timestep
         self.ik = ik if ik is not None else ik_solver(world.spec)
-        self.arm = world.spec.arm_spec()
+        self.arm = self.ik.arm  # the joint speed limits of what carries the hand
         self.gripper = world.spec.gripper
         self.pad_geoms = (self.m.geom("pad_left").id, self.m.geom("pad_right").id)
         self.table_geom = self.m.geom("table").id

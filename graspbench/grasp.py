@@ -117,11 +117,13 @@ def plan_grasp(world: World, target: GraspTarget, params: TrialParams | None = N
 
 
 STOP_AFTER = (None, "hold")  # where ``execute_grasp`` may stop: the full cycle, or once success is decided
+STARTS = ("home", "pregrasp")  # where it starts: home (trials), or the plan's pre-grasp (the free-hand labeller)
 
 
 def execute_grasp(world: World, target: GraspTarget, params: TrialParams | None = None, *,
                   plan: GraspPlan | None = None, on_stage: StageCallback | None = None,
-                  executor: Executor | None = None, stop_after: str | None = None) -> GraspOutcome:
+                  executor: Executor | None = None, stop_after: str | None = None,
+                  start: str = "home") -> GraspOutcome:
     """Execute a grasp at ``target`` and return its outcome; the arm ends at home.
 
     From home (driven there first if an earlier motion left it elsewhere): open to the target
@@ -140,14 +142,28 @@ def execute_grasp(world: World, target: GraspTarget, params: TrialParams | None 
     object are left where they are). The outcome's success, failure and lift / slip / turn
     are those of the full cycle; only the later stages' clocks stay at zero. For labelling
     grasps on a restored scene state (``dataset_generate``); trials use the full cycle (None).
+
+    ``start="pregrasp"``: the hand is already at ``plan``'s pre-grasp with the fingers open to
+    the target width (``free_hand.place_at_pregrasp``), so the move there is left out; only with
+    a plan and ``stop_after="hold"`` (the free-hand labeller).
     """
     if stop_after not in STOP_AFTER:
         raise ValueError(f"execute_grasp: stop_after must be None or 'hold', got {stop_after!r}")
+    if start not in STARTS:
+        raise ValueError(f"execute_grasp: start must be 'home' or 'pregrasp', got {start!r}")
     if executor is not None and executor.world is not world:
         raise ValueError("execute_grasp: the executor drives another world")
     params = params or (executor.params if executor is not None else TrialParams())
     ex = executor or Executor(world, params)
-    ex.go_home()
+    if start == "pregrasp":
+        opening = finger_target_for_width(target.width_m, world.spec.gripper)
+        if plan is None or stop_after != "hold":
+            raise ValueError("execute_grasp: start='pregrasp' needs a plan and stop_after='hold'")
+        if not (np.allclose(ex.q_now, plan.q_pregrasp) and np.allclose(ex.finger_now, opening)):
+            raise ValueError("execute_grasp: start='pregrasp', but the hand is not at the plan's pre-grasp, open "
+                             "to the target width")
+    else:
+        ex.go_home()
     out = GraspOutcome(target=target)
     if plan is None:
         plan = plan_grasp(world, target, params, ik=ex.ik)
@@ -156,7 +172,7 @@ def execute_grasp(world: World, target: GraspTarget, params: TrialParams | None 
     else:
         out.plan = plan
         try:
-            _execute(ex, world, target, plan, params, out, on_stage, stop_after)
+            _execute(ex, world, target, plan, params, out, on_stage, stop_after, start)
         except TrialAbort as abort:
             if out.success:  # decided at the end of the hold; a later abort does not undo it
                 out.detail = f"after the hold: {abort.failure.value}: {abort.detail}"[:300]
@@ -170,7 +186,8 @@ def execute_grasp(world: World, target: GraspTarget, params: TrialParams | None 
 
 
 def _execute(ex: Executor, world: World, target: GraspTarget, plan: GraspPlan, params: TrialParams,
-             out: GraspOutcome, on_stage: StageCallback | None, stop_after: str | None = None) -> None:
+             out: GraspOutcome, on_stage: StageCallback | None, stop_after: str | None = None,
+             start: str = "home") -> None:
     def stage_done(name: str) -> None:
         if on_stage is not None:
             on_stage(name, world)
@@ -179,7 +196,8 @@ def _execute(ex: Executor, world: World, target: GraspTarget, plan: GraspPlan, p
     opening = finger_target_for_width(target.width_m, world.spec.gripper)
     # home -> pre-grasp (open to the commanded width on the way), straight approach
     ex.stage = "approach"
-    ex.move_joints(plan.q_pregrasp, fingers=np.full(2, opening), watch_table=True)
+    if start == "home":
+        ex.move_joints(plan.q_pregrasp, fingers=np.full(2, opening), watch_table=True)
     ex.move_line(target.position, plan.R_world_tcp, lim.approach_speed_m_s, watch_table=True)
     stage_done("approach")
     ex.stage = "close"

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -153,7 +153,9 @@ class World:
     """A compiled, settled scene: the model, its state and where the arm, hand and objects are in it.
 
     It holds nothing about any one grasp attempt: observations, targets and outcomes are passed
-    and returned explicitly (``capture.observe``, ``grasp.execute_grasp``).
+    and returned explicitly (``capture.observe``, ``grasp.execute_grasp``). ``home_q`` and the
+    ``arm_*`` indices are those of the joints that carry the hand: the arm's, or the gantry's
+    in the labeller's free-hand world (``free_hand.free_hand_world``).
     """
 
     spec: SceneSpec
@@ -317,9 +319,14 @@ def _add_cell(spec: SceneSpec, model_spec: mujoco.MjSpec, walls: float | None) -
 
 
 def world_spec(spec: SceneSpec, placements: list[tuple[ObjectModel, np.ndarray, np.ndarray]],
-               walls: float | None = None) -> mujoco.MjSpec:
+               walls: float | None = None, mount: Callable[[mujoco.MjSpec], mujoco.MjsBody] | None = None
+               ) -> mujoco.MjSpec:
     """The whole scene as an editable ``mujoco.MjSpec``. ``placements``: (object, position,
-    quat wxyz) each; ``walls``: edge (m) of a temporary box around the workspace (pile drops)."""
+    quat wxyz) each; ``walls``: edge (m) of a temporary box around the workspace (pile drops).
+
+    ``mount(model_spec)``: adds what carries the hand, with its actuators, and returns the body
+    the hand mounts on; None: the suite's arm and its joint servos (``robots.add_arm``). The
+    labeller's free-floating hand passes ``free_hand.add_gantry``."""
     arm, cam = spec.arm_spec(), spec.camera_spec()
     ms = configure(mujoco.MjSpec(), spec.timestep)
     ms.modelname = f"graspbench-{spec.arm}"
@@ -341,14 +348,15 @@ def world_spec(spec: SceneSpec, placements: list[tuple[ObjectModel, np.ndarray, 
     textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
     table.textures = textures
     _add_cell(spec, ms, walls)
-    tool = add_arm(ms, ms.worldbody, arm)
+    tool = add_arm(ms, ms.worldbody, arm) if mount is None else mount(ms)
     add_hand(ms, tool, spec)
     object_geoms = []
     for i, (ob, pos, quat) in enumerate(placements):
         add_object(ms, ob, f"obj{i}", pos, quat)
         object_geoms += [(f"obj{i}_p{k}", ob.friction) for k in range(len(ob.parts))]
     add_pad_pairs(ms, object_geoms, spec.gripper)
-    add_arm_actuators(ms, arm)
+    if mount is None:
+        add_arm_actuators(ms, arm)
     add_gripper_actuators(ms, spec.gripper)
     return ms
 
@@ -452,21 +460,25 @@ def choose_objects(spec: SceneSpec, rng: np.random.Generator) -> list[ObjectMode
     return [library[names[i]] for i in picks]
 
 
-def _bind(spec: SceneSpec, model: mujoco.MjModel, data: mujoco.MjData, objects: list[ObjectModel], seed: int) -> World:
-    arm = spec.arm_spec()
+def bind_world(spec: SceneSpec, model: mujoco.MjModel, data: mujoco.MjData, objects: list[ObjectModel], seed: int,
+               joints: tuple[str, ...] | None = None, home_q: np.ndarray | None = None) -> World:
+    """The ``World`` of a compiled scene: objects ``obj0``.., the joints that carry the hand and
+    their servos (named ``joints``, each actuator named as its joint; None: the suite's arm) and
+    their home pose (rad or m; None: the arm's ``home_configuration``)."""
+    joint_names = spec.arm_spec().joint_names if joints is None else tuple(joints)
     placed = []
     for i, ob in enumerate(objects):
         b = model.body(f"obj{i}")
         jnt = model.jnt_qposadr[model.body_jntadr[b.id]]
         geoms = tuple(g for g in range(model.ngeom) if model.geom_bodyid[g] == b.id)
         placed.append(PlacedObject(ob, f"obj{i}", b.id, int(jnt), geoms))
-    jids = [model.joint(n).id for n in arm.joint_names]
+    jids = [model.joint(n).id for n in joint_names]
     return World(
         spec=spec, seed=seed, model=model, data=data, objects=placed,
-        home_q=home_configuration(spec),
+        home_q=home_configuration(spec) if home_q is None else np.asarray(home_q, dtype=float),
         arm_qpos_adr=np.array([model.jnt_qposadr[j] for j in jids]),
         arm_dof_adr=np.array([model.jnt_dofadr[j] for j in jids]),
-        arm_actuators=np.array([model.actuator(n).id for n in arm.joint_names]),
+        arm_actuators=np.array([model.actuator(n).id for n in joint_names]),
         finger_actuators=np.array([model.actuator(f"finger_{s}").id for s in ("left", "right")]),
         finger_qpos_adr=np.array([model.jnt_qposadr[model.joint(f"finger_{s}").id] for s in ("left", "right")]),
     )
@@ -516,7 +528,7 @@ def world_from_placements(spec: SceneSpec, placements, seed: int = 0) -> World:
     walls = spec.workspace_edge * 0.8 if spec.layout == "pile" else None
     model = compile_world(spec, placements, walls)
     data = mujoco.MjData(model)
-    world = _bind(spec, model, data, [p[0] for p in placements], seed)
+    world = bind_world(spec, model, data, [p[0] for p in placements], seed)
     set_arm_home(world)
     mujoco.mj_forward(model, data)
     world.settle_time_s = settle(world, walls=walls is not None)
