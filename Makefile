@@ -10,7 +10,7 @@ DEMO_POLICIES := --policy oracle --policy antipodal-depth --policy centroid-pca 
 
 .PHONY: setup demo test bench scenes weights gates reproduce ycb-assets clean
 
-$(VENV)/.graspbench-installed: pyproject.toml policies/example_plugin/pyproject.toml scripts/setup.sh
+$(VENV)/.graspbench-installed: pyproject.toml policies/example_plugin/pyproject.toml scripts/setup.sh scripts/constraints.txt
 	bash scripts/setup.sh
 
 setup: $(VENV)/.graspbench-installed

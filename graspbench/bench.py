@@ -6,8 +6,9 @@ policy's crop, trial throughput (median wall time per trial, trials per minute, 
 factor, resident memory) with 1 and 2 workers, the harness's overhead (a whole seed000-single
 trial against raw ``mj_step`` for its number of physics steps, and where the rest of its wall
 time goes), dataset labelling throughput (labelled grasp
-candidates per second, 1 and 2 workers) and the precision of the positive labels re-executed
-as full trials, and how long a large user mesh takes to become
+candidates per second, 1 and 2 workers, with the arm and with the free-floating hand), the
+precision of each hand's positive labels re-executed as full arm trials and how often the two
+hands label a candidate alike, and how long a large user mesh takes to become
 an object the first time and from the cache. Medians over repeats; every figure of one table
 comes from the same run. ``--quick`` takes fewer repeats; ``--smoke`` is the smallest setting
 that still runs every section (the tests run it).
@@ -339,6 +340,7 @@ def bench_meshes(subdivisions: int, max_faces: int | None = None, sphere: int = 
 def bench_labels(scenes: int, per_object: int, replay: int, hands: tuple[str, ...] = ("arm", "free")) -> None:
     """``dataset generate`` throughput with each hand, and positive labels re-executed as full
     arm trials (the label precision of each hand's 2-worker dataset)."""
+    from graspbench.dataset import Dataset
     from graspbench.dataset_generate import generate, replay_labels
 
     print(f"\n## Dataset labels (seed000-single, {scenes} scenes x {per_object} candidates per object; "
@@ -358,6 +360,15 @@ def bench_labels(scenes: int, per_object: int, replay: int, hands: tuple[str, ..
                       f"{r['candidates_per_s']:.1f} | {r['times'].get('execute_s', 0.0) / busy:.0%} |")
             if r["positives"]:
                 precision.append((hand, replay_labels(out, n=replay, seed=0, progress=False)))
+        if len(hands) == 2:  # the same scenes and candidates, labelled by each hand
+            a, b = (Dataset(os.path.join(tmp, f"{h}-w2")) for h in hands)
+            la = {sc.seed: sc.grasps for sc in a.scenes(images=False)}
+            lb = {sc.seed: sc.grasps for sc in b.scenes(images=False)}
+            ya = np.concatenate([la[s][:, 5] for s in sorted(la)]).astype(bool)
+            yb = np.concatenate([lb[s][:, 5] for s in sorted(la)]).astype(bool)
+            print(f"\nthe two hands label {int((ya == yb).sum())} of {len(ya)} candidates alike "
+                  f"({(ya == yb).mean():.1%}); positive with the {hands[0]} only {int((ya & ~yb).sum())}, "
+                  f"with the {hands[1]} only {int((~ya & yb).sum())}")
     for hand, p in precision:
         print(f"\nlabel precision ({hand}): {p['succeeded']} of {p['n']} positive labels succeed as full arm trials "
               f"({p['fraction']:.1%})")

@@ -36,7 +36,7 @@ trial k of ``graspbench run`` meets):
    With ``hand="free"`` (``--hand free``) step 4 runs in ``free_hand.free_hand_world``'s copy of
    the settled scene, the gripper on a gantry and no arm: ``free_hand.plan_free_grasp`` (closed
    form), the hand placed at the pre-grasp (a hand that starts inside anything is a negative,
-   ``collision``), then ``execute_grasp(..., start="pregrasp", stop_after="hold")``.
+   ``start_contact``), then ``execute_grasp(..., start="pregrasp", stop_after="hold")``.
 5. The scene is written with ``dataset.DatasetWriter``: RGB, depth, K, T_world_camera, the
    labels, the object names, the seed and its split.
 
@@ -286,6 +286,9 @@ def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigne
     from graspbench.grasp_frame import InvalidPrediction, to_world
     from graspbench.scene import SceneError, build_world, ik_solver
 
+    if hand not in HANDS:
+        raise GenerateError(f"hand must be one of {', '.join(HANDS)}, got {hand!r}")
+    free = hand == "free"
     suite = _suite(suite_name)
     spec, params = suite.scene, suite.trial
     t = {"build_s": 0.0, "render_s": 0.0, "sample_s": 0.0, "plan_s": 0.0, "execute_s": 0.0}
@@ -320,7 +323,7 @@ def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigne
             continue
         rects.append((r, target))
     t["sample_s"] = time.perf_counter() - t0
-    if hand == "free":
+    if free:
         from graspbench.free_hand import (GantryKinematics, free_hand_world, place_at_pregrasp, plan_free_grasp,
                                           start_contacts)
 
@@ -339,20 +342,19 @@ def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigne
         mujoco.mj_setState(m, d, state, kind)
         mujoco.mj_forward(m, d)
         t0 = time.perf_counter()
-        plan = plan_grasp(world, target, params, ik=ik) if hand == "arm" else plan_free_grasp(world, target, params, ik)
+        plan = plan_free_grasp(target, params, ik) if free else plan_grasp(world, target, params, ik=ik)
         t1 = time.perf_counter()
         t["plan_s"] += t1 - t0
         if plan is None:
             ok, why = False, "unreachable"
         else:
-            if hand == "free":
+            if free:
                 place_at_pregrasp(world, plan, target.width_m)
-            if hand == "free" and start_contacts(world):
-                ok, why = False, "collision"  # the hand would start inside something: no grasp starts there
+            if free and start_contacts(world):
+                ok, why = False, "start_contact"  # the hand would start inside something: no grasp starts there
             else:
                 out = execute_grasp(world, target, params, plan=plan, stop_after="hold",
-                                    executor=Executor(world, params, ik=ik),
-                                    start="home" if hand == "arm" else "pregrasp")
+                                    executor=Executor(world, params, ik=ik), start="pregrasp" if free else "home")
                 ok, why = bool(out.success), ("success" if out.success else out.failure.value)
             t["execute_s"] += time.perf_counter() - t1
         failures[why] += 1

@@ -7,16 +7,22 @@ the same table, the same objects at the same poses and speeds, the same gripper 
 their own slide joints and servos, the same pads, contact pairs and solver settings), carried
 by a gantry instead of the arm. The gantry is four joints, slides along world x, y, z and a
 hinge about world z (top-down grasps only), each driven by a force-limited position servo, its
-carriages and the hand gravity-compensated as the arm's links are. Its kinematics are closed
-form (``GantryKinematics``), so the executor's straight lines are exact and need no IK.
+carriages and the hand gravity-compensated (passively, by body; the arm routes it through its
+joints). Its kinematics are closed form (``GantryKinematics``), so the executor's straight lines
+are exact and need no IK.
 
 A candidate starts with the hand at its pre-grasp (``place_at_pregrasp``: the joints and the
 fingers set there, at rest, the fingers open to the commanded width), then ``execute_grasp(...,
 start="pregrasp", stop_after="hold")`` runs the trial's own approach, close, lift, hold and
-verdict. Nothing holds an object but the pads' contact forces. What it leaves out is the arm:
-its sweep from home to the pre-grasp (a brush against a neighbour on the way) and its links'
-contacts. How often a free-hand positive also succeeds as a full arm trial is measured
-(``dataset_generate.replay_labels``, ``make bench``).
+verdict. A hand that would start penetrating anything (an object, the table) labels a negative
+(``start_contacts``). Nothing holds an object but the pads' contact forces.
+
+What differs from the arm: no sweep from home to the pre-grasp (a brush against a neighbour on
+the way), no arm links to touch anything, no reach limit of the arm's (only the gantry's
+travel), servos stiffer than the arm's joints seen at the TCP, and lines that are exact where
+the arm's IK keeps within 0.2 mm. How often a free-hand positive also succeeds as a full arm
+trial, and how often the two label a candidate alike, is measured (``dataset_generate.replay_labels``,
+``make bench``).
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ import numpy as np
 from graspbench.grasp import GraspPlan
 from graspbench.grasp_frame import GraspTarget
 from graspbench.gripper import add_pad_default, finger_target_for_width
+from graspbench.motion import top_down_rotation
 from graspbench.params import TrialParams
 from graspbench.physics import configure, sig
 from graspbench.robots import add_arm_default
@@ -56,6 +63,10 @@ class GantrySpec:
     force: tuple[float, ...] = (500.0, 500.0, 500.0, 50.0)  # N, N m
     carriage_kg: float = 0.5  # each carriage (kg)
     armature: float = 0.05  # kg (slides), kg m^2 (the hinge)
+    # what the servos' damping is sized for (critical damping): the mass the slides carry
+    # (carriages, hand, a held object; kg) and the yaw hinge's inertia (kg m^2)
+    damped_kg: float = 2.5
+    damped_yaw_kg_m2: float = 0.02
 
     @property
     def dof(self) -> int:
@@ -81,9 +92,8 @@ def add_gantry(ms: mujoco.MjSpec, gantry: GantrySpec = GANTRY) -> mujoco.MjsBody
         kind = mujoco.mjtJoint.mjJNT_HINGE if k == 3 else mujoco.mjtJoint.mjJNT_SLIDE
         body.add_joint(name=name, type=kind, axis=list(axes[k]), range=[gantry.lower[k], gantry.upper[k]],
                        armature=gantry.armature)
-    moving_kg = 2.5  # about what the slides carry: carriages, hand and a held object
     for k, name in enumerate(gantry.joint_names):
-        inertia = moving_kg if k < 3 else 0.02
+        inertia = gantry.damped_kg if k < 3 else gantry.damped_yaw_kg_m2
         act = ms.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT,
                               ctrlrange=[gantry.lower[k], gantry.upper[k]],
                               forcerange=[-gantry.force[k], gantry.force[k]])
@@ -155,7 +165,9 @@ def free_hand_world(world: World, gantry: GantrySpec = GANTRY) -> World:
     spec, d = world.spec, world.data
     placements = [(ob.model, d.qpos[ob.qpos_adr: ob.qpos_adr + 3].copy(), d.qpos[ob.qpos_adr + 3: ob.qpos_adr + 7].copy())
                   for ob in world.objects]
-    model = world_spec(spec, placements, mount=lambda ms: add_gantry(ms, gantry)).compile()
+    ms = world_spec(spec, placements, mount=lambda ms: add_gantry(ms, gantry))
+    ms.modelname = "graspbench-free-hand"
+    model = ms.compile()
     data = mujoco.MjData(model)
     kin = GantryKinematics(spec, gantry)
     cx, cy = spec.arm_spec().workspace_center
@@ -172,8 +184,7 @@ def free_hand_world(world: World, gantry: GantrySpec = GANTRY) -> World:
     return free
 
 
-def plan_free_grasp(world: World, target: GraspTarget, params: TrialParams,
-                    kin: GantryKinematics) -> GraspPlan | None:
+def plan_free_grasp(target: GraspTarget, params: TrialParams, kin: GantryKinematics) -> GraspPlan | None:
     """The pre-grasp and grasp joints of a top-down target, at the target's yaw wrapped into
     [-pi/2, pi/2) (the jaw is symmetric); None if the target is not top-down or out of reach."""
     R_t = np.asarray(target.R_world_tcp, dtype=float)
@@ -181,8 +192,7 @@ def plan_free_grasp(world: World, target: GraspTarget, params: TrialParams,
         return None
     yaw = math.atan2(R_t[1, 0], R_t[0, 0])
     yaw = (yaw + math.pi / 2) % math.pi - math.pi / 2
-    c, s = math.cos(yaw), math.sin(yaw)
-    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ _R_DOWN
+    R = top_down_rotation(yaw)
     pre = np.asarray(target.position, dtype=float) - R[:, 2] * params.pregrasp_height_m
     q_pre = kin.solve(pre, R, np.zeros(4))
     q_grasp = None if q_pre is None else kin.solve(target.position, R, q_pre)
@@ -208,7 +218,9 @@ def place_at_pregrasp(world: World, plan: GraspPlan, width_m: float) -> None:
 
 def start_contacts(world: World) -> list[tuple[str, str, float]]:
     """Contacts of the hand that penetrate (distance < 0) in the current state: (hand geom,
-    other geom, distance m) each. A hand placed inside an object or the table starts no grasp."""
+    other geom, distance m) each. A hand placed inside an object or the table starts no grasp
+    (the labeller's ``start_contact`` negative); at its pre-grasp, 8 cm back from the target,
+    a hand clear of everything has none."""
     m, d = world.model, world.data
     objects = {g for ob in world.objects for g in ob.geom_ids}
     hand = set(np.flatnonzero((m.geom_bodyid != 0) & ~np.isin(np.arange(m.ngeom), list(objects))).tolist())

@@ -2,6 +2,7 @@
 model, the free-hand world as a copy of the settled scene without the arm, grasps decided by
 contact forces alone, and `dataset generate --hand free`."""
 
+import json
 import math
 
 import mujoco
@@ -51,6 +52,12 @@ def test_the_closed_form_kinematics_are_the_compiled_model(box_world):
     assert kin.solve(np.array([5.0, 0, 0.2]), top_down_rotation(0.0), np.zeros(4)) is None  # past the slides
     with pytest.raises(ValueError, match="site:tcp"):
         kin.frame_pose(np.zeros(4), frame="camera:wrist")
+    kin.offset = np.array([0.03, -0.02, -0.13])  # a TCP off the yaw axis: the yaw turns the offset
+    q = np.array([0.4, 0.1, 0.3, 0.7])
+    p, R = kin.frame_pose(q)
+    c, s_ = math.cos(0.7), math.sin(0.7)
+    assert np.allclose(p, [0.4 + 0.03 * c + 0.02 * s_, 0.1 + 0.03 * s_ - 0.02 * c, 0.17], atol=1e-12)
+    assert np.allclose(kin.solve(p, R, q), q, atol=1e-12)
 
 
 def test_the_free_hand_world_is_the_settled_scene_without_the_arm(box_world):
@@ -62,6 +69,12 @@ def test_the_free_hand_world_is_the_settled_scene_without_the_arm(box_world):
     assert m.neq == 0 and m.nmocap == 0  # nothing welded, nothing moved kinematically
     for a, b in zip(box_world.objects, free.objects):
         assert np.array_equal(box_world.data.qpos[a.qpos_adr: a.qpos_adr + 7], free.data.qpos[b.qpos_adr: b.qpos_adr + 7])
+    moving = single_box_world(obj=box_object(size=(0.05, 0.10, 0.06), mass_kg=0.4))
+    dof = moving.model.jnt_dofadr[moving.model.body_jntadr[moving.objects[0].body_id]]
+    moving.data.qvel[dof: dof + 6] = [0.01, -0.02, 0.03, 0.1, -0.2, 0.3]
+    copy = free_hand_world(moving)
+    dof_c = copy.model.jnt_dofadr[copy.model.body_jntadr[copy.objects[0].body_id]]
+    assert np.array_equal(copy.data.qvel[dof_c: dof_c + 6], moving.data.qvel[dof: dof + 6])  # speeds too
     p0 = free.data.xpos[free.objects[0].body_id].copy()
     Executor(free, TrialParams(), ik=GantryKinematics(free.spec)).wait(0.5)
     assert np.linalg.norm(free.data.xpos[free.objects[0].body_id] - p0) < 1e-4  # the box stays at rest
@@ -75,7 +88,7 @@ def test_a_free_hand_grasp_is_held_by_the_pads_or_misses(box_world, dx, held):
     params = TrialParams()
     kin = GantryKinematics(free.spec)
     target = truth_target(free, dx=dx)
-    plan = plan_free_grasp(free, target, params, kin)
+    plan = plan_free_grasp(target, params, kin)
     place_at_pregrasp(free, plan, target.width_m)
     assert start_contacts(free) == []
     box = free.objects[0].body_id
@@ -96,7 +109,7 @@ def test_a_free_hand_grasp_is_held_by_the_pads_or_misses(box_world, dx, held):
 def test_a_hand_placed_inside_the_box_is_a_start_contact(box_world):
     free = free_hand_world(box_world)
     target = truth_target(free, width_m=0.01)  # the jaw nearly shut, its fingers across the box
-    plan = plan_free_grasp(free, target, TrialParams(), GantryKinematics(free.spec))
+    plan = plan_free_grasp(target, TrialParams(), GantryKinematics(free.spec))
     inside = plan.__class__(plan.R_world_tcp, target.position, plan.q_grasp, plan.q_grasp)
     place_at_pregrasp(free, inside, target.width_m)
     hits = start_contacts(free)
@@ -107,7 +120,7 @@ def test_execute_grasp_from_the_pregrasp_checks_where_the_hand_is(box_world):
     free = free_hand_world(box_world)
     params, kin = TrialParams(), GantryKinematics(free.spec)
     target = truth_target(free)
-    plan = plan_free_grasp(free, target, params, kin)
+    plan = plan_free_grasp(target, params, kin)
     with pytest.raises(ValueError, match="not at the plan's pre-grasp"):  # still parked
         execute_grasp(free, target, params, plan=plan, stop_after="hold", executor=Executor(free, params, ik=kin),
                       start="pregrasp")
@@ -123,7 +136,7 @@ def test_only_top_down_targets_are_planned(box_world):
     tilted = target.__class__(target.position, target.R_world_tcp @ np.array(
         [[1, 0, 0], [0, math.cos(0.3), -math.sin(0.3)], [0, math.sin(0.3), math.cos(0.3)]]), target.width_m,
         target.quality, target.surface_z)
-    assert plan_free_grasp(box_world, tilted, TrialParams(), GantryKinematics(SceneSpec())) is None
+    assert plan_free_grasp(tilted, TrialParams(), GantryKinematics(SceneSpec())) is None
 
 
 def test_generate_with_the_free_hand(tmp_path):
@@ -146,5 +159,14 @@ def test_generate_with_the_free_hand(tmp_path):
     assert Dataset(tmp_path / "arm").meta.metadata["hand"] == "arm"
     with pytest.raises(GenerateError, match="hand"):
         generate("seed000-single", 3, tmp_path / "free", seed=0, candidates_per_object=6, progress=False, resume=True)
+    meta_file = tmp_path / "arm" / "dataset.json"  # a dataset from before --hand: labelled by the arm
+    meta_json = json.loads(meta_file.read_text())
+    del meta_json["metadata"]["hand"]
+    meta_file.write_text(json.dumps(meta_json))
+    with pytest.raises(GenerateError, match="hand 'arm', not 'free'"):
+        generate("seed000-single", 2, tmp_path / "arm", seed=0, candidates_per_object=6, progress=False, resume=True,
+                 hand="free")
+    assert generate("seed000-single", 2, tmp_path / "arm", seed=0, candidates_per_object=6, progress=False,
+                    resume=True)["already"] == 2
     with pytest.raises(GenerateError, match="hand must be"):
         generate("seed000-single", 1, tmp_path / "x", seed=0, progress=False, hand="mocap")
