@@ -210,8 +210,9 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
     seed000-single trials back to back: for the whole run (start-up included, Ray's own start
     too) and for the trials' own wall time per worker (their summed ``wall_s`` / 2), and whether
     the records' deterministic columns equal the local pool's. The third row runs on a Ray
-    instance started before the run (as on a cluster that is up: the run pays its actors' start,
-    not Ray's; ``ray_up=False`` leaves it out; ``on_ray=False`` runs the local row only)."""
+    instance started before the run with the actors' environment (as on a cluster that is up,
+    started as the README says: the run pays its actors' start, not Ray's; ``ray_up=False``
+    leaves it out; ``on_ray=False`` runs the local row only)."""
     import logging
 
     missing = None
@@ -228,11 +229,18 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
         + ([("ray, Ray already up", "ray", True)] if on_ray and ray_up else [])
     for label, backend, up in rows:
         if up:
+            from graspbench.backends.ray_backend import RayBackend
+
+            saved = dict(os.environ)
+            os.environ.update(RayBackend.actor_env())  # started as the README starts a cluster: its workers inherit it
             try:
                 ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
             except Exception as exc:  # the other rows stand
                 print(f"| {label} | skipped: Ray did not start ({type(exc).__name__}) | | | | | |")
                 continue
+            finally:
+                os.environ.clear()
+                os.environ.update(saved)
         try:
             wall, df, _ = _timed_run(policy, trials, 200, backend=backend)
         finally:

@@ -22,16 +22,21 @@ from tests.test_runner import _key
 
 @pytest.fixture(scope="module")
 def ray_instance(tmp_path_factory):
+    """A Ray instance started as the README starts a cluster: with the actors' environment
+    (``RayBackend.actor_env``), which its workers inherit, and a cache folder of the tests' own."""
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'graspbench[ray]')")
-    saved = os.environ.get("GRASPBENCH_CACHE")
-    os.environ["GRASPBENCH_CACHE"] = str(tmp_path_factory.mktemp("cache"))  # the workers inherit it
+    from graspbench.backends.ray_backend import RayBackend
+
+    saved = dict(os.environ)
+    cache = {"GRASPBENCH_CACHE": str(tmp_path_factory.mktemp("cache"))}  # the workers inherit it, as this process
+    os.environ.update({**cache, **RayBackend.actor_env()})
     ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+    os.environ.clear()
+    os.environ.update({**saved, **cache})
     yield ray
     ray.shutdown()
-    if saved is None:
-        os.environ.pop("GRASPBENCH_CACHE", None)
-    else:
-        os.environ["GRASPBENCH_CACHE"] = saved
+    os.environ.clear()
+    os.environ.update(saved)
 
 
 def _graspbench_lines(err: str) -> list[str]:
@@ -39,7 +44,27 @@ def _graspbench_lines(err: str) -> list[str]:
     return [line for line in err.splitlines() if line.strip() and "(raylet)" not in line and " -- " not in line]
 
 
-def test_records_match_a_local_run(tmp_path, ray_instance):
+def test_actors_get_their_environment_with_or_without_a_runtime_env(ray_instance, monkeypatch):
+    """Where the cluster's workers start with the actors' environment, actors need no runtime
+    env (they then start in Ray's waiting processes); where they do not, one carries it."""
+    from graspbench.backends.ray_backend import RayBackend
+    from graspbench.backends.ray_worker import worker_environment
+
+    for threads, inherited in (("1", True), ("3", False)):
+        monkeypatch.setenv("OMP_NUM_THREADS", threads)
+        backend = RayBackend(2)
+        want = backend.actor_env()
+        options = backend.actor_options()
+        assert (options == {}) == inherited
+        if not inherited:
+            assert options == {"runtime_env": {"env_vars": want}}
+        probe = ray_instance.remote(worker_environment).options(num_cpus=0, **options)
+        assert ray_instance.get(probe.remote(list(want))) == want  # what an actor of the run would see
+
+
+@pytest.mark.parametrize("threads", ["1", "3"])  # the workers' own environment; a runtime env for 3 threads
+def test_records_match_a_local_run(tmp_path, ray_instance, monkeypatch, threads):
+    monkeypatch.setenv("OMP_NUM_THREADS", threads)
     kw = dict(seed=3, workers=2, progress=False)
     local = _key(load(run("seed000-single", ["random", "centroid-pca"], 3, out=tmp_path / "local", **kw)))
     out = run("seed000-single", ["random", "centroid-pca"], 3, out=tmp_path / "ray", backend="ray", **kw)

@@ -29,10 +29,17 @@ Each task travels with its suite's text, the suite's object-set folder and a pol
 (:mod:`graspbench.backends.portable`), so a cluster node needs graspbench installed (the same
 version) and nothing else; big object folders go to Ray's object store once per run.
 Processes a policy starts itself are not ended with its actor (Ray ends the actor's process only).
+
+Actors run with one BLAS/OpenMP thread and EGL unless the user set them (``actor_env``). A Ray
+instance of the backend's own starts with them, so its waiting worker processes host the actors;
+on a cluster, a probe on every node checks that its workers start with them, and where one does
+not, the actors carry them in a runtime environment (``actor_options``), for which Ray starts each
+actor a fresh process.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
@@ -99,6 +106,18 @@ class _Actor:
         return self.info is not None and self.task is None
 
 
+@contextlib.contextmanager
+def _environment(env: dict[str, str]):
+    """``os.environ`` with ``env`` set for the block (what processes started in it inherit), then as it was."""
+    saved = dict(os.environ)
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+
+
 class RayBackend(Backend):
     """Trials in up to ``workers`` Ray actors (see the module docstring).
 
@@ -120,6 +139,7 @@ class RayBackend(Backend):
         self.address = address
         self.load_timeout_s = float(load_timeout_s)
         self._started_ray = False
+        self._runtime_env: dict | None = None
         self._actor_cls = None
         self._node = ""
         self._pool: list[_Actor] = []
@@ -136,7 +156,8 @@ class RayBackend(Backend):
             kw = dict(include_dashboard=False, logging_level=logging.WARNING)
             try:
                 if self.address is None:
-                    ray.init(address="local", num_cpus=self.workers or os.cpu_count() or 1, **kw)
+                    with _environment(self.actor_env()):  # Ray's processes start with it: no runtime env needed
+                        ray.init(address="local", num_cpus=self.workers or os.cpu_count() or 1, **kw)
                 else:
                     ray.init(address=self.address, **kw)
             except Exception as exc:  # ConnectionError, a bad address, ...: one line
@@ -148,8 +169,9 @@ class RayBackend(Backend):
             self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
         from graspbench.backends.ray_worker import TrialActor
 
+        self._runtime_env = None if self._started_ray else self._runtime_env_needed()
         self._actor_cls = ray.remote(TrialActor).options(num_cpus=1, max_restarts=0, max_task_retries=0,
-                                                         runtime_env={"env_vars": self.actor_env()})
+                                                         **self._env_options())
         self._node = ray.get_runtime_context().get_node_id()
 
     # the policy server's actor (graspbench.backends.ray_policy_server) starts beside the workers with these
@@ -169,6 +191,34 @@ class RayBackend(Backend):
         env = {var: os.environ.get(var, "1") for var in THREAD_VARS}  # read before numpy is imported
         env["MUJOCO_GL"] = os.environ.get("MUJOCO_GL", "egl")
         return env
+
+    def actor_options(self) -> dict:
+        """Ray options that give this run's actors ``actor_env``: none where the workers of every
+        node already start with it (a Ray instance this backend started, or a cluster started with
+        it: the README's ``ray start``), else a runtime environment of those variables, for which
+        Ray starts each actor a fresh process (about 2 s more on this machine)."""
+        self._connect()
+        return self._env_options()
+
+    def _env_options(self) -> dict:
+        return {} if self._runtime_env is None else {"runtime_env": self._runtime_env}
+
+    def _runtime_env_needed(self) -> dict | None:
+        """None if a probe on every alive node with CPUs finds ``actor_env`` in its workers'
+        environment, else ``{"env_vars": actor_env}`` (also when a node does not answer)."""
+        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+        from graspbench.backends.ray_worker import worker_environment
+
+        ray, want = self._ray, self.actor_env()
+        nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive") and n.get("Resources", {}).get("CPU", 0) > 0]
+        probe = ray.remote(worker_environment)
+        try:
+            seen = ray.get([probe.options(num_cpus=0, max_retries=0, scheduling_strategy=NodeAffinitySchedulingStrategy(
+                node_id=n, soft=False)).remote(list(want)) for n in nodes], timeout=ASK_TIMEOUT_S)
+        except Exception:  # a node too busy or gone: give every actor the variables
+            seen = []
+        return None if seen and all(env == want for env in seen) else {"env_vars": want}
 
     def packed_policy(self, spec: PolicySpec) -> PackedPolicy:
         """``spec`` as it travels to another node (a policy file's text with it), packed once per run."""

@@ -106,7 +106,7 @@ class RayPolicyServer:
             gpu = cuda and ray.cluster_resources().get("GPU", 0) >= 1
         packed = [self.backend.packed_policy(s) for s in self.specs]
         cls = ray.remote(ServerActor).options(num_cpus=0, num_gpus=1 if gpu else 0, max_restarts=0,
-                                              max_task_retries=0, runtime_env={"env_vars": self.backend.actor_env()})
+                                              max_task_retries=0, **self.backend.actor_options())
         try:
             self._actor = cls.remote()
             options = {"max_batch": self.max_batch, "wait_s": self.wait_s, "start_timeout_s": self.start_timeout_s,

@@ -63,6 +63,12 @@ class FileFlag:
         self._fd = None
 
 
+def worker_environment(names: list[str]) -> dict[str, str | None]:
+    """This process's values of the environment variables ``names`` (None where unset): what a
+    Ray worker of its node starts with (``RayBackend.actor_options``)."""
+    return {name: os.environ.get(name) for name in names}
+
+
 def read_flag(path: str) -> int:
     """A dead actor's flag, 1 when it died inside policy code, else 0 (no file: it never ran any);
     the file is removed. Runs on the actor's node."""
