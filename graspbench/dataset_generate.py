@@ -378,7 +378,10 @@ def _dataset_meta(suite, base_seed: int, scenes: int, per_object: int, split: di
         name=f"{suite.name}-s{base_seed}", split={k: list(v) for k, v in split.items()}, suite=suite.name,
         seeds={"base": int(base_seed), "count": int(scenes), "rule": "graspbench.runner.trial_seed(base, k)"},
         metadata={"generator": "graspbench dataset generate", "base_seed": int(base_seed),
-                  "candidates_per_object": int(per_object), "split_rule": split_rule, "hand": hand,
+                  "candidates_per_object": int(per_object), "split_rule": split_rule,
+                  # "hand" only for the free hand: an arm dataset's dataset.json (and so its hash,
+                  # which training checkpoints record) is as before the option existed
+                  **({} if hand == "arm" else {"hand": hand}),
                   "labelling": LABELLING[hand], "suite_path": suite.path})
 
 
@@ -396,10 +399,11 @@ def _check_existing(out: Path, resume: bool, meta) -> None:
         raise GenerateError(f"--resume: {path} is not readable ({exc})") from None
     om = old.get("metadata") or {}
     for key, new in (("suite", meta.suite), ("base seed", meta.metadata["base_seed"]),
-                     ("candidates per object", meta.metadata["candidates_per_object"]), ("hand", meta.metadata["hand"])):
+                     ("candidates per object", meta.metadata["candidates_per_object"]),
+                     ("hand", meta.metadata.get("hand", "arm"))):
         was = {"suite": old.get("suite"), "base seed": om.get("base_seed"),
                "candidates per object": om.get("candidates_per_object"),
-               "hand": om.get("hand", "arm")}[key]  # datasets from before --hand were labelled by the arm
+               "hand": om.get("hand", "arm")}[key]  # no "hand": the arm
         if was != new:
             raise GenerateError(f"--resume: {out} was generated with {key} {was!r}, not {new!r}; use another --out")
     old_split = {s: sorted(v) for s, v in (old.get("split") or {}).items()}

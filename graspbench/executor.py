@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from graspbench.gripper import closed_target, finger_target_for_width
-from graspbench.motion import IKSolver, joint_move_duration, sample_path
+from graspbench.motion import Kinematics, joint_move_duration, sample_path
 from graspbench.params import PAD_CONTACT_MIN_FORCE_N, TrialParams
 from graspbench.record import Failure
 from graspbench.scene import DIVERGENCE_WARNINGS, World, ik_solver
@@ -54,7 +54,7 @@ class Executor:
     """
 
     def __init__(self, world: World, params: TrialParams, on_step: StepCallback | None = None,
-                 ik: IKSolver | None = None):
+                 ik: Kinematics | None = None):
         self.world, self.params = world, params
         self.on_step = on_step
         self.m, self.d = world.model, world.data

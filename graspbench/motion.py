@@ -10,6 +10,8 @@ times come out as on a real arm (seconds, not instants).
 
 from __future__ import annotations
 
+from typing import Any, Protocol
+
 import mink
 import mujoco
 import numpy as np
@@ -17,7 +19,8 @@ import numpy as np
 from graspbench.params import MotionLimits
 from graspbench.robots import ArmSpec
 
-__all__ = ["IKSolver", "MotionLimits", "joint_move_duration", "min_jerk", "sample_path", "top_down_rotation"]
+__all__ = ["IKSolver", "Kinematics", "MotionLimits", "joint_move_duration", "min_jerk", "sample_path",
+           "top_down_rotation"]
 
 MIN_JERK_PEAK_VEL = 1.875  # peak / mean velocity of a minimum-jerk profile
 MIN_JERK_PEAK_ACC = 5.7735  # peak acceleration x T^2 / distance
@@ -27,6 +30,19 @@ def min_jerk(s: np.ndarray) -> np.ndarray:
     """Minimum-jerk progress 0 -> 1 for normalised time s in [0, 1]."""
     s = np.clip(s, 0.0, 1.0)
     return s**3 * (10 - 15 * s + 6 * s**2)
+
+
+class Kinematics(Protocol):
+    """What an ``executor.Executor`` asks of the joints that carry the hand: ``IKSolver`` (an
+    arm), or ``free_hand.GantryKinematics`` (the labeller's gantry, in closed form). ``arm``
+    has ``velocity_limits`` (rad/s or m/s per joint)."""
+
+    arm: Any
+
+    def solve(self, pos, R, q_init, frame: str = "site:tcp", tol_m: float = 1e-4, tol_rad: float = 1e-3,
+              max_iters: int = 200, dt: float = 0.2) -> np.ndarray | None: ...
+
+    def frame_pose(self, q, frame: str = "site:tcp") -> tuple[np.ndarray, np.ndarray]: ...
 
 
 class IKSolver:

@@ -2,7 +2,6 @@
 model, the free-hand world as a copy of the settled scene without the arm, grasps decided by
 contact forces alone, and `dataset generate --hand free`."""
 
-import json
 import math
 
 import mujoco
@@ -156,13 +155,9 @@ def test_generate_with_the_free_hand(tmp_path):
     assert same_rects and agree >= 0.8, agree
     meta = Dataset(tmp_path / "free").meta.metadata
     assert meta["hand"] == "free" and "gantry" in meta["labelling"]
-    assert Dataset(tmp_path / "arm").meta.metadata["hand"] == "arm"
+    assert "hand" not in Dataset(tmp_path / "arm").meta.metadata  # an arm dataset's dataset.json as before
     with pytest.raises(GenerateError, match="hand"):
         generate("seed000-single", 3, tmp_path / "free", seed=0, candidates_per_object=6, progress=False, resume=True)
-    meta_file = tmp_path / "arm" / "dataset.json"  # a dataset from before --hand: labelled by the arm
-    meta_json = json.loads(meta_file.read_text())
-    del meta_json["metadata"]["hand"]
-    meta_file.write_text(json.dumps(meta_json))
     with pytest.raises(GenerateError, match="hand 'arm', not 'free'"):
         generate("seed000-single", 2, tmp_path / "arm", seed=0, candidates_per_object=6, progress=False, resume=True,
                  hand="free")
