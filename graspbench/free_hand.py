@@ -19,8 +19,8 @@ verdict. A hand that would start penetrating anything (an object, the table) lab
 
 What differs from the arm: no sweep from home to the pre-grasp (a brush against a neighbour on
 the way), no arm links to touch anything, no reach limit of the arm's (only the gantry's
-travel), servos stiffer than the arm's joints seen at the TCP, and lines that are exact where
-the arm's IK keeps within 0.2 mm. How often a free-hand positive also succeeds as a full arm
+travel), servos of its own gains (20 kN/m a slide) in place of the arm's joint servos, and
+lines that are exact where the arm's IK keeps within 0.2 mm. How often a free-hand positive also succeeds as a full arm
 trial, and how often the two label a candidate alike, is measured (``dataset_generate.replay_labels``,
 ``make bench``).
 """
@@ -40,7 +40,7 @@ from graspbench.motion import top_down_rotation
 from graspbench.params import TrialParams
 from graspbench.physics import configure, sig
 from graspbench.robots import add_arm_default
-from graspbench.scene import TABLE_HEIGHT, World, add_hand, bind_world, set_arm_home, world_spec
+from graspbench.scene import TABLE_HEIGHT, SceneSpec, World, add_hand, bind_world, set_arm_home, world_spec
 
 __all__ = ["GANTRY", "GantryKinematics", "GantrySpec", "add_gantry", "free_hand_world", "place_at_pregrasp",
            "plan_free_grasp", "start_contacts"]
@@ -111,7 +111,7 @@ class GantryKinematics:
     is at (x, y, z) + Rz(yaw) offset, rotated Rz(yaw) from z down. Only the TCP frame and
     top-down rotations are solved."""
 
-    def __init__(self, spec, gantry: GantrySpec = GANTRY):
+    def __init__(self, spec: SceneSpec, gantry: GantrySpec = GANTRY):
         self.arm = gantry
         self.lower, self.upper = np.array(gantry.lower), np.array(gantry.upper)
         ms = configure(mujoco.MjSpec())
