@@ -29,7 +29,7 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 "$VENV/bin/python" -m pip install -q --upgrade pip >/dev/null 2>&1 || true
 # ray (graspbench run --backend ray) adds about 80 MB of download, 250 MB installed
-# scripts/constraints.txt: the MuJoCo, mink, trimesh, CoACD and numpy the committed results were made with
+# scripts/constraints.txt: the MuJoCo, mink, trimesh, CoACD, numpy (and OpenCV) the committed results were made with
 "$VENV/bin/python" -m pip install -q -c scripts/constraints.txt -e ".[${GRASPBENCH_EXTRAS:-dev,learned,ray,ycb}]"
 # the example policy plugin, installed the way an outside package would be
 "$VENV/bin/python" -m pip install -q -e policies/example_plugin
