@@ -229,18 +229,14 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
         + ([("ray, Ray already up", "ray", True)] if on_ray and ray_up else [])
     for label, backend, up in rows:
         if up:
-            from graspbench.backends.ray_backend import RayBackend
+            from graspbench.backends.base import environment, worker_env
 
-            saved = dict(os.environ)
-            os.environ.update(RayBackend.actor_env())  # started as the README starts a cluster: its workers inherit it
             try:
-                ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+                with environment(worker_env()):  # started as the README starts a cluster: its workers inherit it
+                    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
             except Exception as exc:  # the other rows stand
                 print(f"| {label} | skipped: Ray did not start ({type(exc).__name__}) | | | | | |")
                 continue
-            finally:
-                os.environ.clear()
-                os.environ.update(saved)
         try:
             wall, df, _ = _timed_run(policy, trials, 200, backend=backend)
         finally:

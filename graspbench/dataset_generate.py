@@ -328,8 +328,8 @@ def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigne
                                           start_contacts)
 
         t0 = time.perf_counter()
-        world = free_hand_world(world)  # the settled objects, the gripper on the gantry
         ik = GantryKinematics(spec)
+        world = free_hand_world(world, ik)  # the settled objects, the gripper on the gantry
         t["build_s"] += time.perf_counter() - t0
     else:
         ik = ik_solver(spec)

@@ -19,7 +19,7 @@ from graspbench.gripper import closed_target, finger_target_for_width
 from graspbench.motion import Kinematics, joint_move_duration, sample_path
 from graspbench.params import PAD_CONTACT_MIN_FORCE_N, TrialParams
 from graspbench.record import Failure
-from graspbench.scene import DIVERGENCE_WARNINGS, World, ik_solver
+from graspbench.scene import DIVERGENCE_WARNINGS, World, ik_solver, robot_geoms
 
 __all__ = ["PAD_CONTACT_MIN_FORCE_N", "STAGES", "Executor", "StepCallback", "TrialAbort"]
 
@@ -64,8 +64,7 @@ class Executor:
         self.gripper = world.spec.gripper
         self.pad_geoms = (self.m.geom("pad_left").id, self.m.geom("pad_right").id)
         self.table_geom = self.m.geom("table").id
-        body = self.m.geom_bodyid
-        robot = (body != 0) & ~np.isin(body, [ob.body_id for ob in world.objects])
+        robot = robot_geoms(world)
         # per geom: 1 the table, 2 the robot, 0 the rest; a contact's two codes xor to 3 only for table + robot
         self._table_code = np.zeros(self.m.ngeom, dtype=np.int64)
         self._table_code[robot] = 2

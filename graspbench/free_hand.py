@@ -40,12 +40,14 @@ from graspbench.motion import top_down_rotation
 from graspbench.params import TrialParams
 from graspbench.physics import configure, sig
 from graspbench.robots import add_arm_default
-from graspbench.scene import TABLE_HEIGHT, SceneSpec, World, add_hand, bind_world, set_arm_home, world_spec
+from graspbench.scene import (TABLE_HEIGHT, SceneSpec, World, add_hand, bind_world, robot_geoms, set_arm_home,
+                              world_spec)
+from graspbench.transforms import rot_z
 
 __all__ = ["GANTRY", "GantryKinematics", "GantrySpec", "add_gantry", "free_hand_world", "place_at_pregrasp",
            "plan_free_grasp", "start_contacts"]
 
-_R_DOWN = np.diag([1.0, -1.0, -1.0])  # the tool frame at yaw 0: x along world x, z (approach) down
+_R_DOWN = top_down_rotation(0.0)  # the tool frame at yaw 0: x along world x, z (approach) down
 
 
 @dataclass(frozen=True)
@@ -129,8 +131,7 @@ class GantryKinematics:
     def frame_pose(self, q, frame: str = "site:tcp") -> tuple[np.ndarray, np.ndarray]:
         """(position m, rotation) of the TCP, world frame, for joints ``q``."""
         _tcp_only(frame)
-        c, s = math.cos(q[3]), math.sin(q[3])
-        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        Rz = rot_z(q[3])
         return np.asarray(q[:3], dtype=float) + Rz @ self.offset, Rz @ _R_DOWN
 
     def solve(self, pos, R, q_init, frame: str = "site:tcp", tol_m: float = 1e-4, tol_rad: float = 1e-3,
@@ -144,10 +145,7 @@ class GantryKinematics:
             return None
         yaw = math.atan2(R[1, 0], R[0, 0])
         yaw += 2 * math.pi * round((float(q_init[3]) - yaw) / (2 * math.pi))
-        c, s = math.cos(yaw), math.sin(yaw)
-        xyz = np.asarray(pos, dtype=float) - np.array([c * self.offset[0] - s * self.offset[1],
-                                                       s * self.offset[0] + c * self.offset[1], self.offset[2]])
-        q = np.array([*xyz, yaw])
+        q = np.array([*(np.asarray(pos, dtype=float) - rot_z(yaw) @ self.offset), yaw])
         if np.any(q < self.lower) or np.any(q > self.upper):
             return None
         return q
@@ -158,18 +156,20 @@ def _tcp_only(frame: str) -> None:
         raise ValueError(f"GantryKinematics: only the TCP frame 'site:tcp' is modelled, got {frame!r}")
 
 
-def free_hand_world(world: World, gantry: GantrySpec = GANTRY) -> World:
+def free_hand_world(world: World, kin: GantryKinematics | None = None) -> World:
     """A world with ``world``'s table and objects, at their current poses and speeds, and the
-    suite's gripper on the gantry instead of the arm: parked 0.4 m above the workspace centre,
-    yaw 0, open, at rest. Its ``home_q`` and ``arm_*`` fields are the gantry's."""
+    suite's gripper on the gantry of ``kin`` (a fresh ``GantryKinematics`` of ``GANTRY`` when
+    None) instead of the arm: parked 0.4 m above the workspace centre, yaw 0, open, at rest. Its
+    ``home_q`` and ``arm_*`` fields are the gantry's."""
     spec, d = world.spec, world.data
     placements = [(ob.model, d.qpos[ob.qpos_adr: ob.qpos_adr + 3].copy(), d.qpos[ob.qpos_adr + 3: ob.qpos_adr + 7].copy())
                   for ob in world.objects]
+    kin = kin if kin is not None else GantryKinematics(spec)
+    gantry = kin.arm
     ms = world_spec(spec, placements, mount=lambda ms: add_gantry(ms, gantry))
     ms.modelname = "graspbench-free-hand"
     model = ms.compile()
     data = mujoco.MjData(model)
-    kin = GantryKinematics(spec, gantry)
     cx, cy = spec.arm_spec().workspace_center
     home = kin.solve(np.array([cx, cy, TABLE_HEIGHT + 0.4]), _R_DOWN, np.zeros(4))
     free = bind_world(spec, model, data, [ob.model for ob in world.objects], world.seed,
@@ -222,8 +222,7 @@ def start_contacts(world: World) -> list[tuple[str, str, float]]:
     (the labeller's ``start_contact`` negative); at its pre-grasp, 8 cm back from the target,
     a hand clear of everything has none."""
     m, d = world.model, world.data
-    objects = {g for ob in world.objects for g in ob.geom_ids}
-    hand = set(np.flatnonzero((m.geom_bodyid != 0) & ~np.isin(np.arange(m.ngeom), list(objects))).tolist())
+    hand = set(np.flatnonzero(robot_geoms(world)).tolist())
     out = []
     for i in range(d.ncon):
         c = d.contact[i]

@@ -484,6 +484,13 @@ def bind_world(spec: SceneSpec, model: mujoco.MjModel, data: mujoco.MjData, obje
     )
 
 
+def robot_geoms(world: World) -> np.ndarray:
+    """Per geom of the world's model, whether it belongs to the robot: a body that is neither
+    the world body (table, floor) nor an object."""
+    body = world.model.geom_bodyid
+    return (body != 0) & ~np.isin(body, [ob.body_id for ob in world.objects])
+
+
 def set_arm_home(world: World, opening_m: float | None = None) -> None:
     d = world.data
     d.qpos[world.arm_qpos_adr] = world.home_q

@@ -19,6 +19,7 @@ An outcome is either the trial's own rows or the name of why there are none (``t
 from __future__ import annotations
 
 import abc
+import contextlib
 import os
 import signal
 import threading
@@ -33,6 +34,27 @@ from graspbench.policies.registry import PolicySpec
 
 #: Thread-count variables a worker sets to 1 (parallelism is across workers) unless the user set them.
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def worker_env() -> dict[str, str]:
+    """The environment a worker process starts with: one BLAS/OpenMP thread (parallelism is
+    across workers) and EGL rendering, unless the user set them (read from this process's)."""
+    env = {var: os.environ.get(var, "1") for var in THREAD_VARS}
+    env["MUJOCO_GL"] = os.environ.get("MUJOCO_GL", "egl")
+    return env
+
+
+@contextlib.contextmanager
+def environment(env: dict[str, str]):
+    """``os.environ`` with ``env`` set for the block (what processes started in it inherit), then
+    as it was."""
+    saved = dict(os.environ)
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
 
 
 class BackendError(GraspbenchError):

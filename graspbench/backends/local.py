@@ -19,7 +19,6 @@ the parent process is gone.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import multiprocessing as mp
 import os
@@ -28,7 +27,8 @@ import time
 from multiprocessing.connection import wait
 from typing import Iterable, Iterator, Sequence
 
-from graspbench.backends.base import (THREAD_VARS, Backend, BackendError, Outcome, Schedule, Task, describe_exit,
+from graspbench.backends.base import (Backend, BackendError, Outcome, Schedule, Task, describe_exit, environment,
+                                     worker_env,
                                      end_process_group, watch_parent)
 from graspbench.policies.registry import PolicyLoadError, PolicySpec
 from graspbench.record import Failure
@@ -40,21 +40,6 @@ EXIT_GRACE_S = 2.0
 
 
 # ----------------------------------------------------------------------------- the worker process
-
-
-@contextlib.contextmanager
-def _worker_environment():
-    """The environment a worker starts with: one BLAS/OpenMP thread (parallelism is across
-    workers) and EGL rendering, unless the user set them; the parent's own is left as it was."""
-    saved = dict(os.environ)
-    for var in THREAD_VARS:
-        os.environ.setdefault(var, "1")
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    try:
-        yield
-    finally:
-        os.environ.clear()
-        os.environ.update(saved)
 
 
 def _worker_main(conn, parent_pid: int, in_policy) -> None:
@@ -108,7 +93,7 @@ class _Worker:
         self.in_policy = ctx.Value("b", 0, lock=False)  # 1 while the worker runs policy code
         self.proc = ctx.Process(target=_worker_main, args=(child_conn, os.getpid(), self.in_policy), daemon=False,
                                 name=f"graspbench-worker-{index}")
-        with _worker_environment():  # BLAS/OpenMP read their thread counts when numpy is first imported
+        with environment(worker_env()):  # BLAS/OpenMP read their thread counts when numpy is first imported
             self.proc.start()
         child_conn.close()
         self.conn = parent_conn

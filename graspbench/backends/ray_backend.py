@@ -39,7 +39,6 @@ actor a fresh process.
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
 import os
@@ -48,9 +47,8 @@ import time
 from dataclasses import replace
 from typing import Iterable, Iterator, Sequence
 
-from graspbench.backends.base import Backend, BackendError, Outcome, Schedule, Task
+from graspbench.backends.base import Backend, BackendError, Outcome, Schedule, Task, environment, worker_env
 from graspbench.backends.portable import PackedPolicy, PackedSuite, pack_policy, pack_suite
-from graspbench.backends.worker import THREAD_VARS
 from graspbench.errors import RayMissing
 from graspbench.policies.registry import PolicyLoadError, PolicySpec
 from graspbench.record import Failure
@@ -106,18 +104,6 @@ class _Actor:
         return self.info is not None and self.task is None
 
 
-@contextlib.contextmanager
-def _environment(env: dict[str, str]):
-    """``os.environ`` with ``env`` set for the block (what processes started in it inherit), then as it was."""
-    saved = dict(os.environ)
-    os.environ.update(env)
-    try:
-        yield
-    finally:
-        os.environ.clear()
-        os.environ.update(saved)
-
-
 class RayBackend(Backend):
     """Trials in up to ``workers`` Ray actors (see the module docstring).
 
@@ -156,7 +142,7 @@ class RayBackend(Backend):
             kw = dict(include_dashboard=False, logging_level=logging.WARNING)
             try:
                 if self.address is None:
-                    with _environment(self.actor_env()):  # Ray's processes start with it: no runtime env needed
+                    with environment(self.actor_env()):  # Ray's processes start with it: no runtime env needed
                         ray.init(address="local", num_cpus=self.workers or os.cpu_count() or 1, **kw)
                 else:
                     ray.init(address=self.address, **kw)
@@ -187,10 +173,8 @@ class RayBackend(Backend):
 
     @staticmethod
     def actor_env() -> dict[str, str]:
-        """The environment of this run's actors: one thread each unless the user set it, MuJoCo's GL."""
-        env = {var: os.environ.get(var, "1") for var in THREAD_VARS}  # read before numpy is imported
-        env["MUJOCO_GL"] = os.environ.get("MUJOCO_GL", "egl")
-        return env
+        """The environment of this run's actors: a local worker's (``base.worker_env``)."""
+        return worker_env()
 
     def actor_options(self) -> dict:
         """Ray options that give this run's actors ``actor_env``: none where the workers of every
