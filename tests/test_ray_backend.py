@@ -7,7 +7,6 @@ its process as it is. Without Ray installed only the missing-Ray and packing tes
 
 import json
 import logging
-import os
 import shutil
 import sys
 import time
@@ -23,20 +22,16 @@ from tests.test_runner import _key
 @pytest.fixture(scope="module")
 def ray_instance(tmp_path_factory):
     """A Ray instance started as the README starts a cluster: with the actors' environment
-    (``RayBackend.actor_env``), which its workers inherit, and a cache folder of the tests' own."""
+    (``base.worker_env``), which its workers inherit, and a cache folder of the tests' own."""
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'graspbench[ray]')")
-    from graspbench.backends.ray_backend import RayBackend
+    from graspbench.backends.base import environment, worker_env
 
-    saved = dict(os.environ)
     cache = {"GRASPBENCH_CACHE": str(tmp_path_factory.mktemp("cache"))}  # the workers inherit it, as this process
-    os.environ.update({**cache, **RayBackend.actor_env()})
-    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
-    os.environ.clear()
-    os.environ.update({**saved, **cache})
-    yield ray
-    ray.shutdown()
-    os.environ.clear()
-    os.environ.update(saved)
+    with environment(cache):
+        with environment(worker_env()):
+            ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+        yield ray
+        ray.shutdown()
 
 
 def _graspbench_lines(err: str) -> list[str]:
@@ -47,13 +42,14 @@ def _graspbench_lines(err: str) -> list[str]:
 def test_actors_get_their_environment_with_or_without_a_runtime_env(ray_instance, monkeypatch):
     """Where the cluster's workers start with the actors' environment, actors need no runtime
     env (they then start in Ray's waiting processes); where they do not, one carries it."""
+    from graspbench.backends.base import worker_env
     from graspbench.backends.ray_backend import RayBackend
     from graspbench.backends.ray_worker import worker_environment
 
     for threads, inherited in (("1", True), ("3", False)):
         monkeypatch.setenv("OMP_NUM_THREADS", threads)
         backend = RayBackend(2)
-        want = backend.actor_env()
+        want = worker_env()
         options = backend.actor_options()
         assert (options == {}) == inherited
         if not inherited:

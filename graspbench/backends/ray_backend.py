@@ -30,7 +30,7 @@ Each task travels with its suite's text, the suite's object-set folder and a pol
 version) and nothing else; big object folders go to Ray's object store once per run.
 Processes a policy starts itself are not ended with its actor (Ray ends the actor's process only).
 
-Actors run with one BLAS/OpenMP thread and EGL unless the user set them (``actor_env``). A Ray
+Actors run with one BLAS/OpenMP thread and EGL unless the user set them (``base.worker_env``). A Ray
 instance of the backend's own starts with them, so its waiting worker processes host the actors;
 on a cluster, a probe on every node checks that its workers start with them, and where one does
 not, the actors carry them in a runtime environment (``actor_options``), for which Ray starts each
@@ -142,7 +142,7 @@ class RayBackend(Backend):
             kw = dict(include_dashboard=False, logging_level=logging.WARNING)
             try:
                 if self.address is None:
-                    with environment(self.actor_env()):  # Ray's processes start with it: no runtime env needed
+                    with environment(worker_env()):  # Ray's processes start with it: no runtime env needed
                         ray.init(address="local", num_cpus=self.workers or os.cpu_count() or 1, **kw)
                 else:
                     ray.init(address=self.address, **kw)
@@ -171,13 +171,8 @@ class RayBackend(Backend):
         """Start or join Ray now (it is otherwise done on the first ``load`` or ``map``)."""
         self._connect()
 
-    @staticmethod
-    def actor_env() -> dict[str, str]:
-        """The environment of this run's actors: a local worker's (``base.worker_env``)."""
-        return worker_env()
-
     def actor_options(self) -> dict:
-        """Ray options that give this run's actors ``actor_env``: none where the workers of every
+        """Ray options that give this run's actors ``worker_env``: none where the workers of every
         node already start with it (a Ray instance this backend started, or a cluster started with
         it: the README's ``ray start``), else a runtime environment of those variables, for which
         Ray starts each actor a fresh process (about 2 s more on this machine)."""
@@ -188,13 +183,13 @@ class RayBackend(Backend):
         return {} if self._runtime_env is None else {"runtime_env": self._runtime_env}
 
     def _runtime_env_needed(self) -> dict | None:
-        """None if a probe on every alive node with CPUs finds ``actor_env`` in its workers'
-        environment, else ``{"env_vars": actor_env}`` (also when a node does not answer)."""
+        """None if a probe on every alive node with CPUs finds ``worker_env`` in its workers'
+        environment, else ``{"env_vars": worker_env}`` (also when a node does not answer)."""
         from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
         from graspbench.backends.ray_worker import worker_environment
 
-        ray, want = self._ray, self.actor_env()
+        ray, want = self._ray, worker_env()
         nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive") and n.get("Resources", {}).get("CPU", 0) > 0]
         probe = ray.remote(worker_environment)
         try:
