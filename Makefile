@@ -41,11 +41,14 @@ scenes: setup
 
 # The learned policies' weights (graspbench/trained/): two datasets labelled by simulated grasps,
 # seed000-single scenes (the built-in objects' train split) and procedural-single scenes (200
-# seeded random shapes), base seeds 1000 and 2000 (the gates run seed 0); each network trained
-# on both train splits, the val splits picking the epoch; the built-in test objects never seen
-# (heldout-single). Resumable: run it again after a stop.
+# seeded random shapes), base seeds 1000 and 2000 (the gates run seed 0), and two clutter sets of
+# procedural shapes (scattered, base seed 3000; packed as clutter-high, 4000); each network trained
+# on the train splits, the val splits picking the epoch where a recipe picks the best one; the
+# built-in test objects never seen (heldout-single). Resumable: run it again after a stop.
 WEIGHTS_DATA := --data runs/data/single-s1000 --data runs/data/procedural-s2000
-EPOCHS_ggcnn ?= 16
+EPOCHS_ggcnn ?= 40
+EPOCHS_ggcnn_ft ?= 8
+EPOCHS_ggcnn_packed ?= 6
 EPOCHS_ggcnn2 ?= 10
 EPOCHS_ggcnn2_ft ?= 8
 EPOCHS_ggcnn2_packed ?= 6
@@ -64,19 +67,27 @@ weights: setup
 		--out runs/data/single-s1000 --resume
 	$(GB) dataset generate --suite procedural-single --scenes 400 --seed 2000 --workers 2 \
 		--out runs/data/procedural-s2000 --resume
-	$(GB) train --net ggcnn $(WEIGHTS_DATA) --out runs/train/ggcnn.ckpt --epochs $(EPOCHS_ggcnn) --resume
-	$(GB) export-weights --ckpt runs/train/ggcnn.ckpt --out graspbench/trained/ggcnn.pt
+	$(GB) dataset generate --suite procedural-clutter --scenes 250 --seed 3000 --workers 2 --candidates-per-object 6 \
+		--out runs/data/procedural-clutter-s3000 --resume
+	$(GB) dataset generate --suite procedural-packed --scenes 250 --seed 4000 --workers 2 --candidates-per-object 6 \
+		--out runs/data/procedural-packed-s4000 --resume
+	# GG-CNN at 120 px input (its 45 px receptive field then spans a single object), in GG-CNN2's three stages
+	# (the single-object sets; the scattered clutter set added; the packed set added), the last epoch of each
+	$(GB) train --net ggcnn $(WEIGHTS_DATA) --input-size 120 --out runs/train/ggcnn.ckpt --epochs $(EPOCHS_ggcnn) --resume
+	$(GB) export-weights --ckpt runs/train/ggcnn.ckpt --out runs/train/ggcnn-single.pt --pick last
+	$(GB) train --net ggcnn $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --input-size 120 --init runs/train/ggcnn-single.pt \
+		--out runs/train/ggcnn-ft.ckpt --epochs $(EPOCHS_ggcnn_ft) --resume
+	$(GB) export-weights --ckpt runs/train/ggcnn-ft.ckpt --out runs/train/ggcnn-ft.pt --pick last
+	$(GB) train --net ggcnn $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --data runs/data/procedural-packed-s4000 \
+		--input-size 120 --init runs/train/ggcnn-ft.pt --out runs/train/ggcnn-packed.ckpt --epochs $(EPOCHS_ggcnn_packed) --resume
+	$(GB) export-weights --ckpt runs/train/ggcnn-packed.ckpt --out graspbench/trained/ggcnn.pt --pick last
 	$(GB) train --net ggcnn2 $(WEIGHTS_DATA) --out runs/train/ggcnn2.ckpt --epochs $(EPOCHS_ggcnn2) --resume
 	$(GB) export-weights --ckpt runs/train/ggcnn2.ckpt --out runs/train/ggcnn2-single.pt
 	# GG-CNN2 then fine-tuned with clutter scenes of procedural shapes added; its last epoch goes on to the next stage
-	$(GB) dataset generate --suite procedural-clutter --scenes 250 --seed 3000 --workers 2 --candidates-per-object 6 \
-		--out runs/data/procedural-clutter-s3000 --resume
 	$(GB) train --net ggcnn2 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --init runs/train/ggcnn2-single.pt \
 		--out runs/train/ggcnn2-ft.ckpt --epochs $(EPOCHS_ggcnn2_ft) --resume
 	$(GB) export-weights --ckpt runs/train/ggcnn2-ft.ckpt --out runs/train/ggcnn2-ft.pt --pick last
 	# ... and then with packed clutter of procedural shapes (clutter-high's layout) added; its last epoch ships
-	$(GB) dataset generate --suite procedural-packed --scenes 250 --seed 4000 --workers 2 --candidates-per-object 6 \
-		--out runs/data/procedural-packed-s4000 --resume
 	$(GB) train --net ggcnn2 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --data runs/data/procedural-packed-s4000 \
 		--init runs/train/ggcnn2-ft.pt --out runs/train/ggcnn2-packed.ckpt --epochs $(EPOCHS_ggcnn2_packed) --resume
 	$(GB) export-weights --ckpt runs/train/ggcnn2-packed.ckpt --out graspbench/trained/ggcnn2.pt --pick last
