@@ -52,7 +52,9 @@ EPOCHS_ggcnn_packed ?= 6
 EPOCHS_ggcnn2 ?= 10
 EPOCHS_ggcnn2_ft ?= 8
 EPOCHS_ggcnn2_packed ?= 6
-EPOCHS_grconvnet16 ?= 10
+EPOCHS_grconvnet16 ?= 24
+EPOCHS_grconvnet16_ft ?= 8
+EPOCHS_grconvnet16_packed ?= 6
 EPOCHS_grasp_dsc ?= 5
 EPOCHS_grasp_dsc_ft ?= 3
 EPOCHS_cascade_detector ?= 10
@@ -91,9 +93,16 @@ weights: setup
 	$(GB) train --net ggcnn2 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --data runs/data/procedural-packed-s4000 \
 		--init runs/train/ggcnn2-ft.pt --out runs/train/ggcnn2-packed.ckpt --epochs $(EPOCHS_ggcnn2_packed) --resume
 	$(GB) export-weights --ckpt runs/train/ggcnn2-packed.ckpt --out graspbench/trained/ggcnn2.pt --pick last
-	$(GB) train --net grconvnet16 $(WEIGHTS_DATA) --out runs/train/grconvnet16.ckpt \
+	# GR-ConvNet-16 at 112 px input (its angle heads learn nothing at 224 px), in GG-CNN's three stages, the last epoch of each
+	$(GB) train --net grconvnet16 $(WEIGHTS_DATA) --input-size 112 --out runs/train/grconvnet16.ckpt \
 		--epochs $(EPOCHS_grconvnet16) --resume
-	$(GB) export-weights --ckpt runs/train/grconvnet16.ckpt --out graspbench/trained/grconvnet16.pt
+	$(GB) export-weights --ckpt runs/train/grconvnet16.ckpt --out runs/train/grconvnet16-single.pt --pick last
+	$(GB) train --net grconvnet16 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --input-size 112 \
+		--init runs/train/grconvnet16-single.pt --out runs/train/grconvnet16-ft.ckpt --epochs $(EPOCHS_grconvnet16_ft) --resume
+	$(GB) export-weights --ckpt runs/train/grconvnet16-ft.ckpt --out runs/train/grconvnet16-ft.pt --pick last
+	$(GB) train --net grconvnet16 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --data runs/data/procedural-packed-s4000 \
+		--input-size 112 --init runs/train/grconvnet16-ft.pt --out runs/train/grconvnet16-packed.ckpt --epochs $(EPOCHS_grconvnet16_packed) --resume
+	$(GB) export-weights --ckpt runs/train/grconvnet16-packed.ckpt --out graspbench/trained/grconvnet16.pt --pick last
 	# Grasp-DSC: GG-CNN2's recipe (best single-object epoch, then a fine-tune with the clutter scenes, last epoch)
 	$(GB) train --net grasp-dsc $(WEIGHTS_DATA) --out runs/train/grasp-dsc.ckpt --epochs $(EPOCHS_grasp_dsc) --resume
 	$(GB) export-weights --ckpt runs/train/grasp-dsc.ckpt --out runs/train/grasp-dsc-single.pt

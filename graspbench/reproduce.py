@@ -120,8 +120,9 @@ REPRODUCTIONS: dict[str, Reproduction] = {r.table_id: r for r in (
               "graspbench's own criterion (seed 004's lift and hold) applies"),
         differs=("simulated Realman RM65 with a fixed Azure-Kinect-like camera (Kinect depth noise) in MuJoCo; "
                  "graspbench's procedural objects, not the paper's unseen objects; ggcnn, grconvnet, tf-grasp, "
-                 "se-resunet and dcsfc-grasp run graspbench's own weights (trained on simulated scenes; GR-ConvNet at "
-                 "16 channels, TF-Grasp 6, SE-ResUNet 2 and DCSFC-Grasp 5 epochs on CPU), not the authors'")),
+                 "se-resunet and dcsfc-grasp run graspbench's own weights (trained on simulated scenes; GG-CNN at 120 px "
+                 "input, GR-ConvNet at 16 channels and 112 px, TF-Grasp 6, SE-ResUNet 2 and DCSFC-Grasp 5 epochs on "
+                 "CPU), not the authors'")),
     Reproduction(
         "seed003-table3",
         tuple(Part(obj, f"{cat} ({obj})", "seed003-table3", condition=cat, object=obj) for cat, obj in _SEED003_OBJECTS),

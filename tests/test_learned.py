@@ -98,10 +98,9 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     p = load_policy(policy)
     assert isinstance(p, GraspNetPolicy) and p.weights_path.parent == TRAINED_DIR
     w = load_weights(p.weights_path)
-    # GG-CNN2 and Grasp-DSC ship the last epoch of a fine-tune (with clutter data) of their best
-    # single-object epoch, GG-CNN that of its single-object training's last epoch; fusion-004 the
-    # last epoch of its training with the clutter data
-    fine_tuned = policy in ("ggcnn", "ggcnn2", "grasp-dsc")
+    # GG-CNN, GG-CNN2, GR-ConvNet-16 and Grasp-DSC ship the last epoch of a fine-tune (with clutter
+    # data) of earlier weights of their own; fusion-004 the last epoch of its training with the clutter data
+    fine_tuned = policy in ("ggcnn", "ggcnn2", "grasp-dsc", "grconvnet")
     last = fine_tuned or policy == "fusion-004"
     assert w["net"] == net and w["pick"] == ("last" if last else "best") and w["val"]["images"] > 0
     init = w["trained"]["config"].get("init")
@@ -110,8 +109,8 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     t = w["trained"]
     assert t["dataset"]["name"].startswith("seed000-single") and len(t["dataset"]["hash"]) == 64
     assert t["epochs"] >= w["epoch"] >= 1 and t["git"]["commit"]
-    # GG-CNN's weights run at 120 px: its 45 px receptive field then spans a single object
-    assert p.size == (120 if policy == "ggcnn" else net_info(net).input_size) == w["input_spec"]["size"]
+    # GG-CNN's weights run at 120 px, GR-ConvNet-16's at 112: their angle heads learn nothing at the design sizes
+    assert p.size == {"ggcnn": 120, "grconvnet": 112}.get(policy, net_info(net).input_size) == w["input_spec"]["size"]
     assert p.inputs == ({"rgb", "depth"} if net_info(net).channels == "rgbd" else {"depth"})
 
 
