@@ -213,8 +213,6 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
     instance started before the run with the actors' environment (as on a cluster that is up,
     started as the README says: the run pays its actors' start, not Ray's; ``ray_up=False``
     leaves it out; ``on_ray=False`` runs the local row only)."""
-    import logging
-
     missing = None
     if on_ray:
         try:
@@ -229,11 +227,10 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
         + ([("ray, Ray already up", "ray", True)] if on_ray and ray_up else [])
     for label, backend, up in rows:
         if up:
-            from graspbench.backends.base import environment, worker_env
+            from graspbench.backends.ray_backend import start_local_ray
 
             try:
-                with environment(worker_env()):  # started as the README starts a cluster: its workers inherit it
-                    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+                start_local_ray(2)  # started as the README starts a cluster: its workers inherit the actors' environment
             except Exception as exc:  # the other rows stand
                 print(f"| {label} | skipped: Ray did not start ({type(exc).__name__}) | | | | | |")
                 continue

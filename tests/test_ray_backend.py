@@ -6,7 +6,6 @@ its process as it is. Without Ray installed only the missing-Ray and packing tes
 """
 
 import json
-import logging
 import shutil
 import sys
 import time
@@ -24,12 +23,12 @@ def ray_instance(tmp_path_factory):
     """A Ray instance started as the README starts a cluster: with the actors' environment
     (``base.worker_env``), which its workers inherit, and a cache folder of the tests' own."""
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'graspbench[ray]')")
-    from graspbench.backends.base import environment, worker_env
+    from graspbench.backends.base import environment
+    from graspbench.backends.ray_backend import start_local_ray
 
     cache = {"GRASPBENCH_CACHE": str(tmp_path_factory.mktemp("cache"))}  # the workers inherit it, as this process
     with environment(cache):
-        with environment(worker_env()):
-            ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+        start_local_ray(2)
         yield ray
         ray.shutdown()
 

@@ -68,6 +68,16 @@ def import_ray():
     return ray
 
 
+def start_local_ray(num_cpus: int) -> None:
+    """Start a local Ray instance of ``num_cpus`` CPUs, quiet and without a dashboard, its processes
+    carrying the actors' environment (:func:`~graspbench.backends.base.worker_env`) as a cluster
+    started by the README's commands does, so that its actors need no runtime environment. Raises
+    what ``ray.init`` raises (:class:`RayMissing` without Ray)."""
+    ray = import_ray()
+    with environment(worker_env()):
+        ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, logging_level=logging.WARNING)
+
+
 def _ray_says(exc: BaseException) -> str:
     """The short reason Ray gives for a dead actor (its 'worker exit type'), else its first line."""
     text = str(exc)
@@ -139,13 +149,11 @@ class RayBackend(Backend):
             return
         ray = self._ray
         if not ray.is_initialized():
-            kw = dict(include_dashboard=False, logging_level=logging.WARNING)
             try:
                 if self.address is None:
-                    with environment(worker_env()):  # Ray's processes start with it: no runtime env needed
-                        ray.init(address="local", num_cpus=self.workers or os.cpu_count() or 1, **kw)
+                    start_local_ray(self.workers or os.cpu_count() or 1)
                 else:
-                    ray.init(address=self.address, **kw)
+                    ray.init(address=self.address, include_dashboard=False, logging_level=logging.WARNING)
             except Exception as exc:  # ConnectionError, a bad address, ...: one line
                 where = "start a local Ray instance" if self.address is None else f"connect to Ray at {self.address}"
                 first = next((s for s in str(exc).splitlines() if s.strip()), type(exc).__name__)
