@@ -64,6 +64,18 @@ EPOCHS_fusion_004 ?= 10
 EPOCHS_dcsfc_grasp ?= 5
 EPOCHS_sgnet ?= 5
 EPOCHS_se_resunet ?= 2
+# GG-CNN2's two fine-tunes of net $(1)'s single-object weights runs/train/$(1)-single.pt: the clutter set
+# added (EPOCHS_$(1)_ft), then the packed set too (EPOCHS_$(1)_packed), the last epoch of each; the
+# second's ships as graspbench/trained/$(1).pt. $(2): train options of the net's (an input size).
+define two_finetunes
+	$(GB) train --net $(1) $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 $(2) --init runs/train/$(1)-single.pt \
+		--out runs/train/$(1)-ft.ckpt --epochs $(EPOCHS_$(1)_ft) --resume
+	$(GB) export-weights --ckpt runs/train/$(1)-ft.ckpt --out runs/train/$(1)-ft.pt --pick last
+	$(GB) train --net $(1) $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --data runs/data/procedural-packed-s4000 \
+		$(2) --init runs/train/$(1)-ft.pt --out runs/train/$(1)-packed.ckpt --epochs $(EPOCHS_$(1)_packed) --resume
+	$(GB) export-weights --ckpt runs/train/$(1)-packed.ckpt --out graspbench/trained/$(1).pt --pick last
+endef
+
 weights: setup
 	$(GB) dataset generate --suite seed000-single --scenes 640 --seed 1000 --workers 2 \
 		--out runs/data/single-s1000 --resume
@@ -77,32 +89,17 @@ weights: setup
 	# (the single-object sets; the scattered clutter set added; the packed set added), the last epoch of each
 	$(GB) train --net ggcnn $(WEIGHTS_DATA) --input-size 120 --out runs/train/ggcnn.ckpt --epochs $(EPOCHS_ggcnn) --resume
 	$(GB) export-weights --ckpt runs/train/ggcnn.ckpt --out runs/train/ggcnn-single.pt --pick last
-	$(GB) train --net ggcnn $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --input-size 120 --init runs/train/ggcnn-single.pt \
-		--out runs/train/ggcnn-ft.ckpt --epochs $(EPOCHS_ggcnn_ft) --resume
-	$(GB) export-weights --ckpt runs/train/ggcnn-ft.ckpt --out runs/train/ggcnn-ft.pt --pick last
-	$(GB) train --net ggcnn $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --data runs/data/procedural-packed-s4000 \
-		--input-size 120 --init runs/train/ggcnn-ft.pt --out runs/train/ggcnn-packed.ckpt --epochs $(EPOCHS_ggcnn_packed) --resume
-	$(GB) export-weights --ckpt runs/train/ggcnn-packed.ckpt --out graspbench/trained/ggcnn.pt --pick last
+	$(call two_finetunes,ggcnn,--input-size 120)
 	$(GB) train --net ggcnn2 $(WEIGHTS_DATA) --out runs/train/ggcnn2.ckpt --epochs $(EPOCHS_ggcnn2) --resume
 	$(GB) export-weights --ckpt runs/train/ggcnn2.ckpt --out runs/train/ggcnn2-single.pt
-	# GG-CNN2 then fine-tuned with clutter scenes of procedural shapes added; its last epoch goes on to the next stage
-	$(GB) train --net ggcnn2 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --init runs/train/ggcnn2-single.pt \
-		--out runs/train/ggcnn2-ft.ckpt --epochs $(EPOCHS_ggcnn2_ft) --resume
-	$(GB) export-weights --ckpt runs/train/ggcnn2-ft.ckpt --out runs/train/ggcnn2-ft.pt --pick last
-	# ... and then with packed clutter of procedural shapes (clutter-high's layout) added; its last epoch ships
-	$(GB) train --net ggcnn2 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --data runs/data/procedural-packed-s4000 \
-		--init runs/train/ggcnn2-ft.pt --out runs/train/ggcnn2-packed.ckpt --epochs $(EPOCHS_ggcnn2_packed) --resume
-	$(GB) export-weights --ckpt runs/train/ggcnn2-packed.ckpt --out graspbench/trained/ggcnn2.pt --pick last
+	# GG-CNN2 then fine-tuned from its best single-object epoch with the clutter set (procedural shapes) added,
+	# and then with the packed set (clutter-high's layout) added too; the last epoch of that ships
+	$(call two_finetunes,ggcnn2,)
 	# GR-ConvNet-16 at 112 px input (its angle heads learn nothing at 224 px), in GG-CNN's three stages, the last epoch of each
 	$(GB) train --net grconvnet16 $(WEIGHTS_DATA) --input-size 112 --out runs/train/grconvnet16.ckpt \
 		--epochs $(EPOCHS_grconvnet16) --resume
 	$(GB) export-weights --ckpt runs/train/grconvnet16.ckpt --out runs/train/grconvnet16-single.pt --pick last
-	$(GB) train --net grconvnet16 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --input-size 112 \
-		--init runs/train/grconvnet16-single.pt --out runs/train/grconvnet16-ft.ckpt --epochs $(EPOCHS_grconvnet16_ft) --resume
-	$(GB) export-weights --ckpt runs/train/grconvnet16-ft.ckpt --out runs/train/grconvnet16-ft.pt --pick last
-	$(GB) train --net grconvnet16 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --data runs/data/procedural-packed-s4000 \
-		--input-size 112 --init runs/train/grconvnet16-ft.pt --out runs/train/grconvnet16-packed.ckpt --epochs $(EPOCHS_grconvnet16_packed) --resume
-	$(GB) export-weights --ckpt runs/train/grconvnet16-packed.ckpt --out graspbench/trained/grconvnet16.pt --pick last
+	$(call two_finetunes,grconvnet16,--input-size 112)
 	# Grasp-DSC: GG-CNN2's recipe (best single-object epoch, then a fine-tune with the clutter scenes, last epoch)
 	$(GB) train --net grasp-dsc $(WEIGHTS_DATA) --out runs/train/grasp-dsc.ckpt --epochs $(EPOCHS_grasp_dsc) --resume
 	$(GB) export-weights --ckpt runs/train/grasp-dsc.ckpt --out runs/train/grasp-dsc-single.pt
