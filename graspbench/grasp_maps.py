@@ -44,6 +44,16 @@ within md px of the border, taken highest first (ties in row-major order) and ke
 more than md px (Chebyshev) from every peak already kept. Peaks are found on the filtered
 quality before clipping (so outputs above 1 make no artificial plateau); the returned quality is
 clipped to [0, 1] and the width to [``min_width_px``, 150].
+
+Input size: ``min_distance`` and the border it excludes (20 px) are lengths in the scene, the
+reference's at the network's design input size (GG-CNN's 300 px, GR-ConvNet's 224 px). A network
+run on a resized input of side S (the same square crop, fewer pixels) finds its peaks with both
+scaled by ``scale`` = S / design size (:func:`post_scale`), rounded to whole pixels (at least
+1), so that peaks are as far apart in the scene, and as far from the crop's edge, at any input
+size: 10 px at 112 px (unscaled, a 20 px border would leave only the input's central 72 px for
+peaks). The Gaussians' sigmas are not scaled: they smooth the network's output pixel by pixel
+(outliers of one output pixel), whatever part of the scene a pixel spans. At the design size
+scale is 1 and the post-processing is the reference's exactly.
 """
 
 from __future__ import annotations
@@ -219,6 +229,19 @@ def find_peaks(image: np.ndarray, min_distance: int = PEAK_MIN_DISTANCE, thresho
     return rc[kept]
 
 
+def post_scale(size: int | float, design_size: int | float) -> float:
+    """The post-processing's length scale for an input of side ``size`` px of a network designed
+    for ``design_size`` px (see the module docstring)."""
+    if not size > 0 or not design_size > 0:
+        raise ValueError(f"sizes must be positive, got {size!r} and {design_size!r}")
+    return float(size) / float(design_size)
+
+
+def _scaled_px(length: int, scale: float) -> int:
+    """A whole-pixel length (``min_distance``, border) scaled by ``scale``: 0 stays 0, else at least 1."""
+    return max(int(round(length * scale)), 1) if length > 0 else 0
+
+
 @dataclass(frozen=True)
 class PostProcessed:
     """Filtered maps: quality (unclipped), angle (rad, ImageGrasp convention), opening (px)."""
@@ -246,10 +269,14 @@ def post_process(pos: np.ndarray, cos: np.ndarray, sin: np.ndarray, width: np.nd
 
 def maps_to_grasps(pos: np.ndarray, cos: np.ndarray, sin: np.ndarray, width: np.ndarray, num_grasps: int = 1,
                    min_distance: int = PEAK_MIN_DISTANCE, threshold_abs: float = PEAK_THRESHOLD,
-                   angle_smoothing: str = "circular", min_width_px: float = MIN_WIDTH_PX) -> list[ImageGrasp]:
-    """Ranked ImageGrasps (best first, at most ``num_grasps``) from one image's four maps."""
+                   angle_smoothing: str = "circular", min_width_px: float = MIN_WIDTH_PX,
+                   scale: float = 1.0) -> list[ImageGrasp]:
+    """Ranked ImageGrasps (best first, at most ``num_grasps``) from one image's four maps;
+    ``scale`` (:func:`post_scale`) scales ``min_distance`` and the border it excludes."""
+    if not scale > 0:
+        raise ValueError(f"scale must be positive, got {scale!r}")
     pp = post_process(pos, cos, sin, width, angle_smoothing)
-    peaks = find_peaks(pp.quality, min_distance, threshold_abs, num_grasps)
+    peaks = find_peaks(pp.quality, _scaled_px(min_distance, scale), threshold_abs, num_grasps)
     out = []
     for r, c in peaks:
         out.append(ImageGrasp(
@@ -271,5 +298,5 @@ def angle_mod_pi(a: float) -> float:
 
 __all__: Sequence[str] = (
     "WIDTH_SCALE_PX", "GraspMaps", "encode_width", "decode_width", "rasterise", "grasp_targets", "fill_depth_holes",
-    "normalise_depth", "normalise_rgb", "network_input", "find_peaks", "PostProcessed", "post_process",
+    "normalise_depth", "normalise_rgb", "network_input", "find_peaks", "post_scale", "PostProcessed", "post_process",
     "maps_to_grasps", "targets_to_grasps", "angle_mod_pi")

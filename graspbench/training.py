@@ -255,7 +255,7 @@ def _predict_split(net, ds, indices, size: int, device, post=None) -> tuple[list
             sc = ds[i]
             x, y, rects = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size, slots=NEAREST_SLOTS)
             m = net.predict_maps(torch.from_numpy(x).to(device))[0]
-            g = maps_to_grasps(*m, num_grasps=1)
+            g = maps_to_grasps(*m, num_grasps=1, scale=net.post_scale(size))
             preds.append(post(x, g) if post is not None else g)
             truths.append(rects)
             maps.append(m[1:3])

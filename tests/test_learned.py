@@ -368,7 +368,7 @@ def test_fusion_detects_the_bar_and_grasps_across_it_inside_its_box(fusion):
 def test_fusion_refines_its_grasps_onto_the_surface_normal(fusion):
     from graspbench.grasp_frame import to_world
     from graspbench.policies.api import PoseGrasp
-    from graspbench.surface_normal import surface_normal, tilt_angle
+    from graspbench.surface_normal import MIN_TILT_RAD, surface_normal, tilt_angle
     from tests import synthetic as syn
 
     obs = syn.make_observation((syn.Box(0.5, 0.0, 0.30, 0.08, 0.08, yaw=0.3),))  # the bars' size in the 64 px frame
@@ -382,7 +382,7 @@ def test_fusion_refines_its_grasps_onto_the_surface_normal(fusion):
     for g, r in zip(plain, refined):
         target = to_world(g, obs)
         n = surface_normal(obs, g.u, g.v)
-        if n is None:  # no normal found there: the grasp stays as predicted
+        if n is None or math.acos(min(n[2], 1.0)) < MIN_TILT_RAD:  # no normal, or the flat table: as predicted
             assert r == g
             continue
         assert math.degrees(math.acos(n[2])) > 15  # the wedge's top, steeper than the cap

@@ -17,7 +17,7 @@ import pytest
 
 from graspbench.grasp_maps import (
     WIDTH_SCALE_PX, decode_width, encode_width, fill_depth_holes, find_peaks, grasp_targets, label_slots,
-    maps_to_grasps, network_input, normalise_depth, normalise_rgb, targets_to_grasps)
+    maps_to_grasps, network_input, normalise_depth, normalise_rgb, post_scale, targets_to_grasps)
 from graspbench.policies.api import ImageGrasp
 from graspbench.rectangles import (
     GraspRectangle, accuracy, angle_difference, from_image_grasp, is_success, match, max_match, rectangle_iou, sweep)
@@ -266,6 +266,31 @@ def test_peaks_min_distance_threshold_border_and_order():
     assert find_peaks(plateau).tolist() == [[40, 40]]
 
 
+def test_post_processing_lengths_scale_with_the_input_size():
+    """A network run on a 112 px resize of its 224 px design frame finds its peaks with half the
+    reference's lengths: its border is 10 px, not 20, and peaks 15 px apart (30 at 224) are
+    both kept; the grasp found lies where the 224 px maps' grasp does, at half the pixels."""
+    assert post_scale(112, 224) == 0.5 and post_scale(300, 300) == 1.0
+    with pytest.raises(ValueError, match="positive"):
+        post_scale(0, 224)
+    rect = GraspRectangle(u=190, v=100, angle=math.radians(30), length=48, jaw=14)  # 34 px from the border
+    big = grasp_targets([rect], (224, 224))
+    small = grasp_targets([GraspRectangle(95, 50, rect.angle, 24, 7)], (112, 112))  # 17 px from it
+    assert maps_to_grasps(small.pos, small.cos, small.sin, small.width) == []  # the 20 px border
+    (g,) = maps_to_grasps(small.pos, small.cos, small.sin, small.width, scale=0.5)
+    (ref,) = maps_to_grasps(big.pos, big.cos, big.sin, big.width)
+    assert (g.u, g.v) == (95, 50) and (ref.u, ref.v) == (190, 100)
+    assert angle_difference(g.angle, ref.angle) < 1e-5
+    assert g.width_px == pytest.approx(ref.width_px / 2, abs=0.05)  # sigma 1 px reaches the small region's edge
+    q = np.zeros((112, 112))
+    q[48:53, 38:43], q[48:53, 53:58] = 0.9, 0.8  # 15 px apart: one peak at 224 px lengths, two at 112 px ones
+    zero = np.zeros_like(q)
+    assert len(maps_to_grasps(q, zero + 1, zero, zero, num_grasps=5)) == 1
+    assert len(maps_to_grasps(q, zero + 1, zero, zero, num_grasps=5, scale=0.5)) == 2
+    with pytest.raises(ValueError, match="scale"):
+        maps_to_grasps(q, zero, zero, zero, scale=0.0)
+
+
 def test_ranked_grasps_of_two_rectangles():
     a = GraspRectangle(30, 40, 0.0, 45, 13)
     b = GraspRectangle(90, 40, 1.0, 30, 13)
@@ -421,6 +446,23 @@ def test_other_sizes_and_bad_inputs():
         net(torch.zeros(1, 4, 96, 96))
     with pytest.raises(NetInputError, match="B x C x H x W"):
         net(torch.zeros(1, 96, 96))
+
+
+@needs_torch
+def test_a_net_built_at_another_size_post_processes_in_its_design_lengths(monkeypatch):
+    """The registry's nets keep their design size whatever size they are built for, and
+    ``predict_grasps`` scales the post-processing to the input it was given."""
+    from graspbench.nets import build_net
+
+    net = build_net("grconvnet16", size=112).eval()
+    assert net.spec.size == 112 and net.design_size == 224 and net.post_scale(112) == 0.5
+    assert build_net("ggcnn", size=120).post_scale(120) == 0.4 and build_net("ggcnn").post_scale(300) == 1.0
+    t = grasp_targets([GraspRectangle(95, 50, 0.5, 24, 7)], (112, 112))  # 17 px from the border
+    maps = np.stack([t.pos, t.cos, t.sin, t.width])[None].astype(np.float32)
+    monkeypatch.setattr(type(net), "predict_maps", lambda self, x: maps)
+    ((g,),) = net.predict_grasps(np.zeros((1, 4, 112, 112), np.float32))
+    assert (g.u, g.v) == (95, 50)
+    assert net.predict_grasps(np.zeros((1, 4, 112, 112), np.float32), scale=1.0) == [[]]
 
 
 @needs_torch

@@ -17,7 +17,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from graspbench.errors import GraspbenchError
-from graspbench.grasp_maps import maps_to_grasps
+from graspbench.grasp_maps import maps_to_grasps, post_scale
 from graspbench.policies.api import ImageGrasp
 
 CHANNELS = {"depth": 1, "rgbd": 4}
@@ -235,6 +235,9 @@ class GraspNet(nn.Module):
     def __init__(self, spec: InputSpec):
         super().__init__()
         self.spec = spec
+        # the reference's input size (px), in which the post-processing's peak spacing and border are
+        # stated (graspbench.grasp_maps.post_scale); the registry sets it, whatever size the net is built for
+        self.design_size = spec.size
 
     def check_input(self, x: torch.Tensor) -> None:
         if x.dim() != 4:
@@ -325,6 +328,14 @@ class GraspNet(nn.Module):
         out = self(t.to(device=p.device, dtype=p.dtype))
         return torch.cat(out, dim=1).float().cpu().numpy()
 
+    def post_scale(self, size: int) -> float:
+        """The post-processing's length scale for a square input of side ``size`` px
+        (:func:`graspbench.grasp_maps.post_scale` against ``design_size``)."""
+        return post_scale(size, self.design_size)
+
     def predict_grasps(self, x: np.ndarray | torch.Tensor, num_grasps: int = 1, **kw) -> list[list[ImageGrasp]]:
-        """Ranked ImageGrasps per image of the batch (:func:`graspbench.grasp_maps.maps_to_grasps`)."""
-        return [maps_to_grasps(*m, num_grasps=num_grasps, **kw) for m in self.predict_maps(x)]
+        """Ranked ImageGrasps per image of the batch (:func:`graspbench.grasp_maps.maps_to_grasps`,
+        its peak spacing and border scaled to the input's side: :meth:`post_scale`)."""
+        maps = self.predict_maps(x)
+        kw.setdefault("scale", self.post_scale(maps.shape[-1]))
+        return [maps_to_grasps(*m, num_grasps=num_grasps, **kw) for m in maps]

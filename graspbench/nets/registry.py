@@ -40,7 +40,10 @@ class NetInfo:
     paper_parameters: int | None = None
 
     def build(self, **overrides) -> GraspNet:
-        return self.cls(**{"channels": self.channels, "size": self.input_size, **self.kwargs, **overrides})
+        net = self.cls(**{"channels": self.channels, "size": self.input_size, **self.kwargs, **overrides})
+        if isinstance(net, GraspNet):
+            net.design_size = self.input_size  # built at another size, its peaks keep this size's spacing
+        return net
 
 
 _NETS = {n.name: n for n in (

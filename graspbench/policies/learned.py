@@ -4,9 +4,10 @@ Each policy runs one network of :mod:`graspbench.nets` on the observation, exact
 trained and validated (:mod:`graspbench.net_frame`): the largest centred square of the image,
 the network input of the reference (holes filled, mean removed; depth, or depth + RGB), a resize
 to the network's size, the four maps, the reference post-processing
-(:func:`graspbench.grasp_maps.maps_to_grasps`: Gaussian filters, peaks at least 20 px apart),
-and the peaks (found in the network's frame) mapped back to the image's pixels: ranked
-ImageGrasps, quality in [0, 1].
+(:func:`graspbench.grasp_maps.maps_to_grasps`: Gaussian filters, peaks at least 20 px apart
+and 20 px from the border, lengths stated at the network's design size and scaled to the input's,
+e.g. 10 px for GR-ConvNet at 112 px), and the peaks (found in the network's frame) mapped back to
+the image's pixels: ranked ImageGrasps, quality in [0, 1].
 
 Weights: by default the file graspbench ships in ``graspbench/trained/`` (made by ``make weights``
 from graspbench's own simulated-trial dataset; :mod:`graspbench.weights`); ``weights=PATH``
@@ -244,7 +245,7 @@ class FusionPolicy(GraspNetPolicy):
         out = []
         for i, o in enumerate(observations):
             peaks = maps_to_grasps(maps["pos"][i, 0], maps["cos"][i, 0], maps["sin"][i, 0], maps["width"][i, 0],
-                                   num_grasps=max(self.CANDIDATES, self.num_grasps))
+                                   num_grasps=max(self.CANDIDATES, self.num_grasps), scale=self.net.post_scale(self.size))
             boxes = decode_boxes(maps["heat"][i, 0], maps["box"][i], threshold=self.detect_threshold)
             inside = [g for g in peaks if any(b.contains(g.u, g.v) for b in boxes)]
             ranked = inside + [g for g in peaks if g not in inside]
