@@ -152,6 +152,33 @@ def test_evaluate_offline_takes_a_learned_policy(overfit, tmp_path, capsys):
     assert "takes the options weights and device, not num_grasps" in capsys.readouterr().err
 
 
+def _scale_spy(monkeypatch, module):
+    """The ``scale`` of every ``maps_to_grasps`` call made through ``module`` (recorded, then run)."""
+    import graspbench.grasp_maps as gm
+
+    seen, real = [], gm.maps_to_grasps
+
+    def spy(*args, **kw):
+        seen.append(kw.get("scale", 1.0))
+        return real(*args, **kw)
+
+    monkeypatch.setattr(module, "maps_to_grasps", spy)
+    return seen
+
+
+def test_offline_scoring_finds_peaks_at_the_size_the_net_runs_at(overfit, monkeypatch, capsys):
+    """The overfit GG-CNN runs at 48 px (design 300 px): validation and ``evaluate-offline`` space
+    its peaks 3 px apart (20 x 48 / 300), as its policy does."""
+    import graspbench.training as training
+
+    weights, _ = overfit
+    seen = _scale_spy(monkeypatch, training)
+    assert main(["evaluate-offline", "--policy", f"ggcnn:weights={weights}", "--data", str(weights.parent / "one"),
+                 "--split", "train", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["accuracy"] == 1.0
+    assert seen == [pytest.approx(48 / 300)]
+
+
 def test_graspbench_policies_lists_the_nets(capsys):
     assert main(["policies"]) == 0
     out = capsys.readouterr().out
@@ -187,7 +214,8 @@ def test_predict_batch_equals_predict_one_by_one(name):
         x = image_to_net(o.depth, o.rgb, policy.net.spec.channels, policy.size)
         m = policy.net.predict_maps(x)[0]
         alone.append([grasp_to_image(g, o.depth.shape, policy.size)
-                      for g in maps_to_grasps(*m, num_grasps=policy.num_grasps)])
+                      for g in maps_to_grasps(*m, num_grasps=policy.num_grasps,
+                                              scale=policy.net.post_scale(policy.size))])
     assert len(together) == len(obs) and policy.predict_batch([]) == []
     for a, b in zip(together, alone):
         assert len(a) == len(b) >= 1
@@ -363,6 +391,15 @@ def test_fusion_detects_the_bar_and_grasps_across_it_inside_its_box(fusion):
     bars_obs = [replace_obs(_observation(_bar_scene(float(a))[1]), _bar_scene(float(a))[0]) for a in (0.3, -1.1)]
     for together, alone in zip(policy.predict_batch(bars_obs), [policy.predict(o) for o in bars_obs]):
         assert [(g.u, g.v) for g in together] == [(g.u, g.v) for g in alone]
+
+
+def test_fusion_finds_its_peaks_at_the_size_it_runs_at(fusion, monkeypatch):
+    import graspbench.grasp_maps as gm
+
+    seen = _scale_spy(monkeypatch, gm)  # the fusion policy imports maps_to_grasps when it predicts
+    rgb, depth = _bar_scene(0.4)
+    assert load_policy(f"fusion-004:weights={fusion},refine=false").predict(replace_obs(_observation(depth), rgb))
+    assert seen == [pytest.approx(BAR_SIDE / 224)]
 
 
 def test_fusion_refines_its_grasps_onto_the_surface_normal(fusion):

@@ -282,6 +282,7 @@ def test_post_processing_lengths_scale_with_the_input_size():
     assert (g.u, g.v) == (95, 50) and (ref.u, ref.v) == (190, 100)
     assert angle_difference(g.angle, ref.angle) < 1e-5
     assert g.width_px == pytest.approx(ref.width_px / 2, abs=0.05)  # sigma 1 px reaches the small region's edge
+    assert g.quality < ref.quality - 0.05  # the sigmas are not scaled: 2 px of blur span more of the small region
     q = np.zeros((112, 112))
     q[48:53, 38:43], q[48:53, 53:58] = 0.9, 0.8  # 15 px apart: one peak at 224 px lengths, two at 112 px ones
     zero = np.zeros_like(q)

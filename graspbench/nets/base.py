@@ -29,8 +29,9 @@ class NetInputError(GraspbenchError, ValueError):
 
 @dataclass(frozen=True)
 class InputSpec:
-    """``channels`` "depth" or "rgbd"; ``size`` the design input size (px, square); ``multiple``:
-    any H, W that are positive multiples of it give outputs of the input's size."""
+    """``channels`` "depth" or "rgbd"; ``size`` the input size the net is built for (px, square;
+    the registry's design size unless built at another); ``multiple``: any H, W that are positive
+    multiples of it give outputs of the input's size."""
 
     channels: str
     size: int
@@ -236,7 +237,8 @@ class GraspNet(nn.Module):
         super().__init__()
         self.spec = spec
         # the reference's input size (px), in which the post-processing's peak spacing and border are
-        # stated (graspbench.grasp_maps.post_scale); the registry sets it, whatever size the net is built for
+        # stated (graspbench.grasp_maps.post_scale); the registry sets it, whatever size the net is built
+        # for; a net built directly, not through the registry, takes the size it is built for
         self.design_size = spec.size
 
     def check_input(self, x: torch.Tensor) -> None:
@@ -265,7 +267,7 @@ class GraspNet(nn.Module):
         return sum(p.numel() for p in self.parameters())
 
     def example_input(self, batch: int = 1, size: int | None = None, generator=None) -> torch.Tensor:
-        """A random B x C x size x size input (``size`` defaults to the design size)."""
+        """A random B x C x size x size input (``size`` defaults to the size the net is built for)."""
         s = size or self.spec.size
         return torch.randn(batch, self.spec.in_channels, s, s, generator=generator)
 
@@ -335,7 +337,9 @@ class GraspNet(nn.Module):
 
     def predict_grasps(self, x: np.ndarray | torch.Tensor, num_grasps: int = 1, **kw) -> list[list[ImageGrasp]]:
         """Ranked ImageGrasps per image of the batch (:func:`graspbench.grasp_maps.maps_to_grasps`,
-        its peak spacing and border scaled to the input's side: :meth:`post_scale`)."""
+        its peak spacing and border scaled to the input's side: :meth:`post_scale`). The input is
+        taken to be a square resize of the design frame (as :mod:`graspbench.net_frame` makes it),
+        not a crop of it."""
         maps = self.predict_maps(x)
         kw.setdefault("scale", self.post_scale(maps.shape[-1]))
         return [maps_to_grasps(*m, num_grasps=num_grasps, **kw) for m in maps]
