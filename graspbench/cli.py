@@ -1,4 +1,4 @@
-"""The ``graspbench`` command line: objects, suites, policies, nets, scene, run, table, report, compare, render-trial, render-grasps, dataset,
+"""The ``graspbench`` command line: objects, suites, policies, nets, scene, run, table, report, compare, render-trial, render-grasps, render-maps, dataset,
 train, evaluate-offline, export-weights, reproduce.
 
 ``graspbench run`` takes each policy as ``--policy NAME[:key=value,...]``: a built-in or plugin
@@ -347,6 +347,37 @@ def _cmd_render_grasps(args) -> int:
     return 0
 
 
+def _cmd_render_maps(args) -> int:
+    """A sheet of what grasp-map network policies see and predict: a row per trial (its first
+    capture), two tiles per policy (the input with its peaks, the quality map with the frame its
+    peaks must lie in; :mod:`graspbench.map_pictures`)."""
+    import numpy as np
+
+    from graspbench.map_pictures import map_tiles
+    from graspbench.policies.registry import load_policy, policy_label
+    from graspbench.render import save_png, side_by_side
+    from graspbench.runner import trial_seed
+    from graspbench.suite import load_suite
+    from graspbench.trial import first_observation
+
+    suite = load_suite(args.suite)
+    policies = [(policy_label(p), load_policy(p)) for p in args.policy]
+    rows = []
+    for k in range(args.first, args.first + args.trials):
+        obs = first_observation(suite.scene, trial_seed(args.seed, k))[1]
+        tiles, labels = [], []
+        for label, policy in policies:
+            t = map_tiles(policy, obs, args.size)
+            tiles += [t.input, t.quality]
+            labels += [f"{label}, trial {k}: {len(t.grasps)} peaks",
+                       f"q max {t.max_quality:.2f}, border {t.border_px}/{policy.size}"]
+        rows.append(side_by_side(tiles, height=args.size, labels=labels))
+    path = save_png(args.out, np.vstack(rows))
+    first = f" from trial {args.first}" if args.first else ""
+    print(f"wrote {path} ({args.trials} trials{first} x {len(policies)} policies, {suite.name}, seed {args.seed})")
+    return 0
+
+
 def _is_console_script() -> bool:
     """Whether this process is the ``graspbench`` command (not a caller of :func:`main`)."""
     return os.path.basename(sys.argv[0]) == "graspbench"
@@ -647,6 +678,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--size", type=_int_at_least(32), default=220, help="tile height (px)")
     s.add_argument("--out", required=True, help="PNG file")
     s.set_defaults(func=_cmd_render_grasps)
+
+    s = sub.add_parser("render-maps", help="a PNG sheet of grasp-map networks' inputs, peaks and quality maps")
+    s.add_argument("--suite", required=True)
+    s.add_argument("--policy", required=True, action="append", help="a grasp-map network policy; repeat for more")
+    s.add_argument("--seed", type=_int_at_least(0), default=0, help="base seed of the run")
+    s.add_argument("--trials", type=_int_at_least(1), default=4, help="rows: N trials of the run, from --first")
+    s.add_argument("--first", type=_int_at_least(0), default=0, help="the first row's trial index (default 0)")
+    s.add_argument("--size", type=_int_at_least(32), default=240, help="tile side (px)")
+    s.add_argument("--out", required=True, help="PNG file")
+    s.set_defaults(func=_cmd_render_maps)
 
     s = sub.add_parser("dataset", help="grasp datasets: generate, info, import/export of Cornell and Jacquard folders")
     dsub = s.add_subparsers(dest="dataset_command", required=True)

@@ -237,7 +237,7 @@ def post_scale(size: int | float, design_size: int | float) -> float:
     return float(size) / float(design_size)
 
 
-def _scaled_px(length: int, scale: float) -> int:
+def scaled_px(length: int, scale: float) -> int:
     """A whole-pixel length (``min_distance``, border) scaled by ``scale``: 0 stays 0, else at least 1."""
     return max(int(round(length * scale)), 1) if length > 0 else 0
 
@@ -276,7 +276,7 @@ def maps_to_grasps(pos: np.ndarray, cos: np.ndarray, sin: np.ndarray, width: np.
     if not scale > 0:
         raise ValueError(f"scale must be positive, got {scale!r}")
     pp = post_process(pos, cos, sin, width, angle_smoothing)
-    peaks = find_peaks(pp.quality, _scaled_px(min_distance, scale), threshold_abs, num_grasps)
+    peaks = find_peaks(pp.quality, scaled_px(min_distance, scale), threshold_abs, num_grasps)
     out = []
     for r, c in peaks:
         out.append(ImageGrasp(
@@ -298,5 +298,5 @@ def angle_mod_pi(a: float) -> float:
 
 __all__: Sequence[str] = (
     "WIDTH_SCALE_PX", "GraspMaps", "encode_width", "decode_width", "rasterise", "grasp_targets", "fill_depth_holes",
-    "normalise_depth", "normalise_rgb", "network_input", "find_peaks", "post_scale", "PostProcessed", "post_process",
-    "maps_to_grasps", "targets_to_grasps", "angle_mod_pi")
+    "normalise_depth", "normalise_rgb", "network_input", "find_peaks", "post_scale", "scaled_px", "PostProcessed",
+    "post_process", "maps_to_grasps", "targets_to_grasps", "angle_mod_pi")

@@ -99,7 +99,7 @@ class GraspNetPolicy(Policy):
     def predict(self, observation: Observation) -> list[ImageGrasp]:
         return self.predict_batch([observation])[0]
 
-    def _net_input(self, observations):
+    def net_input(self, observations):
         """The B x C x S x S network input of ``observations`` (channels-last when optimised)."""
         from graspbench.net_frame import image_to_net
 
@@ -115,7 +115,7 @@ class GraspNetPolicy(Policy):
 
         if not observations:
             return []
-        out = self.net.predict_grasps(self._net_input(observations), num_grasps=self.num_grasps)
+        out = self.net.predict_grasps(self.net_input(observations), num_grasps=self.num_grasps)
         return [[grasp_to_image(g, o.depth.shape, self.size) for g in grasps] for o, grasps in zip(observations, out)]
 
 
@@ -241,7 +241,7 @@ class FusionPolicy(GraspNetPolicy):
 
         if not observations:
             return []
-        maps = self.net.predict_all(self._net_input(observations))
+        maps = self.net.predict_all(self.net_input(observations))
         out = []
         for i, o in enumerate(observations):
             peaks = maps_to_grasps(maps["pos"][i, 0], maps["cos"][i, 0], maps["sin"][i, 0], maps["width"][i, 0],
