@@ -378,6 +378,17 @@ def _cmd_render_maps(args) -> int:
     return 0
 
 
+def _sheet_arguments(s, policy_help: str, size: int, size_help: str) -> None:
+    """The arguments of a picture sheet of trials (rows) and policies: render-grasps, render-maps."""
+    s.add_argument("--suite", required=True)
+    s.add_argument("--policy", required=True, action="append", help=policy_help)
+    s.add_argument("--seed", type=_int_at_least(0), default=0, help="base seed of the run")
+    s.add_argument("--trials", type=_int_at_least(1), default=4, help="rows: N trials of the run, from --first")
+    s.add_argument("--first", type=_int_at_least(0), default=0, help="the first row's trial index (default 0)")
+    s.add_argument("--size", type=_int_at_least(32), default=size, help=size_help)
+    s.add_argument("--out", required=True, help="PNG file")
+
+
 def _is_console_script() -> bool:
     """Whether this process is the ``graspbench`` command (not a caller of :func:`main`)."""
     return os.path.basename(sys.argv[0]) == "graspbench"
@@ -670,23 +681,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_render_trial)
 
     s = sub.add_parser("render-grasps", help="a PNG sheet of the grasps policies execute on the same trials")
-    s.add_argument("--suite", required=True)
-    s.add_argument("--policy", required=True, action="append", help="repeat for each column")
-    s.add_argument("--seed", type=_int_at_least(0), default=0, help="base seed of the run")
-    s.add_argument("--trials", type=_int_at_least(1), default=4, help="rows: N trials of the run, from --first")
-    s.add_argument("--first", type=_int_at_least(0), default=0, help="the first row's trial index (default 0)")
-    s.add_argument("--size", type=_int_at_least(32), default=220, help="tile height (px)")
-    s.add_argument("--out", required=True, help="PNG file")
+    _sheet_arguments(s, "repeat for each column", 220, "tile height (px)")
     s.set_defaults(func=_cmd_render_grasps)
 
     s = sub.add_parser("render-maps", help="a PNG sheet of grasp-map networks' inputs, peaks and quality maps")
-    s.add_argument("--suite", required=True)
-    s.add_argument("--policy", required=True, action="append", help="a grasp-map network policy; repeat for more")
-    s.add_argument("--seed", type=_int_at_least(0), default=0, help="base seed of the run")
-    s.add_argument("--trials", type=_int_at_least(1), default=4, help="rows: N trials of the run, from --first")
-    s.add_argument("--first", type=_int_at_least(0), default=0, help="the first row's trial index (default 0)")
-    s.add_argument("--size", type=_int_at_least(32), default=240, help="tile side (px)")
-    s.add_argument("--out", required=True, help="PNG file")
+    _sheet_arguments(s, "a grasp-map network policy; repeat for more", 240, "tile side (px)")
     s.set_defaults(func=_cmd_render_maps)
 
     s = sub.add_parser("dataset", help="grasp datasets: generate, info, import/export of Cornell and Jacquard folders")
