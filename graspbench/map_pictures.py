@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from graspbench.grasp_maps import PEAK_MIN_DISTANCE, scaled_px, maps_to_grasps, post_process
+from graspbench.grasp_maps import PEAK_MIN_DISTANCE, maps_to_grasps, post_process, scaled_px
 from graspbench.observation import Observation
 from graspbench.policies.api import ImageGrasp
 
