@@ -55,8 +55,8 @@ PARTS = (SCENE, SETTLE_STEPS, RENDERER, CAPTURE, PREDICT, PLAN, MOTION_IK, TRAJE
 @dataclass
 class TrialProfile:
     """One instrumented trial: ``records`` as ``run_trial`` returned them, ``wall_s`` the whole
-    call (s), ``parts_s`` exclusive seconds per part (``PARTS``; they sum to ``wall_s`` but for
-    the outermost wrapper's own microseconds), ``calls`` the number of calls per part, ``steps``
+    call as its outermost timer measured it (s), ``parts_s`` exclusive seconds per part
+    (``PARTS``; they sum to ``wall_s``), ``calls`` the number of calls per part, ``steps``
     every physics step taken (settle and motion, ``nstep`` counted), ``motion_steps`` those of
     the motions alone."""
 
@@ -75,6 +75,7 @@ class _Timers:
         self.own: dict[str, float] = defaultdict(float)
         self.calls: dict[str, int] = defaultdict(int)
         self.stack: list[list] = []  # [label, seconds spent in wrapped calls below it]
+        self.outer_s = 0.0  # the seconds the outermost wrapped calls took, as their own timers measured
 
     def inside(self, label: str) -> bool:
         return any(frame[0] == label for frame in self.stack)
@@ -96,6 +97,8 @@ class _Timers:
                 self.calls[name] += 1
                 if self.stack:
                     self.stack[-1][1] += dt
+                else:
+                    self.outer_s += dt
 
         return timed
 
@@ -172,13 +175,11 @@ def profile_trial(suite: Suite, seed: int, policy: Policy, label: str = "profile
         (Ex, "run", w(Ex.run, CONTROL)),
         (Ex, "close_gripper", w(Ex.close_gripper, CONTROL)),
     ]
-    with _patched(targets):
-        t0 = time.perf_counter()
+    with _patched(targets):  # wall: run_trial's own timer (a garbage collection after it stops is in no part)
         records = w(trial.run_trial, REST)(*_trial_args(suite, seed, policy, label))
-        wall = time.perf_counter() - t0
     parts = {p: timers.own.get(p, 0.0) for p in PARTS}
     calls = {p: timers.calls.get(p, 0) for p in PARTS}
-    return TrialProfile(records, wall, parts, calls, steps["all"], steps["motion"])
+    return TrialProfile(records, timers.outer_s, parts, calls, steps["all"], steps["motion"])
 
 
 def trial_controls(suite: Suite, seed: int, policy: Policy, label: str = "profile") -> tuple[np.ndarray, np.ndarray]:

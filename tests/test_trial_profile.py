@@ -36,7 +36,7 @@ def test_profile_counts_every_step_and_changes_nothing():
     assert prof.motion_steps == round(rec.motion_s / TIMESTEP_S)  # every motion step counted once
     assert prof.steps > prof.motion_steps  # the settle's steps too
     assert set(prof.parts_s) == set(PARTS)
-    assert math.isclose(sum(prof.parts_s.values()), prof.wall_s, abs_tol=1e-3)  # but the outermost wrapper
+    assert math.isclose(sum(prof.parts_s.values()), prof.wall_s, rel_tol=1e-9)  # each second in one part only
     assert prof.parts_s[MOTION_STEPS] > 0 and prof.parts_s[SETTLE_STEPS] > 0
 
 
