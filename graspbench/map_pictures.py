@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from graspbench.grasp_maps import PEAK_MIN_DISTANCE, maps_to_grasps, post_process, scaled_px
+from graspbench.grasp_maps import PEAK_MIN_DISTANCE, post_process, scaled_px
 from graspbench.observation import Observation
 from graspbench.policies.api import ImageGrasp
 
@@ -64,8 +64,7 @@ def map_tiles(policy, observation: Observation, size: int = 240) -> MapTiles:
                                  f"(render-maps takes ggcnn, grconvnet, ...)")
     x = policy.net_input([observation])
     maps = policy.net.predict_maps(x)[0][:4]
-    scale = policy.net.post_scale(policy.size)
-    grasps = maps_to_grasps(*maps, num_grasps=policy.num_grasps, scale=scale)
+    grasps = policy.net.grasps_from_maps(*maps, num_grasps=policy.num_grasps)
     q = post_process(*maps).quality
     s = q.shape[0]
     f = size / s
@@ -76,7 +75,7 @@ def map_tiles(policy, observation: Observation, size: int = 240) -> MapTiles:
     _draw_grasps(inp, grasps, f)
     heat = cv2.applyColorMap((np.clip(q, 0, 1) * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)[:, :, ::-1]
     heat = np.ascontiguousarray(_enlarge(heat, size))
-    border = scaled_px(PEAK_MIN_DISTANCE, scale)
+    border = scaled_px(PEAK_MIN_DISTANCE, policy.net.post_scale(s))
     cv2.rectangle(heat, (int(border * f), int(border * f)), (int((s - border) * f) - 1, int((s - border) * f) - 1),
                   (40, 220, 60), 1)
     return MapTiles(inp, heat, grasps, border, float(q.max()))

@@ -65,7 +65,7 @@ from typing import Any
 import numpy as np
 
 from graspbench.errors import GraspbenchError, TorchMissing
-from graspbench.grasp_maps import grasp_targets, label_slots, maps_to_grasps
+from graspbench.grasp_maps import grasp_targets, label_slots
 from graspbench.net_frame import image_to_net, mask_to_net, rects_to_net
 from graspbench.rectangles import ANGLE_THRESHOLD, IOU_THRESHOLD, GraspRectangle, accuracy, angle_difference
 
@@ -255,7 +255,7 @@ def _predict_split(net, ds, indices, size: int, device, post=None) -> tuple[list
             sc = ds[i]
             x, y, rects = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size, slots=NEAREST_SLOTS)
             m = net.predict_maps(torch.from_numpy(x).to(device))[0]
-            g = maps_to_grasps(*m, num_grasps=1, scale=net.post_scale(size))
+            g = net.grasps_from_maps(*m, num_grasps=1)
             preds.append(post(x, g) if post is not None else g)
             truths.append(rects)
             maps.append(m[1:3])

@@ -152,9 +152,10 @@ def test_evaluate_offline_takes_a_learned_policy(overfit, tmp_path, capsys):
     assert "takes the options weights and device, not num_grasps" in capsys.readouterr().err
 
 
-def _scale_spy(monkeypatch, module):
-    """The ``scale`` of every ``maps_to_grasps`` call made through ``module`` (recorded, then run)."""
+def _scale_spy(monkeypatch):
+    """The ``scale`` of every ``maps_to_grasps`` call a network makes (recorded, then run)."""
     import graspbench.grasp_maps as gm
+    import graspbench.nets.base as base
 
     seen, real = [], gm.maps_to_grasps
 
@@ -162,17 +163,15 @@ def _scale_spy(monkeypatch, module):
         seen.append(kw.get("scale", 1.0))
         return real(*args, **kw)
 
-    monkeypatch.setattr(module, "maps_to_grasps", spy)
+    monkeypatch.setattr(base, "maps_to_grasps", spy)
     return seen
 
 
 def test_offline_scoring_finds_peaks_at_the_size_the_net_runs_at(overfit, monkeypatch, capsys):
     """The overfit GG-CNN runs at 48 px (design 300 px): validation and ``evaluate-offline`` space
     its peaks 3 px apart (20 x 48 / 300), as its policy does."""
-    import graspbench.training as training
-
     weights, _ = overfit
-    seen = _scale_spy(monkeypatch, training)
+    seen = _scale_spy(monkeypatch)
     assert main(["evaluate-offline", "--policy", f"ggcnn:weights={weights}", "--data", str(weights.parent / "one"),
                  "--split", "train", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["accuracy"] == 1.0
@@ -394,9 +393,7 @@ def test_fusion_detects_the_bar_and_grasps_across_it_inside_its_box(fusion):
 
 
 def test_fusion_finds_its_peaks_at_the_size_it_runs_at(fusion, monkeypatch):
-    import graspbench.grasp_maps as gm
-
-    seen = _scale_spy(monkeypatch, gm)  # the fusion policy imports maps_to_grasps when it predicts
+    seen = _scale_spy(monkeypatch)
     rgb, depth = _bar_scene(0.4)
     assert load_policy(f"fusion-004:weights={fusion},refine=false").predict(replace_obs(_observation(depth), rgb))
     assert seen == [pytest.approx(BAR_SIDE / 224)]

@@ -335,11 +335,14 @@ class GraspNet(nn.Module):
         (:func:`graspbench.grasp_maps.post_scale` against ``design_size``)."""
         return post_scale(size, self.design_size)
 
+    def grasps_from_maps(self, pos, cos, sin, width, num_grasps: int = 1, **kw) -> list[ImageGrasp]:
+        """Ranked ImageGrasps of one image's four H x W output maps
+        (:func:`graspbench.grasp_maps.maps_to_grasps`, its peak spacing and border scaled to the
+        maps' side: :meth:`post_scale`). The input is taken to be a square resize of the design
+        frame (as :mod:`graspbench.net_frame` makes it), not a crop of it."""
+        kw.setdefault("scale", self.post_scale(np.shape(pos)[-1]))
+        return maps_to_grasps(pos, cos, sin, width, num_grasps=num_grasps, **kw)
+
     def predict_grasps(self, x: np.ndarray | torch.Tensor, num_grasps: int = 1, **kw) -> list[list[ImageGrasp]]:
-        """Ranked ImageGrasps per image of the batch (:func:`graspbench.grasp_maps.maps_to_grasps`,
-        its peak spacing and border scaled to the input's side: :meth:`post_scale`). The input is
-        taken to be a square resize of the design frame (as :mod:`graspbench.net_frame` makes it),
-        not a crop of it."""
-        maps = self.predict_maps(x)
-        kw.setdefault("scale", self.post_scale(maps.shape[-1]))
-        return [maps_to_grasps(*m, num_grasps=num_grasps, **kw) for m in maps]
+        """Ranked ImageGrasps per image of the batch (:meth:`grasps_from_maps`)."""
+        return [self.grasps_from_maps(*m, num_grasps=num_grasps, **kw) for m in self.predict_maps(x)]

@@ -235,7 +235,6 @@ class FusionPolicy(GraspNetPolicy):
 
     def predict_batch(self, observations) -> list[list]:
         """One network pass over all ``observations``, then each image's selection and refinement."""
-        from graspbench.grasp_maps import maps_to_grasps
         from graspbench.net_frame import grasp_to_image
         from graspbench.object_boxes import decode_boxes
 
@@ -244,8 +243,8 @@ class FusionPolicy(GraspNetPolicy):
         maps = self.net.predict_all(self.net_input(observations))
         out = []
         for i, o in enumerate(observations):
-            peaks = maps_to_grasps(maps["pos"][i, 0], maps["cos"][i, 0], maps["sin"][i, 0], maps["width"][i, 0],
-                                   num_grasps=max(self.CANDIDATES, self.num_grasps), scale=self.net.post_scale(self.size))
+            peaks = self.net.grasps_from_maps(maps["pos"][i, 0], maps["cos"][i, 0], maps["sin"][i, 0],
+                                              maps["width"][i, 0], num_grasps=max(self.CANDIDATES, self.num_grasps))
             boxes = decode_boxes(maps["heat"][i, 0], maps["box"][i], threshold=self.detect_threshold)
             inside = [g for g in peaks if any(b.contains(g.u, g.v) for b in boxes)]
             ranked = inside + [g for g in peaks if g not in inside]
