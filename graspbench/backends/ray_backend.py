@@ -68,6 +68,10 @@ def import_ray():
     return ray
 
 
+#: ``ray.init``'s options for every start or join here: no dashboard, Ray's own log at warnings only.
+_QUIET = {"include_dashboard": False, "logging_level": logging.WARNING}
+
+
 def start_local_ray(num_cpus: int) -> None:
     """Start a local Ray instance of ``num_cpus`` CPUs, quiet and without a dashboard, its processes
     carrying the actors' environment (:func:`~graspbench.backends.base.worker_env`) as a cluster
@@ -75,7 +79,7 @@ def start_local_ray(num_cpus: int) -> None:
     what ``ray.init`` raises (:class:`RayMissing` without Ray)."""
     ray = import_ray()
     with environment(worker_env()):
-        ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, logging_level=logging.WARNING)
+        ray.init(address="local", num_cpus=num_cpus, **_QUIET)
 
 
 def _ray_says(exc: BaseException) -> str:
@@ -153,7 +157,7 @@ class RayBackend(Backend):
                 if self.address is None:
                     start_local_ray(self.workers or os.cpu_count() or 1)
                 else:
-                    ray.init(address=self.address, include_dashboard=False, logging_level=logging.WARNING)
+                    ray.init(address=self.address, **_QUIET)
             except Exception as exc:  # ConnectionError, a bad address, ...: one line
                 where = "start a local Ray instance" if self.address is None else f"connect to Ray at {self.address}"
                 first = next((s for s in str(exc).splitlines() if s.strip()), type(exc).__name__)
