@@ -48,7 +48,7 @@ scenes: setup
 WEIGHTS_DATA := --data runs/data/single-s1000 --data runs/data/procedural-s2000
 EPOCHS_ggcnn ?= 40
 EPOCHS_ggcnn_ft ?= 8
-EPOCHS_ggcnn_packed ?= 6
+EPOCHS_ggcnn_packed ?= 12
 EPOCHS_ggcnn2 ?= 10
 EPOCHS_ggcnn2_ft ?= 8
 EPOCHS_ggcnn2_packed ?= 6
@@ -86,7 +86,8 @@ weights: setup
 	$(GB) dataset generate --suite procedural-packed --scenes 250 --seed 4000 --workers 2 --candidates-per-object 6 \
 		--out runs/data/procedural-packed-s4000 --resume
 	# GG-CNN at 120 px input (its 45 px receptive field then spans a single object), in GG-CNN2's three stages
-	# (the single-object sets; the scattered clutter set added; the packed set added), the last epoch of each
+	# (the single-object sets; the scattered clutter set added; the packed set added), the last epoch of each;
+	# the third stage's 12 epochs were chosen on seed 1's trials (results/learned/ggcnn-packed-epochs-check.txt)
 	$(GB) train --net ggcnn $(WEIGHTS_DATA) --input-size 120 --out runs/train/ggcnn.ckpt --epochs $(EPOCHS_ggcnn) --resume
 	$(GB) export-weights --ckpt runs/train/ggcnn.ckpt --out runs/train/ggcnn-single.pt --pick last
 	$(call two_finetunes,ggcnn,--input-size 120)
