@@ -419,20 +419,26 @@ def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8)) -> N
     print(f"\n## Learned policies: whole predict on a seed000-single observation (ms, median of {repeats}; "
           f"shipped weights, default options)")
     print("| policy | net | predict ms | grasps | "
-          + " | ".join(f"predict_batch ms per image, batch {b}" for b in batches) + " |")
-    print("|---|---|---|---|" + "---|" * len(batches))
+          + " | ".join(f"predict_batch ms per image, batch {b}" for b in batches) + " | predict ms, bfloat16 |")
+    print("|---|---|---|---|" + "---|" * len(batches) + "---|")
+
+    def predict_ms(policy) -> float:
+        policy.predict(obs)  # warm-up
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            policy.predict(obs)
+            times.append((time.perf_counter() - t0) * 1e3)
+        return float(np.median(times))
+
     for name in LEARNED:
         try:
             policy = load_policy(name)
         except GraspbenchError as exc:  # no shipped weights yet (or no torch): say so, the other sections stand
             print(f"| {name} | - | skipped: {str(exc).splitlines()[0][:80]} | - |")
             continue
-        grasps = policy.predict(obs)  # warm-up
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            policy.predict(obs)
-            times.append((time.perf_counter() - t0) * 1e3)
+        grasps = policy.predict(obs)
+        one = predict_ms(policy)
         per_image = []
         for b in batches:
             policy.predict_batch([obs] * b)  # warm-up
@@ -442,8 +448,12 @@ def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8)) -> N
                 policy.predict_batch([obs] * b)
                 tb.append((time.perf_counter() - t0) * 1e3 / b)
             per_image.append(float(np.median(tb)))
-        print(f"| {name} | {policy.meta['net']} | {float(np.median(times)):.1f} | {len(grasps)} | "
-              + " | ".join(f"{t:.1f}" for t in per_image) + " |")
+        try:
+            bf16 = f"{predict_ms(load_policy(name + ':bfloat16=true')):.1f}"
+        except GraspbenchError:  # a policy without the option (cascaded-angle)
+            bf16 = "-"
+        print(f"| {name} | {policy.meta['net']} | {one:.1f} | {len(grasps)} | "
+              + " | ".join(f"{t:.1f}" for t in per_image) + f" | {bf16} |")
 
 
 def bench_policy_server(trials: int, policy: str = "grconvnet", on_ray: bool = True) -> None:

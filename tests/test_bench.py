@@ -43,6 +43,10 @@ def test_every_bench_section_prints_its_table():
     overhead = next(b for b in blocks if b.startswith(HEADERS["overhead"]))
     assert "| all |" in overhead and "| motion: mj_step |" in overhead
     assert "| no |" not in overhead  # the replayed controls end where the trial ended
+    learned = next(b for b in blocks if b.startswith("## Learned policies"))
+    assert "| predict ms, bfloat16 |" in learned
+    rows = {line.split("|")[1].strip(): line for line in learned.splitlines() if line.startswith("| ")}
+    assert re.search(r"\| \d+\.\d \|$", rows["ggcnn"]) and rows["cascaded-angle"].endswith("| - |")
     mesh = next(b for b in blocks if b.startswith(HEADERS["meshes"]))
     assert "| first load" in mesh and "| from the cache" in mesh and "| narrowest grasp width" in mesh
     assert "| hull facets of a sphere, 20480 triangles, each its own facet |" in mesh  # icosphere(5)

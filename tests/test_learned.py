@@ -70,7 +70,8 @@ def test_options_and_their_errors(overfit, tmp_path):
     assert len(load_policy(f"ggcnn:weights={weights},num_grasps=1").predict(_observation(depth))) == 1
     for opts, match in (("num_grasps=0", "num_grasps must be an integer >= 1"),
                         ("threads=0", "threads must be an integer >= 1"),
-                        ("device=tpu", "device must be 'cpu', 'cuda' or 'cuda:N'")):
+                        ("device=tpu", "device must be 'cpu', 'cuda' or 'cuda:N'"),
+                        ("bfloat16=1", "bfloat16 must be true or false")):
         with pytest.raises(PolicyLoadError, match=match):
             load_policy(f"ggcnn:weights={weights},{opts}")
     if not torch.cuda.is_available():
@@ -432,3 +433,24 @@ def test_fusion_refines_its_grasps_onto_the_surface_normal(fusion):
         load_policy(f"fusion-004:weights={fusion},max_tilt_deg=120")
     with pytest.raises(PolicyLoadError, match=r"detect_threshold must be a number in \(0, 1\)"):
         load_policy(f"fusion-004:weights={fusion},detect_threshold=1")
+
+
+@pytest.mark.parametrize("name", ["ggcnn", "grconvnet"])
+def test_bfloat16_runs_the_net_in_bfloat16_and_keeps_its_maps_and_grasps(name):
+    from graspbench.runner import trial_seed
+    from graspbench.suite import load_suite
+    from graspbench.trial import first_observation
+
+    suite = load_suite("seed000-single")
+    obs = [first_observation(suite.scene, trial_seed(0, i))[1] for i in range(3)]
+    plain, bf16 = load_policy(name), load_policy(f"{name}:bfloat16=true")
+    assert next(plain.net.parameters()).dtype == torch.float32
+    assert next(bf16.net.parameters()).dtype == torch.bfloat16
+    a = plain.net.predict_maps(plain.net_input(obs))
+    b = bf16.net.predict_maps(bf16.net_input(obs))
+    assert b.dtype == np.float32 and not np.array_equal(a, b)  # it ran in bfloat16, and hands back float32
+    span = a.max(axis=(0, 2, 3)) - a.min(axis=(0, 2, 3))
+    assert np.all(np.abs(a - b).max(axis=(0, 2, 3)) < 0.02 * span)  # measured: under 1% of each map's range
+    for ga, gb in zip(plain.predict_batch(obs), bf16.predict_batch(obs)):
+        assert ga and gb and abs(ga[0].u - gb[0].u) <= 3 and abs(ga[0].v - gb[0].v) <= 3
+        assert abs(ga[0].width_px - gb[0].width_px) <= 2 and 0 <= gb[0].quality <= 1

@@ -22,7 +22,12 @@ Options (``graspbench run --policy ggcnn:device=cuda,num_grasps=5``):
   ``num_grasps``  ranked grasps returned (the trial tries up to its ``max_candidates``; default 3);
   ``threads``     torch CPU threads in this process (default: torch's own choice);
   ``optimise``    fold batch norms, sub-pixel upsampling and channels-last on the CPU (default
-                  true; outputs equal the plain network's to float rounding).
+                  true; outputs equal the plain network's to float rounding);
+  ``bfloat16``    run the network's weights and input in bfloat16 (default false; not
+                  cascaded-angle): faster on CPUs with AVX512-BF16 or AMX (``make bench`` times
+                  it); the maps differ from float32's by under 1% of their range for GG-CNN,
+                  GG-CNN2 and GR-ConvNet (up to 6% for DCSFC-Grasp), so a grasp can move by a
+                  pixel or two and the records are not float32's.
 
 Needs torch (``graspbench[learned]``); without it, loading one of these policies is a one-line
 error and the rest of graspbench works.
@@ -86,11 +91,16 @@ class GraspNetPolicy(Policy):
     weights_file: ClassVar[str] = ""  # the shipped weights, in graspbench/trained/
 
     def __init__(self, weights: str | None = None, device: str = "cpu", num_grasps: int = 3,
-                 threads: int | None = None, optimise: bool = True):
+                 threads: int | None = None, optimise: bool = True, bfloat16: bool = False):
         torch, device = _common_options(self.name, device, num_grasps, threads)
+        if not isinstance(bfloat16, bool):
+            raise LearnedPolicyError(f"{self.name}: bfloat16 must be true or false, got {bfloat16!r}")
         self.channels_last = bool(optimise) and device == "cpu"
         self.net, self.weights_path, self.meta = _load_net(self.name, weights, self.weights_file, self.nets, device,
                                                            self.channels_last)
+        if bfloat16:  # the nets cast their input to their weights' dtype and return float32 maps
+            self.net.to(torch.bfloat16)
+        self.bfloat16 = bfloat16
         self.device = device
         self.size = int(self.meta["input_spec"]["size"])
         self.num_grasps = num_grasps
@@ -222,7 +232,7 @@ class FusionPolicy(GraspNetPolicy):
 
     def __init__(self, weights: str | None = None, refine: bool = True, max_tilt_deg: float = 30.0,
                  detect_threshold: float = 0.3, device: str = "cpu", num_grasps: int = 3, threads: int | None = None,
-                 optimise: bool = True):
+                 optimise: bool = True, bfloat16: bool = False):
         if not isinstance(refine, bool):
             raise LearnedPolicyError(f"{self.name}: refine must be true or false, got {refine!r}")
         if isinstance(max_tilt_deg, bool) or not isinstance(max_tilt_deg, (int, float)) or not 0 <= max_tilt_deg <= 90:
@@ -230,7 +240,7 @@ class FusionPolicy(GraspNetPolicy):
         if (isinstance(detect_threshold, bool) or not isinstance(detect_threshold, (int, float))
                 or not 0 < detect_threshold < 1):
             raise LearnedPolicyError(f"{self.name}: detect_threshold must be a number in (0, 1), got {detect_threshold!r}")
-        super().__init__(weights, device, num_grasps, threads, optimise)
+        super().__init__(weights, device, num_grasps, threads, optimise, bfloat16)
         self.refine, self.max_tilt_deg, self.detect_threshold = refine, float(max_tilt_deg), float(detect_threshold)
 
     def predict_batch(self, observations) -> list[list]:
