@@ -409,7 +409,7 @@ PUBLISHED_GPU_MS = {"ggcnn": "19 ms (Morrison et al. 2018)", "grconvnet": "20 ms
 def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8)) -> None:
     """A learned policy's whole predict (network input, the net, post-processing, back to image
     pixels) with the shipped weights, on seed000-single's first observation."""
-    from graspbench.policies.registry import LEARNED, load_policy
+    from graspbench.policies.registry import LEARNED, load_policy, policy_options
     from graspbench.runner import trial_seed
     from graspbench.suite import load_suite
     from graspbench.trial import first_observation
@@ -417,7 +417,7 @@ def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8)) -> N
     suite = load_suite("seed000-single")
     _, obs = first_observation(suite.scene, trial_seed(0, 0))
     print(f"\n## Learned policies: whole predict on a seed000-single observation (ms, median of {repeats}; "
-          f"shipped weights, default options)")
+          f"shipped weights, default options; the last column with bfloat16=true)")
     print("| policy | net | predict ms | grasps | "
           + " | ".join(f"predict_batch ms per image, batch {b}" for b in batches) + " | predict ms, bfloat16 |")
     print("|---|---|---|---|" + "---|" * len(batches) + "---|")
@@ -435,7 +435,7 @@ def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8)) -> N
         try:
             policy = load_policy(name)
         except GraspbenchError as exc:  # no shipped weights yet (or no torch): say so, the other sections stand
-            print(f"| {name} | - | skipped: {str(exc).splitlines()[0][:80]} | - |")
+            print(f"| {name} | - | skipped: {str(exc).splitlines()[0][:80]} | - |" + " - |" * (len(batches) + 1))
             continue
         grasps = policy.predict(obs)
         one = predict_ms(policy)
@@ -448,10 +448,12 @@ def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8)) -> N
                 policy.predict_batch([obs] * b)
                 tb.append((time.perf_counter() - t0) * 1e3 / b)
             per_image.append(float(np.median(tb)))
-        try:
-            bf16 = f"{predict_ms(load_policy(name + ':bfloat16=true')):.1f}"
-        except GraspbenchError:  # a policy without the option (cascaded-angle)
-            bf16 = "-"
+        bf16 = "-"  # a policy without the option (cascaded-angle)
+        if "bfloat16" in (policy_options(type(policy)) or ()):
+            try:
+                bf16 = f"{predict_ms(load_policy(name + ':bfloat16=true')):.1f}"
+            except Exception as exc:  # an operation torch lacks in bfloat16 here: say so, the table stands
+                bf16 = f"failed: {str(exc).splitlines()[0][:60]}"
         print(f"| {name} | {policy.meta['net']} | {one:.1f} | {len(grasps)} | "
               + " | ".join(f"{t:.1f}" for t in per_image) + f" | {bf16} |")
 

@@ -435,7 +435,7 @@ def test_fusion_refines_its_grasps_onto_the_surface_normal(fusion):
         load_policy(f"fusion-004:weights={fusion},detect_threshold=1")
 
 
-@pytest.mark.parametrize("name", ["ggcnn", "grconvnet"])
+@pytest.mark.parametrize("name", ["ggcnn", "ggcnn2", "grconvnet"])
 def test_bfloat16_runs_the_net_in_bfloat16_and_keeps_its_maps_and_grasps(name):
     from graspbench.runner import trial_seed
     from graspbench.suite import load_suite
@@ -453,4 +453,11 @@ def test_bfloat16_runs_the_net_in_bfloat16_and_keeps_its_maps_and_grasps(name):
     assert np.all(np.abs(a - b).max(axis=(0, 2, 3)) < 0.02 * span)  # measured: under 1% of each map's range
     for ga, gb in zip(plain.predict_batch(obs), bf16.predict_batch(obs)):
         assert ga and gb and abs(ga[0].u - gb[0].u) <= 3 and abs(ga[0].v - gb[0].v) <= 3
-        assert abs(ga[0].width_px - gb[0].width_px) <= 2 and 0 <= gb[0].quality <= 1
+        assert abs(ga[0].width_px - gb[0].width_px) <= 2 and 0 <= gb[0].quality <= 1  # measured: within 2.5 px
+
+
+def test_the_fusion_policy_passes_bfloat16_on():
+    assert next(load_policy("fusion-004:bfloat16=true").net.parameters()).dtype == torch.bfloat16
+    assert next(load_policy("fusion-004").net.parameters()).dtype == torch.float32
+    with pytest.raises(PolicyLoadError):  # the cascade has two nets and no such option
+        load_policy("cascaded-angle:bfloat16=true")

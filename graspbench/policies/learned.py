@@ -27,7 +27,7 @@ Options (``graspbench run --policy ggcnn:device=cuda,num_grasps=5``):
                   cascaded-angle): faster on CPUs with AVX512-BF16 or AMX (``make bench`` times
                   it); the maps differ from float32's by under 1% of their range for GG-CNN,
                   GG-CNN2 and GR-ConvNet (up to 6% for DCSFC-Grasp), so a grasp can move by a
-                  pixel or two and the records are not float32's.
+                  few pixels (2.5 at most on seed000-single) and the records are not float32's.
 
 Needs torch (``graspbench[learned]``); without it, loading one of these policies is a one-line
 error and the rest of graspbench works.
