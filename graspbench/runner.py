@@ -180,6 +180,8 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
     try:
         with backend, (server if server is not None else contextlib.nullcontext()):
             served = dict(server.served) if server is not None else {}  # loaded in the server only
+            # the workers start together, while the first one loads the policies
+            backend.start_workers(total - (len(store.done_keys()) if resume else 0))
             labels = backend.load([s for s in specs if s not in served])  # every policy loads, or one line
             labels.update(served)
             by_label: dict[str, PolicySpec] = {}

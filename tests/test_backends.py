@@ -150,3 +150,51 @@ def test_the_schedule_hands_out_in_order_and_re_runs_a_dead_workers_task_once_al
     assert s.take([t[0]], 1) == []  # nothing starts beside it
     assert s.died(t[0]) is False  # second death: the backend reports it
     assert s.take([], 3) == t[2:] and not s.pending()
+
+
+def test_workers_start_together_and_load_uses_a_started_one():
+    from graspbench.backends import LocalBackend
+
+    tasks = _tasks(3)
+    spec = tasks[0].policy
+    with LocalBackend(workers=2, load_timeout_s=60) as backend:
+        backend.start_workers(5)  # capped at the pool's size, not waited for
+        assert len(backend._pool) == 2 and not any(w.ready for w in backend._pool)
+        backend.load([spec])
+        assert len(backend._pool) == 2  # no third process
+        got = list(backend.map(tasks))
+        assert len(backend._pool) == 2 and sorted(t.index for t, _ in got) == [0, 1, 2]
+    with LocalBackend(workers=2, load_timeout_s=60) as backend:
+        backend.start_workers(1)
+        assert len(backend._pool) == 1
+        backend.start_workers(0)
+        assert len(backend._pool) == 1
+
+
+def test_an_idle_worker_has_its_next_task_before_its_outcome_is_handed_on():
+    """The runner records an outcome (validation, fsync, the progress bar) while the workers work."""
+    from graspbench.backends import LocalBackend
+
+    tasks = _tasks(4)
+    spec = tasks[0].policy
+    with LocalBackend(workers=2, load_timeout_s=60) as backend:
+        backend.load([spec])
+        busy = []
+        for task, _ in backend.map(tasks):
+            busy.append(sum(w.task is not None for w in backend._pool))
+    assert len(busy) == 4
+    assert busy[:2] == [2, 2]  # tasks 3 and 4 handed out before tasks 1 and 2 came back to the runner
+    assert busy[-1] == 0
+
+
+def test_a_run_starts_no_worker_when_resume_finds_it_complete(tmp_path, monkeypatch):
+    from graspbench.backends import LocalBackend
+
+    out = run("seed000-single", ["random"], 2, seed=0, workers=2, out=tmp_path / "run", progress=False)
+    asked = []
+    real = LocalBackend.start_workers
+    monkeypatch.setattr(LocalBackend, "start_workers", lambda self, n: (asked.append(n), real(self, n))[1])
+    run("seed000-single", ["random"], 3, seed=0, workers=2, out=out, resume=True, progress=False)
+    run("seed000-single", ["random"], 3, seed=0, workers=2, out=out, resume=True, progress=False)
+    assert asked == [1, 0]  # one trial left, then none
+    assert len(load(out)) == 3

@@ -24,13 +24,13 @@ def ray_instance(tmp_path_factory):
     (``base.worker_env``), which its workers inherit, and a cache folder of the tests' own."""
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'graspbench[ray]')")
     from graspbench.backends.base import environment
-    from graspbench.backends.ray_backend import start_local_ray
+    from graspbench.backends.ray_backend import shutdown_own_ray, start_local_ray
 
     cache = {"GRASPBENCH_CACHE": str(tmp_path_factory.mktemp("cache"))}  # the workers inherit it, as this process
     with environment(cache):
         start_local_ray(2)
         yield ray
-        ray.shutdown()
+        shutdown_own_ray(ray)
 
 
 def _graspbench_lines(err: str) -> list[str]:
@@ -66,6 +66,52 @@ def test_records_match_a_local_run(tmp_path, ray_instance, monkeypatch, threads)
     assert _key(load(out)).equals(local)
     assert len(local) >= 6 and not local["failure"].isin(["error", "timeout", "policy_error"]).any()
     assert json.loads((out / "manifest.json").read_text())["config"]["backend"] == "ray"
+
+
+def test_actors_start_together_and_an_idle_one_has_its_next_task_before_its_outcome_is_handed_on(ray_instance):
+    from graspbench.backends.ray_backend import RayBackend
+    from tests.test_backends import _tasks
+
+    tasks = _tasks(4)
+    spec = tasks[0].policy
+    with RayBackend(2) as backend:
+        backend.start_workers(5)  # capped at the pool's size, not waited for
+        assert len(backend._pool) == 2
+        backend.load([spec])
+        assert len(backend._pool) == 2  # load used a started actor, no third one
+        for a in backend._pool:  # an actor gets tasks once it is up
+            if a.info is None:
+                backend._await_start(a)
+        busy = [sum(a.task is not None for a in backend._pool) for _ in backend.map(tasks)]
+        assert len(backend._pool) == 2
+    assert busy[:2] == [2, 2] and busy[-1] == 0 and len(busy) == 4
+
+
+def test_a_ray_instance_of_its_own_ends_whole_and_without_the_monitors_wait():
+    """In a process of its own (the module's instance stays up): every process of the instance is
+    gone after ``shutdown_own_ray``, the autoscaler monitor killed before Ray's graceful stop."""
+    pytest.importorskip("ray")
+    code = """if True:
+        import subprocess, ray
+        from ray._private import ray_constants, worker
+        from graspbench.backends.ray_backend import shutdown_own_ray, start_local_ray
+        start_local_ray(1)
+        procs = [info.process for infos in worker._global_node.all_processes.values() for info in infos]
+        monitor = worker._global_node.all_processes[ray_constants.PROCESS_TYPE_MONITOR][0].process
+        graceful = []  # the processes Ray's shutdown asks to stop, each given up to 1 s
+        terminate = subprocess.Popen.terminate
+        subprocess.Popen.terminate = lambda self: (graceful.append(self.pid), terminate(self))[1]
+        shutdown_own_ray(ray)
+        assert not ray.is_initialized()
+        assert monitor.pid not in graceful and monitor.returncode == -9, (graceful, monitor.returncode)
+        alive = [p.pid for p in procs if p.poll() is None]
+        assert not alive, alive
+        print("ok")
+    """
+    import subprocess
+
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.startswith("ok"), done.stderr[-2000:]
 
 
 def test_a_ray_runs_policy_server_is_a_ray_actor_and_changes_no_record(tmp_path, ray_instance):

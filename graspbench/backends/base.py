@@ -166,6 +166,11 @@ class Backend(abc.ABC):
     def map(self, tasks: Iterable[Task]) -> Iterator[tuple[Task, Outcome]]:
         """Run ``tasks``, yielding each with its outcome as it ends (order not guaranteed)."""
 
+    def start_workers(self, tasks: int) -> None:  # noqa: B027 - a backend that starts nothing ahead
+        """Begin starting as many workers as ``tasks`` tasks will use, without waiting for them,
+        so that they start while the first one loads the policies (``load`` uses a started one;
+        ``map`` starts what is still missing). Errors are ``load``'s (``BackendError``)."""
+
     def close(self, *, abort: bool = False) -> None:  # noqa: B027 - a backend without resources
         """Release the backend's processes; ``abort`` ends running trials at once."""
 

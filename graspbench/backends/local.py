@@ -175,6 +175,11 @@ class LocalBackend(Backend):
         self._pool.append(w)
         return w
 
+    def start_workers(self, tasks: int) -> None:
+        want = min(self.workers, max(0, int(tasks)))
+        while sum(1 for w in self._pool if not w.dead()) < want:
+            self._spawn()
+
     def _drop(self, w: _Worker) -> None:
         w.kill()
         if w in self._pool:
@@ -252,14 +257,23 @@ class LocalBackend(Backend):
             return
         capacity = min(self.workers, len(sched.queue))
         while sched.pending() or any(w.task is not None for w in self._pool):
-            running = [w.task for w in self._pool if w.task is not None]
-            live = [w for w in self._pool if not w.dead()]
-            free = sum(1 for w in live if w.task is None) + max(0, capacity - len(live))
-            for task in sched.take(running, free):
-                self._assign(self._idle_worker(), task)
+            self._fill(sched, capacity)
             self._wait(list(self._pool))
             for w in list(self._pool):
-                yield from self._service(w, sched)
+                ended = list(self._service(w, sched))
+                if ended:
+                    try:  # the idle workers' next tasks first, so none waits while the runner records these
+                        self._fill(sched, capacity)
+                    finally:  # handed on even if that fails
+                        yield from ended
+
+    def _fill(self, sched: Schedule, capacity: int) -> None:
+        """Hand tasks to the idle workers, starting workers up to ``capacity``."""
+        running = [w.task for w in self._pool if w.task is not None]
+        live = [w for w in self._pool if not w.dead()]
+        free = sum(1 for w in live if w.task is None) + max(0, capacity - len(live))
+        for task in sched.take(running, free):
+            self._assign(self._idle_worker(), task)
 
     def _idle_worker(self) -> _Worker:
         for w in self._pool:

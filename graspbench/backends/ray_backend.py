@@ -82,6 +82,25 @@ def start_local_ray(num_cpus: int) -> None:
         ray.init(address="local", num_cpus=num_cpus, **_QUIET)
 
 
+def shutdown_own_ray(ray) -> None:
+    """``ray.shutdown()`` of the Ray instance this process started, less Ray's autoscaler monitor's
+    wait: that process, which has nothing to scale on an instance of one machine, answers the
+    SIGTERM of ``ray.shutdown`` only after its one-second grace, so it is killed first (about 1 s of
+    the 1.3 s a shutdown takes here). Where Ray's internals differ from 2.60's, the plain shutdown."""
+    try:
+        from ray._private import ray_constants
+        from ray._private import worker as ray_worker
+
+        node = ray_worker._global_node
+        for info in node.all_processes.get(ray_constants.PROCESS_TYPE_MONITOR, []) if node is not None else []:
+            if info.process.poll() is None:
+                info.process.kill()
+                info.process.wait(timeout=ASK_TIMEOUT_S)
+    except Exception:  # another Ray: its own shutdown does it all
+        pass
+    ray.shutdown()
+
+
 def _ray_says(exc: BaseException) -> str:
     """The short reason Ray gives for a dead actor (its 'worker exit type'), else its first line."""
     text = str(exc)
@@ -215,6 +234,12 @@ class RayBackend(Backend):
         """``spec`` as it travels to another node (a policy file's text with it), packed once per run."""
         return self._packed_policy(spec)
 
+    def start_workers(self, tasks: int) -> None:
+        self._connect()
+        want = min(self.workers, max(0, int(tasks)))
+        while len(self._pool) < want:
+            self._spawn()
+
     def _spawn(self) -> _Actor:
         a = _Actor(self._actor_cls.remote())
         self._pool.append(a)
@@ -288,9 +313,9 @@ class RayBackend(Backend):
             return {}
         self._connect()
         packed = [self._packed_policy(s) for s in specs]
-        a = next((a for a in self._pool if a.idle), None)
-        if a is None:
-            a = self._spawn()
+        a = next((a for a in self._pool if a.idle), None) \
+            or next((a for a in self._pool if a.info is None and a.task is None), None) or self._spawn()
+        if a.info is None:
             self._await_start(a)
         labels: dict[PolicySpec, str] = {}
         for spec, p in zip(specs, packed):
@@ -326,7 +351,12 @@ class RayBackend(Backend):
             self._fill(sched, capacity)
             done = self._wait()
             for a in list(self._pool):
-                yield from self._service(a, done, sched)
+                ended = list(self._service(a, done, sched))
+                if ended:
+                    try:  # the idle actors' next tasks first, so none waits while the runner records these
+                        self._fill(sched, capacity)
+                    finally:  # handed on even if that fails
+                        yield from ended
 
     def _fill(self, sched: Schedule, capacity: int) -> None:
         """Start actors up to ``capacity`` (one for a re-run alone) and hand tasks to the idle ones."""
@@ -454,4 +484,4 @@ class RayBackend(Backend):
         if self._started_ray:
             self._started_ray = False
             self._actor_cls = None
-            self._ray.shutdown()
+            shutdown_own_ray(self._ray)
