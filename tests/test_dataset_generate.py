@@ -185,7 +185,7 @@ def test_ctrl_c_keeps_the_finished_scenes_and_resume_continues(tmp_path, how):
     import time
 
     out = tmp_path / "i"
-    cmd = [sys.executable, "-m", "graspbench.cli", "dataset", "generate", "--suite", SUITE, "--scenes", "40",
+    cmd = [sys.executable, "-m", "graspbench.cli", "dataset", "generate", "--suite", SUITE, "--scenes", "400",
            "--out", str(out), "--workers", "2", "--candidates-per-object", "2", "--no-progress"]
     p = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
@@ -203,8 +203,8 @@ def test_ctrl_c_keeps_the_finished_scenes_and_resume_continues(tmp_path, how):
         pytest.skip("the generation ended before the interrupt")
     assert p.returncode == 130 and "--resume" in err, err[-2000:]
     done = len(Dataset(out))
-    assert done < 40
-    r = generate(SUITE, 40, out, seed=0, candidates_per_object=2, resume=True, progress=False, max_scenes=2)
+    assert done < 400  # more than any machine labels before the interrupt
+    r = generate(SUITE, 400, out, seed=0, candidates_per_object=2, resume=True, progress=False, max_scenes=2)
     assert r["already"] == done and r["written"] == 2 and len(Dataset(out)) == done + 2
 
 
