@@ -108,29 +108,49 @@ def bench_render(repeats: int) -> None:
             print(f"| {name} | {scene.camera} {scene.camera_name} | {spec.width}x{spec.height} | {rgb_ms:.1f} | {depth_ms:.1f} |")
 
 
-def bench_trials(single: int, clutter: int, policy: str) -> None:
+def _warm_up_runs(policy: str) -> None:
+    """One 2-trial run of ``policy`` in a temporary folder, so that the driver's first-run costs
+    (imports, caches) fall on no measured run."""
+    from graspbench.runner import run
+
+    with tempfile.TemporaryDirectory() as out:
+        run("seed000-single", [policy], 2, seed=100, workers=1, out=out, progress=False)
+
+
+def bench_trials(single: int, clutter: int, policy: str, repeats: int = 3) -> None:
     """Throughput of whole runs (worker start-up included, as a user sees it): ``single``
-    seed000-single and ``clutter`` clutter-high trials on 1 and on 2 workers."""
+    seed000-single and ``clutter`` clutter-high trials on 1 and on 2 workers, after a warm-up run,
+    the two run in turn ``repeats`` times (the machine's own drift falls on both alike); each cell
+    gives the median run, and 2 vs 1 the ratio of the medians with the range of the repeats' ratios."""
     from graspbench.results import load
     from graspbench.runner import run
 
-    print(f"\n## Trials ({policy}; {single} seed000-single and {clutter} clutter-high trials per cell; worker start-up included)")
+    print(f"\n## Trials ({policy}; {single} seed000-single and {clutter} clutter-high trials per run; worker start-up "
+          f"included; 1 and 2 workers in turn, {repeats} times, median run)")
     print("| suite | workers | median wall s / trial | trials / min | real-time factor | success | peak RSS MiB (largest process) |")
     print("|---|---|---|---|---|---|---|")
+    _warm_up_runs(policy)
     for name, n in (("seed000-single", single), ("clutter-high", clutter)):
+        walls: dict[int, list[float]] = {1: [], 2: []}
+        runs: dict[int, pd.DataFrame] = {}
+        for _ in range(repeats):
+            for workers in (1, 2):
+                with tempfile.TemporaryDirectory() as out:
+                    t = time.perf_counter()
+                    run(name, [policy], n, seed=100, workers=workers, out=out, progress=False)
+                    walls[workers].append(time.perf_counter() - t)
+                    runs[workers] = load(out)
         per_min = {}
         for workers in (1, 2):
-            with tempfile.TemporaryDirectory() as out:
-                t = time.perf_counter()
-                run(name, [policy], n, seed=100, workers=workers, out=out, progress=False)
-                wall = time.perf_counter() - t
-                df = load(out)
+            df, wall = runs[workers], statistics.median(walls[workers])
             per_min[workers] = n / wall * 60
             sim = float(df["motion_s"].sum())
             rss = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024
             print(f"| {name} | {workers} | {df['wall_s'].median():.3f} | {per_min[workers]:.1f} | "
                   f"{sim / wall:.1f}x | {df['success'].mean():.2f} | {rss:.0f} |")
-        print(f"| {name} | 2 vs 1 | | {per_min[2] / per_min[1]:.2f}x | | | |")
+        ratios = [w1 / w2 for w1, w2 in zip(walls[1], walls[2])]
+        print(f"| {name} | 2 vs 1 | | {per_min[2] / per_min[1]:.2f}x (repeats {min(ratios):.2f}-{max(ratios):.2f}x) "
+              f"| | | |")
 
 
 def bench_overhead(trials: int, policy: str) -> None:
@@ -205,11 +225,13 @@ def _timed_run(policy: str, trials: int, seed: int, **run_options) -> tuple[floa
     return wall, df, manifest
 
 
-def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool = True) -> None:
+def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool = True, repeats: int = 3) -> None:
     """Trials per minute of the local pool and of Ray on this machine, 2 workers each, the same
-    seed000-single trials back to back: for the whole run (start-up included, Ray's own start
-    too) and for the trials' own wall time per worker (their summed ``wall_s`` / 2), and whether
-    the records' deterministic columns equal the local pool's. The third row runs on a Ray
+    seed000-single trials, after a warm-up run, the rows run in turn ``repeats`` times (the
+    machine's drift falls on every row alike): for the whole run (start-up included, Ray's own start too) and for the
+    trials' own wall time per worker (their summed ``wall_s`` / 2), each row's median run, and
+    whether every run's deterministic columns equal the local pool's. The ratios to the local pool
+    are of the medians, with the range of the repeats' own ratios. The third row runs on a Ray
     instance started before the run with the actors' environment (as on a cluster that is up,
     started as the README says: the run pays its actors' start, not Ray's; ``ray_up=False``
     leaves it out; ``on_ray=False`` runs the local row only)."""
@@ -219,36 +241,54 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
             import ray
         except ImportError:  # the local row stands
             on_ray, missing = False, "Ray is not installed (pip install 'graspbench[ray]'): the local row only."
-    print(f"\n## Backends ({policy}; {trials} seed000-single trials, 2 workers, one run each, back to back)")
+    print(f"\n## Backends ({policy}; {trials} seed000-single trials, 2 workers; the rows in turn, {repeats} times, "
+          f"median run)")
     print("| backend | wall s | trials / min | trial s per worker | trials / min of trial time | success | records as local |")
     print("|---|---|---|---|---|---|---|")
-    ref, rates = None, {}
+    ref = None
     rows = [("local", "local", False)] + ([("ray", "ray", False)] if on_ray else []) \
         + ([("ray, Ray already up", "ray", True)] if on_ray and ray_up else [])
-    for label, backend, up in rows:
-        if up:
-            from graspbench.backends.ray_backend import start_local_ray
-
-            try:
-                start_local_ray(2)  # started as the README starts a cluster: its workers inherit the actors' environment
-            except Exception as exc:  # the other rows stand
-                print(f"| {label} | skipped: Ray did not start ({type(exc).__name__}) | | | | | |")
+    runs: dict[str, list[tuple[float, float]]] = {label: [] for label, _, _ in rows}  # (whole, trial time) / run
+    same: dict[str, bool] = {label: True for label, _, _ in rows}
+    _warm_up_runs(policy)
+    success: dict[str, float] = {}
+    skipped: dict[str, str] = {}
+    for _ in range(repeats):
+        for label, backend, up in rows:
+            if label in skipped:
                 continue
-        try:
-            wall, df, _ = _timed_run(policy, trials, 200, backend=backend)
-        finally:
             if up:
-                ray.shutdown()
-        phase = float(df["wall_s"].sum()) / 2  # trial time per worker, without start-up
-        key = df[["trial_id", "success", "failure", "motion_s"]]
-        same = "-" if ref is None else ("yes" if key.equals(ref) else "NO")
-        ref = key if ref is None else ref
+                from graspbench.backends.ray_backend import shutdown_own_ray, start_local_ray
+
+                try:
+                    start_local_ray(2)  # started as the README starts a cluster: its workers inherit the actors' environment
+                except Exception as exc:  # the other rows stand
+                    skipped[label] = f"skipped: Ray did not start ({type(exc).__name__})"
+                    continue
+            try:
+                wall, df, _ = _timed_run(policy, trials, 200, backend=backend)
+            finally:
+                if up:
+                    shutdown_own_ray(ray)
+            runs[label].append((wall, float(df["wall_s"].sum()) / 2))  # trial time per worker, without start-up
+            key = df[["trial_id", "success", "failure", "motion_s"]]
+            ref = key if ref is None else ref
+            same[label] = same[label] and key.equals(ref)
+            success[label] = float(df["success"].mean())
+    rates: dict[str, tuple[float, float]] = {}
+    for label, _, _ in rows:
+        if label in skipped:
+            print(f"| {label} | {skipped[label]} | | | | | |")
+            continue
+        wall, phase = (statistics.median(col) for col in zip(*runs[label]))
         rates[label] = (trials / wall * 60, trials / phase * 60 if phase > 0 else float("nan"))
         print(f"| {label} | {wall:.1f} | {rates[label][0]:.1f} | {phase:.1f} | {rates[label][1]:.1f} | "
-              f"{df['success'].mean():.2f} | {same} |")
+              f"{success[label]:.2f} | {'-' if label == 'local' else 'yes' if same[label] else 'NO'} |")
     for label in [k for k in rates if k != "local"]:  # the rows that ran
-        print(f"| {label} / local | | {rates[label][0] / rates['local'][0]:.2f}x | "
-              f"| {rates[label][1] / rates['local'][1]:.2f}x | | |")
+        whole = [lw / w for (lw, _), (w, _) in zip(runs["local"], runs[label])]
+        own = [lp / p for (_, lp), (_, p) in zip(runs["local"], runs[label])]
+        print(f"| {label} / local | | {rates[label][0] / rates['local'][0]:.2f}x ({min(whole):.2f}-{max(whole):.2f}x) "
+              f"| | {rates[label][1] / rates['local'][1]:.2f}x ({min(own):.2f}-{max(own):.2f}x) | | |")
     if missing:
         print(f"\n{missing}")
 
@@ -518,12 +558,12 @@ def main(argv: list[str] | None = None) -> int:
     if a.only in (None, "render"):
         bench_render(pick(2, 5, 20))
     if a.only in (None, "trials"):
-        bench_trials(pick(2, 24, 120), pick(1, 6, 30), a.policy)
+        bench_trials(pick(2, 24, 120), pick(1, 6, 30), a.policy, pick(1, 1, 3))
     if a.only in (None, "overhead"):
         bench_overhead(pick(1, 5, 20), a.policy)
     if a.only in (None, "backends"):
         # smoke: the local row (tests/test_ray_backend.py runs Ray against the local pool)
-        bench_backends(pick(4, 40, 120), "centroid-pca", on_ray=not a.smoke)
+        bench_backends(pick(4, 40, 120), "centroid-pca", on_ray=not a.smoke, repeats=pick(1, 1, 3))
     if a.only in (None, "server"):
         bench_policy_server(pick(2, 20, 60), on_ray=not a.smoke)  # smoke: the local rows (the test suite's time)
     if a.only in (None, "labels"):
