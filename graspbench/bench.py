@@ -156,7 +156,8 @@ def bench_trials(single: int, clutter: int, policy: str, repeats: int = 3) -> No
 def bench_overhead(trials: int, policy: str) -> None:
     """A whole seed000-single trial against raw ``mj_step`` for the same number of steps.
 
-    Each trial runs in this process, one after another (after one warm-up trial): once clean
+    Each trial runs in this process, one after another (after one warm-up trial, malloc set up
+    as in a worker): once clean
     for its wall time, once instrumented (``trial_profile``) for its physics steps (settle and
     motion) and where its wall time goes, once recording its actuator commands. Raw stepping
     runs on the trial's own model, built and settled afresh: ``nstep`` steps in one call with
@@ -168,6 +169,9 @@ def bench_overhead(trials: int, policy: str) -> None:
     from graspbench.trial_profile import (MOTION_STEPS, PARTS, SETTLE_STEPS, clean_trial_wall, profile_trial,
                                           raw_step_time, replay_step_time, trial_controls)
 
+    from graspbench.backends.worker import keep_freed_memory
+
+    keep_freed_memory()  # as in a worker process
     suite, pol = load_suite("seed000-single"), load_policy(policy)
     clean_trial_wall(suite, trial_seed(0, trials), pol)  # warm-up: caches, the GL context, imports
     print(f"\n## Harness overhead ({policy}; {trials} seed000-single trials in one process, after a warm-up trial)")

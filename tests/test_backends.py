@@ -198,3 +198,31 @@ def test_a_run_starts_no_worker_when_resume_finds_it_complete(tmp_path, monkeypa
     run("seed000-single", ["random"], 3, seed=0, workers=2, out=out, resume=True, progress=False)
     assert asked == [1, 0]  # one trial left, then none
     assert len(load(out)) == 3
+
+
+def test_a_worker_keeps_freed_memory_so_a_large_buffer_does_not_fault_in_afresh(monkeypatch):
+    """A trial's render context maps some 30 MB of buffers; kept by malloc, they are not faulted in again."""
+    import ctypes
+    import resource
+
+    import numpy as np
+
+    from graspbench.backends import worker
+
+    if not hasattr(ctypes.CDLL(None), "mallopt"):
+        pytest.skip("not glibc")
+    for var in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_"):
+        monkeypatch.delenv(var, raising=False)
+    assert worker.keep_freed_memory()
+    n = 48 << 20  # above the 32 MiB up to which glibc itself would come to keep such blocks
+
+    def page_faults() -> int:
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        block = np.ones(n, dtype=np.uint8)  # every page written
+        del block
+        return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+    page_faults()
+    assert page_faults() <= 2  # mapped afresh, even 2 MiB pages fault about 24 times
+    monkeypatch.setenv("MALLOC_MMAP_THRESHOLD_", "1048576")
+    assert not worker.keep_freed_memory()  # the user's own setting stands

@@ -20,10 +20,38 @@ _CACHE: dict = {}
 
 def setup_process() -> None:
     """One BLAS/OpenMP thread per worker and EGL rendering (in ``os.environ``; a backend that can
-    also sets them before the process starts, since BLAS reads them when numpy is imported)."""
+    also sets them before the process starts, since BLAS reads them when numpy is imported), and
+    freed memory kept for reuse (:func:`keep_freed_memory`)."""
     for var in THREAD_VARS:
         os.environ.setdefault(var, "1")
     os.environ.setdefault("MUJOCO_GL", "egl")
+    keep_freed_memory()
+
+
+#: glibc ``mallopt`` parameters (malloc.h) and the values :func:`keep_freed_memory` gives them (bytes).
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD_BYTES = 64 << 20
+TRIM_THRESHOLD_BYTES = 128 << 20
+
+
+def keep_freed_memory() -> bool:
+    """Have glibc's malloc serve blocks up to 64 MiB from its heap and keep up to 128 MiB free
+    there, instead of mapping each large block afresh and unmapping it when freed.
+
+    Each trial makes a new render context for its model (``camera.RGBDRenderer``): its
+    offscreen and shadow buffers in software OpenGL, mapped afresh, faulted in again every trial
+    (about 4,000 page faults, 16 MB), which took about 6 ms of an 80 ms seed000-single trial
+    here. Nothing the trial computes changes. Returns whether it applied: not outside glibc, nor when the user set
+    ``MALLOC_MMAP_THRESHOLD_`` or ``MALLOC_TRIM_THRESHOLD_`` (their own choice stands)."""
+    if any(os.environ.get(v) for v in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")):
+        return False
+    try:
+        import ctypes
+
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # not glibc (macOS, musl without it)
+        return False
+    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) and bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
 
 
 def warm_up() -> None:
