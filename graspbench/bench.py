@@ -10,8 +10,10 @@ candidates per second, 1 and 2 workers, with the arm and with the free-floating 
 precision of each hand's positive labels re-executed as full arm trials and how often the two
 hands label a candidate alike, and how long a large user mesh takes to become
 an object the first time and from the cache. Medians over repeats; every figure of one table
-comes from the same run. ``--quick`` takes fewer repeats; ``--smoke`` is the smallest setting
-that still runs every section (the tests run it).
+comes from the same invocation (the whole-run and backend tables from each row's median run
+of three, taken in turn). The bench process runs with the workers' malloc setting
+(``backends.worker.keep_freed_memory``) whichever sections run. ``--quick`` takes fewer
+repeats; ``--smoke`` is the smallest setting that still runs every section (the tests run it).
 """
 
 from __future__ import annotations
@@ -108,6 +110,12 @@ def bench_render(repeats: int) -> None:
             print(f"| {name} | {scene.camera} {scene.camera_name} | {spec.width}x{spec.height} | {rgb_ms:.1f} | {depth_ms:.1f} |")
 
 
+def _median_index(values: list[float]) -> int:
+    """The index of the median of ``values`` (the lower middle one for an even count)."""
+    order = sorted(range(len(values)), key=values.__getitem__)
+    return order[(len(values) - 1) // 2]
+
+
 def _warm_up_runs(policy: str) -> None:
     """One 2-trial run of ``policy`` in a temporary folder, so that the driver's first-run costs
     (imports, caches) fall on no measured run."""
@@ -120,8 +128,9 @@ def _warm_up_runs(policy: str) -> None:
 def bench_trials(single: int, clutter: int, policy: str, repeats: int = 3) -> None:
     """Throughput of whole runs (worker start-up included, as a user sees it): ``single``
     seed000-single and ``clutter`` clutter-high trials on 1 and on 2 workers, after a warm-up run,
-    the two run in turn ``repeats`` times (the machine's own drift falls on both alike); each cell
-    gives the median run, and 2 vs 1 the ratio of the medians with the range of the repeats' ratios."""
+    the two run in turn ``repeats`` times, in alternating order (the machine's own drift falls on
+    both alike); each cell gives the median run, and 2 vs 1 the ratio of the medians with the
+    range of the repeats' ratios."""
     from graspbench.results import load
     from graspbench.runner import run
 
@@ -132,17 +141,18 @@ def bench_trials(single: int, clutter: int, policy: str, repeats: int = 3) -> No
     _warm_up_runs(policy)
     for name, n in (("seed000-single", single), ("clutter-high", clutter)):
         walls: dict[int, list[float]] = {1: [], 2: []}
-        runs: dict[int, pd.DataFrame] = {}
-        for _ in range(repeats):
-            for workers in (1, 2):
+        runs: dict[int, list[pd.DataFrame]] = {1: [], 2: []}
+        for r in range(repeats):
+            for workers in ((1, 2) if r % 2 == 0 else (2, 1)):
                 with tempfile.TemporaryDirectory() as out:
                     t = time.perf_counter()
                     run(name, [policy], n, seed=100, workers=workers, out=out, progress=False)
                     walls[workers].append(time.perf_counter() - t)
-                    runs[workers] = load(out)
+                    runs[workers].append(load(out))
         per_min = {}
         for workers in (1, 2):
-            df, wall = runs[workers], statistics.median(walls[workers])
+            k = _median_index(walls[workers])
+            df, wall = runs[workers][k], walls[workers][k]
             per_min[workers] = n / wall * 60
             sim = float(df["motion_s"].sum())
             rss = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024
@@ -156,8 +166,8 @@ def bench_trials(single: int, clutter: int, policy: str, repeats: int = 3) -> No
 def bench_overhead(trials: int, policy: str) -> None:
     """A whole seed000-single trial against raw ``mj_step`` for the same number of steps.
 
-    Each trial runs in this process, one after another (after one warm-up trial, malloc set up
-    as in a worker): once clean
+    Each trial runs in this process, one after another (after one warm-up trial; malloc set up
+    as in a worker, see ``main``): once clean
     for its wall time, once instrumented (``trial_profile``) for its physics steps (settle and
     motion) and where its wall time goes, once recording its actuator commands. Raw stepping
     runs on the trial's own model, built and settled afresh: ``nstep`` steps in one call with
@@ -169,9 +179,6 @@ def bench_overhead(trials: int, policy: str) -> None:
     from graspbench.trial_profile import (MOTION_STEPS, PARTS, SETTLE_STEPS, clean_trial_wall, profile_trial,
                                           raw_step_time, replay_step_time, trial_controls)
 
-    from graspbench.backends.worker import keep_freed_memory
-
-    keep_freed_memory()  # as in a worker process
     suite, pol = load_suite("seed000-single"), load_policy(policy)
     clean_trial_wall(suite, trial_seed(0, trials), pol)  # warm-up: caches, the GL context, imports
     print(f"\n## Harness overhead ({policy}; {trials} seed000-single trials in one process, after a warm-up trial)")
@@ -231,8 +238,8 @@ def _timed_run(policy: str, trials: int, seed: int, **run_options) -> tuple[floa
 
 def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool = True, repeats: int = 3) -> None:
     """Trials per minute of the local pool and of Ray on this machine, 2 workers each, the same
-    seed000-single trials, after a warm-up run, the rows run in turn ``repeats`` times (the
-    machine's drift falls on every row alike): for the whole run (start-up included, Ray's own start too) and for the
+    seed000-single trials, after a warm-up run, the rows run in turn ``repeats`` times, each
+    turn starting one row later (the machine's drift falls on every row alike): for the whole run (start-up included, Ray's own start too) and for the
     trials' own wall time per worker (their summed ``wall_s`` / 2), each row's median run, and
     whether every run's deterministic columns equal the local pool's. The ratios to the local pool
     are of the medians, with the range of the repeats' own ratios. The third row runs on a Ray
@@ -257,8 +264,8 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
     _warm_up_runs(policy)
     success: dict[str, float] = {}
     skipped: dict[str, str] = {}
-    for _ in range(repeats):
-        for label, backend, up in rows:
+    for r in range(repeats):
+        for label, backend, up in rows[r % len(rows):] + rows[:r % len(rows)]:  # each row first once
             if label in skipped:
                 continue
             if up:
@@ -284,7 +291,7 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
         if label in skipped:
             print(f"| {label} | {skipped[label]} | | | | | |")
             continue
-        wall, phase = (statistics.median(col) for col in zip(*runs[label]))
+        wall, phase = runs[label][_median_index([w for w, _ in runs[label]])]  # the median run
         rates[label] = (trials / wall * 60, trials / phase * 60 if phase > 0 else float("nan"))
         print(f"| {label} | {wall:.1f} | {rates[label][0]:.1f} | {phase:.1f} | {rates[label][1]:.1f} | "
               f"{success[label]:.2f} | {'-' if label == 'local' else 'yes' if same[label] else 'NO'} |")
@@ -553,6 +560,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--only", choices=SECTIONS)
     a = p.parse_args(argv)
     tier_i = 0 if a.smoke else 1 if a.quick else 2
+    from graspbench.backends.worker import keep_freed_memory
+
+    keep_freed_memory()  # the in-process sections measure as a worker runs
     pick = lambda *values: values[tier_i]  # noqa: E731  (smoke, quick, full)
     print(f"# graspbench bench (mujoco {mujoco.__version__}, {os.cpu_count()} cores, numpy {np.__version__})")
     if a.only in (None, "scenes"):  # smoke: two suites (tests/test_scene.py builds every suite)

@@ -180,8 +180,8 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
     try:
         with backend, (server if server is not None else contextlib.nullcontext()):
             served = dict(server.served) if server is not None else {}  # loaded in the server only
-            # the workers start together, while the first one loads the policies
-            backend.start_workers(total - (len(store.done_keys()) if resume else 0))
+            done = store.done_keys() if resume else set()
+            backend.start_workers(total - len(done))  # together, while the first one loads the policies
             labels = backend.load([s for s in specs if s not in served])  # every policy loads, or one line
             labels.update(served)
             by_label: dict[str, PolicySpec] = {}
@@ -192,7 +192,6 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
                 by_label[labels[s]] = s
             config["policies"] = [labels[s] for s in specs]
             config["policy_options"] = {labels[s]: s.kwargs for s in specs if s.options}
-            done = store.done_keys() if resume else set()
             tasks, recorded = [], 0
             for k in range(trials):
                 tid, tseed = trial_id(suite_obj.name, seed, k), trial_seed(seed, k)

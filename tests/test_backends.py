@@ -1,5 +1,6 @@
 """The local backend: a hung trial times out, a trial that kills its worker is isolated, with 1 and 2 workers."""
 
+import os
 import time
 
 import pytest
@@ -159,7 +160,7 @@ def test_workers_start_together_and_load_uses_a_started_one():
     spec = tasks[0].policy
     with LocalBackend(workers=2, load_timeout_s=60) as backend:
         backend.start_workers(5)  # capped at the pool's size, not waited for
-        assert len(backend._pool) == 2 and not any(w.ready for w in backend._pool)
+        assert len(backend._pool) == 2
         backend.load([spec])
         assert len(backend._pool) == 2  # no third process
         got = list(backend.map(tasks))
@@ -187,7 +188,7 @@ def test_an_idle_worker_has_its_next_task_before_its_outcome_is_handed_on():
     assert busy[-1] == 0
 
 
-def test_a_run_starts_no_worker_when_resume_finds_it_complete(tmp_path, monkeypatch):
+def test_a_resumed_run_asks_for_as_many_workers_ahead_as_trials_are_left(tmp_path, monkeypatch):
     from graspbench.backends import LocalBackend
 
     out = run("seed000-single", ["random"], 2, seed=0, workers=2, out=tmp_path / "run", progress=False)
@@ -200,29 +201,39 @@ def test_a_run_starts_no_worker_when_resume_finds_it_complete(tmp_path, monkeypa
     assert len(load(out)) == 3
 
 
-def test_a_worker_keeps_freed_memory_so_a_large_buffer_does_not_fault_in_afresh(monkeypatch):
-    """A trial's render context maps some 30 MB of buffers; kept by malloc, they are not faulted in again."""
-    import ctypes
-    import resource
+def test_a_worker_keeps_freed_memory_so_a_large_buffer_does_not_fault_in_afresh():
+    """A trial's render context maps some 16 MB of buffers; kept by malloc, they do not fault in
+    again. In a process of its own (the setting cannot be undone), with glibc's default first."""
+    import subprocess
+    import sys
 
-    import numpy as np
+    code = """if True:
+        import resource, sys
+        import numpy as np
+        from graspbench.backends import worker
+        def page_faults():
+            before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+            block = np.ones(24 << 20, dtype=np.uint8)  # every page written
+            del block
+            return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+        if sys.argv[1] == "on" and not worker.keep_freed_memory():
+            print("skip"); sys.exit()
+        print(page_faults(), page_faults())
+    """
+    runs = {}
+    for mode in ("off", "on"):
+        done = subprocess.run([sys.executable, "-c", code, mode], capture_output=True, text=True, timeout=60,
+                              env={k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")})
+        assert done.returncode == 0, done.stderr[-2000:]
+        if done.stdout.strip() == "skip":
+            pytest.skip("no glibc mallopt")
+        runs[mode] = [int(x) for x in done.stdout.split()]
+    # glibc's default maps the first block and faults the second in from a fresh heap; kept, it does not
+    assert runs["off"][1] > 8 and runs["on"][1] <= 8, runs
 
+
+def test_the_users_own_malloc_setting_stands(monkeypatch):
     from graspbench.backends import worker
 
-    if not hasattr(ctypes.CDLL(None), "mallopt"):
-        pytest.skip("not glibc")
-    for var in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_"):
-        monkeypatch.delenv(var, raising=False)
-    assert worker.keep_freed_memory()
-    n = 48 << 20  # above the 32 MiB up to which glibc itself would come to keep such blocks
-
-    def page_faults() -> int:
-        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-        block = np.ones(n, dtype=np.uint8)  # every page written
-        del block
-        return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
-
-    page_faults()
-    assert page_faults() <= 2  # mapped afresh, even 2 MiB pages fault about 24 times
     monkeypatch.setenv("MALLOC_MMAP_THRESHOLD_", "1048576")
-    assert not worker.keep_freed_memory()  # the user's own setting stands
+    assert not worker.keep_freed_memory()

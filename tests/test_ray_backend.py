@@ -81,7 +81,7 @@ def test_actors_start_together_and_an_idle_one_has_its_next_task_before_its_outc
         assert len(backend._pool) == 2  # load used a started actor, no third one
         for a in backend._pool:  # an actor gets tasks once it is up
             if a.info is None:
-                backend._await_start(a)
+                backend._await_start([a])
         busy = [sum(a.task is not None for a in backend._pool) for _ in backend.map(tasks)]
         assert len(backend._pool) == 2
     assert busy[:2] == [2, 2] and busy[-1] == 0 and len(busy) == 4

@@ -26,7 +26,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Iterable, Iterator, Sequence
+from typing import Callable, Iterable, Iterator, Sequence
 
 from graspbench.errors import GraspbenchError
 from graspbench.policies.registry import PolicySpec
@@ -151,6 +151,20 @@ class Schedule:
         return True
 
 
+def hand_on(ended: Iterable[tuple[Task, Outcome]], refill: Callable[[], None]) -> Iterator[tuple[Task, Outcome]]:
+    """Yield the (task, outcome) pairs of ``ended`` (what one look at a worker found) after
+    ``refill()`` has given the idle workers their next tasks, so that none waits while the
+    runner records them. The pairs found are yielded even if the look or ``refill`` raises
+    (Ctrl-C included), so no finished trial goes unrecorded."""
+    found: list[tuple[Task, Outcome]] = []
+    try:
+        found.extend(ended)  # appended one by one: what was found before an exception stays
+        if found:
+            refill()
+    finally:
+        yield from found
+
+
 class Backend(abc.ABC):
     """Executes tasks and yields ``(task, outcome)`` pairs as each ends (see the module docstring)."""
 
@@ -169,7 +183,9 @@ class Backend(abc.ABC):
     def start_workers(self, tasks: int) -> None:  # noqa: B027 - a backend that starts nothing ahead
         """Begin starting as many workers as ``tasks`` tasks will use, without waiting for them,
         so that they start while the first one loads the policies (``load`` uses a started one;
-        ``map`` starts what is still missing). Errors are ``load``'s (``BackendError``)."""
+        ``map`` starts what is still missing). Raises ``BackendError`` where the backend cannot
+        start at all (Ray unreachable); a worker that fails to start is reported by ``load`` or
+        ``map``."""
 
     def close(self, *, abort: bool = False) -> None:  # noqa: B027 - a backend without resources
         """Release the backend's processes; ``abort`` ends running trials at once."""

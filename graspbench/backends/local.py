@@ -27,9 +27,8 @@ import time
 from multiprocessing.connection import wait
 from typing import Iterable, Iterator, Sequence
 
-from graspbench.backends.base import (Backend, BackendError, Outcome, Schedule, Task, describe_exit, environment,
-                                     worker_env,
-                                     end_process_group, watch_parent)
+from graspbench.backends.base import (Backend, BackendError, Outcome, Schedule, Task, describe_exit, end_process_group,
+                                     environment, hand_on, watch_parent, worker_env)
 from graspbench.policies.registry import PolicyLoadError, PolicySpec
 from graspbench.record import Failure
 
@@ -260,12 +259,7 @@ class LocalBackend(Backend):
             self._fill(sched, capacity)
             self._wait(list(self._pool))
             for w in list(self._pool):
-                ended = list(self._service(w, sched))
-                if ended:
-                    try:  # the idle workers' next tasks first, so none waits while the runner records these
-                        self._fill(sched, capacity)
-                    finally:  # handed on even if that fails
-                        yield from ended
+                yield from hand_on(self._service(w, sched), lambda: self._fill(sched, capacity))
 
     def _fill(self, sched: Schedule, capacity: int) -> None:
         """Hand tasks to the idle workers, starting workers up to ``capacity``."""

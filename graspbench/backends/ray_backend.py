@@ -47,7 +47,7 @@ import time
 from dataclasses import replace
 from typing import Iterable, Iterator, Sequence
 
-from graspbench.backends.base import Backend, BackendError, Outcome, Schedule, Task, environment, worker_env
+from graspbench.backends.base import Backend, BackendError, Outcome, Schedule, Task, environment, hand_on, worker_env
 from graspbench.backends.portable import PackedPolicy, PackedSuite, pack_policy, pack_suite
 from graspbench.errors import RayMissing
 from graspbench.policies.registry import PolicyLoadError, PolicySpec
@@ -57,6 +57,8 @@ from graspbench.record import Failure
 STARTUP_TIMEOUT_S = 120.0
 #: Seconds to wait for an actor's machine to say where the actor died, or for an idle actor to stop.
 ASK_TIMEOUT_S = 20.0
+#: Seconds to wait for a killed Ray process (the autoscaler monitor) to be reaped.
+REAP_TIMEOUT_S = 5.0
 
 
 def import_ray():
@@ -83,10 +85,11 @@ def start_local_ray(num_cpus: int) -> None:
 
 
 def shutdown_own_ray(ray) -> None:
-    """``ray.shutdown()`` of the Ray instance this process started, less Ray's autoscaler monitor's
-    wait: that process, which has nothing to scale on an instance of one machine, answers the
-    SIGTERM of ``ray.shutdown`` only after its one-second grace, so it is killed first (about 1 s of
-    the 1.3 s a shutdown takes here). Where Ray's internals differ from 2.60's, the plain shutdown."""
+    """``ray.shutdown()``, less the wait on Ray's autoscaler monitor where this process started
+    the instance: that process, which has nothing to scale on an instance of one machine, ends on
+    the SIGTERM of ``ray.shutdown`` only after its one-second grace, so it is killed first (about
+    1 s of the 1.3 s a shutdown took here). A joined cluster's processes are not this process's:
+    there it is the plain shutdown (the cluster stays up), as where Ray's internals differ from 2.60's."""
     try:
         from ray._private import ray_constants
         from ray._private import worker as ray_worker
@@ -95,7 +98,7 @@ def shutdown_own_ray(ray) -> None:
         for info in node.all_processes.get(ray_constants.PROCESS_TYPE_MONITOR, []) if node is not None else []:
             if info.process.poll() is None:
                 info.process.kill()
-                info.process.wait(timeout=ASK_TIMEOUT_S)
+                info.process.wait(timeout=REAP_TIMEOUT_S)
     except Exception:  # another Ray: its own shutdown does it all
         pass
     ray.shutdown()
@@ -286,13 +289,16 @@ class RayBackend(Backend):
             self._policies[spec] = pack_policy(spec)
         return self._policies[spec]
 
-    def _await_start(self, a: _Actor) -> None:
-        """Wait for ``a`` to be up; a BackendError if it dies or does not start in time."""
-        ready, _ = self._ray.wait([a.ref], timeout=STARTUP_TIMEOUT_S)
+    def _await_start(self, starting: list[_Actor]) -> _Actor:
+        """Wait for the first of ``starting`` to be up and return it; a BackendError if none starts
+        in time or the first to answer died."""
+        ready, _ = self._ray.wait([a.ref for a in starting], num_returns=1, timeout=STARTUP_TIMEOUT_S)
         if not ready:
-            self._drop(a)
+            for a in starting:
+                self._drop(a)
             raise BackendError(f"no Ray worker started within {STARTUP_TIMEOUT_S:g} s: does the cluster have a free CPU "
                                f"(ray status)?")
+        a = next(a for a in starting if a.ref in ready)
         try:
             a.info = self._ray.get(a.ref)
         except Exception as exc:
@@ -300,6 +306,7 @@ class RayBackend(Backend):
             raise BackendError(self._start_failure(exc)) from None
         a.ref = None
         a.enter("idle", math.inf)
+        return a
 
     @staticmethod
     def _start_failure(exc: BaseException) -> str:
@@ -314,9 +321,7 @@ class RayBackend(Backend):
         self._connect()
         packed = [self._packed_policy(s) for s in specs]
         a = next((a for a in self._pool if a.idle), None) \
-            or next((a for a in self._pool if a.info is None and a.task is None), None) or self._spawn()
-        if a.info is None:
-            self._await_start(a)
+            or self._await_start([a for a in self._pool if a.info is None and a.task is None] or [self._spawn()])
         labels: dict[PolicySpec, str] = {}
         for spec, p in zip(specs, packed):
             ref = a.handle.load.remote(p)
@@ -351,12 +356,7 @@ class RayBackend(Backend):
             self._fill(sched, capacity)
             done = self._wait()
             for a in list(self._pool):
-                ended = list(self._service(a, done, sched))
-                if ended:
-                    try:  # the idle actors' next tasks first, so none waits while the runner records these
-                        self._fill(sched, capacity)
-                    finally:  # handed on even if that fails
-                        yield from ended
+                yield from hand_on(self._service(a, done, sched), lambda: self._fill(sched, capacity))
 
     def _fill(self, sched: Schedule, capacity: int) -> None:
         """Start actors up to ``capacity`` (one for a re-run alone) and hand tasks to the idle ones."""

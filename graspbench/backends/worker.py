@@ -30,27 +30,31 @@ def setup_process() -> None:
 
 #: glibc ``mallopt`` parameters (malloc.h) and the values :func:`keep_freed_memory` gives them (bytes).
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-MMAP_THRESHOLD_BYTES = 64 << 20
+MMAP_THRESHOLD_BYTES = 32 << 20  # the most glibc before 2.35 accepts
 TRIM_THRESHOLD_BYTES = 128 << 20
 
 
 def keep_freed_memory() -> bool:
-    """Have glibc's malloc serve blocks up to 64 MiB from its heap and keep up to 128 MiB free
-    there, instead of mapping each large block afresh and unmapping it when freed.
+    """Have glibc's malloc serve blocks up to 32 MiB from its heap, instead of mapping each one
+    afresh and unmapping it when freed, and give the free top of its heap back to the system only
+    beyond 128 MiB (freed blocks inside the heap are kept for reuse, as always).
 
     Each trial makes a new render context for its model (``camera.RGBDRenderer``): its
-    offscreen and shadow buffers in software OpenGL, mapped afresh, faulted in again every trial
-    (about 4,000 page faults, 16 MB), which took about 6 ms of an 80 ms seed000-single trial
-    here. Nothing the trial computes changes. Returns whether it applied: not outside glibc, nor when the user set
-    ``MALLOC_MMAP_THRESHOLD_`` or ``MALLOC_TRIM_THRESHOLD_`` (their own choice stands)."""
+    offscreen and shadow buffers in Mesa's software OpenGL, mapped afresh, faulted in again
+    every trial (4,000-7,300 page faults, 16-28 MB), which took 6-11 ms of an 80-100 ms
+    seed000-single trial here. Nothing the trial computes changes; a worker's resident memory
+    stays nearer its peak. Returns whether it applied:
+    not outside glibc, nor when the user set ``MALLOC_MMAP_THRESHOLD_`` or
+    ``MALLOC_TRIM_THRESHOLD_`` (their own choice stands)."""
     if any(os.environ.get(v) for v in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")):
         return False
     try:
         import ctypes
 
         mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):  # not glibc (macOS, musl without it)
+    except (OSError, AttributeError):  # no mallopt (macOS); musl's answers 0 below
         return False
+    # the trim threshold alone would fix the mmap threshold at its 128 KiB start: both or neither
     return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) and bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
 
 
