@@ -167,10 +167,9 @@ def bench_overhead(trials: int, policy: str) -> None:
     """A whole seed000-single trial against raw ``mj_step`` for the same number of steps.
 
     Each trial runs in this process, one after another (after one warm-up trial; malloc set up
-    as in a worker, see ``main``): once clean
-    for its wall time, once instrumented (``trial_profile``) for its physics steps (settle and
-    motion) and where its wall time goes, once recording its actuator commands. Raw stepping
-    runs on the trial's own model, built and settled afresh: ``nstep`` steps in one call with
+    as in a worker, see ``main``): once clean for its wall time, once instrumented
+    (``trial_profile``) for its physics steps (settle and motion) and where its wall time goes,
+    once recording its actuator commands. Raw stepping runs on the trial's own model, built and settled afresh: ``nstep`` steps in one call with
     the arm holding home, and the trial's recorded commands replayed one step at a time (the
     floor of any harness that sends a new target every step). Ratios are wall / raw."""
     from graspbench.policies.registry import load_policy
@@ -239,10 +238,11 @@ def _timed_run(policy: str, trials: int, seed: int, **run_options) -> tuple[floa
 def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool = True, repeats: int = 3) -> None:
     """Trials per minute of the local pool and of Ray on this machine, 2 workers each, the same
     seed000-single trials, after a warm-up run, the rows run in turn ``repeats`` times, each
-    turn starting one row later (the machine's drift falls on every row alike): for the whole run (start-up included, Ray's own start too) and for the
-    trials' own wall time per worker (their summed ``wall_s`` / 2), each row's median run, and
-    whether every run's deterministic columns equal the local pool's. The ratios to the local pool
-    are of the medians, with the range of the repeats' own ratios. The third row runs on a Ray
+    turn starting one row later (the machine's drift falls on every row alike): for the whole
+    run (start-up included, Ray's own start too) and for the trials' own wall time per worker
+    (their summed ``wall_s`` / 2), each row's median run, and whether every run's deterministic
+    columns equal the local pool's. The ratios to the local pool are of the medians, with the
+    range of the repeats' own ratios. The third row runs on a Ray
     instance started before the run with the actors' environment (as on a cluster that is up,
     started as the README says: the run pays its actors' start, not Ray's; ``ray_up=False``
     leaves it out; ``on_ray=False`` runs the local row only)."""
