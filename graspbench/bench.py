@@ -116,13 +116,28 @@ def _median_index(values: list[float]) -> int:
     return order[(len(values) - 1) // 2]
 
 
-def _warm_up_runs(policy: str) -> None:
-    """One 2-trial run of ``policy`` in a temporary folder, so that the driver's first-run costs
-    (imports, caches) fall on no measured run."""
+def _timed_run(policy: str, trials: int, seed: int, suite: str = "seed000-single", workers: int = 2,
+               **run_options) -> tuple[float, pd.DataFrame, dict]:
+    """One run of ``policy`` on ``suite`` with ``workers`` workers into a temporary folder: (wall s,
+    the records sorted by trial id, the manifest); ``run_options`` go to :func:`graspbench.runner.run`."""
+    import json
+
+    from graspbench.results import MANIFEST_FILE, load
     from graspbench.runner import run
 
     with tempfile.TemporaryDirectory() as out:
-        run("seed000-single", [policy], 2, seed=100, workers=1, out=out, progress=False)
+        t = time.perf_counter()
+        run(suite, [policy], trials, seed=seed, workers=workers, out=out, progress=False, **run_options)
+        wall = time.perf_counter() - t
+        df = load(out).sort_values("trial_id").reset_index(drop=True)
+        manifest = json.loads((Path(out) / MANIFEST_FILE).read_text())
+    return wall, df, manifest
+
+
+def _warm_up_runs(policy: str) -> None:
+    """One 2-trial run of ``policy`` in a temporary folder, so that the driver's first-run costs
+    (imports, caches) fall on no measured run."""
+    _timed_run(policy, 2, 100, workers=1)
 
 
 def bench_trials(single: int, clutter: int, policy: str, repeats: int = 3) -> None:
@@ -131,9 +146,6 @@ def bench_trials(single: int, clutter: int, policy: str, repeats: int = 3) -> No
     the two run in turn ``repeats`` times, in alternating order (the machine's own drift falls on
     both alike); each cell gives the median run, and 2 vs 1 the ratio of the medians with the
     range of the repeats' ratios."""
-    from graspbench.results import load
-    from graspbench.runner import run
-
     print(f"\n## Trials ({policy}; {single} seed000-single and {clutter} clutter-high trials per run; worker start-up "
           f"included; 1 and 2 workers in turn, {repeats} times, median run)")
     print("| suite | workers | median wall s / trial | trials / min | real-time factor | success | peak RSS MiB (largest process) |")
@@ -144,11 +156,9 @@ def bench_trials(single: int, clutter: int, policy: str, repeats: int = 3) -> No
         runs: dict[int, list[pd.DataFrame]] = {1: [], 2: []}
         for r in range(repeats):
             for workers in ((1, 2) if r % 2 == 0 else (2, 1)):
-                with tempfile.TemporaryDirectory() as out:
-                    t = time.perf_counter()
-                    run(name, [policy], n, seed=100, workers=workers, out=out, progress=False)
-                    walls[workers].append(time.perf_counter() - t)
-                    runs[workers].append(load(out))
+                wall, df, _ = _timed_run(policy, n, 100, suite=name, workers=workers)
+                walls[workers].append(wall)
+                runs[workers].append(df)
         per_min = {}
         for workers in (1, 2):
             k = _median_index(walls[workers])
@@ -216,23 +226,6 @@ def bench_overhead(trials: int, policy: str) -> None:
         t = sum(p.parts_s[part] for p in profiles)
         n = sum(p.calls[part] for p in profiles)
         print(f"| {part} | {t * 1e3 / trials:.2f} | {t / inst:.1%} | {n / trials:.0f} |")
-
-
-def _timed_run(policy: str, trials: int, seed: int, **run_options) -> tuple[float, pd.DataFrame, dict]:
-    """One 2-worker run of ``policy`` on seed000-single into a temporary folder: (wall s, the
-    records sorted by trial id, the manifest); ``run_options`` go to :func:`graspbench.runner.run`."""
-    import json
-
-    from graspbench.results import MANIFEST_FILE, load
-    from graspbench.runner import run
-
-    with tempfile.TemporaryDirectory() as out:
-        t = time.perf_counter()
-        run("seed000-single", [policy], trials, seed=seed, workers=2, out=out, progress=False, **run_options)
-        wall = time.perf_counter() - t
-        df = load(out).sort_values("trial_id").reset_index(drop=True)
-        manifest = json.loads((Path(out) / MANIFEST_FILE).read_text())
-    return wall, df, manifest
 
 
 def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool = True, repeats: int = 3) -> None:
