@@ -237,3 +237,19 @@ def test_the_users_own_malloc_setting_stands(monkeypatch):
 
     monkeypatch.setenv("MALLOC_MMAP_THRESHOLD_", "1048576")
     assert not worker.keep_freed_memory()
+
+
+def test_environment_restores_its_own_variables_and_keeps_what_the_block_set(monkeypatch):
+    """``base.environment``: its variables as they were after the block (set or absent), and a
+    variable the block itself set (as ``ray.init`` sets ``RAY_AUTH_MODE``) left set."""
+    from graspbench.backends.base import environment
+
+    monkeypatch.setenv("GB_TEST_WAS_SET", "before")
+    monkeypatch.delenv("GB_TEST_WAS_UNSET", raising=False)
+    monkeypatch.delenv("GB_TEST_SET_INSIDE", raising=False)
+    with environment({"GB_TEST_WAS_SET": "inside", "GB_TEST_WAS_UNSET": "inside"}):
+        assert os.environ["GB_TEST_WAS_SET"] == os.environ["GB_TEST_WAS_UNSET"] == "inside"
+        monkeypatch.setenv("GB_TEST_SET_INSIDE", "kept")
+    assert os.environ["GB_TEST_WAS_SET"] == "before"
+    assert "GB_TEST_WAS_UNSET" not in os.environ
+    assert os.environ["GB_TEST_SET_INSIDE"] == "kept"

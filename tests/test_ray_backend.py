@@ -1,5 +1,6 @@
-"""The Ray backend: a local run's records, a hung trial times out, a dying worker is re-run once then
-recorded, what travels with a task, loading failures and a missing Ray in one line.
+"""The Ray backend: a local run's records (a driver of its own joining by address too), a hung trial
+times out, a dying worker is re-run once then recorded, what travels with a task, loading
+failures, a missing token and a missing Ray in one line.
 
 One Ray instance (2 CPUs) serves the whole module; the backend uses a Ray already started in
 its process as it is. Without Ray installed only the missing-Ray and packing tests run.
@@ -66,6 +67,49 @@ def test_records_match_a_local_run(tmp_path, ray_instance, monkeypatch, threads)
     assert _key(load(out)).equals(local)
     assert len(local) >= 6 and not local["failure"].isin(["error", "timeout", "policy_error"]).any()
     assert json.loads((out / "manifest.json").read_text())["config"]["backend"] == "ray"
+
+
+def _cli_run(address: str, out: Path, env: dict):
+    """``graspbench run`` in a driver process of its own joining the cluster at ``address``."""
+    import subprocess
+
+    code = "import sys; from graspbench.cli import main; sys.exit(main(sys.argv[1:]))"
+    argv = ["run", "--suite", "seed000-single", "--policy", "random", "--policy", "centroid-pca", "--trials", "3",
+            "--seed", "3", "--workers", "2", "--backend", "ray", "--address", address, "--out", str(out), "--no-progress"]
+    return subprocess.run([sys.executable, "-c", code, *argv], env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_a_run_joins_a_running_cluster_by_its_address_with_a_local_runs_records(tmp_path, ray_instance):
+    """As a run joins a cluster started with ``ray start --head``: its own driver, given the head's
+    address, in the environment this process has after starting the instance (with its token
+    authentication mode, where Ray set one)."""
+    import os
+
+    address = ray_instance.get_runtime_context().gcs_address
+    joined = _cli_run(address, tmp_path / "joined", dict(os.environ))
+    assert joined.returncode == 0, joined.stderr[-2000:]
+    local = run("seed000-single", ["random", "centroid-pca"], 3, seed=3, workers=2, out=tmp_path / "local", progress=False)
+    assert _key(load(tmp_path / "joined")).equals(_key(load(local)))
+
+
+def test_a_driver_without_the_clusters_token_mode_is_told_how_to_give_it_in_one_line(tmp_path, ray_instance):
+    """Ray 2.60's ``ray.init`` and ``ray start --head`` (where a token exists) start a cluster with
+    token authentication; a driver given an explicit address sends the token only under
+    ``RAY_AUTH_MODE=token``. Without it Ray's error names only a failed connection; the run's
+    line says what to set (Ray's connect retries cut to one for the test)."""
+    import os
+
+    if os.environ.get("RAY_AUTH_MODE", "token").lower() != "token":  # Ray 2.60's local default: token
+        pytest.skip("the module's Ray instance runs without token authentication (RAY_AUTH_MODE set otherwise)")
+    address = ray_instance.get_runtime_context().gcs_address
+    env = {k: v for k, v in os.environ.items() if k != "RAY_AUTH_MODE"} | {"RAY_gcs_server_port_wait_time_s": "1"}
+    refused = _cli_run(address, tmp_path / "refused", env)
+    assert refused.returncode == 2
+    said = [line for line in refused.stderr.splitlines() if line.startswith("graspbench run:")]
+    assert said == [f"graspbench run: cannot connect to Ray at {address}: the cluster asks for Ray's token: run with "
+                    "RAY_AUTH_MODE=token and the cluster's token (~/.ray/auth_token, RAY_AUTH_TOKEN or "
+                    "RAY_AUTH_TOKEN_PATH), or with --address auto on a machine of the cluster"], refused.stderr[-2000:]
+    assert not (tmp_path / "refused" / "trials.jsonl").exists()
 
 
 def test_actors_start_together_and_an_idle_one_has_its_next_task_before_its_outcome_is_handed_on(ray_instance):

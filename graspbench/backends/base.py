@@ -47,14 +47,18 @@ def worker_env() -> dict[str, str]:
 @contextlib.contextmanager
 def environment(env: dict[str, str]):
     """``os.environ`` with ``env`` set for the block (what processes started in it inherit), then
-    as it was."""
-    saved = dict(os.environ)
+    those variables as they were. What the block set besides stays set (``ray.init`` sets
+    ``RAY_AUTH_MODE`` for the processes this one starts later)."""
+    saved = {k: os.environ.get(k) for k in env}
     os.environ.update(env)
     try:
         yield
     finally:
-        os.environ.clear()
-        os.environ.update(saved)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 class BackendError(GraspbenchError):

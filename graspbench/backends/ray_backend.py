@@ -104,6 +104,29 @@ def shutdown_own_ray(ray) -> None:
     ray.shutdown()
 
 
+#: Where Ray looks for its token, for the one line that says how to give it.
+_TOKEN_PLACES = "~/.ray/auth_token, RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH"
+
+
+def _why_not_up(exc: BaseException) -> str:
+    """Why ``ray.init`` failed, in one line. Where the cluster refused this process for want of
+    Ray's token, the line says how to give it: Ray 2.60's ``ray start --head`` uses token
+    authentication where a token exists (its local ``ray.init`` always), and a driver given an
+    explicit address sends the token only under ``RAY_AUTH_MODE=token``. Ray's own exception
+    names the refusal only in its cause's traceback."""
+    chain, e = [], exc
+    while e is not None and len(chain) < 8:
+        chain.append(e)
+        e = e.__cause__ or e.__context__
+    if any(type(e).__name__ == "AuthenticationError" or "InvalidAuthToken" in str(e) for e in chain):
+        if os.environ.get("RAY_AUTH_MODE", "").lower() != "token":
+            return (f"the cluster asks for Ray's token: run with RAY_AUTH_MODE=token and the cluster's token "
+                    f"({_TOKEN_PLACES}), or with --address auto on a machine of the cluster")
+        return f"the cluster refused the token given ({_TOKEN_PLACES}): give the cluster's own"
+    first = next((s for s in str(exc).splitlines() if s.strip()), type(exc).__name__)
+    return first[:200]
+
+
 def _ray_says(exc: BaseException) -> str:
     """The short reason Ray gives for a dead actor (its 'worker exit type'), else its first line."""
     text = str(exc)
@@ -182,8 +205,7 @@ class RayBackend(Backend):
                     ray.init(address=self.address, **_QUIET)
             except Exception as exc:  # ConnectionError, a bad address, ...: one line
                 where = "start a local Ray instance" if self.address is None else f"connect to Ray at {self.address}"
-                first = next((s for s in str(exc).splitlines() if s.strip()), type(exc).__name__)
-                raise BackendError(f"cannot {where}: {first[:200]}") from None
+                raise BackendError(f"cannot {where}: {_why_not_up(exc)}") from None
             self._started_ray = True
         if self.workers is None:
             self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
