@@ -116,6 +116,11 @@ def _median_index(values: list[float]) -> int:
     return order[(len(values) - 1) // 2]
 
 
+def _ratio(ratio: float, repeats: list[float], lead: str = "") -> str:
+    """A ratio of medians with the range of the repeats' own ratios: ``1.86x (1.85-1.88x)``."""
+    return f"{ratio:.2f}x ({lead}{min(repeats):.2f}-{max(repeats):.2f}x)"
+
+
 def _timed_run(policy: str, trials: int, seed: int, suite: str = "seed000-single", workers: int = 2,
                **run_options) -> tuple[float, pd.DataFrame, dict]:
     """One run of ``policy`` on ``suite`` with ``workers`` workers into a temporary folder: (wall s,
@@ -169,7 +174,7 @@ def bench_trials(single: int, clutter: int, policy: str, repeats: int = 3) -> No
             print(f"| {name} | {workers} | {df['wall_s'].median():.3f} | {per_min[workers]:.1f} | "
                   f"{sim / wall:.1f}x | {df['success'].mean():.2f} | {rss:.0f} |")
         ratios = [w1 / w2 for w1, w2 in zip(walls[1], walls[2])]
-        print(f"| {name} | 2 vs 1 | | {per_min[2] / per_min[1]:.2f}x (repeats {min(ratios):.2f}-{max(ratios):.2f}x) "
+        print(f"| {name} | 2 vs 1 | | {_ratio(per_min[2] / per_min[1], ratios, 'repeats ')} "
               f"| | | |")
 
 
@@ -291,8 +296,8 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
     for label in [k for k in rates if k != "local"]:  # the rows that ran
         whole = [lw / w for (lw, _), (w, _) in zip(runs["local"], runs[label])]
         own = [lp / p for (_, lp), (_, p) in zip(runs["local"], runs[label])]
-        print(f"| {label} / local | | {rates[label][0] / rates['local'][0]:.2f}x ({min(whole):.2f}-{max(whole):.2f}x) "
-              f"| | {rates[label][1] / rates['local'][1]:.2f}x ({min(own):.2f}-{max(own):.2f}x) | | |")
+        print(f"| {label} / local | | {_ratio(rates[label][0] / rates['local'][0], whole)} "
+              f"| | {_ratio(rates[label][1] / rates['local'][1], own)} | | |")
     if missing:
         print(f"\n{missing}")
 
