@@ -69,14 +69,19 @@ def test_records_match_a_local_run(tmp_path, ray_instance, monkeypatch, threads)
     assert json.loads((out / "manifest.json").read_text())["config"]["backend"] == "ray"
 
 
+def _cli_argv(address: str, out: Path, trials: int = 3) -> list[str]:
+    """``graspbench run`` of random and centroid-pca (seed 3, 2 workers) in a driver process of its
+    own, joining the cluster at ``address``."""
+    code = "import sys; from graspbench.cli import main; sys.exit(main(sys.argv[1:]))"
+    return [sys.executable, "-c", code, "run", "--suite", "seed000-single", "--policy", "random", "--policy",
+            "centroid-pca", "--trials", str(trials), "--seed", "3", "--workers", "2", "--backend", "ray",
+            "--address", address, "--out", str(out), "--no-progress"]
+
+
 def _cli_run(address: str, out: Path, env: dict):
-    """``graspbench run`` in a driver process of its own joining the cluster at ``address``."""
     import subprocess
 
-    code = "import sys; from graspbench.cli import main; sys.exit(main(sys.argv[1:]))"
-    argv = ["run", "--suite", "seed000-single", "--policy", "random", "--policy", "centroid-pca", "--trials", "3",
-            "--seed", "3", "--workers", "2", "--backend", "ray", "--address", address, "--out", str(out), "--no-progress"]
-    return subprocess.run([sys.executable, "-c", code, *argv], env=env, capture_output=True, text=True, timeout=300)
+    return subprocess.run(_cli_argv(address, out), env=env, capture_output=True, text=True, timeout=300)
 
 
 def test_a_run_joins_a_running_cluster_by_its_address_with_a_local_runs_records(tmp_path, ray_instance):
@@ -90,6 +95,32 @@ def test_a_run_joins_a_running_cluster_by_its_address_with_a_local_runs_records(
     assert joined.returncode == 0, joined.stderr[-2000:]
     local = run("seed000-single", ["random", "centroid-pca"], 3, seed=3, workers=2, out=tmp_path / "local", progress=False)
     assert _key(load(tmp_path / "joined")).equals(_key(load(local)))
+
+
+def test_a_driver_killed_mid_run_loses_no_finished_trial_and_resume_completes_it_on_ray(tmp_path, ray_instance):
+    """A driver joined to a cluster, SIGKILLed once its first records are on disk: what it
+    recorded stays, Ray ends its actors with it, and ``--resume`` runs the rest exactly once,
+    with the local pool's records."""
+    import os
+    import subprocess
+
+    out, trials = tmp_path / "run", 12
+    proc = subprocess.Popen(_cli_argv(ray_instance.get_runtime_context().gcs_address, out, trials),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=dict(os.environ))
+    jsonl, deadline = out / "trials.jsonl", time.monotonic() + 120
+    while time.monotonic() < deadline and not (jsonl.exists() and len(jsonl.read_text().splitlines()) >= 3):
+        time.sleep(0.02)
+    proc.kill()
+    proc.wait()
+    partial = len(load(out))
+    assert 3 <= partial < 2 * trials
+    run("seed000-single", ["random", "centroid-pca"], trials, seed=3, workers=2, out=out, resume=True,
+        progress=False, backend="ray")
+    resumed = _key(load(out))
+    assert len(resumed) == 2 * trials and not resumed.duplicated(["trial_id", "policy"]).any()
+    local = run("seed000-single", ["random", "centroid-pca"], trials, seed=3, workers=2, out=tmp_path / "local",
+                progress=False)
+    assert resumed.equals(_key(load(local)))
 
 
 def test_a_driver_without_the_clusters_token_mode_is_told_how_to_give_it_in_one_line(tmp_path, ray_instance):
