@@ -165,12 +165,27 @@ def _cmd_run(args) -> int:
     df = load(out)
     all_errors = bool(len(df)) and bool((df["failure"].astype(str) == "error").all())
     print(results_table(df, style="seed000", fmt="md"))
+    reran = _reran(out)
+    if reran:
+        print(f"graspbench run: {len(reran)} trial(s) in {out} were re-run alone after their worker died under "
+              f"them (a crash, out of memory, a lost node); manifest.json names them (reran)", file=sys.stderr)
     if all_errors:
         detail = str(df["detail"].iloc[0])
         print(f"graspbench run: every one of the {len(df)} records in {out} is a harness error, none a result "
               f"(the first: {detail})", file=sys.stderr)
         return 1
     return 0
+
+
+def _reran(out) -> list:
+    """The manifest's ``reran`` list of the run in ``out`` (empty where it has none)."""
+    from graspbench.results import MANIFEST_FILE
+
+    try:
+        reran = json.loads((Path(out) / MANIFEST_FILE).read_text()).get("reran", [])
+    except (OSError, ValueError, AttributeError):
+        return []
+    return reran if isinstance(reran, list) else []
 
 
 def _cmd_reproduce(args) -> int:

@@ -218,6 +218,7 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
                     bar.update(1)
             finally:
                 bar.close()
+                _record_reran(store, backend)
             if server is not None and tasks:
                 _record_server_batches(store, server)
     except KeyboardInterrupt:
@@ -344,6 +345,19 @@ def _same_setting(old, new, defaults: dict | None) -> bool:
 
 def _backend_name(backend: Backend) -> str:
     return str(getattr(backend, "name", type(backend).__name__))
+
+
+def _record_reran(store, backend) -> None:
+    """The manifest's ``reran``: each trial whose worker died under it once (a crash, out of
+    memory, a lost node) and that was re-run alone, its record the re-run's; a resumed run adds its
+    own to the earlier runs'. Also after an interrupted run, for the trials it ran."""
+    new = [{"trial_id": t.trial_id, "policy": t.label} for t in getattr(backend, "reran", ())]
+    if not new:
+        return
+    try:
+        store.record_extra("reran", list(store.read_manifest().get("reran", [])) + new)
+    except (OSError, ValueError, AttributeError, TypeError):  # a convenience: the records are what counts
+        pass
 
 
 def _record_server_batches(store, server) -> None:

@@ -1,5 +1,6 @@
 """The local backend: a hung trial times out, a trial that kills its worker is isolated, with 1 and 2 workers."""
 
+import json
 import os
 import time
 
@@ -45,6 +46,8 @@ def test_serial_run_isolates_a_trial_that_kills_its_worker_and_resume_completes(
     assert list(dead["failure"]) == ["policy_error"]
     assert "policy ended its worker process" in dead["detail"].iloc[0] and "exit code 3" in dead["detail"].iloc[0]
     assert (df[df["seed"] != dead_seed]["failure"] != "policy_error").all()
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["reran"] == [{"trial_id": dead["trial_id"].iloc[0], "policy": "killer"}]  # re-run once, then recorded
     # --resume does not die on (or re-run) the recorded trial; it completes the longer run
     run("seed000-single", [spec], 4, seed=0, workers=1, out=out, resume=True, progress=False)
     df = load(out)

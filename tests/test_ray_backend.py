@@ -334,6 +334,21 @@ def test_a_trial_that_kills_its_worker_is_rerun_once_then_recorded_and_resume_co
     assert list(df[df["seed"] == dead_seed]["failure"]) == ["policy_error"]
 
 
+def test_a_trial_whose_actor_dies_once_is_re_run_to_a_clean_runs_record_and_the_manifest_names_it(tmp_path, ray_instance):
+    mark = tmp_path / "died-once"
+    spec, victim = policy_file(tmp_path, "Once", f"(open({str(mark)!r}, 'x').close(), os._exit(3)) "
+                                                 f"if not os.path.exists({str(mark)!r}) else None", 0, 1)
+    out = run("seed000-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False, backend="ray")
+    assert mark.exists()  # the actor did die
+    df = load(out)
+    victim_id = df.set_index("seed").loc[victim, "trial_id"]
+    assert json.loads((out / "manifest.json").read_text())["reran"] == [{"trial_id": victim_id, "policy": "once"}]
+    clean = load(run("seed000-single", ["random"], 3, seed=0, workers=1, out=tmp_path / "clean", progress=False))
+    cols = ["trial_id", "seed", "success", "failure", "motion_s", "grasp_x", "grasp_y", "grasp_yaw"]
+    assert df.sort_values("trial_id")[cols].reset_index(drop=True).equals(
+        clean.sort_values("trial_id")[cols].reset_index(drop=True))
+
+
 # A policy that makes the harness itself die on one scene: it wraps the scene builder, which runs
 # outside the policy's own code, so the death is the harness's, not the policy's.
 HARNESS_KILLER = """

@@ -422,3 +422,37 @@ def test_a_run_of_nothing_but_harness_errors_exits_non_zero(tmp_path, capsys):
     assert "harness error" in capsys.readouterr().err
     df = load(out)
     assert list(df["failure"]) == ["error"] and "outside the policy's code" in df["detail"].iloc[0]
+
+
+def test_a_trial_whose_worker_dies_once_is_re_run_to_a_clean_runs_record_and_the_manifest_names_it(tmp_path, capsys):
+    """A worker dying once under a trial (the policy ends its process the first time only, as a
+    crash or the OOM killer might): the re-run's record is the one a clean run gives, the manifest
+    names the trial under ``reran`` (a resumed run adds its own), and the CLI says so."""
+    import json
+
+    from graspbench.cli import main
+    from tests.misbehaving import policy_file
+
+    mark = tmp_path / "died-once"
+    spec, victim = policy_file(tmp_path, "Once", f"(open({str(mark)!r}, 'x').close(), os._exit(3)) "
+                                                 f"if not os.path.exists({str(mark)!r}) else None", 0, 1)
+    out = tmp_path / "run"
+    assert main(["run", "--suite", "seed000-single", "--policy", spec, "--trials", "3", "--workers", "2",
+                 "--out", str(out), "--no-progress"]) == 0
+    assert mark.exists()  # the worker did die
+    err = capsys.readouterr().err
+    assert f"graspbench run: 1 trial(s) in {out} were re-run alone after their worker died" in err
+    manifest = json.loads((out / "manifest.json").read_text())
+    victim_id = load(out).set_index("seed").loc[victim, "trial_id"]
+    assert manifest["reran"] == [{"trial_id": victim_id, "policy": "once"}]
+    mark.unlink()  # dies once more, in the resumed part of a longer run
+    spec4, victim4 = policy_file(tmp_path, "Once", f"(open({str(mark)!r}, 'x').close(), os._exit(3)) "
+                                                   f"if not os.path.exists({str(mark)!r}) else None", 0, 3)
+    run("seed000-single", [spec4], 4, seed=0, workers=2, out=out, resume=True, progress=False)
+    df = load(out)
+    assert [r["trial_id"] for r in json.loads((out / "manifest.json").read_text())["reran"]] == \
+        [victim_id, df.set_index("seed").loc[victim4, "trial_id"]]
+    clean = load(run("seed000-single", ["random"], 4, seed=0, workers=1, out=tmp_path / "clean", progress=False))
+    cols = ["trial_id", "seed", "success", "failure", "motion_s", "grasp_x", "grasp_y", "grasp_yaw"]
+    assert df.sort_values("trial_id")[cols].reset_index(drop=True).equals(
+        clean.sort_values("trial_id")[cols].reset_index(drop=True))

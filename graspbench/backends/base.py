@@ -128,6 +128,7 @@ class Schedule:
     def __init__(self, tasks: Iterable[Task]) -> None:
         self.queue: deque[Task] = deque(tasks)  # not yet handed out
         self.reruns: deque[Task] = deque()  # died once: to be re-run alone
+        self.reran: list[Task] = []  # every task whose worker died under it once, in order
         self._retried: set[Task] = set()
 
     def pending(self) -> bool:
@@ -152,6 +153,7 @@ class Schedule:
             return False
         self._retried.add(task)
         self.reruns.append(task)
+        self.reran.append(task)
         return True
 
 
@@ -183,6 +185,19 @@ class Backend(abc.ABC):
     @abc.abstractmethod
     def map(self, tasks: Iterable[Task]) -> Iterator[tuple[Task, Outcome]]:
         """Run ``tasks``, yielding each with its outcome as it ends (order not guaranteed)."""
+
+    def schedule(self, tasks: Iterable[Task]) -> Schedule:
+        """The :class:`Schedule` of ``tasks`` for a ``map``, kept for :attr:`reran`."""
+        self._schedule = Schedule(tasks)
+        return self._schedule
+
+    @property
+    def reran(self) -> tuple[Task, ...]:
+        """The tasks of the last ``map`` (made with :meth:`schedule`) whose worker died under them
+        once (a crash, out of memory, a lost node), each then re-run alone; whatever the re-run
+        gave is their record."""
+        schedule = getattr(self, "_schedule", None)
+        return tuple(schedule.reran) if schedule is not None else ()
 
     def start_workers(self, tasks: int) -> None:  # noqa: B027 - a backend that starts nothing ahead
         """Begin starting as many workers as ``tasks`` tasks will use, without waiting for them,

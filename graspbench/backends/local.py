@@ -251,7 +251,7 @@ class LocalBackend(Backend):
     # ------------------------------------------------------------------ running
 
     def map(self, tasks: Iterable[Task]) -> Iterator[tuple[Task, Outcome]]:
-        sched = Schedule(tasks)
+        sched = self.schedule(tasks)
         if not sched.pending():
             return
         capacity = min(self.workers, len(sched.queue))

@@ -369,7 +369,7 @@ class RayBackend(Backend):
     # ------------------------------------------------------------------ running
 
     def map(self, tasks: Iterable[Task]) -> Iterator[tuple[Task, Outcome]]:
-        sched = Schedule(tasks)
+        sched = self.schedule(tasks)
         if not sched.pending():
             return
         self._connect()
