@@ -162,6 +162,46 @@ def test_actors_start_together_and_an_idle_one_has_its_next_task_before_its_outc
     assert busy[:2] == [2, 2] and busy[-1] == 0 and len(busy) == 4
 
 
+def test_an_actor_lost_while_starting_beside_running_ones_costs_the_run_nothing(ray_instance):
+    """An actor gone before it started (its node lost, the OOM killer) while others are up: the
+    run goes on, every trial once; only where none is up does a start failure end the run."""
+    from graspbench.backends.ray_backend import RayBackend
+    from tests.test_backends import _tasks
+
+    tasks = _tasks(4)
+    with RayBackend(2) as backend:
+        backend.start_workers(2)
+        backend.load([tasks[0].policy])
+        for a in backend._pool:
+            if a.info is None:
+                backend._await_start([a])
+        doomed = backend._spawn()  # no CPU is free for it: it waits to start
+        ray_instance.kill(doomed.handle, no_restart=True)
+        outcomes = list(backend.map(tasks))
+        assert doomed not in backend._pool
+    assert sorted(t.trial_id for t, _ in outcomes) == [t.trial_id for t in tasks]
+    assert all(o.rows is not None for _, o in outcomes)
+
+
+def test_more_actors_dying_while_starting_than_the_run_has_workers_end_it_in_one_line(ray_instance):
+    """Actors that keep dying before they start (a node without graspbench, say) end the run once
+    more of them died so than it has workers, in one line, even while others are up."""
+    from graspbench.backends.base import BackendError
+    from graspbench.backends.ray_backend import RayBackend
+    from tests.test_backends import _tasks
+
+    tasks = _tasks(4)
+    with RayBackend(2) as backend:
+        backend.start_workers(2)
+        backend.load([tasks[0].policy])
+        doomed = [backend._spawn() for _ in range(3)]  # no CPU is free for them: they wait to start
+        for a in doomed:
+            ray_instance.kill(a.handle, no_restart=True)
+        with pytest.raises(BackendError, match=r"^a Ray worker could not start \(Ray: .*\); is this graspbench "
+                                               r"installed on every node\?$"):
+            list(backend.map(tasks))
+
+
 def test_a_ray_instance_of_its_own_ends_whole_and_without_the_monitors_wait():
     """In a process of its own (the module's instance stays up): every process of the instance is
     gone after ``shutdown_own_ray``, the autoscaler monitor killed before Ray's graceful stop."""

@@ -25,6 +25,10 @@ An actor goes through three phases, each with its own limit (seconds):
   loading   unpacking and building the suite and policy   ``load_timeout_s``
   running   the trial itself                              ``task.timeout_s``
 
+An actor that dies while starting (its node lost, the OOM killer) is replaced while another is
+up; with none up, or after more such deaths than the run has workers (a node without
+graspbench), the run ends in one line.
+
 Each task travels with its suite's text, the suite's object-set folder and a policy file
 (:mod:`graspbench.backends.portable`), so a cluster node needs graspbench installed (the same
 version) and nothing else; big object folders go to Ray's object store once per run.
@@ -184,6 +188,7 @@ class RayBackend(Backend):
         self.address = address
         self.load_timeout_s = float(load_timeout_s)
         self._started_ray = False
+        self._start_deaths = 0  # actors that died while starting (more than ``workers``: the run ends)
         self._runtime_env: dict | None = None
         self._actor_cls = None
         self._node = ""
@@ -464,8 +469,11 @@ class RayBackend(Backend):
     def _died(self, a: _Actor, exc: BaseException, sched: Schedule) -> Iterator[tuple[Task, Outcome]]:
         task, phase = a.task, a.phase
         self._drop(a)
-        if phase == "starting":
-            raise BackendError(self._start_failure(exc))
+        if phase == "starting":  # its node lost, the OOM killer, or an actor that cannot start at all
+            self._start_deaths += 1
+            if not any(b.info is not None for b in self._pool) or self._start_deaths > (self.workers or 1):
+                raise BackendError(self._start_failure(exc))
+            return  # others are up: ``_fill`` starts a replacement, on a node that is there
         in_policy = self._forget_flag(a)
         if task is None:
             return
