@@ -1,7 +1,8 @@
 """A Ray cluster started as the README starts one: ``ray start --head`` on this machine, a second
 node joining it with ``ray start --address``, both with the actors' environment and Ray's token
-authentication (a token of the test's own); a run joins it by address, and the second node is lost
-mid-run as a machine is, every process of it killed at once.
+authentication (a token of the test's own). Runs join it by address: workers on both nodes reach
+the policy server, and, last, the second node is lost mid-run as a machine is, every process of
+it killed at once.
 
 Linux only (processes are found through ``/proc``); skipped without Ray.
 """
@@ -82,9 +83,10 @@ def _start_node(argv: list[str], env: dict, log: Path) -> subprocess.Popen:
     return proc
 
 
-@pytest.fixture
-def cluster(tmp_path):
-    """(head address, the environment its machines and drivers share, the second node's process)."""
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """(head address, the environment its machines and drivers share, the second node's process);
+    the module's last test loses the node."""
     pytest.importorskip("ray", reason="Ray is not installed (pip install 'graspbench[ray]')")
     from graspbench.backends.base import worker_env
 
@@ -93,22 +95,49 @@ def cluster(tmp_path):
         pytest.skip("no `ray` command beside this Python")
     env = {**os.environ, **worker_env(), "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(16)}
     temp = tempfile.mkdtemp(prefix="gbray-", dir="/tmp")  # short: Ray's socket paths live below it
+    logs = tmp_path_factory.mktemp("ray-cluster")
     port = _free_port()
     # node deaths noticed within about 2 s instead of Ray's default 15 s or so
     health = {"health_check_period_ms": 500, "health_check_timeout_ms": 500, "health_check_failure_threshold": 3}
     head = _start_node([ray_cli, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false",
                         "--disable-usage-stats", f"--temp-dir={temp}", f"--system-config={json.dumps(health)}"],
-                       env, tmp_path / "head.log")
+                       env, logs / "head.log")
     node = None
     try:
         node = _start_node([ray_cli, "start", f"--address=127.0.0.1:{port}", "--num-cpus=1", "--disable-usage-stats"],
-                           env, tmp_path / "node.log")
+                           env, logs / "node.log")
         yield f"127.0.0.1:{port}", env, node
     finally:
         for proc in (node, head):
             if proc is not None:
                 _kill_tree(proc)
         shutil.rmtree(temp, ignore_errors=True)
+
+
+def _cli(address: str, out: Path, policies: list[str], trials: int, seed: int, *extra: str) -> list[str]:
+    """``graspbench run`` on 3 workers in a driver process of its own, joining ``address``."""
+    code = "import sys; from graspbench.cli import main; sys.exit(main(sys.argv[1:]))"
+    named = [arg for p in policies for arg in ("--policy", p)]
+    return [sys.executable, "-c", code, "run", "--suite", "seed000-single", *named, "--trials", str(trials), "--seed",
+            str(seed), "--workers", "3", "--backend", "ray", "--address", address, "--out", str(out), "--no-progress",
+            *extra]
+
+
+def test_workers_on_both_nodes_reach_the_policy_server_with_the_records_of_a_run_without_it(tmp_path, cluster):
+    """Three workers over the two nodes (one on the second) and the server's actor: every
+    prediction of a built-in net and of a policy file (packed to the server) goes over TCP."""
+    pytest.importorskip("torch")
+    address, env, _ = cluster
+    policies = ["ggcnn2", f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel"]
+    out = tmp_path / "served"
+    done = subprocess.run(_cli(address, out, policies, 3, 4, "--policy-server"), env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    local = run("seed000-single", policies, 3, seed=4, workers=2, out=tmp_path / "local", progress=False)
+    assert _key(load(out)).equals(_key(load(local)))
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["config"]["policy_server"]["served"] == ["ggcnn2", "nearest-pixel"]
+    assert sum(int(n) * k for n, k in manifest["policy_server_batches"].items()) >= 6
 
 
 def test_a_node_lost_mid_run_loses_no_trial_and_the_run_gives_the_local_pools_records(tmp_path, cluster):
@@ -118,11 +147,8 @@ def test_a_node_lost_mid_run_loses_no_trial_and_the_run_gives_the_local_pools_re
     (``reran``)."""
     address, env, node = cluster
     trials, out = 20, tmp_path / "run"
-    code = "import sys; from graspbench.cli import main; sys.exit(main(sys.argv[1:]))"
-    driver = subprocess.Popen([sys.executable, "-c", code, "run", "--suite", "seed000-single", "--policy", "random",
-                               "--policy", "centroid-pca", "--trials", str(trials), "--seed", "5", "--workers", "3",
-                               "--backend", "ray", "--address", address, "--out", str(out), "--no-progress"],
-                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    driver = subprocess.Popen(_cli(address, out, ["random", "centroid-pca"], trials, 5), env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     jsonl, deadline = out / "trials.jsonl", time.monotonic() + 180
     while not (jsonl.exists() and len(jsonl.read_text().splitlines()) >= 2 * trials // 3):
         assert driver.poll() is None and time.monotonic() < deadline, driver.communicate()
