@@ -97,6 +97,26 @@ def test_a_run_joins_a_running_cluster_by_its_address_with_a_local_runs_records(
     assert _key(load(tmp_path / "joined")).equals(_key(load(local)))
 
 
+def test_an_address_where_nothing_answers_is_one_line_at_once(tmp_path):
+    """A mistyped port: one line within seconds, not Ray's minutes of retries (20 of about 40 s)."""
+    import os
+    import socket
+
+    pytest.importorskip("ray")
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        address = f"127.0.0.1:{s.getsockname()[1]}"
+    t = time.monotonic()
+    refused = _cli_run(address, tmp_path / "run", dict(os.environ))
+    assert time.monotonic() - t < 60
+    assert refused.returncode == 2
+    said = [line for line in refused.stderr.splitlines() if line.startswith("graspbench run:")]
+    assert said == [f"graspbench run: cannot connect to Ray at {address}: nothing answers there (Connection refused); "
+                    "is the cluster's head up (ray start --head), and is the port its --port (6379 unless given)?"], \
+        refused.stderr[-2000:]
+    assert not (tmp_path / "run" / "trials.jsonl").exists()
+
+
 def test_a_driver_killed_mid_run_loses_no_finished_trial_and_resume_completes_it_on_ray(tmp_path, ray_instance):
     """A driver joined to a cluster, SIGKILLed once its first records are on disk: what it
     recorded stays, Ray ends its actors with it, and ``--resume`` runs the rest exactly once,

@@ -47,6 +47,7 @@ import logging
 import math
 import os
 import re
+import socket
 import time
 from dataclasses import replace
 from typing import Iterable, Iterator, Sequence
@@ -106,6 +107,23 @@ def shutdown_own_ray(ray) -> None:
     except Exception:  # another Ray: its own shutdown does it all
         pass
     ray.shutdown()
+
+
+#: Seconds :func:`_no_answer` waits for a cluster's head to accept a connection.
+ANSWER_TIMEOUT_S = 5.0
+
+
+def _no_answer(address: str, timeout_s: float = ANSWER_TIMEOUT_S) -> str:
+    """Why nothing accepts a TCP connection at ``address`` (``HOST:PORT``), in a few words; ""
+    where something does, or for an address of another form (``auto``, ``ray://...``), left to Ray."""
+    host, sep, port = address.rpartition(":")
+    if "://" in address or not sep or not host or not port.isdigit():
+        return ""
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        return exc.strerror or str(exc) or type(exc).__name__
+    return ""
 
 
 #: Where Ray looks for its token, for the one line that says how to give it.
@@ -203,6 +221,11 @@ class RayBackend(Backend):
             return
         ray = self._ray
         if not ray.is_initialized():
+            silent = _no_answer(self.address) if self.address is not None else ""
+            if silent:  # Ray itself would retry for minutes (20 tries of about 40 s each)
+                raise BackendError(f"cannot connect to Ray at {self.address}: nothing answers there ({silent}); "
+                                   f"is the cluster's head up (ray start --head), and is the port its --port "
+                                   f"(6379 unless given)?")
             try:
                 if self.address is None:
                     start_local_ray(self.workers or os.cpu_count() or 1)
