@@ -58,6 +58,38 @@ def test_actors_get_their_environment_with_or_without_a_runtime_env(ray_instance
         assert ray_instance.get(probe.remote(list(want))) == want  # what an actor of the run would see
 
 
+ENV_CHECK = """
+import os
+from graspbench.policies.random_policy import RandomPolicy
+
+class EnvCheck(RandomPolicy):
+    name = "env-check"
+
+    def predict(self, observation):
+        if os.environ.get("OMP_NUM_THREADS") != {want!r}:
+            raise RuntimeError("OMP_NUM_THREADS=" + str(os.environ.get("OMP_NUM_THREADS")))
+        return super().predict(observation)
+"""
+
+
+@pytest.mark.parametrize("threads", ["1", "3"])
+def test_every_trial_runs_in_an_actor_started_with_the_actors_environment(tmp_path, ray_instance, monkeypatch, threads):
+    """The instance's workers start with one thread: with ``OMP_NUM_THREADS=3`` asked for, the
+    first actors say they lack it, are replaced by ones that carry it in a runtime environment,
+    and no trial runs without it; with 1, no runtime environment is used."""
+    from graspbench.backends.ray_backend import RayBackend
+
+    monkeypatch.setenv("OMP_NUM_THREADS", threads)
+    policy = tmp_path / "env_check.py"
+    policy.write_text(ENV_CHECK.format(want=threads))
+    backend = RayBackend(2)
+    out = run("seed000-single", [f"{policy}:EnvCheck"], 4, seed=3, workers=2, out=tmp_path / "run", progress=False,
+              backend=backend)
+    df = load(out)
+    assert len(df) == 4 and not df["failure"].isin(["policy_error", "error"]).any(), df["detail"].tolist()
+    assert backend._runtime_env == (None if threads == "1" else {"env_vars": backend._env})
+
+
 @pytest.mark.parametrize("threads", ["1", "3"])  # the workers' own environment; a runtime env for 3 threads
 def test_records_match_a_local_run(tmp_path, ray_instance, monkeypatch, threads):
     monkeypatch.setenv("OMP_NUM_THREADS", threads)

@@ -35,10 +35,11 @@ version) and nothing else; big object folders go to Ray's object store once per 
 Processes a policy starts itself are not ended with its actor (Ray ends the actor's process only).
 
 Actors run with one BLAS/OpenMP thread and EGL unless the user set them (``base.worker_env``). A Ray
-instance of the backend's own starts with them, so its waiting worker processes host the actors;
-on a cluster, a probe on every node checks that its workers start with them, and where one does
-not, the actors carry them in a runtime environment (``actor_options``), for which Ray starts each
-actor a fresh process.
+instance of the backend's own starts with them, so its waiting worker processes host the actors,
+as do a cluster's started as the README says. Each actor says what it started with before it is
+given a trial; where one lacks them, it is replaced and the run's actors carry them from then on
+in a runtime environment, for which Ray starts each a fresh process (the policy server's actor
+asks every node with a probe first, ``actor_options``).
 """
 
 from __future__ import annotations
@@ -164,9 +165,10 @@ def _ray_says(exc: BaseException) -> str:
 class _Actor:
     """One actor as the backend sees it: its handle, its task, the call it waits on, phase and deadline."""
 
-    def __init__(self, handle) -> None:
+    def __init__(self, handle, env: dict[str, str], with_env: bool) -> None:
         self.handle = handle
-        self.ref = handle.ready.remote()  # the call whose answer is awaited
+        self.env, self.with_env = env, with_env  # the environment it must start with; given in a runtime env
+        self.ref = handle.ready.remote(list(env))  # the call whose answer is awaited
         self.run_ref = None  # a trial's ``run`` call, queued behind its ``prepare``
         self.info: dict | None = None  # what ``ready`` said: node, pid, flag
         self.task: Task | None = None
@@ -207,8 +209,10 @@ class RayBackend(Backend):
         self.load_timeout_s = float(load_timeout_s)
         self._started_ray = False
         self._start_deaths = 0  # actors that died while starting (more than ``workers``: the run ends)
-        self._runtime_env: dict | None = None
-        self._actor_cls = None
+        self._runtime_env: dict | None = None  # the actors' runtime environment, once one lacked worker_env
+        self._probed = False  # whether actor_options asked every node
+        self._env: dict[str, str] = {}
+        self._actor_base = self._actor_cls = None
         self._node = ""
         self._pool: list[_Actor] = []
         self._suites: dict[str, PackedSuite] = {}
@@ -239,10 +243,17 @@ class RayBackend(Backend):
             self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
         from graspbench.backends.ray_worker import TrialActor
 
-        self._runtime_env = None if self._started_ray else self._runtime_env_needed()
-        self._actor_cls = ray.remote(TrialActor).options(num_cpus=1, max_restarts=0, max_task_retries=0,
-                                                         **self._env_options())
+        self._env = worker_env()
+        self._actor_base = ray.remote(TrialActor)
+        self._actor_cls = self._actor_base.options(num_cpus=1, max_restarts=0, max_task_retries=0)
         self._node = ray.get_runtime_context().get_node_id()
+
+    def _carry_env(self) -> None:
+        """From now on, start actors with ``worker_env`` in a runtime environment."""
+        if self._runtime_env is None:
+            self._runtime_env = {"env_vars": dict(self._env)}
+            self._actor_cls = self._actor_base.options(num_cpus=1, max_restarts=0, max_task_retries=0,
+                                                       runtime_env=self._runtime_env)
 
     # the policy server's actor (graspbench.backends.ray_policy_server) starts beside the workers with these
 
@@ -256,11 +267,17 @@ class RayBackend(Backend):
         self._connect()
 
     def actor_options(self) -> dict:
-        """Ray options that give this run's actors ``worker_env``: none where the workers of every
-        node already start with it (a Ray instance this backend started, or a cluster started with
-        it: the README's ``ray start``), else a runtime environment of those variables, for which
-        Ray starts each actor a fresh process (about 2 s more on this machine)."""
+        """Ray options that give an actor ``worker_env`` (the policy server's): none where the
+        workers of every node already start with it (a Ray instance this backend started, or a
+        cluster started with it: the README's ``ray start``), else a runtime environment of those
+        variables, for which Ray starts each actor a fresh process (about 2 s more on this
+        machine). Asks every node with a probe (once) unless an actor already needed the runtime
+        environment; from then on the run's own actors carry it too."""
         self._connect()
+        if self._runtime_env is None and not self._started_ray and not self._probed:
+            self._probed = True
+            if self._runtime_env_needed() is not None:
+                self._carry_env()
         return self._env_options()
 
     def _env_options(self) -> dict:
@@ -294,9 +311,23 @@ class RayBackend(Backend):
             self._spawn()
 
     def _spawn(self) -> _Actor:
-        a = _Actor(self._actor_cls.remote())
+        a = _Actor(self._actor_cls.remote(), self._env, self._runtime_env is not None)
         self._pool.append(a)
         return a
+
+    def _up(self, a: _Actor, info: dict) -> bool:
+        """Take ``a`` as up with what its ``ready`` said; False (and ``a`` dropped) where it started
+        without ``worker_env`` and was not given it: its node's workers lack it, so this and every
+        later actor carries it in a runtime environment (a replacement then starts). Checked
+        here, on the actors themselves, so that where every node has it no probe takes one of the
+        workers Ray keeps waiting, which an actor would start in at once."""
+        if info.get("env") != a.env and not a.with_env:
+            self._drop(a)
+            self._carry_env()
+            return False
+        a.info, a.ref = info, None
+        a.enter("idle", math.inf)
+        return True
 
     def _forget_flag(self, a: _Actor) -> int | None:
         """Read and remove a gone actor's flag file on its own machine (None: its machine does not answer)."""
@@ -350,12 +381,12 @@ class RayBackend(Backend):
                                f"(ray status)?")
         a = next(a for a in starting if a.ref in ready)
         try:
-            a.info = self._ray.get(a.ref)
+            info = self._ray.get(a.ref)
         except Exception as exc:
             self._drop(a)
             raise BackendError(self._start_failure(exc)) from None
-        a.ref = None
-        a.enter("idle", math.inf)
+        if not self._up(a, info):  # started without the actors' environment: one that carries it
+            return self._await_start([b for b in starting if b is not a and b.info is None] + [self._spawn()])
         return a
 
     @staticmethod
@@ -456,8 +487,7 @@ class RayBackend(Backend):
                     yield task, Outcome.failed(Failure.ERROR, f"the Ray worker failed: {_ray_says(exc)}", now - a.t_task)
                 return
             if a.phase == "starting":
-                a.info = value
-                a.enter("idle", math.inf)
+                self._up(a, value)  # else dropped: ``_fill`` starts one that carries the environment
             elif a.phase == "loading" and value is None:  # prepared: the trial's own clock starts
                 a.ref, a.run_ref = a.run_ref, None
                 a.enter("running", task.timeout_s)

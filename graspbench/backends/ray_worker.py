@@ -89,18 +89,21 @@ class TrialActor:
         self._flag: FileFlag | None = None
         self._paths: dict[str, str] = {}  # an unpacked policy file -> the path the run named
 
-    def ready(self) -> dict:
+    def ready(self, names: list[str]) -> dict:
         """Set the process up (threads, EGL, the policy flag) and import the trial machinery.
 
-        Returns ``{"node": Ray node id, "pid": process id, "flag": the flag file's path}``."""
+        Returns ``{"node": Ray node id, "pid": process id, "flag": the flag file's path, "env": the
+        values the process started with of the environment variables ``names``}`` (before the
+        set-up: BLAS read its thread count as Ray imported numpy)."""
         import ray
 
+        started_with = worker_environment(names)
         worker.setup_process()
         ctx = ray.get_runtime_context()
         self._flag = FileFlag(flag_dir() / f"{ctx.get_actor_id()}")
         worker.watch_policy_calls(self._flag)
         worker.warm_up()
-        return {"node": ctx.get_node_id(), "pid": os.getpid(), "flag": str(self._flag.path)}
+        return {"node": ctx.get_node_id(), "pid": os.getpid(), "flag": str(self._flag.path), "env": started_with}
 
     def _spec(self, packed: PackedPolicy):
         spec = unpack_policy(packed)
