@@ -167,7 +167,7 @@ def _cmd_run(args) -> int:
     print(results_table(df, style="seed000", fmt="md"))
     reran = _reran(out)
     if reran:
-        print(f"graspbench run: {len(reran)} trial(s) in {out} were re-run alone after their worker died under "
+        print(f"graspbench run: {out} holds {len(reran)} trial(s) re-run alone after their worker died under "
               f"them (a crash, out of memory, a lost node); manifest.json names them (reran)", file=sys.stderr)
     if all_errors:
         detail = str(df["detail"].iloc[0])

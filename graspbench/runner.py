@@ -205,6 +205,7 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
             _write_manifest(store, manifest, resume, config, n_workers, len(tasks), _backend_name(backend),
                             _server_note(server))
             bar = _progress(len(tasks), progress, suite_obj.name)
+            stored: set[tuple[str, str]] = set()  # (trial id, policy label) of the tasks recorded by this run
             try:
                 for task, outcome in backend.map(tasks):
                     rows = outcome.rows if outcome.rows is not None else [_failure_row(task, suite_obj, outcome)]
@@ -214,11 +215,12 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
                     except OSError as exc:
                         raise RunError(f"cannot write {store.path} ({exc.strerror or exc}): {recorded} of {total} "
                                        f"trials recorded; make room and continue with --resume") from None
+                    stored.add((task.trial_id, task.label))
                     recorded += 1
                     bar.update(1)
             finally:
                 bar.close()
-                _record_reran(store, backend)
+                _record_reran(store, backend, stored)
             if server is not None and tasks:
                 _record_server_batches(store, server)
     except KeyboardInterrupt:
@@ -347,15 +349,19 @@ def _backend_name(backend: Backend) -> str:
     return str(getattr(backend, "name", type(backend).__name__))
 
 
-def _record_reran(store, backend) -> None:
+def _record_reran(store, backend, stored: set[tuple[str, str]]) -> None:
     """The manifest's ``reran``: each trial whose worker died under it once (a crash, out of
-    memory, a lost node) and that was re-run alone, its record the re-run's; a resumed run adds its
-    own to the earlier runs'. Also after an interrupted run, for the trials it ran."""
-    new = [{"trial_id": t.trial_id, "policy": t.label} for t in getattr(backend, "reran", ())]
+    memory, a lost node) and that was re-run alone, its record what the re-run gave (a second death
+    included), of the ``stored`` (trial id, policy label) pairs this run recorded, after the
+    earlier runs' it resumed; also after an interrupted run (a trial interrupted before its
+    re-run has no record, so is not named)."""
+    new = [{"trial_id": t.trial_id, "policy": t.label} for t in getattr(backend, "reran", ())
+           if (t.trial_id, t.label) in stored]
     if not new:
         return
     try:
-        store.record_extra("reran", list(store.read_manifest().get("reran", [])) + new)
+        old = list(store.read_manifest().get("reran", []))
+        store.record_extra("reran", old + [r for r in new if r not in old])
     except (OSError, ValueError, AttributeError, TypeError):  # a convenience: the records are what counts
         pass
 

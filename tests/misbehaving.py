@@ -6,6 +6,8 @@ so the file behaves the same in spawned local workers and in Ray actors on any m
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from graspbench.runner import trial_seed
 from graspbench.trial import trial_seeds
 
@@ -35,3 +37,11 @@ def policy_file(tmp_path, cls: str, action: str, base_seed: int, index: int) -> 
     path = tmp_path / f"{cls.lower()}.py"
     path.write_text(TEMPLATE.format(cls=cls, name=cls.lower(), action=action, victim=trial_seeds(seed)[0]))
     return f"{path}:{cls}", seed
+
+
+def dies_once(tmp_path: Path, base_seed: int, index: int) -> tuple[str, int, Path]:
+    """``(path:Once, scene seed, marker)`` of a policy (a RandomPolicy otherwise) whose process ends
+    the first time it predicts trial ``index`` only: the marker file, made then, remembers it."""
+    mark = tmp_path / "died-once"
+    action = f"(open({str(mark)!r}, 'x').close(), os._exit(3)) if not os.path.exists({str(mark)!r}) else None"
+    return (*policy_file(tmp_path, "Once", action, base_seed, index), mark)

@@ -101,19 +101,29 @@ def test_records_match_a_local_run(tmp_path, ray_instance, monkeypatch, threads)
     assert json.loads((out / "manifest.json").read_text())["config"]["backend"] == "ray"
 
 
-def _cli_argv(address: str, out: Path, trials: int = 3) -> list[str]:
-    """``graspbench run`` of random and centroid-pca (seed 3, 2 workers) in a driver process of its
-    own, joining the cluster at ``address``."""
+def cli_argv(address: str, out: Path, trials: int = 3, *, policies=("random", "centroid-pca"), seed: int = 3,
+             workers: int = 2, extra: tuple[str, ...] = ()) -> list[str]:
+    """``graspbench run`` on Ray in a driver process of its own, joining the cluster at ``address``."""
     code = "import sys; from graspbench.cli import main; sys.exit(main(sys.argv[1:]))"
-    return [sys.executable, "-c", code, "run", "--suite", "seed000-single", "--policy", "random", "--policy",
-            "centroid-pca", "--trials", str(trials), "--seed", "3", "--workers", "2", "--backend", "ray",
-            "--address", address, "--out", str(out), "--no-progress"]
+    named = [arg for p in policies for arg in ("--policy", p)]
+    return [sys.executable, "-c", code, "run", "--suite", "seed000-single", *named, "--trials", str(trials), "--seed",
+            str(seed), "--workers", str(workers), "--backend", "ray", "--address", address, "--out", str(out),
+            "--no-progress", *extra]
+
+
+def free_port() -> int:
+    """A TCP port of this machine that nothing listens on (as the call returns)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def _cli_run(address: str, out: Path, env: dict):
     import subprocess
 
-    return subprocess.run(_cli_argv(address, out), env=env, capture_output=True, text=True, timeout=300)
+    return subprocess.run(cli_argv(address, out), env=env, capture_output=True, text=True, timeout=300)
 
 
 def test_a_run_joins_a_running_cluster_by_its_address_with_a_local_runs_records(tmp_path, ray_instance):
@@ -132,12 +142,9 @@ def test_a_run_joins_a_running_cluster_by_its_address_with_a_local_runs_records(
 def test_an_address_where_nothing_answers_is_one_line_at_once(tmp_path):
     """A mistyped port: one line within seconds, not Ray's minutes of retries (20 of about 40 s)."""
     import os
-    import socket
 
     pytest.importorskip("ray")
-    with socket.socket() as s:  # a port nothing listens on
-        s.bind(("127.0.0.1", 0))
-        address = f"127.0.0.1:{s.getsockname()[1]}"
+    address = f"127.0.0.1:{free_port()}"
     t = time.monotonic()
     refused = _cli_run(address, tmp_path / "run", dict(os.environ))
     assert time.monotonic() - t < 60
@@ -157,7 +164,7 @@ def test_a_driver_killed_mid_run_loses_no_finished_trial_and_resume_completes_it
     import subprocess
 
     out, trials = tmp_path / "run", 12
-    proc = subprocess.Popen(_cli_argv(ray_instance.get_runtime_context().gcs_address, out, trials),
+    proc = subprocess.Popen(cli_argv(ray_instance.get_runtime_context().gcs_address, out, trials),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=dict(os.environ))
     jsonl, deadline = out / "trials.jsonl", time.monotonic() + 120
     while time.monotonic() < deadline and not (jsonl.exists() and len(jsonl.read_text().splitlines()) >= 3):
@@ -182,7 +189,7 @@ def test_a_driver_without_the_clusters_token_mode_is_told_how_to_give_it_in_one_
     line says what to set (Ray's connect retries cut to one for the test)."""
     import os
 
-    if os.environ.get("RAY_AUTH_MODE", "token").lower() != "token":  # Ray 2.60's local default: token
+    if os.environ.get("RAY_AUTH_MODE", "").lower() != "token":  # what Ray 2.60's ray.init sets by default
         pytest.skip("the module's Ray instance runs without token authentication (RAY_AUTH_MODE set otherwise)")
     address = ray_instance.get_runtime_context().gcs_address
     env = {k: v for k, v in os.environ.items() if k != "RAY_AUTH_MODE"} | {"RAY_gcs_server_port_wait_time_s": "1"}
@@ -227,10 +234,12 @@ def test_an_actor_lost_while_starting_beside_running_ones_costs_the_run_nothing(
         for a in backend._pool:
             if a.info is None:
                 backend._await_start([a])
-        doomed = backend._spawn()  # no CPU is free for it: it waits to start
-        ray_instance.kill(doomed.handle, no_restart=True)
+        doomed = [backend._spawn() for _ in range(2)]  # no CPU is free for them: they wait to start
+        for a in doomed:  # as many as the run has workers
+            ray_instance.kill(a.handle, no_restart=True)
+        ray_instance.wait([a.ref for a in doomed], num_returns=2, timeout=60)  # their deaths are known
         outcomes = list(backend.map(tasks))
-        assert doomed not in backend._pool
+        assert not set(doomed) & set(backend._pool)
     assert sorted(t.trial_id for t, _ in outcomes) == [t.trial_id for t in tasks]
     assert all(o.rows is not None for _, o in outcomes)
 
@@ -247,8 +256,9 @@ def test_more_actors_dying_while_starting_than_the_run_has_workers_end_it_in_one
         backend.start_workers(2)
         backend.load([tasks[0].policy])
         doomed = [backend._spawn() for _ in range(3)]  # no CPU is free for them: they wait to start
-        for a in doomed:
+        for a in doomed:  # one more than the run has workers
             ray_instance.kill(a.handle, no_restart=True)
+        ray_instance.wait([a.ref for a in doomed], num_returns=3, timeout=60)  # their deaths are known
         with pytest.raises(BackendError, match=r"^a Ray worker could not start \(Ray: .*\); is this graspbench "
                                                r"installed on every node\?$"):
             list(backend.map(tasks))
@@ -427,18 +437,17 @@ def test_a_trial_that_kills_its_worker_is_rerun_once_then_recorded_and_resume_co
 
 
 def test_a_trial_whose_actor_dies_once_is_re_run_to_a_clean_runs_record_and_the_manifest_names_it(tmp_path, ray_instance):
-    mark = tmp_path / "died-once"
-    spec, victim = policy_file(tmp_path, "Once", f"(open({str(mark)!r}, 'x').close(), os._exit(3)) "
-                                                 f"if not os.path.exists({str(mark)!r}) else None", 0, 1)
+    from tests.misbehaving import dies_once
+    from tests.test_runner import same_but_the_policy
+
+    spec, victim, mark = dies_once(tmp_path, 0, 1)
     out = run("seed000-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False, backend="ray")
     assert mark.exists()  # the actor did die
     df = load(out)
     victim_id = df.set_index("seed").loc[victim, "trial_id"]
     assert json.loads((out / "manifest.json").read_text())["reran"] == [{"trial_id": victim_id, "policy": "once"}]
     clean = load(run("seed000-single", ["random"], 3, seed=0, workers=1, out=tmp_path / "clean", progress=False))
-    cols = ["trial_id", "seed", "success", "failure", "motion_s", "grasp_x", "grasp_y", "grasp_yaw"]
-    assert df.sort_values("trial_id")[cols].reset_index(drop=True).equals(
-        clean.sort_values("trial_id")[cols].reset_index(drop=True))
+    assert same_but_the_policy(df, clean)
 
 
 # A policy that makes the harness itself die on one scene: it wraps the scene builder, which runs

@@ -14,7 +14,6 @@ import os
 import secrets
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -25,18 +24,13 @@ import pytest
 
 from graspbench.results import load
 from graspbench.runner import run
+from tests.test_ray_backend import cli_argv, free_port
 from tests.test_runner import _key
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="finds a node's processes in /proc")
 
 #: Seconds a node may take to say it is up.
 NODE_START_S = 90.0
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _descendants(pid: int) -> list[int]:
@@ -59,7 +53,9 @@ def _descendants(pid: int) -> list[int]:
 
 def _kill_tree(proc: subprocess.Popen) -> None:
     """SIGKILL ``proc`` and everything below it, as a machine that is lost (twice: a process may
-    have started another meanwhile)."""
+    have started another meanwhile); nothing once ``proc`` has been reaped (its pid may be another's)."""
+    if proc.returncode is not None:
+        return
     for _ in range(2):
         for pid in _descendants(proc.pid):
             try:
@@ -96,14 +92,14 @@ def cluster(tmp_path_factory):
     env = {**os.environ, **worker_env(), "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(16)}
     temp = tempfile.mkdtemp(prefix="gbray-", dir="/tmp")  # short: Ray's socket paths live below it
     logs = tmp_path_factory.mktemp("ray-cluster")
-    port = _free_port()
-    # node deaths noticed within about 2 s instead of Ray's default 15 s or so
-    health = {"health_check_period_ms": 500, "health_check_timeout_ms": 500, "health_check_failure_threshold": 3}
-    head = _start_node([ray_cli, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false",
-                        "--disable-usage-stats", f"--temp-dir={temp}", f"--system-config={json.dumps(health)}"],
-                       env, logs / "head.log")
-    node = None
+    port = free_port()
+    # a lost node noticed within about 5 s instead of Ray's 15 s or so (a check a second, 5 missed in a row)
+    health = {"health_check_period_ms": 1000, "health_check_timeout_ms": 3000, "health_check_failure_threshold": 5}
+    head = node = None
     try:
+        head = _start_node([ray_cli, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false",
+                            "--disable-usage-stats", f"--temp-dir={temp}", f"--system-config={json.dumps(health)}"],
+                           env, logs / "head.log")
         node = _start_node([ray_cli, "start", f"--address=127.0.0.1:{port}", "--num-cpus=1", "--disable-usage-stats"],
                            env, logs / "node.log")
         yield f"127.0.0.1:{port}", env, node
@@ -114,47 +110,64 @@ def cluster(tmp_path_factory):
         shutil.rmtree(temp, ignore_errors=True)
 
 
-def _cli(address: str, out: Path, policies: list[str], trials: int, seed: int, *extra: str) -> list[str]:
-    """``graspbench run`` on 3 workers in a driver process of its own, joining ``address``."""
-    code = "import sys; from graspbench.cli import main; sys.exit(main(sys.argv[1:]))"
-    named = [arg for p in policies for arg in ("--policy", p)]
-    return [sys.executable, "-c", code, "run", "--suite", "seed000-single", *named, "--trials", str(trials), "--seed",
-            str(seed), "--workers", "3", "--backend", "ray", "--address", address, "--out", str(out), "--no-progress",
-            *extra]
+NODE_NOTE = """
+from pathlib import Path
+from graspbench.policies.random_policy import RandomPolicy
+
+class NodeNote(RandomPolicy):
+    name = "node-note"
+
+    def predict(self, observation):
+        import ray
+        if ray.is_initialized():  # in a Ray actor: a file named by the node it runs on
+            Path({folder!r}, ray.get_runtime_context().get_node_id()).touch()
+        return super().predict(observation)
+"""
 
 
 def test_workers_on_both_nodes_reach_the_policy_server_with_the_records_of_a_run_without_it(tmp_path, cluster):
-    """Three workers over the two nodes (one on the second) and the server's actor: every
-    prediction of a built-in net and of a policy file (packed to the server) goes over TCP."""
+    """Three workers over the two nodes (one on the second, as a policy in the workers notes) and the
+    server's actor: every prediction of a built-in net and of a policy file (packed to the server)
+    goes to it over TCP, with the records of a local run without the server."""
     pytest.importorskip("torch")
     address, env, _ = cluster
-    policies = ["ggcnn2", f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel"]
+    nodes = tmp_path / "nodes"
+    nodes.mkdir()
+    (tmp_path / "node_note.py").write_text(NODE_NOTE.format(folder=str(nodes)))
+    policies = ["ggcnn2", f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel",
+                f"{tmp_path / 'node_note.py'}:NodeNote"]
     out = tmp_path / "served"
-    done = subprocess.run(_cli(address, out, policies, 3, 4, "--policy-server"), env=env, capture_output=True,
-                          text=True, timeout=300)
+    done = subprocess.run(cli_argv(address, out, 6, policies=policies, seed=4, workers=3, extra=("--policy-server",)),
+                          env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
-    local = run("seed000-single", policies, 3, seed=4, workers=2, out=tmp_path / "local", progress=False)
+    assert len(list(nodes.iterdir())) == 2  # workers on both nodes
+    local = run("seed000-single", policies, 6, seed=4, workers=2, out=tmp_path / "local", progress=False)
     assert _key(load(out)).equals(_key(load(local)))
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["config"]["policy_server"]["served"] == ["ggcnn2", "nearest-pixel"]
-    assert sum(int(n) * k for n, k in manifest["policy_server_batches"].items()) >= 6
+    assert sum(int(n) * k for n, k in manifest["policy_server_batches"].items()) == 12
 
 
 def test_a_node_lost_mid_run_loses_no_trial_and_the_run_gives_the_local_pools_records(tmp_path, cluster):
     """Three workers on a head of 2 CPUs and a node of 1 (so one actor is on the node); once a third
     of the records are on disk, the node and everything on it are killed. The run ends normally:
-    every trial once, the local pool's records, and the trials the lost node held re-run
+    every trial once, the local pool's records, and the one trial the node's actor held re-run
     (``reran``)."""
     address, env, node = cluster
     trials, out = 20, tmp_path / "run"
-    driver = subprocess.Popen(_cli(address, out, ["random", "centroid-pca"], trials, 5), env=env,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    jsonl, deadline = out / "trials.jsonl", time.monotonic() + 180
-    while not (jsonl.exists() and len(jsonl.read_text().splitlines()) >= 2 * trials // 3):
-        assert driver.poll() is None and time.monotonic() < deadline, driver.communicate()
-        time.sleep(0.02)
-    _kill_tree(node)
-    stdout, stderr = driver.communicate(timeout=300)
+    driver = subprocess.Popen(cli_argv(address, out, trials, seed=5, workers=3), env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True)
+    try:
+        jsonl, deadline = out / "trials.jsonl", time.monotonic() + 180
+        while not (jsonl.exists() and len(jsonl.read_text().splitlines()) >= 2 * trials // 3):
+            assert driver.poll() is None, driver.stderr.read()[-3000:]
+            assert time.monotonic() < deadline, "the run recorded too little within 180 s"
+            time.sleep(0.02)
+        _kill_tree(node)
+        _, stderr = driver.communicate(timeout=300)
+    finally:
+        driver.kill()
+        driver.wait()
     assert driver.returncode == 0, stderr[-3000:]
     df = load(out)
     assert len(df) == 2 * trials and not df.duplicated(["trial_id", "policy"]).any()
@@ -162,4 +175,4 @@ def test_a_node_lost_mid_run_loses_no_trial_and_the_run_gives_the_local_pools_re
                 progress=False)
     assert _key(df).equals(_key(load(local)))
     reran = json.loads((out / "manifest.json").read_text()).get("reran", [])
-    assert len(reran) == 1 and "1 trial(s)" in stderr  # the one trial the node's actor held
+    assert len(reran) == 1 and f"{out} holds 1 trial(s) re-run" in stderr

@@ -428,31 +428,53 @@ def test_a_trial_whose_worker_dies_once_is_re_run_to_a_clean_runs_record_and_the
     """A worker dying once under a trial (the policy ends its process the first time only, as a
     crash or the OOM killer might): the re-run's record is the one a clean run gives, the manifest
     names the trial under ``reran`` (a resumed run adds its own), and the CLI says so."""
-    import json
-
     from graspbench.cli import main
-    from tests.misbehaving import policy_file
+    from tests.misbehaving import dies_once
 
-    mark = tmp_path / "died-once"
-    spec, victim = policy_file(tmp_path, "Once", f"(open({str(mark)!r}, 'x').close(), os._exit(3)) "
-                                                 f"if not os.path.exists({str(mark)!r}) else None", 0, 1)
+    spec, victim, mark = dies_once(tmp_path, 0, 1)
     out = tmp_path / "run"
     assert main(["run", "--suite", "seed000-single", "--policy", spec, "--trials", "3", "--workers", "2",
                  "--out", str(out), "--no-progress"]) == 0
     assert mark.exists()  # the worker did die
     err = capsys.readouterr().err
-    assert f"graspbench run: 1 trial(s) in {out} were re-run alone after their worker died" in err
-    manifest = json.loads((out / "manifest.json").read_text())
+    assert f"graspbench run: {out} holds 1 trial(s) re-run alone after their worker died" in err
     victim_id = load(out).set_index("seed").loc[victim, "trial_id"]
-    assert manifest["reran"] == [{"trial_id": victim_id, "policy": "once"}]
+    assert json.loads((out / "manifest.json").read_text())["reran"] == [{"trial_id": victim_id, "policy": "once"}]
     mark.unlink()  # dies once more, in the resumed part of a longer run
-    spec4, victim4 = policy_file(tmp_path, "Once", f"(open({str(mark)!r}, 'x').close(), os._exit(3)) "
-                                                   f"if not os.path.exists({str(mark)!r}) else None", 0, 3)
-    run("seed000-single", [spec4], 4, seed=0, workers=2, out=out, resume=True, progress=False)
+    spec, victim4, _ = dies_once(tmp_path, 0, 3)
+    run("seed000-single", [spec], 4, seed=0, workers=2, out=out, resume=True, progress=False)
     df = load(out)
     assert [r["trial_id"] for r in json.loads((out / "manifest.json").read_text())["reran"]] == \
         [victim_id, df.set_index("seed").loc[victim4, "trial_id"]]
     clean = load(run("seed000-single", ["random"], 4, seed=0, workers=1, out=tmp_path / "clean", progress=False))
-    cols = ["trial_id", "seed", "success", "failure", "motion_s", "grasp_x", "grasp_y", "grasp_yaw"]
-    assert df.sort_values("trial_id")[cols].reset_index(drop=True).equals(
-        clean.sort_values("trial_id")[cols].reset_index(drop=True))
+    assert same_but_the_policy(df, clean)
+
+
+def same_but_the_policy(a, b) -> bool:
+    """Whether two runs' records agree in every deterministic column but the policy's name."""
+    return _key(a.assign(policy="")).equals(_key(b.assign(policy="")))
+
+
+def test_the_manifest_names_only_re_run_trials_this_run_recorded_and_each_once(tmp_path):
+    """``runner._record_reran``: a trial whose re-run an interrupt cut off has no record and is not
+    named; one named by an earlier run is not named twice."""
+    from graspbench.backends.base import Schedule
+    from graspbench.results import ResultStore
+    from graspbench.runner import _record_reran
+    from tests.test_backends import _tasks
+
+    class Backend:  # what the runner asks of a backend here
+        def __init__(self, died):
+            self.schedule = Schedule(_tasks(3))
+            for t in died:
+                self.schedule.died(t)
+            self.reran = tuple(self.schedule.reran)
+
+    t = _tasks(3)
+    store = ResultStore(tmp_path)
+    store.write_manifest({"suite": "seed000-single"})
+    _record_reran(store, Backend([t[0], t[1]]), {(t[0].trial_id, t[0].label)})  # t1's re-run was cut off
+    assert store.read_manifest()["reran"] == [{"trial_id": "t0", "policy": "random"}]
+    _record_reran(store, Backend([t[0], t[2]]), {(t[0].trial_id, t[0].label), (t[2].trial_id, t[2].label)})
+    assert store.read_manifest()["reran"] == [{"trial_id": "t0", "policy": "random"},
+                                              {"trial_id": "t2", "policy": "random"}]

@@ -128,8 +128,7 @@ class Schedule:
     def __init__(self, tasks: Iterable[Task]) -> None:
         self.queue: deque[Task] = deque(tasks)  # not yet handed out
         self.reruns: deque[Task] = deque()  # died once: to be re-run alone
-        self.reran: list[Task] = []  # every task whose worker died under it once, in order
-        self._retried: set[Task] = set()
+        self._retried: dict[Task, None] = {}  # every task whose worker died under it once, in order
 
     def pending(self) -> bool:
         """Whether a task is still to be handed out (queued or waiting to be re-run)."""
@@ -151,10 +150,14 @@ class Schedule:
         when it already was (the backend reports the second death)."""
         if task in self._retried:
             return False
-        self._retried.add(task)
+        self._retried[task] = None
         self.reruns.append(task)
-        self.reran.append(task)
         return True
+
+    @property
+    def reran(self) -> list[Task]:
+        """The tasks whose worker died under them once (each re-run, or waiting to be), in order."""
+        return list(self._retried)
 
 
 def hand_on(ended: Iterable[tuple[Task, Outcome]], refill: Callable[[], None]) -> Iterator[tuple[Task, Outcome]]:
@@ -194,8 +197,9 @@ class Backend(abc.ABC):
     @property
     def reran(self) -> tuple[Task, ...]:
         """The tasks of the last ``map`` (made with :meth:`schedule`) whose worker died under them
-        once (a crash, out of memory, a lost node), each then re-run alone; whatever the re-run
-        gave is their record."""
+        once (a crash, out of memory, a lost node), each to be re-run alone: a re-run that ends
+        gives its record, a second death is recorded as such, and a run interrupted before the
+        re-run leaves the trial unrecorded."""
         schedule = getattr(self, "_schedule", None)
         return tuple(schedule.reran) if schedule is not None else ()
 

@@ -25,9 +25,9 @@ An actor goes through three phases, each with its own limit (seconds):
   loading   unpacking and building the suite and policy   ``load_timeout_s``
   running   the trial itself                              ``task.timeout_s``
 
-An actor that dies while starting (its node lost, the OOM killer) is replaced while another is
-up; with none up, or after more such deaths than the run has workers (a node without
-graspbench), the run ends in one line.
+An actor that dies while starting (its node lost, the OOM killer) is replaced. One that cannot
+start at all (its creation or its ``ready`` failed: graspbench missing or broken on its node),
+or more such deaths than the run has workers, end the run in one line.
 
 Each task travels with its suite's text, the suite's object-set folder and a policy file
 (:mod:`graspbench.backends.portable`), so a cluster node needs graspbench installed (the same
@@ -150,6 +150,12 @@ def _why_not_up(exc: BaseException) -> str:
     return first[:200]
 
 
+def _is_death(ray, exc: BaseException) -> bool:
+    """Whether ``exc``, raised by an actor call, says the actor's process is gone."""
+    e = ray.exceptions
+    return isinstance(exc, (e.RayActorError, e.WorkerCrashedError, e.NodeDiedError, e.OutOfMemoryError))
+
+
 def _ray_says(exc: BaseException) -> str:
     """The short reason Ray gives for a dead actor (its 'worker exit type'), else its first line."""
     text = str(exc)
@@ -170,7 +176,7 @@ class _Actor:
         self.env, self.with_env = env, with_env  # the environment it must start with; given in a runtime env
         self.ref = handle.ready.remote(list(env))  # the call whose answer is awaited
         self.run_ref = None  # a trial's ``run`` call, queued behind its ``prepare``
-        self.info: dict | None = None  # what ``ready`` said: node, pid, flag
+        self.info: dict | None = None  # what ``ready`` said: node, pid, flag, env
         self.task: Task | None = None
         self.t_task = 0.0
         self.phase, self.t_phase, self.limit_s = "starting", time.monotonic(), STARTUP_TIMEOUT_S
@@ -245,15 +251,18 @@ class RayBackend(Backend):
 
         self._env = worker_env()
         self._actor_base = ray.remote(TrialActor)
-        self._actor_cls = self._actor_base.options(num_cpus=1, max_restarts=0, max_task_retries=0)
+        self._make_actor_cls()
         self._node = ray.get_runtime_context().get_node_id()
+
+    def _make_actor_cls(self) -> None:
+        self._actor_cls = self._actor_base.options(num_cpus=1, max_restarts=0, max_task_retries=0,
+                                                   **self._env_options())
 
     def _carry_env(self) -> None:
         """From now on, start actors with ``worker_env`` in a runtime environment."""
         if self._runtime_env is None:
             self._runtime_env = {"env_vars": dict(self._env)}
-            self._actor_cls = self._actor_base.options(num_cpus=1, max_restarts=0, max_task_retries=0,
-                                                       runtime_env=self._runtime_env)
+            self._make_actor_cls()
 
     # the policy server's actor (graspbench.backends.ray_policy_server) starts beside the workers with these
 
@@ -321,10 +330,13 @@ class RayBackend(Backend):
         later actor carries it in a runtime environment (a replacement then starts). Checked
         here, on the actors themselves, so that where every node has it no probe takes one of the
         workers Ray keeps waiting, which an actor would start in at once."""
-        if info.get("env") != a.env and not a.with_env:
-            self._drop(a)
-            self._carry_env()
-            return False
+        if info.get("env") != a.env:
+            if not a.with_env:
+                self._drop(a)
+                self._carry_env()
+                return False
+            logging.getLogger(__name__).warning(
+                "a Ray worker given the environment %s in a runtime environment started with %s", a.env, info.get("env"))
         a.info, a.ref = info, None
         a.enter("idle", math.inf)
         return True
@@ -371,23 +383,38 @@ class RayBackend(Backend):
         return self._policies[spec]
 
     def _await_start(self, starting: list[_Actor]) -> _Actor:
-        """Wait for the first of ``starting`` to be up and return it; a BackendError if none starts
-        in time or the first to answer died."""
-        ready, _ = self._ray.wait([a.ref for a in starting], num_returns=1, timeout=STARTUP_TIMEOUT_S)
-        if not ready:
-            for a in starting:
+        """Wait for the first of ``starting`` to be up and return it. One that started without the
+        actors' environment (``_up``) or died while starting (``_start_died``) is replaced and the
+        wait goes on; a BackendError if none starts within ``STARTUP_TIMEOUT_S`` of the last answer."""
+        starting = list(starting)
+        while True:
+            ready, _ = self._ray.wait([a.ref for a in starting], num_returns=1, timeout=STARTUP_TIMEOUT_S)
+            if not ready:
+                for a in starting:
+                    self._drop(a)
+                raise BackendError(f"no Ray worker started within {STARTUP_TIMEOUT_S:g} s: does the cluster have a "
+                                   f"free CPU (ray status)?")
+            a = next(a for a in starting if a.ref in ready)
+            starting.remove(a)
+            try:
+                info = self._ray.get(a.ref)
+            except Exception as exc:
                 self._drop(a)
-            raise BackendError(f"no Ray worker started within {STARTUP_TIMEOUT_S:g} s: does the cluster have a free CPU "
-                               f"(ray status)?")
-        a = next(a for a in starting if a.ref in ready)
-        try:
-            info = self._ray.get(a.ref)
-        except Exception as exc:
-            self._drop(a)
+                self._start_died(exc)
+            else:
+                if self._up(a, info):
+                    return a
+            starting.append(self._spawn())
+
+    def _start_died(self, exc: BaseException) -> None:
+        """An actor died, or its ``ready`` failed, while it started. A BackendError in one line
+        where it cannot start at all (its creation failed: graspbench missing or broken on its
+        node) or after more such deaths than the run has workers; else (its node lost, the OOM
+        killer) the caller goes on, and a replacement starts."""
+        lost = _is_death(self._ray, exc) and not getattr(exc, "actor_init_failed", False)
+        self._start_deaths += lost
+        if not lost or self._start_deaths > (self.workers or 1):
             raise BackendError(self._start_failure(exc)) from None
-        if not self._up(a, info):  # started without the actors' environment: one that carries it
-            return self._await_start([b for b in starting if b is not a and b.info is None] + [self._spawn()])
-        return a
 
     @staticmethod
     def _start_failure(exc: BaseException) -> str:
@@ -475,12 +502,11 @@ class RayBackend(Backend):
             ref, a.ref = a.ref, None
             try:
                 value = ray.get(ref)
-            except (ray.exceptions.RayActorError, ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
-                    ray.exceptions.OutOfMemoryError) as exc:
-                yield from self._died(a, exc, sched)
-                return
-            except Exception as exc:  # a call that raised (nothing graspbench does): end the task, replace the actor
-                self._drop(a)
+            except Exception as exc:
+                if _is_death(ray, exc):
+                    yield from self._died(a, exc, sched)
+                    return
+                self._drop(a)  # a call that raised (nothing graspbench does): end the task, replace the actor
                 if a.phase == "starting":
                     raise BackendError(self._start_failure(exc)) from None
                 if task is not None:
@@ -522,11 +548,9 @@ class RayBackend(Backend):
     def _died(self, a: _Actor, exc: BaseException, sched: Schedule) -> Iterator[tuple[Task, Outcome]]:
         task, phase = a.task, a.phase
         self._drop(a)
-        if phase == "starting":  # its node lost, the OOM killer, or an actor that cannot start at all
-            self._start_deaths += 1
-            if not any(b.info is not None for b in self._pool) or self._start_deaths > (self.workers or 1):
-                raise BackendError(self._start_failure(exc))
-            return  # others are up: ``_fill`` starts a replacement, on a node that is there
+        if phase == "starting":
+            self._start_died(exc)
+            return  # ``_fill`` starts a replacement, on a node that is there
         in_policy = self._forget_flag(a)
         if task is None:
             return
@@ -567,4 +591,5 @@ class RayBackend(Backend):
         if self._started_ray:
             self._started_ray = False
             self._actor_cls = None
+            self._runtime_env, self._probed, self._start_deaths = None, False, 0  # a next instance is asked afresh
             shutdown_own_ray(self._ray)

@@ -65,7 +65,7 @@ class FileFlag:
 
 def worker_environment(names: list[str]) -> dict[str, str | None]:
     """This process's values of the environment variables ``names`` (None where unset): what a
-    Ray worker of its node starts with (``RayBackend.actor_options``)."""
+    Ray worker of its node starts with (``TrialActor.ready``, the probe of ``RayBackend.actor_options``)."""
     return {name: os.environ.get(name) for name in names}
 
 
