@@ -222,8 +222,8 @@ def test_actors_start_together_and_an_idle_one_has_its_next_task_before_its_outc
 
 
 def test_an_actor_lost_while_starting_beside_running_ones_costs_the_run_nothing(ray_instance):
-    """An actor gone before it started (its node lost, the OOM killer) while others are up: the
-    run goes on, every trial once; only where none is up does a start failure end the run."""
+    """Actors gone before they started (their node lost, the OOM killer), as many as the run has
+    workers: the run goes on with replacements, every trial once."""
     from graspbench.backends.ray_backend import RayBackend
     from tests.test_backends import _tasks
 
@@ -245,8 +245,8 @@ def test_an_actor_lost_while_starting_beside_running_ones_costs_the_run_nothing(
 
 
 def test_more_actors_dying_while_starting_than_the_run_has_workers_end_it_in_one_line(ray_instance):
-    """Actors that keep dying before they start (a node without graspbench, say) end the run once
-    more of them died so than it has workers, in one line, even while others are up."""
+    """Actors that keep being lost before they start end the run once more of them died so than
+    it has workers, in one line, even while others are up."""
     from graspbench.backends.base import BackendError
     from graspbench.backends.ray_backend import RayBackend
     from tests.test_backends import _tasks
