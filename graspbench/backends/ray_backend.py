@@ -285,21 +285,21 @@ class RayBackend(Backend):
         self._connect()
         if self._runtime_env is None and not self._started_ray and not self._probed:
             self._probed = True
-            if self._runtime_env_needed() is not None:
+            if self._some_node_lacks_env():
                 self._carry_env()
         return self._env_options()
 
     def _env_options(self) -> dict:
         return {} if self._runtime_env is None else {"runtime_env": self._runtime_env}
 
-    def _runtime_env_needed(self) -> dict | None:
-        """None if a probe on every alive node with CPUs finds ``worker_env`` in its workers'
-        environment, else ``{"env_vars": worker_env}`` (also when a node does not answer)."""
+    def _some_node_lacks_env(self) -> bool:
+        """Whether a probe on some alive node with CPUs finds its workers without ``worker_env``
+        (also when a node does not answer)."""
         from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
         from graspbench.backends.ray_worker import worker_environment
 
-        ray, want = self._ray, worker_env()
+        ray, want = self._ray, self._env
         nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive") and n.get("Resources", {}).get("CPU", 0) > 0]
         probe = ray.remote(worker_environment)
         try:
@@ -307,7 +307,7 @@ class RayBackend(Backend):
                 node_id=n, soft=False)).remote(list(want)) for n in nodes], timeout=ASK_TIMEOUT_S)
         except Exception:  # a node too busy or gone: give every actor the variables
             seen = []
-        return None if seen and all(env == want for env in seen) else {"env_vars": want}
+        return not (seen and all(env == want for env in seen))
 
     def packed_policy(self, spec: PolicySpec) -> PackedPolicy:
         """``spec`` as it travels to another node (a policy file's text with it), packed once per run."""
