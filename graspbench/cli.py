@@ -3,9 +3,10 @@ train, evaluate-offline, export-weights, reproduce.
 
 ``graspbench run`` takes each policy as ``--policy NAME[:key=value,...]``: a built-in or plugin
 name, or ``path/to/file.py:Class``, optionally followed by constructor options
-(``--policy ggcnn:ckpt=weights/a.pt,device=cuda:0``, ``--policy nets/mine.py:Mine:width=300``).
+(``--policy ggcnn:weights=weights/a.pt,device=cuda:0``, ``--policy nets/mine.py:Mine:width=300``).
 Values read as int, float, bool (true/false) or string; a policy with options is recorded as
-``ggcnn[ckpt=weights/a.pt,device=cuda:0]``, so two option sets of one policy are two policies.
+``ggcnn[weights=weights/a.pt,device=cuda:0]``, so two option sets of one policy are two policies;
+``table --policy`` and ``compare`` take either spelling.
 ``--trial-timeout SECONDS`` bounds each trial's wall-clock time (default: the suite's
 ``trial_timeout_s``, else 300 s); a trial past it is recorded as ``timeout`` and the run goes on.
 ``--backend ray`` runs the trials in Ray actors (``graspbench[ray]``): on a Ray instance of its
@@ -36,10 +37,48 @@ class UsageError(GraspbenchError):
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse, with a bad argument reported in one line (exit 2) instead of the usage block."""
+    """argparse, with a bad argument reported in one line (exit 2) instead of the usage block,
+    and an unknown option named before anything else is checked (argparse would first complain
+    of the required option it mistook it for)."""
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: {message} (see {self.prog} -h)\n")
+
+    def parse_known_args(self, args=None, namespace=None):
+        args = sys.argv[1:] if args is None else list(args)
+        self._refuse_unknown_options(args)
+        return super().parse_known_args(args, namespace)
+
+    def _refuse_unknown_options(self, args: list[str]) -> None:
+        """One line naming the first option in ``args`` that this parser does not know (with the
+        nearest known one), for a parser without subcommands; one with subcommands checks only
+        the options before its subcommand (the subcommand's parser checks the rest)."""
+        import difflib
+
+        known = [o for o in self._option_string_actions if o.startswith("--")]
+        has_sub = any(isinstance(a, argparse._SubParsersAction) for a in self._actions)
+        for arg in args:
+            if arg == "--":
+                return
+            if not arg.startswith("-") or arg == "-" or _is_number(arg):
+                if has_sub:
+                    return  # the subcommand: its own parser checks what follows
+                continue
+            name = arg.split("=", 1)[0]
+            if name in self._option_string_actions or (name.startswith("--") and any(k.startswith(name) for k in known)):
+                continue
+            if not name.startswith("--") and name[:2] in self._option_string_actions:
+                continue  # a short option with its value attached (-n3)
+            near = difflib.get_close_matches(name, known, n=1)
+            self.error(f"unknown option {name}" + (f" (did you mean {near[0]}?)" if near else ""))
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _int_at_least(lo: int):
@@ -91,7 +130,11 @@ def _cmd_suites(args) -> int:
 
 
 def _cmd_policies(args) -> int:
-    from graspbench.policies.registry import known_policies, policy_class, policy_options
+    from graspbench.policies.registry import known_policies, policies_markdown, policy_class, policy_options
+
+    if args.markdown:
+        print(policies_markdown(), end="")
+        return 0
 
     for name in known_policies():
         try:
@@ -165,6 +208,7 @@ def _cmd_run(args) -> int:
     df = load(out)
     all_errors = bool(len(df)) and bool((df["failure"].astype(str) == "error").all())
     print(results_table(df, style="seed000", fmt="md"))
+    _print_failures(df, "run")
     reran = _reran(out)
     if reran:
         print(f"graspbench run: {out} holds {len(reran)} trial(s) re-run alone after their worker died under "
@@ -175,6 +219,38 @@ def _cmd_run(args) -> int:
               f"(the first: {detail})", file=sys.stderr)
         return 1
     return 0
+
+
+def _print_failures(df, command: str, file=None, lines: bool = True) -> None:
+    """Each policy's failures with their most frequent detail (``file``, default stdout; not with
+    ``lines=False``), and a one-line warning on stderr for each policy that never produced a
+    usable grasp."""
+    from graspbench.report import broken_policy_warnings, failure_summary
+
+    if lines and (lines := failure_summary(df)):
+        print("Failures by policy (most frequent detail):", file=file or sys.stdout)
+        for line in lines:
+            print(f"- {line}", file=file or sys.stdout)
+    for w in broken_policy_warnings(df):
+        print(f"graspbench {command}: warning: {w}", file=sys.stderr)
+
+
+def _record_name(text: str, present: list[str], where) -> str:
+    """The record name of a policy given as the records spell it (``fusion-004[refine=false]``)
+    or as ``--policy`` does (``fusion-004:refine=false``); a UsageError naming what ``where``
+    holds if neither is there."""
+    if text in present:
+        return text
+    from graspbench.policies.registry import policy_label
+
+    try:
+        label = policy_label(text)
+    except GraspbenchError:
+        label = text
+    if label not in present:
+        also = f" (recorded as {label!r})" if label != text else ""
+        raise UsageError(f"no policy {text!r}{also} in {where}; it holds: {', '.join(present)}")
+    return label
 
 
 def _reran(out) -> list:
@@ -213,16 +289,26 @@ def _cmd_table(args) -> int:
     df = load(args.dir)
     if args.suite:
         df = df[df["suite"] == args.suite]
+    if args.policy:
+        present = sorted(set(df["policy"].astype(str)))
+        df = df[df["policy"].astype(str).isin([_record_name(p, present, args.dir) for p in args.policy])]
     if args.by_category:
         text = category_table(df, fmt=args.format)
     elif args.detail:
         text = detail_table(df, fmt=args.format)
     else:
         text = results_table(df, style=args.style, fmt=args.format)
+    if args.detail and args.format == "md":
+        from graspbench.report import failure_summary
+
+        if lines := failure_summary(df):
+            text += "\nFailures by policy (most frequent detail):\n\n" + "".join(f"- {line}\n" for line in lines)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text + ("\n" if not text.endswith("\n") else ""))
     print(text)
+    if args.detail:  # md: the failure lines are in the table's text already
+        _print_failures(df, "table", file=sys.stderr, lines=args.format != "md")
     if note := unpaired_note(df):
         print(note, file=sys.stderr)
     if args.plot:
@@ -252,12 +338,9 @@ def _cmd_compare(args) -> int:
     from graspbench.metrics import paired_comparison
     from graspbench.results import load
 
-    a, b = args.policy_a, args.policy_b
     df = load(args.dir)
     present = sorted(set(df["policy"].astype(str)))
-    for p in (a, b):
-        if p not in present:
-            raise UsageError(f"no policy {p!r} in {args.dir}; the run holds: {', '.join(present)}")
+    a, b = (_record_name(p, present, args.dir) for p in (args.policy_a, args.policy_b))
     if a == b:
         raise UsageError(f"compare two different policies (both are {a!r})")
     r = paired_comparison(df, a, b)
@@ -599,6 +682,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_suites)
 
     s = sub.add_parser("policies", help="list the known policies (built-ins and installed plugins)")
+    s.add_argument("--markdown", action="store_true",
+                   help="the built-ins as the README's Markdown table (what each reads, what it is, its options)")
     s.set_defaults(func=_cmd_policies)
 
     s = sub.add_parser("nets", help="list the grasp networks (needs graspbench[learned])")
@@ -615,12 +700,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_scene)
 
     s = sub.add_parser("run", help="run paired trials of one or more policies")
-    s.add_argument("--suite", required=True)
+    s.add_argument("--suite", required=True, metavar="SUITE",
+                   help="a suite of `graspbench suites` (scenes/SUITE.toml) or a path to a suite file")
     s.add_argument("--policy", action="append", required=True, metavar="NAME[:key=value,...]",
-                   help="a built-in or plugin name, or path/to/file.py:Class, optionally with constructor options "
-                        "(ggcnn:ckpt=a.pt,device=cuda:0; values int/float/bool/str); repeat for a head-to-head")
-    s.add_argument("--trials", type=_int_at_least(1), default=20)
-    s.add_argument("--seed", type=_int_at_least(0), default=0)
+                   help="a name of `graspbench policies`, or path/to/file.py:Class, optionally with constructor "
+                        "options (ggcnn:weights=a.pt,device=cuda:0; values int/float/bool/str); repeat for a "
+                        "head-to-head")
+    s.add_argument("--trials", type=_int_at_least(1), default=20, metavar="N",
+                   help="trials per policy, the same N scenes for every policy (default 20)")
+    s.add_argument("--seed", type=_int_at_least(0), default=0, metavar="S",
+                   help="base seed of the run: trial k's scene comes from (S, k) (default 0)")
     s.add_argument("--workers", type=_int_at_least(1), default=None,
                    help="worker processes (default: CPU cores; 1 = one worker, trials in series; with "
                         "--backend ray --address: the cluster's CPUs)")
@@ -638,18 +727,25 @@ def build_parser() -> argparse.ArgumentParser:
                         "cluster has one (give the policy device=cuda)")
     s.add_argument("--server-batch", type=_int_at_least(1), default=None, metavar="N",
                    help="with --policy-server: images per batch at most (default: --workers)")
-    s.add_argument("--out", default="runs/latest")
-    s.add_argument("--resume", action="store_true", help="complete an interrupted run in --out")
-    s.add_argument("--no-progress", action="store_true")
+    s.add_argument("--out", default="runs/latest", metavar="DIR",
+                   help="run folder for trials.jsonl and manifest.json (default runs/latest)")
+    s.add_argument("--resume", action="store_true",
+                   help="complete an interrupted run in --out (it says what it adds if the policies or the trial "
+                        "count changed)")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.set_defaults(func=_cmd_run)
 
     s = sub.add_parser("table", help="print a results table from a run folder")
     s.add_argument("dir")
     s.add_argument("--style", default="seed000", choices=["seed000"])
     s.add_argument("--format", default="md", choices=["md", "csv", "latex"])
-    s.add_argument("--detail", action="store_true", help="CI, median cycle, failure counts")
+    s.add_argument("--detail", action="store_true",
+                   help="CI, median cycle, Final Score terms, failure counts and their most frequent details")
     s.add_argument("--by-category", action="store_true", help="success per object category")
     s.add_argument("--suite", help="only rows of this suite")
+    s.add_argument("--policy", action="append", default=None, metavar="NAME",
+                   help="only this policy, as recorded (ggcnn[weights=a.pt]) or as --policy spells it "
+                        "(ggcnn:weights=a.pt); repeat for several")
     s.add_argument("--out", help="also write the table to this file")
     s.add_argument("--plot", help="also write a summary plot (PNG)")
     s.add_argument("--calibration", help="also write a reliability diagram of confidence vs success (PNG)")
@@ -679,7 +775,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("compare", help="exact McNemar test of two policies on the same trials")
     s.add_argument("dir")
-    s.add_argument("policy_a")
+    s.add_argument("policy_a", help="a policy as recorded (fusion-004[refine=false]) or as --policy spells it "
+                                    "(fusion-004:refine=false)")
     s.add_argument("policy_b")
     s.set_defaults(func=_cmd_compare)
 

@@ -108,16 +108,17 @@ class Run:
 
 def load_runs(run_dirs: Sequence[str | Path]) -> list[Run]:
     """The run folders' records (:func:`graspbench.results.load`) and manifests, labelled by
-    suite (by folder and suite when two runs share a suite)."""
+    suite (by folder and suite when two runs share a suite). A folder that is no run folder but
+    holds some (``graspbench reproduce``'s, one per condition) stands for all of them
+    (:func:`graspbench.results.run_folders`)."""
     import json
 
-    from graspbench.results import MANIFEST_FILE, load
+    from graspbench.results import MANIFEST_FILE, load, run_folders
 
     if not run_dirs:
         raise ReportError("no run folder given")
     runs = []
-    for d in run_dirs:
-        path = Path(d)
+    for path in [f for d in run_dirs for f in (run_folders(d) or [Path(d)])]:
         df = load(path)
         try:
             manifest = json.loads((path / MANIFEST_FILE).read_text(encoding="utf-8"))
@@ -145,7 +146,7 @@ def _frame(csv_text: str) -> pd.DataFrame:
 def failure_counts(df: pd.DataFrame) -> pd.DataFrame:
     """Failed attempts per reason (the reasons some policy has), the failed and all attempts,
     and harness errors, one row per policy in results-table order."""
-    s = report._ranked(metrics.summarize(df))
+    s = metrics.summarize(df)
     reasons = [r for r in ATTEMPT_FAILURES if s[f"fail_{r}"].sum() > 0]
     out = pd.DataFrame({"Algorithm": s["policy"].astype(str)})
     for r in reasons:
@@ -158,7 +159,7 @@ def failure_counts(df: pd.DataFrame) -> pd.DataFrame:
 def mcnemar_table(df: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     """The exact McNemar test of every pair of policies (results-table order), and notes
     (pairs that share no trial, clutter rounds paired approximately)."""
-    order = list(report._ranked(metrics.summarize(df))["policy"])
+    order = list(metrics.summarize(df)["policy"])
     rows, notes = [], []
     for a, b in itertools.combinations(order, 2):
         with warnings.catch_warnings(record=True) as caught:
@@ -205,7 +206,7 @@ def worst_failures(df: pd.DataFrame, per_policy: int) -> pd.DataFrame:
     last), ties by trial_id then attempt. Policies in results-table order."""
     if per_policy <= 0:
         return df.iloc[0:0]
-    order = list(report._ranked(metrics.summarize(df))["policy"])
+    order = list(metrics.summarize(df)["policy"])
     failed = df[~df["success"].astype(bool) & metrics.attempt_mask(df) & df["grasp_x"].notna()]
     picks = []
     for p in order:
@@ -413,13 +414,18 @@ def _run_section(run: Run, i: int, out: Path, figures: list[Path]) -> list[Block
     blocks.append(Para(f"Folder {run.path}; suite {run.suite}" + (f" ({desc})" if desc else "") + "."))
     pct = "95% CI (%)"
     blocks.append(Table(_frame(report.detail_table(df, fmt="csv")), ("Algorithm", pct),
-                        "Detail: n = attempts, success with its 95% Wilson interval, mean and median cycle home -> "
-                        "home (s), motion (simulated s), perception (host ms), Final Score (seed 000, physical "
-                        "convention), the count of each failure reason. Best Final Score first."))
+                        "Detail, best success rate first: n = attempts, success with its 95% Wilson interval, the "
+                        "attempts that never left home (Stayed home), mean and median cycle home -> home (s), "
+                        "motion (simulated s) and perception (host ms) of the attempts that left home, Final Score "
+                        "(seed 000, physical convention) with its two terms, the count of each failure reason."))
+    blocks.append(Para(report.final_score_note(df), note=True))
+    blocks += [Para(w, note=True) for w in report.broken_policy_warnings(df)]
     if note := report.unpaired_note(df):
         blocks.append(Para(note, note=True))
     blocks.append(Heading(3, "Failure reasons"))
     blocks.append(Table(failure_counts(df), caption="Failed attempts per reason (the reasons some policy has)."))
+    if lines := report.failure_summary(df):
+        blocks.append(Para("Most frequent detail of each reason: " + " | ".join(lines)))
     blocks.append(Heading(3, "Paired comparisons"))
     mc, notes = mcnemar_table(df)
     if len(mc):
@@ -453,7 +459,7 @@ def _run_section(run: Run, i: int, out: Path, figures: list[Path]) -> list[Block
                                   for v in lat[c]] for c, (_, _, where) in zip(cols, report.LATENCY_PARTS)},
                               "Mean cycle (s)": [report._fmt(v, 2) for v in lat["mean_cycle_s"]]})
     blocks.append(Figure(f"{sub}/latency.png", "Mean cycle per policy split into its parts, over the attempts "
-                         "with a recorded cycle (the parts add up to the detail table's mean cycle). "
+                         "in which the arm left home (the parts add up to the detail table's mean cycle). "
                          "Host-measured (wall clock on this machine, hatched): perception = capture_s + predict_s, "
                          "candidate selection = select_s (grasp frames and IK checks). Simulated time "
                          "(deterministic): approach_s, close_s, lift_s, hold_s, place_s, return_s.",
@@ -502,7 +508,7 @@ def _gallery_blocks(items: list[GalleryItem], runs: list[Run], per_policy: int) 
         blocks.append(Para(f"{n_ok} of {len(items)} re-runs reproduce their recorded outcome.",
                            note=n_ok != len(items)))
     for run in runs:
-        s = report._ranked(metrics.summarize(run.df))
+        s = metrics.summarize(run.df)
         shown = {str(it.row["policy"]) for it in items if it.run == run.label}
         for p, n, k in zip(s["policy"], s["n"], s["successes"]):
             if p not in shown:

@@ -8,8 +8,15 @@ run the trial) is no attempt of the policy. It is left out of every rate, time a
 and counted apart (an ``errors`` column in each table; McNemar drops the pairs it touches).
 Every other failure, ``policy_error`` and ``timeout`` included, is a failed attempt.
 
-Timing convention: the mean cycle of a policy is taken over every attempt with a recorded
-cycle (``cycle_s`` finite and > 0), successful or not: a failed attempt costs robot time too.
+Timing convention: the mean cycle of a policy is taken over its attempts in which the arm left
+home (``motion_s`` > 0 s, :func:`moved_mask`), successful or not: a failed grasp costs robot
+time too. An attempt that never moved (no grasp, an invalid or unreachable prediction, a policy
+that raised) has a cycle of perception time alone; it is counted apart (``stayed_home``), so
+that failing before the arm moves cannot shorten a policy's time or raise its Final Score.
+
+Ranking: policies rank by success rate (:func:`ranked`), never by Final Score. Seed 000's Final
+Score, 0.6 x success fraction + 40 / cycle (s), is reported with its two terms because its time
+term (40 / 4-8 s = 5-10) outweighs its success term (at most 0.6): it measures speed.
 """
 
 from __future__ import annotations
@@ -142,10 +149,12 @@ def attempt_mask(df: pd.DataFrame) -> pd.Series:
     return ~harness_error_mask(df)
 
 
-def timed_mask(df: pd.DataFrame) -> pd.Series:
-    """Boolean mask of the rows with a recorded cycle time (cycle_s finite and > 0 s)."""
+def moved_mask(df: pd.DataFrame) -> pd.Series:
+    """Boolean mask of the rows in which the arm left home (``motion_s`` finite and > 0 s) and
+    whose cycle is recorded (``cycle_s`` finite and > 0 s): the rows every time figure is over."""
     c = pd.to_numeric(df["cycle_s"], errors="coerce")
-    return np.isfinite(c) & (c > 0)
+    m = pd.to_numeric(df["motion_s"], errors="coerce")
+    return np.isfinite(c) & (c > 0) & np.isfinite(m) & (m > 0)
 
 
 def _check_failures(df: pd.DataFrame) -> None:
@@ -163,29 +172,36 @@ SUMMARY_COLUMNS = [
     "ci_lo",
     "ci_hi",
     "physical_grasp",
+    "moved",
+    "stayed_home",
     "mean_cycle_s",
     "median_cycle_s",
     "mean_motion_s",
     "mean_perception_s",
     "final_score",
+    "fs_success_term",
+    "fs_time_term",
     *[f"fail_{r}" for r in FAILURE_REASONS],
 ]
 
 
 def summarize(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
-    """One row per policy (sorted by name): counts, rate + Wilson CI, times, Final Score, failures.
+    """One row per policy, ranked (:func:`ranked`): counts, rate + Wilson CI, times, Final
+    Score and its terms, failures.
 
     ``n`` is the policy's attempts (records that are not harness errors), ``errors`` its
-    harness errors, left out of everything else; ``success_rate`` = successes / n. Time means
-    are over attempts with a recorded cycle (s). ``final_score`` uses the physical convention
-    (success fraction, mean cycle in s) and is NaN when no attempt has a recorded cycle.
+    harness errors, left out of everything else; ``success_rate`` = successes / n. ``moved``
+    counts the attempts in which the arm left home (:func:`moved_mask`), ``stayed_home`` the
+    others; the time means (s) are over the moved attempts only. ``final_score`` is seed 000's
+    (physical convention: success fraction, mean cycle in s) = ``fs_success_term`` (0.6 x
+    fraction) + ``fs_time_term`` (40 / mean cycle); all three are NaN when no attempt moved.
     ``fail_<reason>`` counts each failure reason (``fail_error`` equals ``errors``).
     """
     _require(df, ["policy", "success", "failure", "cycle_s", "motion_s", "perception_s"])
     _check_failures(df)
     succ = _success(df).to_numpy()
     attempt = attempt_mask(df).to_numpy()
-    timed = timed_mask(df).to_numpy() & attempt
+    moved = moved_mask(df).to_numpy() & attempt
     rows = []
     for policy in sorted(df["policy"].astype(str).unique()):
         mine = (df["policy"].astype(str) == policy).to_numpy()
@@ -193,9 +209,10 @@ def summarize(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
         n = int(m.sum())
         k = int(succ[m].sum())
         lo, hi = wilson_interval(k, n, confidence)
-        t = df[mine & timed]
+        t = df[mine & moved]
         mean_cycle = float(t["cycle_s"].mean()) if len(t) else math.nan
         rate = k / n if n else math.nan
+        score = final_score(rate, mean_cycle, "physical") if len(t) else math.nan
         row = {
             "policy": policy,
             "n": n,
@@ -205,19 +222,74 @@ def summarize(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
             "ci_lo": lo,
             "ci_hi": hi,
             "physical_grasp": f"{k}/{n}",
+            "moved": len(t),
+            "stayed_home": n - len(t),
             "mean_cycle_s": mean_cycle,
             "median_cycle_s": float(t["cycle_s"].median()) if len(t) else math.nan,
             "mean_motion_s": float(t["motion_s"].mean()) if len(t) else math.nan,
             "mean_perception_s": float(t["perception_s"].mean()) if len(t) else math.nan,
-            "final_score": final_score(rate, mean_cycle, "physical") if len(t) else math.nan,
+            "final_score": score,
+            "fs_success_term": 0.6 * rate if len(t) else math.nan,
+            "fs_time_term": 40.0 / mean_cycle if len(t) else math.nan,
         }
         failures = df.loc[mine, "failure"].astype(str)
         for reason in FAILURE_REASONS:
             row[f"fail_{reason}"] = int((failures == reason).sum())
         rows.append(row)
     out = pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
-    for c in ["n", "errors", "successes", *[f"fail_{r}" for r in FAILURE_REASONS]]:
+    for c in ["n", "errors", "successes", "moved", "stayed_home", *[f"fail_{r}" for r in FAILURE_REASONS]]:
         out[c] = out[c].astype("int64")
+    return ranked(out)
+
+
+def ranked(summary: pd.DataFrame) -> pd.DataFrame:
+    """Summary rows ranked by success: success rate, then the Wilson interval's lower bound (the
+    larger sample first on equal rates), best first; a policy with no attempt last; ties by name.
+    The Final Score never ranks."""
+    return summary.sort_values(
+        ["success_rate", "ci_lo", "policy"], ascending=[False, False, True], na_position="last", kind="mergesort"
+    ).reset_index(drop=True)
+
+
+FAILURE_DETAIL_COLUMNS = ["policy", "failure", "count", "detail", "detail_count"]
+
+
+def failure_details(df: pd.DataFrame) -> pd.DataFrame:
+    """Each policy's failures by reason, most frequent first, with the reason's most frequent
+    ``detail`` message (and how many records carry it): one row per (policy, reason), policies
+    in :func:`ranked` order. Harness errors are included (reason ``error``)."""
+    _require(df, ["policy", "success", "failure", "detail"])
+    order = list(ranked(summarize(df))["policy"]) if {"cycle_s", "motion_s", "perception_s"} <= set(df.columns) \
+        else sorted(df["policy"].astype(str).unique())
+    failed = df[~_success(df)]
+    rows = []
+    for policy in order:
+        mine = failed[failed["policy"].astype(str) == policy]
+        counts = mine["failure"].astype(str).value_counts()
+        for reason in sorted(counts.index, key=lambda r: (-int(counts[r]), r)):
+            details = mine.loc[mine["failure"].astype(str) == reason, "detail"].fillna("").astype(str)
+            top = details.value_counts()
+            top = top[top.index != ""]
+            rows.append({"policy": policy, "failure": reason, "count": int(counts[reason]),
+                         "detail": str(top.index[0]) if len(top) else "",
+                         "detail_count": int(top.iloc[0]) if len(top) else 0})
+    return pd.DataFrame(rows, columns=FAILURE_DETAIL_COLUMNS)
+
+
+#: Failures that mean the policy itself did not work (its code raised, or what it returned was
+#: no grasp a trial can use): a policy with nothing else is most likely broken.
+BROKEN_POLICY_FAILURES = (Failure.POLICY_ERROR.value, Failure.INVALID_PREDICTION.value)
+
+
+def broken_policies(df: pd.DataFrame) -> list[str]:
+    """The policies every one of whose attempts failed with a :data:`BROKEN_POLICY_FAILURES`
+    reason (at least one attempt), in name order."""
+    _require(df, ["policy", "failure"])
+    att = df[attempt_mask(df)]
+    out = []
+    for policy, g in att.groupby(att["policy"].astype(str), sort=True):
+        if len(g) and g["failure"].astype(str).isin(BROKEN_POLICY_FAILURES).all():
+            out.append(str(policy))
     return out
 
 

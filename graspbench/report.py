@@ -40,11 +40,37 @@ def _fmt(x: float, digits: int) -> str:
     return f"{x:.{digits}f}"
 
 
-def _ranked(summary: pd.DataFrame) -> pd.DataFrame:
-    """Summary rows by Final Score, best first (NaN last, ties by name)."""
-    return summary.sort_values(
-        ["final_score", "policy"], ascending=[False, True], na_position="last", kind="mergesort"
-    ).reset_index(drop=True)
+def final_score_note(df: pd.DataFrame) -> str:
+    """The note every table with a Final Score carries: the ranking, what dominates the score and
+    how to read it, and how many attempts its time leaves out (never moved from home)."""
+    s = metrics.summarize(df)
+    stayed = int(s["stayed_home"].sum())
+    none = [str(p) for p, n, m in zip(s["policy"], s["n"], s["moved"]) if n and not m]
+    text = ("Ranked by success rate (Wilson 95% interval), never by Final Score. Final Score = 0.6 x success "
+            "fraction + 40 / Time (s), as seed 000 prints it: its time term (5-10 at 4-8 s) outweighs its success "
+            "term (at most 0.6), so it measures speed; read it beside the success rate. Time and the score count "
+            f"only the attempts in which the arm left home: {stayed} did not (Stayed home)")
+    if none:
+        text += f"; {', '.join(none)} never moved (Final Score {NA})"
+    return text + "."
+
+
+def _with_note(text: str, note: str, fmt: str) -> str:
+    """A rendered table followed by its note (md: a paragraph, latex: % comments, csv: none)."""
+    if fmt == "md":
+        return text + "\n" + note + "\n"
+    if fmt == "latex":
+        import textwrap
+
+        return text + "".join(f"% {line}\n" for line in textwrap.wrap(note, 96))
+    return text
+
+
+def _fs_columns(s: pd.DataFrame) -> dict[str, list[str]]:
+    """The Final Score and its two terms, as table cells (NA where no attempt moved)."""
+    return {"Final Score": [_fmt(f, 1) for f in s["final_score"]],
+            "0.6 x success": [_fmt(f, 2) for f in s["fs_success_term"]],
+            "40 / Time": [_fmt(f, 2) for f in s["fs_time_term"]]}
 
 
 def _latex_escape(text: str) -> str:
@@ -95,36 +121,47 @@ def _render(table: pd.DataFrame, fmt: str, text_cols: Sequence[str]) -> str:
 # --------------------------------------------------------------------------- tables
 
 
-def results_table(df: pd.DataFrame, style: str = "seed000", fmt: str = "md") -> str:
-    """Seed 000's physical-trial table: Algorithm, Physical Grasp (k/n), Accuracy (%), Time (s),
-    Final Score (physical convention), one row per policy, best Final Score first.
+def _ci_cells(s: pd.DataFrame) -> list[str]:
+    return [f"{_fmt(100.0 * lo, 1)}-{_fmt(100.0 * hi, 1)}" for lo, hi in zip(s["ci_lo"], s["ci_hi"])]
+
+
+def results_table(df: pd.DataFrame, style: str = "seed000", fmt: str = "md", note: bool = True) -> str:
+    """Seed 000's physical-trial table, ranked by success: Algorithm, Physical Grasp (k/n),
+    Accuracy (%) with its Wilson 95% interval, Time (s, mean cycle of the attempts that left
+    home), Stayed home (attempts that never left home), Final Score (physical convention) and
+    its two terms, one row per policy, best success rate first.
 
     n counts attempts; when any record is a harness error a last column, "Harness errors",
     counts them per policy (they are in none of the other columns).
-    fmt: "md" (GitHub pipe table), "csv" or "latex" (tabular with booktabs rules).
+    fmt: "md" (GitHub pipe table), "csv" or "latex" (tabular with booktabs rules). ``note``:
+    follow an md or latex table with :func:`final_score_note`.
     """
     if style not in STYLES:
         raise ValueError(f"unknown style {style!r}; use one of {STYLES}")
-    s = _ranked(metrics.summarize(df))
+    s = metrics.summarize(df)
     table = pd.DataFrame(
         {
             "Algorithm": s["policy"].astype(str),
             "Physical Grasp": s["physical_grasp"].astype(str),
             "Accuracy (%)": [_fmt(100.0 * r, 1) for r in s["success_rate"]],
+            "95% CI (%)": _ci_cells(s),
             "Time (s)": [_fmt(t, 2) for t in s["mean_cycle_s"]],
-            "Final Score": [_fmt(f, 1) for f in s["final_score"]],
+            "Stayed home": s["stayed_home"].astype(int).astype(str),
+            **_fs_columns(s),
         }
     )
     if s["errors"].any():
         table[ERRORS] = s["errors"].astype(int).astype(str)
-    return _render(table, fmt, text_cols=["Algorithm"])
+    text = _render(table, fmt, text_cols=["Algorithm", "95% CI (%)"])
+    return _with_note(text, final_score_note(df), fmt) if note else text
 
 
-def detail_table(df: pd.DataFrame, fmt: str = "md", confidence: float = 0.95) -> str:
-    """Per-policy detail: n (attempts), harness errors (apart from n), success % with Wilson CI,
-    mean/median cycle (s), perception (ms), Final Score and the count of each failure reason of
-    an attempt; same row order as :func:`results_table`."""
-    s = _ranked(metrics.summarize(df, confidence=confidence))
+def detail_table(df: pd.DataFrame, fmt: str = "md", confidence: float = 0.95, note: bool = True) -> str:
+    """Per-policy detail, ranked by success as :func:`results_table`: n (attempts), harness
+    errors (apart from n), success % with Wilson CI, the attempts that stayed home, mean/median
+    cycle (s), motion (s) and perception (ms) of the attempts that left home, Final Score and its
+    terms, and the count of each failure reason of an attempt. ``note`` as in results_table."""
+    s = metrics.summarize(df, confidence=confidence)
     pct = f"{round(100 * confidence)}% CI (%)"
     table = pd.DataFrame(
         {
@@ -132,16 +169,51 @@ def detail_table(df: pd.DataFrame, fmt: str = "md", confidence: float = 0.95) ->
             "n": s["n"].astype(int).astype(str),
             ERRORS: s["errors"].astype(int).astype(str),
             "Success (%)": [_fmt(100.0 * r, 1) for r in s["success_rate"]],
-            pct: [f"{_fmt(100.0 * lo, 1)}-{_fmt(100.0 * hi, 1)}" for lo, hi in zip(s["ci_lo"], s["ci_hi"])],
+            pct: _ci_cells(s),
+            "Stayed home": s["stayed_home"].astype(int).astype(str),
             "Mean cycle (s)": [_fmt(t, 2) for t in s["mean_cycle_s"]],
             "Median cycle (s)": [_fmt(t, 2) for t in s["median_cycle_s"]],
             "Motion (s)": [_fmt(t, 2) for t in s["mean_motion_s"]],
             "Perception (ms)": [_fmt(1000.0 * t, 1) for t in s["mean_perception_s"]],
-            "Final Score": [_fmt(f, 1) for f in s["final_score"]],
+            **_fs_columns(s),
             **{r: s[f"fail_{r}"].astype(int).astype(str) for r in ATTEMPT_FAILURES},
         }
     )
-    return _render(table, fmt, text_cols=["Algorithm", pct])
+    text = _render(table, fmt, text_cols=["Algorithm", pct])
+    return _with_note(text, final_score_note(df), fmt) if note else text
+
+
+def failure_summary(df: pd.DataFrame, limit: int = 3, width: int = 120) -> list[str]:
+    """One line per policy with failures, ranked as the tables: each reason's count, the most
+    frequent first, with its most frequent detail message (up to ``limit`` reasons, details cut
+    to ``width`` characters), e.g. ``my-plugin: policy_error x3 (RuntimeError: my bug)``."""
+    d = metrics.failure_details(df)
+    lines = []
+    for policy, g in d.groupby("policy", sort=False):
+        parts = []
+        for r in g.head(limit).itertuples(index=False):
+            detail = r.detail if len(r.detail) <= width else r.detail[: width - 3] + "..."
+            same = "" if not r.detail or r.detail_count == r.count else f"{r.detail_count} of them: "
+            parts.append(f"{r.failure} x{r.count}" + (f" ({same}{detail})" if r.detail else ""))
+        if len(g) > limit:
+            parts.append(f"{len(g) - limit} more reason(s)")
+        lines.append(f"{policy}: " + "; ".join(parts))
+    return lines
+
+
+def broken_policy_warnings(df: pd.DataFrame) -> list[str]:
+    """A one-line warning for each policy every attempt of which is a ``policy_error`` or an
+    ``invalid_prediction`` (:func:`metrics.broken_policies`), naming its most frequent detail."""
+    d = metrics.failure_details(df)
+    out = []
+    for policy in metrics.broken_policies(df):
+        top = d[d["policy"] == policy].iloc[0]
+        n = int(d.loc[d["policy"] == policy, "count"].sum()) - int(
+            d.loc[(d["policy"] == policy) & (d["failure"] == Failure.ERROR.value), "count"].sum())
+        detail = f": {top['detail'][:160]}" if top["detail"] else ""
+        out.append(f"every one of the {n} attempts of {policy!r} is a policy_error or an invalid_prediction: the "
+                   f"policy does not work (most often {top['failure']}{detail})")
+    return out
 
 
 def category_table(df: pd.DataFrame, fmt: str = "md") -> str:
@@ -208,7 +280,7 @@ def plot_summary(df: pd.DataFrame, path: str | os.PathLike[str], confidence: flo
 
     Harness errors are in none of the rates or times: (a) adds their count below the k/n
     label over each bar, (b) stacks them last, grey and hatched, apart from the failed attempts."""
-    s = _ranked(metrics.summarize(df, confidence=confidence))
+    s = metrics.summarize(df, confidence=confidence)
     policies = list(s["policy"])
     x = np.arange(len(policies))
     fig = _new_figure(max(13.0, 1.4 * len(policies) * 3), 5.0)
@@ -252,7 +324,7 @@ def plot_summary(df: pd.DataFrame, path: str | os.PathLike[str], confidence: flo
     ax_b.set_ylabel("failed attempts (+ harness errors)" if errors.sum() else "failed attempts")
     ax_b.set_title("(b) failure reasons")
 
-    timed = metrics.timed_mask(df) & metrics.attempt_mask(df)
+    timed = metrics.moved_mask(df) & metrics.attempt_mask(df)
     data = [df.loc[timed & (df["policy"].astype(str) == p), "cycle_s"].to_numpy(dtype=float) for p in policies]
     if any(d.size for d in data):
         ax_c.boxplot([d if d.size else np.array([np.nan]) for d in data], positions=x, widths=0.5,
@@ -260,7 +332,7 @@ def plot_summary(df: pd.DataFrame, path: str | os.PathLike[str], confidence: flo
     else:
         ax_c.text(0.5, 0.5, "no cycle times", ha="center", va="center", transform=ax_c.transAxes)
     ax_c.set_ylabel("cycle time home -> home (s)")
-    ax_c.set_title("(c) cycle time (box: quartiles, diamond: mean)")
+    ax_c.set_title("(c) cycle time of the attempts that left home")
 
     for ax in (ax_a, ax_b, ax_c):
         ax.set_xticks(x)
@@ -320,10 +392,10 @@ LATENCY_PARTS = (
 
 def latency_table(df: pd.DataFrame) -> pd.DataFrame:
     """Mean seconds per :data:`LATENCY_PARTS` part, one row per policy (results-table order),
-    over the policy's attempts with a recorded cycle (as the tables' mean cycle): the parts of a
-    row add up to its ``mean_cycle_s``. Columns: policy, the part labels, mean_cycle_s."""
-    order = list(_ranked(metrics.summarize(df))["policy"])
-    timed = metrics.timed_mask(df) & metrics.attempt_mask(df)
+    over the policy's attempts in which the arm left home (as the tables' mean cycle): the parts
+    of a row add up to its ``mean_cycle_s``. Columns: policy, the part labels, mean_cycle_s."""
+    order = list(metrics.summarize(df)["policy"])
+    timed = metrics.moved_mask(df) & metrics.attempt_mask(df)
     rows = []
     for p in order:
         t = df[timed & (df["policy"].astype(str) == p)]
@@ -385,7 +457,7 @@ def plot_categories(df: pd.DataFrame, path: str | os.PathLike[str], confidence: 
     Records without a category are left out; writes a note when none has one."""
     pc = metrics.per_category(df, confidence=confidence)
     pc = pc[(pc["category"].astype(str) != "") & (pc["n"] > 0)]
-    order = [p for p in _ranked(metrics.summarize(df, confidence=confidence))["policy"] if p in set(pc["policy"])]
+    order = [p for p in metrics.summarize(df, confidence=confidence)["policy"] if p in set(pc["policy"])]
     cats = sorted(pc["category"].unique())
     fig = _new_figure(min(14.0, max(7.0, 3.0 + len(cats) * (0.5 + 0.3 * len(order)))), 4.8)
     ax = fig.subplots()
@@ -442,7 +514,7 @@ def plot_clutter(df: pd.DataFrame, path: str | os.PathLike[str], by: str = "suit
     of level; with a single level it is one column of points. Policies are offset a little
     sideways so that their intervals do not overlap."""
     pts = clutter_points(df, by=by, confidence=confidence)
-    order = [p for p in _ranked(metrics.summarize(df, confidence=confidence))["policy"] if p in set(pts["policy"])]
+    order = [p for p in metrics.summarize(df, confidence=confidence)["policy"] if p in set(pts["policy"])]
     fig = _new_figure(7.5, 4.8)
     ax = fig.subplots()
     if pts.empty:

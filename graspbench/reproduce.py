@@ -352,6 +352,14 @@ def _summary(df: pd.DataFrame) -> pd.DataFrame:
     return summarize(df)
 
 
+def _by_success(policies: Sequence[str], summary: pd.DataFrame) -> list[str]:
+    """``policies`` in the summary's order (ranked by success), those without records last."""
+    from graspbench.policies.registry import policy_label
+
+    order = {p: i for i, p in enumerate(summary["policy"])} if "policy" in summary else {}
+    return sorted(policies, key=lambda p: order.get(policy_label(p), len(order)))
+
+
 def table_rows(repro: Reproduction, frames: dict[str, pd.DataFrame], ran: Sequence[str]) -> pd.DataFrame:
     """The table's cells (text): per condition the paper's rows, then the baselines that ran."""
     table = repro.published
@@ -368,7 +376,7 @@ def table_rows(repro: Reproduction, frames: dict[str, pd.DataFrame], ran: Sequen
                 continue
             out.append({"Condition": label, **_paper_cells(row, table),
                         **_graspbench_cells(repro.policies.get(row.method), summary, table, ran)})
-        for policy in repro.baselines:
+        for policy in _by_success(repro.baselines, summary):
             if policy in ran:
                 out.append({"Condition": label, **_paper_cells(None, table),
                             **_graspbench_cells(policy, summary, table, ran)})
@@ -395,6 +403,11 @@ def table_notes(repro: Reproduction, frames: dict[str, pd.DataFrame], trials: in
                 errors.append(f"{p.key}: {len(err)}")
     if errors:
         notes.append(f"Harness errors, left out of every figure: {', '.join(errors)}.")
+    if t.has_final_score:
+        stayed = sum(int(_summary(df)["stayed_home"].sum()) for df in frames.values() if df is not None and len(df))
+        notes.append(f"Final Score: the paper's formula, 0.6 x success fraction + 40 / cycle (s), whose time term "
+                     f"outweighs its success term (at most 0.6): it measures speed, and ranks nothing here. "
+                     f"graspbench's cycle counts only the attempts in which the arm left home ({stayed} did not).")
     if any(r.success_fraction is not None for r in t.rows):
         notes.append("~: the paper's text gives the figure approximately, as a fraction, with no attempt count.")
     return notes

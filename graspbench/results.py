@@ -591,6 +591,25 @@ def _frame(kept: list[dict[str, Any]]) -> pd.DataFrame:
     return pd.DataFrame(data, columns=[*_FIELDS, *extras])
 
 
+def run_folders(path: str | os.PathLike[str], depth: int = 3) -> list[Path]:
+    """The run folders at or below ``path``: ``[path]`` if it holds a ``trials.jsonl``, else every
+    folder up to ``depth`` levels down that does (as ``graspbench reproduce`` writes one per
+    condition), in path order, without looking inside a run folder."""
+    root = Path(path)
+    if (root / TRIALS_FILE).is_file():
+        return [root]
+    if depth <= 0 or not root.is_dir():
+        return []
+    found: list[Path] = []
+    try:
+        children = sorted(p for p in root.iterdir() if p.is_dir() and not p.is_symlink())
+    except OSError:
+        return []
+    for child in children:
+        found += run_folders(child, depth - 1)
+    return found
+
+
 def load(out_dir: str | os.PathLike[str], strict: bool = False) -> pd.DataFrame:
     """Load a results directory's trials.jsonl as a DataFrame of its valid records.
 
@@ -606,7 +625,13 @@ def load(out_dir: str | os.PathLike[str], strict: bool = False) -> pd.DataFrame:
     if path.is_dir():
         path = path / TRIALS_FILE
     if not path.exists():
-        raise NoResultsError(f"no results in {Path(out_dir)}: {TRIALS_FILE} does not exist")
+        inside = run_folders(out_dir) if Path(out_dir).is_dir() else []
+        hint = ""
+        if inside:
+            names = ", ".join(str(p.relative_to(out_dir)) for p in inside[:6]) + (", ..." if len(inside) > 6 else "")
+            hint = (f"; it holds {len(inside)} run folder{'s' if len(inside) > 1 else ''} ({names}): name one, or "
+                    f"give {Path(out_dir)} to graspbench report, which reports them all")
+        raise NoResultsError(f"no results in {Path(out_dir)}: {TRIALS_FILE} does not exist{hint}")
     good, problems = scan(path, _manifest_tolerances(path.parent))
     if problems and strict:
         raise InvalidRecordError("; ".join(str(p) for p in problems[:MAX_NAMED_PROBLEMS])

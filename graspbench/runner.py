@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+import warnings
 from collections import Counter
 from dataclasses import asdict
 from datetime import datetime, timezone
@@ -58,6 +59,11 @@ class ResultsExist(RunError, FileExistsError):
 
 class OutputInUse(RunError):
     """Another run holds the output folder's lock."""
+
+
+class ResumeChanged(UserWarning):
+    """A resumed run whose policies or trial count differ from the run it completes: it says
+    what it adds (and what it leaves as recorded)."""
 
 
 class Interrupted(RunError):
@@ -192,6 +198,9 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
                 by_label[labels[s]] = s
             config["policies"] = [labels[s] for s in specs]
             config["policy_options"] = {labels[s]: s.kwargs for s in specs if s.options}
+            if resume:
+                for change in resume_changes(manifest, on_disk, config["policies"], trials):
+                    warnings.warn(f"--resume into {out}: {change}", ResumeChanged, stacklevel=2)
             tasks, recorded = [], 0
             for k in range(trials):
                 tid, tseed = trial_id(suite_obj.name, seed, k), trial_seed(seed, k)
@@ -326,6 +335,42 @@ def _check_resume(out: Path, store, rows: list[dict], config: dict) -> dict | No
             raise RunError(f"--resume: {out} holds a run whose {key} differs from this one "
                            f"({old[key]!r} vs {config[key]!r}); use another --out")
     return manifest
+
+
+def resume_changes(manifest: dict | None, rows: list[dict], policies: Sequence[str], trials: int) -> list[str]:
+    """What a resumed run changes in the run it completes, one sentence each (empty when it only
+    completes it): the policies it adds (every trial of theirs runs), the trials it adds (for
+    every policy), and the policies or trials the folder holds that this run leaves as recorded.
+
+    The run before is what its manifest says (its config and every resume) and what its records
+    hold, whichever is the larger, so a run whose manifest was lost is compared with its records."""
+    config = (manifest or {}).get("config", {}) if isinstance(manifest, dict) else {}
+    entries = [config, *((manifest or {}).get("resumes", []) if isinstance(manifest, dict) else [])]
+    before: list[str] = []
+    counts = []
+    for entry in entries:
+        if isinstance(entry, dict):
+            before += [str(p) for p in entry.get("policies", []) or [] if str(p) not in before]
+            counts += [entry["trials"]] if _is_int(entry.get("trials")) else []
+    before += sorted({str(r.get("policy")) for r in rows if r.get("policy")} - set(before))
+    counts += [parsed[2] + 1 for r in rows if (parsed := parse_trial_id(r.get("trial_id", "")))]
+    old_trials = max(counts) if counts else None
+    out = []
+    added = [p for p in policies if p not in before]
+    if added and before:
+        out.append(f"adds {'policy' if len(added) == 1 else 'policies'} {', '.join(added)} ({trials} trials "
+                   f"each) beside {', '.join(before)}")
+    if old_trials is not None and trials > old_trials:
+        span = f"trial {old_trials}" if trials == old_trials + 1 else f"trials {old_trials}-{trials - 1}"
+        out.append(f"adds {span} (the run had {old_trials}) for every policy")
+    if old_trials is not None and trials < old_trials:
+        span = f"trial {trials}" if old_trials == trials + 1 else f"trials {trials}-{old_trials - 1}"
+        out.append(f"runs {trials} trials of the {old_trials} the run had: {span} stay as recorded and are not "
+                   f"completed")
+    left = [p for p in before if p not in policies]
+    if left:
+        out.append(f"leaves {', '.join(left)} as recorded (not in this run's policies, so not completed)")
+    return out
 
 
 def _defaults() -> dict[str, dict]:

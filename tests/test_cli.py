@@ -237,3 +237,125 @@ def test_objects_bad_set_is_one_line(argv, needle, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and len(err.splitlines()) == 1 and err.startswith("graspbench objects:")
+
+
+# --------------------------------------------------------------------------- the first table a user sees
+
+BROKEN_PLUGIN = '''
+from graspbench.policies.api import Policy
+
+
+class Broken(Policy):
+    name = "broken"
+
+    def predict(self, obs):
+        raise RuntimeError("my bug in predict")
+'''
+
+
+@pytest.fixture(scope="module")
+def broken_run(tmp_path_factory):
+    """3 trials of the oracle, random and a plugin whose predict raises every time, via the CLI."""
+    root = tmp_path_factory.mktemp("broken")
+    (root / "broken.py").write_text(BROKEN_PLUGIN)
+    out = root / "run"
+    argv = ["run", "--suite", "seed000-single", "--policy", "oracle", "--policy", "random",
+            "--policy", f"{root / 'broken.py'}:Broken", "--trials", "3", "--workers", "1", "--out", str(out),
+            "--no-progress"]
+    return out, argv
+
+
+def test_run_shows_each_policy_s_failures_and_warns_of_a_broken_one(broken_run, capsys):
+    out, argv = broken_run
+    assert main(argv) == 0
+    cap = capsys.readouterr()
+    rows = [ln.split("|")[1].strip() for ln in cap.out.splitlines() if ln.startswith("| ") and "Algorithm" not in ln]
+    assert rows[0] == "oracle"  # ranked by success: the oracle first, whatever the Final Score says
+    assert "- broken: policy_error x3 (policy raised RuntimeError: my bug in predict)" in cap.out
+    assert "- random: missed x" in cap.out
+    warning = [ln for ln in cap.err.splitlines() if "warning" in ln]
+    assert len(warning) == 1 and "'broken'" in warning[0] and "my bug in predict" in warning[0]
+    broken = next(ln for ln in cap.out.splitlines() if ln.startswith("| broken"))
+    assert broken.split("|")[6].strip() == "3" and broken.split("|")[7].strip() == "n/a"  # stayed home, no FS
+
+
+def test_table_detail_lists_the_failures(broken_run, capsys):
+    out, argv = broken_run
+    if not (out / "trials.jsonl").exists():
+        main(argv)
+    capsys.readouterr()
+    assert main(["table", str(out), "--detail"]) == 0
+    cap = capsys.readouterr()
+    assert "Failures by policy (most frequent detail):" in cap.out
+    assert "- broken: policy_error x3 (policy raised RuntimeError: my bug in predict)" in cap.out
+    assert "'broken'" in cap.err
+    assert main(["table", str(out), "--detail", "--format", "csv"]) == 0
+    cap = capsys.readouterr()
+    assert "Failures" not in cap.out and "broken: policy_error x3" in cap.err  # csv stays one table
+
+
+def test_table_and_compare_take_the_policy_spelling_of_run(tmp_path, capsys):
+    out = tmp_path / "opts"
+    run("seed000-single", ["centroid-pca:max_grasps=1", "random"], 2, seed=2, workers=1, out=out, progress=False)
+    for name in ("centroid-pca:max_grasps=1", "centroid-pca[max_grasps=1]"):
+        assert main(["compare", str(out), name, "random"]) == 0
+        assert "centroid-pca[max_grasps=1]:" in capsys.readouterr().out
+        assert main(["table", str(out), "--policy", name, "--format", "csv"]) == 0
+        text = capsys.readouterr().out
+        assert "centroid-pca[max_grasps=1]" in text and "random" not in text
+    assert main(["compare", str(out), "centroid-pca:max_grasps=2", "random"]) == 2
+    err = capsys.readouterr().err
+    assert "'centroid-pca[max_grasps=2]'" in err and "centroid-pca[max_grasps=1]" in err
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["run", "--polcy", "oracle", "--suite", "seed000-single"], "unknown option --polcy (did you mean --policy?)"),
+    (["run", "--suite", "seed000-single", "--policy", "oracle", "--trails=3"], "unknown option --trails"),
+    (["table", "some/dir", "--detial"], "unknown option --detial (did you mean --detail?)"),
+    (["--verbose", "run"], "unknown option --verbose"),
+])
+def test_an_unknown_option_is_named(argv, needle, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_abbreviated_and_negative_values_still_parse(tmp_path, capsys):
+    # an unambiguous prefix is argparse's own abbreviation; a value that starts with '-' is no option
+    assert main(["table", str(tmp_path), "--det"]) == 2
+    assert "unknown option" not in capsys.readouterr().err
+    assert main(["train", "--net", "ggcnn", "--data", str(tmp_path), "--out", str(tmp_path / "x"), "--lr", "-1e-3",
+                 "--epochs", "1"]) != 0
+    assert "unknown option" not in capsys.readouterr().err
+
+
+def test_run_help_gives_every_flag_its_help_and_default(capsys):
+    from graspbench.policies.registry import policy_class, policy_options
+
+    with pytest.raises(SystemExit):
+        from graspbench.cli import build_parser
+
+        build_parser().parse_args(["run", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for needle in ("(default 20)", "(default 0)", "(default runs/latest)", "ggcnn:weights=a.pt"):
+        assert needle in text
+    assert "weights" in policy_options(policy_class("ggcnn"))  # the example's option is a real one
+    from graspbench.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
+    for action in sub.choices["run"]._actions:
+        assert action.help, f"graspbench run {action.option_strings} has no help text"
+
+
+def test_report_and_table_of_a_folder_of_runs(tmp_path, capsys, small_run):
+    import shutil
+
+    parent = tmp_path / "reproduce"
+    for name in ("part-a", "part-b"):
+        shutil.copytree(small_run, parent / name)
+    assert main(["table", str(parent)]) == 2
+    err = capsys.readouterr().err
+    assert "holds 2 run folders (part-a, part-b)" in err and "graspbench report" in err
+    assert main(["report", str(parent), "--out", str(tmp_path / "rep"), "--gallery", "0", "--no-progress"]) == 0
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "part-a (seed000-single)" in md and "part-b (seed000-single)" in md

@@ -117,11 +117,14 @@ def test_report_of_two_clutter_levels(two_levels, tmp_path):
     for text in (page, md):
         assert "Run 1: clutter-low" in text and "Run 2: clutter-high" in text
         assert "Gallery" not in text  # --gallery 0
-    # the McNemar line of each run is graspbench compare's (pairs in results-table order: poor fails
-    # fast, so its Final Score is the higher)
-    r = metrics.paired_comparison(load(two_levels[1]), "poor", "good")
-    assert f"| poor | good | 20 | 20.0 | 60.0 | {r['b10']} | {r['b01']} | {r['p_value']:.4g} | 0 |" in md
-    assert '<td>poor</td><td>good</td><td class="num">20</td>' in page
+    # the McNemar line of each run is graspbench compare's (pairs in results-table order, by success:
+    # good first, although poor fails fast and so has the higher Final Score)
+    r = metrics.paired_comparison(load(two_levels[1]), "good", "poor")
+    assert f"| good | poor | 20 | 60.0 | 20.0 | {r['b10']} | {r['b01']} | {r['p_value']:.4g} | 0 |" in md
+    assert '<td>good</td><td>poor</td><td class="num">20</td>' in page
+    s = metrics.summarize(load(two_levels[1])).set_index("policy")
+    assert s.loc["poor", "final_score"] > s.loc["good", "final_score"]
+    assert "never by Final Score" in md and "never by Final Score" in page
     # the ECE printed is metrics' own
     ece = metrics.expected_calibration_error(metrics.calibration(load(two_levels[0])))
     assert f"| good | 20 | {ece['good']:.3f} |" in md and f">{ece['poor']:.3f}<" in page

@@ -205,6 +205,46 @@ def test_summarize_synthetic() -> None:
     assert (b["fail_missed"], b["fail_unreachable"], b["fail_no_grasp"], b["fail_slipped"]) == (1, 1, 1, 0)
 
 
+def test_summary_is_ranked_by_success_never_by_final_score() -> None:
+    s = metrics.summarize(synthetic())
+    assert list(s["policy"]) == ["a", "b"]  # 98% before 70%, although b's Final Score is the higher
+    assert s.loc[1, "final_score"] > s.loc[0, "final_score"]
+    fast = pd.DataFrame([row(f"t{i}", "fast", False, "missed", cycle_s=1.0, motion_s=0.9, perception_s=0.1)
+                         for i in range(10)])
+    s = metrics.summarize(pd.concat([synthetic(), fast], ignore_index=True))
+    assert list(s["policy"]) == ["a", "b", "fast"] and s["final_score"].idxmax() == 2
+
+
+def test_instant_failures_leave_the_time_and_final_score_alone() -> None:
+    base = metrics.summarize(synthetic()).set_index("policy").loc["a"]
+    instant = [row(f"x{i}", "a", False, f, cycle_s=0.05, motion_s=0.0, perception_s=0.05)
+               for i, f in enumerate(["no_grasp", "invalid_prediction", "unreachable", "policy_error"])]
+    s = metrics.summarize(pd.concat([synthetic(), pd.DataFrame(instant)], ignore_index=True)).set_index("policy").loc["a"]
+    assert (s["n"], s["moved"], s["stayed_home"]) == (54, 50, 4)
+    assert s["mean_cycle_s"] == base["mean_cycle_s"] == pytest.approx(4.0)
+    assert s["fs_time_term"] == pytest.approx(40 / 4.0) and s["fs_success_term"] == pytest.approx(0.6 * 49 / 54)
+    assert s["final_score"] == pytest.approx(s["fs_success_term"] + s["fs_time_term"])
+    assert s["final_score"] < base["final_score"]  # failing at home lowers the score, never raises it
+    never = metrics.summarize(pd.DataFrame(instant)).iloc[0]
+    assert (never["n"], never["moved"], never["stayed_home"]) == (4, 0, 4)
+    assert math.isnan(never["final_score"]) and math.isnan(never["fs_time_term"]) and math.isnan(never["mean_cycle_s"])
+
+
+def test_failure_details_and_broken_policies() -> None:
+    df = pd.concat([synthetic(), pd.DataFrame(
+        [row(f"t{i}", "c", False, "policy_error", detail="policy raised ValueError: bad" if i < 3 else "other")
+         for i in range(4)] + [row("t9", "c", False, "invalid_prediction", detail="")])], ignore_index=True)
+    d = metrics.failure_details(df)
+    c = d[d["policy"] == "c"].reset_index(drop=True)
+    assert list(c["failure"]) == ["policy_error", "invalid_prediction"]
+    assert (c.loc[0, "count"], c.loc[0, "detail"], c.loc[0, "detail_count"]) == (4, "policy raised ValueError: bad", 3)
+    assert (c.loc[1, "count"], c.loc[1, "detail"], c.loc[1, "detail_count"]) == (1, "", 0)
+    assert metrics.broken_policies(df) == ["c"]
+    harness = pd.DataFrame([row("t0", "h", False, "error"), row("t1", "h", False, "policy_error")])
+    assert metrics.broken_policies(harness) == ["h"]  # the harness error is no attempt
+    assert metrics.broken_policies(pd.DataFrame([row("t0", "h", False, "error")])) == []
+
+
 def test_summarize_no_cycle_gives_nan_score_and_rejects_unknown_reason() -> None:
     df = pd.DataFrame([row("t0", "p", False, "no_grasp"), row("t1", "p", False, "policy_error"),
                        row("t2", "p", False, "error")])

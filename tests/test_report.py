@@ -45,29 +45,79 @@ def expected_fs(k: int, n: int, cycle: float) -> str:
     return f"{round(0.6 * k / n + 40 / cycle, 1):.1f}"
 
 
-ORDER = ["fast_net", "good_net", "slow_net"]  # FS 13.7, 10.6, 5.5
+ORDER = ["good_net", "slow_net", "fast_net"]  # success 98, 90, 60 % (Final Score 10.6, 5.5, 13.7)
+COLUMNS = ["Algorithm", "Physical Grasp", "Accuracy (%)", "95% CI (%)", "Time (s)", "Stayed home", "Final Score",
+           "0.6 x success", "40 / Time"]
 
 
-def test_markdown_table_numbers_and_order() -> None:
+def ci(k: int, n: int) -> str:
+    lo, hi = wilson_interval(k, n)
+    return f"{100 * lo:.1f}-{100 * hi:.1f}"
+
+
+def md_body(md: str) -> list[list[str]]:
+    lines = [ln for ln in md.strip().splitlines() if ln.startswith("|")]
+    return [[c.strip() for c in ln.strip("|").split("|")] for ln in lines[2:]]
+
+
+def test_markdown_table_ranks_by_success_not_by_final_score() -> None:
     md = report.results_table(frame(), fmt="md")
     lines = md.strip().splitlines()
-    assert lines[0] == "| Algorithm | Physical Grasp | Accuracy (%) | Time (s) | Final Score |"
+    assert lines[0] == "| " + " | ".join(COLUMNS) + " |"
     assert set(lines[1].replace("|", "")) <= set(":-")
-    body = [[c.strip() for c in ln.strip("|").split("|")] for ln in lines[2:]]
+    body = md_body(md)
     assert [r[0] for r in body] == ORDER
     good = body[ORDER.index("good_net")]
-    assert good == ["good_net", "49/50", "98.0", "4.00", expected_fs(49, 50, 4.0)]
+    assert good == ["good_net", "49/50", "98.0", ci(49, 50), "4.00", "0", expected_fs(49, 50, 4.0), "0.59", "10.00"]
     assert expected_fs(49, 50, 4.0) == "10.6"
-    assert body[0] == ["fast_net", "30/50", "60.0", "3.00", expected_fs(30, 50, 3.0)]
-    assert body[2] == ["slow_net", "45/50", "90.0", "8.00", expected_fs(45, 50, 8.0)]
-    scores = [float(r[4]) for r in body]
-    assert scores == sorted(scores, reverse=True)
+    assert body[2] == ["fast_net", "30/50", "60.0", ci(30, 50), "3.00", "0", expected_fs(30, 50, 3.0), "0.36", "13.33"]
+    rates = [float(r[2]) for r in body]
+    assert rates == sorted(rates, reverse=True)
+    scores = [float(r[6]) for r in body]
+    assert scores != sorted(scores, reverse=True)  # the fastest, least successful policy has the best score
+    assert "never by Final Score" in md and "measures speed" in md  # the note under the table
+
+
+def test_equal_rates_rank_by_the_interval_then_by_name() -> None:
+    df = frame()
+    df = df[(df["policy"] != "good_net") | (df["trial_id"] < "t010")]  # good_net: 10/10
+    df.loc[df["policy"] == "slow_net", "success"] = True
+    df.loc[df["policy"] == "slow_net", "failure"] = ""
+    for col, v in (("lift_m", 0.12), ("slip_m", 0.0), ("turn_deg", 0.0)):
+        df.loc[df["policy"] == "slow_net", col] = v
+    # slow_net 50/50 and good_net 10/10 are both 100%: the larger sample's interval is the tighter
+    assert [r[0] for r in md_body(report.results_table(df))] == ["slow_net", "good_net", "fast_net"]
+    twin = frame().assign(policy=lambda d: d["policy"].replace({"slow_net": "a_net", "good_net": "z_net"}))
+    twin = twin[twin["policy"] != "fast_net"]
+    twin.loc[twin["policy"] == "a_net", ["success", "failure"]] = twin.loc[twin["policy"] == "z_net", ["success", "failure"]].to_numpy()
+    assert [r[0] for r in md_body(report.results_table(twin))][:2] == ["a_net", "z_net"]
+
+
+def test_time_and_score_count_only_attempts_that_left_home() -> None:
+    df = frame()
+    extra = [TrialRecord(trial_id=f"u{i}", policy="fast_net", suite="unit", arm="ur5", seed=100 + i,
+                         failure=f, cycle_s=0.02, motion_s=0.0, perception_s=0.02).to_row()
+             for i, f in enumerate(["no_grasp", "invalid_prediction", "unreachable", "policy_error"] * 5)]
+    t = pd.read_csv(io.StringIO(report.results_table(pd.concat([df, pd.DataFrame(extra)]), fmt="csv")),
+                    dtype=str).set_index("Algorithm")
+    fast = t.loc["fast_net"]  # 20 instant failures: the rate falls, the time and its term do not move
+    assert (fast["Physical Grasp"], fast["Time (s)"], fast["Stayed home"], fast["40 / Time"]) == (
+        "30/70", "3.00", "20", "13.33")
+    assert fast["Final Score"] == expected_fs(30, 70, 3.0)
+    never = pd.DataFrame([dict(r, policy="crasher") for r in extra])
+    t = pd.read_csv(io.StringIO(report.results_table(pd.concat([df, never]), fmt="csv")), dtype=str,
+                    keep_default_na=False).set_index("Algorithm")
+    assert tuple(t.loc["crasher", ["Physical Grasp", "Time (s)", "Stayed home", "Final Score"]]) == (
+        "0/20", "n/a", "20", "n/a")
+    assert list(t.index)[-1] == "crasher"
+    note = report.final_score_note(pd.concat([df, never]))
+    assert "20 did not" in note and "crasher never moved" in note
 
 
 def test_csv_table_round_trips() -> None:
     csv = report.results_table(frame(), fmt="csv")
     t = pd.read_csv(io.StringIO(csv), dtype=str)
-    assert list(t.columns) == ["Algorithm", "Physical Grasp", "Accuracy (%)", "Time (s)", "Final Score"]
+    assert list(t.columns) == COLUMNS  # csv: the table alone, no note
     assert t["Algorithm"].tolist() == ORDER
     g = t.set_index("Algorithm").loc["good_net"]
     assert (g["Physical Grasp"], g["Accuracy (%)"], g["Time (s)"], g["Final Score"]) == ("49/50", "98.0", "4.00", "10.6")
@@ -75,14 +125,15 @@ def test_csv_table_round_trips() -> None:
 
 def test_latex_table_booktabs() -> None:
     tex = report.results_table(frame(), fmt="latex")
-    assert tex.startswith(r"\begin{tabular}{lrrrr}")
+    assert tex.startswith(r"\begin{tabular}{lrrlrrrrr}")
     for rule in (r"\toprule", r"\midrule", r"\bottomrule", r"\end{tabular}"):
         assert rule in tex
     assert r"Accuracy (\%)" in tex
-    assert r"good\_net & 49/50 & 98.0 & 4.00 & 10.6 \\" in tex
+    assert rf"good\_net & 49/50 & 98.0 & {ci(49, 50)} & 4.00 & 0 & 10.6 & 0.59 & 10.00 \\" in tex
     rows = [ln for ln in tex.splitlines() if ln.endswith(r"\\") and "Algorithm" not in ln]
     assert [r.split(" & ")[0] for r in rows] == [n.replace("_", r"\_") for n in ORDER]
     assert tex.index(r"\toprule") < tex.index(r"\midrule") < tex.index(r"\bottomrule")
+    assert "\n% Ranked by success rate" in tex  # the note as comments after the tabular
 
 
 def test_bad_style_or_format() -> None:
@@ -97,7 +148,7 @@ def test_md_escapes_pipes_in_names() -> None:
     df.loc[df["policy"] == "good_net", "policy"] = "a|b"
     md = report.results_table(df, fmt="md")
     assert r"a\|b" in md
-    assert all(ln.count("|") - ln.count(r"\|") == 6 for ln in md.strip().splitlines())
+    assert all(ln.count("|") - ln.count(r"\|") == 10 for ln in md.strip().splitlines() if ln.startswith("|"))
 
 
 def test_detail_table() -> None:
@@ -112,6 +163,7 @@ def test_detail_table() -> None:
     assert (g["missed"], g["slipped"], g["collision"]) == ("1", "0", "0")  # trial 49 is odd
     s = t.loc["fast_net"]
     assert (s["slipped"], s["missed"]) == ("10", "10")
+    assert (g["Stayed home"], g["Final Score"], g["0.6 x success"], g["40 / Time"]) == ("0", "10.6", "0.59", "10.00")
     tex = report.detail_table(frame(), fmt="latex")
     assert r"sim\_unstable" in tex and r"\bottomrule" in tex
 
@@ -166,15 +218,17 @@ def with_errors() -> pd.DataFrame:
 
 def test_results_table_counts_harness_errors_apart() -> None:
     t = pd.read_csv(io.StringIO(report.results_table(with_errors(), fmt="csv")), dtype=str).set_index("Algorithm")
-    assert list(t.columns) == ["Physical Grasp", "Accuracy (%)", "Time (s)", "Final Score", "Harness errors"]
+    assert list(t.columns) == [*COLUMNS[1:], "Harness errors"]
     good = t.loc["good_net"]
     # the error row changes neither the rate nor the time nor the score
-    assert tuple(good) == ("49/50", "98.0", "4.00", "10.6", "1")
+    assert tuple(good[["Physical Grasp", "Accuracy (%)", "Time (s)", "Final Score", "Harness errors"]]) == (
+        "49/50", "98.0", "4.00", "10.6", "1")
     slow = t.loc["slow_net"]  # the policy_error is a failed attempt of slow_net
-    assert tuple(slow) == ("45/51", "88.2", "8.00", expected_fs(45, 51, 8.0), "0")
-    assert "Harness errors" not in report.results_table(frame())  # a clean run keeps seed 000's columns
+    assert tuple(slow[["Physical Grasp", "Accuracy (%)", "Time (s)", "Final Score", "Harness errors"]]) == (
+        "45/51", "88.2", "8.00", expected_fs(45, 51, 8.0), "0")
+    assert "Harness errors" not in report.results_table(frame())  # a clean run has no such column
     md = report.results_table(with_errors(), fmt="md")
-    assert md.splitlines()[0].endswith("| Final Score | Harness errors |")
+    assert md.splitlines()[0].endswith("| 40 / Time | Harness errors |")
 
 
 def test_detail_and_category_tables_count_harness_errors_apart() -> None:
@@ -251,3 +305,36 @@ def test_latency_category_and_clutter_plots(tmp_path: Path) -> None:
     assert list(lat.index) == ORDER
     assert lat.loc["good_net", "perception (capture + predict)"] == pytest.approx(0.2)
     assert lat.loc["good_net", "mean_cycle_s"] == pytest.approx(4.0)
+
+
+# --------------------------------------------------------------------------- failures that show
+
+
+def with_broken() -> pd.DataFrame:
+    """frame() plus 'crasher' (raises in predict on every trial) and 'nan_net' (returns NaN)."""
+    rows = [TrialRecord(trial_id=f"t{i:03d}", policy="crasher", suite="unit", arm="ur5", seed=i,
+                        failure="policy_error", cycle_s=0.01, perception_s=0.01,
+                        detail="policy raised RuntimeError: my bug in predict" if i else "policy raised KeyError: 'x'"
+                        ).to_row() for i in range(5)]
+    rows += [TrialRecord(trial_id=f"t{i:03d}", policy="nan_net", suite="unit", arm="ur5", seed=i,
+                         failure="invalid_prediction" if i % 2 else "policy_error", cycle_s=0.01, perception_s=0.01,
+                         detail="u is NaN").to_row() for i in range(4)]
+    return pd.concat([frame(), pd.DataFrame(rows)], ignore_index=True)
+
+
+def test_failure_summary_names_counts_and_the_most_frequent_detail() -> None:
+    lines = report.failure_summary(with_broken())
+    crasher = next(ln for ln in lines if ln.startswith("crasher:"))
+    assert crasher == "crasher: policy_error x5 (4 of them: policy raised RuntimeError: my bug in predict)"
+    fast = next(ln for ln in lines if ln.startswith("fast_net:"))
+    assert "missed x10" in fast and "slipped x10" in fast
+    assert [ln.split(":")[0] for ln in lines] == ["good_net", "slow_net", "fast_net", "crasher", "nan_net"]
+    assert report.failure_summary(frame()[frame()["success"]]) == []
+
+
+def test_a_policy_that_never_produced_a_usable_grasp_is_warned_of() -> None:
+    warnings = report.broken_policy_warnings(with_broken())
+    assert len(warnings) == 2
+    assert warnings[0].startswith("every one of the 5 attempts of 'crasher'") and "my bug in predict" in warnings[0]
+    assert "'nan_net'" in warnings[1]
+    assert report.broken_policy_warnings(frame()) == []

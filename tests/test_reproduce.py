@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from graspbench.cli import main
-from graspbench.metrics import final_score
+from graspbench.metrics import final_score, summarize
 from graspbench.published import TABLES, PublishedTable, printed_digits, round_half_up
 from graspbench.reproduce import BASELINES, NOT_BUILT, REPRODUCTIONS, _suite_for, columns
 
@@ -295,7 +295,9 @@ def test_reproduce_prints_the_paper_beside_graspbench(table4):
         assert r["graspbench k/n"] == f"{k}/2" and r["graspbench %"] == f"{50.0 * k:.1f}"
         fs = final_score(k / 2, mine["cycle_s"].mean(), "physical")
         assert r["graspbench FS"] == f"{fs:.1f}" and r["graspbench cycle (s)"] == f"{mine['cycle_s'].mean():.2f}"
-    assert [r["graspbench policy"] for r in cell[3:]] == ["ggcnn2", *BASELINES]
+    ranked = [p for p in summarize(df)["policy"] if p in ("ggcnn2", *BASELINES)]
+    assert [r["graspbench policy"] for r in cell[3:]] == ranked  # the reference rows by success
+    assert "Final Score: the paper's formula" in stdout
     manifest = json.loads((out / "seed000-table4" / "manifest.json").read_text())
     assert manifest["config"]["trial"]["hold_s"] == 0
     assert "Protocol differs: simulated UR5" in stdout and "Hold: not kept" in stdout

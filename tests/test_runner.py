@@ -478,3 +478,35 @@ def test_the_manifest_names_only_re_run_trials_this_run_recorded_and_each_once(t
     _record_reran(store, Backend([t[0], t[2]]), {(t[0].trial_id, t[0].label), (t[2].trial_id, t[2].label)})
     assert store.read_manifest()["reran"] == [{"trial_id": "t0", "policy": "random"},
                                               {"trial_id": "t2", "policy": "random"}]
+
+
+def test_resume_says_what_it_adds_when_the_policies_or_the_trial_count_change(tmp_path):
+    from graspbench.runner import ResumeChanged
+
+    out = tmp_path / "run"
+    run("seed000-single", ["random"], 2, seed=4, workers=1, out=out, progress=False)
+    with pytest.warns(ResumeChanged) as caught:
+        run("seed000-single", ["random", "centroid-pca"], 3, seed=4, workers=1, out=out, resume=True, progress=False)
+    said = [str(w.message) for w in caught]
+    assert any("adds policy centroid-pca (3 trials each) beside random" in m for m in said)
+    assert any("adds trial 2 (the run had 2) for every policy" in m for m in said)
+    assert len(load(out)) == 6
+    with pytest.warns(ResumeChanged, match=r"leaves random as recorded.*|runs 2 trials of the 3"):
+        run("seed000-single", ["centroid-pca"], 2, seed=4, workers=1, out=out, resume=True, progress=False)
+    import warnings as _w
+
+    with _w.catch_warnings():
+        _w.simplefilter("error", ResumeChanged)  # the same run completed again: nothing to say
+        run("seed000-single", ["random", "centroid-pca"], 3, seed=4, workers=1, out=out, resume=True, progress=False)
+
+
+def test_resume_changes_from_the_records_alone():
+    from graspbench.runner import resume_changes
+
+    rows = [{"trial_id": f"s-s0-{k:04d}", "policy": p} for k in range(4) for p in ("a", "b")]
+    assert resume_changes(None, rows, ["a", "b"], 4) == []
+    said = resume_changes(None, rows, ["a", "c"], 6)
+    assert said == ["adds policy c (6 trials each) beside a, b", "adds trials 4-5 (the run had 4) for every policy",
+                    "leaves b as recorded (not in this run's policies, so not completed)"]
+    manifest = {"config": {"policies": ["a"], "trials": 2}, "resumes": [{"policies": ["a", "b"], "trials": 4}]}
+    assert resume_changes(manifest, rows, ["a", "b"], 4) == []

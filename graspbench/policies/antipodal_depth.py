@@ -47,6 +47,7 @@ class AntipodalDepthPolicy(Policy):
     """Antipodal pairs of depth-edge points, scored by normal alignment and depth consistency."""
 
     name: ClassVar[str] = "antipodal-depth"
+    summary: ClassVar[str] = "Antipodal pairs of depth-edge points, ranked by normal alignment and depth consistency (Dex-Net-style)"
     inputs: ClassVar[frozenset[str]] = frozenset({"depth"})
 
     def __init__(

@@ -55,10 +55,12 @@ class Policy(abc.ABC):
       ``name``               the name used in records and tables;
       ``inputs``             which image channels it reads ({"depth"}, {"rgb"}, or both);
       ``needs_ground_truth`` True only for privileged policies (the oracle); graspbench fills
-                             ``Observation.ground_truth`` only for them.
+                             ``Observation.ground_truth`` only for them;
+      ``summary``            one line on what it is (``graspbench policies --markdown`` lists it).
     """
 
     name: ClassVar[str] = "policy"
+    summary: ClassVar[str] = ""
     inputs: ClassVar[frozenset[str]] = frozenset({"depth"})
     needs_ground_truth: ClassVar[bool] = False
 

@@ -39,6 +39,7 @@ class CentroidPCAPolicy(Policy):
     """One grasp per object blob: at the blob centre, closing across its minor axis."""
 
     name: ClassVar[str] = "centroid-pca"
+    summary: ClassVar[str] = "Segments what stands above the table; grasps the largest blob at its centroid across its minor axis"
     inputs: ClassVar[frozenset[str]] = frozenset({"depth"})
 
     def __init__(

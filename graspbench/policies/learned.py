@@ -133,6 +133,7 @@ class GGCNNPolicy(GraspNetPolicy):
     """GG-CNN (Morrison et al. 2018) on depth, 300 x 300."""
 
     name: ClassVar[str] = "ggcnn"
+    summary: ClassVar[str] = "GG-CNN (Morrison et al. 2018): grasp maps from depth"
     inputs: ClassVar[frozenset[str]] = frozenset({"depth"})
     nets = ("ggcnn",)
     weights_file = "ggcnn.pt"
@@ -142,6 +143,7 @@ class GGCNN2Policy(GraspNetPolicy):
     """GG-CNN2 (Morrison et al. 2020) on depth, 300 x 300."""
 
     name: ClassVar[str] = "ggcnn2"
+    summary: ClassVar[str] = "GG-CNN2 (Morrison et al. 2020): grasp maps from depth"
     inputs: ClassVar[frozenset[str]] = frozenset({"depth"})
     nets = ("ggcnn2",)
     weights_file = "ggcnn2.pt"
@@ -151,6 +153,7 @@ class GRConvNetPolicy(GraspNetPolicy):
     """GR-ConvNet (Kumra et al. 2020) on RGB-D, 224 x 224; ships the 16-channel network."""
 
     name: ClassVar[str] = "grconvnet"
+    summary: ClassVar[str] = "GR-ConvNet (Kumra et al. 2020): grasp maps from RGB-D, the 16-channel network"
     inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
     nets = ("grconvnet16", "grconvnet")
     weights_file = "grconvnet16.pt"
@@ -160,6 +163,7 @@ class GraspDSCPolicy(GraspNetPolicy):
     """Grasp-DSC (Duan et al. 2025, seed 000) on RGB-D, 300 x 300."""
 
     name: ClassVar[str] = "grasp-dsc"
+    summary: ClassVar[str] = "Grasp-DSC (Duan et al. 2025): GG-CNN2 with depthwise separable convolutions, RGB-D"
     inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
     nets = ("grasp-dsc",)
     weights_file = "grasp-dsc.pt"
@@ -169,6 +173,7 @@ class TFGraspPolicy(GraspNetPolicy):
     """TF-Grasp (Wang et al. 2022; seed 001's Table 6) on RGB-D, 224 x 224."""
 
     name: ClassVar[str] = "tf-grasp"
+    summary: ClassVar[str] = "TF-Grasp (Wang et al. 2022): a transformer grasp-map network, RGB-D"
     inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
     nets = ("tf-grasp",)
     weights_file = "tf-grasp.pt"
@@ -178,6 +183,7 @@ class SEResUNetPolicy(GraspNetPolicy):
     """SE-ResUNet (Yu et al. 2022; seed 001's Table 6) on RGB-D, 224 x 224; its weights ship as int8."""
 
     name: ClassVar[str] = "se-resunet"
+    summary: ClassVar[str] = "SE-ResUNet (Yu et al. 2022): squeeze-and-excitation residual U-Net, RGB-D; weights as int8"
     inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
     nets = ("se-resunet",)
     weights_file = "se-resunet.pt"
@@ -187,6 +193,7 @@ class DCSFCGraspPolicy(GraspNetPolicy):
     """DCSFC-Grasp (seed 001: deformable convolution and spatial feature centre) on RGB-D, 224 x 224."""
 
     name: ClassVar[str] = "dcsfc-grasp"
+    summary: ClassVar[str] = "DCSFC-Grasp: deformable convolution and a spatial feature centre, RGB-D"
     inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
     nets = ("dcsfc-grasp",)
     weights_file = "dcsfc-grasp.pt"
@@ -196,6 +203,7 @@ class SGNetPolicy(GraspNetPolicy):
     """SGNet (seed 002: context path with DSFormer, spatial path, one-way fusion) on RGB-D, 224 x 224."""
 
     name: ClassVar[str] = "sgnet"
+    summary: ClassVar[str] = "SGNet: a context path with DSFormer, a spatial path and one-way fusion, RGB-D"
     inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
     nets = ("sgnet",)
     weights_file = "sgnet.pt"
@@ -225,6 +233,7 @@ class FusionPolicy(GraspNetPolicy):
     """
 
     name: ClassVar[str] = "fusion-004"
+    summary: ClassVar[str] = "RGB-D fusion system: object detector and grasp maps in one pass, then grasp selection and pose refinement"
     inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
     nets = ("fusion-004",)
     weights_file = "fusion-004.pt"
@@ -302,6 +311,7 @@ class CascadedAnglePolicy(Policy):
     """
 
     name: ClassVar[str] = "cascaded-angle"
+    summary: ClassVar[str] = "Cascaded R-FCN + Angle-Net: grasp regions with coarse angle classes, refined by Angle-Net, RGB-D"
     inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
 
     def __init__(self, detector: str | None = None, angle_net: str | None = None, refine: bool = True,

@@ -67,7 +67,14 @@ def object_points(parts) -> np.ndarray:
 
 
 class OraclePolicy(Policy):
+    """The ceiling: from the true object geometry and pose, the best pad-fitting top-down grasp.
+
+    Reads ``Observation.ground_truth`` (privileged; only it gets it), so it also checks that the
+    physics holds what a good grasp takes.
+    """
+
     name = "oracle"
+    summary = "True geometry and pose: the best pad-fitting top-down grasp (the ceiling)"
     inputs = frozenset({"depth"})
     needs_ground_truth = True
 

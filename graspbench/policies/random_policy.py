@@ -24,6 +24,7 @@ class RandomPolicy(Policy):
     """Uniformly random top-down grasps on free table inside the workspace (best first)."""
 
     name: ClassVar[str] = "random"
+    summary: ClassVar[str] = "Uniformly random top-down grasps on free table in the workspace: the floor"
     inputs: ClassVar[frozenset[str]] = frozenset({"depth"})
 
     def __init__(

@@ -247,3 +247,17 @@ def policy_label(name: str | PolicySpec) -> str:
     else:
         base = spec.name
     return f"{base}[{spec.options_text()}]" if spec.options else base
+
+
+def policies_markdown() -> str:
+    """The built-in policies as a Markdown table (name, what it reads, what it is, options), in
+    :data:`BUILTINS` order: the list the README shows (``graspbench policies --markdown``)."""
+    lines = ["| policy | reads | what it is | options |", "|:---|:---|:---|:---|"]
+    for name in BUILTINS:
+        cls = policy_class(name)
+        reads = sorted(cls.inputs) + (["ground truth"] if cls.needs_ground_truth else [])
+        opts = policy_options(cls)
+        learned = " (torch, shipped weights)" if name in LEARNED else ""
+        lines.append(f"| `{name}` | {', '.join(reads)} | {cls.summary or '-'}{learned} | "
+                     f"{'any' if opts is None else ', '.join(opts) or '-'} |")
+    return "\n".join(lines) + "\n"
