@@ -217,14 +217,15 @@ def broken_policy_warnings(df: pd.DataFrame) -> list[str]:
 
 
 def category_table(df: pd.DataFrame, fmt: str = "md") -> str:
-    """Success per object category: one row per policy, "rate % (k/n)" per category (n counts
-    attempts), and a "Harness errors" column per policy when the results hold any."""
+    """Success per object category: one row per policy (ranked by success as the results table),
+    "rate % (k/n)" per category (n counts attempts), and a "Harness errors" column per policy
+    when the results hold any."""
     pc = metrics.per_category(df)
     errors = pc.groupby("policy", sort=True)["errors"].sum()
     pc = pc[pc["category"].astype(str) != ""]
     cats = sorted(pc["category"].unique())
     rows = []
-    for policy in errors.index:
+    for policy in [p for p in metrics.summarize(df)["policy"] if p in errors.index]:
         g = pc[pc["policy"] == policy]
         row = {"Algorithm": policy}
         for c in cats:

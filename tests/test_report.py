@@ -243,6 +243,7 @@ def test_detail_and_category_tables_count_harness_errors_apart() -> None:
     assert (c.loc["good_net", "box"], c.loc["good_net", "Harness errors"]) == ("98% (49/50)", "1")
     assert c.loc["slow_net", "box"] == "88% (45/51)"
     assert "Harness errors" not in report.category_table(frame().assign(category="box"))
+    assert list(c.index) == ["good_net", "slow_net", "fast_net"]  # ranked by success, as every table
 
 
 def test_plots_with_harness_errors(tmp_path: Path) -> None:
