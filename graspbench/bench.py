@@ -242,7 +242,7 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
     columns equal the local pool's. The ratios to the local pool are of the medians, with the
     range of the repeats' own ratios. The third row runs on a Ray
     instance started before the run with the actors' environment (as on a cluster that is up,
-    started as the README says: the run pays its actors' start, not Ray's; ``ray_up=False``
+    started as docs/running.md says: the run pays its actors' start, not Ray's; ``ray_up=False``
     leaves it out; ``on_ray=False`` runs the local row only)."""
     missing = None
     if on_ray:
@@ -270,7 +270,7 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
                 from graspbench.backends.ray_backend import shutdown_own_ray, start_local_ray
 
                 try:
-                    start_local_ray(2)  # started as the README starts a cluster: its workers inherit the actors' environment
+                    start_local_ray(2)  # started as docs/running.md starts a cluster: its workers inherit the actors' environment
                 except Exception as exc:  # the other rows stand
                     skipped[label] = f"skipped: Ray did not start ({type(exc).__name__})"
                     continue

@@ -683,7 +683,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("policies", help="list the known policies (built-ins and installed plugins)")
     s.add_argument("--markdown", action="store_true",
-                   help="the built-ins as the README's Markdown table (what each reads, what it is, its options)")
+                   help="the built-ins as docs/policies.md's Markdown table (what each reads, what it is, its options)")
     s.set_defaults(func=_cmd_policies)
 
     s = sub.add_parser("nets", help="list the grasp networks (needs graspbench[learned])")

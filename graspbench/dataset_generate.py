@@ -420,7 +420,7 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
     with base ``seed`` into ``out``; returns a summary (counts, rates, where the time went).
 
     ``hand``: what executes the candidates, ``"arm"`` (the suite's arm from home, as a trial) or
-    ``"free"`` (the free-floating hand, ``free_hand.py``; faster, see the README's figures).
+    ``"free"`` (the free-floating hand, ``free_hand.py``; faster, see docs/benchmarks.md).
 
     ``max_scenes``: stop after labelling this many new scenes (the rest is left to a resume).
     """

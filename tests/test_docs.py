@@ -1,11 +1,14 @@
-"""The user docs are the code's: the README's policy list is the registry's, the policy API page
-names every Observation field, and `make demo` writes nothing that git tracks."""
+"""The user docs are the code's: the generated policy list (docs/policies.md) is the registry's,
+the policy API page names every Observation field, the README is an entry point of at most 300
+lines, every relative link of the README and docs/ resolves, and `make demo` writes nothing that
+git tracks."""
 
 import dataclasses
 import re
 import shlex
 import subprocess
 from pathlib import Path
+from urllib.parse import unquote
 
 import pytest
 
@@ -13,15 +16,67 @@ from graspbench.observation import Observation
 from graspbench.policies.registry import BUILTINS, policies_markdown
 
 REPO = Path(__file__).resolve().parent.parent
+README = REPO / "README.md"
+POLICIES_PAGE = REPO / "docs" / "policies.md"
+DOC_PAGES = [README, *sorted((REPO / "docs").glob("*.md"))]
+README_MAX_LINES = 300
 
 
-def test_the_readme_s_policy_list_is_the_registry_s():
-    text = (REPO / "README.md").read_text()
+def test_the_policy_list_is_the_registry_s():
+    text = POLICIES_PAGE.read_text()
     m = re.search(r"<!-- policies:begin -->\n(.*?)<!-- policies:end -->", text, re.S)
-    assert m, "README.md has no generated policy list between <!-- policies:begin/end -->"
-    assert m.group(1) == policies_markdown(), "README's policy list is stale: paste `graspbench policies --markdown`"
+    assert m, "docs/policies.md has no generated policy list between <!-- policies:begin/end -->"
+    assert m.group(1) == policies_markdown(), \
+        "docs/policies.md's policy list is stale: paste `graspbench policies --markdown`"
     listed = re.findall(r"^\| `([^`]+)` \|", m.group(1), re.M)
     assert listed == list(BUILTINS) and len(listed) == 14
+    assert "(docs/policies.md)" in README.read_text(), "the README does not link the policy list"
+
+
+def test_the_readme_is_an_entry_point():
+    lines = README.read_text().splitlines()
+    assert len(lines) <= README_MAX_LINES, f"README.md has {len(lines)} lines; at most {README_MAX_LINES}"
+    assert "(docs/index.md)" in README.read_text(), "the README does not link the docs' map"
+
+
+_FENCE = re.compile(r"^```.*?^```", re.S | re.M)
+_CODE = re.compile(r"`[^`\n]*`")
+_LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
+_HEADING = re.compile(r"^#{1,6}\s+(.*?)\s*#*\s*$", re.M)
+
+
+def _links(text: str) -> list[str]:
+    """The targets of the Markdown links and images of ``text``, outside code."""
+    return _LINK.findall(_CODE.sub("", _FENCE.sub("", text)))
+
+
+def _anchors(page: Path) -> set[str]:
+    """The heading anchors of a Markdown page, as GitHub makes them."""
+    out = set()
+    for title in _HEADING.findall(_FENCE.sub("", page.read_text())):
+        slug = re.sub(r"[^\w\- ]", "", title.replace("`", "").strip().lower()).replace(" ", "-")
+        out.add(slug)
+    return out
+
+
+def test_the_link_reader():
+    text = "see [a](docs/a.md#x), ![pic](results/p.png) and `[no](code.md)`\n```\n[no](fenced.md)\n```\n"
+    assert _links(text) == ["docs/a.md#x", "results/p.png"]
+
+
+@pytest.mark.parametrize("page", DOC_PAGES, ids=lambda p: str(p.relative_to(REPO)))
+def test_every_relative_link_resolves(page):
+    bad = []
+    for target in _links(page.read_text()):
+        if re.match(r"[a-z][a-z0-9+.-]*:", target):  # http:, https:, mailto:
+            continue
+        path, _, anchor = target.partition("#")
+        dest = (page.parent / unquote(path)).resolve() if path else page
+        if not dest.exists():
+            bad.append(f"{target} (no such file)")
+        elif anchor and dest.suffix == ".md" and anchor not in _anchors(dest):
+            bad.append(f"{target} (no heading #{anchor} in {dest.relative_to(REPO)})")
+    assert not bad, f"{page.relative_to(REPO)}: broken links: {'; '.join(bad)}"
 
 
 def test_the_policy_api_page_names_every_observation_field_and_the_rgb_rule():

@@ -21,7 +21,7 @@ from tests.test_runner import _key
 
 @pytest.fixture(scope="module")
 def ray_instance(tmp_path_factory):
-    """A Ray instance started as the README starts a cluster: with the actors' environment
+    """A Ray instance started as docs/running.md starts a cluster: with the actors' environment
     (``base.worker_env``), which its workers inherit, and a cache folder of the tests' own."""
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'graspbench[ray]')")
     from graspbench.backends.base import environment

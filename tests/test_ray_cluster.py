@@ -1,4 +1,4 @@
-"""A Ray cluster started as the README starts one: ``ray start --head`` on this machine, a second
+"""A Ray cluster started as docs/running.md starts one: ``ray start --head`` on this machine, a second
 node joining it with ``ray start --address``, both with the actors' environment and Ray's token
 authentication (a token of the test's own). Runs join it by address: workers on both nodes reach
 the policy server, and, last, the second node is lost mid-run as a machine is, every process of

@@ -1,5 +1,7 @@
-"""The README's protocol figures are the code's: every `name` = value it writes, and the
-figures of the trial diagram and the physical model, are read from the code's constants."""
+"""The docs' protocol figures are the code's: every `name` = value the README or a docs/ page
+writes, the protocol figures the README and docs/protocol.md must state, the figures of the trial
+diagram (README, docs/protocol.md) and of the physical model (docs/physics.md) are read from the
+code's constants."""
 
 import dataclasses
 import re
@@ -11,12 +13,18 @@ from graspbench import params, physics
 from graspbench.gripper import DEFAULT_GRIPPER, GripperSpec
 from graspbench.params import MotionLimits, TrialParams
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+PROTOCOL = ROOT / "docs" / "protocol.md"
+PHYSICS = ROOT / "docs" / "physics.md"
+# every page whose `name` = value figures are checked: the README and every docs/ page
+PAGES = [README, *sorted((ROOT / "docs").glob("*.md"))]
 # unit -> factor to the code's unit (SI; angles in degrees, fractions for %)
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "s": 1.0, "ms": 0.001, "deg": 1.0, "N": 1.0, "kg": 1.0,
          "m/s": 1.0, "mm/s": 0.001, "m/s^2": 1.0, "%": 0.01, "": 1.0}
 FIGURE = re.compile(r"`([A-Za-z_][A-Za-z0-9_ +\-*/().]*)`\s*=\s*(-?\d+(?:\.\d+)?)\s*(m/s\^2|mm/s|m/s|cm|mm|ms|deg|kg|m|s|N|%)?(?![\w/])")
-# figures the protocol paragraphs must state
+# figures the protocol paragraphs must state, on each of these pages
+REQUIRED_ON = (README, PROTOCOL)
 REQUIRED = ("lift_height_m", "lift_tol_m", "hold_s", "slip_tol_m", "turn_tol_deg", "pregrasp_height_m",
             "closing_speed_m_s", "PAD_CONTACT_MIN_FORCE_N", "stroke_m", "grip_force_n", "grasp_depth_m",
             "width_margin_m", "max_candidates", "collision_force_n", "approach_speed_m_s")
@@ -37,7 +45,7 @@ def _namespace() -> dict[str, float]:
 
 
 def readme_figures(text: str) -> list[tuple[str, float, str]]:
-    """(expression, value in the code's unit, the README's words) for each `expr` = value unit."""
+    """(expression, value in the code's unit, the page's words) for each `expr` = value unit."""
     out = []
     for m in FIGURE.finditer(text):
         expr, number, unit = m.group(1), float(m.group(2)), m.group(3) or ""
@@ -53,32 +61,47 @@ def test_the_figure_reader():
         ("max_candidates", 3.0)]
 
 
-def test_every_named_figure_in_the_readme_is_the_code_s():
-    text = README.read_text()
+def _page_id(page: Path) -> str:
+    return str(page.relative_to(ROOT))
+
+
+def test_the_pages_exist():
+    for page in (README, PROTOCOL, PHYSICS):
+        assert page.is_file(), f"{_page_id(page)} is missing"
+
+
+@pytest.mark.parametrize("page", PAGES, ids=_page_id)
+def test_every_named_figure_on_the_page_is_the_code_s(page):
+    text = page.read_text()
     ns = _namespace()
-    figs = readme_figures(text)
     seen = set()
-    for expr, value, words in figs:
+    for expr, value, words in readme_figures(text):
         names = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", expr))
         unknown = names - set(ns)
-        assert not unknown, f"README {words!r}: no constant named {', '.join(sorted(unknown))} in the code"
+        assert not unknown, f"{_page_id(page)} {words!r}: no constant named {', '.join(sorted(unknown))} in the code"
         code = eval(expr, {"__builtins__": {}}, ns)
-        assert code == pytest.approx(value, rel=1e-9, abs=1e-12), f"README {words!r}, the code has {code}"
+        assert code == pytest.approx(value, rel=1e-9, abs=1e-12), f"{_page_id(page)} {words!r}, the code has {code}"
         seen |= names
-    missing = set(REQUIRED) - seen
-    assert not missing, f"the README's protocol does not state {', '.join(sorted(missing))}"
+    if page in REQUIRED_ON:
+        missing = set(REQUIRED) - seen
+        assert not missing, f"the protocol on {_page_id(page)} does not state {', '.join(sorted(missing))}"
 
 
 def _g(x: float) -> str:
     return f"{x:g}"
 
 
+def _flat(page: Path) -> str:
+    return " ".join(page.read_text().split())  # line breaks as spaces
+
+
 def test_the_trial_diagram_and_the_physical_model_match_the_code():
-    text = " ".join(README.read_text().split())  # line breaks as spaces
     t, m, g = TrialParams(), MotionLimits(), DEFAULT_GRIPPER
-    phrases = [
+    diagram = [
         f"close (force-limited, {_g(g.closing_speed_m_s * 1000)} mm/s)",
         f"-> lift {_g(t.lift_height_m * 100)} cm -> hold {_g(t.hold_s)} s -> place",
+    ]
+    model = [
         f"force-limited position servo ({_g(g.grip_force_n)} N per finger)",
         f'target ramps past "closed" at {_g(g.closing_speed_m_s * 1000)} mm/s',
         f"pads {_g(g.pad_width_m * 1000)} x {_g(g.pad_height_m * 1000)} mm",
@@ -86,14 +109,16 @@ def test_the_trial_diagram_and_the_physical_model_match_the_code():
         f"bounded by {_g(m.joint_speed_scale * 100)}% of the joint speed limits",
         f"whose protocol has no {_g(t.hold_s)} s hold",
     ]
-    for phrase in phrases:
-        assert phrase in text, f"README does not say {phrase!r} (the code's figures)"
+    for page, phrases in ((README, diagram), (PROTOCOL, diagram), (PHYSICS, model)):
+        text = _flat(page)
+        for phrase in phrases:
+            assert phrase in text, f"{_page_id(page)} does not say {phrase!r} (the code's figures)"
 
 
 def test_the_suite_figures_the_protocol_paragraph_names():
     from graspbench.suite import load_suite
 
-    text = " ".join(README.read_text().split())
     pile = load_suite("vgn-pile").trial
     assert pile.hold_s == 0
-    assert f"vgn-pile lifts {_g(pile.lift_height_m * 100)} cm and does not hold" in text
+    for page in (README, PROTOCOL):
+        assert f"vgn-pile lifts {_g(pile.lift_height_m * 100)} cm and does not hold" in _flat(page), _page_id(page)

@@ -241,7 +241,7 @@ def test_seed000_tables_are_the_shipped_scenes_without_the_hold():
 
     for table, shipped in (("seed000-table4", "seed000-single"), ("seed000-table5", "seed000-multi")):
         mine, theirs = load_suite(table), load_suite(shipped)
-        assert mine.scene == theirs.scene  # the same scene for every seed as the README's suites
+        assert mine.scene == theirs.scene  # the same scene for every seed as docs/suites.md's suites
         assert mine.trial.hold_s == 0 and theirs.trial.hold_s == 2.0
         assert dataclasses.replace(mine.trial, hold_s=theirs.trial.hold_s) == theirs.trial
     for shipped in ("seed001-rm65", "clutter-low", "clutter-medium", "clutter-high", "seed003-table3"):

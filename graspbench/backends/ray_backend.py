@@ -36,7 +36,7 @@ Processes a policy starts itself are not ended with its actor (Ray ends the acto
 
 Actors run with one BLAS/OpenMP thread and EGL unless the user set them (``base.worker_env``). A Ray
 instance of the backend's own starts with them, so its waiting worker processes host the actors,
-as do a cluster's started as the README says. Each actor says what it started with before it is
+as do a cluster's started as docs/running.md says. Each actor says what it started with before it is
 given a trial; where one lacks them, it is replaced and the run's actors carry them from then on
 in a runtime environment, for which Ray starts each a fresh process (the policy server's actor
 asks every node with a probe first, ``actor_options``).
@@ -83,7 +83,7 @@ _QUIET = {"include_dashboard": False, "logging_level": logging.WARNING}
 def start_local_ray(num_cpus: int) -> None:
     """Start a local Ray instance of ``num_cpus`` CPUs, quiet and without a dashboard, its processes
     carrying the actors' environment (:func:`~graspbench.backends.base.worker_env`) as a cluster
-    started by the README's commands does, so that its actors need no runtime environment. Raises
+    started by docs/running.md's commands does, so that its actors need no runtime environment. Raises
     what ``ray.init`` raises (:class:`RayMissing` without Ray)."""
     ray = import_ray()
     with environment(worker_env()):
@@ -278,7 +278,7 @@ class RayBackend(Backend):
     def actor_options(self) -> dict:
         """Ray options that give an actor ``worker_env`` (the policy server's): none where the
         workers of every node already start with it (a Ray instance this backend started, or a
-        cluster started with it: the README's ``ray start``), else a runtime environment of those
+        cluster started with it: docs/running.md's ``ray start``), else a runtime environment of those
         variables, for which Ray starts each actor a fresh process (about 2 s more on this
         machine). Asks every node with a probe (once) unless an actor already needed the runtime
         environment; from then on the run's own actors carry it too."""

@@ -71,7 +71,7 @@ def nearest_label_targets(pred, target: torch.Tensor) -> tuple[torch.Tensor, ...
     90 deg apart: opposite (cos 2 theta, sin 2 theta)), the drawn targets keep whichever was
     drawn last, and over many images least squares fits their mean, which is near 0: a network
     whose angle heads say nothing. Fitting the nearest label fits one of the grasps there. (What
-    it does to the shipped networks' trials is measured in the README's gates section.)"""
+    it does to the shipped networks' trials is measured in docs/networks.md's gates section.)"""
     if target.dim() != 4 or target.shape[1] < 8 or (target.shape[1] - 4) % 4:
         raise ValueError(f"a nearest-label target holds label slots, B x (4 + 4 K) x H x W; got shape "
                          f"{tuple(target.shape)}")

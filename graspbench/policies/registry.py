@@ -251,7 +251,7 @@ def policy_label(name: str | PolicySpec) -> str:
 
 def policies_markdown() -> str:
     """The built-in policies as a Markdown table (name, what it reads, what it is, options), in
-    :data:`BUILTINS` order: the list the README shows (``graspbench policies --markdown``)."""
+    :data:`BUILTINS` order: the list docs/policies.md shows (``graspbench policies --markdown``)."""
     lines = ["| policy | reads | what it is | options |", "|:---|:---|:---|:---|"]
     for name in BUILTINS:
         cls = policy_class(name)

@@ -1,1 +1,1 @@
-"""An example graspbench policy plugin (see README: "Writing a policy plugin")."""
+"""An example graspbench policy plugin (see docs/policy-api.md)."""
