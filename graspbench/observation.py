@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from graspbench.gripper import DEFAULT_GRIPPER
+from graspbench.world.gripper import DEFAULT_GRIPPER
 
 
 @dataclass(frozen=True)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from graspbench.objects import ObjectModel
-from graspbench.scene import TABLE_HEIGHT, SceneSpec, World, world_from_placements
+from graspbench.objects.library import ObjectModel
 from graspbench.transforms import mat_to_quat, rot_z
+from graspbench.world.scene import TABLE_HEIGHT, SceneSpec, World, world_from_placements
 
 
 def box_object(name: str = "test_box", size=(0.05, 0.05, 0.06), mass_kg: float = 0.2, friction: float = 0.8,

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from graspbench.runner import trial_seed
-from graspbench.trial import trial_seeds
+from graspbench.running.runner import trial_seed
+from graspbench.trial.run import trial_seeds
 
 TEMPLATE = """
 import os

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import torch
 
-from graspbench.grasp_maps import grasp_targets, network_input
-from graspbench.rectangles import GraspRectangle
+from graspbench.learning.grasp_maps import grasp_targets, network_input
+from graspbench.learning.rectangles import GraspRectangle
 
 
 def tiny_batch(size: int, n: int = 4, channels: str = "rgbd", seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:

@@ -9,11 +9,11 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from graspbench.dataset import DatasetMeta, DatasetWriter  # noqa: E402
-from graspbench.nets import NetInputError, build_net, time_inference  # noqa: E402
-from graspbench.rectangles import GraspRectangle  # noqa: E402
-from graspbench.training import load_checkpoint, train  # noqa: E402
-from graspbench.weights import export_weights, load_weights, net_from_weights  # noqa: E402
+from graspbench.learning.dataset import DatasetMeta, DatasetWriter  # noqa: E402
+from graspbench.learning.nets import NetInputError, build_net, time_inference  # noqa: E402
+from graspbench.learning.rectangles import GraspRectangle  # noqa: E402
+from graspbench.learning.training import load_checkpoint, train  # noqa: E402
+from graspbench.learning.weights import export_weights, load_weights, net_from_weights  # noqa: E402
 
 
 def test_the_layout_of_the_paper():

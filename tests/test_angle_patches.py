@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from graspbench.angle_patches import CLASS_SPACING, angle_pairs, refine_angle, rotated_patch, wrap_angle
-from graspbench.rectangles import GraspRectangle
+from graspbench.learning.angle_patches import CLASS_SPACING, angle_pairs, refine_angle, rotated_patch, wrap_angle
+from graspbench.learning.rectangles import GraspRectangle
 
 
 def _bar(angle: float, size: int = 100, length: float = 60, width: float = 6) -> np.ndarray:

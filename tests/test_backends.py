@@ -6,8 +6,8 @@ import time
 
 import pytest
 
-from graspbench.results import load
-from graspbench.runner import run, trial_id, trial_seed
+from graspbench.running.runner import run, trial_id, trial_seed
+from graspbench.running.store import load
 from tests.misbehaving import policy_file
 
 @pytest.mark.parametrize("workers", [1, 2])
@@ -56,8 +56,8 @@ def test_serial_run_isolates_a_trial_that_kills_its_worker_and_resume_completes(
 
 
 def test_backend_yields_each_task_once_and_loads_before_running(tmp_path):
-    from graspbench.backends import LocalBackend, Task
     from graspbench.policies.registry import parse_policy
+    from graspbench.running.backends import LocalBackend, Task
 
     spec = parse_policy("random")
     tasks = [Task(suite="seed000-single", policy=spec, label="random", trial_id=trial_id("seed000-single", 7, k),
@@ -70,8 +70,8 @@ def test_backend_yields_each_task_once_and_loads_before_running(tmp_path):
 
 
 def test_backend_reports_a_policy_that_hangs_while_loading(tmp_path):
-    from graspbench.backends import LocalBackend
     from graspbench.policies.registry import PolicyLoadError, parse_policy
+    from graspbench.running.backends import LocalBackend
 
     (tmp_path / "slow.py").write_text(
         "import time\nfrom graspbench.policies.random_policy import RandomPolicy\n"
@@ -114,8 +114,8 @@ def _gone_soon(pid: int, within_s: float = 5.0) -> bool:
 
 def test_policy_code_runs_under_the_policy_flag_constructor_included(tmp_path, monkeypatch):
     """The flag a backend reads when a worker dies is up in the constructor, reset and predict only."""
-    from graspbench.backends import worker
     from graspbench.policies.registry import parse_policy
+    from graspbench.running.backends import worker
 
     class Flag:
         value = 0
@@ -124,7 +124,7 @@ def test_policy_code_runs_under_the_policy_flag_constructor_included(tmp_path, m
     monkeypatch.setattr(worker, "IN_POLICY", flag)
     monkeypatch.setattr(worker, "_CACHE", {})
     (tmp_path / "spy.py").write_text(
-        "from graspbench.backends import worker\nfrom graspbench.policies.random_policy import RandomPolicy\n"
+        "from graspbench.running.backends import worker\nfrom graspbench.policies.random_policy import RandomPolicy\n"
         "class Spy(RandomPolicy):\n    name = 'spy'\n    def __init__(self):\n"
         "        self.seen = [worker.IN_POLICY.value]\n        super().__init__()\n"
         "    def reset(self, seed):\n        self.seen.append(worker.IN_POLICY.value)\n        super().reset(seed)\n")
@@ -135,14 +135,14 @@ def test_policy_code_runs_under_the_policy_flag_constructor_included(tmp_path, m
 
 
 def _tasks(n):
-    from graspbench.backends.base import Task
     from graspbench.policies.registry import PolicySpec
+    from graspbench.running.backends.base import Task
 
     return [Task("seed000-single", PolicySpec("random"), "random", f"t{i}", i, i, 60.0) for i in range(n)]
 
 
 def test_the_schedule_hands_out_in_order_and_re_runs_a_dead_workers_task_once_alone():
-    from graspbench.backends.base import Schedule
+    from graspbench.running.backends.base import Schedule
 
     t = _tasks(4)
     s = Schedule(t)
@@ -157,7 +157,7 @@ def test_the_schedule_hands_out_in_order_and_re_runs_a_dead_workers_task_once_al
 
 
 def test_workers_start_together_and_load_uses_a_started_one():
-    from graspbench.backends import LocalBackend
+    from graspbench.running.backends import LocalBackend
 
     tasks = _tasks(3)
     spec = tasks[0].policy
@@ -177,7 +177,7 @@ def test_workers_start_together_and_load_uses_a_started_one():
 
 def test_an_idle_worker_has_its_next_task_before_its_outcome_is_handed_on():
     """The runner records an outcome (validation, fsync, the progress bar) while the workers work."""
-    from graspbench.backends import LocalBackend
+    from graspbench.running.backends import LocalBackend
 
     tasks = _tasks(4)
     spec = tasks[0].policy
@@ -192,7 +192,7 @@ def test_an_idle_worker_has_its_next_task_before_its_outcome_is_handed_on():
 
 
 def test_a_resumed_run_asks_for_as_many_workers_ahead_as_trials_are_left(tmp_path, monkeypatch):
-    from graspbench.backends import LocalBackend
+    from graspbench.running.backends import LocalBackend
 
     out = run("seed000-single", ["random"], 2, seed=0, workers=2, out=tmp_path / "run", progress=False)
     asked = []
@@ -213,7 +213,7 @@ def test_a_worker_keeps_freed_memory_so_a_large_buffer_does_not_fault_in_afresh(
     code = """if True:
         import resource, sys
         import numpy as np
-        from graspbench.backends import worker
+        from graspbench.running.backends import worker
         def page_faults():
             before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
             block = np.ones(24 << 20, dtype=np.uint8)  # every page written
@@ -236,7 +236,7 @@ def test_a_worker_keeps_freed_memory_so_a_large_buffer_does_not_fault_in_afresh(
 
 
 def test_the_users_own_malloc_setting_stands(monkeypatch):
-    from graspbench.backends import worker
+    from graspbench.running.backends import worker
 
     monkeypatch.setenv("MALLOC_MMAP_THRESHOLD_", "1048576")
     assert not worker.keep_freed_memory()
@@ -245,7 +245,7 @@ def test_the_users_own_malloc_setting_stands(monkeypatch):
 def test_environment_restores_its_own_variables_and_keeps_what_the_block_set(monkeypatch):
     """``base.environment``: its variables as they were after the block (set or absent), and a
     variable the block itself set (as ``ray.init`` sets ``RAY_AUTH_MODE``) left set."""
-    from graspbench.backends.base import environment
+    from graspbench.running.backends.base import environment
 
     monkeypatch.setenv("GB_TEST_WAS_SET", "before")
     monkeypatch.delenv("GB_TEST_WAS_UNSET", raising=False)

@@ -8,14 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from graspbench.depth_noise import apply_depth_noise
-from graspbench.grasp_frame import to_world
 from graspbench.observation import project
 from graspbench.policies._depth_tools import fill_holes, segment, table_offset
 from graspbench.policies.antipodal_depth import AntipodalDepthPolicy
 from graspbench.policies.api import ImageGrasp, Policy
 from graspbench.policies.centroid_pca import CentroidPCAPolicy
 from graspbench.policies.random_policy import RandomPolicy
+from graspbench.trial.targets import to_world
+from graspbench.world.depth_noise import apply_depth_noise
 from tests.synthetic import (
     TABLE_Z,
     Box,

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from graspbench.camera import AZURE_KINECT, D435I, RGBDRenderer, camera_pose_cv
 from graspbench.observation import backproject, project
-from graspbench.scene import TABLE_HEIGHT, SceneSpec
+from graspbench.world.camera import AZURE_KINECT, D435I, RGBDRenderer, camera_pose_cv
+from graspbench.world.scene import TABLE_HEIGHT, SceneSpec
 from tests.helpers import box_object, single_box_world
 
 SPECS = {
@@ -102,7 +102,7 @@ def test_renderer_rejects_a_size_the_model_cannot_render():
 
 
 def test_a_full_scene_grows_and_renders_the_same_image(monkeypatch):
-    from graspbench import camera
+    from graspbench.world import camera
 
     world = single_box_world()
     spec = world.spec

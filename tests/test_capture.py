@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from graspbench.camera import RGBDRenderer
-from graspbench.capture import object_truth, observe
-from graspbench.depth_noise import DepthNoise
-from graspbench.scene import SceneSpec
+from graspbench.trial.capture import object_truth, observe
+from graspbench.world.camera import RGBDRenderer
+from graspbench.world.depth_noise import DepthNoise
+from graspbench.world.scene import SceneSpec
 from tests.helpers import single_box_world
 
 

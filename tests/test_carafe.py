@@ -6,8 +6,8 @@ import pytest
 torch = pytest.importorskip("torch")
 F = torch.nn.functional
 
-from graspbench.nets.base import NetInputError  # noqa: E402
-from graspbench.nets.carafe import CARAFE, reassemble  # noqa: E402
+from graspbench.learning.nets.base import NetInputError  # noqa: E402
+from graspbench.learning.nets.carafe import CARAFE, reassemble  # noqa: E402
 
 
 def _unfold_reference(x, kernels, scale, k):

@@ -9,10 +9,10 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from graspbench.grasp_maps import grasp_targets  # noqa: E402
-from graspbench.nets import build_net  # noqa: E402
-from graspbench.nets.cascade_detector import CLASS_ANGLES, CascadeDetector, angle_class  # noqa: E402
-from graspbench.rectangles import GraspRectangle  # noqa: E402
+from graspbench.learning.grasp_maps import grasp_targets  # noqa: E402
+from graspbench.learning.nets import build_net  # noqa: E402
+from graspbench.learning.nets.cascade_detector import CLASS_ANGLES, CascadeDetector, angle_class  # noqa: E402
+from graspbench.learning.rectangles import GraspRectangle  # noqa: E402
 from tests.net_checks import adam_losses, tiny_batch  # noqa: E402
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from graspbench.cli import main
-from graspbench.runner import run
+from graspbench.running.runner import run
 
 
 def test_objects_json(capsys):
@@ -77,9 +77,9 @@ def _video_frames(path) -> list:
 
 def test_render_trial_video_films_the_keyframes_trial(tmp_path, capsys):
     from graspbench.policies.registry import load_policy
-    from graspbench.runner import trial_seed
-    from graspbench.suite import load_suite
-    from graspbench.trial import run_trial
+    from graspbench.running.runner import trial_seed
+    from graspbench.trial.run import run_trial
+    from graspbench.world.suite import load_suite
 
     video, frames_dir = tmp_path / "trial.mp4", tmp_path / "frames"
     assert main(["render-trial", "--suite", "seed000-single", "--policy", "oracle", "--index", "1",
@@ -111,16 +111,16 @@ def test_render_trial_needs_somewhere_to_write(tmp_path, capsys):
     assert main(["render-trial", "--suite", "seed000-single", "--policy", "oracle", "--video", str(tmp_path / "v.mp4"),
                  "--fps", "0"]) == 2
     assert "--fps" in _one_line(capsys)
-    from graspbench.video import TrialVideo, VideoError
+    from graspbench.analysis.video import TrialVideo, VideoError
 
     with pytest.raises(VideoError, match="size"):
         TrialVideo(tmp_path / "v.mp4", size=(8, 8))
 
 
 def test_render_grasps_is_a_row_per_trial_and_a_column_per_policy(tmp_path, capsys):
-    from graspbench.runner import trial_seed
-    from graspbench.suite import load_suite
-    from graspbench.trial import first_observation
+    from graspbench.running.runner import trial_seed
+    from graspbench.trial.run import first_observation
+    from graspbench.world.suite import load_suite
 
     out = tmp_path / "sheet.png"
     assert main(["render-grasps", "--suite", "seed000-single", "--policy", "oracle", "--policy", "random:n_grasps=1",
@@ -157,7 +157,7 @@ def test_category_table_and_compare(small_run, capsys):
     text = capsys.readouterr().out
     assert text.startswith("| Algorithm |") and "oracle" in text and "/" in text
     # single-object trials name their object and category on every record, failures included
-    from graspbench.results import load
+    from graspbench.running.store import load
 
     df = load(small_run)
     assert (df["category"] != "").all()
@@ -211,7 +211,7 @@ def test_run_rejects_an_out_that_is_not_a_writable_folder(tmp_path, capsys):
 
 def test_compare_names_the_policies_a_run_holds(tmp_path, capsys):
     from graspbench.record import TrialRecord
-    from graspbench.results import ResultStore
+    from graspbench.running.store import ResultStore
 
     store = ResultStore(tmp_path)
     for policy in ("oracle", "random"):

@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 
 from graspbench.cli import main
-from graspbench.dataset import (DamagedShardError, Dataset, DatasetError, DatasetMeta, DatasetWriter, SplitError,
-                                wrap_angle)
-from graspbench.dataset_formats import (MalformedFileError, assign_splits, corners_from_rectangle, cornell_angle,
-                                        export_cornell, export_jacquard, import_cornell, import_jacquard,
-                                        jacquard_theta_deg, read_cornell_rectangles, rectangle_from_corners)
 from graspbench.errors import GraspbenchError
+from graspbench.learning.dataset import (DamagedShardError, Dataset, DatasetError, DatasetMeta, DatasetWriter,
+                                         SplitError, wrap_angle)
+from graspbench.learning.dataset_formats import (MalformedFileError, assign_splits, cornell_angle,
+                                                 corners_from_rectangle, export_cornell, export_jacquard,
+                                                 import_cornell, import_jacquard, jacquard_theta_deg,
+                                                 read_cornell_rectangles, rectangle_from_corners)
 
 H, W = 48, 64
 K_TRUE = np.array([[50.0, 0, 31.5], [0, 52.0, 23.5], [0, 0, 1]])
@@ -328,7 +329,7 @@ def test_a_ctrl_c_while_a_shard_is_written_comes_after_it(tmp_path, monkeypatch)
     again into the renamed folder; now it is held until the shard is whole and counted."""
     import signal
 
-    from graspbench import dataset as dataset_module
+    from graspbench.learning import dataset as dataset_module
 
     rename = os.rename
 
@@ -502,7 +503,7 @@ def test_a_killed_writer_process_leaves_whole_shards(tmp_path):
 
     script = (
         "import os, sys, numpy as np\n"
-        "from graspbench.dataset import DatasetWriter\n"
+        "from graspbench.learning.dataset import DatasetWriter\n"
         "w = DatasetWriter(sys.argv[1], {'name': 'toy'}, scenes_per_shard=2)\n"
         "for seed in range(3):\n"
         "    w.add_scene(np.zeros((8, 8, 3), np.uint8), np.ones((8, 8)), np.eye(3), None,\n"

@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 
 from graspbench.cli import main
-from graspbench.dataset import Dataset
-from graspbench.dataset_generate import (GenerateError, default_split, generate, parse_split_objects,
-                                         scene_observation, scene_split, _suite)
-from graspbench.grasp import execute_grasp
-from graspbench.grasp_frame import to_world
-from graspbench.objects import get_object_set
+from graspbench.learning.dataset import Dataset
+from graspbench.objects.library import get_object_set
 from graspbench.params import TrialParams
 from graspbench.policies.api import ImageGrasp
-from graspbench.runner import trial_seed
+from graspbench.running.dataset_generate import (GenerateError, default_split, generate, parse_split_objects,
+                                                 scene_observation, scene_split, _suite)
+from graspbench.running.runner import trial_seed
+from graspbench.trial.grasp import execute_grasp
+from graspbench.trial.targets import to_world
 from tests.helpers import box_object, single_box_world
 from tests.test_grasp import truth_target
 
@@ -138,7 +138,7 @@ def test_the_object_wise_split():
 
 
 def test_the_held_out_suite_holds_exactly_the_default_test_objects():
-    from graspbench.suite import load_suite
+    from graspbench.world.suite import load_suite
 
     split = default_split(get_object_set("builtin"))
     held, single = load_suite("heldout-single"), load_suite("seed000-single")

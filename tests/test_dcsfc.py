@@ -8,10 +8,10 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from graspbench.nets import DCSFCGrasp, NetInputError, build_net, net_info  # noqa: E402
-from graspbench.nets.carafe import CARAFE  # noqa: E402
-from graspbench.nets.deform_conv import DeformableConv2d  # noqa: E402
-from graspbench.nets.sfc import Codebook, drop_path  # noqa: E402
+from graspbench.learning.nets import DCSFCGrasp, NetInputError, build_net, net_info  # noqa: E402
+from graspbench.learning.nets.carafe import CARAFE  # noqa: E402
+from graspbench.learning.nets.deform_conv import DeformableConv2d  # noqa: E402
+from graspbench.learning.nets.sfc import Codebook, drop_path  # noqa: E402
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -7,8 +7,8 @@ import pytest
 torch = pytest.importorskip("torch")
 F = torch.nn.functional
 
-from graspbench.nets.base import NetInputError  # noqa: E402
-from graspbench.nets.deform_conv import DeformableConv2d, ModulatedDeformConv2d  # noqa: E402
+from graspbench.learning.nets.base import NetInputError  # noqa: E402
+from graspbench.learning.nets.deform_conv import DeformableConv2d, ModulatedDeformConv2d  # noqa: E402
 
 GEOMETRIES = [  # kernel, stride, padding, dilation
     (3, 1, 1, 1), (3, 2, 1, 1), (3, 2, 0, 1), (4, 2, 1, 1), (5, 1, 2, 2), ((3, 5), 2, (1, 2), 1), (1, 1, 0, 1)]

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from graspbench.depth_noise import DepthNoise, apply_depth_noise, depth_edges
+from graspbench.world.depth_noise import DepthNoise, apply_depth_noise, depth_edges
 from tests.synthetic import Box, Cylinder, make_observation
 
 

@@ -8,15 +8,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from graspbench.dataset import Dataset
-from graspbench.dataset_generate import GenerateError, generate
-from graspbench.executor import Executor
-from graspbench.free_hand import (GANTRY, GantryKinematics, free_hand_world, place_at_pregrasp, plan_free_grasp,
-                                  start_contacts)
-from graspbench.grasp import execute_grasp
-from graspbench.motion import top_down_rotation
+from graspbench.learning.dataset import Dataset
 from graspbench.params import TrialParams
-from graspbench.scene import SceneSpec
+from graspbench.running.dataset_generate import GenerateError, generate
+from graspbench.trial.executor import Executor
+from graspbench.trial.free_hand import (GANTRY, GantryKinematics, free_hand_world, place_at_pregrasp, plan_free_grasp,
+                                        start_contacts)
+from graspbench.trial.grasp import execute_grasp
+from graspbench.world.motion import top_down_rotation
+from graspbench.world.scene import SceneSpec
 from tests.helpers import box_object, single_box_world
 from tests.test_grasp import truth_target
 

@@ -9,9 +9,9 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from graspbench.nets import build_net  # noqa: E402
-from graspbench.nets.fusion_grasp import CrossModalAttention, FusionGrasp, ciou, focal_loss  # noqa: E402
-from graspbench.object_boxes import Box, box_targets  # noqa: E402
+from graspbench.learning.nets import build_net  # noqa: E402
+from graspbench.learning.nets.fusion_grasp import CrossModalAttention, FusionGrasp, ciou, focal_loss  # noqa: E402
+from graspbench.learning.object_boxes import Box, box_targets  # noqa: E402
 from tests.net_checks import adam_losses, plain_and_optimised, randomise_batchnorm, tiny_batch  # noqa: E402
 
 

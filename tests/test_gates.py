@@ -5,8 +5,8 @@ from the simulated state; nothing is assumed.
 """
 
 
-from graspbench.results import load
-from graspbench.runner import run
+from graspbench.running.runner import run
+from graspbench.running.store import load
 
 POLICIES = ["oracle", "centroid-pca", "antipodal-depth", "random"]
 

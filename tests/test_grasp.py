@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from graspbench.executor import STAGES, Executor
-from graspbench.grasp import GraspOutcome, GraspPlan, execute_grasp, plan_grasp
-from graspbench.grasp_frame import GraspTarget
-from graspbench.motion import top_down_rotation
 from graspbench.params import TrialParams
 from graspbench.record import Failure
-from graspbench.scene import World
+from graspbench.trial.executor import STAGES, Executor
+from graspbench.trial.grasp import GraspOutcome, GraspPlan, execute_grasp, plan_grasp
+from graspbench.trial.targets import GraspTarget
+from graspbench.world.motion import top_down_rotation
+from graspbench.world.scene import World
 from tests.helpers import box_object, single_box_world
 
 

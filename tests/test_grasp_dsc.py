@@ -6,8 +6,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from graspbench.nets import NetInputError, build_net, net_info  # noqa: E402
-from graspbench.nets.grasp_dsc import GraspDSC, ParallelDSC, ShrinkageUnit  # noqa: E402
+from graspbench.learning.nets import NetInputError, build_net, net_info  # noqa: E402
+from graspbench.learning.nets.grasp_dsc import GraspDSC, ParallelDSC, ShrinkageUnit  # noqa: E402
 
 
 def test_parallel_dsc_keeps_the_size_and_is_lighter_than_a_plain_3x3_convolution():

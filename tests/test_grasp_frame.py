@@ -1,4 +1,4 @@
-"""grasp_frame.to_world: pixel -> TCP pose (seed 000 eq. 8) on synthetic cameras."""
+"""targets.to_world: pixel -> TCP pose (seed 000 eq. 8) on synthetic cameras."""
 
 from __future__ import annotations
 
@@ -8,7 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from graspbench.grasp_frame import (
+from graspbench.observation import project
+from graspbench.policies.api import ImageGrasp, PoseGrasp
+from graspbench.trial.targets import (
     GraspTarget,
     InvalidPrediction,
     closing_axis_from_image_angle,
@@ -16,8 +18,6 @@ from graspbench.grasp_frame import (
     robust_depth,
     to_world,
 )
-from graspbench.observation import project
-from graspbench.policies.api import ImageGrasp, PoseGrasp
 from tests.synthetic import TABLE_Z, Box, intrinsics, make_observation, tilted_camera, top_down_camera
 
 BOX = Box(x=0.50, y=0.02, lx=0.12, ly=0.08, h=0.04, yaw=0.0)

@@ -16,10 +16,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from graspbench import html_report, metrics, report
+from graspbench.analysis import html_report, metrics, report
 from graspbench.cli import main
 from graspbench.record import TrialRecord
-from graspbench.results import ResultStore, load
+from graspbench.running.store import ResultStore, load
 
 HOLD = dict(lift_m=0.118, slip_m=0.002, turn_deg=1.0)
 STAGES = dict(approach_s=1.5, close_s=0.5, lift_s=0.8, hold_s=2.0, place_s=1.4, return_s=1.0)
@@ -53,7 +53,7 @@ def two_levels(tmp_path_factory) -> list[Path]:
 
 
 def test_import_is_light():
-    code = "import sys, graspbench.html_report; assert 'matplotlib' not in sys.modules, 'matplotlib imported'"
+    code = "import sys, graspbench.analysis.html_report; assert 'matplotlib' not in sys.modules, 'matplotlib imported'"
     subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[1], check=True)
 
 
@@ -96,7 +96,7 @@ def test_worst_failures_are_the_most_confident_executed_failures():
 
 
 def test_the_keyframes_of_a_clutter_round_s_attempts():
-    from graspbench.trial_pictures import TrialPictures
+    from graspbench.analysis.trial_pictures import TrialPictures
 
     recs = [TrialRecord(trial_id="t", policy="p", suite="s", arm="ur5", seed=0, mode="clutter", attempt=k,
                         failure=f, grasp_x=x) for k, (f, x) in enumerate([("missed", 0.5), ("unreachable", float("nan")),
@@ -157,7 +157,7 @@ def test_report_rejects_bad_input_in_one_line(two_levels, tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def real_run(tmp_path_factory) -> Path:
-    from graspbench.runner import run
+    from graspbench.running.runner import run
 
     out = tmp_path_factory.mktemp("real")
     run("seed000-single", ["oracle", "random"], 3, seed=1, workers=1, out=out, progress=False)

@@ -28,7 +28,7 @@ def import_graph() -> dict[str, set[str]]:
             targets = []
             if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 targets.append(node.module)
-                targets += [f"{node.module}.{a.name}" for a in node.names]  # from graspbench import scene
+                targets += [f"{node.module}.{a.name}" for a in node.names]  # from graspbench.world import scene
             elif isinstance(node, ast.Import):
                 targets += [a.name for a in node.names]
             for t in targets:
@@ -70,7 +70,7 @@ def test_the_graph_walk_sees_a_cycle():
 
 def test_import_graph_is_acyclic():
     graph = import_graph()
-    assert {"graspbench.scene", "graspbench.motion", "graspbench.trial", "graspbench.executor"} <= set(graph)
+    assert {"graspbench.world.scene", "graspbench.world.motion", "graspbench.trial.run", "graspbench.trial.executor"} <= set(graph)
     cycles = _cycles(graph)
     assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
 
@@ -78,11 +78,11 @@ def test_import_graph_is_acyclic():
 def test_layers_below_the_scene_import_nothing_above_it():
     graph = import_graph()
     assert graph["graspbench.params"] == set()  # protocol parameters: importable from anywhere
-    assert graph["graspbench.physics"] == set()
-    assert "graspbench.scene" not in graph["graspbench.motion"]  # IK takes a model and an arm
-    assert "graspbench.trial" not in graph["graspbench.executor"]
-    for low in ("graspbench.grasp", "graspbench.capture", "graspbench.executor", "graspbench.scene"):
-        assert "graspbench.trial" not in graph[low] and "graspbench.policies.registry" not in graph[low], low
+    assert graph["graspbench.world.physics"] == set()
+    assert "graspbench.world.scene" not in graph["graspbench.world.motion"]  # IK takes a model and an arm
+    assert "graspbench.trial.run" not in graph["graspbench.trial.executor"]
+    for low in ("graspbench.trial.grasp", "graspbench.trial.capture", "graspbench.trial.executor", "graspbench.world.scene"):
+        assert "graspbench.trial.run" not in graph[low] and "graspbench.policies.registry" not in graph[low], low
 
 
 def test_every_module_imports_first_in_a_fresh_interpreter():

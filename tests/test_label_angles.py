@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from graspbench.cli import main
-from graspbench.dataset import DatasetMeta, DatasetWriter
 from graspbench.errors import GraspbenchError
-from graspbench.label_angles import angle_agreement
+from graspbench.learning.dataset import DatasetMeta, DatasetWriter
+from graspbench.learning.label_angles import angle_agreement
 
 D = math.radians
 

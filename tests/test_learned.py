@@ -13,15 +13,15 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from graspbench.cli import main  # noqa: E402
-from graspbench.dataset import DatasetMeta, DatasetWriter  # noqa: E402
-from graspbench.nets import net_info  # noqa: E402
+from graspbench.learning.dataset import DatasetMeta, DatasetWriter  # noqa: E402
+from graspbench.learning.nets import net_info  # noqa: E402
+from graspbench.learning.rectangles import GraspRectangle  # noqa: E402
+from graspbench.learning.training import train  # noqa: E402
+from graspbench.learning.weights import TRAINED_DIR, export_weights, load_weights  # noqa: E402
 from graspbench.observation import Observation  # noqa: E402
 from graspbench.policies.api import ImageGrasp  # noqa: E402
 from graspbench.policies.learned import GraspNetPolicy  # noqa: E402
 from graspbench.policies.registry import LEARNED, PolicyLoadError, load_policy  # noqa: E402
-from graspbench.rectangles import GraspRectangle  # noqa: E402
-from graspbench.training import train  # noqa: E402
-from graspbench.weights import TRAINED_DIR, export_weights, load_weights  # noqa: E402
 
 H, W = 72, 96  # wider than high: the policy sees the centred 72 x 72 square, x0 = 12
 U, V, A, OPENING = 49.3, 34.6, 0.6, 20.0  # the one label, in the image's pixels
@@ -155,8 +155,8 @@ def test_evaluate_offline_takes_a_learned_policy(overfit, tmp_path, capsys):
 
 def _scale_spy(monkeypatch):
     """The ``scale`` of every ``maps_to_grasps`` call a network makes (recorded, then run)."""
-    import graspbench.grasp_maps as gm
-    import graspbench.nets.base as base
+    import graspbench.learning.grasp_maps as gm
+    import graspbench.learning.nets.base as base
 
     seen, real = [], gm.maps_to_grasps
 
@@ -196,9 +196,9 @@ def test_predict_batch_equals_predict_one_by_one(name):
     from dataclasses import replace
 
     from graspbench.policies.api import batches
-    from graspbench.runner import trial_seed
-    from graspbench.suite import load_suite
-    from graspbench.trial import first_observation
+    from graspbench.running.runner import trial_seed
+    from graspbench.trial.run import first_observation
+    from graspbench.world.suite import load_suite
 
     suite = load_suite("seed000-single")
     obs = [first_observation(suite.scene, trial_seed(0, i))[1] for i in range(3)]
@@ -206,8 +206,8 @@ def test_predict_batch_equals_predict_one_by_one(name):
     policy = load_policy(name)
     assert batches(policy) and not batches(load_policy("centroid-pca"))
     together = policy.predict_batch(obs)
-    from graspbench.grasp_maps import maps_to_grasps
-    from graspbench.net_frame import grasp_to_image, image_to_net
+    from graspbench.learning.grasp_maps import maps_to_grasps
+    from graspbench.learning.net_frame import grasp_to_image, image_to_net
 
     alone = []  # each image through the network and the reference post-processing on its own
     for o in obs:
@@ -363,8 +363,8 @@ def fusion(bars):
 
 
 def test_fusion_detects_the_bar_and_grasps_across_it_inside_its_box(fusion):
-    from graspbench.net_frame import image_to_net
-    from graspbench.object_boxes import decode_boxes
+    from graspbench.learning.net_frame import image_to_net
+    from graspbench.learning.object_boxes import decode_boxes
 
     # 25 short epochs leave the tiny detector's heat peaks at 0.1-0.4 (the background's near 0): a
     # threshold below the default 0.3
@@ -401,9 +401,9 @@ def test_fusion_finds_its_peaks_at_the_size_it_runs_at(fusion, monkeypatch):
 
 
 def test_fusion_refines_its_grasps_onto_the_surface_normal(fusion):
-    from graspbench.grasp_frame import to_world
     from graspbench.policies.api import PoseGrasp
-    from graspbench.surface_normal import MIN_TILT_RAD, surface_normal, tilt_angle
+    from graspbench.trial.surface_normal import MIN_TILT_RAD, surface_normal, tilt_angle
+    from graspbench.trial.targets import to_world
     from tests import synthetic as syn
 
     obs = syn.make_observation((syn.Box(0.5, 0.0, 0.30, 0.08, 0.08, yaw=0.3),))  # the bars' size in the 64 px frame
@@ -437,9 +437,9 @@ def test_fusion_refines_its_grasps_onto_the_surface_normal(fusion):
 
 @pytest.mark.parametrize("name", ["ggcnn", "ggcnn2", "grconvnet"])
 def test_bfloat16_runs_the_net_in_bfloat16_and_keeps_its_maps_and_grasps(name):
-    from graspbench.runner import trial_seed
-    from graspbench.suite import load_suite
-    from graspbench.trial import first_observation
+    from graspbench.running.runner import trial_seed
+    from graspbench.trial.run import first_observation
+    from graspbench.world.suite import load_suite
 
     suite = load_suite("seed000-single")
     obs = [first_observation(suite.scene, trial_seed(0, i))[1] for i in range(3)]

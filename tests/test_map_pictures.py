@@ -10,14 +10,14 @@ import pytest
 
 pytest.importorskip("torch")
 
+from graspbench.analysis.map_pictures import map_tiles  # noqa: E402
 from graspbench.cli import main  # noqa: E402
-from graspbench.map_pictures import map_tiles  # noqa: E402
-from graspbench.net_frame import grasp_to_image  # noqa: E402
+from graspbench.learning.net_frame import grasp_to_image  # noqa: E402
 from graspbench.policies.learned import LearnedPolicyError  # noqa: E402
 from graspbench.policies.registry import load_policy  # noqa: E402
-from graspbench.runner import trial_seed  # noqa: E402
-from graspbench.suite import load_suite  # noqa: E402
-from graspbench.trial import first_observation  # noqa: E402
+from graspbench.running.runner import trial_seed  # noqa: E402
+from graspbench.trial.run import first_observation  # noqa: E402
+from graspbench.world.suite import load_suite  # noqa: E402
 
 GREEN = (40, 220, 60)
 REPO = Path(__file__).resolve().parent.parent

@@ -1,4 +1,4 @@
-"""Meshes as users have them (graspbench.mesh_io): non-manifold, open, multi-body and thin meshes
+"""Meshes as users have them (graspbench.objects.mesh_io): non-manifold, open, multi-body and thin meshes
 load with a warning saying what was done; what cannot be an object is left out of its folder
 with one summary warning (or raises when strict); graspability from the narrowest strip."""
 
@@ -12,9 +12,9 @@ import warnings
 import numpy as np
 import pytest
 
-from graspbench import decomposition, mesh_io
-from graspbench.graspability import narrowest_grasp_width
-from graspbench.objects import (
+from graspbench.objects import decomposition, mesh_io
+from graspbench.objects.graspability import narrowest_grasp_width
+from graspbench.objects.library import (
     GRIPPER_MAX_OPENING_M,
     GraspabilityWarning,
     MeshError,
@@ -207,10 +207,10 @@ def test_thin_closed_shell_keeps_the_volume_of_its_walls(tmp_path, cache, monkey
 
 
 @pytest.mark.parametrize("module, name, mesh", [
-    ("graspbench.decomposition", "decompose", "sheet_box"),  # CoACD on the manifold remesh
-    ("graspbench.decomposition", "_hull_vertices", "sheet_box"),  # the hulls of CoACD's parts
-    ("graspbench.decomposition", "_hull_vertices", "scan"),  # each body's hull, the fallback
-    ("graspbench.primitives", "hull_volume", "scan"),  # is the surface flat?
+    ("graspbench.objects.decomposition", "decompose", "sheet_box"),  # CoACD on the manifold remesh
+    ("graspbench.objects.decomposition", "_hull_vertices", "sheet_box"),  # the hulls of CoACD's parts
+    ("graspbench.objects.decomposition", "_hull_vertices", "scan"),  # each body's hull, the fallback
+    ("graspbench.objects.primitives", "hull_volume", "scan"),  # is the surface flat?
     ("scipy.spatial", "ConvexHull", "scan"),  # how much of its hull the surface covers
 ])
 def test_a_bug_in_a_hull_or_coacd_call_is_raised_not_a_fallback(tmp_path, cache, monkeypatch, module, name, mesh):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from graspbench import catalogue, decomposition, mesh_io, objects, primitives, rest_pose
+from graspbench.objects import catalogue, decomposition, library, mesh_io, primitives, rest_pose
 
 
 @pytest.fixture()
@@ -57,9 +57,9 @@ def _library_point_sets():
         vols = [primitives.mesh_volume(b.vertices, b.faces) for b in bodies]
         com = np.average([primitives.mesh_centroid(b.vertices, b.faces) for b in bodies], axis=0, weights=vols)
         out.append((v, com, 0.002))
-    index = json.loads((objects.ASSETS_DIR / "index.json").read_text())
+    index = json.loads((library.ASSETS_DIR / "index.json").read_text())
     for e in index["objects"]:
-        parts = objects.builtin_library()[e["name"]].parts
+        parts = library.builtin_library()[e["name"]].parts
         out.append((np.concatenate(parts), np.array(e["com_m"]), 0.001))
     return out
 
@@ -122,7 +122,7 @@ def test_winding_repair_rejoins_flipped_faces(tmp_path, cache):
 
 
 def test_simplification_keeps_a_closed_surface_and_its_volume():
-    from graspbench.bench import _blob_mesh
+    from graspbench.running.bench import _blob_mesh
 
     v, f = _blob_mesh(5)
     vs, fs = decomposition.simplify_for_decomposition(v, f, 1500)
@@ -135,7 +135,7 @@ def test_large_mesh_is_simplified_shows_progress_and_loads_from_the_cache(tmp_pa
     import coacd
     import trimesh
 
-    from graspbench.bench import _blob_mesh
+    from graspbench.running.bench import _blob_mesh
 
     monkeypatch.setattr(decomposition, "COACD_MAX_FACES", 600)
     monkeypatch.setattr(mesh_io, "LARGE_MESH_BYTES", 0)  # every file counts as large here

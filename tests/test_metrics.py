@@ -11,8 +11,8 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from graspbench import metrics
-from graspbench.metrics import final_score, mcnemar_exact, wilson_interval
+from graspbench.analysis import metrics
+from graspbench.analysis.metrics import final_score, mcnemar_exact, wilson_interval
 from graspbench.record import FAILURE_REASONS, Failure, TrialRecord
 
 # Seed 000's printed tables, as the paper's data: (table, method, accuracy, time, printed FS).

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from graspbench.motion import joint_move_duration, min_jerk, sample_path, top_down_rotation
 from graspbench.params import MotionLimits, TrialParams
-from graspbench.scene import SceneSpec, home_configuration, home_tcp_target, ik_solver
+from graspbench.world.motion import joint_move_duration, min_jerk, sample_path, top_down_rotation
+from graspbench.world.scene import SceneSpec, home_configuration, home_tcp_target, ik_solver
 
 
 @pytest.mark.parametrize("arm,mount", [("ur5", "wrist"), ("rm65", "fixed")])
@@ -55,9 +55,9 @@ def test_min_jerk_profile_and_duration_bounds():
 
 def test_position_servos_track_under_a_millimetre():
     """Steady-state flange error < 1 mm after a move, with gravity compensation and servo gains."""
-    from graspbench.scene import SceneSpec
-    from graspbench.executor import Executor
     from graspbench.params import TrialParams
+    from graspbench.trial.executor import Executor
+    from graspbench.world.scene import SceneSpec
     from tests.helpers import single_box_world
 
     for arm, mount in (("ur5", "wrist"), ("rm65", "fixed")):
@@ -76,8 +76,8 @@ def test_position_servos_track_under_a_millimetre():
 def test_ik_solver_takes_a_model_and_an_arm():
     """Any MuJoCo model of the arm's joints alone will do (here the bare arm); a model with other
     joints (a world with free objects) is refused, so IK can never move an object."""
-    from graspbench.motion import IKSolver
-    from graspbench.robots import forward_kinematics, get_arm, kinematic_model
+    from graspbench.world.motion import IKSolver
+    from graspbench.world.robots import forward_kinematics, get_arm, kinematic_model
     from tests.helpers import single_box_world
 
     arm = get_arm("ur5")
@@ -106,7 +106,7 @@ def test_a_reused_solver_answers_as_a_fresh_one():
         a = used.solve(pos, top_down_rotation(yaw), home, max_iters=300)
         b = ik_solver(spec).solve(pos, top_down_rotation(yaw), home, max_iters=300)
         assert a is not None and np.array_equal(a, b)
-    from graspbench.executor import Executor
+    from graspbench.trial.executor import Executor
     from tests.helpers import single_box_world
 
     world = single_box_world()

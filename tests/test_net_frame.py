@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from graspbench.net_frame import crop_box, grasp_to_image, image_to_net, mask_to_net, rects_to_net
+from graspbench.learning.net_frame import crop_box, grasp_to_image, image_to_net, mask_to_net, rects_to_net
+from graspbench.learning.rectangles import GraspRectangle
 from graspbench.policies.api import ImageGrasp
-from graspbench.rectangles import GraspRectangle
 
 
 @pytest.mark.parametrize("shape,size", [((60, 80), 48), ((300, 300), 300), ((480, 640), 224), ((90, 40), 36)])

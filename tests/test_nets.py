@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from graspbench.grasp_maps import (
+from graspbench.learning.grasp_maps import (
     WIDTH_SCALE_PX, decode_width, encode_width, fill_depth_holes, find_peaks, grasp_targets, label_slots,
     maps_to_grasps, network_input, normalise_depth, normalise_rgb, post_scale, targets_to_grasps)
-from graspbench.policies.api import ImageGrasp
-from graspbench.rectangles import (
+from graspbench.learning.rectangles import (
     GraspRectangle, accuracy, angle_difference, from_image_grasp, is_success, match, max_match, rectangle_iou, sweep)
+from graspbench.policies.api import ImageGrasp
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -49,7 +49,7 @@ def test_nets_without_torch_is_one_clear_line():
         "sys.modules['torch'] = None  # as if torch were not installed\n"
         "from graspbench.errors import GraspbenchError, TorchMissing\n"
         "try:\n"
-        "    import graspbench.nets\n"
+        "    import graspbench.learning.nets\n"
         "except TorchMissing as exc:\n"
         "    assert isinstance(exc, GraspbenchError) and isinstance(exc, ImportError)\n"
         "    print(exc)\n"
@@ -71,7 +71,7 @@ def test_angle_difference_is_modulo_pi():
     assert angle_difference(d(89), d(-89)) == pytest.approx(d(2))
     assert angle_difference(d(0), d(90)) == pytest.approx(d(90))
     assert angle_difference(d(30), d(30) + math.pi) == pytest.approx(0.0, abs=1e-12)
-    # element-wise on arrays (graspbench.label_angles bins label pairs with it), in degrees here
+    # element-wise on arrays (graspbench.learning.label_angles bins label pairs with it), in degrees here
     assert np.degrees(angle_difference(d(10), d(170))) == pytest.approx(20.0)
     assert np.degrees(angle_difference(d(-80), d(80))) == pytest.approx(20.0)
     assert np.degrees(angle_difference(np.array([0.0, d(90)]), np.array([d(90), d(-90)]))) == pytest.approx([90.0, 0.0])
@@ -360,7 +360,7 @@ def _threads():
     if torch is None:
         yield
         return
-    from graspbench.nets.timing import available_threads
+    from graspbench.learning.nets.timing import available_threads
 
     before = torch.get_num_threads()
     torch.set_num_threads(available_threads())
@@ -381,8 +381,8 @@ MAP_NETS = [n for n in EXPECTED if n != "angle-net"]  # angle-net takes patches 
 
 @needs_torch
 def test_registry_and_parameter_counts():
-    from graspbench.nets import GRConvNet, UnknownNet, available_nets, build_net, net_info, nets_table
     from graspbench.errors import GraspbenchError
+    from graspbench.learning.nets import GRConvNet, UnknownNet, available_nets, build_net, net_info, nets_table
 
     assert available_nets() == list(EXPECTED)
     for name, (params, channels, in_ch, size) in EXPECTED.items():
@@ -414,7 +414,7 @@ LAYER_SIZES = {  # output side of each layer at the design input size (the refer
 @needs_torch
 @pytest.mark.parametrize("name", MAP_NETS)
 def test_output_shapes_at_the_stated_input_size(name):
-    from graspbench.nets import build_net
+    from graspbench.learning.nets import build_net
 
     torch.manual_seed(0)
     net = build_net(name).eval()
@@ -433,7 +433,7 @@ def test_output_shapes_at_the_stated_input_size(name):
 
 @needs_torch
 def test_other_sizes_and_bad_inputs():
-    from graspbench.nets import NetInputError, build_net
+    from graspbench.learning.nets import NetInputError, build_net
 
     for name, h, w in (("ggcnn", 96, 120), ("ggcnn", 12, 24), ("ggcnn2", 32, 48), ("grconvnet16", 36, 20)):
         net = build_net(name).eval()
@@ -453,7 +453,7 @@ def test_other_sizes_and_bad_inputs():
 def test_a_net_built_at_another_size_post_processes_in_its_design_lengths(monkeypatch):
     """The registry's nets keep their design size whatever size they are built for, and
     ``predict_grasps`` scales the post-processing to the input it was given."""
-    from graspbench.nets import build_net
+    from graspbench.learning.nets import build_net
 
     net = build_net("grconvnet16", size=112).eval()
     assert net.spec.size == 112 and net.design_size == 224 and net.post_scale(112) == 0.5
@@ -468,7 +468,7 @@ def test_a_net_built_at_another_size_post_processes_in_its_design_lengths(monkey
 
 @needs_torch
 def test_xavier_init_and_dropout():
-    from graspbench.nets import build_net
+    from graspbench.learning.nets import build_net
 
     torch.manual_seed(0)
     for name in ("ggcnn", "ggcnn2", "grconvnet16"):
@@ -492,7 +492,7 @@ def test_xavier_init_and_dropout():
 
 @needs_torch
 def test_fused_batch_norm_gives_the_same_outputs():
-    from graspbench.nets import build_net
+    from graspbench.learning.nets import build_net
 
     torch.manual_seed(0)
     net = build_net("grconvnet16")
@@ -517,8 +517,8 @@ def test_fused_batch_norm_gives_the_same_outputs():
 def test_inference_optimisations_give_the_same_outputs():
     """Stacked heads = the four heads; sub-pixel transposed convolutions, folded batch norms and
     channels-last = the plain network (eval mode), at non-square sizes too."""
-    from graspbench.nets import build_net
-    from graspbench.nets.base import SubPixelConvTranspose2d
+    from graspbench.learning.nets import build_net
+    from graspbench.learning.nets.base import SubPixelConvTranspose2d
 
     torch.manual_seed(0)
     for name, h, w in (("ggcnn", 96, 60), ("ggcnn2", 32, 48), ("grconvnet16", 36, 20)):
@@ -547,7 +547,7 @@ def test_inference_optimisations_give_the_same_outputs():
 
 @needs_torch
 def test_sub_pixel_transposed_convolution_matches_pytorch_s():
-    from graspbench.nets.base import SubPixelConvTranspose2d
+    from graspbench.learning.nets.base import SubPixelConvTranspose2d
 
     torch.manual_seed(0)
     for cin, cout, k, s, p, op, h, w in ((3, 5, 9, 3, 3, 1, 7, 9), (3, 4, 5, 3, 1, 2, 6, 5), (2, 3, 4, 2, 1, 1, 8, 3),
@@ -561,7 +561,7 @@ def test_sub_pixel_transposed_convolution_matches_pytorch_s():
 
 @needs_torch
 def test_losses_are_the_references():
-    from graspbench.nets import build_net, grasp_loss
+    from graspbench.learning.nets import build_net, grasp_loss
 
     torch.manual_seed(0)
     pred = tuple(torch.randn(2, 1, 8, 8) for _ in range(4))
@@ -579,7 +579,7 @@ def test_losses_are_the_references():
 
 @needs_torch
 def test_the_region_map_loss_fits_angle_and_width_on_the_grasp_region_only():
-    from graspbench.nets import grasp_loss
+    from graspbench.learning.nets import grasp_loss
 
     target = torch.zeros(2, 4, 8, 8)
     target[0, 0, 2:4, 3] = 1.0  # the batch's grasp region: 2 pixels of image 0 ...
@@ -627,8 +627,8 @@ def test_label_slots_keep_every_label_covering_a_pixel_in_order():
 
 @needs_torch
 def test_the_nearest_map_loss_fits_the_label_nearest_the_prediction():
-    from graspbench.nets import grasp_loss
-    from graspbench.nets.base import nearest_label_targets
+    from graspbench.learning.nets import grasp_loss
+    from graspbench.learning.nets.base import nearest_label_targets
 
     # one pixel, two labels 90 deg apart (opposite doubled angles) of widths 0.2 and 0.6; the drawn
     # target holds the second (drawn last)
@@ -661,8 +661,8 @@ def test_the_nearest_map_loss_fits_the_label_nearest_the_prediction():
 def test_receptive_field_of_stacked_convolutions_by_hand():
     from torch import nn
 
-    from graspbench.nets import GraspNet, InputSpec, build_net
-    from graspbench.nets.base import receptive_field_px
+    from graspbench.learning.nets import GraspNet, InputSpec, build_net
+    from graspbench.learning.nets.base import receptive_field_px
 
     class Stack(GraspNet):
         def __init__(self, *layers):
@@ -686,7 +686,7 @@ def test_receptive_field_of_stacked_convolutions_by_hand():
 
 @needs_torch
 def test_nets_cli_prints_the_receptive_field_and_marks_one_as_large_as_the_input(monkeypatch, capsys):
-    import graspbench.nets as nets
+    import graspbench.learning.nets as nets
     from graspbench.cli import main
 
     def table(receptive_field=False):
@@ -722,7 +722,7 @@ def _synthetic_scene(size: int, rng: np.random.Generator, rgbd: bool = False):
 @pytest.mark.parametrize("name,size", [("ggcnn", 48), ("ggcnn2", 48), ("grconvnet", 32), ("grconvnet16", 32),
                                        ("grasp-dsc", 48)])
 def test_a_few_adam_steps_lower_the_loss(name, size):
-    from graspbench.nets import build_net
+    from graspbench.learning.nets import build_net
 
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
@@ -743,7 +743,7 @@ def test_a_few_adam_steps_lower_the_loss(name, size):
 
 @needs_torch
 def test_overfitting_one_image_until_the_top_grasp_matches_its_label():
-    from graspbench.nets import build_net
+    from graspbench.learning.nets import build_net
 
     torch.manual_seed(0)
     x, y, label = _synthetic_scene(96, np.random.default_rng(3))
@@ -770,7 +770,7 @@ def test_overfitting_one_image_until_the_top_grasp_matches_its_label():
 
 @needs_torch
 def test_time_inference():
-    from graspbench.nets import time_inference
+    from graspbench.learning.nets import time_inference
 
     before = torch.get_num_threads()
     ms = time_inference("ggcnn", repeats=2, size=48, warmup=1, threads=1)

@@ -1,11 +1,11 @@
-"""Object boxes: seed 004's detection targets and their decoding (graspbench.object_boxes)."""
+"""Object boxes: seed 004's detection targets and their decoding (graspbench.learning.object_boxes)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from graspbench.object_boxes import Box, box_targets, boxes_of_mask, decode_boxes
+from graspbench.learning.object_boxes import Box, box_targets, boxes_of_mask, decode_boxes
 
 
 def _mask():

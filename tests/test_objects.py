@@ -12,12 +12,11 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-import graspbench.objects as objects
-from graspbench import asset_build, catalogue, rest_pose
-from graspbench import primitives
-from graspbench.decomposition import decompose
-from graspbench.mesh_io import load_object_set
-from graspbench.objects import (
+import graspbench.objects.library as objects
+from graspbench.objects import asset_build, catalogue, rest_pose
+from graspbench.objects import primitives
+from graspbench.objects.decomposition import decompose
+from graspbench.objects.library import (
     CATEGORIES,
     GraspabilityWarning,
     MeshError,
@@ -28,6 +27,7 @@ from graspbench.objects import (
     objects_table,
     select,
 )
+from graspbench.objects.mesh_io import load_object_set
 
 SEED_003 = {
     "milk_carton": "box",
@@ -150,7 +150,7 @@ def test_builtin_loading_never_runs_coacd(monkeypatch):
 
 def test_builtin_loads_fast_without_trimesh_or_coacd():
     code = (
-        "import sys, time; import graspbench.objects as o; t = time.perf_counter(); "
+        "import sys, time; import graspbench.objects.library as o; t = time.perf_counter(); "
         "lib = o.builtin_library(); dt = time.perf_counter() - t; "
         "print(len(lib), dt, 'trimesh' in sys.modules, 'coacd' in sys.modules)"
     )
@@ -528,7 +528,7 @@ def test_too_small_object_is_rejected_at_load_with_its_file_and_size(tmp_path, c
 def test_light_object_is_rejected_for_its_mass_and_inertia(tmp_path, cache):
     import trimesh
 
-    from graspbench import mesh_io
+    from graspbench.objects import mesh_io
 
     d = tmp_path / "light"
     d.mkdir()
@@ -548,8 +548,8 @@ def test_light_object_is_rejected_for_its_mass_and_inertia(tmp_path, cache):
 def test_smallest_accepted_object_compiles_and_settles_in_a_scene(tmp_path, cache):
     import trimesh
 
-    from graspbench import mesh_io
-    from graspbench.scene import SceneSpec, world_from_placements
+    from graspbench.objects import mesh_io
+    from graspbench.world.scene import SceneSpec, world_from_placements
 
     d = tmp_path / "small"
     d.mkdir()

@@ -2,20 +2,22 @@
 
 import inspect
 
-from graspbench import executor, grasp_frame, motion, params, trial
-from graspbench.gripper import DEFAULT_GRIPPER
+from graspbench import params
 from graspbench.observation import Observation
+from graspbench.trial import executor, run, targets
+from graspbench.world import motion
+from graspbench.world.gripper import DEFAULT_GRIPPER
 
 
 def test_one_definition_re_exported_for_existing_importers():
-    assert trial.TrialParams is params.TrialParams
+    assert run.TrialParams is params.TrialParams
     assert motion.MotionLimits is params.MotionLimits
     assert executor.PAD_CONTACT_MIN_FORCE_N is params.PAD_CONTACT_MIN_FORCE_N
     assert params.TrialParams().motion == params.MotionLimits()
 
 
 def test_to_world_defaults_are_the_trial_s():
-    sig = inspect.signature(grasp_frame.to_world).parameters
+    sig = inspect.signature(targets.to_world).parameters
     t = params.TrialParams()
     assert sig["grasp_depth_m"].default == t.grasp_depth_m
     assert sig["width_margin_m"].default == t.width_margin_m

@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from graspbench.executor import TrialAbort
 from graspbench.observation import Observation
-from graspbench.record import Failure
 from graspbench.policies.registry import load_policy, parse_policy
-from graspbench.backends.policy_server import PolicyServer, PolicyServerError, ServedPolicy, ServerUnreachable
+from graspbench.record import Failure
+from graspbench.running.backends.policy_server import PolicyServer, PolicyServerError, ServedPolicy, ServerUnreachable
+from graspbench.trial.executor import TrialAbort
 
 HOST_TIMED = ["cycle_s", "perception_s", "capture_s", "predict_s", "select_s", "wall_s"]
 POLICY = f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel"
@@ -85,8 +85,8 @@ def test_the_server_batches_requests_of_several_workers_and_answers_each_its_own
     with pytest.raises(ServerUnreachable, match="cannot reach the policy server"):
         ServedPolicy(spec, address)
     # a worker that meets its first served trial after the server is gone records the harness's error too
-    from graspbench.backends import worker
-    from graspbench.backends.base import Task
+    from graspbench.running.backends import worker
+    from graspbench.running.backends.base import Task
 
     task = Task(suite="seed000-single", policy=spec, label="nearest-pixel", trial_id="t", seed=0, index=0,
                 timeout_s=60.0, server=address)
@@ -151,7 +151,7 @@ def test_a_server_loads_a_stand_in_under_the_runs_own_spec(tmp_path):
 
 def test_a_batch_that_hangs_or_kills_the_predictor_is_re_run_image_by_image_and_the_server_goes_on(tmp_path,
                                                                                                       monkeypatch):
-    import graspbench.backends.policy_server as server_module
+    import graspbench.running.backends.policy_server as server_module
     from tests.misbehaving_served import name_by_depth, policy_file
 
     class Mirrored(Exception):
@@ -203,7 +203,7 @@ def test_a_batch_that_hangs_or_kills_the_predictor_is_re_run_image_by_image_and_
 
 @pytest.mark.parametrize("code", [3, -signal.SIGSEGV])
 def test_a_worker_whose_prediction_ended_the_predictor_ends_the_same_way(code):
-    from graspbench.backends.policy_server import _end_as
+    from graspbench.running.backends.policy_server import _end_as
 
     proc = multiprocessing.get_context("spawn").Process(target=_end_as, args=(code,))
     proc.start()
@@ -224,8 +224,8 @@ def test_bad_server_settings_and_a_policy_that_cannot_load_are_one_line_errors()
 
 def test_a_run_with_the_server_records_what_a_run_without_it_does(tmp_path):
     pytest.importorskip("torch")
-    from graspbench.results import load
-    from graspbench.runner import RunError, run
+    from graspbench.running.runner import RunError, run
+    from graspbench.running.store import load
 
     policies = ["ggcnn2", "centroid-pca"]
     frames = {}
@@ -250,9 +250,9 @@ def test_a_run_with_the_server_records_what_a_run_without_it_does(tmp_path):
 def _runs_with_a_victim(tmp_path, action: str, timeout_s: float) -> tuple[dict, int]:
     """The records of a 4-trial 2-worker run of a policy that does ``action`` in trial 1 only,
     without the server and with it (host-timed columns dropped), and the victim's scene seed."""
-    from graspbench.results import load
-    from graspbench.runner import run, trial_seed
-    from graspbench.trial import trial_seeds
+    from graspbench.running.runner import run, trial_seed
+    from graspbench.running.store import load
+    from graspbench.trial.run import trial_seeds
     from tests.misbehaving_served import name_by_observation, policy_file
 
     seed = trial_seed(0, 1)

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from graspbench import procedural
-from graspbench.mesh_io import MIN_EXTENT_M, MIN_INERTIA_KG_M2, MIN_MASS_KG
-from graspbench.object_model import CATEGORIES, MAX_PART_VERTICES, MAX_PARTS, ObjectSetError
-from graspbench.objects import get_object_set
-from graspbench.rest_pose import support_margin
+from graspbench.objects import procedural
+from graspbench.objects.library import get_object_set
+from graspbench.objects.mesh_io import MIN_EXTENT_M, MIN_INERTIA_KG_M2, MIN_MASS_KG
+from graspbench.objects.model import CATEGORIES, MAX_PART_VERTICES, MAX_PARTS, ObjectSetError
+from graspbench.objects.rest_pose import support_margin
 
 
 def _bytes(ob) -> bytes:
@@ -166,8 +166,8 @@ def test_a_scale_is_refused_for_a_procedural_set():
 
 
 def test_a_suite_with_a_procedural_set_loads_and_its_scene_settles(tmp_path):
-    from graspbench.scene import build_world, check_valid
-    from graspbench.suite import SuiteError, load_suite
+    from graspbench.world.scene import build_world, check_valid
+    from graspbench.world.suite import SuiteError, load_suite
 
     path = tmp_path / "proc.toml"
     path.write_text('[suite]\nname = "proc"\n[scene]\nobject_set = "procedural:12:3"\nn_objects = 3\n')
@@ -187,7 +187,7 @@ def test_a_suite_with_a_procedural_set_loads_and_its_scene_settles(tmp_path):
 
 
 def test_every_object_of_a_set_rests_stably_alone_on_the_table(set32):
-    from graspbench.scene import SceneSpec, build_world, check_valid
+    from graspbench.world.scene import SceneSpec, build_world, check_valid
 
     for name in list(set32)[:16]:
         world = build_world(SceneSpec(object_set="procedural:32:0", object_names=(name,)), 0)

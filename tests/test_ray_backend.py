@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from graspbench.results import load
-from graspbench.runner import run, trial_seed
+from graspbench.running.runner import run, trial_seed
+from graspbench.running.store import load
 from tests.misbehaving import policy_file
 from tests.test_runner import _key
 
@@ -24,8 +24,8 @@ def ray_instance(tmp_path_factory):
     """A Ray instance started as docs/running.md starts a cluster: with the actors' environment
     (``base.worker_env``), which its workers inherit, and a cache folder of the tests' own."""
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'graspbench[ray]')")
-    from graspbench.backends.base import environment
-    from graspbench.backends.ray_backend import shutdown_own_ray, start_local_ray
+    from graspbench.running.backends.base import environment
+    from graspbench.running.backends.ray_backend import shutdown_own_ray, start_local_ray
 
     cache = {"GRASPBENCH_CACHE": str(tmp_path_factory.mktemp("cache"))}  # the workers inherit it, as this process
     with environment(cache):
@@ -42,9 +42,9 @@ def _graspbench_lines(err: str) -> list[str]:
 def test_actors_get_their_environment_with_or_without_a_runtime_env(ray_instance, monkeypatch):
     """Where the cluster's workers start with the actors' environment, actors need no runtime
     env (they then start in Ray's waiting processes); where they do not, one carries it."""
-    from graspbench.backends.base import worker_env
-    from graspbench.backends.ray_backend import RayBackend
-    from graspbench.backends.ray_worker import worker_environment
+    from graspbench.running.backends.base import worker_env
+    from graspbench.running.backends.ray_backend import RayBackend
+    from graspbench.running.backends.ray_worker import worker_environment
 
     for threads, inherited in (("1", True), ("3", False)):
         monkeypatch.setenv("OMP_NUM_THREADS", threads)
@@ -77,7 +77,7 @@ def test_every_trial_runs_in_an_actor_started_with_the_actors_environment(tmp_pa
     """The instance's workers start with one thread: with ``OMP_NUM_THREADS=3`` asked for, the
     first actors say they lack it, are replaced by ones that carry it in a runtime environment,
     and no trial runs without it; with 1, no runtime environment is used."""
-    from graspbench.backends.ray_backend import RayBackend
+    from graspbench.running.backends.ray_backend import RayBackend
 
     monkeypatch.setenv("OMP_NUM_THREADS", threads)
     policy = tmp_path / "env_check.py"
@@ -203,7 +203,7 @@ def test_a_driver_without_the_clusters_token_mode_is_told_how_to_give_it_in_one_
 
 
 def test_actors_start_together_and_an_idle_one_has_its_next_task_before_its_outcome_is_handed_on(ray_instance):
-    from graspbench.backends.ray_backend import RayBackend
+    from graspbench.running.backends.ray_backend import RayBackend
     from tests.test_backends import _tasks
 
     tasks = _tasks(4)
@@ -224,7 +224,7 @@ def test_actors_start_together_and_an_idle_one_has_its_next_task_before_its_outc
 def test_an_actor_lost_while_starting_beside_running_ones_costs_the_run_nothing(ray_instance):
     """Actors gone before they started (their node lost, the OOM killer), as many as the run has
     workers: the run goes on with replacements, every trial once."""
-    from graspbench.backends.ray_backend import RayBackend
+    from graspbench.running.backends.ray_backend import RayBackend
     from tests.test_backends import _tasks
 
     tasks = _tasks(4)
@@ -247,8 +247,8 @@ def test_an_actor_lost_while_starting_beside_running_ones_costs_the_run_nothing(
 def test_more_actors_dying_while_starting_than_the_run_has_workers_end_it_in_one_line(ray_instance):
     """Actors that keep being lost before they start end the run once more of them died so than
     it has workers, in one line, even while others are up."""
-    from graspbench.backends.base import BackendError
-    from graspbench.backends.ray_backend import RayBackend
+    from graspbench.running.backends.base import BackendError
+    from graspbench.running.backends.ray_backend import RayBackend
     from tests.test_backends import _tasks
 
     tasks = _tasks(4)
@@ -271,7 +271,7 @@ def test_a_ray_instance_of_its_own_ends_whole_and_without_the_monitors_wait():
     code = """if True:
         import subprocess, ray
         from ray._private import ray_constants, worker
-        from graspbench.backends.ray_backend import shutdown_own_ray, start_local_ray
+        from graspbench.running.backends.ray_backend import shutdown_own_ray, start_local_ray
         start_local_ray(1)
         procs = [info.process for infos in worker._global_node.all_processes.values() for info in infos]
         monitor = worker._global_node.all_processes[ray_constants.PROCESS_TYPE_MONITOR][0].process
@@ -311,15 +311,15 @@ def test_a_ray_runs_policy_server_is_a_ray_actor_and_changes_no_record(tmp_path,
 def test_the_ray_server_listens_on_tcp_serves_a_packed_policy_file_and_fails_in_one_line(tmp_path, ray_instance):
     import numpy as np
 
-    from graspbench.backends.policy_server import PolicyServerError, ServedPolicy
-    from graspbench.backends.ray_backend import RayBackend
-    from graspbench.backends.ray_policy_server import RayPolicyServer
     from graspbench.policies.registry import load_policy, parse_policy
+    from graspbench.running.backends.policy_server import PolicyServerError, ServedPolicy
+    from graspbench.running.backends.ray_backend import RayBackend
+    from graspbench.running.backends.ray_policy_server import RayPolicyServer
     from tests.test_policy_server import _observation
 
-    from graspbench.backends.policy_server import ServerUnreachable
-    from graspbench.executor import TrialAbort
     from graspbench.record import Failure
+    from graspbench.running.backends.policy_server import ServerUnreachable
+    from graspbench.trial.executor import TrialAbort
 
     src = tmp_path / "mine.py"
     shutil.copy(Path(__file__).parent / "data" / "batching_policy.py", src)
@@ -370,8 +370,8 @@ def _mesh_suite(root: Path) -> Path:
 
 
 def test_a_suite_file_its_meshes_and_a_policy_file_travel_with_the_task(tmp_path, monkeypatch):
-    from graspbench.backends.portable import pack_policy, pack_suite, unpack_policy, unpack_root, unpack_suite
     from graspbench.policies.registry import load_policy, parse_policy, policy_label
+    from graspbench.running.backends.portable import pack_policy, pack_suite, unpack_policy, unpack_root, unpack_suite
 
     monkeypatch.setenv("GRASPBENCH_CACHE", str(tmp_path / "cache"))
     src = _mesh_suite(tmp_path / "src")
@@ -454,7 +454,7 @@ def test_a_trial_whose_actor_dies_once_is_re_run_to_a_clean_runs_record_and_the_
 # outside the policy's own code, so the death is the harness's, not the policy's.
 HARNESS_KILLER = """
 import os
-import graspbench.trial
+import graspbench.trial.run
 from graspbench.policies.random_policy import RandomPolicy
 
 class Saboteur(RandomPolicy):
@@ -462,14 +462,14 @@ class Saboteur(RandomPolicy):
 
     def __init__(self):
         super().__init__()
-        build = graspbench.trial.build_world
+        build = graspbench.trial.run.build_world
 
         def build_world(spec, seed):
             if seed == {victim}:
                 os._exit(7)
             return build(spec, seed)
 
-        graspbench.trial.build_world = build_world
+        graspbench.trial.run.build_world = build_world
 """
 
 

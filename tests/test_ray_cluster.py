@@ -22,8 +22,8 @@ from pathlib import Path
 
 import pytest
 
-from graspbench.results import load
-from graspbench.runner import run
+from graspbench.running.runner import run
+from graspbench.running.store import load
 from tests.test_ray_backend import cli_argv, free_port
 from tests.test_runner import _key
 
@@ -84,7 +84,7 @@ def cluster(tmp_path_factory):
     """(head address, the environment its machines and drivers share, the second node's process);
     the module's last test loses the node."""
     pytest.importorskip("ray", reason="Ray is not installed (pip install 'graspbench[ray]')")
-    from graspbench.backends.base import worker_env
+    from graspbench.running.backends.base import worker_env
 
     ray_cli = shutil.which("ray", path=str(Path(sys.executable).parent)) or shutil.which("ray")
     if ray_cli is None:

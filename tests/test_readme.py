@@ -9,9 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from graspbench import params, physics
-from graspbench.gripper import DEFAULT_GRIPPER, GripperSpec
+from graspbench import params
 from graspbench.params import MotionLimits, TrialParams
+from graspbench.world import physics
+from graspbench.world.gripper import DEFAULT_GRIPPER, GripperSpec
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
@@ -116,7 +117,7 @@ def test_the_trial_diagram_and_the_physical_model_match_the_code():
 
 
 def test_the_suite_figures_the_protocol_paragraph_names():
-    from graspbench.suite import load_suite
+    from graspbench.world.suite import load_suite
 
     pile = load_suite("vgn-pile").trial
     assert pile.hold_s == 0

@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from graspbench import report
-from graspbench.metrics import wilson_interval
+from graspbench.analysis import report
+from graspbench.analysis.metrics import wilson_interval
 from graspbench.record import TrialRecord
 
 REPO = Path(__file__).resolve().parents[1]
@@ -198,7 +198,7 @@ def test_plot_summary_handles_all_failures_without_cycles(tmp_path: Path) -> Non
 
 
 def test_import_is_light() -> None:
-    code = "import sys, graspbench.report; assert 'matplotlib' not in sys.modules, 'matplotlib imported'"
+    code = "import sys, graspbench.analysis.report; assert 'matplotlib' not in sys.modules, 'matplotlib imported'"
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True)
 
 

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
+from graspbench.analysis.metrics import final_score, summarize
+from graspbench.analysis.published import TABLES, PublishedTable, printed_digits, round_half_up
+from graspbench.analysis.reproduce import BASELINES, NOT_BUILT, REPRODUCTIONS, _suite_for, columns
 from graspbench.cli import main
-from graspbench.metrics import final_score, summarize
-from graspbench.published import TABLES, PublishedTable, printed_digits, round_half_up
-from graspbench.reproduce import BASELINES, NOT_BUILT, REPRODUCTIONS, _suite_for, columns
 
 REPO = Path(__file__).resolve().parent.parent
 EXCERPTS = REPO / "tests" / "data" / "seed_tables"
@@ -207,7 +207,7 @@ def test_printed_rates_are_k_over_n_rounded_as_printed():
 
 def test_each_table_maps_every_paper_row_and_runs_loadable_suites(tmp_path):
     from graspbench.policies.registry import known_policies
-    from graspbench.suite import load_suite
+    from graspbench.world.suite import load_suite
 
     for tid, repro in REPRODUCTIONS.items():
         methods = {r.method for r in repro.published.rows}
@@ -237,7 +237,7 @@ def test_each_table_maps_every_paper_row_and_runs_loadable_suites(tmp_path):
 
 
 def test_seed000_tables_are_the_shipped_scenes_without_the_hold():
-    from graspbench.suite import load_suite
+    from graspbench.world.suite import load_suite
 
     for table, shipped in (("seed000-table4", "seed000-single"), ("seed000-table5", "seed000-multi")):
         mine, theirs = load_suite(table), load_suite(shipped)
@@ -273,7 +273,7 @@ def table4(tmp_path_factory):
 
 
 def test_reproduce_prints_the_paper_beside_graspbench(table4):
-    from graspbench.results import load
+    from graspbench.running.store import load
 
     out, stdout = table4
     header, *rows = _md_rows(stdout)
@@ -334,7 +334,7 @@ def test_unknown_table_is_one_line_naming_the_tables(tmp_path):
 
 
 def test_resume_continues_a_run(table4, tmp_path):
-    from graspbench.results import load
+    from graspbench.running.store import load
 
     out = _copy(table4[0], tmp_path / "t4")
     argv = ["reproduce", "seed000-table4", "--trials", "3", "--workers", "1", "--out", str(out), "--no-progress",
@@ -358,7 +358,7 @@ def test_a_reference_row_with_options_finds_its_records_by_their_label():
     """``cascaded-angle:refine=false`` runs as the records' ``cascaded-angle[refine=false]``."""
     import pandas as pd
 
-    from graspbench.reproduce import _graspbench_cells
+    from graspbench.analysis.reproduce import _graspbench_cells
 
     summary = pd.DataFrame([{"policy": "cascaded-angle[refine=false]", "successes": 7, "n": 20, "success_rate": 0.35,
                              "ci_lo": 0.18, "ci_hi": 0.57, "mean_cycle_s": 7.1, "final_score": 6.0}])

@@ -16,9 +16,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from graspbench import results
 from graspbench.record import TrialRecord
-from graspbench.results import NoResultsError, ResultStore, load
+from graspbench.running import store as results
+from graspbench.running.store import NoResultsError, ResultStore, load
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -209,7 +209,7 @@ def test_success_without_hold_figures_refused(tmp_path: Path, missing: str) -> N
 
 
 def test_success_outside_the_trials_tolerances_refused(tmp_path: Path) -> None:
-    from graspbench.trial import TrialParams
+    from graspbench.trial.run import TrialParams
 
     p = TrialParams()
     store = ResultStore(tmp_path)  # no manifest, no trial given: the protocol's defaults
@@ -290,7 +290,7 @@ def test_no_results_errors(tmp_path: Path) -> None:
 _WRITER = """
 import itertools, sys
 from graspbench.record import TrialRecord
-from graspbench.results import ResultStore
+from graspbench.running.store import ResultStore
 store = ResultStore(sys.argv[1])
 for i in itertools.count():
     store.append(TrialRecord(trial_id=f"t{i:06d}", policy="p", suite="kill", arm="ur5", seed=i,
@@ -413,7 +413,7 @@ def test_export_parquet_matches_jsonl(tmp_path: Path) -> None:
 
 
 def test_resume_repairs_the_file_and_reruns_the_bad_trials(tmp_path: Path) -> None:
-    from graspbench.runner import run
+    from graspbench.running.runner import run
 
     cols = ["trial_id", "policy", "success", "failure", "motion_s", "lift_m", "slip_m", "turn_deg"]
     out = run("seed000-single", ["random", "centroid-pca"], 2, seed=1, workers=1, out=tmp_path, progress=False)

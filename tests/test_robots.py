@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from graspbench.robots import ARMS, forward_kinematics, get_arm, kinematic_model
 from graspbench.transforms import make_T, rot_x, rot_z, rotation_angle
+from graspbench.world.robots import ARMS, forward_kinematics, get_arm, kinematic_model
 
-# ---- the reference facts, transcribed independently of graspbench.robots
+# ---- the reference facts, transcribed independently of graspbench.world.robots
 UR5_DH_D = [0.089159, 0, 0, 0.10915, 0.09465, 0.0823]
 UR5_DH_A = [0, -0.42500, -0.39225, 0, 0, 0]
 UR5_DH_ALPHA = [np.pi / 2, 0, 0, np.pi / 2, -np.pi / 2, 0]

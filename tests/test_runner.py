@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from graspbench.results import load
-from graspbench.runner import run, trial_id, trial_seed
+from graspbench.running.runner import run, trial_id, trial_seed
+from graspbench.running.store import load
 
 COLS = ["trial_id", "policy", "seed", "attempt", "success", "failure", "motion_s", "object", "grasp_x", "grasp_y",
         "grasp_z", "grasp_yaw", "grasp_width_m", "lift_m", "slip_m", "turn_deg", "approach_s", "close_s", "lift_s",
@@ -113,7 +113,7 @@ def test_clutter_removal_round_records_attempts(tmp_path):
         clear = g["success"].sum() == n_obj
         two_fails = len(g) >= 2 and not g["success"].iloc[-1] and not g["success"].iloc[-2]
         assert clear or two_fails or last["failure"] in ("no_grasp", "error", "sim_unstable") or len(g) == 10
-    from graspbench.metrics import clutter_metrics
+    from graspbench.analysis.metrics import clutter_metrics
 
     cm = clutter_metrics(df)
     assert 0 <= float(cm["gsr"].iloc[0]) <= 100 and 0 <= float(cm["dr"].iloc[0]) <= 100
@@ -271,7 +271,7 @@ def _alive(pid: int) -> bool:
 
 
 def test_a_second_run_into_a_locked_folder_refuses_and_the_lock_dies_with_its_holder(tmp_path):
-    from graspbench.runner import OutputInUse
+    from graspbench.running.runner import OutputInUse
 
     out = tmp_path / "run"
     proc = _start_cli_run(tmp_path, out)
@@ -310,7 +310,7 @@ def test_a_full_disk_is_one_line_saying_what_is_recorded(tmp_path, monkeypatch, 
     import errno
 
     from graspbench.cli import main
-    from graspbench.results import ResultStore
+    from graspbench.running.store import ResultStore
 
     real_append, calls = ResultStore.append, []
 
@@ -334,7 +334,7 @@ def test_a_full_disk_is_one_line_saying_what_is_recorded(tmp_path, monkeypatch, 
 
 def _fake_records(out, suite="seed000-single", seed=5, n=2):
     from graspbench.record import TrialRecord
-    from graspbench.results import ResultStore
+    from graspbench.running.store import ResultStore
 
     store = ResultStore(out)
     for k in range(n):
@@ -345,7 +345,7 @@ def _fake_records(out, suite="seed000-single", seed=5, n=2):
 
 @pytest.mark.parametrize("manifest", [None, "{not json", '{"config": {"suite": "seed000-single", "seed": 0}}'])
 def test_resume_refuses_records_of_another_seed_whatever_the_manifest(tmp_path, manifest):
-    from graspbench.runner import RunError
+    from graspbench.running.runner import RunError
 
     out = tmp_path / "run"
     _fake_records(out, seed=5)
@@ -358,7 +358,7 @@ def test_resume_refuses_records_of_another_seed_whatever_the_manifest(tmp_path, 
 
 
 def test_resume_names_a_corrupt_manifest_and_rebuilds_a_missing_one(tmp_path):
-    from graspbench.runner import RunError
+    from graspbench.running.runner import RunError
 
     out = tmp_path / "run"
     _fake_records(out, seed=0, n=1)
@@ -458,9 +458,9 @@ def same_but_the_policy(a, b) -> bool:
 def test_the_manifest_names_only_re_run_trials_this_run_recorded_and_each_once(tmp_path):
     """``runner._record_reran``: a trial whose re-run an interrupt cut off has no record and is not
     named; one named by an earlier run is not named twice."""
-    from graspbench.backends.base import Schedule
-    from graspbench.results import ResultStore
-    from graspbench.runner import _record_reran
+    from graspbench.running.backends.base import Schedule
+    from graspbench.running.runner import _record_reran
+    from graspbench.running.store import ResultStore
     from tests.test_backends import _tasks
 
     class Backend:  # what the runner asks of a backend here
@@ -481,7 +481,7 @@ def test_the_manifest_names_only_re_run_trials_this_run_recorded_and_each_once(t
 
 
 def test_resume_says_what_it_adds_when_the_policies_or_the_trial_count_change(tmp_path):
-    from graspbench.runner import ResumeChanged
+    from graspbench.running.runner import ResumeChanged
 
     out = tmp_path / "run"
     run("seed000-single", ["random"], 2, seed=4, workers=1, out=out, progress=False)
@@ -501,7 +501,7 @@ def test_resume_says_what_it_adds_when_the_policies_or_the_trial_count_change(tm
 
 
 def test_resume_changes_from_the_records_alone():
-    from graspbench.runner import resume_changes
+    from graspbench.running.runner import resume_changes
 
     rows = [{"trial_id": f"s-s0-{k:04d}", "policy": p} for k in range(4) for p in ("a", "b")]
     assert resume_changes(None, rows, ["a", "b"], 4) == []

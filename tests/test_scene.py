@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from graspbench.params import WORKSPACE_MARGIN_M
-from graspbench.scene import SceneError, SceneSpec, build_world, check_valid, object_speeds
-from graspbench.suite import available_suites, load_suite
+from graspbench.world.scene import SceneError, SceneSpec, build_world, check_valid, object_speeds
+from graspbench.world.suite import available_suites, load_suite
 
 
 def _state(world):
@@ -97,8 +97,8 @@ def test_simulation_settings_come_from_one_place():
     """Time step, solver options and contact softness: physics.py, in every compiled model."""
     import mujoco
 
-    from graspbench import physics
-    from graspbench.scene import ik_model
+    from graspbench.world import physics
+    from graspbench.world.scene import ik_model
 
     spec = SceneSpec()
     w = build_world(spec, 0)
@@ -120,8 +120,8 @@ def test_simulation_settings_come_from_one_place():
 def test_ik_model_and_home_are_keyed_on_the_gripper_too():
     from dataclasses import replace
 
-    from graspbench.gripper import DEFAULT_GRIPPER
-    from graspbench.scene import home_configuration, home_tcp_target, ik_model, ik_solver
+    from graspbench.world.gripper import DEFAULT_GRIPPER
+    from graspbench.world.scene import home_configuration, home_tcp_target, ik_model, ik_solver
 
     base = SceneSpec(arm="ur5", camera="azure-kinect", camera_mount="fixed")
     long = replace(base, gripper=replace(DEFAULT_GRIPPER, finger_length_m=0.075))
@@ -138,7 +138,7 @@ def test_ik_model_and_home_are_keyed_on_the_gripper_too():
 
 
 def test_depth_noise_is_parsed_once_into_the_spec():
-    from graspbench.depth_noise import DepthNoise
+    from graspbench.world.depth_noise import DepthNoise
 
     spec = SceneSpec(depth_noise={"model": "kinect", "edge_holes": 0.2}, categories=["box"])
     assert spec.depth_noise == DepthNoise(model="kinect", edge_holes=0.2)
@@ -153,7 +153,7 @@ def test_depth_noise_is_parsed_once_into_the_spec():
 
 def test_at_rest_is_the_protocol_threshold():
     from graspbench import params
-    from graspbench.scene import at_rest
+    from graspbench.world.scene import at_rest
 
     w = build_world(SceneSpec(), 0)
     assert at_rest(w)
@@ -173,7 +173,7 @@ def test_ik_model_is_the_world_s_arm_and_hand(arm, mount):
     agree to the micrometre, and the IK model has no joint but the arm's."""
     import mujoco
 
-    from graspbench.scene import ik_model, world_spec
+    from graspbench.world.scene import ik_model, world_spec
 
     spec = SceneSpec(arm=arm, camera_mount=mount, camera="d435i" if mount == "wrist" else "azure-kinect")
     w = build_world(spec, 0)

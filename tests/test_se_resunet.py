@@ -7,7 +7,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from graspbench.nets import NetInputError, SEResUNet, build_net, net_info  # noqa: E402
+from graspbench.learning.nets import NetInputError, SEResUNet, build_net, net_info  # noqa: E402
 from tests.net_checks import adam_losses, output_sides, plain_and_optimised, randomise_batchnorm, tiny_batch  # noqa: E402
 
 REFERENCE_PARAMETERS = 16_400_000  # "about 16.4 M", counted from the released code

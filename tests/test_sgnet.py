@@ -7,8 +7,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from graspbench.nets import NetInputError, SGNet, build_net, net_info  # noqa: E402
-from graspbench.nets.sgnet import SRM, PatchTransformer  # noqa: E402
+from graspbench.learning.nets import NetInputError, SGNet, build_net, net_info  # noqa: E402
+from graspbench.learning.nets.sgnet import SRM, PatchTransformer  # noqa: E402
 from tests.net_checks import adam_losses, output_sides, plain_and_optimised, randomise_batchnorm, tiny_batch  # noqa: E402
 
 PAPER_PARAMETERS = 1_072_180  # Table 3 ("1M" in the abstract)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from graspbench.suite import SuiteError, available_suites, check_objects, load_suite
+from graspbench.world.suite import SuiteError, available_suites, check_objects, load_suite
 
 SHIPPED = ["seed000-single", "seed000-multi", "seed001-rm65", "clutter-low", "clutter-medium", "clutter-high",
            "vgn-pile", "vgn-packed"]
@@ -52,7 +52,7 @@ def test_unknown_suite_lists_known():
 def test_a_folder_of_user_meshes_becomes_a_scene(tmp_path):
     import trimesh
 
-    from graspbench.scene import build_world
+    from graspbench.world.scene import build_world
 
     meshes = tmp_path / "my_objects"
     meshes.mkdir()
@@ -60,7 +60,7 @@ def test_a_folder_of_user_meshes_becomes_a_scene(tmp_path):
     trimesh.creation.cylinder(radius=25, height=80).export(meshes / "can.obj")
     suite = tmp_path / "mine.toml"
     suite.write_text('[suite]\nname = "mine"\n[scene]\nobject_set = "my_objects"\nn_objects = 2\n')
-    import graspbench.objects as objects
+    import graspbench.objects.library as objects
 
     objects._object_set_cached.cache_clear()
     # the folder is in millimetres: without a scale the objects are rejected as far too big, when
@@ -134,7 +134,7 @@ def test_n_objects_that_cannot_fit_on_the_table_is_rejected(tmp_path, scene):
 
 
 def test_shipped_layouts_fit_and_piles_are_not_area_checked(tmp_path):
-    from graspbench.scene import build_world
+    from graspbench.world.scene import build_world
 
     path = _suite(tmp_path, 'n_objects = 30\nworkspace_size_m = 0.1\nlayout = "pile"')
     assert load_suite(path).scene.n_objects == (30, 30)
@@ -147,7 +147,7 @@ def test_shipped_layouts_fit_and_piles_are_not_area_checked(tmp_path):
 def test_bad_mesh_in_object_set_is_reported_at_load(tmp_path, monkeypatch):
     import trimesh
 
-    from graspbench.objects import ObjectSetWarning
+    from graspbench.objects.library import ObjectSetWarning
 
     monkeypatch.setenv("GRASPBENCH_CACHE", str(tmp_path / "cache"))
     folder = tmp_path / "meshes"
@@ -184,7 +184,7 @@ def test_object_set_decomposition_keys_are_checked(tmp_path, line, needle):
 def test_object_set_decomposition_keys_reach_the_loader(tmp_path, monkeypatch):
     import trimesh
 
-    from graspbench import mesh_io, objects
+    from graspbench.objects import library as objects, mesh_io
 
     monkeypatch.setenv("GRASPBENCH_CACHE", str(tmp_path / "cache"))
     folder = tmp_path / "meshes"
@@ -202,7 +202,7 @@ def test_object_set_decomposition_keys_reach_the_loader(tmp_path, monkeypatch):
     s = load_suite(_suite(tmp_path, 'object_set = "meshes"\nobject_coacd_threshold = 0.2\nobject_max_parts = 5'))
     assert (s.scene.object_coacd_threshold, s.scene.object_max_parts) == (0.2, 5)
     assert seen and seen[0]["coacd_threshold"] == 0.2 and seen[0]["max_parts"] == 5 and seen[0]["strict"] is False
-    from graspbench.scene import choose_objects
+    from graspbench.world.scene import choose_objects
 
     choose_objects(s.scene, np.random.default_rng(0))  # a scene asks for the same set: no second load
     assert len(seen) == 1

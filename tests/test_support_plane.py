@@ -1,10 +1,10 @@
-"""The support plane of a depth image and the object mask standing on it (graspbench.support_plane)."""
+"""The support plane of a depth image and the object mask standing on it (graspbench.learning.support_plane)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from graspbench.support_plane import fit_support_plane, object_mask, plane_depth
+from graspbench.learning.support_plane import fit_support_plane, object_mask, plane_depth
 from tests import synthetic as syn
 
 SHAPES = (syn.Box(0.45, -0.05, 0.06, 0.04, 0.05, yaw=0.4), syn.Cylinder(0.56, 0.06, 0.03, 0.08))

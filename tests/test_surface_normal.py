@@ -1,5 +1,5 @@
 """Seed 004's pose refinement: the surface normal from the covariance of neighbouring points and the
-grasp turned onto it (graspbench.surface_normal)."""
+grasp turned onto it (graspbench.trial.surface_normal)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from graspbench.grasp_frame import to_world
 from graspbench.policies.api import ImageGrasp
-from graspbench.surface_normal import surface_normal, tilt_angle, tilt_to_normal
+from graspbench.trial.surface_normal import surface_normal, tilt_angle, tilt_to_normal
+from graspbench.trial.targets import to_world
 from tests import synthetic as syn
 
 
@@ -86,9 +86,9 @@ def test_a_grasp_turned_onto_the_normal_keeps_its_depth_and_closing_axis():
 def test_a_tilted_jaw_backs_off_rather_than_reach_into_the_table():
     """A grasp 2 cm above the table turned by 30 deg: its lower pad would dip below the table at
     the top-down depth; the target backs off along the approach until every pad corner clears it."""
-    from graspbench.grasp_frame import TABLE_CLEARANCE_M
-    from graspbench.gripper import DEFAULT_GRIPPER
-    from graspbench.surface_normal import _pad_corners_z
+    from graspbench.trial.surface_normal import _pad_corners_z
+    from graspbench.trial.targets import TABLE_CLEARANCE_M
+    from graspbench.world.gripper import DEFAULT_GRIPPER
 
     obs = syn.make_observation((syn.Box(0.5, 0.0, 0.08, 0.08, 0.02),))
     target = to_world(ImageGrasp(150.0, 150.0, 0.0, 60.0, 0.8), obs)

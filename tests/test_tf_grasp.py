@@ -7,8 +7,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from graspbench.nets import NetInputError, TFGrasp, build_net, net_info  # noqa: E402
-from graspbench.nets.swin import SwinBlock, pixel_shuffle_tokens, window_groups  # noqa: E402
+from graspbench.learning.nets import NetInputError, TFGrasp, build_net, net_info  # noqa: E402
+from graspbench.learning.nets.swin import SwinBlock, pixel_shuffle_tokens, window_groups  # noqa: E402
 from tests.net_checks import adam_losses, output_sides, tiny_batch  # noqa: E402
 
 REFERENCE_PARAMETERS = 6_810_000  # "about 6.81 M", counted from the released configuration

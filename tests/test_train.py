@@ -10,14 +10,14 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from graspbench.analysis.offline import evaluate_offline  # noqa: E402
 from graspbench.cli import main  # noqa: E402
-from graspbench.dataset import Dataset, DatasetMeta, DatasetWriter  # noqa: E402
 from graspbench.errors import GraspbenchError  # noqa: E402
-from graspbench.grasp_maps import grasp_targets  # noqa: E402
-from graspbench.rectangles import GraspRectangle  # noqa: E402
-from graspbench.training import (  # noqa: E402
+from graspbench.learning.dataset import Dataset, DatasetMeta, DatasetWriter  # noqa: E402
+from graspbench.learning.grasp_maps import grasp_targets  # noqa: E402
+from graspbench.learning.rectangles import GraspRectangle  # noqa: E402
+from graspbench.learning.training import (  # noqa: E402
     angle_diagnostics, dataset_hash, load_checkpoint, make_sample, train, transform_rectangles)
-from graspbench.offline import evaluate_offline  # noqa: E402
 
 H, W = 60, 80  # not square: the sample is a centred crop
 SIZE = 48  # network input side in these tests (GG-CNN needs a multiple of 12)
@@ -172,7 +172,7 @@ def test_the_region_map_loss_trains_is_recorded_and_must_match_on_resume(tiny, t
 
 
 def test_the_nearest_map_loss_trains_on_label_slots_and_is_recorded(tiny, tmp_path):
-    from graspbench.nets.base import NEAREST_SLOTS
+    from graspbench.learning.nets.base import NEAREST_SLOTS
 
     rgb, depth, grasps = _scene_arrays()
     two = np.concatenate([grasps, grasps[:1]])
@@ -242,7 +242,7 @@ def test_angle_diagnostics_tell_collapsed_heads_from_right_and_wrong_ones():
 
 
 def test_the_nearest_label_angle_error_counts_any_label_at_a_pixel():
-    from graspbench.grasp_maps import label_slots
+    from graspbench.learning.grasp_maps import label_slots
 
     # one centre, 90 deg apart, compact 5 x 3 px crosses: each covers pixels the other does not
     a, b = GraspRectangle(6, 6, 0.0, 15, 3), GraspRectangle(6, 6, math.pi / 2, 15, 3)
@@ -275,7 +275,7 @@ def test_overfitting_one_image_predicts_its_label(tmp_path):
     out = tmp_path / "one.pt"
     train("ggcnn", root, out, epochs=60, lr=2e-3, batch_size=1, progress=False, input_size=side, augment=False,
           val_split=None)
-    from graspbench.training import make_sample, net_from_checkpoint
+    from graspbench.learning.training import make_sample, net_from_checkpoint
 
     net = net_from_checkpoint(load_checkpoint(out))
     x, _, _ = make_sample(depth, None, np.array([[u, v, a, 20, 10, 1]]), "depth", side)
@@ -312,7 +312,7 @@ def test_training_on_two_folders_reads_them_as_one(tiny, tmp_path):
 
 
 def test_several_folders_index_through_each_in_order(tiny, tmp_path):
-    from graspbench.training import _Datasets
+    from graspbench.learning.training import _Datasets
 
     rng = np.random.default_rng(5)
     other = tmp_path / "other"
@@ -331,7 +331,7 @@ def test_several_folders_index_through_each_in_order(tiny, tmp_path):
 def test_init_starts_from_a_weights_file_and_records_it(tiny, tmp_path):
     import torch
 
-    from graspbench.weights import export_weights, load_weights
+    from graspbench.learning.weights import export_weights, load_weights
 
     first = tmp_path / "first.ckpt"
     train("ggcnn", tiny, first, epochs=1, max_steps=2, progress=False, input_size=SIZE)

@@ -6,13 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from graspbench.camera import RGBDRenderer
+from graspbench.params import TrialParams
 from graspbench.policies.api import ImageGrasp, Policy, PoseGrasp
 from graspbench.policies.oracle import OraclePolicy
 from graspbench.record import FAILURE_REASONS, TrialRecord
-from graspbench.scene import SceneSpec
-from graspbench.params import TrialParams
-from graspbench.trial import attempt_grasp
+from graspbench.trial.run import attempt_grasp
+from graspbench.world.camera import RGBDRenderer
+from graspbench.world.scene import SceneSpec
 from tests.helpers import box_object, single_box_world
 
 
@@ -167,7 +167,7 @@ def test_rm65_perfect_grasp_succeeds():
 
 
 def test_divergence_is_sim_unstable_not_a_miss():
-    from graspbench.executor import Executor, TrialAbort
+    from graspbench.trial.executor import Executor, TrialAbort
 
     world = single_box_world()
     ex = Executor(world, TrialParams())
@@ -183,7 +183,7 @@ def test_divergence_is_sim_unstable_not_a_miss():
                                          ((200.01,), True), ((-201.0, 0.0), True), ((float("nan"),), True)])
 def test_stability_check_bounds_every_speed(qvel, aborts):
     """Speeds up to 200 pass however many there are; one beyond it, or a NaN, aborts."""
-    from graspbench.executor import Executor, TrialAbort
+    from graspbench.trial.executor import Executor, TrialAbort
 
     world = single_box_world()
     ex = Executor(world, TrialParams())
@@ -203,7 +203,7 @@ def test_stability_check_bounds_every_speed(qvel, aborts):
 def test_a_reset_during_the_close_is_sim_unstable():
     """MuJoCo resets a state past its limits and zeroes the speeds, which the stall test would
     take for fingers at rest: the close must stop on the warning instead."""
-    from graspbench.executor import Executor, TrialAbort
+    from graspbench.trial.executor import Executor, TrialAbort
 
     world = single_box_world()
     ex = Executor(world, TrialParams())
@@ -263,7 +263,7 @@ def test_frictionless_object_cannot_be_held():
 
 
 def test_policy_reset_raising_and_unbuildable_scene_are_recorded():
-    from graspbench.trial import run_trial
+    from graspbench.trial.run import run_trial
 
     class BadReset(Returns):
         name = "bad-reset"
@@ -280,9 +280,9 @@ def test_policy_reset_raising_and_unbuildable_scene_are_recorded():
 
 
 def test_clutter_removal_removes_the_lifted_copy_not_its_twin():
-    from graspbench.scene import world_from_placements
     from graspbench.transforms import mat_to_quat
-    from graspbench.trial import _remove_lifted
+    from graspbench.trial.run import _remove_lifted
+    from graspbench.world.scene import world_from_placements
 
     box = box_object()
     spec = SceneSpec()
@@ -300,7 +300,7 @@ def test_clutter_removal_removes_the_lifted_copy_not_its_twin():
 def test_divergence_during_a_watched_approach_is_not_a_collision():
     """A diverged state that MuJoCo resets throws the UR5 to q = 0, into the table: that is
     sim_unstable, not the policy's collision."""
-    from graspbench.executor import Executor, TrialAbort
+    from graspbench.trial.executor import Executor, TrialAbort
 
     world = single_box_world()
     ex = Executor(world, TrialParams())

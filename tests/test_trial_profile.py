@@ -6,13 +6,14 @@ import math
 import mujoco
 import numpy as np
 
-from graspbench import camera, executor, motion, trial
-from graspbench.physics import TIMESTEP_S
 from graspbench.policies.registry import load_policy
-from graspbench.runner import trial_seed
-from graspbench.suite import load_suite
-from graspbench.trial_profile import (MOTION_STEPS, PARTS, SETTLE_STEPS, clean_trial_wall, profile_trial,
+from graspbench.running.runner import trial_seed
+from graspbench.trial import executor, run
+from graspbench.trial.profile import (MOTION_STEPS, PARTS, SETTLE_STEPS, clean_trial_wall, profile_trial,
                                       raw_step_time, replay_step_time, trial_controls)
+from graspbench.world import camera, motion
+from graspbench.world.physics import TIMESTEP_S
+from graspbench.world.suite import load_suite
 
 HOST_COLUMNS = {"wall_s", "perception_s", "predict_s", "capture_s", "select_s", "cycle_s"}
 
@@ -24,11 +25,11 @@ def _deterministic(records):
 def test_profile_counts_every_step_and_changes_nothing():
     suite, policy = load_suite("seed000-single"), load_policy("oracle")
     seed = trial_seed(0, 1)
-    originals = (mujoco.mj_step, trial.build_world, trial.observe, trial.plan_grasp, motion.IKSolver.solve,
+    originals = (mujoco.mj_step, run.build_world, run.observe, run.plan_grasp, motion.IKSolver.solve,
                  executor.Executor.run, camera.RGBDRenderer.__init__)
     _, clean = clean_trial_wall(suite, seed, policy)
     prof = profile_trial(suite, seed, policy)
-    assert (mujoco.mj_step, trial.build_world, trial.observe, trial.plan_grasp, motion.IKSolver.solve,
+    assert (mujoco.mj_step, run.build_world, run.observe, run.plan_grasp, motion.IKSolver.solve,
             executor.Executor.run, camera.RGBDRenderer.__init__) == originals
     assert "predict" not in vars(policy)
     assert str(_deterministic(prof.records)) == str(_deterministic(clean))  # NaN-safe comparison

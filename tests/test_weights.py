@@ -10,11 +10,11 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from graspbench.cli import main  # noqa: E402
-from graspbench.dataset import DatasetMeta, DatasetWriter  # noqa: E402
 from graspbench.errors import GraspbenchError  # noqa: E402
-from graspbench.rectangles import GraspRectangle  # noqa: E402
-from graspbench.training import load_checkpoint, train  # noqa: E402
-from graspbench.weights import WeightsError, export_weights, load_weights, net_from_weights  # noqa: E402
+from graspbench.learning.dataset import DatasetMeta, DatasetWriter  # noqa: E402
+from graspbench.learning.rectangles import GraspRectangle  # noqa: E402
+from graspbench.learning.training import load_checkpoint, train  # noqa: E402
+from graspbench.learning.weights import WeightsError, export_weights, load_weights, net_from_weights  # noqa: E402
 
 SIZE = 36
 

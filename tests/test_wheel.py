@@ -67,7 +67,7 @@ def installed(tmp_path_factory) -> tuple[Path, dict, Path]:
 
 def test_wheel_holds_the_suites_and_the_assets(installed):
     py, env, work = installed
-    where = _run([str(py), "-c", "import graspbench, graspbench.objects as o, graspbench.suite as s; "
+    where = _run([str(py), "-c", "import graspbench, graspbench.objects.library as o, graspbench.world.suite as s; "
                   "print(graspbench.__file__); print(o.ASSETS_DIR); print(s.SUITES_DIR)"], cwd=work, env=env).split()
     prefix = py.parent.parent
     for p in where:
@@ -132,5 +132,5 @@ def test_every_declared_dependency_is_used():
         if module is None:
             continue
         assert re.search(rf"^\s*(import|from) {module}\b", source, re.M), f"{name}: declared but never imported"
-    assert "daqp" in (REPO / "graspbench" / "motion.py").read_text()
+    assert "daqp" in (REPO / "graspbench" / "world" / "motion.py").read_text()
     assert "to_parquet" in source

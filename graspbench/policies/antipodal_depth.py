@@ -23,7 +23,7 @@ From depth alone (plus K, T_world_camera, table height and workspace bounds):
      sqrt(area px);
   6. non-maximum suppression (a candidate is dropped when an accepted one is within
      ``nms_px`` px and ``nms_angle_deg`` of yaw), top ``max_grasps`` as ImageGrasps at the
-     image midpoint, angle = the image angle ``grasp_frame.to_world`` maps to the pair's world
+     image midpoint, angle = the image angle ``targets.to_world`` maps to the pair's world
      direction (rad, in [0, pi)), width_px = (width + ``width_margin_m``) f / d (d the nearer
      endpoint depth, f the mean focal length, so ``to_world`` recovers the width in metres),
      quality = score in (0, 1].
@@ -37,10 +37,10 @@ from typing import ClassVar
 import cv2
 import numpy as np
 
-from graspbench.grasp_frame import image_angle_from_closing_axis
 from graspbench.observation import Observation
 from graspbench.policies._depth_tools import blobs, mean_focal, segment
 from graspbench.policies.api import Grasp, ImageGrasp, Policy
+from graspbench.trial.targets import image_angle_from_closing_axis
 
 
 class AntipodalDepthPolicy(Policy):

@@ -14,7 +14,7 @@ From depth alone (plus K, T_world_camera, table height and workspace bounds):
      The grasp centre is the middle of the blob's extent (1st-99th percentile) along both
      axes, at the blob's top height; it is projected into the image for (u, v);
   4. closing axis = the minor eigenvector, mapped to the image angle that
-     ``graspbench.grasp_frame.to_world`` maps back to it; width_px = (extent along the minor
+     ``graspbench.trial.targets.to_world`` maps back to it; width_px = (extent along the minor
      axis + ``width_margin_m``) f / d with d the centre's depth and f the mean focal length;
   5. quality = 0.5 x fill ratio (blob area / area of its minimum-area rectangle in the image),
      x 0.2 when the blob is wider than the gripper opens. Blobs that fit the gripper come first
@@ -29,10 +29,10 @@ from typing import ClassVar
 import cv2
 import numpy as np
 
-from graspbench.grasp_frame import image_angle_from_closing_axis
 from graspbench.observation import Observation, project
 from graspbench.policies._depth_tools import blobs, mean_focal, segment
 from graspbench.policies.api import Grasp, ImageGrasp, Policy
+from graspbench.trial.targets import image_angle_from_closing_axis
 
 
 class CentroidPCAPolicy(Policy):

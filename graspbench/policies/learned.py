@@ -1,16 +1,16 @@
 """Learned grasp policies: GG-CNN, GG-CNN2, GR-ConvNet, Grasp-DSC, TF-Grasp, seed 003's cascade and seed 004's system, with graspbench's trained weights.
 
-Each policy runs one network of :mod:`graspbench.nets` on the observation, exactly as it was
-trained and validated (:mod:`graspbench.net_frame`): the largest centred square of the image,
+Each policy runs one network of :mod:`graspbench.learning.nets` on the observation, exactly as it was
+trained and validated (:mod:`graspbench.learning.net_frame`): the largest centred square of the image,
 the network input of the reference (holes filled, mean removed; depth, or depth + RGB), a resize
 to the network's size, the four maps, the reference post-processing
-(:func:`graspbench.grasp_maps.maps_to_grasps`: Gaussian filters, peaks at least 20 px apart
+(:func:`graspbench.learning.grasp_maps.maps_to_grasps`: Gaussian filters, peaks at least 20 px apart
 and 20 px from the border, lengths stated at the network's design size and scaled to the input's,
 e.g. 10 px for GR-ConvNet at 112 px), and the peaks (found in the network's frame) mapped back to
 the image's pixels: ranked ImageGrasps, quality in [0, 1].
 
 Weights: by default the file graspbench ships in ``graspbench/trained/`` (made by ``make weights``
-from graspbench's own simulated-trial dataset; :mod:`graspbench.weights`); ``weights=PATH``
+from graspbench's own simulated-trial dataset; :mod:`graspbench.learning.weights`); ``weights=PATH``
 loads another weights file (``graspbench export-weights``) or a training checkpoint of the same
 network family (a checkpoint's weights are those of its last epoch, not its best). ``grconvnet``
 ships the 16-channel GR-ConvNet (479,156 parameters; CPU-trained), and runs 32-channel weights
@@ -51,7 +51,7 @@ class LearnedPolicyError(GraspbenchError, ValueError):
 
 def _common_options(name: str, device, num_grasps, threads):
     """(torch, device) after checking the options every learned policy takes (one-line errors)."""
-    from graspbench.training import _torch
+    from graspbench.learning.training import _torch
 
     torch = _torch()
     if not isinstance(num_grasps, int) or isinstance(num_grasps, bool) or num_grasps < 1:
@@ -71,7 +71,7 @@ def _common_options(name: str, device, num_grasps, threads):
 def _load_net(name: str, weights: str | None, default_file: str, nets: tuple[str, ...], device: str, optimise: bool):
     """(network, path, metadata) of a weights file (default: ``default_file`` in graspbench/trained/)
     holding one of ``nets``; optimised for the CPU when ``optimise``."""
-    from graspbench.weights import TRAINED_DIR, load_weights, net_from_weights
+    from graspbench.learning.weights import TRAINED_DIR, load_weights, net_from_weights
 
     path = Path(weights) if weights else TRAINED_DIR / default_file
     w = load_weights(path)
@@ -111,7 +111,7 @@ class GraspNetPolicy(Policy):
 
     def net_input(self, observations):
         """The B x C x S x S network input of ``observations`` (channels-last when optimised)."""
-        from graspbench.net_frame import image_to_net
+        from graspbench.learning.net_frame import image_to_net
 
         rgbd = self.net.spec.channels == "rgbd"
         x = self._torch.from_numpy(np.stack([
@@ -121,7 +121,7 @@ class GraspNetPolicy(Policy):
     def predict_batch(self, observations) -> list[list[ImageGrasp]]:
         """One network pass over all ``observations`` (each its own image size allowed), then each
         image's post-processing; equal to ``predict`` one by one to float rounding."""
-        from graspbench.net_frame import grasp_to_image
+        from graspbench.learning.net_frame import grasp_to_image
 
         if not observations:
             return []
@@ -210,18 +210,18 @@ class SGNetPolicy(GraspNetPolicy):
 
 
 class FusionPolicy(GraspNetPolicy):
-    """Seed 004's system on RGB-D, 224 x 224 (:mod:`graspbench.nets.fusion_grasp`): the network's
+    """Seed 004's system on RGB-D, 224 x 224 (:mod:`graspbench.learning.nets.fusion_grasp`): the network's
     object detector and grasp maps in one pass, then the grasp selection and pose refinement of
     its sections 3.1 and 3.5.
 
     Selection: the grasp map's peaks (the reference post-processing, up to ``CANDIDATES``), those
-    inside a detected object box (:func:`graspbench.object_boxes.decode_boxes`, heat above
+    inside a detected object box (:func:`graspbench.learning.object_boxes.decode_boxes`, heat above
     ``detect_threshold``, default 0.3) first, each group by quality: the best grasp in the
     detected regions is tried first, the others are fall-backs.
     Refinement (``refine``, default true): each grasp's top-down target
-    (:func:`graspbench.grasp_frame.to_world` with the default trial parameters) turned to
+    (:func:`graspbench.trial.targets.to_world` with the default trial parameters) turned to
     approach against the surface normal at its centre
-    (:func:`graspbench.surface_normal.surface_normal`, eq. 21), the tilt capped at
+    (:func:`graspbench.trial.surface_normal.surface_normal`, eq. 21), the tilt capped at
     ``max_tilt_deg`` (default 30), backed off where a pad would reach into the table, returned as
     a PoseGrasp; a grasp whose target or normal cannot be found, or whose normal is within 5 deg
     of the vertical, stays the ImageGrasp. The top-down target is the one the default trial
@@ -254,8 +254,8 @@ class FusionPolicy(GraspNetPolicy):
 
     def predict_batch(self, observations) -> list[list]:
         """One network pass over all ``observations``, then each image's selection and refinement."""
-        from graspbench.net_frame import grasp_to_image
-        from graspbench.object_boxes import decode_boxes
+        from graspbench.learning.net_frame import grasp_to_image
+        from graspbench.learning.object_boxes import decode_boxes
 
         if not observations:
             return []
@@ -275,10 +275,10 @@ class FusionPolicy(GraspNetPolicy):
         """``g`` as a PoseGrasp approaching against the surface normal (or ``g`` itself)."""
         import math
 
-        from graspbench.grasp_frame import InvalidPrediction, to_world
         from graspbench.params import TrialParams
         from graspbench.policies.api import PoseGrasp
-        from graspbench.surface_normal import surface_normal, tilt_to_normal
+        from graspbench.trial.surface_normal import surface_normal, tilt_to_normal
+        from graspbench.trial.targets import InvalidPrediction, to_world
 
         try:
             target = to_world(g, obs)
@@ -297,9 +297,9 @@ class FusionPolicy(GraspNetPolicy):
 
 class CascadedAnglePolicy(Policy):
     """Seed 003's coarse-to-fine cascade on RGB-D, 300 x 300: the grasp-region detector
-    (:mod:`graspbench.nets.cascade_detector`) finds grasp points, widths and a coarse angle class
-    (0, 45, 90, 135 deg); Angle-Net (:mod:`graspbench.nets.angle_net`) refines each angle from a
-    patch turned by the coarse angle; :func:`graspbench.angle_patches.refine_angle` gives the
+    (:mod:`graspbench.learning.nets.cascade_detector`) finds grasp points, widths and a coarse angle class
+    (0, 45, 90, 135 deg); Angle-Net (:mod:`graspbench.learning.nets.angle_net`) refines each angle from a
+    patch turned by the coarse angle; :func:`graspbench.learning.angle_patches.refine_angle` gives the
     angle tried (the fine one while within 45 deg of the coarse, else the coarse).
 
     The detector's peaks are its four-map output's (quality = the sum of the class maps, the
@@ -337,7 +337,7 @@ class CascadedAnglePolicy(Policy):
 
     def predict_batch(self, observations) -> list[list[ImageGrasp]]:
         """One detector pass over all ``observations``, one Angle-Net pass over all their peaks."""
-        from graspbench.net_frame import grasp_to_image, image_to_net
+        from graspbench.learning.net_frame import grasp_to_image, image_to_net
 
         if not observations:
             return []
@@ -353,14 +353,14 @@ class CascadedAnglePolicy(Policy):
 def cascade_angles(angle_net, xs: np.ndarray, found: list[list[ImageGrasp]]) -> list[list[ImageGrasp]]:
     """The detector's grasps ``found`` on the B x C x S x S inputs ``xs`` (network frame) with
     the cascade's angles: each grasp's coarse class (the class nearest its angle), refined by
-    ``angle_net`` (:func:`graspbench.angle_patches.refine_angle`; one pass over all the
+    ``angle_net`` (:func:`graspbench.learning.angle_patches.refine_angle`; one pass over all the
     patches), or the coarse class itself when ``angle_net`` is None."""
     from dataclasses import replace
 
     import torch
 
-    from graspbench.angle_patches import refine_angle, rotated_patch, wrap_angle
-    from graspbench.nets.cascade_detector import CLASS_ANGLES, angle_class
+    from graspbench.learning.angle_patches import refine_angle, rotated_patch, wrap_angle
+    from graspbench.learning.nets.cascade_detector import CLASS_ANGLES, angle_class
 
     def classes(gs):  # the coarse class angle of each grasp (the detector's own rule)
         ks = angle_class(torch.tensor([g.angle for g in gs], dtype=torch.float64)).tolist()

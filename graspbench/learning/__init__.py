@@ -1,0 +1,1 @@
+"""Learned grasp detection: networks, grasp maps, rectangles, the network frame, datasets, training, weights."""

@@ -1,0 +1,562 @@
+"""Training and offline evaluation of the grasp-map networks (needs torch: ``graspbench[learned]``).
+
+Samples. Each scene of a split with at least one positive label gives one sample (scenes without a
+positive are skipped in training; negatives are never drawn: the targets are those of
+:func:`graspbench.learning.grasp_maps.grasp_targets` from the POSITIVE rectangles). A sample is made in
+image pixels only, so the camera intrinsics are not used: a scene whose K is unknown (an imported
+Cornell or Jacquard image) is handled exactly like a simulated one. The geometry (centred square
+crop of side zoom x min(H, W), network input, resize to the network's size S, k quarter turns; the
+rectangles through the same map, those whose centre leaves the crop dropped) is
+:mod:`graspbench.learning.net_frame`'s, the one the learned policies run; the targets are rasterised from
+the transformed rectangles at S x S.
+
+Augmentation (training only, the reference's): k uniform in {0, 1, 2, 3} and zoom ~ U(0.5, 1.0),
+drawn from ``numpy.random.default_rng([seed, epoch])``, which also draws the epoch's order of
+the scenes; validation and evaluation use k = 0, zoom = 1.
+
+Optimisation: Adam (``lr`` 1e-3, PyTorch's default), batches of ``batch_size`` (8) in the epoch's
+order (the last batch may be smaller), the network's own loss (:meth:`GraspNet.compute_loss`);
+``map_loss="region"`` fits a four-map network's angle and width maps on the grasp region only,
+``"nearest"`` fits every pixel but, inside the grasp region, against the label nearest the
+prediction, ``"nearest-region"`` those targets on the grasp region only (their samples carry
+:data:`~graspbench.learning.nets.base.NEAREST_SLOTS` label slots, :func:`graspbench.learning.grasp_maps.label_slots`);
+see :func:`graspbench.learning.nets.base.grasp_loss` ("full", the reference's, every pixel against the
+drawn targets). Validation also scores the angle heads against the nearest label
+(:func:`angle_diagnostics`), whatever the loss.
+``max_steps`` caps the batches of one epoch (None: one pass over the training scenes).
+
+Determinism: ``torch.manual_seed(seed)`` before the network is built (its initialisation) and
+the torch RNG state (dropout) saved in every checkpoint and restored on resume; the sample order
+and augmentation of epoch e depend on (seed, e) only. On one machine and device a run stopped
+after epoch e and resumed gives the same weights as an uninterrupted one (tested).
+
+Checkpoint (``torch.save`` of plain types, written to a temporary file and ``os.replace``-d, at
+the end of every epoch): ``format``, ``format_version``, ``net`` (registry name), ``input_spec``
+(channels, size, multiple), ``state_dict``, ``optimizer``, ``epoch`` (epochs completed),
+``step`` (optimiser steps), ``epochs`` (planned), ``rng`` (torch CPU state, and CUDA states when
+used), ``dataset`` (paths, name, sha256 of dataset.json and every shard's two tables; for several folders
+the sha256 of their hashes, each listed in ``parts``), ``best`` (the epoch of highest validation
+accuracy, its metrics and weights; what ``graspbench export-weights`` ships by default), ``git``
+(commit, dirty), ``config`` (batch_size, lr, seed, val_split, max_steps, device, map_loss), ``history``
+(per epoch: mean training loss, seconds, validation metrics: rectangle-metric accuracy, top-1,
+IoU > 0.25, angle 30 deg, on the ``val_split`` scenes), ``torch`` (version).
+
+Patch networks (a net whose ``family`` is "patches": seed 003's Angle-Net) train in the same
+loop on the same samples, cut into patches: each scene's network input and positive rectangles
+(zoom and rotation as above) give up to ``PATCHES_PER_IMAGE`` rotated patches and their residual
+angles (:func:`patch_sample`, :mod:`graspbench.learning.angle_patches`; the patches and reference
+offsets drawn from ``default_rng([seed, epoch, scene position])``); a batch holds the patches
+of ``batch_size`` scenes; validation is :func:`_validate_patches`. Adam's weight decay is the
+network's ``weight_decay`` (0 for the grasp-map networks).
+
+Offline evaluation of a trained network is :mod:`graspbench.analysis.offline`'s.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from graspbench.errors import GraspbenchError, TorchMissing
+from graspbench.learning.grasp_maps import grasp_targets, label_slots
+from graspbench.learning.net_frame import image_to_net, mask_to_net, rects_to_net
+from graspbench.learning.rectangles import ANGLE_THRESHOLD, IOU_THRESHOLD, GraspRectangle, accuracy, angle_difference
+
+CHECKPOINT_FORMAT = "graspbench-checkpoint"
+CHECKPOINT_VERSION = 1
+ZOOM_RANGE = (0.5, 1.0)
+
+
+class TrainingError(GraspbenchError):
+    """A checkpoint that does not fit the run (another net or dataset), or data that cannot train."""
+
+
+def _first_line(exc: BaseException) -> str:
+    """The first non-empty line of an exception's message (torch's load errors run to pages)."""
+    return next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "")
+
+
+def _torch():
+    try:
+        import torch
+    except ImportError:
+        raise TorchMissing("training needs torch: pip install 'graspbench[learned]' (torch==2.13.0)") from None
+    return torch
+
+
+# ------------------------------------------------------------------------------------------ samples
+
+
+def scene_rectangles(grasps: np.ndarray) -> list[GraspRectangle]:
+    """GraspRectangles of label rows [u, v, angle, opening, jaw, outcome]."""
+    return [GraspRectangle(float(g[0]), float(g[1]), float(g[2]), float(g[3]), float(g[4])) for g in grasps]
+
+
+def transform_rectangles(rects, image_shape: tuple[int, int], size: int, zoom: float = 1.0,
+                         rot: int = 0) -> list[GraspRectangle]:
+    """The rectangles of an H x W image in the frame of :func:`make_sample`'s S x S output."""
+    return rects_to_net(rects, image_shape, size, zoom, rot)
+
+
+def make_sample(depth: np.ndarray, rgb: np.ndarray | None, grasps: np.ndarray, channels: str, size: int,
+                zoom: float = 1.0, rot: int = 0, objects: bool = False,
+                slots: int = 0) -> tuple[np.ndarray, np.ndarray, list[GraspRectangle]]:
+    """(C x S x S input, 4 x S x S targets, transformed positive rectangles) of one scene (see the
+    module docstring); ``grasps`` the scene's label rows (negatives are ignored). ``objects``
+    (a net whose ``object_targets`` is true: seed 004's) appends the three object-box target maps
+    (:func:`graspbench.learning.object_boxes.box_targets`) of the regions standing on the image's support
+    plane (:func:`graspbench.learning.support_plane.object_mask`), through the same crop, zoom and turns;
+    ``slots`` > 0 appends the 4 x ``slots`` maps of :func:`graspbench.learning.grasp_maps.label_slots`
+    after them."""
+    x = image_to_net(depth, rgb, channels, size, zoom, rot)
+    pos = grasps[grasps[:, 5] == 1] if len(grasps) else grasps
+    rects = rects_to_net(scene_rectangles(pos), depth.shape, size, zoom, rot)
+    y = grasp_targets(rects, (size, size)).stack()
+    if objects:
+        from graspbench.learning.object_boxes import box_targets, boxes_of_mask
+        from graspbench.learning.support_plane import object_mask
+
+        boxes = boxes_of_mask(mask_to_net(object_mask(depth), size, zoom, rot))
+        y = np.concatenate([y, box_targets(boxes, size)])
+    if slots:
+        y = np.concatenate([y, label_slots(rects, (size, size), slots)])
+    return x, y, rects
+
+
+def patch_sample(depth: np.ndarray, rgb: np.ndarray | None, grasps: np.ndarray, net, size: int, zoom: float,
+                 rot: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(K x C x P x P patches, K residual targets) of one scene for a patch network (Angle-Net):
+    the scene's network input and positive rectangles as :func:`make_sample` makes them, then
+    :func:`graspbench.learning.angle_patches.angle_pairs` with ``rng``."""
+    from graspbench.learning.angle_patches import angle_pairs
+
+    x = image_to_net(depth, rgb, net.spec.channels, size, zoom, rot)
+    pos = grasps[grasps[:, 5] == 1] if len(grasps) else grasps
+    rects = rects_to_net(scene_rectangles(pos), depth.shape, size, zoom, rot)
+    patches, targets, _ = angle_pairs(x, rects, rng, PATCHES_PER_IMAGE, net.window, net.patch)
+    return patches, targets
+
+
+#: Positive rectangles a scene gives a patch network per epoch (at most).
+PATCHES_PER_IMAGE = 8
+#: A patch network's validation accuracy counts residuals within this many degrees.
+PATCH_ACCURACY_DEG = 10.0
+
+
+def _validate_patches(net, ds, indices, size: int, device) -> dict[str, Any]:
+    """A patch network's validation: the patches of every listed scene (unaugmented, reference
+    offsets drawn from ``default_rng([0, scene index])``); mean |residual error| in degrees, the
+    error of the reference angles themselves, and ``accuracy``: the fraction within
+    ``PATCH_ACCURACY_DEG``."""
+    torch = _torch()
+    errs, ref_errs = [], []
+    was_training = net.training
+    net.eval()
+    with torch.no_grad():
+        for i in indices:
+            sc = ds[i]
+            x, y = patch_sample(sc.depth, sc.rgb, sc.grasps, net, size, 1.0, 0, np.random.default_rng([0, i]))
+            if not len(x):
+                continue
+            pred = net(torch.from_numpy(x).to(device)).float().cpu().numpy()
+            errs.append(np.abs(pred - y))
+            ref_errs.append(np.abs(y))
+    net.train(was_training)
+    if not errs:
+        return {"patches": 0, "accuracy": None, "angle_error_deg": None, "reference_error_deg": None}
+    e = np.degrees(np.concatenate(errs))
+    return {"patches": int(e.size), "accuracy": float(np.mean(e <= PATCH_ACCURACY_DEG)),
+            "accuracy_within_deg": PATCH_ACCURACY_DEG, "angle_error_deg": round(float(e.mean()), 2),
+            "reference_error_deg": round(float(np.degrees(np.concatenate(ref_errs)).mean()), 2)}
+
+
+def validate(net, ds, indices, size: int, device) -> dict[str, Any]:
+    """Validation metrics of ``net`` on the listed scenes: the rectangle metric and angle
+    diagnostics of a grasp-map network, :func:`_validate_patches` of a patch network; both hold
+    ``accuracy`` (higher is better), which picks the best epoch."""
+    if getattr(net, "family", "maps") == "patches":
+        return _validate_patches(net, ds, indices, size, device)
+    return _metrics(*_predict_split(net, ds, indices, size, device))
+
+
+def _split_indices(ds, split: str) -> list[int]:
+    """Dataset indices of a split's scenes that have at least one positive label."""
+    return [i for i, s in enumerate(ds.scenes(images=False)) if s.split == split and len(s.positives)]
+
+
+def dataset_hash(data_dir: str | os.PathLike) -> str:
+    """sha256 of dataset.json and every complete shard's scenes.parquet and grasps.parquet."""
+    root = Path(data_dir)
+    h = hashlib.sha256()
+    files = [root / "dataset.json"] + [p / t for p in sorted((root / "shards").glob("shard-*")) if p.is_dir()
+                                       for t in ("scenes.parquet", "grasps.parquet")]
+    for f in files:
+        h.update(str(f.relative_to(root)).encode() + b"\0")
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+class _Datasets:
+    """Several dataset folders read as one: scene indices run through the folders in the order given."""
+
+    def __init__(self, dirs: list[Path]):
+        from graspbench.learning.dataset import Dataset
+
+        self.parts = [Dataset(d) for d in dirs]
+        self._starts = np.cumsum([0] + [len(p) for p in self.parts])
+        self.name = "+".join(p.meta.name for p in self.parts)
+        hashes = [dataset_hash(d) for d in dirs]
+        self.hashes = hashes
+        self.hash = hashes[0] if len(hashes) == 1 else hashlib.sha256("\n".join(hashes).encode()).hexdigest()
+
+    def __len__(self) -> int:
+        return int(self._starts[-1])
+
+    def __getitem__(self, k: int):
+        j = int(np.searchsorted(self._starts, k, side="right")) - 1
+        return self.parts[j][int(k - self._starts[j])]
+
+    def scenes(self, images: bool = False):
+        for p in self.parts:
+            yield from p.scenes(images=images)
+
+
+def _data_dirs(data_dir) -> list[Path]:
+    dirs = [Path(data_dir)] if isinstance(data_dir, (str, os.PathLike)) else [Path(d) for d in data_dir]
+    if not dirs:
+        raise TrainingError("no dataset folder given")
+    if len(set(d.resolve() for d in dirs)) != len(dirs):
+        raise TrainingError("a dataset folder is given twice")
+    return dirs
+
+
+# ------------------------------------------------------------------------------------------ metrics
+
+
+def _predict_split(net, ds, indices, size: int, device, post=None) -> tuple[list, list, dict[str, Any]]:
+    """Top-1 predictions and ground truths (network frame) of the listed scenes, and the angle
+    heads' diagnostics (:func:`angle_diagnostics`) over the same images. ``post(x, grasps)``,
+    if given, turns each image's predictions (with its C x S x S input) into the ones scored."""
+    torch = _torch()
+    from graspbench.learning.nets.base import NEAREST_SLOTS
+
+    preds, truths, maps, targets, slots = [], [], [], [], []
+    was_training = net.training
+    net.eval()
+    with torch.no_grad():
+        for i in indices:
+            sc = ds[i]
+            x, y, rects = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size, slots=NEAREST_SLOTS)
+            m = net.predict_maps(torch.from_numpy(x).to(device))[0]
+            g = net.grasps_from_maps(*m, num_grasps=1)
+            preds.append(post(x, g) if post is not None else g)
+            truths.append(rects)
+            maps.append(m[1:3])
+            targets.append(y[:3])
+            slots.append(y[-4 * NEAREST_SLOTS:])
+    net.train(was_training)
+    return preds, truths, angle_diagnostics(maps, targets, slots)
+
+
+def _doubled_angle_error_deg(c, s, tc, ts) -> np.ndarray:
+    """|grasp angle of (c, s) - grasp angle of (tc, ts)| in degrees (0-90), from doubled-angle
+    vectors (:func:`~graspbench.learning.rectangles.angle_difference` of their grasp angles)."""
+    return np.degrees(angle_difference(np.arctan2(s, c) / 2, np.arctan2(ts, tc) / 2))
+
+
+def angle_diagnostics(maps: list[np.ndarray], targets: list[np.ndarray],
+                      slots: list[np.ndarray] | None = None) -> dict[str, Any]:
+    """How much the angle heads say, over the pixels inside the target rectangles.
+
+    ``maps`` are 2 x H x W predicted (cos 2 theta, sin 2 theta), ``targets`` 3 x H x W target
+    (pos, cos, sin) maps. Returns ``angle_magnitude``: the mean length of the predicted (cos, sin)
+    vector (targets have length 1; near 0 means the heads predict no angle, and the post-processed
+    angle is then set by the heads' biases: the same angle everywhere), and ``angle_error_deg``:
+    the mean difference between the predicted and the target grasp angle (0-90 deg; 45 is chance).
+    With ``slots`` (4 K x H x W label slots per image, :func:`graspbench.learning.grasp_maps.label_slots`)
+    also ``angle_error_nearest_deg``: the mean difference to the nearest of the labels covering
+    each pixel (the target's angle is only the last one drawn there; a network that picks another
+    label's grasp is right by this figure and wrong by the first).
+    """
+    mags, errs, near = [], [], []
+    for n, (m, y) in enumerate(zip(maps, targets)):
+        inside = y[0] > 0
+        if not inside.any():
+            continue
+        c, s = m[0][inside], m[1][inside]
+        mags.append(np.hypot(c, s))
+        errs.append(_doubled_angle_error_deg(c, s, y[1][inside], y[2][inside]))
+        if slots is not None:
+            cs, ss, _, valid = np.split(slots[n], 4)
+            e = _doubled_angle_error_deg(c[None], s[None], cs[:, inside], ss[:, inside])
+            near.append(np.where(valid[:, inside] > 0, e, np.inf).min(axis=0))
+    out = {"angle_magnitude": None, "angle_error_deg": None}
+    if mags:
+        out = {"angle_magnitude": round(float(np.concatenate(mags).mean()), 4),
+               "angle_error_deg": round(float(np.concatenate(errs).mean()), 2)}
+    if slots is not None:
+        out["angle_error_nearest_deg"] = round(float(np.concatenate(near).mean()), 2) if near else None
+    return out
+
+
+def _metrics(preds, truths, angles: dict[str, Any] | None = None) -> dict[str, Any]:
+    acc = accuracy(preds, truths) if preds else None
+    return {"images": len(preds), "accuracy": acc, "top_k": 1, "iou_threshold": IOU_THRESHOLD,
+            "angle_threshold_deg": round(math.degrees(ANGLE_THRESHOLD), 9), **(angles or {})}
+
+
+# ------------------------------------------------------------------------------------------ training
+
+
+def _git() -> dict[str, Any]:
+    from graspbench.running.store import _git_state
+
+    return _git_state(Path(__file__).resolve().parents[1])
+
+
+def _save_atomic(obj: dict, path: Path) -> None:
+    torch = _torch()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def torch_file(path: str | os.PathLike, error: type[GraspbenchError], what: str) -> Any:
+    """``torch.load`` of a file of plain types on the CPU; ``error`` (one line) when the file is
+    missing or unreadable, ``what`` naming the kind of file in the message."""
+    torch = _torch()
+    p = Path(path)
+    if not p.is_file():
+        raise error(f"no {what} at {p}")
+    try:
+        return torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise error(f"{p} is not a readable {what} file ({type(exc).__name__}: {_first_line(exc)})") from None
+
+
+def _read_init(init: str | os.PathLike) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(the weights, what they are) of a fine-tuning start: a weights file of ``graspbench
+    export-weights`` or a training checkpoint; ``info`` holds the file's name, sha256, net,
+    epoch and datasets. One-line TrainingError for a missing or foreign file."""
+    p = Path(init)
+    w = torch_file(p, TrainingError, "weights")
+    if isinstance(w, dict) and w.get("format") == CHECKPOINT_FORMAT:
+        w = check_checkpoint(w, p)
+    if not (isinstance(w, dict) and all(k in w for k in ("net", "input_spec", "state_dict", "epoch"))):
+        raise TrainingError(f"--init {p}: neither a graspbench weights file nor a training checkpoint")
+    if w.get("dtype") == "int8":
+        raise TrainingError(f"--init {p}: an int8 weights file; start from a float32 or float16 export "
+                            f"(export-weights without --int8) or the checkpoint")
+    trained = w.get("trained", {}).get("dataset") or w.get("dataset") or {}
+    info = {"file": p.name, "sha256": hashlib.sha256(p.read_bytes()).hexdigest(), "net": w["net"],
+            "epoch": int(w["epoch"]), "dataset": trained.get("name"), "dataset_hash": trained.get("hash")}
+    return w, info
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """A checkpoint written by :func:`train`, on the CPU (a TrainingError if it is not one)."""
+    return check_checkpoint(torch_file(path, TrainingError, "checkpoint"), path)
+
+
+def check_checkpoint(ck: Any, path: str | os.PathLike) -> dict[str, Any]:
+    """``ck`` (loaded from ``path``) if it is a checkpoint this graspbench reads, else a TrainingError."""
+    p = Path(path)
+    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
+        raise TrainingError(f"{p} is not a graspbench checkpoint")
+    if ck.get("format_version") != CHECKPOINT_VERSION:
+        raise TrainingError(f"{p}: checkpoint version {ck.get('format_version')!r}, this graspbench reads "
+                            f"{CHECKPOINT_VERSION}")
+    return ck
+
+
+def net_from_checkpoint(ck: dict[str, Any], device: str = "cpu"):
+    """The checkpoint's network with its weights, in eval mode, on ``device``."""
+    from graspbench.learning.nets import build_net
+
+    spec = ck["input_spec"]
+    net = build_net(ck["net"], channels=spec["channels"], size=spec["size"])
+    net.load_state_dict(ck["state_dict"])
+    return net.to(device).eval()
+
+
+def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], out_ckpt: str | os.PathLike, epochs: int,
+          batch_size: int = 8, lr: float = 1e-3, device: str = "cpu", resume: bool = False, seed: int = 0,
+          val_split: str = "val", progress: bool = True, max_steps: int | None = None,
+          input_size: int | None = None, augment: bool = True,
+          init: str | os.PathLike | None = None, map_loss: str = "full") -> dict[str, Any]:
+    """Train ``net_name`` on the train split of ``data_dir`` (a dataset folder, or a list of them read
+    as one: their train scenes train, their ``val_split`` scenes validate) for ``epochs`` epochs (in all, counting
+    those of a resumed checkpoint), writing ``out_ckpt`` after every epoch. ``input_size``
+    overrides the network's design size (a positive multiple of its ``spec.multiple``; small for
+    tests); ``resume=True`` continues from ``out_ckpt`` when it exists (refusing one of another net,
+    dataset or input size) and starts afresh when it does not; ``augment=False`` trains on the
+    unaugmented samples (zoom 1, no rotation); ``init`` starts from the weights of a weights file
+    or checkpoint of the same network and input size (fine-tuning; the optimiser starts afresh; its
+    file name, sha256, epoch and datasets are recorded, and a resumed run must name the same
+    file). ``map_loss``: one of :data:`~graspbench.learning.nets.base.MAP_LOSSES` (module docstring; a
+    net with a loss of its own takes "full" only). Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
+    torch = _torch()
+    from graspbench.learning.nets import build_net, net_info
+    from graspbench.learning.nets.base import MAP_LOSSES, NEAREST_LOSSES, NEAREST_SLOTS, GraspNet
+
+    if epochs < 1 or batch_size < 1:
+        raise TrainingError(f"epochs and batch size must be >= 1 (got {epochs}, {batch_size})")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise TrainingError(f"device {device!r} asked for, but torch sees no CUDA device")
+    info = net_info(net_name)
+    if map_loss not in MAP_LOSSES:
+        raise TrainingError(f"map loss must be one of {', '.join(MAP_LOSSES)}, got {map_loss!r}")
+    if map_loss != "full" and info.cls.compute_loss is not GraspNet.compute_loss:
+        raise TrainingError(f"{net_name} has a loss of its own: map loss {map_loss!r} applies to the four-map "
+                            f"networks' loss only")
+    dirs = _data_dirs(data_dir)
+    ds = _Datasets(dirs)
+    dhash = ds.hash
+    out = Path(out_ckpt)
+    train_idx = _split_indices(ds, "train")
+    if not train_idx:
+        raise TrainingError(f"{', '.join(map(str, dirs))}: no train scene with a positive grasp label")
+    val_idx = _split_indices(ds, val_split) if val_split else []
+
+    ck = None
+    if resume and out.is_file():
+        ck = load_checkpoint(out)
+        if ck["net"] != net_name:
+            raise TrainingError(f"{out} is a checkpoint of {ck['net']!r}, not {net_name!r}: not resuming")
+        if ck["dataset"]["hash"] != dhash:
+            raise TrainingError(f"{out} was trained on another dataset (hash {ck['dataset']['hash'][:12]}, "
+                                f"{ds.name} is {dhash[:12]}): not resuming")
+        size = int(ck["input_spec"]["size"])
+        was = ck["config"]
+        for key, now in (("seed", seed), ("batch_size", batch_size), ("max_steps", max_steps), ("augment", augment),
+                         ("val_split", val_split), ("map_loss", map_loss)):
+            then = was.get(key, "full" if key == "map_loss" else None)  # "full": before the option
+            if then != now:
+                raise TrainingError(f"{out} was trained with {key} {then!r}, not {now!r}: not resuming "
+                                    f"(the run would not be the one it continues)")
+        if input_size is not None and int(input_size) != size:
+            raise TrainingError(f"{out} was trained at {size} px, not {input_size}: not resuming")
+    else:
+        size = int(input_size or info.input_size)
+
+    init_w, init_info = _read_init(init) if init is not None else (None, None)
+    if ck is not None and ck["config"].get("init") != init_info:
+        raise TrainingError(f"{out} was started from {(ck['config'].get('init') or {}).get('file', 'random weights')}, "
+                            f"not {(init_info or {}).get('file', 'random weights')}: not resuming")
+    torch.manual_seed(seed)
+    net = build_net(net_name, size=size)
+    m = net.spec.multiple
+    if size < m or size % m:
+        raise TrainingError(f"{net_name}: input size {size} px is not a positive multiple of {m}")
+    if init_w is not None and ck is None:
+        w = init_w
+        if w["net"] != net_name or int(w["input_spec"]["size"]) != size:
+            raise TrainingError(f"--init {init}: holds {w['net']!r} weights at {w['input_spec']['size']} px, not "
+                                f"{net_name!r} at {size} px")
+        net.load_state_dict(w["state_dict"])
+    net.to(device).train()
+    opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=getattr(net, "weight_decay", 0.0))
+    patches = getattr(net, "family", "maps") == "patches"
+    objects = bool(getattr(net, "object_targets", False))
+    slots = NEAREST_SLOTS if map_loss in NEAREST_LOSSES else 0
+    history: list[dict[str, Any]] = []
+    best: dict[str, Any] | None = None  # the epoch of highest validation accuracy and its weights
+    start_epoch, step = 0, 0
+    if ck is not None:
+        net.load_state_dict(ck["state_dict"])
+        opt.load_state_dict(ck["optimizer"])
+        start_epoch, step, history = int(ck["epoch"]), int(ck["step"]), list(ck["history"])
+        best = ck.get("best")
+        torch.set_rng_state(ck["rng"]["torch"])
+        if device.startswith("cuda") and ck["rng"].get("cuda"):
+            torch.cuda.set_rng_state_all(ck["rng"]["cuda"])
+
+    n = len(train_idx)
+    steps_per_epoch = math.ceil(n / batch_size)
+    if max_steps is not None:
+        steps_per_epoch = max(1, min(steps_per_epoch, int(max_steps)))
+    spec = {"channels": net.spec.channels, "size": size, "multiple": m}
+    config = {"batch_size": batch_size, "lr": lr, "seed": seed, "augment": augment, "val_split": val_split,
+              "max_steps": max_steps, "device": device, "init": init_info, "map_loss": map_loss}
+    git = _git()
+
+    def checkpoint(epoch: int) -> None:
+        rng = {"torch": torch.get_rng_state()}
+        if device.startswith("cuda"):
+            rng["cuda"] = torch.cuda.get_rng_state_all()
+        _save_atomic({
+            "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "net": net_name, "input_spec": spec,
+            "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
+            "optimizer": opt.state_dict(), "epoch": epoch, "step": step, "epochs": epochs, "rng": rng,
+            "dataset": {"path": [str(d.resolve()) for d in dirs], "name": ds.name, "hash": dhash,
+                        "parts": [{"name": p.meta.name, "hash": h} for p, h in zip(ds.parts, ds.hashes)]},
+            "git": git, "config": config, "history": history, "best": best, "torch": str(torch.__version__)}, out)
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=epochs * steps_per_epoch, initial=min(start_epoch, epochs) * steps_per_epoch,
+               desc=f"train {net_name}", unit="batch", disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    loss_value = float("nan")
+    try:
+        for epoch in range(start_epoch, epochs):
+            t0 = time.perf_counter()
+            rng = np.random.default_rng([seed, epoch])
+            order = rng.permutation(n)
+            rots = rng.integers(0, 4, size=n)
+            zooms = rng.uniform(*ZOOM_RANGE, size=n)
+            if not augment:
+                rots, zooms = np.zeros(n, int), np.ones(n)
+            losses = []
+            for b in range(steps_per_epoch):
+                pick = order[b * batch_size:(b + 1) * batch_size]
+                xs, ys = [], []
+                for j in pick:
+                    sc = ds[train_idx[j]]
+                    if patches:
+                        x, y = patch_sample(sc.depth, sc.rgb, sc.grasps, net, size, float(zooms[j]), int(rots[j]),
+                                            np.random.default_rng([seed, epoch, int(j)]))
+                    else:
+                        x, y, _ = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size,
+                                              float(zooms[j]), int(rots[j]), objects=objects, slots=slots)
+                        x, y = x[None], y[None]
+                    xs.append(x)
+                    ys.append(y)
+                xb = torch.from_numpy(np.concatenate(xs)).to(device)
+                yb = torch.from_numpy(np.concatenate(ys)).to(device)
+                if not len(xb):  # a patch batch whose scenes lost every rectangle to the zoom
+                    bar.update(1)
+                    continue
+                opt.zero_grad(set_to_none=True)
+                # nets with a loss of their own take no map_loss (refused above unless "full")
+                loss, _ = net.compute_loss(xb, yb, map_loss) if map_loss != "full" else net.compute_loss(xb, yb)
+                loss.backward()
+                opt.step()
+                step += 1
+                loss_value = float(loss.detach())
+                losses.append(loss_value)
+                bar.set_postfix(epoch=f"{epoch + 1}/{epochs}", loss=f"{loss_value:.4f}")
+                bar.update(1)
+            rng_state = torch.get_rng_state()  # validation draws nothing, but keep the stream exact
+            val = validate(net, ds, val_idx, size, device) if val_idx else None
+            torch.set_rng_state(rng_state)
+            history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)) if losses else float("nan"),
+                            "steps": len(losses),
+                            "seconds": time.perf_counter() - t0, "images": int(min(n, steps_per_epoch * batch_size)),
+                            "val": val})
+            if val is not None and val["accuracy"] is not None and (best is None or val["accuracy"] > best["val"]["accuracy"]):
+                best = {"epoch": epoch + 1, "val": val,
+                        "state_dict": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}}
+            checkpoint(epoch + 1)
+    finally:
+        bar.close()
+    return {"net": net_name, "checkpoint": str(out), "epochs": len(history), "steps": step, "last_loss": loss_value,
+            "train_scenes": n, "val_scenes": len(val_idx), "input_size": size, "dataset_hash": dhash,
+            "history": history}
