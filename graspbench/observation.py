@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from graspbench.world.gripper import DEFAULT_GRIPPER
+from graspbench.gripper_spec import DEFAULT_GRIPPER
 
 
 @dataclass(frozen=True)

@@ -98,8 +98,8 @@ class TrialRecord:
 
 # --------------------------------------------------------------------------- validity
 
-_TYPES: dict[str, type] = get_type_hints(TrialRecord)
-_FIELDS = [f.name for f in fields(TrialRecord)]
+FIELD_TYPES: dict[str, type] = get_type_hints(TrialRecord)
+FIELDS = [f.name for f in fields(TrialRecord)]
 _REQUIRED = [f.name for f in fields(TrialRecord) if f.default is MISSING and f.default_factory is MISSING]
 _DEFAULTS: dict[str, Any] = {f.name: f.default for f in fields(TrialRecord) if f.name not in _REQUIRED}
 
@@ -197,23 +197,23 @@ def check_row(row: Mapping[str, Any], tolerances: Tolerances | None = None,
     success, else a Failure value; a success carries finite lift_m, slip_m and turn_deg and,
     when ``tolerances`` are given, lies inside them. Raises InvalidRecordError naming the field.
     """
-    unknown = [k for k in row if k not in _TYPES]
+    unknown = [k for k in row if k not in FIELD_TYPES]
     if unknown and not keep_extra:
         raise InvalidRecordError(f"unknown TrialRecord field(s): {sorted(unknown)}", sorted(unknown)[0])
     missing = [k for k in _REQUIRED if row.get(k) is None]
     if missing:
         raise InvalidRecordError(f"record lacks required field(s): {missing}", missing[0])
     for name, value in row.items():
-        kind = _TYPES.get(name)
+        kind = FIELD_TYPES.get(name)
         if kind is None or (value is None and kind is float) or _type_ok(value, kind):
             continue
         raise InvalidRecordError(
             f"field {name!r} must be {_type_name(kind)}, got {type(value).__name__} {value!r}", name
         )
-    out = {**_DEFAULTS, **{k: v for k, v in row.items() if k in _TYPES}}
-    out = {name: out[name] for name in _FIELDS}
-    for name in _FIELDS:  # numpy scalars -> Python ones, null floats -> NaN
-        kind, v = _TYPES[name], out[name]
+    out = {**_DEFAULTS, **{k: v for k, v in row.items() if k in FIELD_TYPES}}
+    out = {name: out[name] for name in FIELDS}
+    for name in FIELDS:  # numpy scalars -> Python ones, null floats -> NaN
+        kind, v = FIELD_TYPES[name], out[name]
         if kind is float:
             out[name] = math.nan if v is None else float(v)
         elif kind is int:

@@ -12,16 +12,19 @@ def fmt(values, precision: int = 9) -> str:
 
 
 def rot_x(a: float) -> np.ndarray:
+    """Rotation matrix about x by ``a`` rad."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
 
 
 def rot_y(a: float) -> np.ndarray:
+    """Rotation matrix about y by ``a`` rad."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
 
 
 def rot_z(a: float) -> np.ndarray:
+    """Rotation matrix about z by ``a`` rad."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 

@@ -194,7 +194,7 @@ def test_thin_closed_shell_keeps_the_volume_of_its_walls(tmp_path, cache, monkey
 
     def quick(v, f, **kw):  # CoACD itself is not what this test is about (and takes seconds here)
         calls.append(len(f))
-        return [decomposition._hull_vertices(v)]
+        return [decomposition.hull_vertices(v)]
 
     monkeypatch.setattr(decomposition, "decompose", quick)
     with warnings.catch_warnings():
@@ -208,8 +208,8 @@ def test_thin_closed_shell_keeps_the_volume_of_its_walls(tmp_path, cache, monkey
 
 @pytest.mark.parametrize("module, name, mesh", [
     ("graspbench.objects.decomposition", "decompose", "sheet_box"),  # CoACD on the manifold remesh
-    ("graspbench.objects.decomposition", "_hull_vertices", "sheet_box"),  # the hulls of CoACD's parts
-    ("graspbench.objects.decomposition", "_hull_vertices", "scan"),  # each body's hull, the fallback
+    ("graspbench.objects.decomposition", "hull_vertices", "sheet_box"),  # the hulls of CoACD's parts
+    ("graspbench.objects.decomposition", "hull_vertices", "scan"),  # each body's hull, the fallback
     ("graspbench.objects.primitives", "hull_volume", "scan"),  # is the surface flat?
     ("scipy.spatial", "ConvexHull", "scan"),  # how much of its hull the surface covers
 ])

@@ -3,10 +3,10 @@
 import inspect
 
 from graspbench import params
+from graspbench.gripper_spec import DEFAULT_GRIPPER
 from graspbench.observation import Observation
 from graspbench.trial import executor, run, targets
 from graspbench.world import motion
-from graspbench.world.gripper import DEFAULT_GRIPPER
 
 
 def test_one_definition_re_exported_for_existing_importers():

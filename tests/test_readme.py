@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from graspbench import params
+from graspbench.gripper_spec import DEFAULT_GRIPPER, GripperSpec
 from graspbench.params import MotionLimits, TrialParams
 from graspbench.world import physics
-from graspbench.world.gripper import DEFAULT_GRIPPER, GripperSpec
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"

@@ -120,7 +120,7 @@ def test_simulation_settings_come_from_one_place():
 def test_ik_model_and_home_are_keyed_on_the_gripper_too():
     from dataclasses import replace
 
-    from graspbench.world.gripper import DEFAULT_GRIPPER
+    from graspbench.gripper_spec import DEFAULT_GRIPPER
     from graspbench.world.scene import home_configuration, home_tcp_target, ik_model, ik_solver
 
     base = SceneSpec(arm="ur5", camera="azure-kinect", camera_mount="fixed")

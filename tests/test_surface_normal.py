@@ -86,9 +86,9 @@ def test_a_grasp_turned_onto_the_normal_keeps_its_depth_and_closing_axis():
 def test_a_tilted_jaw_backs_off_rather_than_reach_into_the_table():
     """A grasp 2 cm above the table turned by 30 deg: its lower pad would dip below the table at
     the top-down depth; the target backs off along the approach until every pad corner clears it."""
+    from graspbench.gripper_spec import DEFAULT_GRIPPER
+    from graspbench.params import TABLE_CLEARANCE_M
     from graspbench.trial.surface_normal import _pad_corners_z
-    from graspbench.trial.targets import TABLE_CLEARANCE_M
-    from graspbench.world.gripper import DEFAULT_GRIPPER
 
     obs = syn.make_observation((syn.Box(0.5, 0.0, 0.08, 0.08, 0.02),))
     target = to_world(ImageGrasp(150.0, 150.0, 0.0, 60.0, 0.8), obs)

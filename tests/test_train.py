@@ -116,7 +116,7 @@ def test_checkpoint_contents(tiny, tmp_path):
         assert h["val"]["images"] == 2 and 0.0 <= h["val"]["accuracy"] <= 1.0
         assert h["val"]["iou_threshold"] == 0.25 and h["val"]["angle_threshold_deg"] == pytest.approx(30)
         assert 0 <= h["val"]["angle_magnitude"] and 0 <= h["val"]["angle_error_deg"] <= 90
-    assert not list(tmp_path.glob("*.tmp-*"))  # written atomically
+    assert not list(tmp_path.glob(".*.tmp"))  # written atomically
 
 
 def test_resume_gives_the_uninterrupted_weights(tiny, tmp_path):

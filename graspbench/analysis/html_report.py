@@ -455,9 +455,9 @@ def _run_section(run: Run, i: int, out: Path, figures: list[Path]) -> list[Block
     cols = [p[0] for p in report.LATENCY_PARTS]
     lat_frame = pd.DataFrame({"Algorithm": lat["policy"],
                               **{f"{c} (ms)" if where == "host" else f"{c} (s)":
-                                 [report._fmt(v * (1000.0 if where == "host" else 1.0), 1 if where == "host" else 2)
+                                 [report.fixed(v * (1000.0 if where == "host" else 1.0), 1 if where == "host" else 2)
                                   for v in lat[c]] for c, (_, _, where) in zip(cols, report.LATENCY_PARTS)},
-                              "Mean cycle (s)": [report._fmt(v, 2) for v in lat["mean_cycle_s"]]})
+                              "Mean cycle (s)": [report.fixed(v, 2) for v in lat["mean_cycle_s"]]})
     blocks.append(Figure(f"{sub}/latency.png", "Mean cycle per policy split into its parts, over the attempts "
                          "in which the arm left home (the parts add up to the detail table's mean cycle). "
                          "Host-measured (wall clock on this machine, hatched): perception = capture_s + predict_s, "
@@ -609,7 +609,7 @@ def to_markdown(blocks: list[Block]) -> str:
             text = b.text.replace("\n", "  \n")
             parts.append(f"> **Note:** {text}" if b.note else text)
         elif isinstance(b, Table):
-            parts.append(report._render(b.frame, "md", list(b.text_cols)).rstrip("\n")
+            parts.append(report.render_table(b.frame, "md", list(b.text_cols)).rstrip("\n")
                          + (f"\n\n*{b.caption}*" if b.caption else ""))
         elif isinstance(b, Figure):
             parts.append(f"![{b.alt}]({b.path})\n\n*{b.caption}*")

@@ -125,7 +125,7 @@ def mcnemar_exact(a_success: Sequence[Any] | np.ndarray, b_success: Sequence[Any
 # --------------------------------------------------------------------------- frame helpers
 
 
-def _require(df: pd.DataFrame, cols: Sequence[str]) -> None:
+def require_columns(df: pd.DataFrame, cols: Sequence[str]) -> None:
     missing = [c for c in cols if c not in df.columns]
     if missing:
         raise KeyError(f"results frame lacks column(s) {missing}")
@@ -197,7 +197,7 @@ def summarize(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
     fraction) + ``fs_time_term`` (40 / mean cycle); all three are NaN when no attempt moved.
     ``fail_<reason>`` counts each failure reason (``fail_error`` equals ``errors``).
     """
-    _require(df, ["policy", "success", "failure", "cycle_s", "motion_s", "perception_s"])
+    require_columns(df, ["policy", "success", "failure", "cycle_s", "motion_s", "perception_s"])
     _check_failures(df)
     succ = _success(df).to_numpy()
     attempt = attempt_mask(df).to_numpy()
@@ -258,7 +258,7 @@ def failure_details(df: pd.DataFrame) -> pd.DataFrame:
     """Each policy's failures by reason, most frequent first, with the reason's most frequent
     ``detail`` message (and how many records carry it): one row per (policy, reason), policies
     in :func:`ranked` order. Harness errors are included (reason ``error``)."""
-    _require(df, ["policy", "success", "failure", "detail"])
+    require_columns(df, ["policy", "success", "failure", "detail"])
     order = list(ranked(summarize(df))["policy"]) if {"cycle_s", "motion_s", "perception_s"} <= set(df.columns) \
         else sorted(df["policy"].astype(str).unique())
     failed = df[~_success(df)]
@@ -284,7 +284,7 @@ BROKEN_POLICY_FAILURES = (Failure.POLICY_ERROR.value, Failure.INVALID_PREDICTION
 def broken_policies(df: pd.DataFrame) -> list[str]:
     """The policies every one of whose attempts failed with a :data:`BROKEN_POLICY_FAILURES`
     reason (at least one attempt), in name order."""
-    _require(df, ["policy", "failure"])
+    require_columns(df, ["policy", "failure"])
     att = df[attempt_mask(df)]
     out = []
     for policy, g in att.groupby(att["policy"].astype(str), sort=True):
@@ -303,7 +303,7 @@ def per_category(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
     Pivot for a policy x category grid: ``per_category(df).pivot(index="policy",
     columns="category", values="success_rate")``.
     """
-    _require(df, ["policy", "category", "success", "failure"])
+    require_columns(df, ["policy", "category", "success", "failure"])
     g = (
         pd.DataFrame({"policy": df["policy"].astype(str), "category": df["category"].astype(str),
                       "s": _success(df) & attempt_mask(df), "a": attempt_mask(df), "e": harness_error_mask(df)})
@@ -355,7 +355,7 @@ def clutter_metrics(df: pd.DataFrame) -> pd.DataFrame:
       rows and ``error_rounds`` such rounds. ``rounds`` counts the rounds kept.
     Empty frame (with these columns) when there are no clutter rows.
     """
-    _require(df, ["policy", "mode", "trial_id", "success", "failure", "n_objects"])
+    require_columns(df, ["policy", "mode", "trial_id", "success", "failure", "n_objects"])
     c = df[df["mode"].astype(str) == "clutter"]
     if c.empty:
         return pd.DataFrame(columns=CLUTTER_COLUMNS)
@@ -430,7 +430,7 @@ def calibration(df: pd.DataFrame, bins: int = 10, confidence: float = 0.95) -> p
     [0, 1] is not a probability and is skipped with a warning. Every bin gets a row
     (n = 0 -> NaN rates).
     """
-    _require(df, ["policy", "confidence", "success", "failure"])
+    require_columns(df, ["policy", "confidence", "success", "failure"])
     if bins < 1:
         raise ValueError(f"bins must be >= 1, got {bins}")
     edges = np.linspace(0.0, 1.0, bins + 1)
@@ -495,7 +495,7 @@ def paired_comparison(df: pd.DataFrame, policy_a: str, policy_b: str) -> dict:
     In clutter mode attempts after the first differ in scene state between policies, so
     pairing them is approximate; a warning says so.
     """
-    _require(df, ["policy", "trial_id", "attempt", "success", "failure"])
+    require_columns(df, ["policy", "trial_id", "attempt", "success", "failure"])
     if policy_a == policy_b:
         raise ValueError("compare two different policies")
     key = ["trial_id", "attempt"]
@@ -541,7 +541,7 @@ def unpaired_trials(df: pd.DataFrame, policies: Sequence[str] | None = None) -> 
     goes missing when its record was lost or left out as malformed (see
     :func:`graspbench.running.store.load`); ``graspbench run --resume`` runs it again.
     """
-    _require(df, ["policy", "trial_id"])
+    require_columns(df, ["policy", "trial_id"])
     names = sorted(set(df["policy"].astype(str)) if policies is None else set(policies))
     have = df.groupby(df["trial_id"].astype(str), sort=True)["policy"].agg(lambda p: set(p.astype(str)))
     rows = []

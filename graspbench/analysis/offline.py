@@ -11,8 +11,9 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from graspbench.errors import require_torch
 from graspbench.learning.rectangles import sweep
-from graspbench.learning.training import TrainingError, _metrics, _predict_split, _split_indices, _torch, dataset_hash
+from graspbench.learning.training import TrainingError, rectangle_metrics, predict_split, split_indices, dataset_hash
 
 
 def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split: str = "test",
@@ -28,7 +29,7 @@ def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split
     from graspbench.learning.dataset import Dataset
     from graspbench.learning.weights import load_weights, net_from_weights
 
-    torch = _torch()
+    torch = require_torch()
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise TrainingError(f"device {device!r} asked for, but torch sees no CUDA device")
     if not (device == "cpu" or device.startswith("cuda")):
@@ -36,7 +37,7 @@ def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split
     w = load_weights(ckpt)
     ds = Dataset(data_dir)
     net = net_from_weights(w, device)
-    idx = _split_indices(ds, split)
+    idx = split_indices(ds, split)
     if not idx:
         raise TrainingError(f"{data_dir}: no {split} scene with a positive grasp label")
     post = None
@@ -54,14 +55,14 @@ def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split
 
         def post(x, grasps):
             return cascade_angles(an, x[None], [grasps])[0]
-    preds, truths, angles = _predict_split(net, ds, idx, int(w["input_spec"]["size"]), device, post)
+    preds, truths, angles = predict_split(net, ds, idx, int(w["input_spec"]["size"]), device, post)
     if post is not None:  # the diagnostics describe the detector's maps, not the angles scored
         angles = {"angle_magnitude": None, "angle_error_deg": None, "angle_error_nearest_deg": None}
     trained = w.get("dataset") or w.get("trained", {}).get("dataset") or {}
     here = dataset_hash(data_dir)
     trained_on = here == trained.get("hash") or any(here == p.get("hash") for p in trained.get("parts", []))
     out = {"checkpoint": str(ckpt), "net": w["net"], "data": str(data_dir), "split": split,
-           **_metrics(preds, truths, angles), "sweep": sweep(preds, truths),
+           **rectangle_metrics(preds, truths, angles), "sweep": sweep(preds, truths),
            "no_prediction": sum(1 for p in preds if not p),
            "trained_on_this_dataset": bool(trained_on),
            "checkpoint_epoch": w["epoch"],

@@ -20,6 +20,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from graspbench._io import new_figure, save_figure
 from graspbench.analysis import metrics
 from graspbench.record import ATTEMPT_FAILURES, Failure
 
@@ -33,7 +34,7 @@ _NOT_GREY = (0, 1, 2, 3, 4, 5, 6, 8, 9)  # tab10 colours for failed attempts; gr
 # --------------------------------------------------------------------------- formatting
 
 
-def _fmt(x: float, digits: int) -> str:
+def fixed(x: float, digits: int) -> str:
     """Fixed-point text of a number, NA for NaN/None."""
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return NA
@@ -68,9 +69,9 @@ def _with_note(text: str, note: str, fmt: str) -> str:
 
 def _fs_columns(s: pd.DataFrame) -> dict[str, list[str]]:
     """The Final Score and its two terms, as table cells (NA where no attempt moved)."""
-    return {"Final Score": [_fmt(f, 1) for f in s["final_score"]],
-            "0.6 x success": [_fmt(f, 2) for f in s["fs_success_term"]],
-            "40 / Time": [_fmt(f, 2) for f in s["fs_time_term"]]}
+    return {"Final Score": [fixed(f, 1) for f in s["final_score"]],
+            "0.6 x success": [fixed(f, 2) for f in s["fs_success_term"]],
+            "40 / Time": [fixed(f, 2) for f in s["fs_time_term"]]}
 
 
 def _latex_escape(text: str) -> str:
@@ -89,7 +90,7 @@ def _latex_escape(text: str) -> str:
     return "".join(repl.get(ch, ch) for ch in text)
 
 
-def _render(table: pd.DataFrame, fmt: str, text_cols: Sequence[str]) -> str:
+def render_table(table: pd.DataFrame, fmt: str, text_cols: Sequence[str]) -> str:
     """Render a frame of strings; columns not in text_cols are right-aligned (numbers)."""
     if fmt not in FORMATS:
         raise ValueError(f"unknown format {fmt!r}; use one of {FORMATS}")
@@ -122,7 +123,7 @@ def _render(table: pd.DataFrame, fmt: str, text_cols: Sequence[str]) -> str:
 
 
 def _ci_cells(s: pd.DataFrame) -> list[str]:
-    return [f"{_fmt(100.0 * lo, 1)}-{_fmt(100.0 * hi, 1)}" for lo, hi in zip(s["ci_lo"], s["ci_hi"])]
+    return [f"{fixed(100.0 * lo, 1)}-{fixed(100.0 * hi, 1)}" for lo, hi in zip(s["ci_lo"], s["ci_hi"])]
 
 
 def results_table(df: pd.DataFrame, style: str = "seed000", fmt: str = "md", note: bool = True) -> str:
@@ -143,16 +144,16 @@ def results_table(df: pd.DataFrame, style: str = "seed000", fmt: str = "md", not
         {
             "Algorithm": s["policy"].astype(str),
             "Physical Grasp": s["physical_grasp"].astype(str),
-            "Accuracy (%)": [_fmt(100.0 * r, 1) for r in s["success_rate"]],
+            "Accuracy (%)": [fixed(100.0 * r, 1) for r in s["success_rate"]],
             "95% CI (%)": _ci_cells(s),
-            "Time (s)": [_fmt(t, 2) for t in s["mean_cycle_s"]],
+            "Time (s)": [fixed(t, 2) for t in s["mean_cycle_s"]],
             "Stayed home": s["stayed_home"].astype(int).astype(str),
             **_fs_columns(s),
         }
     )
     if s["errors"].any():
         table[ERRORS] = s["errors"].astype(int).astype(str)
-    text = _render(table, fmt, text_cols=["Algorithm", "95% CI (%)"])
+    text = render_table(table, fmt, text_cols=["Algorithm", "95% CI (%)"])
     return _with_note(text, final_score_note(df), fmt) if note else text
 
 
@@ -168,18 +169,18 @@ def detail_table(df: pd.DataFrame, fmt: str = "md", confidence: float = 0.95, no
             "Algorithm": s["policy"].astype(str),
             "n": s["n"].astype(int).astype(str),
             ERRORS: s["errors"].astype(int).astype(str),
-            "Success (%)": [_fmt(100.0 * r, 1) for r in s["success_rate"]],
+            "Success (%)": [fixed(100.0 * r, 1) for r in s["success_rate"]],
             pct: _ci_cells(s),
             "Stayed home": s["stayed_home"].astype(int).astype(str),
-            "Mean cycle (s)": [_fmt(t, 2) for t in s["mean_cycle_s"]],
-            "Median cycle (s)": [_fmt(t, 2) for t in s["median_cycle_s"]],
-            "Motion (s)": [_fmt(t, 2) for t in s["mean_motion_s"]],
-            "Perception (ms)": [_fmt(1000.0 * t, 1) for t in s["mean_perception_s"]],
+            "Mean cycle (s)": [fixed(t, 2) for t in s["mean_cycle_s"]],
+            "Median cycle (s)": [fixed(t, 2) for t in s["median_cycle_s"]],
+            "Motion (s)": [fixed(t, 2) for t in s["mean_motion_s"]],
+            "Perception (ms)": [fixed(1000.0 * t, 1) for t in s["mean_perception_s"]],
             **_fs_columns(s),
             **{r: s[f"fail_{r}"].astype(int).astype(str) for r in ATTEMPT_FAILURES},
         }
     )
-    text = _render(table, fmt, text_cols=["Algorithm", pct])
+    text = render_table(table, fmt, text_cols=["Algorithm", pct])
     return _with_note(text, final_score_note(df), fmt) if note else text
 
 
@@ -237,7 +238,7 @@ def category_table(df: pd.DataFrame, fmt: str = "md") -> str:
         rows.append(row)
     cols = ["Algorithm", *cats, *([ERRORS] if errors.any() else [])]
     table = pd.DataFrame(rows, columns=["Algorithm", *cats, ERRORS])[cols]
-    return _render(table, fmt, text_cols=["Algorithm"])
+    return render_table(table, fmt, text_cols=["Algorithm"])
 
 
 def unpaired_note(df: pd.DataFrame, policies: Sequence[str] | None = None, limit: int = 10) -> str:
@@ -258,23 +259,6 @@ def unpaired_note(df: pd.DataFrame, policies: Sequence[str] | None = None, limit
 # --------------------------------------------------------------------------- plots
 
 
-def _new_figure(width_in: float, height_in: float):
-    """A Figure bound to its own Agg canvas (no pyplot, no global backend change)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width_in, height_in), dpi=100, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig, path: str | os.PathLike[str]) -> Path:
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, format="png", dpi=150)
-    return out
-
-
 def plot_summary(df: pd.DataFrame, path: str | os.PathLike[str], confidence: float = 0.95) -> Path:
     """PNG with (a) success rate per policy with Wilson CI bars, (b) failure reasons stacked per
     policy, (c) cycle-time distribution per policy. Policies in results-table order.
@@ -284,7 +268,7 @@ def plot_summary(df: pd.DataFrame, path: str | os.PathLike[str], confidence: flo
     s = metrics.summarize(df, confidence=confidence)
     policies = list(s["policy"])
     x = np.arange(len(policies))
-    fig = _new_figure(max(13.0, 1.4 * len(policies) * 3), 5.0)
+    fig = new_figure(max(13.0, 1.4 * len(policies) * 3), 5.0)
     ax_a, ax_b, ax_c = fig.subplots(1, 3)
 
     rate = np.nan_to_num(100.0 * s["success_rate"].to_numpy())  # a policy with no attempt: no bar
@@ -340,14 +324,14 @@ def plot_summary(df: pd.DataFrame, path: str | os.PathLike[str], confidence: flo
         ax.set_xticklabels(policies, rotation=20 if len(policies) > 3 else 0, ha="right" if len(policies) > 3 else "center")
         ax.set_xlim(-0.6, len(policies) - 0.4)
         ax.grid(axis="y", alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_calibration(df: pd.DataFrame, path: str | os.PathLike[str], bins: int = 10) -> Path:
     """Reliability diagram (empirical success vs mean predicted confidence per bin, with Wilson
     CI, ECE in the legend) over a histogram of confidences. Writes a note if nothing to plot."""
     table = metrics.calibration(df, bins=bins)
-    fig = _new_figure(6.5, 7.0)
+    fig = new_figure(6.5, 7.0)
     ax, ax_h = fig.subplots(2, 1, sharex=True, height_ratios=[3, 1])
     ax.plot([0, 1], [0, 1], ls="--", color="grey", lw=1, label="perfect calibration")
     if table.empty:
@@ -375,7 +359,7 @@ def plot_calibration(df: pd.DataFrame, path: str | os.PathLike[str], bins: int =
     ax_h.set_xlabel("predicted grasp confidence")
     ax_h.set_ylabel("attempts")
     ax_h.grid(axis="y", alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 #: The latency stack of :func:`plot_latency`: (label, record columns summed, measured where).
@@ -416,7 +400,7 @@ def plot_latency(df: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
     t = latency_table(df)
     policies = list(t["policy"])
     y = np.arange(len(policies))
-    fig = _new_figure(12.0, 2.6 + 0.55 * max(1, len(policies)))
+    fig = new_figure(12.0, 2.6 + 0.55 * max(1, len(policies)))
     ax_a, ax_b = fig.subplots(1, 2, width_ratios=[3, 2])
     from matplotlib import colormaps
 
@@ -443,7 +427,7 @@ def plot_latency(df: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
     ax_b.set_xlabel("host-measured time (ms)")
     ax_b.set_title("(b) perception and selection (host)")
     ax_b.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _policy_colours(policies: Sequence[str]) -> dict[str, str]:
@@ -460,11 +444,11 @@ def plot_categories(df: pd.DataFrame, path: str | os.PathLike[str], confidence: 
     pc = pc[(pc["category"].astype(str) != "") & (pc["n"] > 0)]
     order = [p for p in metrics.summarize(df, confidence=confidence)["policy"] if p in set(pc["policy"])]
     cats = sorted(pc["category"].unique())
-    fig = _new_figure(min(14.0, max(7.0, 3.0 + len(cats) * (0.5 + 0.3 * len(order)))), 4.8)
+    fig = new_figure(min(14.0, max(7.0, 3.0 + len(cats) * (0.5 + 0.3 * len(order)))), 4.8)
     ax = fig.subplots()
     if not cats:
         ax.text(0.5, 0.5, "no record names an object category", ha="center", va="center", transform=ax.transAxes)
-        return _save(fig, path)
+        return save_figure(fig, path)
     x = np.arange(len(cats))
     width = 0.8 / max(1, len(order))
     colour = _policy_colours(order)
@@ -485,7 +469,7 @@ def plot_categories(df: pd.DataFrame, path: str | os.PathLike[str], confidence: 
     ax.set_title(f"Success per object category ({round(100 * confidence)}% Wilson CI; n: attempts per policy, at most)")
     ax.legend(fontsize=8, ncol=min(4, max(1, len(order))), loc="upper center", bbox_to_anchor=(0.5, -0.18))
     ax.grid(axis="y", alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def clutter_points(df: pd.DataFrame, by: str = "suite", confidence: float = 0.95) -> pd.DataFrame:
@@ -495,7 +479,7 @@ def clutter_points(df: pd.DataFrame, by: str = "suite", confidence: float = 0.95
     mean over the group's attempts as ``level``, and ``level_min``/``level_max`` (a suite
     draws a range, e.g. 3-5). Harness errors are left out, as in every rate.
     """
-    metrics._require(df, ["policy", by, "n_objects", "success", "failure"])
+    metrics.require_columns(df, ["policy", by, "n_objects", "success", "failure"])
     att = df[metrics.attempt_mask(df)]
     rows = []
     for (policy, group), g in att.groupby([att["policy"].astype(str), att[by].astype(str)], sort=True):
@@ -516,11 +500,11 @@ def plot_clutter(df: pd.DataFrame, path: str | os.PathLike[str], by: str = "suit
     sideways so that their intervals do not overlap."""
     pts = clutter_points(df, by=by, confidence=confidence)
     order = [p for p in metrics.summarize(df, confidence=confidence)["policy"] if p in set(pts["policy"])]
-    fig = _new_figure(7.5, 4.8)
+    fig = new_figure(7.5, 4.8)
     ax = fig.subplots()
     if pts.empty:
         ax.text(0.5, 0.5, "no attempts", ha="center", va="center", transform=ax.transAxes)
-        return _save(fig, path)
+        return save_figure(fig, path)
     levels = sorted(pts["level"].unique())
     span = (max(levels) - min(levels)) or 1.0
     step = 0.012 * span * (len(levels) > 1) + 0.04 * (len(levels) == 1)
@@ -542,7 +526,7 @@ def plot_clutter(df: pd.DataFrame, path: str | os.PathLike[str], by: str = "suit
     ax.set_title(f"Success against clutter ({round(100 * confidence)}% Wilson CI)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _level_label(groups: pd.DataFrame) -> str:

@@ -416,9 +416,9 @@ def table_notes(repro: Reproduction, frames: dict[str, pd.DataFrame], trials: in
 def render(repro: Reproduction, rows: pd.DataFrame, notes: list[str], fmt: str) -> str:
     """The table in ``fmt``: md (a heading, the table, the notes), csv (the table alone), latex
     (the tabular, the notes as comments)."""
-    from graspbench.analysis.report import _render
+    from graspbench.analysis.report import render_table
 
-    body = _render(rows.astype(str), fmt, text_cols=["Condition", "Method (paper)", "graspbench policy"])
+    body = render_table(rows.astype(str), fmt, text_cols=["Condition", "Method (paper)", "graspbench policy"])
     t = repro.published
     if fmt == "csv":
         return body

@@ -198,9 +198,9 @@ def as_grasp_array(grasps: Any) -> np.ndarray:
 
 
 def _write_json_atomic(path: Path, obj: Any) -> None:
-    from graspbench.running.store import _atomic_write_bytes  # tmp file + fsync + rename + directory fsync
+    from graspbench._io import atomic_write_bytes  # tmp file + fsync + rename + directory fsync
 
-    _atomic_write_bytes(path, (json.dumps(obj, indent=2) + "\n").encode("utf-8"))
+    atomic_write_bytes(path, (json.dumps(obj, indent=2) + "\n").encode("utf-8"))
 
 
 def _save_rgb(path: Path, rgb: np.ndarray) -> None:

@@ -64,7 +64,8 @@ from typing import Any
 
 import numpy as np
 
-from graspbench.errors import GraspbenchError, TorchMissing
+from graspbench._io import atomic_write
+from graspbench.errors import GraspbenchError, require_torch
 from graspbench.learning.grasp_maps import grasp_targets, label_slots
 from graspbench.learning.net_frame import image_to_net, mask_to_net, rects_to_net
 from graspbench.learning.rectangles import ANGLE_THRESHOLD, IOU_THRESHOLD, GraspRectangle, accuracy, angle_difference
@@ -81,14 +82,6 @@ class TrainingError(GraspbenchError):
 def _first_line(exc: BaseException) -> str:
     """The first non-empty line of an exception's message (torch's load errors run to pages)."""
     return next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "")
-
-
-def _torch():
-    try:
-        import torch
-    except ImportError:
-        raise TorchMissing("training needs torch: pip install 'graspbench[learned]' (torch==2.13.0)") from None
-    return torch
 
 
 # ------------------------------------------------------------------------------------------ samples
@@ -155,7 +148,7 @@ def _validate_patches(net, ds, indices, size: int, device) -> dict[str, Any]:
     offsets drawn from ``default_rng([0, scene index])``); mean |residual error| in degrees, the
     error of the reference angles themselves, and ``accuracy``: the fraction within
     ``PATCH_ACCURACY_DEG``."""
-    torch = _torch()
+    torch = require_torch()
     errs, ref_errs = [], []
     was_training = net.training
     net.eval()
@@ -183,10 +176,10 @@ def validate(net, ds, indices, size: int, device) -> dict[str, Any]:
     ``accuracy`` (higher is better), which picks the best epoch."""
     if getattr(net, "family", "maps") == "patches":
         return _validate_patches(net, ds, indices, size, device)
-    return _metrics(*_predict_split(net, ds, indices, size, device))
+    return rectangle_metrics(*predict_split(net, ds, indices, size, device))
 
 
-def _split_indices(ds, split: str) -> list[int]:
+def split_indices(ds, split: str) -> list[int]:
     """Dataset indices of a split's scenes that have at least one positive label."""
     return [i for i, s in enumerate(ds.scenes(images=False)) if s.split == split and len(s.positives)]
 
@@ -240,11 +233,11 @@ def _data_dirs(data_dir) -> list[Path]:
 # ------------------------------------------------------------------------------------------ metrics
 
 
-def _predict_split(net, ds, indices, size: int, device, post=None) -> tuple[list, list, dict[str, Any]]:
+def predict_split(net, ds, indices, size: int, device, post=None) -> tuple[list, list, dict[str, Any]]:
     """Top-1 predictions and ground truths (network frame) of the listed scenes, and the angle
     heads' diagnostics (:func:`angle_diagnostics`) over the same images. ``post(x, grasps)``,
     if given, turns each image's predictions (with its C x S x S input) into the ones scored."""
-    torch = _torch()
+    torch = require_torch()
     from graspbench.learning.nets.base import NEAREST_SLOTS
 
     preds, truths, maps, targets, slots = [], [], [], [], []
@@ -306,7 +299,7 @@ def angle_diagnostics(maps: list[np.ndarray], targets: list[np.ndarray],
     return out
 
 
-def _metrics(preds, truths, angles: dict[str, Any] | None = None) -> dict[str, Any]:
+def rectangle_metrics(preds, truths, angles: dict[str, Any] | None = None) -> dict[str, Any]:
     acc = accuracy(preds, truths) if preds else None
     return {"images": len(preds), "accuracy": acc, "top_k": 1, "iou_threshold": IOU_THRESHOLD,
             "angle_threshold_deg": round(math.degrees(ANGLE_THRESHOLD), 9), **(angles or {})}
@@ -316,23 +309,22 @@ def _metrics(preds, truths, angles: dict[str, Any] | None = None) -> dict[str, A
 
 
 def _git() -> dict[str, Any]:
-    from graspbench.running.store import _git_state
+    from graspbench._io import git_state
 
-    return _git_state(Path(__file__).resolve().parents[1])
+    return git_state(Path(__file__).resolve().parents[1])
 
 
-def _save_atomic(obj: dict, path: Path) -> None:
-    torch = _torch()
+def save_torch_file(obj: dict, path: Path) -> None:
+    """``torch.save`` of ``obj`` to ``path``, whole or not at all (:func:`graspbench._io.atomic_write`)."""
+    torch = require_torch()
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    atomic_write(path, lambda f: torch.save(obj, f))
 
 
 def torch_file(path: str | os.PathLike, error: type[GraspbenchError], what: str) -> Any:
     """``torch.load`` of a file of plain types on the CPU; ``error`` (one line) when the file is
     missing or unreadable, ``what`` naming the kind of file in the message."""
-    torch = _torch()
+    torch = require_torch()
     p = Path(path)
     if not p.is_file():
         raise error(f"no {what} at {p}")
@@ -403,7 +395,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     file name, sha256, epoch and datasets are recorded, and a resumed run must name the same
     file). ``map_loss``: one of :data:`~graspbench.learning.nets.base.MAP_LOSSES` (module docstring; a
     net with a loss of its own takes "full" only). Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
-    torch = _torch()
+    torch = require_torch()
     from graspbench.learning.nets import build_net, net_info
     from graspbench.learning.nets.base import MAP_LOSSES, NEAREST_LOSSES, NEAREST_SLOTS, GraspNet
 
@@ -421,10 +413,10 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     ds = _Datasets(dirs)
     dhash = ds.hash
     out = Path(out_ckpt)
-    train_idx = _split_indices(ds, "train")
+    train_idx = split_indices(ds, "train")
     if not train_idx:
         raise TrainingError(f"{', '.join(map(str, dirs))}: no train scene with a positive grasp label")
-    val_idx = _split_indices(ds, val_split) if val_split else []
+    val_idx = split_indices(ds, val_split) if val_split else []
 
     ck = None
     if resume and out.is_file():
@@ -492,7 +484,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
         rng = {"torch": torch.get_rng_state()}
         if device.startswith("cuda"):
             rng["cuda"] = torch.cuda.get_rng_state_all()
-        _save_atomic({
+        save_torch_file({
             "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "net": net_name, "input_spec": spec,
             "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
             "optimizer": opt.state_dict(), "epoch": epoch, "step": step, "epochs": epochs, "rng": rng,

@@ -53,9 +53,10 @@ def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = 
     ("float32"; "float16" for half the file; "int8" for about a quarter, per-channel scaled as
     the module docstring says: a network loads them into its float32 parameters, so it computes
     on the rounded weights). Returns the file's metadata (no state dict)."""
-    from graspbench.learning.training import _save_atomic, _torch, load_checkpoint
+    from graspbench.errors import require_torch
+    from graspbench.learning.training import save_torch_file, load_checkpoint
 
-    torch = _torch()
+    torch = require_torch()
     if dtype not in DTYPES:
         raise WeightsError(f"dtype must be one of {', '.join(repr(d) for d in DTYPES)}, got {dtype!r}")
     ck = load_checkpoint(ckpt)
@@ -85,7 +86,7 @@ def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = 
         store = getattr(torch, dtype)
         stored = {k: v.detach().to(store).cpu().clone() if v.is_floating_point() else v.cpu().clone()
                   for k, v in state.items()}
-    _save_atomic({**meta, **extra, "state_dict": stored}, Path(out))
+    save_torch_file({**meta, **extra, "state_dict": stored}, Path(out))
     return meta
 
 
@@ -146,9 +147,9 @@ def load_weights(path: str | os.PathLike) -> dict[str, Any]:
         raise WeightsError(f"{p}: a damaged weights file (dtype {w.get('dtype')!r} in a version "
                            f"{w['format_version']} file)")
     if w.get("dtype") == "int8":
-        from graspbench.learning.training import _torch
+        from graspbench.errors import require_torch
 
-        return _dequantise(_torch(), w, p)
+        return _dequantise(require_torch(), w, p)
     return w
 
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from graspbench.objects.asset_folder import build_each, quantise, write_index, write_parts_file
 from graspbench.objects.catalogue import BUILTIN_SPECS, Body, ObjectSpec
-from graspbench.objects.decomposition import COACD_PARAMS, _hull_vertices, _hull_volume, decompose
+from graspbench.objects.decomposition import COACD_PARAMS, hull_vertices, decompose
 from graspbench.objects.model import (
     ASSET_FORMAT,
     ASSETS_DIR,
@@ -26,7 +26,7 @@ from graspbench.objects.model import (
     MAX_PARTS,
     UNIT_M,
 )
-from graspbench.objects.primitives import is_closed_manifold, mesh_centroid, mesh_volume
+from graspbench.objects.primitives import hull_volume, is_closed_manifold, mesh_centroid, mesh_volume
 from graspbench.objects.rest_pose import rest_rotation, support_margin
 
 
@@ -66,9 +66,9 @@ def build_bodies(spec: ObjectSpec, bodies: list[Body], cache: bool = True) -> tu
         v = v - shift
         if b.convex:
             vol = mesh_volume(v, b.faces)
-            if _hull_volume(v) > 1.005 * vol:
-                raise RuntimeError(f"{name}: a body marked convex is not ({_hull_volume(v) / vol:.3f})")
-            parts.append(_hull_vertices(v))
+            if hull_volume(v) > 1.005 * vol:
+                raise RuntimeError(f"{name}: a body marked convex is not ({hull_volume(v) / vol:.3f})")
+            parts.append(hull_vertices(v))
         else:
             parts.extend(
                 decompose(v, b.faces, threshold=spec.coacd_threshold, max_convex_hull=b.max_parts, cache=cache)
@@ -96,7 +96,7 @@ def build_bodies(spec: ObjectSpec, bodies: list[Body], cache: bool = True) -> tu
         "density_kg_m3": spec.density_kg_m3,
         "n_parts": len(q),
         "n_vertices": int(sum(len(p) for p in q)),
-        "parts_volume_m3": float(f"{sum(_hull_volume(p) for p in float_parts):.6g}"),
+        "parts_volume_m3": float(f"{sum(hull_volume(p) for p in float_parts):.6g}"),
         "com_m": [round(float(c), 6) for c in com],
         "rest_margin_m": round(support_margin(float_parts, com), 5),
         "settle_deg": round(tilt, 3),

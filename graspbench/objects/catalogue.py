@@ -27,13 +27,12 @@ from graspbench.objects.primitives import (
     radial_blob,
     ray_exit_ellipsoid,
     revolve,
-    rot_x,
-    rot_y,
     scale,
     superellipsoid_radius,
     sweep,
     transform,
 )
+from graspbench.transforms import rot_x, rot_y
 
 
 

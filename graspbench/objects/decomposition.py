@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from graspbench._io import atomic_write
 from graspbench.objects.model import MAX_PART_VERTICES, MAX_PARTS
 
 _CACHE_VERSION = "graspbench-coacd-v1"
@@ -42,7 +43,7 @@ COACD_PARAMS: dict[str, object] = {
 # ----------------------------------------------------------------------------- convex hulls
 
 
-def _hull_vertices(points: np.ndarray, max_vertices: int = MAX_PART_VERTICES) -> np.ndarray:
+def hull_vertices(points: np.ndarray, max_vertices: int = MAX_PART_VERTICES) -> np.ndarray:
     """Vertices (m) of the convex hull of ``points``, thinned to at most ``max_vertices``.
 
     Thinning keeps a farthest-point subset of the hull vertices, so the reduced hull lies
@@ -159,7 +160,7 @@ def decompose(
     parts = []
     for part_vertices, _ in raw:
         try:
-            hv = _hull_vertices(part_vertices)
+            hv = hull_vertices(part_vertices)
         except (QhullError, ValueError):
             continue  # a flat sliver or an empty part: no volume, nothing to collide with
         if _hull_volume(hv) > 1e-12:
@@ -168,9 +169,7 @@ def decompose(
         raise RuntimeError("CoACD returned no convex part with volume")
     if cache:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
-        np.savez(tmp, n=len(parts), **{f"part_{i}": p for i, p in enumerate(parts)})
-        os.replace(tmp, path)
+        atomic_write(path, lambda f: np.savez(f, n=len(parts), **{f"part_{i}": p for i, p in enumerate(parts)}))
     return parts
 
 
@@ -215,7 +214,7 @@ def convex_parts(
 
     vol = mesh_volume(vertices, faces)
     if _hull_volume(vertices) <= (1.0 + convex_tol) * vol:
-        return [_hull_vertices(vertices)]
+        return [hull_vertices(vertices)]
     return decompose(vertices, faces, threshold=threshold, max_convex_hull=max_parts, cache=cache,
                      before_run=before_run)
 

@@ -15,9 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from graspbench.params import TrialParams
-from graspbench.trial.targets import TABLE_CLEARANCE_M
-from graspbench.world.gripper import DEFAULT_GRIPPER
+from graspbench.gripper_spec import DEFAULT_GRIPPER
+from graspbench.params import TABLE_CLEARANCE_M, TrialParams
 
 N_ANGLES = 36  # closing directions tried in [0, pi): 5 degree steps
 MAX_HEIGHTS = 16  # fingertip heights tried, from the lowest to the highest the grasp rule allows
@@ -46,10 +45,10 @@ def narrowest_grasp_width(
 
     ``parts``: convex parts, each N_i x 3 vertices (m, z up; the table is at the lowest vertex).
     Tried: fingertip heights h from ``min_height_m`` above the table (the lowest the fingertips
-    go, :data:`graspbench.trial.targets.TABLE_CLEARANCE_M`, 2 mm) up to the highest the grasp rule
+    go, :data:`graspbench.params.TABLE_CLEARANCE_M`, 2 mm) up to the highest the grasp rule
     puts them (TCP ``min(grasp_depth_m, half the height)`` below the top, fingertips
     ``fingertip_below_tcp_m`` below the TCP: :class:`graspbench.params.TrialParams`,
-    :class:`graspbench.world.gripper.GripperSpec`), at most ``max_heights`` of them; closing
+    :class:`graspbench.gripper_spec.GripperSpec`), at most ``max_heights`` of them; closing
     directions theta in [0, pi) (``n_angles`` steps); strips ``pad_width_m`` wide (the pad's
     width) perpendicular to theta. A strip's width is the extent along theta of every part's
     section within the strip at every height from h to the top (the open fingers come down

@@ -43,12 +43,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import warnings
 from pathlib import Path
 
 import numpy as np
 
+from graspbench._io import atomic_write
 from graspbench.objects.model import (
     CATEGORIES,
     DEFAULT_COACD_THRESHOLD,
@@ -408,7 +408,7 @@ def _broken_parts(path: Path, v: np.ndarray, f: np.ndarray, defect: str, thresho
     """
     from scipy.spatial import QhullError
 
-    from graspbench.objects.decomposition import _hull_vertices, decompose
+    from graspbench.objects.decomposition import hull_vertices, decompose
     from graspbench.objects.primitives import hull_volume
 
     extent = float(np.max(v.max(axis=0) - v.min(axis=0)))
@@ -444,12 +444,12 @@ def _broken_parts(path: Path, v: np.ndarray, f: np.ndarray, defect: str, thresho
     else:
         how = f"walls nothing off, holes too large to close ({covered:.0%} of its hull covered); "
     if overlapping:
-        return [_hull_vertices(v)], f"{how}convex hull of its {n_bodies} overlapping bodies together"
+        return [hull_vertices(v)], f"{how}convex hull of its {n_bodies} overlapping bodies together"
     parts = []
     for k in range(n_bodies):
         pts = v[np.unique(f[label == k])]
         try:
-            hv = _hull_vertices(pts)
+            hv = hull_vertices(pts)
         except QhullError:
             continue  # a flat body: nothing to collide with
         if hull_volume(hv) > 1e-12:
@@ -466,7 +466,7 @@ def _broken_parts(path: Path, v: np.ndarray, f: np.ndarray, defect: str, thresho
     return parts, f"{how}convex hull of {'the' if n_bodies == 1 else 'each'} {word}"
 
 
-def _default_rgba(name: str) -> tuple[float, float, float, float]:
+def default_rgba(name: str) -> tuple[float, float, float, float]:
     palette = ((0.85, 0.33, 0.1), (0.0, 0.45, 0.74), (0.93, 0.69, 0.13), (0.49, 0.18, 0.56),
                (0.47, 0.67, 0.19), (0.3, 0.75, 0.93), (0.64, 0.08, 0.18), (0.6, 0.6, 0.6))
     r, g, b = palette[int(hashlib.sha256(name.encode()).hexdigest(), 16) % len(palette)]
@@ -565,10 +565,9 @@ def _load_cached(path: Path) -> dict | None:
 def _save_cached(path: Path, entry: dict) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
-        np.savez(tmp, n=len(entry["parts"]), volume_m3=entry["volume_m3"], inertia_m5=entry["inertia_m5"],
-                 notes=np.array(entry["notes"], dtype=str), **{f"part_{i}": p for i, p in enumerate(entry["parts"])})
-        os.replace(tmp, path)
+        atomic_write(path, lambda f: np.savez(
+            f, n=len(entry["parts"]), volume_m3=entry["volume_m3"], inertia_m5=entry["inertia_m5"],
+            notes=np.array(entry["notes"], dtype=str), **{f"part_{i}": p for i, p in enumerate(entry["parts"])}))
     except OSError:
         pass  # a read-only cache only costs time
 
@@ -681,7 +680,7 @@ def load_mesh_object(
     """
     from graspbench.objects.decomposition import cache_dir
     from graspbench.objects.graspability import narrowest_grasp_width
-    from graspbench.trial.targets import TABLE_CLEARANCE_M
+    from graspbench.params import TABLE_CLEARANCE_M
 
     path = Path(path)
     coacd_threshold, max_parts = check_decomposition(coacd_threshold, max_parts)
@@ -740,7 +739,7 @@ def load_mesh_object(
         mass_kg=mass,
         friction=float(friction),
         size_m=size,  # type: ignore[arg-type]
-        rgba=_default_rgba(path.stem),
+        rgba=default_rgba(path.stem),
         source=str(path),
         volume_m3=float(volume),
     )

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from graspbench.errors import GraspbenchError
+from graspbench.gripper_spec import DEFAULT_GRIPPER
 from graspbench.resources import data_dir
-from graspbench.world.gripper import DEFAULT_GRIPPER
 
 CATEGORIES: tuple[str, ...] = ("box", "bottle", "can", "cup", "tool", "toy", "other")
 

@@ -79,24 +79,6 @@ def transform(mesh: Mesh, R: np.ndarray | None = None, t: np.ndarray | None = No
     return v, f
 
 
-def rot_x(angle: float) -> np.ndarray:
-    """Rotation matrix about x by ``angle`` rad."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]], dtype=np.float64)
-
-
-def rot_y(angle: float) -> np.ndarray:
-    """Rotation matrix about y by ``angle`` rad."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]], dtype=np.float64)
-
-
-def rot_z(angle: float) -> np.ndarray:
-    """Rotation matrix about z by ``angle`` rad."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], dtype=np.float64)
-
-
 # ----------------------------------------------------------------------------- primitives
 
 

@@ -116,7 +116,8 @@ def _u(rng: np.random.Generator, lo: float, hi: float) -> float:
 def _flat_prism_x(radius: float, sides: int, length: float):
     """Regular ``sides``-gon prism of circumradius ``radius`` (m) along x from 0 to ``length``,
     a flat face at the bottom."""
-    from graspbench.objects.primitives import circle, extrude, rot_y, transform
+    from graspbench.objects.primitives import circle, extrude, transform
+    from graspbench.transforms import rot_y
 
     # extrude along z, then x -> -z: the section's face across +x becomes the bottom
     return transform(extrude(circle(radius, sides, np.pi / sides), length), R=rot_y(np.pi / 2))
@@ -133,10 +134,10 @@ def _convex_body(points: np.ndarray):
     """One convex body: the hull of ``points`` thinned to the part vertex limit, so the mesh and
     its part are the same solid (the volume and the part agree exactly)."""
     from graspbench.objects.catalogue import Body
-    from graspbench.objects.decomposition import _hull_vertices
+    from graspbench.objects.decomposition import hull_vertices
     from graspbench.objects.primitives import convex_hull_mesh
 
-    v, f = convex_hull_mesh(_hull_vertices(points))
+    v, f = convex_hull_mesh(hull_vertices(points))
     return Body(v, f, convex=True)
 
 
@@ -189,7 +190,8 @@ def _draw_blob(rng):
 def _draw_bracket(rng):
     """L, T or U of bars drawn in the x-z plane (bar width ``t``), ``depth`` along y; lying flat
     (turned about x) half the time. The bars touch face to face, never overlap."""
-    from graspbench.objects.primitives import rot_x, transform
+    from graspbench.objects.primitives import transform
+    from graspbench.transforms import rot_x
 
     t, depth = _u(rng, 0.008, 0.02), _u(rng, 0.015, 0.06)
     length, height = _u(rng, 0.04, 0.13), _u(rng, 0.035, 0.1)
@@ -414,11 +416,11 @@ def contact_sheet(objects: dict[str, ObjectModel], path, columns: int = 4):
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
     from scipy.spatial import ConvexHull
 
-    from graspbench.analysis.report import _new_figure, _save
+    from graspbench._io import new_figure, save_figure
 
     obs = list(objects.values())
     rows = -(-len(obs) // columns)
-    fig = _new_figure(3.2 * columns, 3.2 * rows)
+    fig = new_figure(3.2 * columns, 3.2 * rows)
     light = np.array([0.4, -0.5, 0.77])
     light /= np.linalg.norm(light)
     for k, ob in enumerate(obs):
@@ -448,7 +450,7 @@ def contact_sheet(objects: dict[str, ObjectModel], path, columns: int = 4):
         kind = object_kind(ob) if ob.source.startswith(f"{PREFIX}:") else ob.category
         ax.set_title(f"{ob.name} {kind}\n{sx:.0f} x {sy:.0f} x {sz:.0f} mm, {ob.mass_kg * 1000:.0f} g, "
                      f"{len(ob.parts)} part{'s' if len(ob.parts) > 1 else ''}", fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -127,7 +127,7 @@ def mesh_path(name: str) -> Path:
     return p
 
 
-def _read_index(assets_dir: Path) -> dict:
+def read_index(assets_dir: Path) -> dict:
     p = assets_dir / INDEX_NAME
     if not p.is_file():
         raise YCBError(f"{p} is missing; build it with `python -m graspbench.objects.ycb_assets build` (needs graspbench[ycb])")
@@ -146,7 +146,7 @@ def ycb_objects(assets_dir: str | Path | None = None) -> dict[str, ObjectModel]:
     index_path = d / INDEX_NAME
     key = (str(d.resolve()), index_path.stat().st_mtime_ns if index_path.is_file() else 0)
     if key not in _CACHE:
-        index = _read_index(d)
+        index = read_index(d)
         lib = {e["name"]: object_from_entry(e, d, f"ycb:{e['name']}") for e in index["objects"]}
         if not lib:
             raise YCBError(f"{index_path}: no objects")
@@ -156,4 +156,4 @@ def ycb_objects(assets_dir: str | Path | None = None) -> dict[str, ObjectModel]:
 
 def skipped(assets_dir: str | Path | None = None) -> list[dict]:
     """The YCB meshes that are not objects, each ``{"name", "reason", "mesh_sha256"}``."""
-    return list(_read_index(Path(assets_dir) if assets_dir is not None else ASSETS_DIR).get("skipped", []))
+    return list(read_index(Path(assets_dir) if assets_dir is not None else ASSETS_DIR).get("skipped", []))

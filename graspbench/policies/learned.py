@@ -51,9 +51,9 @@ class LearnedPolicyError(GraspbenchError, ValueError):
 
 def _common_options(name: str, device, num_grasps, threads):
     """(torch, device) after checking the options every learned policy takes (one-line errors)."""
-    from graspbench.learning.training import _torch
+    from graspbench.errors import require_torch
 
-    torch = _torch()
+    torch = require_torch()
     if not isinstance(num_grasps, int) or isinstance(num_grasps, bool) or num_grasps < 1:
         raise LearnedPolicyError(f"{name}: num_grasps must be an integer >= 1, got {num_grasps!r}")
     device = str(device)

@@ -25,11 +25,11 @@ import functools
 import numpy as np
 from scipy.spatial import ConvexHull
 
+from graspbench.gripper_spec import DEFAULT_GRIPPER, GripperSpec
 from graspbench.observation import Observation
 from graspbench.params import WORKSPACE_MARGIN_M  # objects whose centre settled this far outside still count
 from graspbench.policies.api import Grasp, Policy, PoseGrasp
 from graspbench.transforms import quat_to_mat
-from graspbench.world.gripper import DEFAULT_GRIPPER, GripperSpec
 
 
 PARALLEL_TOL_M = 0.008  # the pinched surfaces may vary this much across the pad width

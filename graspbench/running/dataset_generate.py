@@ -426,13 +426,13 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
     """
     from graspbench.learning.dataset import DatasetWriter
     from graspbench.objects.library import get_object_set
-    from graspbench.running.runner import _is_int, trial_seed
+    from graspbench.running.runner import is_int, trial_seed
 
     if candidates_per_object is None:
         candidates_per_object = DEFAULT_CANDIDATES_PER_OBJECT
     for name, v, lo in (("scenes", scenes, 1), ("seed", seed, 0), ("workers", workers, 1),
                         ("candidates per object", candidates_per_object, 1)):
-        if not _is_int(v) or v < lo:
+        if not is_int(v) or v < lo:
             raise GenerateError(f"{name} must be an integer >= {lo}, got {v!r}")
     if hand not in HANDS:
         raise GenerateError(f"hand must be one of {', '.join(HANDS)}, got {hand!r}")

@@ -85,7 +85,7 @@ def parse_trial_id(tid: str) -> tuple[str, int, int] | None:
     return (m["suite"], int(m["seed"]), int(m["index"])) if m else None
 
 
-def _is_int(v) -> bool:
+def is_int(v) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
@@ -117,11 +117,11 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
     from graspbench.policies.registry import check_policy_name, parse_policy
     from graspbench.world.suite import load_suite
 
-    if not _is_int(trials) or trials < 1:
+    if not is_int(trials) or trials < 1:
         raise RunError(f"trials must be an integer >= 1, got {trials!r}")
-    if not _is_int(seed) or seed < 0:
+    if not is_int(seed) or seed < 0:
         raise RunError(f"seed must be an integer >= 0, got {seed!r}")
-    if workers is not None and (not _is_int(workers) or workers < 1):
+    if workers is not None and (not is_int(workers) or workers < 1):
         raise RunError(f"workers must be an integer >= 1, got {workers!r}")
     if trial_timeout_s is not None and not (isinstance(trial_timeout_s, (int, float)) and trial_timeout_s > 0):
         raise RunError(f"the trial timeout must be a number of seconds > 0, got {trial_timeout_s!r}")
@@ -136,7 +136,7 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
         seen.add(str(s))
         check_policy_name(s)  # fail early on an unknown policy, listing the known ones
     timeout = float(trial_timeout_s or getattr(suite_obj, "trial_timeout_s", None) or DEFAULT_TRIAL_TIMEOUT_S)
-    if server_batch is not None and (not _is_int(server_batch) or server_batch < 1):
+    if server_batch is not None and (not is_int(server_batch) or server_batch < 1):
         raise RunError(f"the server batch must be an integer >= 1, got {server_batch!r}")
     if not (isinstance(server_wait_s, (int, float)) and 0 <= server_wait_s < 10):
         raise RunError(f"the server wait must be a number of seconds in [0, 10), got {server_wait_s!r}")
@@ -351,7 +351,7 @@ def resume_changes(manifest: dict | None, rows: list[dict], policies: Sequence[s
     for entry in entries:
         if isinstance(entry, dict):
             before += [str(p) for p in entry.get("policies", []) or [] if str(p) not in before]
-            counts += [entry["trials"]] if _is_int(entry.get("trials")) else []
+            counts += [entry["trials"]] if is_int(entry.get("trials")) else []
     before += sorted({str(r.get("policy")) for r in rows if r.get("policy")} - set(before))
     counts += [parsed[2] + 1 for r in rows if (parsed := parse_trial_id(r.get("trial_id", "")))]
     old_trials = max(counts) if counts else None

@@ -32,7 +32,6 @@ import json
 import math
 import os
 import platform
-import subprocess
 import sys
 import warnings
 from dataclasses import dataclass
@@ -43,10 +42,11 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 import pandas as pd
 
+from graspbench._io import atomic_write_bytes, fsync_dir, git_state
 from graspbench.errors import GraspbenchError
 from graspbench.record import (  # noqa: F401  (HOLD_FIELDS, Tolerances: re-exported with the store)
-    _FIELDS,
-    _TYPES,
+    FIELDS,
+    FIELD_TYPES,
     HOLD_FIELDS,
     InvalidRecordError,
     Tolerances,
@@ -178,20 +178,6 @@ def _unlock(fd: int) -> None:
         _fcntl.flock(fd, _fcntl.LOCK_UN)
 
 
-def _fsync_dir(path: Path) -> None:
-    """Make a new directory entry durable (best effort: not every platform allows it)."""
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def _truncate_torn_tail(fd: int) -> int:
     """If the file does not end in a newline, cut it back to its last newline.
 
@@ -221,17 +207,6 @@ def _write_all(fd: int, data: bytes) -> None:
     while view:
         n = os.write(fd, view)
         view = view[n:]
-
-
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write a file whole or not at all (tmp file + fsync + rename)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
 
 
 def scan(path: str | os.PathLike[str], tolerances: Tolerances | None = None
@@ -324,35 +299,6 @@ def _package_versions() -> dict[str, str | None]:
     return versions
 
 
-def _git_state(repo_dir: Path) -> dict[str, Any]:
-    """Commit and dirty flag of the git tree holding ``repo_dir``; nulls when unavailable.
-
-    Read-only: GIT_OPTIONAL_LOCKS=0 keeps ``git status`` from rewriting the index.
-    """
-    env = {**os.environ, "GIT_OPTIONAL_LOCKS": "0"}
-
-    def git(*args: str) -> str | None:
-        try:
-            out = subprocess.run(
-                ["git", *args],
-                cwd=repo_dir,
-                env=env,
-                capture_output=True,
-                text=True,
-                timeout=10,
-                check=True,
-            )
-        except (OSError, subprocess.SubprocessError):
-            return None
-        return out.stdout
-
-    commit = git("rev-parse", "HEAD")
-    if commit is None:
-        return {"commit": None, "dirty": None}
-    status = git("status", "--porcelain")
-    return {"commit": commit.strip(), "dirty": None if status is None else bool(status.strip())}
-
-
 # --------------------------------------------------------------------------- the store
 
 
@@ -425,7 +371,7 @@ class ResultStore:
             _unlock(fd)
             os.close(fd)
         if created:
-            _fsync_dir(self.out_dir)
+            fsync_dir(self.out_dir)
 
     def _scan(self) -> tuple[list[tuple[int, dict[str, Any]]], list[RecordProblem]]:
         if not self.path.exists():
@@ -465,9 +411,9 @@ class ResultStore:
             try:
                 os.link(self.path, backup)  # the old file stays whole under its new name
             except OSError:
-                _atomic_write_bytes(backup, self.path.read_bytes())
-            _fsync_dir(self.out_dir)
-            _atomic_write_bytes(self.path, b"".join(_encode(r) for r in kept))
+                atomic_write_bytes(backup, self.path.read_bytes())
+            fsync_dir(self.out_dir)
+            atomic_write_bytes(self.path, b"".join(_encode(r) for r in kept))
         finally:
             _unlock(fd)
             os.close(fd)
@@ -506,11 +452,11 @@ class ResultStore:
             "python": sys.version.split()[0],
             "python_full": sys.version,
             "platform": platform.platform(),
-            "git": _git_state(repo_dir),
+            "git": git_state(repo_dir),
             "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         }
         text = json.dumps(manifest, indent=2, sort_keys=False, default=str)
-        _atomic_write_bytes(self.manifest_path, (text + "\n").encode("utf-8"))
+        atomic_write_bytes(self.manifest_path, (text + "\n").encode("utf-8"))
         return json.loads(text)
 
     def record_resume(self, info: dict) -> dict[str, Any]:
@@ -518,11 +464,11 @@ class ResultStore:
         ``resumes`` list, keeping the original run's config and provenance."""
         manifest = self.read_manifest()
         entry = dict(info)
-        entry["git"] = _git_state(Path(__file__).resolve().parents[1])
+        entry["git"] = git_state(Path(__file__).resolve().parents[1])
         entry["utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
         manifest.setdefault("resumes", []).append(entry)
         text = json.dumps(manifest, indent=2, sort_keys=False, default=str)
-        _atomic_write_bytes(self.manifest_path, (text + "\n").encode("utf-8"))
+        atomic_write_bytes(self.manifest_path, (text + "\n").encode("utf-8"))
         return manifest
 
     def record_extra(self, key: str, value: Any) -> dict[str, Any]:
@@ -531,7 +477,7 @@ class ResultStore:
         manifest = self.read_manifest()
         manifest[key] = value
         text = json.dumps(manifest, indent=2, sort_keys=False, default=str)
-        _atomic_write_bytes(self.manifest_path, (text + "\n").encode("utf-8"))
+        atomic_write_bytes(self.manifest_path, (text + "\n").encode("utf-8"))
         return manifest
 
     def read_manifest(self) -> dict[str, Any]:
@@ -584,11 +530,11 @@ def frame_from_rows(rows: list[dict[str, Any]]) -> pd.DataFrame:
 
 def _frame(kept: list[dict[str, Any]]) -> pd.DataFrame:
     """Validated rows -> DataFrame: schema columns with their dtypes, then any extra fields."""
-    extras = list(dict.fromkeys(k for r in kept for k in r if k not in _TYPES))
-    data = {name: _column([r[name] for r in kept], _TYPES[name], name) for name in _FIELDS}
+    extras = list(dict.fromkeys(k for r in kept for k in r if k not in FIELD_TYPES))
+    data = {name: _column([r[name] for r in kept], FIELD_TYPES[name], name) for name in FIELDS}
     for name in extras:
         data[name] = pd.Series([r.get(name) for r in kept])
-    return pd.DataFrame(data, columns=[*_FIELDS, *extras])
+    return pd.DataFrame(data, columns=[*FIELDS, *extras])
 
 
 def run_folders(path: str | os.PathLike[str], depth: int = 3) -> list[Path]:

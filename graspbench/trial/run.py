@@ -22,6 +22,7 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
+from graspbench.errors import describe
 from graspbench.observation import Observation
 from graspbench.params import TrialParams
 from graspbench.policies.api import Policy
@@ -85,7 +86,7 @@ def attempt_grasp(world: World, policy: Policy, renderer: RGBDRenderer, params: 
     except (Exception, SystemExit) as exc:  # a policy that raises gets a named failure, never stops the run
         rec.predict_s = time.perf_counter() - t1
         rec.perception_s = rec.capture_s + rec.predict_s
-        rec.failure, rec.detail = Failure.POLICY_ERROR, f"policy raised {type(exc).__name__}: {exc}"[:300]
+        rec.failure, rec.detail = Failure.POLICY_ERROR, f"policy raised {describe(exc)}"[:300]
         _finish(ex, rec)
         return rec, None
     t2 = time.perf_counter()
@@ -188,7 +189,7 @@ def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_nam
     try:
         world = build_world(spec, seed)
     except Exception as exc:  # a scene that cannot be built is the harness's error, recorded
-        return [TrialRecord(**base, failure=Failure.ERROR, detail=f"scene: {type(exc).__name__}: {exc}"[:300])]
+        return [TrialRecord(**base, failure=Failure.ERROR, detail=f"scene: {describe(exc)}"[:300])]
     policy_seed, noise_rng = trial_seeds(seed)
     n_obj = len(world.objects)
     try:
@@ -223,7 +224,7 @@ def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_nam
                 _settle_between_attempts(world)
     except Exception as exc:  # the harness itself failed (renderer, ...): recorded, never dropped
         records.append(TrialRecord(**base, attempt=len(records), n_objects=n_obj, failure=Failure.ERROR,
-                                   detail=f"{type(exc).__name__}: {exc}"[:300]))
+                                   detail=describe(exc)))
     finally:
         if renderer is not None:
             renderer.close()
@@ -240,7 +241,7 @@ def _safe_attempt(world, policy, renderer, params, rec, noise_rng, hooks) -> tup
     except TrialAbort as abort:
         rec.failure, rec.detail = abort.failure.value, abort.detail
     except Exception as exc:  # the harness itself failed: recorded, never silently dropped
-        rec.failure, rec.detail = Failure.ERROR, f"{type(exc).__name__}: {exc}"[:300]
+        rec.failure, rec.detail = Failure.ERROR, describe(exc)
     rec.success = False
     return rec, None
 

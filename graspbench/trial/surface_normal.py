@@ -27,9 +27,10 @@ import math
 
 import numpy as np
 
+from graspbench.gripper_spec import DEFAULT_GRIPPER, GripperSpec
 from graspbench.observation import Observation
-from graspbench.trial.targets import TABLE_CLEARANCE_M, GraspTarget, InvalidPrediction, robust_depth
-from graspbench.world.gripper import DEFAULT_GRIPPER, GripperSpec
+from graspbench.params import TABLE_CLEARANCE_M
+from graspbench.trial.targets import GraspTarget, InvalidPrediction, robust_depth
 
 RADIUS_PX = 7
 SURFACE_TOL_M = 0.01

@@ -64,12 +64,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from graspbench.errors import GraspbenchError
+from graspbench.gripper_spec import DEFAULT_GRIPPER
 from graspbench.observation import Observation, project
-from graspbench.params import TrialParams
+from graspbench.params import TABLE_CLEARANCE_M, TrialParams
 from graspbench.policies.api import Grasp, ImageGrasp, PoseGrasp
-from graspbench.world.gripper import DEFAULT_GRIPPER
 
-TABLE_CLEARANCE_M = 0.002  # extra gap kept between the fingertips and the table top (m)
 _ROT_TOL = 1e-4
 
 

@@ -17,48 +17,13 @@ in the grip too. Condim 4 adds torsional friction so objects do not spin between
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import mujoco
 
+from graspbench.gripper_spec import DEFAULT_GRIPPER, GripperSpec
 from graspbench.world.physics import sig, soften
 from graspbench.world.robots import ARM_CLASS
 
 
-@dataclass(frozen=True)
-class GripperSpec:
-    stroke_m: float = 0.085  # widest opening between the pads
-    grip_force_n: float = 60.0  # squeeze force per finger at saturation (2F-85: 20-235 N total)
-    closing_speed_m_s: float = 0.10  # opening change rate (2F-85: 20-150 mm/s)
-    mass_kg: float = 0.9  # total, palm and fingers (2F-85: about 0.9 kg)
-    finger_mass_kg: float = 0.08
-    pad_width_m: float = 0.022  # along y
-    pad_height_m: float = 0.034  # along z
-    pad_thickness_m: float = 0.008  # along x
-    pad_friction: float = 1.0
-    palm_length_m: float = 0.095  # flange face to the finger roots
-    finger_length_m: float = 0.055  # finger root to fingertip
-    servo_kp: float = 8000.0  # N/m per finger; saturates at grip_force_n with ~7.5 mm lag
-
-    @property
-    def fingertip_z(self) -> float:
-        return self.palm_length_m + self.finger_length_m
-
-    @property
-    def tcp_z(self) -> float:
-        """TCP distance from the flange face along the approach axis (m): the pads' centre."""
-        return self.fingertip_z - self.pad_height_m / 2
-
-    @property
-    def fingertip_below_tcp_m(self) -> float:
-        return self.pad_height_m / 2
-
-    @property
-    def finger_travel_m(self) -> float:
-        return self.stroke_m / 2
-
-
-DEFAULT_GRIPPER = GripperSpec()
 CLOSE_OVERSHOOT_M = 0.02  # closing targets lie this far past "fully closed" so the squeeze saturates
 
 PAD_CLASS = "pad"  # default class of the finger pads (contact bit 4, see scene.py)

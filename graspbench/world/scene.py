@@ -29,13 +29,14 @@ import mujoco
 import numpy as np
 
 from graspbench.errors import GraspbenchError
+from graspbench.gripper_spec import DEFAULT_GRIPPER, GripperSpec
 from graspbench.objects.library import DEFAULT_COACD_THRESHOLD, DEFAULT_DENSITY_KG_M3, MAX_PARTS
 from graspbench.params import AT_REST_SPEED_M_S, AT_REST_SPIN_RAD_S, WORKSPACE_MARGIN_M
 from graspbench.transforms import mat_to_quat, rot_z
 from graspbench.world.camera import CameraSpec, get_camera
 from graspbench.world.depth_noise import DepthNoise
-from graspbench.world.gripper import (DEFAULT_GRIPPER, GripperSpec, add_gripper, add_gripper_actuators, add_pad_default,
-                                      add_pad_pairs, finger_target_for_width)
+from graspbench.world.gripper import (add_gripper, add_gripper_actuators, add_pad_default, add_pad_pairs,
+                                      finger_target_for_width)
 from graspbench.world.motion import IKSolver
 from graspbench.world.physics import TIMESTEP_S, configure, sig, soften
 from graspbench.world.robots import (ARM_CLASS, ArmSpec, add_arm, add_arm_actuators, add_arm_default, arm_model_spec,

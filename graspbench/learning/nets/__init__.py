@@ -13,12 +13,9 @@ parts live outside this package so evaluation code can use them without torch:
 
 from __future__ import annotations
 
-from graspbench.errors import TorchMissing
+from graspbench.errors import require_torch
 
-try:
-    import torch  # noqa: F401
-except ImportError:
-    raise TorchMissing("the learned networks need torch: pip install 'graspbench[learned]' (torch==2.13.0)") from None
+require_torch("the learned networks need torch")
 
 from graspbench.learning.nets.base import GraspNet, InputSpec, NetInputError, fold_batchnorm, grasp_loss  # noqa: E402
 from graspbench.learning.nets.dcsfc import DCSFCGrasp  # noqa: E402

@@ -157,7 +157,7 @@ def _is_death(ray, exc: BaseException) -> bool:
     return isinstance(exc, (e.RayActorError, e.WorkerCrashedError, e.NodeDiedError, e.OutOfMemoryError))
 
 
-def _ray_says(exc: BaseException) -> str:
+def ray_says(exc: BaseException) -> str:
     """The short reason Ray gives for a dead actor (its 'worker exit type'), else its first line."""
     text = str(exc)
     m = re.search(r"Worker exit type: (\w+)", text)
@@ -419,7 +419,7 @@ class RayBackend(Backend):
 
     @staticmethod
     def _start_failure(exc: BaseException) -> str:
-        return f"a Ray worker could not start ({_ray_says(exc)}); is this graspbench installed on every node?"
+        return f"a Ray worker could not start ({ray_says(exc)}); is this graspbench installed on every node?"
 
     # ------------------------------------------------------------------ loading
 
@@ -445,7 +445,7 @@ class RayBackend(Backend):
             except Exception as exc:  # the actor died while loading
                 self._drop(a)
                 self._forget_flag(a)
-                raise PolicyLoadError(f"policy {str(spec)!r} ended its process while loading ({_ray_says(exc)})") from None
+                raise PolicyLoadError(f"policy {str(spec)!r} ended its process while loading ({ray_says(exc)})") from None
             if kind == "failed":
                 self._drop(a)
                 self._forget_flag(a)
@@ -511,7 +511,7 @@ class RayBackend(Backend):
                 if a.phase == "starting":
                     raise BackendError(self._start_failure(exc)) from None
                 if task is not None:
-                    yield task, Outcome.failed(Failure.ERROR, f"the Ray worker failed: {_ray_says(exc)}", now - a.t_task)
+                    yield task, Outcome.failed(Failure.ERROR, f"the Ray worker failed: {ray_says(exc)}", now - a.t_task)
                 return
             if a.phase == "starting":
                 self._up(a, value)  # else dropped: ``_fill`` starts one that carries the environment
@@ -558,7 +558,7 @@ class RayBackend(Backend):
         if sched.died(task):  # re-run once, alone
             return
         wall = time.monotonic() - a.t_task
-        why = _ray_says(exc)
+        why = ray_says(exc)
         if in_policy == 1:  # the policy's own constructor, reset or predict ended its process
             yield task, Outcome.failed(
                 Failure.POLICY_ERROR, f"the policy ended its Ray worker process ({why}) inside its own code, again "

@@ -120,9 +120,9 @@ class RayPolicyServer:
             try:
                 msg = ray.get(ref)
             except Exception as exc:
-                from graspbench.running.backends.ray_backend import _ray_says
+                from graspbench.running.backends.ray_backend import ray_says
 
-                raise PolicyServerError(f"the policy server's Ray actor ended while starting ({_ray_says(exc)})") from None
+                raise PolicyServerError(f"the policy server's Ray actor ended while starting ({ray_says(exc)})") from None
             if msg[0] == "failed":
                 raise PolicyServerError(f"the policy server {msg[1]}")
         except BaseException:
@@ -140,9 +140,9 @@ class RayPolicyServer:
         try:
             return ray.get(self._actor.stats.remote(timeout_s), timeout=timeout_s + STOP_TIMEOUT_S)
         except Exception as exc:
-            from graspbench.running.backends.ray_backend import _ray_says
+            from graspbench.running.backends.ray_backend import ray_says
 
-            raise PolicyServerError(f"cannot reach the policy server's Ray actor ({_ray_says(exc)})") from None
+            raise PolicyServerError(f"cannot reach the policy server's Ray actor ({ray_says(exc)})") from None
 
     def close(self) -> None:
         actor, self._actor = self._actor, None

@@ -20,6 +20,7 @@ import tempfile
 from dataclasses import replace
 from pathlib import Path
 
+from graspbench.errors import describe
 from graspbench.record import Failure
 from graspbench.running.backends import worker
 from graspbench.running.backends.base import Outcome, Task
@@ -132,7 +133,7 @@ class TrialActor:
         try:
             spec = self._spec(policy)
         except (Exception, SystemExit) as exc:
-            return Outcome.failed(Failure.ERROR, f"the policy file could not be unpacked: {type(exc).__name__}: {exc}")
+            return Outcome.failed(Failure.ERROR, f"the policy file could not be unpacked: {describe(exc)}")
         # a served policy runs in the policy server, which knows it by the run's own spec
         local = replace(task, suite=suite.key, policy=spec if task.server is None else task.policy)
         outcome = worker.prepare(local, build_suite=lambda: unpack_suite(suite, self._objects(suite)))

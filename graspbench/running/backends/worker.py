@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import warnings
 
-from graspbench.errors import GraspbenchError
+from graspbench.errors import GraspbenchError, describe
 from graspbench.policies.registry import PolicySpec
 from graspbench.record import Failure
 from graspbench.running.backends.base import THREAD_VARS, Outcome, Task
@@ -164,7 +164,7 @@ def prepare(task: Task, build_suite=None) -> Outcome | None:
                 warnings.simplefilter("ignore")
                 _CACHE[key] = build_suite() if build_suite is not None else load_suite(task.suite)
     except (Exception, SystemExit) as exc:
-        return Outcome.failed(Failure.ERROR, f"suite failed to load: {type(exc).__name__}: {exc}")
+        return Outcome.failed(Failure.ERROR, f"suite failed to load: {describe(exc)}")
     try:
         policy_for(task)
     except (Exception, SystemExit) as exc:
@@ -186,5 +186,5 @@ def run(task: Task) -> Outcome:
     try:
         records = run_trial(suite.scene, suite.name, task.seed, policy, task.label, task.trial_id, suite.trial)
     except (Exception, SystemExit) as exc:  # run_trial records its own failures; this is a harness bug
-        return Outcome.failed(Failure.ERROR, f"{type(exc).__name__}: {exc}")
+        return Outcome.failed(Failure.ERROR, describe(exc))
     return Outcome.done(r.to_row() for r in records)
