@@ -8,7 +8,7 @@ DEMO_SUITE ?= seed000-single
 DEMO_TRIALS ?= 50
 DEMO_POLICIES := --policy oracle --policy antipodal-depth --policy centroid-pca --policy random
 
-.PHONY: setup demo example-results test bench scenes weights gates reproduce ycb-assets clean
+.PHONY: setup demo example-results test test-fast lint bench scenes weights gates reproduce ycb-assets clean
 
 $(VENV)/.graspbench-installed: pyproject.toml policies/example_plugin/pyproject.toml scripts/setup.sh scripts/constraints.txt
 	bash scripts/setup.sh
@@ -39,6 +39,13 @@ example-results: demo
 
 test: setup
 	$(PY) -m pytest -q
+
+# The fast tier (under 2 minutes on 2 cores): everything but the slow, Ray, browser and wheel tests.
+test-fast: setup
+	$(PY) -m pytest -q -m "not slow and not ray and not browser and not packaging"
+
+lint: setup
+	$(VENV)/bin/ruff check .
 
 bench: setup
 	$(PY) -m graspbench.running.bench
@@ -145,13 +152,13 @@ weights: setup
 		--out runs/train/se-resunet.ckpt --epochs $(EPOCHS_se_resunet) --resume
 	$(GB) export-weights --ckpt runs/train/se-resunet.ckpt --out graspbench/trained/se-resunet.pt --int8
 
-# The learned networks' gates: paired trials of the built-in learned policies (GATE_NETS: those of
-# graspbench.policies.registry.LEARNED) and the four baselines, seed 0,
+# The learned networks' gates: paired trials of the built-in learned policies (GATE_NETS: the rows
+# of graspbench.policies.learned_table.LEARNED_POLICIES) and the four baselines, seed 0,
 # on seed000-single, on the objects held out from training (heldout-single) and on clutter-high.
 # The committed reports leave the gallery out (its keyframes are about 0.5 MB a trial; `graspbench
 # report ... --gallery 2` adds it).
-GATE_NETS := ggcnn ggcnn2 grconvnet grasp-dsc tf-grasp se-resunet dcsfc-grasp sgnet cascaded-angle fusion-004
-GATE_POLICIES := $(foreach p,$(GATE_NETS),--policy $(p)) --policy fusion-004:refine=false $(DEMO_POLICIES)
+GATE_NETS = $(shell $(GB) policies --learned)
+GATE_POLICIES = $(foreach p,$(GATE_NETS),--policy $(p)) --policy fusion-004:refine=false $(DEMO_POLICIES)
 GATE_WORKERS ?= 2
 gates: setup
 	$(GB) run --suite seed000-single $(GATE_POLICIES) --trials 60 --seed 0 --workers $(GATE_WORKERS) --out runs/gates/seed000-single --resume

@@ -13,7 +13,8 @@ from urllib.parse import unquote
 import pytest
 
 from graspbench.observation import Observation
-from graspbench.policies.registry import BUILTINS, policies_markdown
+from graspbench.policies.learned_table import LEARNED_POLICIES
+from graspbench.policies.registry import BASELINES, BUILTINS, policies_markdown
 
 REPO = Path(__file__).resolve().parent.parent
 README = REPO / "README.md"
@@ -29,7 +30,7 @@ def test_the_policy_list_is_the_registry_s():
     assert m.group(1) == policies_markdown(), \
         "docs/policies.md's policy list is stale: paste `graspbench policies --markdown`"
     listed = re.findall(r"^\| `([^`]+)` \|", m.group(1), re.M)
-    assert listed == list(BUILTINS) and len(listed) == 14
+    assert listed == list(BUILTINS) and len(listed) == len(BASELINES) + len(LEARNED_POLICIES)
     assert "(docs/policies.md)" in README.read_text(), "the README does not link the policy list"
 
 

@@ -17,6 +17,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 PACKAGE = Path(__file__).resolve().parent.parent / "graspbench"
 
 # lowest first; "pkg.*" is a package and everything in it, a plain name that module alone
@@ -259,3 +261,23 @@ def test_every_module_imports_first_in_a_fresh_interpreter():
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300,
                           cwd=PACKAGE.parent)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_the_public_api_is_small_lazy_and_complete():
+    """``graspbench.__all__`` names the public API; each name resolves to its defining module's
+    object, and ``import graspbench`` alone loads none of mujoco, torch, ray or pandas."""
+    import graspbench
+
+    assert {"Suite", "SceneSpec", "World", "Policy", "Observation", "ImageGrasp", "PoseGrasp", "run_trial", "run",
+            "load", "summarize", "final_score"} <= set(graspbench.__all__)
+    for name in graspbench.__all__:
+        assert getattr(graspbench, name) is not None
+    from graspbench.analysis.metrics import summarize
+    from graspbench.running.runner import run
+
+    assert graspbench.summarize is summarize and graspbench.run is run
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        graspbench.nope  # noqa: B018
+    code = ("import sys, graspbench; heavy = [m for m in ('mujoco', 'torch', 'ray', 'pandas') if m in sys.modules]; "
+            "assert not heavy, heavy")
+    subprocess.run([sys.executable, "-c", code], check=True)

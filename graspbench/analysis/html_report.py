@@ -220,7 +220,7 @@ def worst_failures(df: pd.DataFrame, per_policy: int) -> pd.DataFrame:
 def _policy_specs(run: Run) -> dict[str, str]:
     """Record label -> the spec that runs it (the manifest's policies and policy_specs)."""
     labels, specs = run.config.get("policies") or [], run.config.get("policy_specs") or []
-    out = {str(l): str(s) for l, s in zip(labels, specs)} if len(labels) == len(specs) else {}
+    out = {str(lab): str(s) for lab, s in zip(labels, specs)} if len(labels) == len(specs) else {}
     for label in set(run.df["policy"].astype(str)):
         if label not in out and "[" not in label:  # a plain name is its own spec
             out[label] = label

@@ -2,7 +2,7 @@
 table (or figure) that ``graspbench reproduce`` puts beside graspbench's own numbers.
 
 Every figure is written as the paper prints it (a string: ``"4.08"``, ``"10.4"``, ``"83.5"``),
-so its printed digits are kept; the properties give numbers. ``tests/test_reproduce.py`` parses
+so its printed digits are kept; the properties give numbers. ``tests/analysis/test_reproduce.py`` parses
 the verbatim excerpts of each table (``tests/data/seed_tables/``) and checks every figure here
 against them, and that each printed Final Score recomputes from seed 000's formula
 (0.6 x success fraction + 40 / time in s) to the printed digit.

@@ -48,9 +48,9 @@ def final_score_note(df: pd.DataFrame) -> str:
     stayed = int(s["stayed_home"].sum())
     none = [str(p) for p, n, m in zip(s["policy"], s["n"], s["moved"]) if n and not m]
     text = ("Ranked by success rate (Wilson 95% interval), never by Final Score. Final Score = 0.6 x success "
-            "fraction + 40 / Time (s), as seed 000 prints it: its time term (5-10 at 4-8 s) outweighs its success "
-            "term (at most 0.6), so it measures speed; read it beside the success rate. Time and the score count "
-            f"only the attempts in which the arm left home: {stayed} did not (Stayed home)")
+            "fraction + 40 / Time (s), as Duan et al. 2025 (Grasp-DSC) print it: its time term (5-10 at 4-8 s) "
+            "outweighs its success term (at most 0.6), so it measures speed; read it beside the success rate. Time "
+            f"and the score count only the attempts in which the arm left home: {stayed} did not (Stayed home)")
     if none:
         text += f"; {', '.join(none)} never moved (Final Score {NA})"
     return text + "."

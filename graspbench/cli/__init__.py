@@ -135,6 +135,11 @@ def _cmd_policies(args) -> int:
     if args.markdown:
         print(policies_markdown(), end="")
         return 0
+    if args.learned:
+        from graspbench.policies.registry import LEARNED
+
+        print(" ".join(LEARNED))
+        return 0
 
     for name in known_policies():
         try:
@@ -684,6 +689,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("policies", help="list the known policies (built-ins and installed plugins)")
     s.add_argument("--markdown", action="store_true",
                    help="the built-ins as docs/policies.md's Markdown table (what each reads, what it is, its options)")
+    s.add_argument("--learned", action="store_true",
+                   help="the learned built-ins' names on one line (the Makefile's gates run them)")
     s.set_defaults(func=_cmd_policies)
 
     s = sub.add_parser("nets", help="list the grasp networks (needs graspbench[learned])")

@@ -338,7 +338,7 @@ def generate_object(seed: int, index: int) -> ObjectModel:
         bodies = _DRAW[kind](rng)
         if not _fits(bodies):
             continue
-        spec = ObjectSpec(name, _CATEGORY[kind], DEFAULT_DENSITY_KG_M3, friction, rgba, lambda: bodies,
+        spec = ObjectSpec(name, _CATEGORY[kind], DEFAULT_DENSITY_KG_M3, friction, rgba, lambda bodies=bodies: bodies,
                           _COACD_THRESHOLD.get(kind, 0.05))
         try:
             entry, q = build_bodies(spec, bodies, cache=True)

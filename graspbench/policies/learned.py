@@ -43,6 +43,7 @@ import numpy as np
 from graspbench.errors import GraspbenchError
 from graspbench.observation import Observation
 from graspbench.policies.api import ImageGrasp, Policy
+from graspbench.policies.learned_table import LEARNED_POLICIES, LearnedPolicyRow, class_name, learned_row
 
 
 class LearnedPolicyError(GraspbenchError, ValueError):
@@ -129,86 +130,32 @@ class GraspNetPolicy(Policy):
         return [[grasp_to_image(g, o.depth.shape, self.size) for g in grasps] for o, grasps in zip(observations, out)]
 
 
-class GGCNNPolicy(GraspNetPolicy):
-    """GG-CNN (Morrison et al. 2018) on depth, 300 x 300."""
+def from_row(name: str):
+    """A class decorator: the policy's name, summary, inputs, networks and shipped weights file
+    from its row of :data:`graspbench.policies.learned_table.LEARNED_POLICIES`."""
+    row = learned_row(name)
 
-    name: ClassVar[str] = "ggcnn"
-    summary: ClassVar[str] = "GG-CNN (Morrison et al. 2018): grasp maps from depth"
-    inputs: ClassVar[frozenset[str]] = frozenset({"depth"})
-    nets = ("ggcnn",)
-    weights_file = "ggcnn.pt"
+    def apply(cls):
+        cls.name, cls.summary, cls.inputs = row.name, row.summary, frozenset(row.inputs)
+        cls.nets, cls.weights_file = row.nets, row.weights_file
+        return cls
 
-
-class GGCNN2Policy(GraspNetPolicy):
-    """GG-CNN2 (Morrison et al. 2020) on depth, 300 x 300."""
-
-    name: ClassVar[str] = "ggcnn2"
-    summary: ClassVar[str] = "GG-CNN2 (Morrison et al. 2020): grasp maps from depth"
-    inputs: ClassVar[frozenset[str]] = frozenset({"depth"})
-    nets = ("ggcnn2",)
-    weights_file = "ggcnn2.pt"
+    return apply
 
 
-class GRConvNetPolicy(GraspNetPolicy):
-    """GR-ConvNet (Kumra et al. 2020) on RGB-D, 224 x 224; ships the 16-channel network."""
-
-    name: ClassVar[str] = "grconvnet"
-    summary: ClassVar[str] = "GR-ConvNet (Kumra et al. 2020): grasp maps from RGB-D, the 16-channel network"
-    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
-    nets = ("grconvnet16", "grconvnet")
-    weights_file = "grconvnet16.pt"
+def _grasp_map_policy(row: LearnedPolicyRow) -> type[GraspNetPolicy]:
+    """The plain grasp-map network policy of a row without a class of its own."""
+    cls = type(class_name(row), (GraspNetPolicy,), {"__module__": __name__, "__doc__": f"{row.summary}."})
+    return from_row(row.name)(cls)
 
 
-class GraspDSCPolicy(GraspNetPolicy):
-    """Grasp-DSC (Duan et al. 2025, seed 000) on RGB-D, 300 x 300."""
-
-    name: ClassVar[str] = "grasp-dsc"
-    summary: ClassVar[str] = "Grasp-DSC (Duan et al. 2025): GG-CNN2 with depthwise separable convolutions, RGB-D"
-    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
-    nets = ("grasp-dsc",)
-    weights_file = "grasp-dsc.pt"
+for _row in LEARNED_POLICIES:  # graspbench.policies.learned:<ClassName>, as the registry names them
+    if not _row.cls:
+        globals()[class_name(_row)] = _grasp_map_policy(_row)
+del _row
 
 
-class TFGraspPolicy(GraspNetPolicy):
-    """TF-Grasp (Wang et al. 2022; seed 001's Table 6) on RGB-D, 224 x 224."""
-
-    name: ClassVar[str] = "tf-grasp"
-    summary: ClassVar[str] = "TF-Grasp (Wang et al. 2022): a transformer grasp-map network, RGB-D"
-    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
-    nets = ("tf-grasp",)
-    weights_file = "tf-grasp.pt"
-
-
-class SEResUNetPolicy(GraspNetPolicy):
-    """SE-ResUNet (Yu et al. 2022; seed 001's Table 6) on RGB-D, 224 x 224; its weights ship as int8."""
-
-    name: ClassVar[str] = "se-resunet"
-    summary: ClassVar[str] = "SE-ResUNet (Yu et al. 2022): squeeze-and-excitation residual U-Net, RGB-D; weights as int8"
-    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
-    nets = ("se-resunet",)
-    weights_file = "se-resunet.pt"
-
-
-class DCSFCGraspPolicy(GraspNetPolicy):
-    """DCSFC-Grasp (seed 001: deformable convolution and spatial feature centre) on RGB-D, 224 x 224."""
-
-    name: ClassVar[str] = "dcsfc-grasp"
-    summary: ClassVar[str] = "DCSFC-Grasp: deformable convolution and a spatial feature centre, RGB-D"
-    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
-    nets = ("dcsfc-grasp",)
-    weights_file = "dcsfc-grasp.pt"
-
-
-class SGNetPolicy(GraspNetPolicy):
-    """SGNet (seed 002: context path with DSFormer, spatial path, one-way fusion) on RGB-D, 224 x 224."""
-
-    name: ClassVar[str] = "sgnet"
-    summary: ClassVar[str] = "SGNet: a context path with DSFormer, a spatial path and one-way fusion, RGB-D"
-    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
-    nets = ("sgnet",)
-    weights_file = "sgnet.pt"
-
-
+@from_row("fusion-004")
 class FusionPolicy(GraspNetPolicy):
     """Seed 004's system on RGB-D, 224 x 224 (:mod:`graspbench.learning.nets.fusion_grasp`): the network's
     object detector and grasp maps in one pass, then the grasp selection and pose refinement of
@@ -232,11 +179,6 @@ class FusionPolicy(GraspNetPolicy):
     ``detect_threshold``; ``refine=false`` is seed 004's ablation without pose optimisation.
     """
 
-    name: ClassVar[str] = "fusion-004"
-    summary: ClassVar[str] = "RGB-D fusion system: object detector and grasp maps in one pass, then grasp selection and pose refinement"
-    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
-    nets = ("fusion-004",)
-    weights_file = "fusion-004.pt"
     CANDIDATES: ClassVar[int] = 10
 
     def __init__(self, weights: str | None = None, refine: bool = True, max_tilt_deg: float = 30.0,
@@ -295,6 +237,7 @@ class FusionPolicy(GraspNetPolicy):
                          quality=g.quality)
 
 
+@from_row("cascaded-angle")
 class CascadedAnglePolicy(Policy):
     """Seed 003's coarse-to-fine cascade on RGB-D, 300 x 300: the grasp-region detector
     (:mod:`graspbench.learning.nets.cascade_detector`) finds grasp points, widths and a coarse angle class
@@ -310,9 +253,6 @@ class CascadedAnglePolicy(Policy):
     (default true; false tries the coarse angle: seed 003's coarse-only ablation).
     """
 
-    name: ClassVar[str] = "cascaded-angle"
-    summary: ClassVar[str] = "Cascaded R-FCN + Angle-Net: grasp regions with coarse angle classes, refined by Angle-Net, RGB-D"
-    inputs: ClassVar[frozenset[str]] = frozenset({"rgb", "depth"})
 
     def __init__(self, detector: str | None = None, angle_net: str | None = None, refine: bool = True,
                  device: str = "cpu", num_grasps: int = 3, threads: int | None = None, optimise: bool = True):
@@ -320,8 +260,8 @@ class CascadedAnglePolicy(Policy):
         if not isinstance(refine, bool):
             raise LearnedPolicyError(f"{self.name}: refine must be true or false, got {refine!r}")
         self.channels_last = bool(optimise) and device == "cpu"
-        self.net, self.weights_path, self.meta = _load_net(self.name, detector, "cascade-detector.pt",
-                                                           ("cascade-detector",), device, self.channels_last)
+        self.net, self.weights_path, self.meta = _load_net(self.name, detector, self.weights_file, self.nets, device,
+                                                           self.channels_last)
         self.size = int(self.meta["input_spec"]["size"])
         self.angle_net = self.angle_path = self.angle_meta = None  # the coarse stage alone needs none
         if refine:

@@ -1,18 +1,18 @@
 """Finding policies by name: built-ins, installed plugins and policy files, with options.
 
 A policy is named in one of three ways:
-  - a built-in name: the baselines ``random``, ``centroid-pca``, ``antipodal-depth``, ``oracle``, and the
-    learned networks ``ggcnn``, ``ggcnn2``, ``grconvnet``, ``grasp-dsc``, ``tf-grasp``, ``se-resunet``,
-    ``dcsfc-grasp``, ``sgnet``, ``cascaded-angle``, ``fusion-004`` (:mod:`graspbench.policies.learned`; need torch);
+  - a built-in name: the baselines (:data:`BASELINES`) and the learned policies, one per row of
+    :data:`graspbench.policies.learned_table.LEARNED_POLICIES` (:mod:`graspbench.policies.learned`;
+    need torch); ``graspbench policies`` lists them;
   - the name of an entry point in the group ``graspbench.policies`` of any installed package
     (``[project.entry-points."graspbench.policies"] my-net = "my_pkg.policy:MyNet"``);
   - ``path/to/file.py:ClassName`` to load a class straight from a file.
 
-Options: any of these may be followed by ``:key=value,key=value`` (``ggcnn:ckpt=a.pt,device=cuda:0``,
+Options: any of these may be followed by ``:key=value,key=value`` (``ggcnn:weights=a.pt,device=cuda:0``,
 ``nets/mine.py:Mine:width=300``). The options are passed as keyword arguments to the policy's
 constructor; a value reads as an int, a float, a bool (``true``/``false``) or else a string, and
 may itself hold ``:`` or ``=`` but not ``,``. A policy with options is a distinct policy in the
-records and tables: its label is the plain label followed by the options, ``ggcnn[ckpt=a.pt]``.
+records and tables: its label is the plain label followed by the options, ``ggcnn[weights=a.pt]``.
 """
 
 from __future__ import annotations
@@ -28,28 +28,26 @@ from pathlib import Path
 
 from graspbench.errors import GraspbenchError
 from graspbench.policies.api import Policy
+from graspbench.policies.learned_table import LEARNED_POLICIES, class_name
 
 ENTRY_POINT_GROUP = "graspbench.policies"
 
-BUILTINS: dict[str, str] = {
+#: The baselines: name -> "module:Class".
+BASELINES: dict[str, str] = {
     "random": "graspbench.policies.random_policy:RandomPolicy",
     "centroid-pca": "graspbench.policies.centroid_pca:CentroidPCAPolicy",
     "antipodal-depth": "graspbench.policies.antipodal_depth:AntipodalDepthPolicy",
     "oracle": "graspbench.policies.oracle:OraclePolicy",
-    "ggcnn": "graspbench.policies.learned:GGCNNPolicy",
-    "ggcnn2": "graspbench.policies.learned:GGCNN2Policy",
-    "grconvnet": "graspbench.policies.learned:GRConvNetPolicy",
-    "grasp-dsc": "graspbench.policies.learned:GraspDSCPolicy",
-    "tf-grasp": "graspbench.policies.learned:TFGraspPolicy",
-    "se-resunet": "graspbench.policies.learned:SEResUNetPolicy",
-    "dcsfc-grasp": "graspbench.policies.learned:DCSFCGraspPolicy",
-    "sgnet": "graspbench.policies.learned:SGNetPolicy",
-    "cascaded-angle": "graspbench.policies.learned:CascadedAnglePolicy",
-    "fusion-004": "graspbench.policies.learned:FusionPolicy",
+}
+#: Every built-in: the baselines, then the learned policies of
+#: :data:`graspbench.policies.learned_table.LEARNED_POLICIES` (their rows are the one place a
+#: network becomes a policy).
+BUILTINS: dict[str, str] = {
+    **BASELINES,
+    **{row.name: f"graspbench.policies.learned:{class_name(row)}" for row in LEARNED_POLICIES},
 }
 #: The built-in learned policies (torch and shipped weights), in the order listed.
-LEARNED: tuple[str, ...] = tuple(n for n, target in BUILTINS.items()
-                                 if target.startswith("graspbench.policies.learned:"))
+LEARNED: tuple[str, ...] = tuple(row.name for row in LEARNED_POLICIES)
 
 _OPTIONS_START = re.compile(r":(?=[A-Za-z_][A-Za-z0-9_]*=)")  # the ':' before the first key=
 _KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")

@@ -104,8 +104,8 @@ def bench_render(repeats: int) -> None:
             w.model.cam_fovy[cid] = spec.render_fovy_deg
             r = RGBDRenderer(w.model, spec, scene.camera_name)
             r.render(w.data)
-            rgb_ms = _median_time(lambda: r._render_rgb(w.data), repeats) * 1e3
-            depth_ms = _median_time(lambda: r.render(w.data, rgb=False), repeats) * 1e3
+            rgb_ms = _median_time(lambda r=r, w=w: r._render_rgb(w.data), repeats) * 1e3
+            depth_ms = _median_time(lambda r=r, w=w: r.render(w.data, rgb=False), repeats) * 1e3
             r.close()
             print(f"| {name} | {scene.camera} {scene.camera_name} | {spec.width}x{spec.height} | {rgb_ms:.1f} | {depth_ms:.1f} |")
 
@@ -563,7 +563,7 @@ def main(argv: list[str] | None = None) -> int:
     keep_freed_memory()  # the in-process sections measure as a worker runs
     pick = lambda *values: values[tier_i]  # noqa: E731  (smoke, quick, full)
     print(f"# graspbench bench (mujoco {mujoco.__version__}, {os.cpu_count()} cores, numpy {np.__version__})")
-    if a.only in (None, "scenes"):  # smoke: two suites (tests/test_scene.py builds every suite)
+    if a.only in (None, "scenes"):  # smoke: two suites (tests/world/test_scene.py builds every suite)
         bench_scenes(pick(1, 3, 10), pick(("seed000-single", "clutter-high"), None, None))
     if a.only in (None, "physics"):
         bench_physics(pick(200, 1000, 5000))
@@ -574,7 +574,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.only in (None, "overhead"):
         bench_overhead(pick(1, 5, 20), a.policy)
     if a.only in (None, "backends"):
-        # smoke: the local row (tests/test_ray_backend.py runs Ray against the local pool)
+        # smoke: the local row (tests/running/test_ray_backend.py runs Ray against the local pool)
         bench_backends(pick(4, 40, 120), "centroid-pca", on_ray=not a.smoke, repeats=pick(1, 1, 3))
     if a.only in (None, "server"):
         bench_policy_server(pick(2, 20, 60), on_ray=not a.smoke)  # smoke: the local rows (the test suite's time)

@@ -31,7 +31,7 @@ trial k of ``graspbench run`` meets):
    ``grasp.execute_grasp(..., stop_after="hold")`` drives the real arm and the same gripper
    through approach, close, lift and hold, stopping once success is decided (no place or
    return home, which cannot change the verdict). The label is ``outcome.success``, the
-   trials' own decision (``grasp._judge_hold``). Nothing is welded or attached to an object.
+   trials' own decision (``success.judge_hold``). Nothing is welded or attached to an object.
    A rectangle that ``to_world`` rejects (no depth under it) is dropped.
    With ``hand="free"`` (``--hand free``) step 4 runs in ``free_hand.free_hand_world``'s copy of
    the settled scene, the gripper on a gantry and no arm: ``free_hand.plan_free_grasp`` (closed
@@ -76,7 +76,7 @@ DEFAULT_SCENES_PER_SHARD = 16
 DEFAULT_SPLIT_SEED = 20240607  # fixes which objects the default split holds out
 HANDS = ("arm", "free")  # what labels: the suite's arm from home, or the free-floating hand (free_hand.py)
 _COMMON = ("execute_grasp stages approach, close, lift, hold (stop_after='hold'; no place/return); success = the "
-           "trial's _judge_hold; the settled mjSTATE_INTEGRATION state restored before every candidate; target = "
+           "trial's judge_hold; the settled mjSTATE_INTEGRATION state restored before every candidate; target = "
            "to_world(label) on the noisy observation")
 LABELLING = {
     "arm": "arm + mink IK (plan_grasp from home) and the suite's gripper, " + _COMMON,

@@ -5,7 +5,8 @@ target (``targets.GraspTarget``), wherever it came from (a policy's prediction t
 ``targets.to_world``, or a target computed from the ground truth by a dataset generator),
 and returns a typed ``GraspOutcome``. It needs no policy and parks nothing on the ``World``.
 
-Where success is decided: ``_judge_hold``. At the end of the hold the object must
+Where success is decided: :func:`graspbench.trial.success.judge_hold`. At the end of the hold the
+object must
   - have risen by at least ``lift_height_m - lift_tol_m`` above its height when the jaw closed,
   - be pressed by both finger pads (normal force >= ``PAD_CONTACT_MIN_FORCE_N`` each),
   - have moved less than ``slip_tol_m`` and turned less than ``turn_tol_deg`` relative to the
@@ -13,7 +14,7 @@ Where success is decided: ``_judge_hold``. At the end of the hold the object mus
     rotating").
 Nothing but contact forces holds an object: the scene has no weld, no attach and no kinematic
 shortcut, and the grasped object is never touched by the harness. The stepping, contact checks
-and gripper motions live in ``executor.py``.
+and gripper motions live in ``executor.py``, the verdict in ``success.py``.
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ import numpy as np
 
 from graspbench.params import TrialParams
 from graspbench.record import Failure
-from graspbench.transforms import rotation_angle
 from graspbench.trial.executor import STAGES, Executor, TrialAbort
+from graspbench.trial.success import judge_hold, relative_pose
 from graspbench.trial.targets import GraspTarget
 from graspbench.world.gripper import finger_target_for_width
 from graspbench.world.motion import IKSolver, top_down_rotation
@@ -217,10 +218,10 @@ def _execute(ex: Executor, world: World, target: GraspTarget, plan: GraspPlan, p
     ex.move_line(np.asarray(target.position) + np.array([0, 0, params.lift_height_m]), plan.R_world_tcp,
                  lim.lift_speed_m_s, accel=lim.carry_accel_m_s2)
     ex.stage = "hold"
-    rel0 = {ob.body_id: _relative_pose(ex, world, ob) for ob in gripped}
+    rel0 = {ob.body_id: relative_pose(ex, world, ob) for ob in gripped}
     ex.wait(params.hold_s, fingers=ex.finger_now)
     stage_done("lift")
-    verdict = _judge_hold(ex, world, gripped, rel0, start_z, params)
+    verdict = judge_hold(ex, world, gripped, rel0, start_z, params)
     out.object = verdict.object
     out.lift_m, out.slip_m, out.turn_deg = verdict.lift_m, verdict.slip_m, verdict.turn_deg
     out.success = verdict.success
@@ -235,64 +236,6 @@ def _execute(ex: Executor, world: World, target: GraspTarget, plan: GraspPlan, p
     ex.stage = "return"
     ex.move_joints(world.home_q)
     stage_done("home")
-
-
-def _object_pose(world: World, ob: PlacedObject) -> tuple[np.ndarray, np.ndarray]:
-    return world.data.xpos[ob.body_id].copy(), world.data.xmat[ob.body_id].reshape(3, 3).copy()
-
-
-def _relative_pose(ex: Executor, world: World, ob: PlacedObject) -> tuple[np.ndarray, np.ndarray]:
-    p_t, R_t = ex.tcp_pose()
-    p_o, R_o = _object_pose(world, ob)
-    return R_t.T @ (p_o - p_t), R_t.T @ R_o
-
-
-@dataclass(frozen=True)
-class _HoldVerdict:
-    success: bool
-    object: PlacedObject
-    lift_m: float
-    slip_m: float
-    turn_deg: float
-    why: str
-
-
-def _judge_hold(ex: Executor, world: World, gripped: list[PlacedObject], rel0: dict, start_z: dict,
-                params: TrialParams) -> _HoldVerdict:
-    """Where success is decided, from the simulated state at the end of the hold.
-
-    For each object both pads pressed after closing: it has risen by at least
-    ``lift_height_m - lift_tol_m`` above its height when the jaw closed (so it slid less than
-    ``lift_tol_m`` in the grip while lifting), both pads still press it, and relative to the TCP
-    it moved less than ``slip_tol_m`` and turned less than ``turn_tol_deg`` during the hold.
-    The first object that passes is the one held; if none does, the one lifted highest.
-    """
-    left, right = ex.pad_contacts()
-    best = None
-    for ob in gripped:
-        p_rel, R_rel = _relative_pose(ex, world, ob)
-        p0, R0 = rel0[ob.body_id]
-        slip = float(np.linalg.norm(p_rel - p0))
-        turn = math.degrees(rotation_angle(R0.T @ R_rel))
-        lift = float(world.data.xpos[ob.body_id][2] - start_z[ob.body_id])
-        both = ob.body_id in left and ob.body_id in right
-        ok_lift = lift >= params.lift_height_m - params.lift_tol_m
-        ok = both and ok_lift and slip < params.slip_tol_m and turn < params.turn_tol_deg
-        why = []
-        if not both:
-            why.append("lost contact with a pad")
-        if not ok_lift:
-            why.append(f"lifted only {lift * 100:.1f} cm")
-        if slip >= params.slip_tol_m:
-            why.append(f"slipped {slip * 100:.1f} cm in the grip")
-        if turn >= params.turn_tol_deg:
-            why.append(f"turned {turn:.0f} deg in the grip")
-        cand = _HoldVerdict(ok, ob, lift, slip, turn, ", ".join(why))
-        if ok:
-            return cand
-        if best is None or lift > best.lift_m:
-            best = cand
-    return best
 
 
 def _place(ex: Executor, world: World, plan: GraspPlan, params: TrialParams) -> None:

@@ -7,7 +7,7 @@ host (capture + predict + select) and is the only part that varies between runs.
 
 One attempt (``attempt_grasp``): ``capture.observe`` -> ``policy.predict`` ->
 ``targets.to_world`` and ``grasp.plan_grasp`` per candidate -> ``grasp.execute_grasp``,
-where success is decided (``grasp._judge_hold``) from the simulated contact state. Nothing but
+where success is decided (``success.judge_hold``) from the simulated contact state. Nothing but
 contact forces holds an object. A round (``run_trial``) is one attempt in single mode, or
 attempts until the table is clear in clutter mode (a held object leaves the scene between
 attempts, ``_remove_lifted``).

@@ -184,7 +184,7 @@ def test_an_idle_worker_has_its_next_task_before_its_outcome_is_handed_on():
     with LocalBackend(workers=2, load_timeout_s=60) as backend:
         backend.load([spec])
         busy = []
-        for task, _ in backend.map(tasks):
+        for _task, _ in backend.map(tasks):
             busy.append(sum(w.task is not None for w in backend._pool))
     assert len(busy) == 4
     assert busy[:2] == [2, 2]  # tasks 3 and 4 handed out before tasks 1 and 2 came back to the runner

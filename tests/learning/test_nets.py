@@ -22,7 +22,7 @@ from graspbench.learning.rectangles import (
     GraspRectangle, accuracy, angle_difference, from_image_grasp, is_success, match, max_match, rectangle_iou, sweep)
 from graspbench.policies.api import ImageGrasp
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _run_python(code: str) -> subprocess.CompletedProcess:
@@ -376,7 +376,7 @@ EXPECTED = {"ggcnn": (62_420, "depth", 1, 300), "ggcnn2": (66_676, "depth", 1, 3
             "sgnet": (1_118_144, "rgbd", 4, 224),
             "cascade-detector": (72_501, "rgbd", 4, 300), "angle-net": (2_202_929, "rgbd", 4, 300),
             "fusion-004": (396_761, "rgbd", 4, 224)}
-MAP_NETS = [n for n in EXPECTED if n != "angle-net"]  # angle-net takes patches (tests/test_angle_net.py)
+MAP_NETS = [n for n in EXPECTED if n != "angle-net"]  # angle-net takes patches (tests/learning/test_angle_net.py)
 
 
 @needs_torch
@@ -529,7 +529,7 @@ def test_inference_optimisations_give_the_same_outputs():
             heads = (net.pos_output, net.cos_output, net.sin_output, net.width_output)
             feats = {}
             last = list(net.named_children())[-5][1]  # the layer before the four heads
-            hook = last.register_forward_hook(lambda m, i, o: feats.__setitem__("x", o))
+            hook = last.register_forward_hook(lambda m, i, o, feats=feats: feats.__setitem__("x", o))
             net(x)
             hook.remove()
             f = feats["x"] if name != "ggcnn" else torch.relu(feats["x"])

@@ -21,7 +21,7 @@ from graspbench.running.backends.policy_server import PolicyServer, PolicyServer
 from graspbench.trial.executor import TrialAbort
 
 HOST_TIMED = ["cycle_s", "perception_s", "capture_s", "predict_s", "select_s", "wall_s"]
-POLICY = f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel"
+POLICY = f"{Path(__file__).parents[1] / 'data' / 'batching_policy.py'}:NearestPixel"
 
 
 def _observation(rng) -> Observation:

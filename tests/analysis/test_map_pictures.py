@@ -20,7 +20,7 @@ from graspbench.trial.run import first_observation  # noqa: E402
 from graspbench.world.suite import load_suite  # noqa: E402
 
 GREEN = (40, 220, 60)
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

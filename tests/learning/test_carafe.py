@@ -64,7 +64,7 @@ def test_reassembly_equals_the_unfold_of_the_upsampled_input():
         xg, kg = x.double().requires_grad_(), kernels.double().requires_grad_()
         out = reassemble(xg, kg, scale)
         assert torch.allclose(out.float(), _unfold_reference(x, kernels, scale, k), atol=1e-6)
-        assert torch.autograd.gradcheck(lambda a, b: reassemble(a, b, scale), (xg[:1, :2], kg[:1]))
+        assert torch.autograd.gradcheck(lambda a, b, scale=scale: reassemble(a, b, scale), (xg[:1, :2], kg[:1]))
     # gradients reach the input and the kernel predictor
     up = CARAFE(3)
     x = torch.randn(1, 3, 4, 4, requires_grad=True)

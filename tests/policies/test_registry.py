@@ -84,3 +84,42 @@ def test_broken_policy_files_name_the_file(tmp_path):
         "class P(RandomPolicy):\n    def __init__(self):\n        sys.exit(4)\n")
     with pytest.raises(PolicyLoadError, match=r"sys\.exit\(4\)"):
         load_policy(f"{tmp_path / 'exits.py'}:P")
+
+
+def test_a_learned_policy_is_its_table_row():
+    """The rows of learned_table drive the registry: each learned built-in's class takes its name,
+    summary, inputs, networks and weights file from its row, without torch being loaded."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from graspbench.policies.learned_table import LEARNED_POLICIES, class_name
+    from graspbench.policies.registry import BUILTINS, LEARNED
+
+    assert LEARNED == tuple(r.name for r in LEARNED_POLICIES)
+    for row in LEARNED_POLICIES:
+        assert BUILTINS[row.name] == f"graspbench.policies.learned:{class_name(row)}"
+    repo = Path(__file__).resolve().parents[2]
+    trained = repo / "graspbench" / "trained"
+    recipe = subprocess.run(["make", "-n", "-W", "pyproject.toml", "weights"], cwd=repo, capture_output=True,
+                            text=True).stdout  # the weights recipe as make expands it
+    assert "graspbench train" in recipe
+    for row in LEARNED_POLICIES:
+        assert (trained / row.weights_file).is_file(), f"{row.name}: no shipped {row.weights_file}"
+        assert f"--out graspbench/trained/{row.weights_file}" in recipe, f"make weights does not make {row.weights_file}"
+    code = ("import sys; from graspbench.policies.registry import known_policies; known_policies(); "
+            "assert 'torch' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_the_learned_classes_carry_their_rows():
+    pytest.importorskip("torch")
+    from graspbench.learning.nets import available_nets
+    from graspbench.policies.learned_table import LEARNED_POLICIES
+    from graspbench.policies.registry import policy_class
+
+    for row in LEARNED_POLICIES:
+        cls = policy_class(row.name)
+        assert (cls.name, cls.summary, cls.inputs, cls.nets, cls.weights_file) == (
+            row.name, row.summary, frozenset(row.inputs), row.nets, row.weights_file)
+        assert set(row.nets) <= set(available_nets()), f"{row.name}: a network the nets registry lacks"

@@ -103,7 +103,7 @@ def test_clutter_removal_round_records_attempts(tmp_path):
     df = load(out)
     assert set(df["mode"]) == {"clutter"}
     assert not df["failure"].isin(["error", "sim_unstable"]).any(), df[["failure", "detail"]]
-    for tid, g in df.groupby("trial_id"):
+    for _tid, g in df.groupby("trial_id"):
         g = g.sort_values("attempt")
         assert list(g["attempt"]) == list(range(len(g)))
         n_obj = int(g["n_objects"].iloc[0])
@@ -461,7 +461,7 @@ def test_the_manifest_names_only_re_run_trials_this_run_recorded_and_each_once(t
     from graspbench.running.backends.base import Schedule
     from graspbench.running.runner import _record_reran
     from graspbench.running.store import ResultStore
-    from tests.test_backends import _tasks
+    from tests.running.test_backends import _tasks
 
     class Backend:  # what the runner asks of a backend here
         def __init__(self, died):

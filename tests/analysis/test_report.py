@@ -18,7 +18,7 @@ from graspbench.analysis import report
 from graspbench.analysis.metrics import wilson_interval
 from graspbench.record import TrialRecord
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 

@@ -20,7 +20,7 @@ from graspbench.record import TrialRecord
 from graspbench.running import store as results
 from graspbench.running.store import NoResultsError, ResultStore, load
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 HOLD = dict(lift_m=0.118, slip_m=0.002, turn_deg=1.5)  # a success's figures, inside the default tolerances

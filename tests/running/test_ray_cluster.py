@@ -24,8 +24,8 @@ import pytest
 
 from graspbench.running.runner import run
 from graspbench.running.store import load
-from tests.test_ray_backend import cli_argv, free_port
-from tests.test_runner import _key
+from tests.running.test_ray_backend import cli_argv, free_port
+from tests.running.test_runner import _key
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="finds a node's processes in /proc")
 
@@ -134,7 +134,7 @@ def test_workers_on_both_nodes_reach_the_policy_server_with_the_records_of_a_run
     nodes = tmp_path / "nodes"
     nodes.mkdir()
     (tmp_path / "node_note.py").write_text(NODE_NOTE.format(folder=str(nodes)))
-    policies = ["ggcnn2", f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel",
+    policies = ["ggcnn2", f"{Path(__file__).parents[1] / 'data' / 'batching_policy.py'}:NearestPixel",
                 f"{tmp_path / 'node_note.py'}:NodeNote"]
     out = tmp_path / "served"
     done = subprocess.run(cli_argv(address, out, 6, policies=policies, seed=4, workers=3, extra=("--policy-server",)),

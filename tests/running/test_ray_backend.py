@@ -17,7 +17,7 @@ import pytest
 from graspbench.running.runner import run, trial_seed
 from graspbench.running.store import load
 from tests.misbehaving import policy_file
-from tests.test_runner import _key
+from tests.running.test_runner import _key
 
 @pytest.fixture(scope="module")
 def ray_instance(tmp_path_factory):
@@ -204,7 +204,7 @@ def test_a_driver_without_the_clusters_token_mode_is_told_how_to_give_it_in_one_
 
 def test_actors_start_together_and_an_idle_one_has_its_next_task_before_its_outcome_is_handed_on(ray_instance):
     from graspbench.running.backends.ray_backend import RayBackend
-    from tests.test_backends import _tasks
+    from tests.running.test_backends import _tasks
 
     tasks = _tasks(4)
     spec = tasks[0].policy
@@ -225,7 +225,7 @@ def test_an_actor_lost_while_starting_beside_running_ones_costs_the_run_nothing(
     """Actors gone before they started (their node lost, the OOM killer), as many as the run has
     workers: the run goes on with replacements, every trial once."""
     from graspbench.running.backends.ray_backend import RayBackend
-    from tests.test_backends import _tasks
+    from tests.running.test_backends import _tasks
 
     tasks = _tasks(4)
     with RayBackend(2) as backend:
@@ -249,7 +249,7 @@ def test_more_actors_dying_while_starting_than_the_run_has_workers_end_it_in_one
     it has workers, in one line, even while others are up."""
     from graspbench.running.backends.base import BackendError
     from graspbench.running.backends.ray_backend import RayBackend
-    from tests.test_backends import _tasks
+    from tests.running.test_backends import _tasks
 
     tasks = _tasks(4)
     with RayBackend(2) as backend:
@@ -295,7 +295,7 @@ def test_a_ray_runs_policy_server_is_a_ray_actor_and_changes_no_record(tmp_path,
     """The same records as a local run without the server, for a built-in net and a policy file
     (which travels packed to the server's actor)."""
     pytest.importorskip("torch")
-    policies = ["ggcnn2", f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel"]
+    policies = ["ggcnn2", f"{Path(__file__).parents[1] / 'data' / 'batching_policy.py'}:NearestPixel"]
     kw = dict(seed=4, workers=2, progress=False)
     local = _key(load(run("seed000-single", policies, 2, out=tmp_path / "local", **kw)))
     out = run("seed000-single", policies, 2, out=tmp_path / "ray", backend="ray", policy_server=True, **kw)
@@ -315,14 +315,14 @@ def test_the_ray_server_listens_on_tcp_serves_a_packed_policy_file_and_fails_in_
     from graspbench.running.backends.policy_server import PolicyServerError, ServedPolicy
     from graspbench.running.backends.ray_backend import RayBackend
     from graspbench.running.backends.ray_policy_server import RayPolicyServer
-    from tests.test_policy_server import _observation
+    from tests.running.test_policy_server import _observation
 
     from graspbench.record import Failure
     from graspbench.running.backends.policy_server import ServerUnreachable
     from graspbench.trial.executor import TrialAbort
 
     src = tmp_path / "mine.py"
-    shutil.copy(Path(__file__).parent / "data" / "batching_policy.py", src)
+    shutil.copy(Path(__file__).parents[1] / "data" / "batching_policy.py", src)
     spec = parse_policy(f"{src}:NearestPixel")
     obs = _observation(np.random.default_rng(2))
     backend = RayBackend(2)
@@ -336,7 +336,7 @@ def test_the_ray_server_listens_on_tcp_serves_a_packed_policy_file_and_fails_in_
         assert server.served == {spec: "nearest-pixel"}  # centroid-pca does not batch: it stays in the workers
         client = ServedPolicy(spec, a)
         assert client.predict(obs) == load_policy(parse_policy(
-            f"{Path(__file__).parent / 'data' / 'batching_policy.py'}:NearestPixel")).predict(obs)
+            f"{Path(__file__).parents[1] / 'data' / 'batching_policy.py'}:NearestPixel")).predict(obs)
         assert sum(server.stats().values()) == 1
         ray_instance.kill(server._actor, no_restart=True)  # the actor lost: its server goes with it
         deadline = time.monotonic() + 30
@@ -398,7 +398,7 @@ def test_a_hung_trial_times_out_the_run_goes_on_and_its_actor_takes_its_processe
     """One hung trial of three, whose policy started a child process first: the trial is the
     timeout, the others run, and the child ends with the killed actor (Ray 2.60 ends a killed
     actor's children itself; this holds it to that). One test, so the suite waits out one limit."""
-    from tests.test_backends import _gone_soon
+    from tests.running.test_backends import _gone_soon
 
     pid_file = tmp_path / "child.pid"
     action = (f"import subprocess; p = subprocess.Popen(['sleep', '1000']); "
@@ -438,7 +438,7 @@ def test_a_trial_that_kills_its_worker_is_rerun_once_then_recorded_and_resume_co
 
 def test_a_trial_whose_actor_dies_once_is_re_run_to_a_clean_runs_record_and_the_manifest_names_it(tmp_path, ray_instance):
     from tests.misbehaving import dies_once
-    from tests.test_runner import same_but_the_policy
+    from tests.running.test_runner import same_but_the_policy
 
     spec, victim, mark = dies_once(tmp_path, 0, 1)
     out = run("seed000-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False, backend="ray")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -169,7 +170,7 @@ def test_builtin_is_cached_and_immutable():
     part = b["mug"].parts[0]
     with pytest.raises(ValueError):
         part[0, 0] = 1.0
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         b["mug"].mass_kg = 2.0  # type: ignore[misc]
 
 

@@ -18,7 +18,7 @@ from graspbench.analysis.published import TABLES, PublishedTable, printed_digits
 from graspbench.analysis.reproduce import BASELINES, NOT_BUILT, REPRODUCTIONS, _suite_for, columns
 from graspbench.cli import main
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 EXCERPTS = REPO / "tests" / "data" / "seed_tables"
 SEEDS = REPO.parent / "shared" / "seeds"  # the seed texts, where the checkout sits beside them
 TABLE_IDS = ["seed000-table4", "seed000-table5", "seed001-table6", "seed003-table3", "seed004-fig5"]

@@ -511,7 +511,7 @@ def test_a_killed_writer_process_leaves_whole_shards(tmp_path):
         "os._exit(9)  # killed with the third scene in an unfinished shard\n"
     )
     root = tmp_path / "ds"
-    proc = subprocess.run([sys.executable, "-c", script, str(root)], cwd=Path(__file__).resolve().parent.parent,
+    proc = subprocess.run([sys.executable, "-c", script, str(root)], cwd=Path(__file__).resolve().parents[2],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 9, proc.stderr
     assert Dataset(root).seeds == [0, 1]

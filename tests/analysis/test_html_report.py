@@ -54,7 +54,7 @@ def two_levels(tmp_path_factory) -> list[Path]:
 
 def test_import_is_light():
     code = "import sys, graspbench.analysis.html_report; assert 'matplotlib' not in sys.modules, 'matplotlib imported'"
-    subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[1], check=True)
+    subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[2], check=True)
 
 
 def test_clutter_points_are_one_per_policy_and_run(two_levels):

@@ -18,7 +18,7 @@ from graspbench.running.runner import trial_seed
 from graspbench.trial.grasp import execute_grasp
 from graspbench.trial.targets import to_world
 from tests.helpers import box_object, single_box_world
-from tests.test_grasp import truth_target
+from tests.trial.test_grasp import truth_target
 
 SUITE = "seed000-single"
 K = 6  # candidates per object

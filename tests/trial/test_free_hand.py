@@ -18,7 +18,7 @@ from graspbench.trial.grasp import execute_grasp
 from graspbench.world.motion import top_down_rotation
 from graspbench.world.scene import SceneSpec
 from tests.helpers import box_object, single_box_world
-from tests.test_grasp import truth_target
+from tests.trial.test_grasp import truth_target
 
 
 @pytest.fixture(scope="module")
@@ -144,7 +144,7 @@ def test_generate_with_the_free_hand(tmp_path):
     a = generate("seed000-single", 2, tmp_path / "free", seed=0, candidates_per_object=6, progress=False, hand="free")
     b = generate("seed000-single", 2, tmp_path / "free2", seed=0, workers=2, candidates_per_object=6, progress=False,
                  hand="free")
-    arm = generate("seed000-single", 2, tmp_path / "arm", seed=0, candidates_per_object=6, progress=False)
+    generate("seed000-single", 2, tmp_path / "arm", seed=0, candidates_per_object=6, progress=False)
     assert a["written"] == b["written"] == 2 and a["positives"] > 0 and a["negatives"] > 0
     la = {sc.seed: sc.grasps for sc in Dataset(tmp_path / "free").scenes(images=False)}
     lb = {sc.seed: sc.grasps for sc in Dataset(tmp_path / "free2").scenes(images=False)}
