@@ -192,8 +192,9 @@ def ece_table(df: pd.DataFrame, bins: int = 10) -> tuple[pd.DataFrame, list[str]
         return pd.DataFrame(columns=["Algorithm", "Attempts with a confidence", "ECE"]), notes
     ece = metrics.expected_calibration_error(table)
     n = table.groupby("policy")["n"].sum()
+    order = [p for p in metrics.summarize(df)["policy"] if p in n.index]  # ranked by success, as every table
     rows = [{"Algorithm": p, "Attempts with a confidence": str(int(n[p])), "ECE": f"{ece[p]:.3f}"}
-            for p in sorted(n.index) if n[p] > 0]
+            for p in order if n[p] > 0]
     return pd.DataFrame(rows, columns=["Algorithm", "Attempts with a confidence", "ECE"]), notes
 
 

@@ -41,13 +41,13 @@ def fixed(x: float, digits: int) -> str:
     return f"{x:.{digits}f}"
 
 
-def final_score_note(df: pd.DataFrame) -> str:
+def final_score_note(df: pd.DataFrame, confidence: float = 0.95) -> str:
     """The note every table with a Final Score carries: the ranking, what dominates the score and
     how to read it, and how many attempts its time leaves out (never moved from home)."""
-    s = metrics.summarize(df)
+    s = metrics.summarize(df, confidence=confidence)
     stayed = int(s["stayed_home"].sum())
     none = [str(p) for p, n, m in zip(s["policy"], s["n"], s["moved"]) if n and not m]
-    text = ("Ranked by success rate (Wilson 95% interval), never by Final Score. Final Score = 0.6 x success "
+    text = (f"Ranked by success rate (Wilson {round(100 * confidence)}% interval), never by Final Score. Final Score = 0.6 x success "
             "fraction + 40 / Time (s), as Duan et al. 2025 (Grasp-DSC) print it: its time term (5-10 at 4-8 s) "
             "outweighs its success term (at most 0.6), so it measures speed; read it beside the success rate. Time "
             f"and the score count only the attempts in which the arm left home: {stayed} did not (Stayed home)")
@@ -181,7 +181,7 @@ def detail_table(df: pd.DataFrame, fmt: str = "md", confidence: float = 0.95, no
         }
     )
     text = render_table(table, fmt, text_cols=["Algorithm", pct])
-    return _with_note(text, final_score_note(df), fmt) if note else text
+    return _with_note(text, final_score_note(df, confidence), fmt) if note else text
 
 
 def failure_summary(df: pd.DataFrame, limit: int = 3, width: int = 120) -> list[str]:
@@ -208,9 +208,8 @@ def broken_policy_warnings(df: pd.DataFrame) -> list[str]:
     d = metrics.failure_details(df)
     out = []
     for policy in metrics.broken_policies(df):
-        top = d[d["policy"] == policy].iloc[0]
-        n = int(d.loc[d["policy"] == policy, "count"].sum()) - int(
-            d.loc[(d["policy"] == policy) & (d["failure"] == Failure.ERROR.value), "count"].sum())
+        mine = d[(d["policy"] == policy) & d["failure"].isin(metrics.BROKEN_POLICY_FAILURES)]
+        top, n = mine.iloc[0], int(mine["count"].sum())
         detail = f": {top['detail'][:160]}" if top["detail"] else ""
         out.append(f"every one of the {n} attempts of {policy!r} is a policy_error or an invalid_prediction: the "
                    f"policy does not work (most often {top['failure']}{detail})")
@@ -338,7 +337,7 @@ def plot_calibration(df: pd.DataFrame, path: str | os.PathLike[str], bins: int =
         ax.text(0.5, 0.5, "no confidence values in [0, 1]", ha="center", va="center", transform=ax.transAxes)
     else:
         ece = metrics.expected_calibration_error(table)
-        policies = sorted(table["policy"].unique())
+        policies = [p for p in metrics.summarize(df)["policy"] if p in set(table["policy"])]
         width = (1.0 / bins) / max(1, len(policies))
         for i, p in enumerate(policies):
             t = table[(table["policy"] == p) & (table["n"] > 0)]

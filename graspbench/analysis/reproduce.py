@@ -286,7 +286,7 @@ def columns(table: PublishedTable) -> list[str]:
         cols.append("Paper FS")
     cols += ["graspbench policy", "graspbench k/n", "graspbench %", "graspbench 95% CI", "graspbench cycle (s)"]
     if table.has_final_score:
-        cols.append("graspbench FS")
+        cols += ["graspbench FS", "graspbench FS terms"]
     return cols
 
 
@@ -319,7 +319,7 @@ def _graspbench_cells(policy: str | None, summary: pd.DataFrame, table: Publishe
     cells = {"graspbench policy": "", "graspbench k/n": "", "graspbench %": "", "graspbench 95% CI": "",
              "graspbench cycle (s)": ""}
     if table.has_final_score:
-        cells["graspbench FS"] = ""
+        cells["graspbench FS"] = cells["graspbench FS terms"] = ""
     if policy is None:
         cells["graspbench policy"] = NOT_BUILT
         return cells
@@ -341,6 +341,8 @@ def _graspbench_cells(policy: str | None, summary: pd.DataFrame, table: Publishe
     cells["graspbench cycle (s)"] = "n/a" if math.isnan(s["mean_cycle_s"]) else f"{s['mean_cycle_s']:.2f}"
     if table.has_final_score:
         cells["graspbench FS"] = "n/a" if math.isnan(s["final_score"]) else f"{s['final_score']:.1f}"
+        cells["graspbench FS terms"] = ("n/a" if math.isnan(s["final_score"]) else  # 0.6 x success + 40 / cycle
+                                        f"{s['fs_success_term']:.2f} + {s['fs_time_term']:.2f}")
     return cells
 
 

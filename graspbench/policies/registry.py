@@ -237,7 +237,7 @@ def load_policy(name: str | PolicySpec, **options) -> Policy:
 
 def policy_label(name: str | PolicySpec) -> str:
     """The name records and tables use: the registry name, or the class's ``name`` for files,
-    followed by the options in brackets when there are any (``ggcnn[ckpt=a.pt]``)."""
+    followed by the options in brackets when there are any (``ggcnn[weights=a.pt]``)."""
     spec = parse_policy(name)
     if _is_file_spec(spec.name):
         cls = policy_class(spec)

@@ -96,7 +96,7 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
     """Run ``trials`` paired trials of every policy on ``suite``; returns the output folder.
 
     ``policies``: names as the registry takes them, each optionally with options
-    (``"ggcnn:ckpt=a.pt"``, see :mod:`graspbench.policies.registry`). ``trial_timeout_s``: the
+    (``"ggcnn:weights=a.pt"``, see :mod:`graspbench.policies.registry`). ``trial_timeout_s``: the
     wall-clock limit of one trial (s; default: the suite's ``trial_timeout_s``, else
     ``DEFAULT_TRIAL_TIMEOUT_S``), also the time a policy gets to load. ``backend``: where the
     trials run, a :class:`~graspbench.running.backends.Backend` or a name of
@@ -343,7 +343,8 @@ def resume_changes(manifest: dict | None, rows: list[dict], policies: Sequence[s
     every policy), and the policies or trials the folder holds that this run leaves as recorded.
 
     The run before is what its manifest says (its config and every resume) and what its records
-    hold, whichever is the larger, so a run whose manifest was lost is compared with its records."""
+    hold, whichever is the larger; a run whose manifest was lost is compared with its records'
+    policies only (the records of a stopped run cannot tell how many trials it was to have)."""
     config = (manifest or {}).get("config", {}) if isinstance(manifest, dict) else {}
     entries = [config, *((manifest or {}).get("resumes", []) if isinstance(manifest, dict) else [])]
     before: list[str] = []
@@ -353,7 +354,8 @@ def resume_changes(manifest: dict | None, rows: list[dict], policies: Sequence[s
             before += [str(p) for p in entry.get("policies", []) or [] if str(p) not in before]
             counts += [entry["trials"]] if is_int(entry.get("trials")) else []
     before += sorted({str(r.get("policy")) for r in rows if r.get("policy")} - set(before))
-    counts += [parsed[2] + 1 for r in rows if (parsed := parse_trial_id(r.get("trial_id", "")))]
+    if counts:  # a run the manifest names; without one, the records cannot tell how many trials it had
+        counts += [parsed[2] + 1 for r in rows if (parsed := parse_trial_id(r.get("trial_id", "")))]
     old_trials = max(counts) if counts else None
     out = []
     added = [p for p in policies if p not in before]

@@ -239,3 +239,10 @@ def test_cli_report(real_run, tmp_path, capsys):
     md = (tmp_path / "r" / "report.md").read_text()
     assert "| oracle | random | 3 |" in md or "| random | oracle | 3 |" in md
     assert "*Expected calibration error per policy (10 bins).*" in md and "No attempt carries a confidence" not in md
+
+
+def test_the_ece_table_is_ranked_by_success(two_levels):
+    df = load(two_levels[1])
+    ece, _ = html_report.ece_table(df)
+    order = [p for p in metrics.summarize(df)["policy"] if p in set(ece["Algorithm"])]
+    assert list(ece["Algorithm"]) == order and order[0] == "good"

@@ -339,3 +339,14 @@ def test_a_policy_that_never_produced_a_usable_grasp_is_warned_of() -> None:
     assert warnings[0].startswith("every one of the 5 attempts of 'crasher'") and "my bug in predict" in warnings[0]
     assert "'nan_net'" in warnings[1]
     assert report.broken_policy_warnings(frame()) == []
+    harness = pd.DataFrame([TrialRecord(trial_id=f"h{i}", policy="crasher", suite="unit", arm="ur5", seed=i,
+                                        failure="error", detail="harness: scene could not settle").to_row()
+                            for i in range(9)])
+    w = report.broken_policy_warnings(pd.concat([with_broken(), harness], ignore_index=True))
+    assert w[0].startswith("every one of the 5 attempts of 'crasher'") and "policy_error" in w[0]  # not the harness's
+    assert "harness" not in w[0]
+
+
+def test_the_note_follows_the_confidence_asked_for() -> None:
+    md = report.detail_table(frame(), fmt="md", confidence=0.9)
+    assert "| 90% CI (%) |" in md and "Wilson 90% interval" in md and "95%" not in md

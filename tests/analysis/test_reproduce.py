@@ -293,8 +293,10 @@ def test_reproduce_prints_the_paper_beside_graspbench(table4):
         mine = df[df["policy"] == r["graspbench policy"]]
         k = int(mine["success"].sum())
         assert r["graspbench k/n"] == f"{k}/2" and r["graspbench %"] == f"{50.0 * k:.1f}"
-        fs = final_score(k / 2, mine["cycle_s"].mean(), "physical")
-        assert r["graspbench FS"] == f"{fs:.1f}" and r["graspbench cycle (s)"] == f"{mine['cycle_s'].mean():.2f}"
+        moved = mine[mine["motion_s"] > 0]  # the time counts only the attempts that left home
+        fs = final_score(k / 2, moved["cycle_s"].mean(), "physical")
+        assert r["graspbench FS"] == f"{fs:.1f}" and r["graspbench cycle (s)"] == f"{moved['cycle_s'].mean():.2f}"
+        assert r["graspbench FS terms"] == f"{0.6 * k / 2:.2f} + {40 / moved['cycle_s'].mean():.2f}"
     ranked = [p for p in summarize(df)["policy"] if p in ("ggcnn2", *BASELINES)]
     assert [r["graspbench policy"] for r in cell[3:]] == ranked  # the reference rows by success
     assert "Final Score: the paper's formula" in stdout
@@ -317,7 +319,7 @@ def test_csv_format_is_one_csv_table(table4, tmp_path):
     rows = list(csv.reader(io.StringIO(stdout)))
     assert rows[0] == ["Condition", "Method (paper)", "Paper k/n", "Paper %", "Paper 95% CI", "Paper time (s)",
                        "Paper FS", "graspbench policy", "graspbench k/n", "graspbench %", "graspbench 95% CI",
-                       "graspbench cycle (s)", "graspbench FS"]
+                       "graspbench cycle (s)", "graspbench FS", "graspbench FS terms"]
     assert len(rows) == 1 + 3 + 5 and all(len(r) == len(rows[0]) for r in rows)
     assert rows[3][:8] == ["1 object", "Grasp-DSC", "98/100", "98", "93.0-99.4", "4.08", "10.4", "grasp-dsc"]
     assert rows[1][7] == NOT_BUILT

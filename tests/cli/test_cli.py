@@ -324,9 +324,15 @@ def test_abbreviated_and_negative_values_still_parse(tmp_path, capsys):
     # an unambiguous prefix is argparse's own abbreviation; a value that starts with '-' is no option
     assert main(["table", str(tmp_path), "--det"]) == 2
     assert "unknown option" not in capsys.readouterr().err
-    assert main(["train", "--net", "ggcnn", "--data", str(tmp_path), "--out", str(tmp_path / "x"), "--lr", "-1e-3",
-                 "--epochs", "1"]) != 0
-    assert "unknown option" not in capsys.readouterr().err
+    from graspbench.cli import build_parser
+
+    args = build_parser().parse_args(["train", "--net", "ggcnn", "--data", str(tmp_path), "--out", "x", "--lr",
+                                      "-0.001", "--epochs", "1"])
+    assert args.lr == -0.001
+    args = build_parser().parse_args(["dataset", "generate", "--suite", "s", "--scenes", "2", "--out", "o", "--res"])
+    assert args.resume is True
+    assert main(["dataset", "generate", "--suite", "s", "--scenes", "2", "--out", "o", "--sede", "1"]) == 2
+    assert "unknown option --sede (did you mean --seed?)" in capsys.readouterr().err
 
 
 def test_run_help_gives_every_flag_its_help_and_default(capsys):

@@ -491,8 +491,11 @@ def test_resume_says_what_it_adds_when_the_policies_or_the_trial_count_change(tm
     assert any("adds policy centroid-pca (3 trials each) beside random" in m for m in said)
     assert any("adds trial 2 (the run had 2) for every policy" in m for m in said)
     assert len(load(out)) == 6
-    with pytest.warns(ResumeChanged, match=r"leaves random as recorded.*|runs 2 trials of the 3"):
+    with pytest.warns(ResumeChanged) as caught:
         run("seed000-single", ["centroid-pca"], 2, seed=4, workers=1, out=out, resume=True, progress=False)
+    said = [str(w.message) for w in caught]
+    assert any("leaves random as recorded" in m for m in said)
+    assert any("runs 2 trials of the 3 the run had: trial 2 stay as recorded" in m for m in said)
     import warnings as _w
 
     with _w.catch_warnings():
@@ -505,8 +508,9 @@ def test_resume_changes_from_the_records_alone():
 
     rows = [{"trial_id": f"s-s0-{k:04d}", "policy": p} for k in range(4) for p in ("a", "b")]
     assert resume_changes(None, rows, ["a", "b"], 4) == []
-    said = resume_changes(None, rows, ["a", "c"], 6)
-    assert said == ["adds policy c (6 trials each) beside a, b", "adds trials 4-5 (the run had 4) for every policy",
+    said = resume_changes(None, rows, ["a", "c"], 6)  # no manifest: the trial count is unknown, not guessed
+    assert said == ["adds policy c (6 trials each) beside a, b",
                     "leaves b as recorded (not in this run's policies, so not completed)"]
+    assert resume_changes(None, rows, ["a", "b"], 20) == []  # a stopped 20-trial run completed: nothing added
     manifest = {"config": {"policies": ["a"], "trials": 2}, "resumes": [{"policies": ["a", "b"], "trials": 4}]}
     assert resume_changes(manifest, rows, ["a", "b"], 4) == []
