@@ -109,3 +109,10 @@ def test_make_demo_writes_only_untracked_paths(tmp_path):
         assert not tracked.strip(), f"make demo writes the tracked path {path}"
     ignored = subprocess.run(["git", "check-ignore", "-q", "runs/demo"], cwd=REPO)
     assert ignored.returncode == 0, "runs/ must be ignored by git"
+
+
+def test_the_demo_table_in_the_docs_is_the_committed_one():
+    committed = (REPO / "results" / "seed000-single.md").read_text().split("\n\n")[0].strip()
+    assert committed.startswith("| Algorithm |")
+    assert committed in (REPO / "docs" / "results.md").read_text(), \
+        "docs/results.md's demo table differs from results/seed000-single.md (make example-results remade it)"
