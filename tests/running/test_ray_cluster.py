@@ -118,9 +118,14 @@ class NodeNote(RandomPolicy):
     name = "node-note"
 
     def predict(self, observation):
+        import time
+
         import ray
         if ray.is_initialized():  # in a Ray actor: a file named by the node it runs on
             Path({folder!r}, ray.get_runtime_context().get_node_id()).touch()
+        # a second a prediction: the head's workers cannot take every NodeNote trial before the
+        # second node's worker, the last to start, asks for one (the records do not depend on it)
+        time.sleep(1.0)
         return super().predict(observation)
 """
 
