@@ -259,8 +259,7 @@ def failure_details(df: pd.DataFrame) -> pd.DataFrame:
     ``detail`` message (and how many records carry it): one row per (policy, reason), policies
     in :func:`ranked` order. Harness errors are included (reason ``error``)."""
     require_columns(df, ["policy", "success", "failure", "detail"])
-    order = list(ranked(summarize(df))["policy"]) if {"cycle_s", "motion_s", "perception_s"} <= set(df.columns) \
-        else sorted(df["policy"].astype(str).unique())
+    order = list(summarize(df)["policy"])  # ranked
     failed = df[~_success(df)]
     rows = []
     for policy in order:

@@ -44,7 +44,11 @@ def fixed(x: float, digits: int) -> str:
 def final_score_note(df: pd.DataFrame, confidence: float = 0.95) -> str:
     """The note every table with a Final Score carries: the ranking, what dominates the score and
     how to read it, and how many attempts its time leaves out (never moved from home)."""
-    s = metrics.summarize(df, confidence=confidence)
+    return _note(metrics.summarize(df, confidence=confidence), confidence)
+
+
+def _note(s: pd.DataFrame, confidence: float) -> str:
+    """:func:`final_score_note` of a :func:`metrics.summarize` frame ``s``."""
     stayed = int(s["stayed_home"].sum())
     none = [str(p) for p, n, m in zip(s["policy"], s["n"], s["moved"]) if n and not m]
     text = (f"Ranked by success rate (Wilson {round(100 * confidence)}% interval), never by Final Score. Final Score = 0.6 x success "
@@ -154,7 +158,7 @@ def results_table(df: pd.DataFrame, style: str = "seed000", fmt: str = "md", not
     if s["errors"].any():
         table[ERRORS] = s["errors"].astype(int).astype(str)
     text = render_table(table, fmt, text_cols=["Algorithm", "95% CI (%)"])
-    return _with_note(text, final_score_note(df), fmt) if note else text
+    return _with_note(text, _note(s, 0.95), fmt) if note else text
 
 
 def detail_table(df: pd.DataFrame, fmt: str = "md", confidence: float = 0.95, note: bool = True) -> str:
@@ -181,7 +185,7 @@ def detail_table(df: pd.DataFrame, fmt: str = "md", confidence: float = 0.95, no
         }
     )
     text = render_table(table, fmt, text_cols=["Algorithm", pct])
-    return _with_note(text, final_score_note(df, confidence), fmt) if note else text
+    return _with_note(text, _note(s, confidence), fmt) if note else text
 
 
 def failure_summary(df: pd.DataFrame, limit: int = 3, width: int = 120) -> list[str]:

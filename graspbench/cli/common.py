@@ -101,13 +101,14 @@ def frame_size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def print_failures(df, command: str, file=None, lines: bool = True) -> None:
+def print_failures(df, command: str, file=None, with_lines: bool = True) -> None:
     """Each policy's failures with their most frequent detail (``file``, default stdout; not with
-    ``lines=False``), and a one-line warning on stderr for each policy that never produced a
+    ``with_lines=False``), and a one-line warning on stderr for each policy that never produced a
     usable grasp."""
     from graspbench.analysis.report import broken_policy_warnings, failure_summary
 
-    if lines and (lines := failure_summary(df)):
+    lines = failure_summary(df) if with_lines else []
+    if lines:
         print("Failures by policy (most frequent detail):", file=file or sys.stdout)
         for line in lines:
             print(f"- {line}", file=file or sys.stdout)

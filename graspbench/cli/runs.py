@@ -95,7 +95,7 @@ def _cmd_table(args) -> int:
         Path(args.out).write_text(text + ("\n" if not text.endswith("\n") else ""))
     print(text)
     if args.detail:  # md: the failure lines are in the table's text already
-        print_failures(df, "table", file=sys.stderr, lines=args.format != "md")
+        print_failures(df, "table", file=sys.stderr, with_lines=args.format != "md")
     if note := unpaired_note(df):
         print(note, file=sys.stderr)
     if args.plot:
