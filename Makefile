@@ -4,11 +4,11 @@ PY := $(VENV)/bin/python
 GB := $(VENV)/bin/graspbench
 export MUJOCO_GL ?= egl
 
-DEMO_SUITE ?= seed000-single
+DEMO_SUITE ?= ur5-wrist-single
 DEMO_TRIALS ?= 50
 DEMO_POLICIES := --policy oracle --policy antipodal-depth --policy centroid-pca --policy random
 
-.PHONY: setup demo example-results test test-fast lint bench scenes weights gates reproduce ycb-assets clean
+.PHONY: setup demo example-results test test-fast lint bench scenes published-weights weights gates reproduce ycb-assets clean
 
 $(VENV)/.graspbench-installed: pyproject.toml policies/example_plugin/pyproject.toml scripts/setup.sh scripts/constraints.txt
 	bash scripts/setup.sh
@@ -28,7 +28,7 @@ demo: setup
 	$(GB) compare $(DEMO_OUT) oracle centroid-pca | tee $(DEMO_OUT)/$(DEMO_SUITE)-mcnemar.txt
 	$(GB) report $(DEMO_OUT) --out $(DEMO_OUT)/report --no-progress
 
-# The committed example results (results/seed000-single*, results/report/): the demo, copied.
+# The committed example results (results/ur5-wrist-single*, results/report/): the demo, copied.
 example-results: demo
 	mkdir -p results
 	cp $(DEMO_OUT)/$(DEMO_SUITE).md $(DEMO_OUT)/$(DEMO_SUITE).png $(DEMO_OUT)/$(DEMO_SUITE)-calibration.png \
@@ -56,7 +56,7 @@ scenes: setup
 	for s in $$($(GB) suites | awk '{print $$1}'); do $(GB) scene --suite $$s --seed 0 --out results/scenes/$$s.png; done
 
 # The learned policies' weights (graspbench/trained/): two datasets labelled by simulated grasps,
-# seed000-single scenes (the built-in objects' train split) and procedural-single scenes (200
+# ur5-wrist-single scenes (the built-in objects' train split) and procedural-single scenes (200
 # seeded random shapes), base seeds 1000 and 2000 (the gates run seed 0), and two clutter sets of
 # procedural shapes (scattered, base seed 3000; packed as clutter-high, 4000); each network trained
 # on the train splits, the val splits picking the epoch where a recipe picks the best one; the
@@ -92,8 +92,21 @@ define two_finetunes
 	$(GB) export-weights --ckpt runs/train/$(1)-packed.ckpt --out graspbench/trained/$(1).pt --pick last
 endef
 
-weights: setup
-	$(GB) dataset generate --suite seed000-single --scenes 640 --seed 1000 --workers 2 \
+# The networks' authors' published Cornell weights (../shared/published-weights/, BSD 3-Clause),
+# imported into graspbench weights files with their licences beside them (a few seconds).
+PUBLISHED_WEIGHTS ?= ../shared/published-weights
+published-weights: setup
+	mkdir -p graspbench/trained/published
+	$(GB) import-weights $(PUBLISHED_WEIGHTS)/ggcnn_epoch_23_cornell_statedict.pt --net ggcnn \
+		--out graspbench/trained/published/ggcnn-cornell.pt
+	$(GB) import-weights $(PUBLISHED_WEIGHTS)/ggcnn2_epoch_50_cornell_statedict.pt --net ggcnn2 \
+		--out graspbench/trained/published/ggcnn2-cornell.pt
+	$(GB) import-weights $(PUBLISHED_WEIGHTS)/grconvnet3_cornell_rgbd_ch16_epoch_30_iou_0.97 --net grconvnet \
+		--out graspbench/trained/published/grconvnet-cornell.pt
+	install -m 644 $(PUBLISHED_WEIGHTS)/LICENSE-ggcnn.txt $(PUBLISHED_WEIGHTS)/LICENSE-grconvnet.txt graspbench/trained/published/
+
+weights: setup published-weights
+	$(GB) dataset generate --suite ur5-wrist-single --scenes 640 --seed 1000 --workers 2 \
 		--out runs/data/single-s1000 --resume
 	$(GB) dataset generate --suite procedural-single --scenes 400 --seed 2000 --workers 2 \
 		--out runs/data/procedural-s2000 --resume
@@ -123,7 +136,7 @@ weights: setup
 	$(GB) train --net grasp-dsc $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --init runs/train/grasp-dsc-single.pt \
 		--out runs/train/grasp-dsc-ft.ckpt --epochs $(EPOCHS_grasp_dsc_ft) --resume
 	$(GB) export-weights --ckpt runs/train/grasp-dsc-ft.ckpt --out graspbench/trained/grasp-dsc.pt --pick last
-	# seed 003's cascade: the 4-class detector and Angle-Net, each on all three datasets; the detector's
+	# Weng et al.'s cascade: the 4-class detector and Angle-Net, each on all three datasets; the detector's
 	# last epoch ships (its validation sees no clutter), Angle-Net's best-validation epoch
 	$(GB) train --net cascade-detector $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 \
 		--out runs/train/cascade-detector.ckpt --epochs $(EPOCHS_cascade_detector) --resume
@@ -131,48 +144,48 @@ weights: setup
 	$(GB) train --net angle-net $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 \
 		--out runs/train/angle-net.ckpt --epochs $(EPOCHS_angle_net) --resume
 	$(GB) export-weights --ckpt runs/train/angle-net.ckpt --out graspbench/trained/angle-net.pt
-	# TF-Grasp (seed 001's Table 6): the three datasets, Adam at the Cornell script's 5e-4; its best epoch, as float16
+	# TF-Grasp (the DCSFC-Grasp paper's Table 6): the three datasets, Adam at the Cornell script's 5e-4; its best epoch, as float16
 	$(GB) train --net tf-grasp $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --lr 5e-4 \
 		--out runs/train/tf-grasp.ckpt --epochs $(EPOCHS_tf_grasp) --resume
 	$(GB) export-weights --ckpt runs/train/tf-grasp.ckpt --out graspbench/trained/tf-grasp.pt --half
-	# seed 004's system (detector + grasp maps): the three datasets; its last epoch ships (its validation has no clutter)
-	$(GB) train --net fusion-004 $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 \
-		--out runs/train/fusion-004.ckpt --epochs $(EPOCHS_fusion_004) --resume
-	$(GB) export-weights --ckpt runs/train/fusion-004.ckpt --out graspbench/trained/fusion-004.pt --pick last
-	# DCSFC-Grasp (seed 001): the three datasets, Adam at the paper's initial 5e-4; its best epoch, as float16
+	# the RGB-D fusion paper's system (detector + grasp maps): the three datasets; its last epoch ships (its validation has no clutter)
+	$(GB) train --net rgbd-fusion $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 \
+		--out runs/train/rgbd-fusion.ckpt --epochs $(EPOCHS_fusion_004) --resume
+	$(GB) export-weights --ckpt runs/train/rgbd-fusion.ckpt --out graspbench/trained/rgbd-fusion.pt --pick last
+	# DCSFC-Grasp: the three datasets, Adam at the paper's initial 5e-4; its best epoch, as float16
 	$(GB) train --net dcsfc-grasp $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --lr 5e-4 \
 		--out runs/train/dcsfc-grasp.ckpt --epochs $(EPOCHS_dcsfc_grasp) --resume
 	$(GB) export-weights --ckpt runs/train/dcsfc-grasp.ckpt --out graspbench/trained/dcsfc-grasp.pt --half
-	# SGNet (seed 002): the three datasets, Adam at the paper's 1e-3 with its batch of 16; its best epoch, as float16
+	# SGNet (the SGNet paper): the three datasets, Adam at the paper's 1e-3 with its batch of 16; its best epoch, as float16
 	$(GB) train --net sgnet $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 --batch-size 16 \
 		--out runs/train/sgnet.ckpt --epochs $(EPOCHS_sgnet) --resume
 	$(GB) export-weights --ckpt runs/train/sgnet.ckpt --out graspbench/trained/sgnet.pt --half
-	# SE-ResUNet (seed 001's Table 6): the three datasets, Adam 1e-3, batch 8; its best epoch, as int8 (16.3 M parameters)
+	# SE-ResUNet (the DCSFC-Grasp paper's Table 6): the three datasets, Adam 1e-3, batch 8; its best epoch, as int8 (16.3 M parameters)
 	$(GB) train --net se-resunet $(WEIGHTS_DATA) --data runs/data/procedural-clutter-s3000 \
 		--out runs/train/se-resunet.ckpt --epochs $(EPOCHS_se_resunet) --resume
 	$(GB) export-weights --ckpt runs/train/se-resunet.ckpt --out graspbench/trained/se-resunet.pt --int8
 
 # The learned networks' gates: paired trials of the built-in learned policies (GATE_NETS: the rows
 # of graspbench.policies.learned_table.LEARNED_POLICIES) and the four baselines, seed 0,
-# on seed000-single, on the objects held out from training (heldout-single) and on clutter-high.
+# on ur5-wrist-single, on the objects held out from training (heldout-single) and on clutter-high.
 # The committed reports leave the gallery out (its keyframes are about 0.5 MB a trial; `graspbench
 # report ... --gallery 2` adds it).
 GATE_NETS = $(shell $(GB) policies --learned)
-GATE_POLICIES = $(foreach p,$(GATE_NETS),--policy $(p)) --policy fusion-004:refine=false $(DEMO_POLICIES)
+GATE_POLICIES = $(foreach p,$(GATE_NETS),--policy $(p)) --policy rgbd-fusion:refine=false $(DEMO_POLICIES)
 GATE_WORKERS ?= 2
 gates: setup
-	$(GB) run --suite seed000-single $(GATE_POLICIES) --trials 60 --seed 0 --workers $(GATE_WORKERS) --out runs/gates/seed000-single --resume
+	$(GB) run --suite ur5-wrist-single $(GATE_POLICIES) --trials 60 --seed 0 --workers $(GATE_WORKERS) --out runs/gates/ur5-wrist-single --resume
 	$(GB) run --suite heldout-single $(GATE_POLICIES) --trials 60 --seed 0 --workers $(GATE_WORKERS) --out runs/gates/heldout-single --resume
 	$(GB) run --suite clutter-high $(GATE_POLICIES) --trials 30 --seed 0 --workers $(GATE_WORKERS) --out runs/gates/clutter-high --resume
 	mkdir -p results/learned
-	for s in seed000-single heldout-single clutter-high; do \
+	for s in ur5-wrist-single heldout-single clutter-high; do \
 		$(GB) table runs/gates/$$s --detail --format md --out results/learned/$$s.md --plot results/learned/$$s.png || exit 1; \
 		for p in $(GATE_NETS); do $(GB) compare runs/gates/$$s $$p centroid-pca || exit 1; done \
 			> results/learned/$$s-mcnemar.txt; \
 	done
 	$(GB) render-grasps --suite heldout-single $(foreach p,$(GATE_NETS),--policy $(p)) --policy centroid-pca \
 		--trials 5 --out results/learned/heldout-single-grasps.png
-	$(GB) report runs/gates/seed000-single runs/gates/heldout-single runs/gates/clutter-high --out results/learned/report \
+	$(GB) report runs/gates/ur5-wrist-single runs/gates/heldout-single runs/gates/clutter-high --out results/learned/report \
 		--gallery 0 --no-progress
 	for p in $(GATE_NETS); do \
 		$(GB) evaluate-offline --policy $$p --data runs/data/single-s1000 --split test > results/learned/offline-$$p.txt \
@@ -180,14 +193,14 @@ gates: setup
 	done
 	$(GB) evaluate-offline --policy cascaded-angle:refine=false --data runs/data/single-s1000 --split test \
 		> results/learned/offline-cascaded-angle-coarse.txt
-	for s in seed000-single heldout-single clutter-high; do \
-		echo "## $$s"; $(GB) compare runs/gates/$$s fusion-004 "fusion-004[refine=false]" || exit 1; \
-		$(GB) compare runs/gates/$$s "fusion-004[refine=false]" centroid-pca || exit 1; \
-	done > results/learned/fusion-004-refine-mcnemar.txt
+	for s in ur5-wrist-single heldout-single clutter-high; do \
+		echo "## $$s"; $(GB) compare runs/gates/$$s rgbd-fusion "rgbd-fusion[refine=false]" || exit 1; \
+		$(GB) compare runs/gates/$$s "rgbd-fusion[refine=false]" centroid-pca || exit 1; \
+	done > results/learned/rgbd-fusion-refine-mcnemar.txt
 
-# The seed papers' tables rerun beside their published figures (graspbench reproduce), at the
+# The source papers' tables rerun beside their published figures (graspbench reproduce), at the
 # papers' trial counts, into runs/reproduce/ and results/reproduce/.
-REPRODUCE_TABLES := seed000-table4 seed000-table5 seed001-table6 seed003-table3 seed004-fig5
+REPRODUCE_TABLES := duan2025-table4 duan2025-table5 dcsfc2023-table6 weng-cascade-table3 rgbd-fusion-fig5
 REPRODUCE_WORKERS ?= 2
 reproduce: setup
 	mkdir -p results/reproduce

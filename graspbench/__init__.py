@@ -4,7 +4,7 @@ The public API, loaded on first use (``import graspbench`` itself loads no MuJoC
 pandas)::
 
     import graspbench as gb
-    out = gb.run("seed000-single", ["oracle", "centroid-pca"], trials=20)   # a run folder
+    out = gb.run("ur5-wrist-single", ["oracle", "centroid-pca"], trials=20)   # a run folder
     table = gb.summarize(gb.load(out))                                        # ranked by success
 
 Importing the package selects EGL for MuJoCo's offscreen rendering unless the user already

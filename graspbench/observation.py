@@ -68,7 +68,7 @@ class Observation:
 
 
 def backproject(K: np.ndarray, T_world_camera: np.ndarray, u: float, v: float, depth: float) -> np.ndarray:
-    """X_w = R_wc (d K^-1 [u v 1]^T) + t_wc (seed 000 eq. 8)."""
+    """X_w = R_wc (d K^-1 [u v 1]^T) + t_wc (Duan et al. 2025 eq. 8)."""
     p_cam = depth * np.linalg.solve(K, np.array([u, v, 1.0]))
     return T_world_camera[:3, :3] @ p_cam + T_world_camera[:3, 3]
 

@@ -77,6 +77,8 @@ SLOW_TESTS = frozenset({
     "test_a_coacd_object_is_byte_identical_from_a_cold_cache",
     "test_render_trial_video_films_the_keyframes_trial",
     "test_reproduce_prints_the_paper_beside_graspbench",
+    "test_table6_sets_the_authors_weights_beside_the_real_robot_and_pairs_them_with_graspbench_s",
+    "test_the_authors_ggcnn_sees_the_fixed_kinect_view_in_its_own_frame_only",
     "test_the_fast_tier_leaves_out_slow_ray_browser_and_packaging_tests",
     "test_training_on_patches_learns_the_residual_angle",
     "test_csv_format_is_one_csv_table",

@@ -18,7 +18,7 @@ from graspbench.observation import Observation
 TABLE_Z = 0.20  # table top, world z (m)
 WS_CENTRE = np.array([0.50, 0.0])  # workspace centre on the table, world x-y (m)
 WS_SIZE = 0.30  # workspace cube edge (m), as the VGN protocol
-IMAGE = 300  # square image side (px), seed 000's crop
+IMAGE = 300  # square image side (px), Duan et al.'s crop
 FOCAL = 340.0  # px; about a D435 depth stream (87 deg HFOV at 640 px) cropped to 300 x 300
 CAM_HEIGHT = 0.55  # camera above the table for the top-down view (m)
 

@@ -112,7 +112,7 @@ def test_make_demo_writes_only_untracked_paths(tmp_path):
 
 
 def test_the_demo_table_in_the_docs_is_the_committed_one():
-    committed = (REPO / "results" / "seed000-single.md").read_text().split("\n\n")[0].strip()
+    committed = (REPO / "results" / "ur5-wrist-single.md").read_text().split("\n\n")[0].strip()
     assert committed.startswith("| Algorithm |")
     assert committed in (REPO / "docs" / "results.md").read_text(), \
-        "docs/results.md's demo table differs from results/seed000-single.md (make example-results remade it)"
+        "docs/results.md's demo table differs from results/ur5-wrist-single.md (make example-results remade it)"

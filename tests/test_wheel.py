@@ -98,13 +98,13 @@ def test_installed_command_lists_suites_and_objects_and_runs_a_trial(installed):
     assert [line.split()[0] for line in suites.splitlines() if line.strip()] == shipped
     objects = _run([gb, "objects"], cwd=work, env=env)
     assert objects.strip().splitlines()[-1] == "46 objects"
-    _run([gb, "run", "--suite", "seed000-single", "--policy", "oracle", "--trials", "1", "--workers", "1",
+    _run([gb, "run", "--suite", "ur5-wrist-single", "--policy", "oracle", "--trials", "1", "--workers", "1",
           "--out", str(work / "run"), "--no-progress"], cwd=work, env=env)
     records = (work / "run" / "trials.jsonl").read_text().splitlines()
     assert len(records) == 1
     policies = _run([gb, "policies"], cwd=work, env=env)
     assert {"ggcnn", "ggcnn2", "grconvnet"} <= {line.split()[0] for line in policies.splitlines() if line.strip()}
-    _run([gb, "run", "--suite", "seed000-single", "--policy", "ggcnn", "--trials", "1", "--workers", "1",
+    _run([gb, "run", "--suite", "ur5-wrist-single", "--policy", "ggcnn", "--trials", "1", "--workers", "1",
           "--out", str(work / "run-ggcnn"), "--no-progress"], cwd=work, env=env)
     assert json.loads((work / "run-ggcnn" / "trials.jsonl").read_text().splitlines()[0])["policy"] == "ggcnn"
 

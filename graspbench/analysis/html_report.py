@@ -356,7 +356,7 @@ def build_report(run_dirs: Sequence[str | Path], out: str | Path, gallery: int =
     all_df = pd.concat([r.df.assign(run=r.label) for r in runs], ignore_index=True)
     figures.append(report.plot_clutter(all_df, out / "clutter.png", by="run"))
     levels = report.clutter_points(all_df, by="run")
-    blocks += [Heading(2, "Success against clutter level (seed 004's Fig. 5)", "clutter"),
+    blocks += [Heading(2, "Success against clutter level (the RGB-D fusion paper's Fig. 5)", "clutter"),
                Figure("clutter.png", "Success rate against clutter level, one point per policy and run folder with "
                       "its 95% Wilson interval. The clutter level is the number of objects in each trial's scene "
                       "(the records' n_objects; the suite's [scene] n_objects, a range drawn per seed in some "
@@ -418,7 +418,7 @@ def _run_section(run: Run, i: int, out: Path, figures: list[Path]) -> list[Block
                         "Detail, best success rate first: n = attempts, success with its 95% Wilson interval, the "
                         "attempts that never left home (Stayed home), mean and median cycle home -> home (s), "
                         "motion (simulated s) and perception (host ms) of the attempts that left home, Final Score "
-                        "(seed 000, physical convention) with its two terms, the count of each failure reason."))
+                        "(Duan et al. 2025, physical convention) with its two terms, the count of each failure reason."))
     blocks.append(Para(report.final_score_note(df), note=True))
     blocks += [Para(w, note=True) for w in report.broken_policy_warnings(df)]
     if note := report.unpaired_note(df):
@@ -437,7 +437,7 @@ def _run_section(run: Run, i: int, out: Path, figures: list[Path]) -> list[Block
         blocks.append(Para("One policy: nothing to compare."))
     blocks += [Para(n, note=True) for n in notes]
 
-    blocks.append(Heading(3, "Calibration (seed 004's Fig. 6)"))
+    blocks.append(Heading(3, "Calibration (the RGB-D fusion paper's Fig. 6)"))
     figures.append(report.plot_calibration(df, out / sub / "calibration.png"))
     ece, notes = ece_table(df)
     blocks.append(Figure(f"{sub}/calibration.png", "Reliability diagram: empirical success against the predicted "
@@ -450,7 +450,7 @@ def _run_section(run: Run, i: int, out: Path, figures: list[Path]) -> list[Block
         blocks.append(Para("No attempt carries a confidence in [0, 1]: no ECE."))
     blocks += [Para(n, note=True) for n in notes]
 
-    blocks.append(Heading(3, "Latency per stage (seed 004's Fig. 7)"))
+    blocks.append(Heading(3, "Latency per stage (the RGB-D fusion paper's Fig. 7)"))
     figures.append(report.plot_latency(df, out / sub / "latency.png"))
     lat = report.latency_table(df)
     cols = [p[0] for p in report.LATENCY_PARTS]
@@ -467,7 +467,7 @@ def _run_section(run: Run, i: int, out: Path, figures: list[Path]) -> list[Block
                          "latency per stage"))
     blocks.append(Table(lat_frame, caption="Mean time per part: host-measured in ms, simulated in s."))
 
-    blocks.append(Heading(3, "Success per object category (seed 004's Fig. 4)"))
+    blocks.append(Heading(3, "Success per object category (the RGB-D fusion paper's Fig. 4)"))
     figures.append(report.plot_categories(df, out / sub / "categories.png"))
     blocks.append(Figure(f"{sub}/categories.png", "Success rate per object category (the category of the object "
                          "lifted, or of the one nearest the grasp on a failure) with 95% Wilson intervals.",

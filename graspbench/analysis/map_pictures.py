@@ -6,7 +6,7 @@ the net's input, :mod:`graspbench.learning.net_frame`), each ``size`` px square 
 
 - the input's depth channel (near = bright) with the quality map's ranked peaks drawn on it as
   grasps (jaw line red, pads yellow): ``policy.predict``'s grasps in the network's frame (for
-  ``fusion-004``, its peaks before its boxes rank them and its refinement tilts them);
+  ``rgbd-fusion``, its peaks before its boxes rank them and its refinement tilts them);
 - the filtered quality map (:func:`graspbench.learning.grasp_maps.post_process`, clipped to [0, 1], dark =
   0, bright = 1) with the frame inside which peaks may lie (the border of ``min_distance`` px,
   scaled to the input size, :func:`graspbench.learning.grasp_maps.post_scale`) drawn in green.

@@ -14,7 +14,7 @@ time too. An attempt that never moved (no grasp, an invalid or unreachable predi
 that raised) has a cycle of perception time alone; it is counted apart (``stayed_home``), so
 that failing before the arm moves cannot shorten a policy's time or raise its Final Score.
 
-Ranking: policies rank by success rate (:func:`ranked`), never by Final Score. Seed 000's Final
+Ranking: policies rank by success rate (:func:`ranked`), never by Final Score. Duan et al.'s Final
 Score, 0.6 x success fraction + 40 / cycle (s), is reported with its two terms because its time
 term (40 / 4-8 s = 5-10) outweighs its success term (at most 0.6): it measures speed.
 """
@@ -64,11 +64,11 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
 
 
 def final_score(accuracy: float, time: float, convention: str) -> float:
-    """Seed 000's Final Score, FS = 0.6 * accuracy + 40 / time, in one of its two unit conventions.
+    """Duan et al.'s Final Score, FS = 0.6 * accuracy + 40 / time, in one of its two unit conventions.
 
-    - ``"physical"`` (seed 000 Tables 4-5): accuracy is the success fraction in [0, 1], time the
+    - ``"physical"`` (Duan et al. 2025 Tables 4-5): accuracy is the success fraction in [0, 1], time the
       mean cycle in seconds (home -> home).
-    - ``"dataset"`` (seed 000 Table 2): accuracy in percent [0, 100], time the inference in ms.
+    - ``"dataset"`` (Duan et al. 2025 Table 2): accuracy in percent [0, 100], time the inference in ms.
     """
     if convention not in CONVENTIONS:
         raise ValueError(f"unknown convention {convention!r}; use one of {CONVENTIONS}")
@@ -192,7 +192,7 @@ def summarize(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
     ``n`` is the policy's attempts (records that are not harness errors), ``errors`` its
     harness errors, left out of everything else; ``success_rate`` = successes / n. ``moved``
     counts the attempts in which the arm left home (:func:`moved_mask`), ``stayed_home`` the
-    others; the time means (s) are over the moved attempts only. ``final_score`` is seed 000's
+    others; the time means (s) are over the moved attempts only. ``final_score`` is Duan et al.'s
     (physical convention: success fraction, mean cycle in s) = ``fs_success_term`` (0.6 x
     fraction) + ``fs_time_term`` (40 / mean cycle); all three are NaN when no attempt moved.
     ``fail_<reason>`` counts each failure reason (``fail_error`` equals ``errors``).

@@ -3,7 +3,7 @@
 The top-1 grasp of every scene of a split (with at least one positive label) against its
 positive rectangles, in the network's input frame (the same crop and resize as training's
 validation, :mod:`graspbench.learning.net_frame`), by the rectangle metric (IoU > 0.25 and angle within
-30 deg) and seed 001's Table 2 sweeps (IoU 0.20-0.40, angle 10-30 deg).
+30 deg) and the DCSFC-Grasp paper's Table 2 sweeps (IoU 0.20-0.40, angle 10-30 deg).
 """
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ from graspbench.learning.training import TrainingError, rectangle_metrics, predi
 def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split: str = "test",
                      device: str = "cpu", angle_net: str | os.PathLike | None = None,
                      coarse_angles: bool = False) -> dict[str, Any]:
-    """The rectangle metric (top-1, IoU > 0.25, angle 30 deg) and seed 001's Table 2 sweeps of the
+    """The rectangle metric (top-1, IoU > 0.25, angle 30 deg) and the DCSFC-Grasp paper's Table 2 sweeps of the
     network of ``ckpt`` (a training checkpoint or a :mod:`graspbench.learning.weights` file) on the scenes
-    of ``split`` that have a positive label. For seed 003's cascade, ``ckpt`` is the detector's
+    of ``split`` that have a positive label. For Weng et al.'s cascade, ``ckpt`` is the detector's
     and ``angle_net`` Angle-Net's weights: each top-1 grasp then has the cascade's angle
     (:func:`graspbench.policies.learned.cascade_angles`); ``coarse_angles`` scores the coarse
     class angles instead (no ``angle_net``). The angle-head diagnostics are then None (they
@@ -55,7 +55,11 @@ def evaluate_offline(ckpt: str | os.PathLike, data_dir: str | os.PathLike, split
 
         def post(x, grasps):
             return cascade_angles(an, x[None], [grasps])[0]
-    preds, truths, angles = predict_split(net, ds, idx, int(w["input_spec"]["size"]), device, post)
+    from graspbench.learning.grasp_maps import MapConvention
+    from graspbench.learning.net_frame import frame_of
+
+    preds, truths, angles = predict_split(net, ds, idx, int(w["input_spec"]["size"]), device, post,
+                                          frame=frame_of(w), convention=MapConvention.of(w))
     if post is not None:  # the diagnostics describe the detector's maps, not the angles scored
         angles = {"angle_magnitude": None, "angle_error_deg": None, "angle_error_nearest_deg": None}
     trained = w.get("dataset") or w.get("trained", {}).get("dataset") or {}

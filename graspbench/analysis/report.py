@@ -2,8 +2,8 @@
 
 Harness errors (``Failure.ERROR``: the harness could not run the trial) are no attempts of a
 policy: the rates, times and Final Scores leave them out (see :mod:`graspbench.analysis.metrics`) and
-each table shows them as a separate count, a "Harness errors" column (in the seed 000 and
-per-category tables only when the results hold any, so a clean run keeps seed 000's columns).
+each table shows them as a separate count, a "Harness errors" column (in the Duan et al. 2025 and
+per-category tables only when the results hold any, so a clean run keeps Duan et al.'s columns).
 
 matplotlib is imported inside the plotting functions only, and they draw on an Agg canvas of
 their own (``matplotlib.figure.Figure``), so importing this module stays light and plotting
@@ -25,7 +25,7 @@ from graspbench.analysis import metrics
 from graspbench.record import ATTEMPT_FAILURES, Failure
 
 FORMATS = ("md", "csv", "latex")
-STYLES = ("seed000",)
+STYLES = ("duan2025",)
 NA = "n/a"
 ERRORS = "Harness errors"  # the column that counts them, apart from the attempts
 _NOT_GREY = (0, 1, 2, 3, 4, 5, 6, 8, 9)  # tab10 colours for failed attempts; grey marks harness errors
@@ -130,8 +130,8 @@ def _ci_cells(s: pd.DataFrame) -> list[str]:
     return [f"{fixed(100.0 * lo, 1)}-{fixed(100.0 * hi, 1)}" for lo, hi in zip(s["ci_lo"], s["ci_hi"])]
 
 
-def results_table(df: pd.DataFrame, style: str = "seed000", fmt: str = "md", note: bool = True) -> str:
-    """Seed 000's physical-trial table, ranked by success: Algorithm, Physical Grasp (k/n),
+def results_table(df: pd.DataFrame, style: str = "duan2025", fmt: str = "md", note: bool = True) -> str:
+    """Duan et al.'s physical-trial table, ranked by success: Algorithm, Physical Grasp (k/n),
     Accuracy (%) with its Wilson 95% interval, Time (s, mean cycle of the attempts that left
     home), Stayed home (attempts that never left home), Final Score (physical convention) and
     its two terms, one row per policy, best success rate first.

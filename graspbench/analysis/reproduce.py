@@ -1,4 +1,4 @@
-"""``graspbench reproduce NAME``: a seed paper's table rerun in graspbench, beside the published figures.
+"""``graspbench reproduce NAME``: a source paper's table rerun in graspbench, beside the published figures.
 
 A :class:`Reproduction` says how graspbench reruns one table of :mod:`graspbench.analysis.published`:
 the suite each of its conditions runs on (a *part*: one run of the normal runner, in its own
@@ -9,10 +9,10 @@ the one line of what differs from the paper's protocol. Every table also runs th
 (:data:`BASELINES`) as reference rows with no published column.
 
 Protocol settings of each table live in suite files, not in overrides applied here:
-``seed000-table4`` / ``seed000-table5`` (``scenes/``) are seed000-single's / seed000-multi's
-scenes with ``hold_s`` = 0 (seed 000 times one grasp home -> home and judges grasp-and-place, so
+``duan2025-table4`` / ``duan2025-table5`` (``scenes/``) are ur5-wrist-single's / ur5-wrist-multi's
+scenes with ``hold_s`` = 0 (Duan et al. time one grasp home -> home and judges grasp-and-place, so
 no 2 s hold: the trial then holds for one physics step); the other tables run shipped suites
-unchanged or, for seed 003's per-object rows, ``seed003-table3`` narrowed to one object per part
+unchanged or, for Weng et al.'s per-object rows, ``weng-cascade-table3`` narrowed to one object per part
 (written to ``OUT/suites/``). The existing suites are never changed.
 
 The printed table (``--format md|csv|latex``, also written to ``OUT/table.md``/``.csv``/``.tex``)
@@ -31,6 +31,7 @@ from typing import Sequence
 
 import pandas as pd
 
+from graspbench.renamed import renamed_hint
 from graspbench.analysis.published import TABLES, PublishedRow, PublishedTable
 from graspbench.errors import GraspbenchError
 
@@ -64,72 +65,80 @@ class Part:
 class Reproduction:
     table_id: str
     parts: tuple[Part, ...]
-    policies: dict[str, str | None]  # the paper's row method -> graspbench policy, None: not built
+    policies: dict[str, str | tuple[str, ...] | None]  # the paper's row method -> graspbench policies, None: not built
     default_trials: int  # per policy and part
     trials_basis: str  # where the default comes from
     hold: str  # whether the trial's hold is kept, and why
     differs: str  # what differs from the paper's protocol, one line
-    total: str | None = None  # a condition summed over every part (seed 003's "Total")
+    total: str | None = None  # a condition summed over every part (Weng et al.'s "Total")
     baselines: tuple[str, ...] = field(default=BASELINES)
 
     @property
     def published(self) -> PublishedTable:
         return TABLES[self.table_id]
 
+    def row_policies(self, method: str) -> tuple[str | None, ...]:
+        """The graspbench policies that answer the paper's row ``method`` ((None,): not built)."""
+        p = self.policies.get(method)
+        return (p,) if p is None or isinstance(p, str) else tuple(p)
+
     def graspbench_policies(self) -> list[str]:
         """Every policy the table runs: the paper's rows that graspbench has built, then the baselines."""
-        out = [p for p in self.policies.values() if p is not None]
+        out = [p for m in self.policies for p in self.row_policies(m) if p is not None]
         return list(dict.fromkeys(out + list(self.baselines)))
 
 
-_SEED003_OBJECTS = (("Milk carton", "milk_carton"), ("Ballpoint pen", "ballpoint_pen"), ("Plate", "plate"),
+_WENG_CASCADE_OBJECTS = (("Milk carton", "milk_carton"), ("Ballpoint pen", "ballpoint_pen"), ("Plate", "plate"),
                     ("Tape", "tape_roll"), ("Screwdriver", "screwdriver"), ("Pliers", "pliers"))
 _SIM_UR5 = "simulated UR5 and 2F-85-class jaw in MuJoCo, wrist D435i-like camera with the VGN 'dex' depth noise"
 _PERCEPTION = "perception time measured on this host"
-_SEED000_NETS = ("grasp-dsc runs graspbench's own weights (trained on simulated scenes), not the authors'; ggcnn2, "
-                 "the network Grasp-DSC is built on (the paper's Table 1 ablation), runs beside the baselines")
-_SEED000_BASELINES = ("ggcnn2",) + BASELINES
+_DUAN2025_NETS = ("grasp-dsc runs graspbench's own weights (trained on simulated scenes), not the authors'; GG-CNN2, "
+                 "the network Grasp-DSC is built on (the paper's Table 1 ablation), runs beside the baselines with "
+                 "graspbench's weights (ggcnn2) and with its authors' Cornell weights (ggcnn2-cornell)")
+_DUAN2025_BASELINES = ("ggcnn2", "ggcnn2-cornell") + BASELINES
 
 REPRODUCTIONS: dict[str, Reproduction] = {r.table_id: r for r in (
     Reproduction(
-        "seed000-table4", (Part("seed000-table4", "1 object", "seed000-table4"),),
+        "duan2025-table4", (Part("duan2025-table4", "1 object", "duan2025-table4"),),
         {"UPG": None, "Faster R-CNN + CBAM": None, "Grasp-DSC": "grasp-dsc"},
         100, "the paper's 100 attempts per algorithm",
-        hold=("not kept (hold_s = 0 in scenes/seed000-table4.toml): seed 000 times one grasp home -> home and its "
+        hold=("not kept (hold_s = 0 in scenes/duan2025-table4.toml): Duan et al. time one grasp home -> home and its "
               "success is grasp-and-place, with no hold; success is judged as the 12 cm lift ends"),
         differs=(f"{_SIM_UR5} (the paper: a real UR5 on an MR2000 mobile base, RealSense D435i); graspbench's 46 "
                  "procedural objects, one dropped in any pose (the paper's objects are not listed); a drop while "
-                 f"carrying to the place site is not a failure; {_PERCEPTION}; {_SEED000_NETS}"),
-        baselines=_SEED000_BASELINES),
+                 f"carrying to the place site is not a failure; {_PERCEPTION}; {_DUAN2025_NETS}"),
+        baselines=_DUAN2025_BASELINES),
     Reproduction(
-        "seed000-table5", (Part("seed000-table5", "3-5 objects", "seed000-table5"),),
+        "duan2025-table5", (Part("duan2025-table5", "3-5 objects", "duan2025-table5"),),
         {"UPG": None, "Faster R-CNN + CBAM": None, "Grasp-DSC": "grasp-dsc"},
         100, "the paper's 100 attempts per algorithm",
-        hold=("not kept (hold_s = 0 in scenes/seed000-table5.toml): seed 000 times one grasp home -> home and its "
+        hold=("not kept (hold_s = 0 in scenes/duan2025-table5.toml): Duan et al. time one grasp home -> home and its "
               "success is grasp-and-place, with no hold; success is judged as the 12 cm lift ends"),
         differs=(f"{_SIM_UR5}; 3-5 of graspbench's procedural objects scattered 3 cm apart, any one lifted counts "
                  "(the paper's scenes are not described); a drop while carrying to the place site is not a failure; "
-                 f"{_PERCEPTION}; {_SEED000_NETS}"),
-        baselines=_SEED000_BASELINES),
+                 f"{_PERCEPTION}; {_DUAN2025_NETS}"),
+        baselines=_DUAN2025_BASELINES),
     Reproduction(
-        "seed001-table6", (Part("seed001-rm65", "1 object", "seed001-rm65"),),
-        {"GG-CNN": "ggcnn", "GR-ConvNet": "grconvnet", "TF-Grasp": "tf-grasp", "SE-ResUNet": "se-resunet",
-         "Ours": "dcsfc-grasp"},
+        "dcsfc2023-table6", (Part("rm65-kinect-single", "1 object", "rm65-kinect-single"),),
+        {"GG-CNN": ("ggcnn-cornell", "ggcnn"), "GR-ConvNet": ("grconvnet-cornell", "grconvnet"), "TF-Grasp": "tf-grasp",
+         "SE-ResUNet": "se-resunet", "Ours": "dcsfc-grasp"},
         200, "the 200 attempts of the paper's GG-CNN and GR-ConvNet rows",
-        hold=("kept (2 s, the seed001-rm65 suite unchanged): seed 001 gives no success criterion and no time, so "
-              "graspbench's own criterion (seed 004's lift and hold) applies"),
+        hold=("kept (2 s, the rm65-kinect-single suite unchanged): the DCSFC-Grasp paper gives no success criterion and no time, so "
+              "graspbench's own criterion (the RGB-D fusion paper's lift and hold) applies"),
         differs=("simulated Realman RM65 with a fixed Azure-Kinect-like camera (Kinect depth noise) in MuJoCo; "
-                 "graspbench's procedural objects, not the paper's unseen objects; ggcnn, grconvnet, tf-grasp, "
-                 "se-resunet and dcsfc-grasp run graspbench's own weights (trained on simulated scenes; GG-CNN at 120 px "
-                 "input, GR-ConvNet at 16 channels and 112 px, TF-Grasp 6, SE-ResUNet 2 and DCSFC-Grasp 5 epochs on "
-                 "CPU), not the authors'")),
+                 "graspbench's procedural objects, not the paper's unseen objects; ggcnn-cornell and "
+                 "grconvnet-cornell run the GG-CNN and GR-ConvNet authors' own Cornell weights (imported: the networks "
+                 "the paper compared, as published), cropped at native resolution as their authors crop; ggcnn, "
+                 "grconvnet, tf-grasp, se-resunet and dcsfc-grasp run graspbench's own weights (trained on simulated "
+                 "wrist-camera scenes; GG-CNN at 120 px input, GR-ConvNet at 16 channels and 112 px, TF-Grasp 6, "
+                 "SE-ResUNet 2 and DCSFC-Grasp 5 epochs on CPU)")),
     Reproduction(
-        "seed003-table3",
-        tuple(Part(obj, f"{cat} ({obj})", "seed003-table3", condition=cat, object=obj) for cat, obj in _SEED003_OBJECTS),
+        "weng-cascade-table3",
+        tuple(Part(obj, f"{cat} ({obj})", "weng-cascade-table3", condition=cat, object=obj) for cat, obj in _WENG_CASCADE_OBJECTS),
         {"cascaded R-FCN + Angle-Net": "cascaded-angle"},
         20, "the paper's 20 grasps per object category",
-        hold=("kept (2 s, scenes/seed003-table3.toml): seed 003 gives no success criterion and no time, so "
-              "graspbench's own criterion (seed 004's lift and hold) applies"),
+        hold=("kept (2 s, scenes/weng-cascade-table3.toml): Weng et al. give no success criterion and no time, so "
+              "graspbench's own criterion (the RGB-D fusion paper's lift and hold) applies"),
         differs=(f"the paper names no robot or camera: {_SIM_UR5}; graspbench's procedural milk_carton, "
                  "ballpoint_pen, plate, tape_roll, screwdriver and pliers stand for the paper's objects; "
                  "cascaded-angle runs graspbench's own weights (trained on simulated scenes) with a dense 4-class "
@@ -137,21 +146,21 @@ REPRODUCTIONS: dict[str, Reproduction] = {r.table_id: r for r in (
                  "paper's Fig. 5 comparison), runs beside the baselines"),
         total="Total", baselines=("cascaded-angle:refine=false",) + BASELINES),
     Reproduction(
-        "seed004-fig5",
+        "rgbd-fusion-fig5",
         tuple(Part(f"clutter-{lvl}", f"{lvl} (clutter-{lvl})", f"clutter-{lvl}", condition=lvl)
               for lvl in ("low", "medium", "high")),
-        {"proposed system": "fusion-004", "Baseline A": None, "Baseline B": None},
+        {"proposed system": "rgbd-fusion", "Baseline A": None, "Baseline B": None},
         100, "100 per clutter level: the paper does not say how many trials",
-        hold=("kept (2 s, the clutter suites unchanged): seed 004's success is a lift held stably for several "
+        hold=("kept (2 s, the clutter suites unchanged): the RGB-D fusion paper's success is a lift held stably for several "
               "seconds"),
         differs=(f"{_SIM_UR5} (the paper: a UR5-class six-axis arm); graspbench's clutter levels (3 objects 6 cm "
                  "apart, 6 objects 2 cm apart, 10 packed) since the paper gives no object counts; its figures are "
-                 "approximate fractions read from the text, with no attempt counts; fusion-004 runs graspbench's "
+                 "approximate fractions read from the text, with no attempt counts; rgbd-fusion runs graspbench's "
                  "own weights (trained on simulated scenes) with a one-class centre-point detector in the object "
-                 "detector's role; fusion-004[refine=false], without the pose refinement (the paper's Fig. 8 "
+                 "detector's role; rgbd-fusion[refine=false], without the pose refinement (the paper's Fig. 8 "
                  "ablation step), runs beside the baselines; the paper's Baselines A and B are not described "
                  "enough to build"),
-        baselines=("fusion-004:refine=false",) + BASELINES),
+        baselines=("rgbd-fusion:refine=false",) + BASELINES),
 )}
 
 
@@ -161,7 +170,7 @@ def table_names() -> list[str]:
 
 def get_reproduction(name: str) -> Reproduction:
     if name not in REPRODUCTIONS:
-        raise ReproduceError(f"unknown table {name!r}; the tables graspbench reproduces: {', '.join(table_names())}")
+        raise ReproduceError(f"unknown table {name!r}{renamed_hint(name)}; the tables graspbench reproduces: {', '.join(table_names())}")
     return REPRODUCTIONS[name]
 
 
@@ -376,8 +385,9 @@ def table_rows(repro: Reproduction, frames: dict[str, pd.DataFrame], ran: Sequen
         for row in table.rows:
             if row.condition != condition:
                 continue
-            out.append({"Condition": label, **_paper_cells(row, table),
-                        **_graspbench_cells(repro.policies.get(row.method), summary, table, ran)})
+            for policy in repro.row_policies(row.method):
+                out.append({"Condition": label, **_paper_cells(row, table),
+                            **_graspbench_cells(policy, summary, table, ran)})
         for policy in _by_success(repro.baselines, summary):
             if policy in ran:
                 out.append({"Condition": label, **_paper_cells(None, table),
@@ -388,7 +398,7 @@ def table_rows(repro: Reproduction, frames: dict[str, pd.DataFrame], ran: Sequen
 def table_notes(repro: Reproduction, frames: dict[str, pd.DataFrame], trials: int, seed: int, out: Path) -> list[str]:
     t = repro.published
     notes = [
-        f"Paper: seed {t.paper.seed}, {t.paper.title}; {t.caption}",
+        f"Paper: {t.paper.key}, {t.paper.title}; {t.caption}",
         f"Protocol differs: {repro.differs}.",
         f"Hold: {repro.hold}.",
         f"Trials: graspbench {trials} per policy and condition, seed {seed} (default {repro.default_trials}: "
@@ -412,7 +422,57 @@ def table_notes(repro: Reproduction, frames: dict[str, pd.DataFrame], trials: in
                      f"graspbench's cycle counts only the attempts in which the arm left home ({stayed} did not).")
     if any(r.success_fraction is not None for r in t.rows):
         notes.append("~: the paper's text gives the figure approximately, as a fraction, with no attempt count.")
-    return notes
+    return notes + sim_to_real(repro, frames)
+
+
+def published_weights_policies() -> set[str]:
+    """The learned policies that run their networks' authors' own published weights."""
+    from graspbench.policies.learned_table import LEARNED_POLICIES
+
+    return {r.name for r in LEARNED_POLICIES if r.weights_file.startswith("published/")}
+
+
+def sim_to_real(repro: Reproduction, frames: dict[str, pd.DataFrame]) -> list[str]:
+    """One line per paper row answered by a network with its authors' published weights: the
+    real robot's k/n with its Wilson interval beside the simulated one, Fisher's exact test of the
+    two (independent samples), and the paired McNemar test of the published weights against
+    each other policy of the same row (the same scenes)."""
+    from scipy.stats import fisher_exact
+
+    from graspbench.analysis.metrics import paired_comparison, wilson_interval
+    from graspbench.policies.registry import policy_label
+
+    published = published_weights_policies()
+    lines = []
+    for part in repro.parts:
+        df = frames.get(part.key)
+        if df is None or not len(df):
+            continue
+        summary = _summary(df)
+        for row in repro.published.rows:
+            if row.condition != part.condition or row.successes is None:
+                continue
+            policies = [p for p in repro.row_policies(row.method) if p is not None]
+            for pub in (p for p in policies if p in published):
+                got = summary[summary["policy"] == policy_label(pub)]
+                if not len(got):
+                    continue
+                k, n = int(got.iloc[0]["successes"]), int(got.iloc[0]["n"])
+                lo, hi = wilson_interval(k, n)
+                rlo, rhi = wilson_interval(row.successes, row.attempts)
+                p_fisher = fisher_exact([[k, n - k], [row.successes, row.attempts - row.successes]])[1]
+                line = (f"Sim to real, {row.method}: real robot {row.successes}/{row.attempts} "
+                        f"({_pct(row.successes / row.attempts)}%, {_ci(rlo, rhi)}), graspbench {pub} {k}/{n} "
+                        f"({_pct(k / n)}%, {_ci(lo, hi)}); Fisher's exact p = {p_fisher:.3g}")
+                for other in (p for p in policies if p != pub):
+                    try:
+                        c = paired_comparison(df, policy_label(pub), policy_label(other))
+                    except ValueError:
+                        continue
+                    line += (f"; paired against {policy_label(other)} on {c['n']} scenes: {c['b10']} won by {pub} only, "
+                             f"{c['b01']} by {policy_label(other)} only, McNemar p = {c['p_value']:.3g}")
+                lines.append(line + ".")
+    return lines
 
 
 def render(repro: Reproduction, rows: pd.DataFrame, notes: list[str], fmt: str) -> str:
@@ -426,5 +486,5 @@ def render(repro: Reproduction, rows: pd.DataFrame, notes: list[str], fmt: str) 
         return body
     if fmt == "latex":
         return body + "".join(f"% {n}\n" for n in notes)
-    head = f"{repro.table_id}: {t.caption} (seed {t.paper.seed}, {t.paper.short}) beside graspbench\n\n"
+    head = f"{repro.table_id}: {t.caption} ({t.paper.key}, {t.paper.short}) beside graspbench\n\n"
     return head + body + "\n" + "".join(f"{n}\n" for n in notes)

@@ -117,8 +117,8 @@ def print_failures(df, command: str, file=None, with_lines: bool = True) -> None
 
 
 def record_name(text: str, present: list[str], where) -> str:
-    """The record name of a policy given as the records spell it (``fusion-004[refine=false]``)
-    or as ``--policy`` does (``fusion-004:refine=false``); a UsageError naming what ``where``
+    """The record name of a policy given as the records spell it (``rgbd-fusion[refine=false]``)
+    or as ``--policy`` does (``rgbd-fusion:refine=false``); a UsageError naming what ``where``
     holds if neither is there."""
     if text in present:
         return text

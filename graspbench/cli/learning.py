@@ -1,4 +1,5 @@
-"""``graspbench dataset``, ``train``, ``evaluate-offline``, ``export-weights``: datasets, training and weights."""
+"""``graspbench dataset``, ``train``, ``evaluate-offline``, ``export-weights``, ``import-weights``: datasets,
+training and weights."""
 
 from __future__ import annotations
 
@@ -107,7 +108,7 @@ def _cmd_train(args) -> int:
         summary = train(args.net, args.data, args.out, args.epochs, batch_size=args.batch_size, lr=args.lr,
                         device=args.device, resume=args.resume, seed=args.seed, progress=not args.no_progress,
                         max_steps=args.max_steps, input_size=args.input_size, init=args.init,
-                        map_loss=args.map_loss)
+                        map_loss=args.map_loss, frame=args.frame)
     except KeyboardInterrupt:
         print(f"graspbench train: interrupted; {args.out} holds the last completed epoch, continue with --resume",
               file=sys.stderr)
@@ -187,6 +188,17 @@ def _cmd_export_weights(args) -> int:
     return 0
 
 
+def _cmd_import_weights(args) -> int:
+    from graspbench.learning.import_weights import import_weights
+
+    meta = import_weights(args.file, args.net, args.out)
+    m, pv = meta["maps"], meta["provenance"]
+    print(f"{args.out}: {meta['net']} ({pv['parameters']:,} parameters) from {pv['source']} "
+          f"(sha256 {pv['sha256'][:12]}); frame {meta['frame']['kind']} {meta['input_spec']['size']} px, "
+          f"angle {m['angle']}, width scale {m['width_scale_px']:g} px")
+    return 0
+
+
 def add_parsers(sub) -> None:
     """Add this module's commands to the ``graspbench`` subparsers ``sub``."""
     s = sub.add_parser("dataset", help="grasp datasets: generate, info, import/export of Cornell and Jacquard folders")
@@ -258,6 +270,9 @@ def add_parsers(sub) -> None:
                         "region only (region), or on every pixel against the label nearest the prediction "
                         "inside the region (nearest), or those targets on the region only "
                         "(nearest-region); four-map networks")
+    s.add_argument("--frame", choices=["square", "native"], default="square",
+                   help="the network frame: the largest centred square resized to the input (square, default) or "
+                        "a centred crop of the input's side at the images' resolution (native)")
     s.add_argument("--no-progress", action="store_true")
     s.set_defaults(func=_cmd_train)
 
@@ -285,4 +300,12 @@ def add_parsers(sub) -> None:
                       help="store convolution and linear weights as int8 with a float32 scale per channel "
                            "(about a quarter of the file; the policy computes in float32 on them)")
     s.set_defaults(func=_cmd_export_weights)
+
+    from graspbench.learning.import_weights import PUBLISHED
+
+    s = sub.add_parser("import-weights", help="a graspbench weights file from a network's authors' published weights")
+    s.add_argument("file", help="the published file: a state dict or a whole-model pickle, legacy or zip torch format")
+    s.add_argument("--net", required=True, choices=list(PUBLISHED), help="the network the file holds")
+    s.add_argument("--out", required=True, help="weights file to write; then run NET:weights=OUT")
+    s.set_defaults(func=_cmd_import_weights)
 

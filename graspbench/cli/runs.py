@@ -26,7 +26,7 @@ def _cmd_run(args) -> int:
 
     df = load(out)
     all_errors = bool(len(df)) and bool((df["failure"].astype(str) == "error").all())
-    print(results_table(df, style="seed000", fmt="md"))
+    print(results_table(df, style="duan2025", fmt="md"))
     print_failures(df, "run")
     reran = _reran(out)
     if reran:
@@ -180,7 +180,7 @@ def add_parsers(sub) -> None:
 
     s = sub.add_parser("table", help="print a results table from a run folder")
     s.add_argument("dir")
-    s.add_argument("--style", default="seed000", choices=["seed000"])
+    s.add_argument("--style", default="duan2025", choices=["duan2025"])
     s.add_argument("--format", default="md", choices=["md", "csv", "latex"])
     s.add_argument("--detail", action="store_true",
                    help="CI, median cycle, Final Score terms, failure counts and their most frequent details")
@@ -204,8 +204,8 @@ def add_parsers(sub) -> None:
     s.set_defaults(func=_cmd_report)
 
 
-    s = sub.add_parser("reproduce", help="rerun a seed paper's table and print it beside the published figures")
-    s.add_argument("name", metavar="NAME", help="seed000-table4, seed000-table5, seed001-table6, seed003-table3 or seed004-fig5")
+    s = sub.add_parser("reproduce", help="rerun a source paper's table and print it beside the published figures")
+    s.add_argument("name", metavar="NAME", help="duan2025-table4, duan2025-table5, dcsfc2023-table6, weng-cascade-table3 or rgbd-fusion-fig5")
     s.add_argument("--trials", type=int_at_least(1), default=None,
                    help="trials per policy and condition (default: the paper's count, see the table's notes)")
     s.add_argument("--workers", type=int_at_least(1), default=None, help="worker processes (default: CPU cores)")
@@ -221,8 +221,8 @@ def add_parsers(sub) -> None:
 
     s = sub.add_parser("compare", help="exact McNemar test of two policies on the same trials")
     s.add_argument("dir")
-    s.add_argument("policy_a", help="a policy as recorded (fusion-004[refine=false]) or as --policy spells it "
-                                    "(fusion-004:refine=false)")
+    s.add_argument("policy_a", help="a policy as recorded (rgbd-fusion[refine=false]) or as --policy spells it "
+                                    "(rgbd-fusion:refine=false)")
     s.add_argument("policy_b")
     s.set_defaults(func=_cmd_compare)
 

@@ -1,6 +1,6 @@
-"""Rotated patches for seed 003's Angle-Net, its training pairs, and the cascade's angle rule; no torch.
+"""Rotated patches for Weng et al.'s Angle-Net, its training pairs, and the cascade's angle rule; no torch.
 
-Seed 003 refines the coarse angle of each grasp box with an Angle-Net that sees "the local image
+Weng et al. refine the coarse angle of each grasp box with an Angle-Net that sees "the local image
 of the grabbing position" and outputs the grasp angle to 1 deg. graspbench cuts that local image
 as a square window of ``window`` px of the network input (the detector's frame, C x S x S, see
 :mod:`graspbench.learning.net_frame`) centred on the grasp point and turned by a reference angle
@@ -8,7 +8,7 @@ theta_ref, resampled to ``patch`` x ``patch`` px (bilinear; outside the frame 0,
 normalised input). The patch's +u axis is the image direction theta_ref, so a grasp axis at
 theta in the image lies at theta - theta_ref in the patch, and Angle-Net regresses that residual
 (:func:`wrap_angle`, in (-pi/2, pi/2]). At run time theta_ref is the detector's coarse class
-angle; the refined angle is :func:`refine_angle` (seed 003's Eq. 5 is not in its text; the rule
+angle; the refined angle is :func:`refine_angle` (Weng et al.'s Eq. 5 is not in its text; the rule
 here keeps the fine angle only while it stays within one class spacing, 45 deg, of the coarse
 one, and falls back to the coarse angle otherwise: the coarse stage "supervises" the fine).
 

@@ -42,7 +42,7 @@ continues after the last complete shard. One writer at a time (an advisory lock 
 A generator writes (and, run again, resumes) like this::
 
     meta = DatasetMeta(name="sim-v1", split={"train": [...], "val": [...], "test": [...]},
-                       suite="seed000-single", seeds={"base": 0, "count": 1000})
+                       suite="ur5-wrist-single", seeds={"base": 0, "count": 1000})
     with DatasetWriter(out, meta) as w:
         for seed in scene_seeds:
             if seed in w:

@@ -79,6 +79,46 @@ PEAK_THRESHOLD = 0.2
 MIN_WIDTH_PX = 1.0  # a predicted opening is never below this (ImageGrasp needs width_px > 0)
 
 
+ANGLE_DIRECTIONS = ("cw", "ccw")
+
+
+@dataclass(frozen=True)
+class MapConvention:
+    """What a network's output maps mean, where weights were trained otherwise than graspbench's:
+    ``angle`` "cw" (graspbench's: theta turns from +u towards +v, clockwise on screen) or "ccw"
+    (counter-clockwise on screen: the sin map has the opposite sign); ``width_scale_px``: the
+    opening (px) that a width output of 1 means (graspbench's: 150)."""
+
+    angle: str = "cw"
+    width_scale_px: float = WIDTH_SCALE_PX
+
+    def __post_init__(self):
+        if self.angle not in ANGLE_DIRECTIONS:
+            raise ValueError(f"angle must be one of {', '.join(ANGLE_DIRECTIONS)}, got {self.angle!r}")
+        if not (isinstance(self.width_scale_px, (int, float)) and self.width_scale_px > 0):
+            raise ValueError(f"width_scale_px must be positive, got {self.width_scale_px!r}")
+
+    @classmethod
+    def of(cls, meta: dict) -> "MapConvention":
+        """The convention a weights file records (``maps``; graspbench's where it records none)."""
+        m = meta.get("maps") or {}
+        return cls(str(m.get("angle", "cw")), float(m.get("width_scale_px", WIDTH_SCALE_PX)))
+
+    def to_graspbench(self, maps: np.ndarray) -> np.ndarray:
+        """4 x H x W (pos, cos, sin, width) maps of this convention in graspbench's (a copy where
+        they differ, else the same array)."""
+        if self.angle == "cw" and self.width_scale_px == WIDTH_SCALE_PX:
+            return maps
+        out = np.array(maps, dtype=np.float32, copy=True)
+        if self.angle == "ccw":
+            out[2] = -out[2]
+        out[3] *= self.width_scale_px / WIDTH_SCALE_PX
+        return out
+
+
+GRASPBENCH_MAPS = MapConvention()
+
+
 @dataclass(frozen=True)
 class GraspMaps:
     """Four H x W float32 maps: quality, cos 2 theta, sin 2 theta, width (encoded, in [0, 1])."""
@@ -297,6 +337,6 @@ def angle_mod_pi(a: float) -> float:
 
 
 __all__: Sequence[str] = (
-    "WIDTH_SCALE_PX", "GraspMaps", "encode_width", "decode_width", "rasterise", "grasp_targets", "fill_depth_holes",
+    "WIDTH_SCALE_PX", "MapConvention", "GRASPBENCH_MAPS", "GraspMaps", "encode_width", "decode_width", "rasterise", "grasp_targets", "fill_depth_holes",
     "normalise_depth", "normalise_rgb", "network_input", "find_peaks", "post_scale", "scaled_px", "PostProcessed",
     "post_process", "maps_to_grasps", "targets_to_grasps", "angle_mod_pi")

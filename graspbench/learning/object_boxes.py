@@ -1,4 +1,4 @@
-"""Object boxes in an image: seed 004's detection targets and their decoding (numpy, no torch).
+"""Object boxes in an image: the RGB-D fusion paper's detection targets and their decoding (numpy, no torch).
 
 Targets (:func:`boxes_of_mask`, :func:`box_targets`). The objects of a training image are the
 8-connected regions of its object mask (:func:`graspbench.learning.support_plane.object_mask`, in the

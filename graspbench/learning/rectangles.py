@@ -24,7 +24,7 @@ The rectangle metric
   (pixels covered by both / pixels covered by either). A prediction succeeds if its best match
   over all ground-truth rectangles is > the IoU threshold (0.25, strict); by default only the
   top-1 prediction of an image is judged. :func:`sweep` gives the accuracy over a grid of IoU
-  thresholds (0.20-0.40) and angle thresholds (10-30 deg), seed 001's Table 2.
+  thresholds (0.20-0.40) and angle thresholds (10-30 deg), the DCSFC-Grasp paper's Table 2.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The support plane of a depth image and what stands on it: seed 004's object regions from depth alone.
+"""The support plane of a depth image and what stands on it: the RGB-D fusion paper's object regions from depth alone.
 
 A plane seen by a pinhole camera has an inverse depth linear in the pixel: a world plane
 n . X = c with X = d K^-1 [u v 1]^T gives 1 / d = (n . K^-1 [u v 1]^T) / c = a u + b v + e. So

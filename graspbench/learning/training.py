@@ -41,7 +41,7 @@ accuracy, its metrics and weights; what ``graspbench export-weights`` ships by d
 (per epoch: mean training loss, seconds, validation metrics: rectangle-metric accuracy, top-1,
 IoU > 0.25, angle 30 deg, on the ``val_split`` scenes), ``torch`` (version).
 
-Patch networks (a net whose ``family`` is "patches": seed 003's Angle-Net) train in the same
+Patch networks (a net whose ``family`` is "patches": Weng et al.'s Angle-Net) train in the same
 loop on the same samples, cut into patches: each scene's network input and positive rectangles
 (zoom and rotation as above) give up to ``PATCHES_PER_IMAGE`` rotated patches and their residual
 angles (:func:`patch_sample`, :mod:`graspbench.learning.angle_patches`; the patches and reference
@@ -67,7 +67,8 @@ import numpy as np
 from graspbench._io import atomic_write
 from graspbench.errors import GraspbenchError, require_torch
 from graspbench.learning.grasp_maps import grasp_targets, label_slots
-from graspbench.learning.net_frame import image_to_net, mask_to_net, rects_to_net
+from graspbench.learning.grasp_maps import GRASPBENCH_MAPS, MapConvention
+from graspbench.learning.net_frame import SQUARE, NetFrame, image_to_net, mask_to_net, rects_to_net
 from graspbench.learning.rectangles import ANGLE_THRESHOLD, IOU_THRESHOLD, GraspRectangle, accuracy, angle_difference
 
 CHECKPOINT_FORMAT = "graspbench-checkpoint"
@@ -93,30 +94,30 @@ def scene_rectangles(grasps: np.ndarray) -> list[GraspRectangle]:
 
 
 def transform_rectangles(rects, image_shape: tuple[int, int], size: int, zoom: float = 1.0,
-                         rot: int = 0) -> list[GraspRectangle]:
+                         rot: int = 0, frame: NetFrame = SQUARE) -> list[GraspRectangle]:
     """The rectangles of an H x W image in the frame of :func:`make_sample`'s S x S output."""
-    return rects_to_net(rects, image_shape, size, zoom, rot)
+    return rects_to_net(rects, image_shape, size, zoom, rot, frame)
 
 
 def make_sample(depth: np.ndarray, rgb: np.ndarray | None, grasps: np.ndarray, channels: str, size: int,
                 zoom: float = 1.0, rot: int = 0, objects: bool = False,
-                slots: int = 0) -> tuple[np.ndarray, np.ndarray, list[GraspRectangle]]:
+                slots: int = 0, frame: NetFrame = SQUARE) -> tuple[np.ndarray, np.ndarray, list[GraspRectangle]]:
     """(C x S x S input, 4 x S x S targets, transformed positive rectangles) of one scene (see the
     module docstring); ``grasps`` the scene's label rows (negatives are ignored). ``objects``
-    (a net whose ``object_targets`` is true: seed 004's) appends the three object-box target maps
+    (a net whose ``object_targets`` is true: the RGB-D fusion paper's) appends the three object-box target maps
     (:func:`graspbench.learning.object_boxes.box_targets`) of the regions standing on the image's support
     plane (:func:`graspbench.learning.support_plane.object_mask`), through the same crop, zoom and turns;
     ``slots`` > 0 appends the 4 x ``slots`` maps of :func:`graspbench.learning.grasp_maps.label_slots`
-    after them."""
-    x = image_to_net(depth, rgb, channels, size, zoom, rot)
+    after them. ``frame``: the network frame the crop is (:mod:`graspbench.learning.net_frame`)."""
+    x = image_to_net(depth, rgb, channels, size, zoom, rot, frame)
     pos = grasps[grasps[:, 5] == 1] if len(grasps) else grasps
-    rects = rects_to_net(scene_rectangles(pos), depth.shape, size, zoom, rot)
+    rects = rects_to_net(scene_rectangles(pos), depth.shape, size, zoom, rot, frame)
     y = grasp_targets(rects, (size, size)).stack()
     if objects:
         from graspbench.learning.object_boxes import box_targets, boxes_of_mask
         from graspbench.learning.support_plane import object_mask
 
-        boxes = boxes_of_mask(mask_to_net(object_mask(depth), size, zoom, rot))
+        boxes = boxes_of_mask(mask_to_net(object_mask(depth), size, zoom, rot, frame))
         y = np.concatenate([y, box_targets(boxes, size)])
     if slots:
         y = np.concatenate([y, label_slots(rects, (size, size), slots)])
@@ -170,13 +171,13 @@ def _validate_patches(net, ds, indices, size: int, device) -> dict[str, Any]:
             "reference_error_deg": round(float(np.degrees(np.concatenate(ref_errs)).mean()), 2)}
 
 
-def validate(net, ds, indices, size: int, device) -> dict[str, Any]:
+def validate(net, ds, indices, size: int, device, frame: NetFrame = SQUARE) -> dict[str, Any]:
     """Validation metrics of ``net`` on the listed scenes: the rectangle metric and angle
     diagnostics of a grasp-map network, :func:`_validate_patches` of a patch network; both hold
     ``accuracy`` (higher is better), which picks the best epoch."""
     if getattr(net, "family", "maps") == "patches":
         return _validate_patches(net, ds, indices, size, device)
-    return rectangle_metrics(*predict_split(net, ds, indices, size, device))
+    return rectangle_metrics(*predict_split(net, ds, indices, size, device, frame=frame))
 
 
 def split_indices(ds, split: str) -> list[int]:
@@ -233,10 +234,13 @@ def _data_dirs(data_dir) -> list[Path]:
 # ------------------------------------------------------------------------------------------ metrics
 
 
-def predict_split(net, ds, indices, size: int, device, post=None) -> tuple[list, list, dict[str, Any]]:
+def predict_split(net, ds, indices, size: int, device, post=None, frame: NetFrame = SQUARE,
+                  convention: MapConvention = GRASPBENCH_MAPS) -> tuple[list, list, dict[str, Any]]:
     """Top-1 predictions and ground truths (network frame) of the listed scenes, and the angle
     heads' diagnostics (:func:`angle_diagnostics`) over the same images. ``post(x, grasps)``,
-    if given, turns each image's predictions (with its C x S x S input) into the ones scored."""
+    if given, turns each image's predictions (with its C x S x S input) into the ones scored.
+    ``frame`` and ``convention``: how the weights crop the image and what their maps mean (a weights
+    file's, :func:`graspbench.learning.net_frame.frame_of`, :meth:`MapConvention.of`)."""
     torch = require_torch()
     from graspbench.learning.nets.base import NEAREST_SLOTS
 
@@ -246,8 +250,9 @@ def predict_split(net, ds, indices, size: int, device, post=None) -> tuple[list,
     with torch.no_grad():
         for i in indices:
             sc = ds[i]
-            x, y, rects = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size, slots=NEAREST_SLOTS)
-            m = net.predict_maps(torch.from_numpy(x).to(device))[0]
+            x, y, rects = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size, slots=NEAREST_SLOTS,
+                                      frame=frame)
+            m = convention.to_graspbench(net.predict_maps(torch.from_numpy(x).to(device))[0])
             g = net.grasps_from_maps(*m, num_grasps=1)
             preds.append(post(x, g) if post is not None else g)
             truths.append(rects)
@@ -349,7 +354,7 @@ def _read_init(init: str | os.PathLike) -> tuple[dict[str, Any], dict[str, Any]]
                             f"(export-weights without --int8) or the checkpoint")
     trained = w.get("trained", {}).get("dataset") or w.get("dataset") or {}
     info = {"file": p.name, "sha256": hashlib.sha256(p.read_bytes()).hexdigest(), "net": w["net"],
-            "epoch": int(w["epoch"]), "dataset": trained.get("name"), "dataset_hash": trained.get("hash")}
+            "epoch": None if w["epoch"] is None else int(w["epoch"]), "dataset": trained.get("name"), "dataset_hash": trained.get("hash")}
     return w, info
 
 
@@ -366,7 +371,9 @@ def check_checkpoint(ck: Any, path: str | os.PathLike) -> dict[str, Any]:
     if ck.get("format_version") != CHECKPOINT_VERSION:
         raise TrainingError(f"{p}: checkpoint version {ck.get('format_version')!r}, this graspbench reads "
                             f"{CHECKPOINT_VERSION}")
-    return ck
+    from graspbench.renamed import current_net_name
+
+    return {**ck, "net": current_net_name(ck["net"])} if "net" in ck else ck
 
 
 def net_from_checkpoint(ck: dict[str, Any], device: str = "cpu"):
@@ -383,7 +390,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
           batch_size: int = 8, lr: float = 1e-3, device: str = "cpu", resume: bool = False, seed: int = 0,
           val_split: str = "val", progress: bool = True, max_steps: int | None = None,
           input_size: int | None = None, augment: bool = True,
-          init: str | os.PathLike | None = None, map_loss: str = "full") -> dict[str, Any]:
+          init: str | os.PathLike | None = None, map_loss: str = "full", frame: str = "square") -> dict[str, Any]:
     """Train ``net_name`` on the train split of ``data_dir`` (a dataset folder, or a list of them read
     as one: their train scenes train, their ``val_split`` scenes validate) for ``epochs`` epochs (in all, counting
     those of a resumed checkpoint), writing ``out_ckpt`` after every epoch. ``input_size``
@@ -394,7 +401,9 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     or checkpoint of the same network and input size (fine-tuning; the optimiser starts afresh; its
     file name, sha256, epoch and datasets are recorded, and a resumed run must name the same
     file). ``map_loss``: one of :data:`~graspbench.learning.nets.base.MAP_LOSSES` (module docstring; a
-    net with a loss of its own takes "full" only). Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
+    net with a loss of its own takes "full" only). ``frame``: the network frame the images are cropped
+    to, "square" or "native" (:mod:`graspbench.learning.net_frame`; the exported weights record it).
+    Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
     torch = require_torch()
     from graspbench.learning.nets import build_net, net_info
     from graspbench.learning.nets.base import MAP_LOSSES, NEAREST_LOSSES, NEAREST_SLOTS, GraspNet
@@ -429,8 +438,8 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
         size = int(ck["input_spec"]["size"])
         was = ck["config"]
         for key, now in (("seed", seed), ("batch_size", batch_size), ("max_steps", max_steps), ("augment", augment),
-                         ("val_split", val_split), ("map_loss", map_loss)):
-            then = was.get(key, "full" if key == "map_loss" else None)  # "full": before the option
+                         ("val_split", val_split), ("map_loss", map_loss), ("frame", frame)):
+            then = was.get(key, {"map_loss": "full", "frame": "square"}.get(key))  # the defaults before the options
             if then != now:
                 raise TrainingError(f"{out} was trained with {key} {then!r}, not {now!r}: not resuming "
                                     f"(the run would not be the one it continues)")
@@ -443,6 +452,10 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     if ck is not None and ck["config"].get("init") != init_info:
         raise TrainingError(f"{out} was started from {(ck['config'].get('init') or {}).get('file', 'random weights')}, "
                             f"not {(init_info or {}).get('file', 'random weights')}: not resuming")
+    try:
+        net_frame = NetFrame(frame)
+    except ValueError as exc:
+        raise TrainingError(str(exc)) from None
     torch.manual_seed(seed)
     net = build_net(net_name, size=size)
     m = net.spec.multiple
@@ -457,6 +470,9 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     net.to(device).train()
     opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=getattr(net, "weight_decay", 0.0))
     patches = getattr(net, "family", "maps") == "patches"
+    if patches and net_frame != SQUARE:
+        raise TrainingError(f"{net_name} cuts its patches from graspbench's square frame; --frame {frame} is for "
+                            f"grasp-map networks")
     objects = bool(getattr(net, "object_targets", False))
     slots = NEAREST_SLOTS if map_loss in NEAREST_LOSSES else 0
     history: list[dict[str, Any]] = []
@@ -477,7 +493,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
         steps_per_epoch = max(1, min(steps_per_epoch, int(max_steps)))
     spec = {"channels": net.spec.channels, "size": size, "multiple": m}
     config = {"batch_size": batch_size, "lr": lr, "seed": seed, "augment": augment, "val_split": val_split,
-              "max_steps": max_steps, "device": device, "init": init_info, "map_loss": map_loss}
+              "max_steps": max_steps, "device": device, "init": init_info, "map_loss": map_loss, "frame": frame}
     git = _git()
 
     def checkpoint(epoch: int) -> None:
@@ -486,6 +502,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
             rng["cuda"] = torch.cuda.get_rng_state_all()
         save_torch_file({
             "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "net": net_name, "input_spec": spec,
+            "frame": net_frame.to_dict(),
             "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
             "optimizer": opt.state_dict(), "epoch": epoch, "step": step, "epochs": epochs, "rng": rng,
             "dataset": {"path": [str(d.resolve()) for d in dirs], "name": ds.name, "hash": dhash,
@@ -517,7 +534,8 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
                                             np.random.default_rng([seed, epoch, int(j)]))
                     else:
                         x, y, _ = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size,
-                                              float(zooms[j]), int(rots[j]), objects=objects, slots=slots)
+                                              float(zooms[j]), int(rots[j]), objects=objects, slots=slots,
+                                              frame=net_frame)
                         x, y = x[None], y[None]
                     xs.append(x)
                     ys.append(y)
@@ -537,7 +555,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
                 bar.set_postfix(epoch=f"{epoch + 1}/{epochs}", loss=f"{loss_value:.4f}")
                 bar.update(1)
             rng_state = torch.get_rng_state()  # validation draws nothing, but keep the stream exact
-            val = validate(net, ds, val_idx, size, device) if val_idx else None
+            val = validate(net, ds, val_idx, size, device, net_frame) if val_idx else None
             torch.set_rng_state(rng_state)
             history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)) if losses else float("nan"),
                             "steps": len(losses),

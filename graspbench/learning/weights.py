@@ -8,7 +8,10 @@ policies (:data:`graspbench.policies.registry.LEARNED`) load by default.
 
 File (``torch.save`` of plain types, loaded with ``weights_only=True``): ``format``
 ("graspbench-weights"), ``format_version``, ``net`` (registry name), ``input_spec`` (channels,
-size, multiple), ``state_dict`` (CPU; floating tensors as ``dtype``: "float32", or "float16" where
+size, multiple), ``frame`` (the network frame the network was trained in:
+:func:`graspbench.learning.net_frame.frame_of`; absent in older files, which are "square"),
+``maps`` (only in imported files: :class:`graspbench.learning.grasp_maps.MapConvention`),
+``provenance`` (only in imported files: :mod:`graspbench.learning.import_weights`), ``state_dict`` (CPU; floating tensors as ``dtype``: "float32", or "float16" where
 ``--half`` halved the file, or "int8" where ``--int8`` quartered it: see below), ``epoch`` (the epoch whose weights these are),
 ``pick`` ("best": the epoch of highest validation accuracy; "last": the final epoch), ``val``
 (that epoch's validation metrics), ``trained`` (epochs and optimiser steps run, dataset name and
@@ -34,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from graspbench.errors import GraspbenchError
+from graspbench.renamed import current_net_name
 
 WEIGHTS_FORMAT = "graspbench-weights"
 WEIGHTS_VERSION = 1
@@ -74,7 +78,7 @@ def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = 
                 "val_accuracy": None if h.get("val") is None else h["val"]["accuracy"]} for h in ck["history"]]
     meta = {"format": WEIGHTS_FORMAT, "format_version": WEIGHTS_VERSION_INT8 if dtype == "int8" else WEIGHTS_VERSION,
             "net": ck["net"],
-            "input_spec": dict(ck["input_spec"]), "epoch": epoch, "pick": pick, "val": val, "dtype": dtype,
+            "input_spec": dict(ck["input_spec"]), "frame": dict(ck.get("frame") or {"kind": "square"}), "epoch": epoch, "pick": pick, "val": val, "dtype": dtype,
             "trained": {"epochs": int(ck["epoch"]), "planned_epochs": int(ck["epochs"]), "steps": int(ck["step"]),
                         "dataset": {"name": ck["dataset"]["name"], "hash": ck["dataset"]["hash"],
                                     "parts": ck["dataset"].get("parts", [])},
@@ -146,6 +150,7 @@ def load_weights(path: str | os.PathLike) -> dict[str, Any]:
     if (w.get("dtype") == "int8") != (w["format_version"] == WEIGHTS_VERSION_INT8):
         raise WeightsError(f"{p}: a damaged weights file (dtype {w.get('dtype')!r} in a version "
                            f"{w['format_version']} file)")
+    w = {**w, "net": current_net_name(w["net"])}
     if w.get("dtype") == "int8":
         from graspbench.errors import require_torch
 

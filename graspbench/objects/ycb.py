@@ -25,7 +25,7 @@ index under ``"skipped"`` with the reason, and are not in the set. The build liv
 
 Masses and categories
 ---------------------
-Each object has one of seed 004's seven categories (:data:`graspbench.objects.library.CATEGORIES`).
+Each object has one of the RGB-D fusion paper's seven categories (:data:`graspbench.objects.library.CATEGORIES`).
 Masses are the YCB paper's published masses (Calli et al. 2015, its object table) where the
 sources used here give one (``mass_source = "calli2015"``): two transcriptions of that table in
 public simulation code that cites the paper (the 21 YCB-Video objects from one, the others

@@ -1,9 +1,11 @@
-"""Learned grasp policies: GG-CNN, GG-CNN2, GR-ConvNet, Grasp-DSC, TF-Grasp, seed 003's cascade and seed 004's system, with graspbench's trained weights.
+"""Learned grasp policies: GG-CNN, GG-CNN2, GR-ConvNet, Grasp-DSC, TF-Grasp, Weng et al.'s cascade and the RGB-D fusion paper's system, with graspbench's trained weights.
 
 Each policy runs one network of :mod:`graspbench.learning.nets` on the observation, exactly as it was
-trained and validated (:mod:`graspbench.learning.net_frame`): the largest centred square of the image,
-the network input of the reference (holes filled, mean removed; depth, or depth + RGB), a resize
-to the network's size, the four maps, the reference post-processing
+trained and validated (:mod:`graspbench.learning.net_frame`): the crop its weights file names (the
+largest centred square resized to the network's size, graspbench's own; or a centred crop at the
+camera's resolution, the networks' authors'), the network input of the reference (holes filled,
+mean removed; depth, or depth + RGB), the four maps read in the weights' convention (angle
+direction, width scale: :class:`graspbench.learning.grasp_maps.MapConvention`), the reference post-processing
 (:func:`graspbench.learning.grasp_maps.maps_to_grasps`: Gaussian filters, peaks at least 20 px apart
 and 20 px from the border, lengths stated at the network's design size and scaled to the input's,
 e.g. 10 px for GR-ConvNet at 112 px), and the peaks (found in the network's frame) mapped back to
@@ -20,6 +22,8 @@ Options (``graspbench run --policy ggcnn:device=cuda,num_grasps=5``):
   ``weights``     a weights file or a checkpoint (its last epoch) (default: the shipped file);
   ``device``      "cpu" (default), "cuda" or "cuda:N";
   ``num_grasps``  ranked grasps returned (the trial tries up to its ``max_candidates``; default 3);
+  ``frame``       "square" or "native": crop the image otherwise than the weights file says
+                  (default: as it says; for measuring what the frame does);
   ``threads``     torch CPU threads in this process (default: torch's own choice);
   ``optimise``    fold batch norms, sub-pixel upsampling and channels-last on the CPU (default
                   true; outputs equal the plain network's to float rounding);
@@ -27,7 +31,7 @@ Options (``graspbench run --policy ggcnn:device=cuda,num_grasps=5``):
                   cascaded-angle): faster on CPUs with AVX512-BF16 or AMX (``make bench`` times
                   it); the maps differ from float32's by under 1% of their range for GG-CNN,
                   GG-CNN2 and GR-ConvNet (up to 6% for DCSFC-Grasp), so a grasp can move by a
-                  few pixels (2.5 at most on seed000-single) and the records are not float32's.
+                  few pixels (2.5 at most on ur5-wrist-single) and the records are not float32's.
 
 Needs torch (``graspbench[learned]``); without it, loading one of these policies is a one-line
 error and the rest of graspbench works.
@@ -85,6 +89,18 @@ def _load_net(name: str, weights: str | None, default_file: str, nets: tuple[str
     return net, path, meta
 
 
+def _conventions(name: str, meta: dict):
+    """(network frame, map convention) a weights file records: how to crop the image and read the
+    maps (:mod:`graspbench.learning.net_frame`, :class:`graspbench.learning.grasp_maps.MapConvention`)."""
+    from graspbench.learning.grasp_maps import MapConvention
+    from graspbench.learning.net_frame import frame_of
+
+    try:
+        return frame_of(meta), MapConvention.of(meta)
+    except ValueError as exc:
+        raise LearnedPolicyError(f"{name}: {exc}") from None
+
+
 class GraspNetPolicy(Policy):
     """Base class of the grasp-map network policies; a subclass names its networks and weights."""
 
@@ -92,7 +108,7 @@ class GraspNetPolicy(Policy):
     weights_file: ClassVar[str] = ""  # the shipped weights, in graspbench/trained/
 
     def __init__(self, weights: str | None = None, device: str = "cpu", num_grasps: int = 3,
-                 threads: int | None = None, optimise: bool = True, bfloat16: bool = False):
+                 threads: int | None = None, optimise: bool = True, bfloat16: bool = False, frame: str | None = None):
         torch, device = _common_options(self.name, device, num_grasps, threads)
         if not isinstance(bfloat16, bool):
             raise LearnedPolicyError(f"{self.name}: bfloat16 must be true or false, got {bfloat16!r}")
@@ -104,6 +120,8 @@ class GraspNetPolicy(Policy):
         self.bfloat16 = bfloat16
         self.device = device
         self.size = int(self.meta["input_spec"]["size"])
+        self.frame, self.maps = _conventions(self.name, self.meta if frame is None else {**self.meta,
+                                                                                          "frame": {"kind": frame}})
         self.num_grasps = num_grasps
         self._torch = torch
 
@@ -116,7 +134,8 @@ class GraspNetPolicy(Policy):
 
         rgbd = self.net.spec.channels == "rgbd"
         x = self._torch.from_numpy(np.stack([
-            image_to_net(o.depth, o.rgb if rgbd else None, self.net.spec.channels, self.size) for o in observations]))
+            image_to_net(o.depth, o.rgb if rgbd else None, self.net.spec.channels, self.size, frame=self.frame)
+            for o in observations]))
         return x.contiguous(memory_format=self._torch.channels_last) if self.channels_last else x
 
     def predict_batch(self, observations) -> list[list[ImageGrasp]]:
@@ -126,8 +145,10 @@ class GraspNetPolicy(Policy):
 
         if not observations:
             return []
-        out = self.net.predict_grasps(self.net_input(observations), num_grasps=self.num_grasps)
-        return [[grasp_to_image(g, o.depth.shape, self.size) for g in grasps] for o, grasps in zip(observations, out)]
+        maps = self.net.predict_maps(self.net_input(observations))
+        out = [self.net.grasps_from_maps(*self.maps.to_graspbench(m), num_grasps=self.num_grasps) for m in maps]
+        return [[grasp_to_image(g, o.depth.shape, self.size, self.frame) for g in grasps]
+                for o, grasps in zip(observations, out)]
 
 
 def from_row(name: str):
@@ -155,9 +176,9 @@ for _row in LEARNED_POLICIES:  # graspbench.policies.learned:<ClassName>, as the
 del _row
 
 
-@from_row("fusion-004")
+@from_row("rgbd-fusion")
 class FusionPolicy(GraspNetPolicy):
-    """Seed 004's system on RGB-D, 224 x 224 (:mod:`graspbench.learning.nets.fusion_grasp`): the network's
+    """The RGB-D fusion paper's system on RGB-D, 224 x 224 (:mod:`graspbench.learning.nets.fusion_grasp`): the network's
     object detector and grasp maps in one pass, then the grasp selection and pose refinement of
     its sections 3.1 and 3.5.
 
@@ -176,14 +197,14 @@ class FusionPolicy(GraspNetPolicy):
     its suite's): in a suite that sets others, a refined grasp keeps the defaults.
 
     Options as the other grasp-map policies', plus ``refine``, ``max_tilt_deg`` and
-    ``detect_threshold``; ``refine=false`` is seed 004's ablation without pose optimisation.
+    ``detect_threshold``; ``refine=false`` is the RGB-D fusion paper's ablation without pose optimisation.
     """
 
     CANDIDATES: ClassVar[int] = 10
 
     def __init__(self, weights: str | None = None, refine: bool = True, max_tilt_deg: float = 30.0,
                  detect_threshold: float = 0.3, device: str = "cpu", num_grasps: int = 3, threads: int | None = None,
-                 optimise: bool = True, bfloat16: bool = False):
+                 optimise: bool = True, bfloat16: bool = False, frame: str | None = None):
         if not isinstance(refine, bool):
             raise LearnedPolicyError(f"{self.name}: refine must be true or false, got {refine!r}")
         if isinstance(max_tilt_deg, bool) or not isinstance(max_tilt_deg, (int, float)) or not 0 <= max_tilt_deg <= 90:
@@ -191,7 +212,7 @@ class FusionPolicy(GraspNetPolicy):
         if (isinstance(detect_threshold, bool) or not isinstance(detect_threshold, (int, float))
                 or not 0 < detect_threshold < 1):
             raise LearnedPolicyError(f"{self.name}: detect_threshold must be a number in (0, 1), got {detect_threshold!r}")
-        super().__init__(weights, device, num_grasps, threads, optimise, bfloat16)
+        super().__init__(weights, device, num_grasps, threads, optimise, bfloat16, frame)
         self.refine, self.max_tilt_deg, self.detect_threshold = refine, float(max_tilt_deg), float(detect_threshold)
 
     def predict_batch(self, observations) -> list[list]:
@@ -201,6 +222,11 @@ class FusionPolicy(GraspNetPolicy):
 
         if not observations:
             return []
+        from graspbench.learning.grasp_maps import GRASPBENCH_MAPS
+
+        if self.maps != GRASPBENCH_MAPS:
+            raise LearnedPolicyError(f"{self.name}: weights whose maps are not graspbench's ({self.maps}) "
+                                     f"are not supported by this policy")
         maps = self.net.predict_all(self.net_input(observations))
         out = []
         for i, o in enumerate(observations):
@@ -209,7 +235,7 @@ class FusionPolicy(GraspNetPolicy):
             boxes = decode_boxes(maps["heat"][i, 0], maps["box"][i], threshold=self.detect_threshold)
             inside = [g for g in peaks if any(b.contains(g.u, g.v) for b in boxes)]
             ranked = inside + [g for g in peaks if g not in inside]
-            grasps = [grasp_to_image(g, o.depth.shape, self.size) for g in ranked[:self.num_grasps]]
+            grasps = [grasp_to_image(g, o.depth.shape, self.size, self.frame) for g in ranked[:self.num_grasps]]
             out.append([self._refined(g, o) for g in grasps] if self.refine else grasps)
         return out
 
@@ -239,7 +265,7 @@ class FusionPolicy(GraspNetPolicy):
 
 @from_row("cascaded-angle")
 class CascadedAnglePolicy(Policy):
-    """Seed 003's coarse-to-fine cascade on RGB-D, 300 x 300: the grasp-region detector
+    """Weng et al.'s coarse-to-fine cascade on RGB-D, 300 x 300: the grasp-region detector
     (:mod:`graspbench.learning.nets.cascade_detector`) finds grasp points, widths and a coarse angle class
     (0, 45, 90, 135 deg); Angle-Net (:mod:`graspbench.learning.nets.angle_net`) refines each angle from a
     patch turned by the coarse angle; :func:`graspbench.learning.angle_patches.refine_angle` gives the
@@ -250,7 +276,7 @@ class CascadedAnglePolicy(Policy):
     (a vote of the classes around it). Options as the other learned policies' (``device``,
     ``num_grasps``, ``threads``, ``optimise``), plus ``detector`` and ``angle_net`` (weights
     files; default the shipped ``cascade-detector.pt`` and ``angle-net.pt``) and ``refine``
-    (default true; false tries the coarse angle: seed 003's coarse-only ablation).
+    (default true; false tries the coarse angle: Weng et al.'s coarse-only ablation).
     """
 
 
@@ -267,10 +293,22 @@ class CascadedAnglePolicy(Policy):
         if refine:
             self.angle_net, self.angle_path, self.angle_meta = _load_net(self.name, angle_net, "angle-net.pt",
                                                                          ("angle-net",), device, bool(optimise))
+        self._graspbench_conventions_only(self.meta, self.angle_meta)
+        if refine:
             if int(self.angle_meta["input_spec"]["size"]) != self.size:
                 raise LearnedPolicyError(f"{self.name}: Angle-Net cuts its patches from a "
                                          f"{self.angle_meta['input_spec']['size']} px frame, the detector's is {self.size} px")
         self.refine, self.device, self.num_grasps, self._torch = refine, device, num_grasps, torch
+
+    def _graspbench_conventions_only(self, *metas) -> None:
+        """A one-line error for weights that expect another frame or other maps than graspbench's."""
+        from graspbench.learning.grasp_maps import GRASPBENCH_MAPS
+        from graspbench.learning.net_frame import SQUARE
+
+        for meta in metas:
+            if meta is not None and _conventions(self.name, meta) != (SQUARE, GRASPBENCH_MAPS):
+                raise LearnedPolicyError(f"{self.name}: runs graspbench's own frame and maps only; "
+                                         f"{meta.get('provenance', {}).get('source', 'these weights')} expect others")
 
     def predict(self, observation: Observation) -> list[ImageGrasp]:
         return self.predict_batch([observation])[0]

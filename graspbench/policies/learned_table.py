@@ -2,7 +2,8 @@
 
 A row names the policy, what it reads, the networks of :mod:`graspbench.learning.nets` whose
 weights it runs, the weights file graspbench ships for it (``graspbench/trained/``) and how
-``make weights`` makes that file. From these rows the policy registry builds its learned
+``make weights`` makes that file (trained by graspbench, or imported from its authors' published
+file into ``graspbench/trained/published/``). From these rows the policy registry builds its learned
 built-ins (a plain grasp-map network needs no class of its own: :mod:`graspbench.policies.learned`
 makes one per row), ``graspbench policies`` lists them, the Makefile's gates take
 ``graspbench policies --learned``, and the docs' policy list is generated. A policy with code
@@ -62,9 +63,20 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      "by Angle-Net, RGB-D", ("rgb", "depth"), ("cascade-detector",), "cascade-detector.pt",
                      "the detector's last epoch and Angle-Net's best (angle-net.pt), each on the three datasets",
                      cls="CascadedAnglePolicy"),
-    LearnedPolicyRow("fusion-004", "RGB-D fusion system: object detector and grasp maps in one pass, then grasp "
-                     "selection and pose refinement", ("rgb", "depth"), ("fusion-004",), "fusion-004.pt",
+    LearnedPolicyRow("rgbd-fusion", "RGB-D fusion system: object detector and grasp maps in one pass, then grasp "
+                     "selection and pose refinement", ("rgb", "depth"), ("rgbd-fusion",), "rgbd-fusion.pt",
                      "the three datasets; its last epoch", cls="FusionPolicy"),
+    # The networks' authors' own Cornell weights, imported (graspbench import-weights; make published-weights)
+    LearnedPolicyRow("ggcnn-cornell", "GG-CNN with its authors' Cornell weights (imported), depth at native resolution",
+                     ("depth",), ("ggcnn",), "published/ggcnn-cornell.pt",
+                     "imported from the authors' ggcnn_epoch_23_cornell_statedict.pt"),
+    LearnedPolicyRow("ggcnn2-cornell", "GG-CNN2 with its authors' Cornell weights (imported), depth at native resolution",
+                     ("depth",), ("ggcnn2",), "published/ggcnn2-cornell.pt",
+                     "imported from the authors' ggcnn2_epoch_50_cornell_statedict.pt"),
+    LearnedPolicyRow("grconvnet-cornell", "GR-ConvNet (16 channels) with its authors' Cornell RGB-D weights "
+                     "(imported), at native resolution", ("rgb", "depth"), ("grconvnet16", "grconvnet"),
+                     "published/grconvnet-cornell.pt",
+                     "imported from the authors' grconvnet3_cornell_rgbd_ch16_epoch_30_iou_0.97"),
 )
 
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from importlib.metadata import entry_points
 from pathlib import Path
 
+from graspbench.renamed import renamed_hint
 from graspbench.errors import GraspbenchError
 from graspbench.policies.api import Policy
 from graspbench.policies.learned_table import LEARNED_POLICIES, class_name
@@ -179,7 +180,7 @@ def check_policy_name(name: str | PolicySpec) -> None:
         return
     if spec.name not in _plugins():
         hint = "; options are written NAME:key=value,..." if ":" in spec.name else ""
-        raise PolicyNotFound(f"unknown policy {spec.name!r}; known policies: {', '.join(known_policies())} "
+        raise PolicyNotFound(f"unknown policy {spec.name!r}{renamed_hint(spec.name)}; known policies: {', '.join(known_policies())} "
                              f"(or path/to/file.py:ClassName){hint}")
 
 

@@ -3,7 +3,7 @@
 Prints, for this machine: scene build + settle wall time per suite, mj_step rate with the arm
 still, RGB and depth render times of the scene's own camera at its full sensor size and at the
 policy's crop, trial throughput (median wall time per trial, trials per minute, real-time
-factor, resident memory) with 1 and 2 workers, the harness's overhead (a whole seed000-single
+factor, resident memory) with 1 and 2 workers, the harness's overhead (a whole ur5-wrist-single
 trial against raw ``mj_step`` for its number of physics steps, and where the rest of its wall
 time goes), dataset labelling throughput (labelled grasp
 candidates per second, 1 and 2 workers, with the arm and with the free-floating hand), the
@@ -75,7 +75,7 @@ def bench_physics(steps: int) -> None:
     print(f"\n## Physics, arm still at home ({steps} steps of 2 ms)")
     print("| suite | us / step | real-time factor |")
     print("|---|---|---|")
-    for name in ("seed000-single", "clutter-high"):
+    for name in ("ur5-wrist-single", "clutter-high"):
         w = build_world(load_suite(name).scene, 0)
         t = time.perf_counter()
         mujoco.mj_step(w.model, w.data, nstep=steps)
@@ -91,7 +91,7 @@ def bench_render(repeats: int) -> None:
     print(f"\n## Rendering (ms, median of {repeats})")
     print("| suite | camera | size | RGB ms | depth ms |")
     print("|---|---|---|---|---|")
-    for name in ("seed000-single", "seed001-rm65"):
+    for name in ("ur5-wrist-single", "rm65-kinect-single"):
         scene = load_suite(name).scene
         w = build_world(scene, 0)
         cam = scene.camera_spec()
@@ -121,7 +121,7 @@ def _ratio(ratio: float, repeats: list[float], lead: str = "") -> str:
     return f"{ratio:.2f}x ({lead}{min(repeats):.2f}-{max(repeats):.2f}x)"
 
 
-def _timed_run(policy: str, trials: int, seed: int, suite: str = "seed000-single", workers: int = 2,
+def _timed_run(policy: str, trials: int, seed: int, suite: str = "ur5-wrist-single", workers: int = 2,
                **run_options) -> tuple[float, pd.DataFrame, dict]:
     """One run of ``policy`` on ``suite`` with ``workers`` workers into a temporary folder: (wall s,
     the records sorted by trial id, the manifest); ``run_options`` go to :func:`graspbench.running.runner.run`."""
@@ -147,16 +147,16 @@ def _warm_up_runs(policy: str) -> None:
 
 def bench_trials(single: int, clutter: int, policy: str, repeats: int = 3) -> None:
     """Throughput of whole runs (worker start-up included, as a user sees it): ``single``
-    seed000-single and ``clutter`` clutter-high trials on 1 and on 2 workers, after a warm-up run,
+    ur5-wrist-single and ``clutter`` clutter-high trials on 1 and on 2 workers, after a warm-up run,
     the two run in turn ``repeats`` times, in alternating order (the machine's own drift falls on
     both alike); each cell gives the median run, and 2 vs 1 the ratio of the medians with the
     range of the repeats' ratios."""
-    print(f"\n## Trials ({policy}; {single} seed000-single and {clutter} clutter-high trials per run; worker start-up "
+    print(f"\n## Trials ({policy}; {single} ur5-wrist-single and {clutter} clutter-high trials per run; worker start-up "
           f"included; 1 and 2 workers in turn, {repeats} times, median run)")
     print("| suite | workers | median wall s / trial | trials / min | real-time factor | success | peak RSS MiB (largest process) |")
     print("|---|---|---|---|---|---|---|")
     _warm_up_runs(policy)
-    for name, n in (("seed000-single", single), ("clutter-high", clutter)):
+    for name, n in (("ur5-wrist-single", single), ("clutter-high", clutter)):
         walls: dict[int, list[float]] = {1: [], 2: []}
         runs: dict[int, list[pd.DataFrame]] = {1: [], 2: []}
         for r in range(repeats):
@@ -179,7 +179,7 @@ def bench_trials(single: int, clutter: int, policy: str, repeats: int = 3) -> No
 
 
 def bench_overhead(trials: int, policy: str) -> None:
-    """A whole seed000-single trial against raw ``mj_step`` for the same number of steps.
+    """A whole ur5-wrist-single trial against raw ``mj_step`` for the same number of steps.
 
     Each trial runs in this process, one after another (after one warm-up trial; malloc set up
     as in a worker, see ``main``): once clean for its wall time, once instrumented
@@ -193,9 +193,9 @@ def bench_overhead(trials: int, policy: str) -> None:
                                           raw_step_time, replay_step_time, trial_controls)
     from graspbench.world.suite import load_suite
 
-    suite, pol = load_suite("seed000-single"), load_policy(policy)
+    suite, pol = load_suite("ur5-wrist-single"), load_policy(policy)
     clean_trial_wall(suite, trial_seed(0, trials), pol)  # warm-up: caches, the GL context, imports
-    print(f"\n## Harness overhead ({policy}; {trials} seed000-single trials in one process, after a warm-up trial)")
+    print(f"\n## Harness overhead ({policy}; {trials} ur5-wrist-single trials in one process, after a warm-up trial)")
     print("| trial | physics steps (motion) | trial wall ms | raw mj_step ms, at rest (nstep) | wall / raw | "
           "raw mj_step ms, the trial's commands replayed | wall / replay | mj_step inside the trial ms | "
           "replay ends as the trial | success |")
@@ -235,7 +235,7 @@ def bench_overhead(trials: int, policy: str) -> None:
 
 def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool = True, repeats: int = 3) -> None:
     """Trials per minute of the local pool and of Ray on this machine, 2 workers each, the same
-    seed000-single trials, after a warm-up run, the rows run in turn ``repeats`` times, each
+    ur5-wrist-single trials, after a warm-up run, the rows run in turn ``repeats`` times, each
     turn starting one row later (the machine's drift falls on every row alike): for the whole
     run (start-up included, Ray's own start too) and for the trials' own wall time per worker
     (their summed ``wall_s`` / 2), each row's median run, and whether every run's deterministic
@@ -250,7 +250,7 @@ def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool =
             import ray
         except ImportError:  # the local row stands
             on_ray, missing = False, "Ray is not installed (pip install 'graspbench[ray]'): the local row only."
-    print(f"\n## Backends ({policy}; {trials} seed000-single trials, 2 workers; the rows in turn, {repeats} times, "
+    print(f"\n## Backends ({policy}; {trials} ur5-wrist-single trials, 2 workers; the rows in turn, {repeats} times, "
           f"median run)")
     print("| backend | wall s | trials / min | trial s per worker | trials / min of trial time | success | records as local |")
     print("|---|---|---|---|---|---|---|")
@@ -393,7 +393,7 @@ def bench_labels(scenes: int, per_object: int, replay: int, hands: tuple[str, ..
     from graspbench.learning.dataset import Dataset
     from graspbench.running.dataset_generate import generate, replay_labels
 
-    print(f"\n## Dataset labels (seed000-single, {scenes} scenes x {per_object} candidates per object; "
+    print(f"\n## Dataset labels (ur5-wrist-single, {scenes} scenes x {per_object} candidates per object; "
           f"worker start-up included)")
     print("| hand | workers | labelled candidates | positives | wall s | candidates / s | "
           "share of labelling time in execute_grasp |")
@@ -403,7 +403,7 @@ def bench_labels(scenes: int, per_object: int, replay: int, hands: tuple[str, ..
         for hand in hands:
             for workers in (1, 2):
                 out = os.path.join(tmp, f"{hand}-w{workers}")
-                r = generate("seed000-single", scenes, out, seed=100, workers=workers, candidates_per_object=per_object,
+                r = generate("ur5-wrist-single", scenes, out, seed=100, workers=workers, candidates_per_object=per_object,
                              progress=False, hand=hand)
                 busy = sum(r["times"].values()) or 1.0
                 print(f"| {hand} | {workers} | {r['candidates']} | {r['positives']} | {r['wall_s']:.1f} | "
@@ -450,22 +450,22 @@ def bench_nets(repeats: int, size: int | None = None, warmup: int = 3, batches: 
 
 
 # per-image times the authors report on a GPU, for scale (not comparable hardware)
-PUBLISHED_GPU_MS = {"ggcnn": "19 ms (Morrison et al. 2018)", "grconvnet": "20 ms (Kumra et al. 2020, via seed 001)",
-                    "dcsfc-grasp": "22 ms (seed 001, Table 1)",
-                    "tf-grasp": "41.6 ms, RTX 3090 (via seed 002)", "sgnet": "12.5 ms, RTX 3070 (seed 002)"}
+PUBLISHED_GPU_MS = {"ggcnn": "19 ms (Morrison et al. 2018)", "grconvnet": "20 ms (Kumra et al. 2020, via the DCSFC-Grasp paper)",
+                    "dcsfc-grasp": "22 ms (the DCSFC-Grasp paper, Table 1)",
+                    "tf-grasp": "41.6 ms, RTX 3090 (via the SGNet paper)", "sgnet": "12.5 ms, RTX 3070 (the SGNet paper)"}
 
 
 def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8)) -> None:
     """A learned policy's whole predict (network input, the net, post-processing, back to image
-    pixels) with the shipped weights, on seed000-single's first observation."""
+    pixels) with the shipped weights, on ur5-wrist-single's first observation."""
     from graspbench.policies.registry import LEARNED, load_policy, policy_options
     from graspbench.running.runner import trial_seed
     from graspbench.trial.run import first_observation
     from graspbench.world.suite import load_suite
 
-    suite = load_suite("seed000-single")
+    suite = load_suite("ur5-wrist-single")
     _, obs = first_observation(suite.scene, trial_seed(0, 0))
-    print(f"\n## Learned policies: whole predict on a seed000-single observation (ms, median of {repeats}; "
+    print(f"\n## Learned policies: whole predict on a ur5-wrist-single observation (ms, median of {repeats}; "
           f"shipped weights, default options; the last column with bfloat16=true)")
     print("| policy | net | predict ms | grasps | "
           + " | ".join(f"predict_batch ms per image, batch {b}" for b in batches) + " | predict ms, bfloat16 |")
@@ -509,7 +509,7 @@ def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8)) -> N
 
 def bench_policy_server(trials: int, policy: str = "grconvnet", on_ray: bool = True) -> None:
     """Trials per minute of a learned policy with and without the policy server (2 workers, the
-    same seed000-single trials, one run each, back to back), on the local pool and, with Ray
+    same ur5-wrist-single trials, one run each, back to back), on the local pool and, with Ray
     installed, on a Ray instance of the run's own (the server then in a Ray actor; Ray's start
     is in the wall time), the server's batch sizes, and whether the records' deterministic
     columns are those of the local run without the server. ``on_ray`` False: the local rows only."""
@@ -526,7 +526,7 @@ def bench_policy_server(trials: int, policy: str = "grconvnet", on_ray: bool = T
             backends.append("ray")
         except ImportError:  # Ray not installed: the local rows only
             pass
-    print(f"\n## Policy server ({policy}; {trials} seed000-single trials, 2 workers, one run each, back to back)")
+    print(f"\n## Policy server ({policy}; {trials} ur5-wrist-single trials, 2 workers, one run each, back to back)")
     print("| backend | server | wall s | trials / min | predict s (median) | batches (size: calls) | records as local without |")
     print("|---|---|---|---|---|---|---|")
     ref, rates = None, {}
@@ -564,7 +564,7 @@ def main(argv: list[str] | None = None) -> int:
     pick = lambda *values: values[tier_i]  # noqa: E731  (smoke, quick, full)
     print(f"# graspbench bench (mujoco {mujoco.__version__}, {os.cpu_count()} cores, numpy {np.__version__})")
     if a.only in (None, "scenes"):  # smoke: two suites (tests/world/test_scene.py builds every suite)
-        bench_scenes(pick(1, 3, 10), pick(("seed000-single", "clutter-high"), None, None))
+        bench_scenes(pick(1, 3, 10), pick(("ur5-wrist-single", "clutter-high"), None, None))
     if a.only in (None, "physics"):
         bench_physics(pick(200, 1000, 5000))
     if a.only in (None, "render"):

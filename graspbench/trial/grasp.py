@@ -10,7 +10,7 @@ object must
   - have risen by at least ``lift_height_m - lift_tol_m`` above its height when the jaw closed,
   - be pressed by both finger pads (normal force >= ``PAD_CONTACT_MIN_FORCE_N`` each),
   - have moved less than ``slip_tol_m`` and turned less than ``turn_tol_deg`` relative to the
-    TCP between the start and the end of the hold (seed 004's "held stably without slipping or
+    TCP between the start and the end of the hold (the RGB-D fusion paper's "held stably without slipping or
     rotating").
 Nothing but contact forces holds an object: the scene has no weld, no attach and no kinematic
 shortcut, and the grasped object is never touched by the harness. The stepping, contact checks

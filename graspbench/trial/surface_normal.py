@@ -1,4 +1,4 @@
-"""Seed 004's execution-time pose refinement: the approach along the local surface normal (its eq. 21).
+"""The RGB-D fusion paper's execution-time pose refinement: the approach along the local surface normal (its eq. 21).
 
 ``surface_normal(obs, u, v)``: the points of the observation's depth image around pixel (u, v)
 (a (2 r + 1)^2 window, r = ``radius_px``; only the pixels within ``surface_tol_m`` of the robust
@@ -9,7 +9,7 @@ fewer than ``MIN_POINTS`` points remain.
 
 ``tilt_to_normal(target, normal, max_tilt_rad, table_height)``: the top-down ``GraspTarget`` of an
 image grasp turned so that it approaches against the normal (z = -n): the rotation taking world
--z onto -n, its angle capped at ``max_tilt_rad`` (seed 004 gives no cap; a parallel jaw tilted
+-z onto -n, its angle capped at ``max_tilt_rad`` (the RGB-D fusion paper gives no cap; a parallel jaw tilted
 far from the vertical on a table reaches into it), applied to the target's orientation (the
 closing axis turns with it) and to its position about the surface point under the grasp centre,
 so the TCP stays as deep below the surface along the new approach as it was along the vertical.

@@ -1,4 +1,4 @@
-"""Where a pixel becomes a pose: policy output -> TCP target in the world (seed 000 eq. 8).
+"""Where a pixel becomes a pose: policy output -> TCP target in the world (Duan et al. 2025 eq. 8).
 
 ``to_world`` turns one :class:`~graspbench.policies.api.ImageGrasp` or
 :class:`~graspbench.policies.api.PoseGrasp` into a :class:`GraspTarget`, or raises

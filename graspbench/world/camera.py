@@ -23,7 +23,7 @@ class CameraSpec:
     """A depth camera model.
 
     ``sensor_width`` x ``sensor_height`` with vertical field of view ``fovy_deg`` define the full
-    sensor image; ``crop`` (square, centred, pixels) is what the policy receives, as in seed 000's
+    sensor image; ``crop`` (square, centred, pixels) is what the policy receives, as in Duan et al.'s
     300x300 crop. Rendering the crop directly with the sensor's focal length is identical to
     rendering the full image and cropping it.
     """
@@ -68,7 +68,7 @@ class CameraSpec:
 
 
 # D435i: depth FOV 87 x 58 deg at 16:9; its 640x480 stream keeps the 58 deg vertical FOV
-# (73.1 deg horizontally, square pixels); seed 000 crops 300x300 about the centre.
+# (73.1 deg horizontally, square pixels); Duan et al. crop 300x300 about the centre.
 D435I = CameraSpec("d435i", 640, 480, 58.0, 0.28, 3.0, crop=300)
 # Azure Kinect DK NFOV unbinned: 640x576, 75 x 65 deg nominal; square pixels from the 65 deg
 # vertical FOV give 70.6 deg horizontally. Range 0.5-3.86 m.

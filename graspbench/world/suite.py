@@ -36,6 +36,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from graspbench.renamed import renamed_hint
 from graspbench.errors import GraspbenchError
 from graspbench.objects.model import MAX_PARTS_LIMIT, NAMED_OBJECT_SETS
 from graspbench.objects.procedural import is_procedural_spelling
@@ -121,7 +122,7 @@ def load_suite(name_or_path: str) -> Suite:
     """Load and validate a suite by name (``scenes/NAME.toml``) or by path."""
     path = suite_path(name_or_path)
     if not path.exists():
-        raise SuiteError(f"unknown suite {name_or_path!r}: no file {path}; known suites: {', '.join(available_suites())}")
+        raise SuiteError(f"unknown suite {name_or_path!r}{renamed_hint(str(name_or_path))}: no file {path}; known suites: {', '.join(available_suites())}")
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:

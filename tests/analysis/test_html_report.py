@@ -160,7 +160,7 @@ def real_run(tmp_path_factory) -> Path:
     from graspbench.running.runner import run
 
     out = tmp_path_factory.mktemp("real")
-    run("seed000-single", ["oracle", "random"], 3, seed=1, workers=1, out=out, progress=False)
+    run("ur5-wrist-single", ["oracle", "random"], 3, seed=1, workers=1, out=out, progress=False)
     return out
 
 

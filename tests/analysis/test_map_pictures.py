@@ -25,8 +25,8 @@ REPO = Path(__file__).resolve().parents[2]
 
 @pytest.fixture(scope="module")
 def obs():
-    """seed000-single trial 21's first capture: a triangle block at the crop's bottom-right edge."""
-    return first_observation(load_suite("seed000-single").scene, trial_seed(0, 21))[1]
+    """ur5-wrist-single trial 21's first capture: a triangle block at the crop's bottom-right edge."""
+    return first_observation(load_suite("ur5-wrist-single").scene, trial_seed(0, 21))[1]
 
 
 def test_the_tiles_show_the_policy_s_own_peaks_and_the_frame_they_lie_in(obs):
@@ -61,10 +61,10 @@ def test_a_policy_without_grasp_maps_is_refused(obs):
 
 def test_render_maps_writes_a_row_per_trial_and_two_tiles_per_policy(tmp_path, capsys):
     out = tmp_path / "maps.png"
-    assert main(["render-maps", "--suite", "seed000-single", "--policy", "ggcnn", "--policy", "grconvnet",
+    assert main(["render-maps", "--suite", "ur5-wrist-single", "--policy", "ggcnn", "--policy", "grconvnet",
                  "--first", "21", "--trials", "2", "--size", "96", "--out", str(out)]) == 0
     img = cv2.imread(str(out))
     assert img.shape == (2 * 96, 4 * 96, 3)
     assert "2 trials from trial 21 x 2 policies" in capsys.readouterr().out
-    assert main(["render-maps", "--suite", "seed000-single", "--policy", "random", "--out", str(out)]) == 2
+    assert main(["render-maps", "--suite", "ur5-wrist-single", "--policy", "random", "--out", str(out)]) == 2
     assert "random: not a grasp-map network policy" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""Metrics: seed 000 Final Scores, Wilson CI, exact McNemar, summaries, GSR/DR, calibration."""
+"""Metrics: Duan et al. 2025 Final Scores, Wilson CI, exact McNemar, summaries, GSR/DR, calibration."""
 
 from __future__ import annotations
 
@@ -15,9 +15,9 @@ from graspbench.analysis import metrics
 from graspbench.analysis.metrics import final_score, mcnemar_exact, wilson_interval
 from graspbench.record import FAILURE_REASONS, Failure, TrialRecord
 
-# Seed 000's printed tables, as the paper's data: (table, method, accuracy, time, printed FS).
+# Duan et al.'s printed tables, as the paper's data: (table, method, accuracy, time, printed FS).
 # Table 2: accuracy in %, time = inference in ms. Tables 4/5: "k/n" physical grasps, mean cycle s.
-SEED000 = [
+DUAN2025 = [
     ("2", "Multi-grasp", 86.4, 25.7, 53.4),
     ("2", "GraspNet", 90.5, 24.4, 55.9),
     ("2", "ROI-GD", 92.3, 40.1, 56.4),
@@ -41,16 +41,16 @@ SEED000 = [
 ERRATUM = ("2", "Multilevel CNNs")  # printed 58.6; 0.6 * 95.3 + 40 / 6.5 = 63.33
 
 
-def seed000_score(table: str, accuracy, time: float) -> float:
+def duan2025_score(table: str, accuracy, time: float) -> float:
     if table == "2":
         return final_score(accuracy, time, "dataset")
     k, n = map(int, accuracy.split("/"))
     return final_score(k / n, time, "physical")
 
 
-@pytest.mark.parametrize("table,method,accuracy,time,printed", SEED000, ids=[f"T{r[0]}-{r[1]}" for r in SEED000])
-def test_seed000_final_scores(table: str, method: str, accuracy, time: float, printed: float) -> None:
-    fs = round(seed000_score(table, accuracy, time), 1)
+@pytest.mark.parametrize("table,method,accuracy,time,printed", DUAN2025, ids=[f"T{r[0]}-{r[1]}" for r in DUAN2025])
+def test_duan2025_final_scores(table: str, method: str, accuracy, time: float, printed: float) -> None:
+    fs = round(duan2025_score(table, accuracy, time), 1)
     if (table, method) == ERRATUM:
         assert fs == 63.3
         assert fs != printed
@@ -58,10 +58,10 @@ def test_seed000_final_scores(table: str, method: str, accuracy, time: float, pr
         assert fs == printed
 
 
-def test_seed000_eighteen_of_nineteen_reproduce() -> None:
-    ok = [round(seed000_score(t, a, s), 1) == p for t, _, a, s, p in SEED000]
+def test_duan2025_eighteen_of_nineteen_reproduce() -> None:
+    ok = [round(duan2025_score(t, a, s), 1) == p for t, _, a, s, p in DUAN2025]
     assert len(ok) == 19 and sum(ok) == 18
-    assert [m for (t, m, *_), good in zip(SEED000, ok) if not good] == ["Multilevel CNNs"]
+    assert [m for (t, m, *_), good in zip(DUAN2025, ok) if not good] == ["Multilevel CNNs"]
 
 
 def test_final_score_formula_and_validation() -> None:

@@ -1,4 +1,4 @@
-"""Report: seed 000 style tables in md/csv/latex, detail table, PNG plots, light import."""
+"""Report: Duan et al. 2025 style tables in md/csv/latex, detail table, PNG plots, light import."""
 
 from __future__ import annotations
 

@@ -34,7 +34,7 @@ def test_scene_png_and_json(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    run("seed000-single", ["oracle", "random"], 4, seed=1, workers=1, out=out, progress=False)
+    run("ur5-wrist-single", ["oracle", "random"], 4, seed=1, workers=1, out=out, progress=False)
     return out
 
 
@@ -54,7 +54,7 @@ def test_table_detail_and_plot(small_run, tmp_path, capsys):
 
 
 def test_render_trial_writes_keyframes(tmp_path, capsys):
-    assert main(["render-trial", "--suite", "seed000-single", "--policy", "oracle", "--index", "0",
+    assert main(["render-trial", "--suite", "ur5-wrist-single", "--policy", "oracle", "--index", "0",
                  "--out", str(tmp_path)]) == 0
     rec = json.loads(capsys.readouterr().out)
     assert rec["policy"] == "oracle"
@@ -82,7 +82,7 @@ def test_render_trial_video_films_the_keyframes_trial(tmp_path, capsys):
     from graspbench.world.suite import load_suite
 
     video, frames_dir = tmp_path / "trial.mp4", tmp_path / "frames"
-    assert main(["render-trial", "--suite", "seed000-single", "--policy", "oracle", "--index", "1",
+    assert main(["render-trial", "--suite", "ur5-wrist-single", "--policy", "oracle", "--index", "1",
                  "--out", str(frames_dir), "--video", str(video), "--fps", "10", "--video-size", "320x240"]) == 0
     captured = capsys.readouterr()
     rec = json.loads(captured.out)
@@ -99,16 +99,16 @@ def test_render_trial_video_films_the_keyframes_trial(tmp_path, capsys):
     assert moved.sum() > 50
     assert np.abs(frames[-1] - home).max(axis=2)[moved].mean() < 0.3 * np.abs(frames[0] - home).max(axis=2)[moved].mean()
     # filming changes nothing: the trial run without a camera gives the same record
-    suite = load_suite("seed000-single")
+    suite = load_suite("ur5-wrist-single")
     plain = run_trial(suite.scene, suite.name, trial_seed(0, 1), load_policy("oracle"), "oracle", rec["trial_id"],
                       suite.trial)[0]
     assert (plain.success, plain.object, plain.motion_s) == (rec["success"], rec["object"], rec["motion_s"])
 
 
 def test_render_trial_needs_somewhere_to_write(tmp_path, capsys):
-    assert main(["render-trial", "--suite", "seed000-single", "--policy", "oracle"]) == 2
+    assert main(["render-trial", "--suite", "ur5-wrist-single", "--policy", "oracle"]) == 2
     assert "--out FOLDER" in _one_line(capsys)
-    assert main(["render-trial", "--suite", "seed000-single", "--policy", "oracle", "--video", str(tmp_path / "v.mp4"),
+    assert main(["render-trial", "--suite", "ur5-wrist-single", "--policy", "oracle", "--video", str(tmp_path / "v.mp4"),
                  "--fps", "0"]) == 2
     assert "--fps" in _one_line(capsys)
     from graspbench.analysis.video import TrialVideo, VideoError
@@ -123,12 +123,12 @@ def test_render_grasps_is_a_row_per_trial_and_a_column_per_policy(tmp_path, caps
     from graspbench.world.suite import load_suite
 
     out = tmp_path / "sheet.png"
-    assert main(["render-grasps", "--suite", "seed000-single", "--policy", "oracle", "--policy", "random:n_grasps=1",
+    assert main(["render-grasps", "--suite", "ur5-wrist-single", "--policy", "oracle", "--policy", "random:n_grasps=1",
                  "--trials", "2", "--size", "100", "--out", str(out)]) == 0
     assert "2 trials x 2 policies" in capsys.readouterr().out
     img = cv2.imread(str(out))[:, :, ::-1]
     assert img.shape == (200, 200, 3)
-    spec = load_suite("seed000-single").scene
+    spec = load_suite("ur5-wrist-single").scene
     t0, t1 = (cv2.resize(first_observation(spec, trial_seed(0, k))[1].rgb, (100, 100), interpolation=cv2.INTER_AREA)
               .astype(float) for k in (0, 1))
     # where the two trials' captures differ (their objects), the second row is trial 1's capture
@@ -139,7 +139,7 @@ def test_render_grasps_is_a_row_per_trial_and_a_column_per_policy(tmp_path, caps
     assert np.abs(row - t1)[differ].mean() < 0.5 * np.abs(row - t0)[differ].mean()
     # --first 1: the sheet starts at trial 1, the same row as the full sheet's second
     one = tmp_path / "one.png"
-    assert main(["render-grasps", "--suite", "seed000-single", "--policy", "oracle", "--policy", "random:n_grasps=1",
+    assert main(["render-grasps", "--suite", "ur5-wrist-single", "--policy", "oracle", "--policy", "random:n_grasps=1",
                  "--first", "1", "--trials", "1", "--size", "100", "--out", str(one)]) == 0
     assert "1 trials from trial 1 x 2 policies" in capsys.readouterr().out
     assert np.array_equal(cv2.imread(str(one))[:, :, ::-1], img[100:])
@@ -178,7 +178,7 @@ def _one_line(capsys) -> str:
 @pytest.mark.parametrize("flag,value", [("--seed", "-1"), ("--workers", "0"), ("--trials", "0"),
                                         ("--trial-timeout", "0")])
 def test_run_rejects_bad_numbers_naming_the_flag(tmp_path, capsys, flag, value):
-    assert main(["run", "--suite", "seed000-single", "--policy", "random", flag, value,
+    assert main(["run", "--suite", "ur5-wrist-single", "--policy", "random", flag, value,
                  "--out", str(tmp_path / "run")]) == 2
     err = _one_line(capsys)
     assert err.startswith("graspbench run: ") and flag in err and repr(value) in err
@@ -186,7 +186,7 @@ def test_run_rejects_bad_numbers_naming_the_flag(tmp_path, capsys, flag, value):
 
 
 def test_run_rejects_the_same_policy_twice(tmp_path, capsys):
-    assert main(["run", "--suite", "seed000-single", "--policy", "random", "--policy", "random",
+    assert main(["run", "--suite", "ur5-wrist-single", "--policy", "random", "--policy", "random",
                  "--out", str(tmp_path / "run")]) == 2
     assert "'random' is given twice" in _one_line(capsys)
 
@@ -196,14 +196,14 @@ def test_run_rejects_an_out_that_is_not_a_writable_folder(tmp_path, capsys):
 
     (tmp_path / "file").write_text("")
     for out, needle in ((tmp_path / "file", "is not a folder"), (tmp_path / "file" / "sub", "Not a directory")):
-        assert main(["run", "--suite", "seed000-single", "--policy", "random", "--out", str(out)]) == 2
+        assert main(["run", "--suite", "ur5-wrist-single", "--policy", "random", "--out", str(out)]) == 2
         assert needle in _one_line(capsys)
     if os.geteuid() != 0:  # root writes anywhere
         ro = tmp_path / "ro"
         ro.mkdir()
         ro.chmod(0o500)
         try:
-            assert main(["run", "--suite", "seed000-single", "--policy", "random", "--out", str(ro / "run")]) == 2
+            assert main(["run", "--suite", "ur5-wrist-single", "--policy", "random", "--out", str(ro / "run")]) == 2
             assert "Permission denied" in _one_line(capsys)
         finally:
             ro.chmod(0o700)
@@ -259,7 +259,7 @@ def broken_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("broken")
     (root / "broken.py").write_text(BROKEN_PLUGIN)
     out = root / "run"
-    argv = ["run", "--suite", "seed000-single", "--policy", "oracle", "--policy", "random",
+    argv = ["run", "--suite", "ur5-wrist-single", "--policy", "oracle", "--policy", "random",
             "--policy", f"{root / 'broken.py'}:Broken", "--trials", "3", "--workers", "1", "--out", str(out),
             "--no-progress"]
     return out, argv
@@ -296,7 +296,7 @@ def test_table_detail_lists_the_failures(broken_run, capsys):
 
 def test_table_and_compare_take_the_policy_spelling_of_run(tmp_path, capsys):
     out = tmp_path / "opts"
-    run("seed000-single", ["centroid-pca:max_grasps=1", "random"], 2, seed=2, workers=1, out=out, progress=False)
+    run("ur5-wrist-single", ["centroid-pca:max_grasps=1", "random"], 2, seed=2, workers=1, out=out, progress=False)
     for name in ("centroid-pca:max_grasps=1", "centroid-pca[max_grasps=1]"):
         assert main(["compare", str(out), name, "random"]) == 0
         assert "centroid-pca[max_grasps=1]:" in capsys.readouterr().out
@@ -309,8 +309,8 @@ def test_table_and_compare_take_the_policy_spelling_of_run(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,needle", [
-    (["run", "--polcy", "oracle", "--suite", "seed000-single"], "unknown option --polcy (did you mean --policy?)"),
-    (["run", "--suite", "seed000-single", "--policy", "oracle", "--trails=3"], "unknown option --trails"),
+    (["run", "--polcy", "oracle", "--suite", "ur5-wrist-single"], "unknown option --polcy (did you mean --policy?)"),
+    (["run", "--suite", "ur5-wrist-single", "--policy", "oracle", "--trails=3"], "unknown option --trails"),
     (["table", "some/dir", "--detial"], "unknown option --detial (did you mean --detail?)"),
     (["--verbose", "run"], "unknown option --verbose"),
 ])
@@ -364,4 +364,4 @@ def test_report_and_table_of_a_folder_of_runs(tmp_path, capsys, small_run):
     assert "holds 2 run folders (part-a, part-b)" in err and "graspbench report" in err
     assert main(["report", str(parent), "--out", str(tmp_path / "rep"), "--gallery", "0", "--no-progress"]) == 0
     md = (tmp_path / "rep" / "report.md").read_text()
-    assert "part-a (seed000-single)" in md and "part-b (seed000-single)" in md
+    assert "part-a (ur5-wrist-single)" in md and "part-b (ur5-wrist-single)" in md

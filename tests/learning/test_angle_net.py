@@ -1,4 +1,4 @@
-"""Seed 003's Angle-Net: its layout, its input check, and training on patches through ``train``."""
+"""Weng et al.'s Angle-Net: its layout, its input check, and training on patches through ``train``."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Seed 003's coarse stage: the four-class grasp-region detector (needs torch)."""
+"""Weng et al.'s coarse stage: the four-class grasp-region detector (needs torch)."""
 
 from __future__ import annotations
 

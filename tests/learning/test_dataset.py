@@ -300,7 +300,7 @@ def _add(w, seed, objects, split=None, n_pos=2, n_neg=1):
 
 
 def test_writer_reader_round_trip_and_info(tmp_path):
-    meta = DatasetMeta(name="toy", split={"train": ["a", "b"], "val": ["c"], "test": ["d"]}, suite="seed000-single",
+    meta = DatasetMeta(name="toy", split={"train": ["a", "b"], "val": ["c"], "test": ["d"]}, suite="ur5-wrist-single",
                        seeds={"base": 0, "count": 4}, metadata={"note": "x"})
     with DatasetWriter(tmp_path / "ds", meta, scenes_per_shard=2) as w:
         _add(w, 0, ["a"])
@@ -320,7 +320,7 @@ def test_writer_reader_round_trip_and_info(tmp_path):
     np.testing.assert_array_equal(sc.K, K_TRUE)
     assert sc.grasps[-1, 2] == pytest.approx(3.0 - math.pi)  # stored wrapped to [-pi/2, pi/2)
     raw = json.loads((tmp_path / "ds" / "dataset.json").read_text())
-    assert raw["suite"] == "seed000-single" and raw["counts"]["train"]["scenes"] == 2
+    assert raw["suite"] == "ur5-wrist-single" and raw["counts"]["train"]["scenes"] == 2
     assert raw["metadata"] == {"note": "x"}
 
 

@@ -1,4 +1,4 @@
-"""DCSFC-Grasp (seed 001): structure as the paper states it, sizes, parameter count, the
+"""DCSFC-Grasp: structure as the paper states it, sizes, parameter count, the
 spatial feature centre's codebook against its formula, inference optimisations and training."""
 
 import math

@@ -1,4 +1,4 @@
-"""Seed 004's network: fusion, cross-modal attention, the detection and grasp losses (needs torch)."""
+"""The RGB-D fusion paper's network: fusion, cross-modal attention, the detection and grasp losses (needs torch)."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ def _targets(size: int, n: int = 2, seed: int = 0):
 
 def test_shapes_the_quality_in_0_1_and_rgbd_only():
     torch.manual_seed(0)
-    net = build_net("fusion-004").eval()
+    net = build_net("rgbd-fusion").eval()
     x = torch.randn(2, 4, 64, 48)
     with torch.inference_mode():
         pos, cos, sin, width = net(x)
@@ -137,7 +137,7 @@ def test_a_few_adam_steps_learn_the_grasp_and_the_box():
 
 def test_the_optimised_network_equals_the_plain_one():
     torch.manual_seed(0)
-    net = build_net("fusion-004")
+    net = build_net("rgbd-fusion")
     randomise_batchnorm(net)
     x = torch.randn(2, 4, 48, 40)
     plain = net.eval().predict_all(x)

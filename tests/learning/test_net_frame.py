@@ -7,7 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from graspbench.learning.net_frame import crop_box, grasp_to_image, image_to_net, mask_to_net, rects_to_net
+from graspbench.learning.grasp_maps import GRASPBENCH_MAPS, MapConvention, maps_to_grasps
+from graspbench.learning.net_frame import (NATIVE, SQUARE, NetFrameError, crop_box, frame_of, grasp_to_image,
+                                           image_to_net, mask_to_net, rects_to_net)
 from graspbench.learning.rectangles import GraspRectangle
 from graspbench.policies.api import ImageGrasp
 
@@ -72,3 +74,54 @@ def test_a_mask_goes_where_the_image_and_the_rectangles_go(zoom, rot):
     (r,) = rects_to_net([GraspRectangle(64.5, 45.5, 0.0, 10, 4)], (h, w), size, zoom, rot)
     vs, us = np.nonzero(m)
     assert abs(us.mean() - r.u) < 1.0 and abs(vs.mean() - r.v) < 1.0
+
+
+@pytest.mark.parametrize("shape,size", [((576, 640), 300), ((300, 300), 224), ((480, 640), 224)])
+def test_the_native_frame_is_a_centred_crop_of_the_network_s_side_with_no_resize(shape, size):
+    h, w = shape
+    side, x0, y0 = crop_box(h, w, size=size, frame=NATIVE)
+    assert (side, x0, y0) == (size, (w - size) // 2, (h - size) // 2)
+    rng = np.random.default_rng(1)
+    depth = rng.uniform(0.5, 0.9, shape).astype(np.float32)
+    x = image_to_net(depth, None, "depth", size, frame=NATIVE)[0]
+    inside = depth[y0:y0 + size, x0:x0 + size]
+    assert np.allclose(x - x.mean(), inside - inside.mean(), atol=1e-5)  # pixel for pixel
+    for _ in range(20):  # and a grasp maps back by the crop's offset alone
+        u, v = rng.uniform(0, size - 1, 2)
+        back = grasp_to_image(ImageGrasp(u, v, 0.3, 40.0, 0.9), shape, size, NATIVE)
+        assert (back.u, back.v, back.width_px, back.angle) == pytest.approx((u + x0, v + y0, 40.0, 0.3))
+
+
+def test_a_native_crop_larger_than_the_image_is_missing_depth_outside_it():
+    depth = np.full((200, 260), 0.8, np.float32)
+    side, x0, y0 = crop_box(200, 260, size=224, frame=NATIVE)
+    assert (side, x0, y0) == (224, 18, -12)
+    x = image_to_net(depth, np.zeros((200, 260, 3), np.uint8), "rgbd", 224, frame=NATIVE)
+    assert x.shape == (4, 224, 224) and np.isfinite(x).all()  # the missing band filled as holes are
+
+
+def test_the_frame_a_weights_file_names():
+    assert frame_of({}) == SQUARE and frame_of({"frame": {"kind": "native"}}) == NATIVE
+    with pytest.raises(NetFrameError, match="unknown network frame 'metric'"):
+        frame_of({"frame": {"kind": "metric"}})
+    with pytest.raises(NetFrameError, match="needs the network's input size"):
+        crop_box(100, 100, frame=NATIVE)
+
+
+def test_a_counter_clockwise_convention_reads_the_angle_mirrored_and_the_width_at_its_scale():
+    """Maps of one grasp at angle t in the authors' convention (ccw on screen, width / 112 px)
+    decode to graspbench's -t and the same opening in px."""
+    size, t, opening = 64, 0.4, 50.0
+    pos = np.zeros((size, size), np.float32)
+    pos[30:35, 28:33] = 1.0
+    conv = MapConvention("ccw", 112.0)
+    maps = np.stack([pos, np.full_like(pos, math.cos(2 * t)), np.full_like(pos, math.sin(2 * t)),
+                     np.full_like(pos, opening / 112.0)])
+    (g,) = maps_to_grasps(*conv.to_graspbench(maps), num_grasps=1, min_distance=2)
+    assert g.angle == pytest.approx(-t, abs=1e-4) and g.width_px == pytest.approx(opening, rel=1e-4)
+    (same,) = maps_to_grasps(*GRASPBENCH_MAPS.to_graspbench(maps), num_grasps=1, min_distance=2)
+    assert same.angle == pytest.approx(t, abs=1e-4)
+    assert GRASPBENCH_MAPS.to_graspbench(maps) is maps
+    assert MapConvention.of({"maps": {"angle": "ccw", "width_scale_px": 112}}) == conv
+    with pytest.raises(ValueError, match="angle must be one of cw, ccw"):
+        MapConvention("clockwise")

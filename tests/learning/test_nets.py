@@ -375,7 +375,7 @@ EXPECTED = {"ggcnn": (62_420, "depth", 1, 300), "ggcnn2": (66_676, "depth", 1, 3
             "se-resunet": (16_318_308, "rgbd", 4, 224), "tf-grasp": (6_812_108, "rgbd", 4, 224),
             "sgnet": (1_118_144, "rgbd", 4, 224),
             "cascade-detector": (72_501, "rgbd", 4, 300), "angle-net": (2_202_929, "rgbd", 4, 300),
-            "fusion-004": (396_761, "rgbd", 4, 224)}
+            "rgbd-fusion": (396_761, "rgbd", 4, 224)}
 MAP_NETS = [n for n in EXPECTED if n != "angle-net"]  # angle-net takes patches (tests/learning/test_angle_net.py)
 
 

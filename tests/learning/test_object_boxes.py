@@ -1,4 +1,4 @@
-"""Object boxes: seed 004's detection targets and their decoding (graspbench.learning.object_boxes)."""
+"""Object boxes: the RGB-D fusion paper's detection targets and their decoding (graspbench.learning.object_boxes)."""
 
 from __future__ import annotations
 

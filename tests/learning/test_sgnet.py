@@ -1,4 +1,4 @@
-"""SGNet (seed 002): the feature sizes its section 3.2 gives, the DSFormer's transformer settings,
+"""SGNet (the SGNet paper): the feature sizes its section 3.2 gives, the DSFormer's transformer settings,
 the patch unfolding, parameter count against the paper's, batch-norm folding and a few training steps."""
 
 from __future__ import annotations

@@ -165,8 +165,8 @@ def test_the_region_map_loss_trains_is_recorded_and_must_match_on_resume(tiny, t
     assert "map_loss" not in load_checkpoint(full)["config"]  # a refusal leaves it as it was
     train("ggcnn", tiny, full, epochs=2, resume=True, **kw)
     assert load_checkpoint(full)["epoch"] == 2
-    with pytest.raises(GraspbenchError, match="fusion-004 has a loss of its own"):
-        train("fusion-004", tiny, tmp_path / "f.pt", epochs=1, map_loss="region", **kw)
+    with pytest.raises(GraspbenchError, match="rgbd-fusion has a loss of its own"):
+        train("rgbd-fusion", tiny, tmp_path / "f.pt", epochs=1, map_loss="region", **kw)
     with pytest.raises(GraspbenchError, match="map loss must be one of full, region"):
         train("ggcnn", tiny, tmp_path / "g.pt", epochs=1, map_loss="masked", **kw)
 
@@ -190,8 +190,8 @@ def test_the_nearest_map_loss_trains_on_label_slots_and_is_recorded(tiny, tmp_pa
     assert 0 <= ck["history"][0]["val"]["angle_error_nearest_deg"] <= ck["history"][0]["val"]["angle_error_deg"]
     with pytest.raises(GraspbenchError, match="map_loss 'nearest', not 'full': not resuming"):
         train("ggcnn", tiny, out, epochs=2, resume=True, **kw)
-    with pytest.raises(GraspbenchError, match="fusion-004 has a loss of its own"):
-        train("fusion-004", tiny, tmp_path / "f.pt", epochs=1, map_loss="nearest", **kw)
+    with pytest.raises(GraspbenchError, match="rgbd-fusion has a loss of its own"):
+        train("rgbd-fusion", tiny, tmp_path / "f.pt", epochs=1, map_loss="nearest", **kw)
 
 
 def test_evaluate_offline(tiny, tmp_path):
@@ -354,3 +354,36 @@ def test_init_starts_from_a_weights_file_and_records_it(tiny, tmp_path):
               init=tmp_path / "first.pt")
     assert main(["train", "--net", "ggcnn", "--data", str(tiny), "--out", str(tmp_path / "y.ckpt"), "--epochs", "1",
                  "--input-size", str(SIZE), "--init", str(tmp_path / "none.pt"), "--no-progress"]) == 2
+
+
+def test_the_native_frame_trains_on_the_crop_the_weights_then_declare(tiny, tmp_path):
+    """--frame native: samples are the centred SIZE px crop (no resize), the checkpoint and the
+    exported weights say so, a resume in the other frame is refused, and offline evaluation crops
+    as the weights say."""
+    from graspbench.learning.net_frame import NATIVE, frame_of
+    from graspbench.learning.weights import export_weights, load_weights
+
+    rgb, depth, grasps = _scene_arrays()
+    x, _, rects = make_sample(depth, rgb, grasps, "depth", SIZE, frame=NATIVE)
+    x0, y0 = (W - SIZE) // 2, (H - SIZE) // 2
+    (r,) = rects
+    assert (r.u, r.v, r.length) == pytest.approx((grasps[0, 0] - x0, grasps[0, 1] - y0, grasps[0, 3]))
+    assert x.shape == (1, SIZE, SIZE)
+    out, kw = tmp_path / "n.pt", dict(max_steps=1, progress=False, input_size=SIZE)
+    train("ggcnn", tiny, out, epochs=1, frame="native", **kw)
+    ck = load_checkpoint(out)
+    assert ck["frame"] == {"kind": "native"} and ck["config"]["frame"] == "native"
+    with pytest.raises(GraspbenchError, match="frame 'native', not 'square': not resuming"):
+        train("ggcnn", tiny, out, epochs=2, resume=True, **kw)
+    with pytest.raises(GraspbenchError, match="unknown network frame 'metric'"):
+        train("ggcnn", tiny, tmp_path / "m.pt", epochs=1, frame="metric", **kw)
+    w = tmp_path / "n-w.pt"
+    export_weights(out, w, pick="last")
+    assert frame_of(load_weights(w)) == NATIVE
+    native = evaluate_offline(w, tiny, split="test")
+    square_w = tmp_path / "s-w.pt"
+    torch.save({**torch.load(w, weights_only=True), "frame": {"kind": "square"}}, square_w)
+    square = evaluate_offline(square_w, tiny, split="test")
+    assert native["images"] == square["images"]  # the same scenes, cropped otherwise: other predictions
+    scored = [k for k in native if k not in ("checkpoint",)]
+    assert [native[k] for k in scored] != [square[k] for k in scored]

@@ -39,7 +39,7 @@ def test_categories_and_masses_say_where_they_come_from():
             assert name.startswith(MULTI_PART), f"{name}: a single object with no published mass"
         else:
             assert 0.004 < o.mass_kg < 1.5, name
-    assert {o.category for o in ycb.TABLE.values()} == set(CATEGORIES)  # all seven of seed 004's
+    assert {o.category for o in ycb.TABLE.values()} == set(CATEGORIES)  # all seven of the RGB-D fusion paper's
 
 
 def test_the_committed_set_holds_at_least_95_percent_and_names_the_rest_with_a_reason():

@@ -26,18 +26,18 @@ def _rates(tmp_path, suite, trials):
     return rates, df
 
 
-def test_gates_seed000_single_ur5(tmp_path):
-    rates, df = _rates(tmp_path, "seed000-single", 60)
+def test_gates_ur5_wrist_single_ur5(tmp_path):
+    rates, df = _rates(tmp_path, "ur5-wrist-single", 60)
     assert rates["oracle"] >= 0.95
     assert rates["random"] <= 0.15
     for p in ("centroid-pca", "antipodal-depth"):
         assert rates["random"] < rates[p] <= rates["oracle"], rates
-    # cycle times in seconds, as on a real arm (seed 000: 4-5 s without a hold; ours holds 2 s)
+    # cycle times in seconds, as on a real arm (Duan et al. 2025: 4-5 s without a hold; ours holds 2 s)
     assert 5.0 < df[df.success].cycle_s.mean() < 10.0
 
 
-def test_gates_seed001_rm65(tmp_path):
-    rates, _ = _rates(tmp_path, "seed001-rm65", 50)
+def test_gates_rm65_kinect_single(tmp_path):
+    rates, _ = _rates(tmp_path, "rm65-kinect-single", 50)
     assert rates["oracle"] >= 0.90
     assert rates["random"] <= 0.15
     for p in ("centroid-pca", "antipodal-depth"):

@@ -87,11 +87,41 @@ def test_options_and_their_errors(overfit, tmp_path):
 #: test_the_shipped_cascade_loads_and_says_where_it_came_from)
 ONE_NET = [("ggcnn", "ggcnn"), ("ggcnn2", "ggcnn2"), ("grconvnet", "grconvnet16"), ("grasp-dsc", "grasp-dsc"),
            ("tf-grasp", "tf-grasp"), ("se-resunet", "se-resunet"), ("dcsfc-grasp", "dcsfc-grasp"), ("sgnet", "sgnet"),
-           ("fusion-004", "fusion-004")]
+           ("rgbd-fusion", "rgbd-fusion")]
+
+
+#: (policy, its net, its published source file) of the policies that run their authors' own weights
+PUBLISHED = [("ggcnn-cornell", "ggcnn", "ggcnn_epoch_23_cornell_statedict.pt"),
+             ("ggcnn2-cornell", "ggcnn2", "ggcnn2_epoch_50_cornell_statedict.pt"),
+             ("grconvnet-cornell", "grconvnet16", "grconvnet3_cornell_rgbd_ch16_epoch_30_iou_0.97")]
 
 
 def test_every_learned_policy_is_checked_here():
-    assert {p for p, _ in ONE_NET} | {"cascaded-angle"} == set(LEARNED)
+    assert {p for p, _ in ONE_NET} | {p for p, _, _ in PUBLISHED} | {"cascaded-angle"} == set(LEARNED)
+
+
+@pytest.mark.parametrize("policy,net,source", PUBLISHED)
+def test_the_imported_weights_say_where_they_came_from_and_their_licence_is_beside_them(policy, net, source):
+    p = load_policy(policy)
+    assert isinstance(p, GraspNetPolicy) and p.weights_path.parent == TRAINED_DIR / "published"
+    assert p.meta["net"] == net and p.meta["provenance"]["source"] == source
+    assert len(p.meta["provenance"]["sha256"]) == 64 and p.meta["pick"] == "published"
+    assert p.frame.kind == "native" and p.maps.angle == "ccw" and p.size == net_info(net).input_size
+    licence = "LICENSE-grconvnet.txt" if net.startswith("grconvnet") else "LICENSE-ggcnn.txt"
+    assert "Redistribution" in (TRAINED_DIR / "published" / licence).read_text()
+
+
+def test_the_authors_ggcnn_sees_the_fixed_kinect_view_in_its_own_frame_only(tmp_path):
+    """The imported GG-CNN on the RM65's fixed Kinect view: cropped at native resolution (its
+    weights' frame) it grasps; shrunk into graspbench's square frame it does not (the picture the
+    network frame used to give every camera)."""
+    from graspbench.running.runner import run
+    from graspbench.running.store import load
+
+    out = run("rm65-kinect-single", ["ggcnn-cornell", "ggcnn-cornell:frame=square"], 12, seed=5, workers=2,
+              out=tmp_path / "run", progress=False)
+    rates = load(out).groupby("policy")["success"].mean()
+    assert rates["ggcnn-cornell"] >= 0.5 and rates["ggcnn-cornell[frame=square]"] <= 0.1, rates
 
 
 @pytest.mark.parametrize("policy,net", ONE_NET)
@@ -100,15 +130,16 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     assert isinstance(p, GraspNetPolicy) and p.weights_path.parent == TRAINED_DIR
     w = load_weights(p.weights_path)
     # GG-CNN, GG-CNN2, GR-ConvNet-16 and Grasp-DSC ship the last epoch of a fine-tune (with clutter
-    # data) of earlier weights of their own; fusion-004 the last epoch of its training with the clutter data
+    # data) of earlier weights of their own; rgbd-fusion the last epoch of its training with the clutter data
     fine_tuned = policy in ("ggcnn", "ggcnn2", "grasp-dsc", "grconvnet")
-    last = fine_tuned or policy == "fusion-004"
+    last = fine_tuned or policy == "rgbd-fusion"
     assert w["net"] == net and w["pick"] == ("last" if last else "best") and w["val"]["images"] > 0
     init = w["trained"]["config"].get("init")
     assert (init is not None and init["net"] == net) if fine_tuned else init is None
     assert sum(v.numel() for v in w["state_dict"].values() if v.is_floating_point()) >= net_info(net).parameters
     t = w["trained"]
-    assert t["dataset"]["name"].startswith("seed000-single") and len(t["dataset"]["hash"]) == 64
+    # the suite's name when the dataset was made: files trained before the rename say seed000-single
+    assert t["dataset"]["name"].startswith(("ur5-wrist-single", "seed000-single")) and len(t["dataset"]["hash"]) == 64
     assert t["epochs"] >= w["epoch"] >= 1 and t["git"]["commit"]
     # GG-CNN's weights run at 120 px, GR-ConvNet-16's at 112: their angle heads learn nothing at the design sizes
     assert p.size == {"ggcnn": 120, "grconvnet": 112}.get(policy, net_info(net).input_size) == w["input_spec"]["size"]
@@ -117,8 +148,8 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
 
 def test_shipped_weights_are_small():
     files = sorted(TRAINED_DIR.glob("*.pt"))
-    assert [f.name for f in files] == ["angle-net.pt", "cascade-detector.pt", "dcsfc-grasp.pt", "fusion-004.pt",
-                                       "ggcnn.pt", "ggcnn2.pt", "grasp-dsc.pt", "grconvnet16.pt", "se-resunet.pt",
+    assert [f.name for f in files] == ["angle-net.pt", "cascade-detector.pt", "dcsfc-grasp.pt", "ggcnn.pt",
+                                       "ggcnn2.pt", "grasp-dsc.pt", "grconvnet16.pt", "rgbd-fusion.pt", "se-resunet.pt",
                                        "sgnet.pt", "tf-grasp.pt"]
     # TF-Grasp's 6.8 M parameters ship as float16 (13.6 MB), DCSFC-Grasp's 3.0 M (6.1 MB) and SGNet's 1.1 M
     # (2.2 MB) too; Angle-Net's 4096-neuron layer is most of its 8.8 MB
@@ -131,7 +162,7 @@ def test_shipped_weights_are_small():
 
 def test_a_learned_policy_runs_through_graspbench_run(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["run", "--suite", "seed000-single", "--policy", "ggcnn", "--policy", "grconvnet:num_grasps=2",
+    assert main(["run", "--suite", "ur5-wrist-single", "--policy", "ggcnn", "--policy", "grconvnet:num_grasps=2",
                  "--trials", "2", "--seed", "0", "--workers", "1", "--out", str(out)]) == 0
     rows = [json.loads(x) for x in (out / "trials.jsonl").read_text().splitlines()]
     assert sorted({r["policy"] for r in rows}) == ["ggcnn", "grconvnet[num_grasps=2]"] and len(rows) == 4
@@ -183,9 +214,9 @@ def test_graspbench_policies_lists_the_nets(capsys):
     assert main(["policies"]) == 0
     out = capsys.readouterr().out
     options = {"cascaded-angle ": "detector, angle_net, refine, device, num_grasps",
-               "fusion-004 ": "weights, refine, max_tilt_deg, detect_threshold, device, num_grasps"}
+               "rgbd-fusion ": "weights, refine, max_tilt_deg, detect_threshold, device, num_grasps"}
     assert LEARNED == ("ggcnn", "ggcnn2", "grconvnet", "grasp-dsc", "tf-grasp", "se-resunet", "dcsfc-grasp", "sgnet",
-                       "cascaded-angle", "fusion-004")
+                       "cascaded-angle", "rgbd-fusion")
     for name in (f"{n} " for n in LEARNED):
         line = next(ln for ln in out.splitlines() if ln.startswith(name))
         assert options.get(name, "weights, device, num_grasps") in line, line
@@ -200,7 +231,7 @@ def test_predict_batch_equals_predict_one_by_one(name):
     from graspbench.trial.run import first_observation
     from graspbench.world.suite import load_suite
 
-    suite = load_suite("seed000-single")
+    suite = load_suite("ur5-wrist-single")
     obs = [first_observation(suite.scene, trial_seed(0, i))[1] for i in range(3)]
     obs.append(replace(obs[0], rgb=obs[0].rgb[10:-10, 20:], depth=obs[0].depth[10:-10, 20:]))  # another size
     policy = load_policy(name)
@@ -225,7 +256,7 @@ def test_predict_batch_equals_predict_one_by_one(name):
             assert g.quality == pytest.approx(h.quality, abs=1e-5)
 
 
-# ------------------------------------------------------------------ seed 003's cascade (cascaded-angle)
+# ------------------------------------------------------------------ Weng et al.'s cascade (cascaded-angle)
 
 BAR_SIDE = 64
 
@@ -321,7 +352,9 @@ def test_the_shipped_cascade_loads_and_says_where_it_came_from():
     # the detector's last epoch ships (its validation has no clutter), Angle-Net's best-validation one
     assert (det["net"], det["pick"], an["net"], an["pick"]) == ("cascade-detector", "last", "angle-net", "best")
     for w in (det, an):
-        assert w["trained"]["dataset"]["name"].startswith("seed000-single") and w["trained"]["git"]["commit"]
+        # named as the suite was when the dataset was made (seed000-single before the rename)
+        assert w["trained"]["dataset"]["name"].startswith(("ur5-wrist-single", "seed000-single"))
+        assert w["trained"]["git"]["commit"]
         assert w["val"] is not None and w["input_spec"]["size"] == 300
     assert an["val"]["angle_error_deg"] < an["val"]["reference_error_deg"]  # it refines, on held-out objects
 
@@ -343,18 +376,18 @@ def test_evaluate_offline_scores_the_cascade_with_its_refined_or_coarse_angles(c
     assert sweeps["true"]["accuracy"][0][0] > sweeps["false"]["accuracy"][0][0], sweeps
 
 
-# ------------------------------------------------------------------ seed 004's system (fusion-004)
+# ------------------------------------------------------------------ the RGB-D fusion paper's system (rgbd-fusion)
 
 
 @pytest.fixture(scope="module")
 def fusion(bars):
-    """fusion-004 trained on the bars (detector and grasp maps), as a weights file; on one torch
+    """rgbd-fusion trained on the bars (detector and grasp maps), as a weights file; on one torch
     thread, so that the weights do not depend on the machine's thread count."""
     root = bars.parent
     before = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        train("fusion-004", bars, root / "fusion.ckpt", epochs=25, lr=3e-3, batch_size=4, progress=False,
+        train("rgbd-fusion", bars, root / "fusion.ckpt", epochs=25, lr=3e-3, batch_size=4, progress=False,
               input_size=BAR_SIDE, val_split=None)
     finally:
         torch.set_num_threads(before)
@@ -368,7 +401,7 @@ def test_fusion_detects_the_bar_and_grasps_across_it_inside_its_box(fusion):
 
     # 25 short epochs leave the tiny detector's heat peaks at 0.1-0.4 (the background's near 0): a
     # threshold below the default 0.3
-    policy = load_policy(f"fusion-004:weights={fusion},refine=false,detect_threshold=0.05")
+    policy = load_policy(f"rgbd-fusion:weights={fusion},refine=false,detect_threshold=0.05")
     errors = []
     for a in np.radians([12.0, 33.0, -58.0, 77.0]):
         rgb, depth = _bar_scene(float(a))
@@ -396,7 +429,7 @@ def test_fusion_detects_the_bar_and_grasps_across_it_inside_its_box(fusion):
 def test_fusion_finds_its_peaks_at_the_size_it_runs_at(fusion, monkeypatch):
     seen = _scale_spy(monkeypatch)
     rgb, depth = _bar_scene(0.4)
-    assert load_policy(f"fusion-004:weights={fusion},refine=false").predict(replace_obs(_observation(depth), rgb))
+    assert load_policy(f"rgbd-fusion:weights={fusion},refine=false").predict(replace_obs(_observation(depth), rgb))
     assert seen == [pytest.approx(BAR_SIDE / 224)]
 
 
@@ -411,8 +444,8 @@ def test_fusion_refines_its_grasps_onto_the_surface_normal(fusion):
     u = np.arange(obs.width)[None, :].repeat(obs.height, 0)
     depth = np.where(top, obs.depth + 5e-4 * (u - 150), obs.depth).astype(np.float32)  # a top 20 deg from flat
     obs = replace_obs(replace(obs, depth=depth), np.where(top[..., None], 200, 60).astype(np.uint8).repeat(3, axis=2))
-    plain = load_policy(f"fusion-004:weights={fusion},refine=false").predict(obs)
-    refined = load_policy(f"fusion-004:weights={fusion},max_tilt_deg=15").predict(obs)
+    plain = load_policy(f"rgbd-fusion:weights={fusion},refine=false").predict(obs)
+    refined = load_policy(f"rgbd-fusion:weights={fusion},max_tilt_deg=15").predict(obs)
     assert len(plain) == len(refined) >= 1
     for g, r in zip(plain, refined):
         target = to_world(g, obs)
@@ -428,11 +461,11 @@ def test_fusion_refines_its_grasps_onto_the_surface_normal(fusion):
         assert refined_target.width_m == pytest.approx(target.width_m)  # the margin is not added twice
     assert any(isinstance(r, PoseGrasp) for r in refined)
     with pytest.raises(PolicyLoadError, match="refine must be true or false"):
-        load_policy(f"fusion-004:weights={fusion},refine=1")
+        load_policy(f"rgbd-fusion:weights={fusion},refine=1")
     with pytest.raises(PolicyLoadError, match=r"max_tilt_deg must be a number in \[0, 90\]"):
-        load_policy(f"fusion-004:weights={fusion},max_tilt_deg=120")
+        load_policy(f"rgbd-fusion:weights={fusion},max_tilt_deg=120")
     with pytest.raises(PolicyLoadError, match=r"detect_threshold must be a number in \(0, 1\)"):
-        load_policy(f"fusion-004:weights={fusion},detect_threshold=1")
+        load_policy(f"rgbd-fusion:weights={fusion},detect_threshold=1")
 
 
 @pytest.mark.parametrize("name", ["ggcnn", "ggcnn2", "grconvnet"])
@@ -441,7 +474,7 @@ def test_bfloat16_runs_the_net_in_bfloat16_and_keeps_its_maps_and_grasps(name):
     from graspbench.trial.run import first_observation
     from graspbench.world.suite import load_suite
 
-    suite = load_suite("seed000-single")
+    suite = load_suite("ur5-wrist-single")
     obs = [first_observation(suite.scene, trial_seed(0, i))[1] for i in range(3)]
     plain, bf16 = load_policy(name), load_policy(f"{name}:bfloat16=true")
     assert next(plain.net.parameters()).dtype == torch.float32
@@ -457,7 +490,7 @@ def test_bfloat16_runs_the_net_in_bfloat16_and_keeps_its_maps_and_grasps(name):
 
 
 def test_the_fusion_policy_passes_bfloat16_on():
-    assert next(load_policy("fusion-004:bfloat16=true").net.parameters()).dtype == torch.bfloat16
-    assert next(load_policy("fusion-004").net.parameters()).dtype == torch.float32
+    assert next(load_policy("rgbd-fusion:bfloat16=true").net.parameters()).dtype == torch.bfloat16
+    assert next(load_policy("rgbd-fusion").net.parameters()).dtype == torch.float32
     with pytest.raises(PolicyLoadError):  # the cascade has two nets and no such option
         load_policy("cascaded-angle:bfloat16=true")

@@ -14,7 +14,7 @@ from tests.misbehaving import policy_file
 def test_a_hung_trial_times_out_and_the_run_goes_on(tmp_path, monkeypatch, workers):
     spec, hung = policy_file(tmp_path, "Hang", "time.sleep(1e6)", 0, 1)
     t0 = time.perf_counter()
-    out = run("seed000-single", [spec], 3, seed=0, workers=workers, out=tmp_path / "run", progress=False,
+    out = run("ur5-wrist-single", [spec], 3, seed=0, workers=workers, out=tmp_path / "run", progress=False,
               trial_timeout_s=3)
     assert time.perf_counter() - t0 < 60
     df = load(out)
@@ -38,7 +38,7 @@ def test_a_suite_sets_the_trial_timeout(tmp_path, monkeypatch):
 
 def test_serial_run_isolates_a_trial_that_kills_its_worker_and_resume_completes(tmp_path, monkeypatch):
     spec, dead_seed = policy_file(tmp_path, "Killer", "os._exit(3)", 0, 1)
-    out = run("seed000-single", [spec], 3, seed=0, workers=1, out=tmp_path / "run", progress=False)
+    out = run("ur5-wrist-single", [spec], 3, seed=0, workers=1, out=tmp_path / "run", progress=False)
     df = load(out)
     assert len(df) == 3
     dead = df[df["seed"] == dead_seed]
@@ -49,7 +49,7 @@ def test_serial_run_isolates_a_trial_that_kills_its_worker_and_resume_completes(
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["reran"] == [{"trial_id": dead["trial_id"].iloc[0], "policy": "killer"}]  # re-run once, then recorded
     # --resume does not die on (or re-run) the recorded trial; it completes the longer run
-    run("seed000-single", [spec], 4, seed=0, workers=1, out=out, resume=True, progress=False)
+    run("ur5-wrist-single", [spec], 4, seed=0, workers=1, out=out, resume=True, progress=False)
     df = load(out)
     assert len(df) == 4 and not df.duplicated(["trial_id", "policy"]).any()
     assert list(df[df["seed"] == dead_seed]["failure"]) == ["policy_error"]
@@ -60,7 +60,7 @@ def test_backend_yields_each_task_once_and_loads_before_running(tmp_path):
     from graspbench.running.backends import LocalBackend, Task
 
     spec = parse_policy("random")
-    tasks = [Task(suite="seed000-single", policy=spec, label="random", trial_id=trial_id("seed000-single", 7, k),
+    tasks = [Task(suite="ur5-wrist-single", policy=spec, label="random", trial_id=trial_id("ur5-wrist-single", 7, k),
                   seed=trial_seed(7, k), index=k, timeout_s=60) for k in range(3)]
     with LocalBackend(workers=2, load_timeout_s=60) as backend:
         assert backend.load([spec]) == {spec: "random"}
@@ -86,7 +86,7 @@ def test_a_timed_out_worker_takes_the_processes_its_policy_started_along(tmp_pat
     action = (f"import subprocess; p = subprocess.Popen(['sleep', '1000']); "
               f"open({str(pid_file)!r}, 'w').write(str(p.pid)); time.sleep(1e6)")
     spec, _ = policy_file(tmp_path, "Spawner", action, 0, 0)
-    out = run("seed000-single", [spec], 1, seed=0, workers=1, out=tmp_path / "run", progress=False,
+    out = run("ur5-wrist-single", [spec], 1, seed=0, workers=1, out=tmp_path / "run", progress=False,
               trial_timeout_s=3)
     assert list(load(out)["failure"]) == ["timeout"]
     pid = int(pid_file.read_text())
@@ -138,7 +138,7 @@ def _tasks(n):
     from graspbench.policies.registry import PolicySpec
     from graspbench.running.backends.base import Task
 
-    return [Task("seed000-single", PolicySpec("random"), "random", f"t{i}", i, i, 60.0) for i in range(n)]
+    return [Task("ur5-wrist-single", PolicySpec("random"), "random", f"t{i}", i, i, 60.0) for i in range(n)]
 
 
 def test_the_schedule_hands_out_in_order_and_re_runs_a_dead_workers_task_once_alone():
@@ -194,12 +194,12 @@ def test_an_idle_worker_has_its_next_task_before_its_outcome_is_handed_on():
 def test_a_resumed_run_asks_for_as_many_workers_ahead_as_trials_are_left(tmp_path, monkeypatch):
     from graspbench.running.backends import LocalBackend
 
-    out = run("seed000-single", ["random"], 2, seed=0, workers=2, out=tmp_path / "run", progress=False)
+    out = run("ur5-wrist-single", ["random"], 2, seed=0, workers=2, out=tmp_path / "run", progress=False)
     asked = []
     real = LocalBackend.start_workers
     monkeypatch.setattr(LocalBackend, "start_workers", lambda self, n: (asked.append(n), real(self, n))[1])
-    run("seed000-single", ["random"], 3, seed=0, workers=2, out=out, resume=True, progress=False)
-    run("seed000-single", ["random"], 3, seed=0, workers=2, out=out, resume=True, progress=False)
+    run("ur5-wrist-single", ["random"], 3, seed=0, workers=2, out=out, resume=True, progress=False)
+    run("ur5-wrist-single", ["random"], 3, seed=0, workers=2, out=out, resume=True, progress=False)
     assert asked == [1, 0]  # one trial left, then none
     assert len(load(out)) == 3
 

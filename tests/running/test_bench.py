@@ -42,7 +42,7 @@ def test_every_bench_section_prints_its_table():
     assert "| with / without |" in server and "| NO |" not in server  # same records with the server
     ratio = r"\d+\.\d\dx \((repeats )?\d+\.\d\d-\d+\.\d\dx\)"  # of the medians, with the repeats' range
     trials = next(b for b in blocks if b.startswith(HEADERS["trials"]))
-    assert re.search(r"\| seed000-single \| 2 vs 1 \| \| " + ratio, trials), trials
+    assert re.search(r"\| ur5-wrist-single \| 2 vs 1 \| \| " + ratio, trials), trials
     overhead = next(b for b in blocks if b.startswith(HEADERS["overhead"]))
     assert "| all |" in overhead and "| motion: mj_step |" in overhead
     assert "| no |" not in overhead  # the replayed controls end where the trial ended

@@ -20,7 +20,7 @@ from graspbench.trial.targets import to_world
 from tests.helpers import box_object, single_box_world
 from tests.trial.test_grasp import truth_target
 
-SUITE = "seed000-single"
+SUITE = "ur5-wrist-single"
 K = 6  # candidates per object
 
 
@@ -141,7 +141,7 @@ def test_the_held_out_suite_holds_exactly_the_default_test_objects():
     from graspbench.world.suite import load_suite
 
     split = default_split(get_object_set("builtin"))
-    held, single = load_suite("heldout-single"), load_suite("seed000-single")
+    held, single = load_suite("heldout-single"), load_suite("ur5-wrist-single")
     assert sorted(held.scene.object_names) == sorted(split["test"])
     assert held.trial == single.trial and held.scene.arm == single.scene.arm and held.scene.camera == single.scene.camera
 
@@ -162,7 +162,7 @@ def test_the_command_line(tmp_path, capsys):
 def test_a_scene_mixing_splits_is_skipped(tmp_path):
     lib = sorted(get_object_set("builtin"))
     held = ",".join(lib[::2])  # every other object to test: a 3-5 object scene nearly always mixes
-    r = generate("seed000-multi", 2, tmp_path / "m", seed=0, candidates_per_object=1, split_objects=f"test={held}",
+    r = generate("ur5-wrist-multi", 2, tmp_path / "m", seed=0, candidates_per_object=1, split_objects=f"test={held}",
                  progress=False)
     meta = json.loads((tmp_path / "m" / "dataset.json").read_text())
     skipped = meta["metadata"].get("skipped", {})
@@ -171,7 +171,7 @@ def test_a_scene_mixing_splits_is_skipped(tmp_path):
     assigned = {o: s for s, ns in meta["split"].items() for o in ns}
     for sc in Dataset(tmp_path / "m").scenes(images=False):
         assert {assigned[o] for o in sc.objects} == {sc.split}
-    again = generate("seed000-multi", 2, tmp_path / "m", seed=0, candidates_per_object=1,
+    again = generate("ur5-wrist-multi", 2, tmp_path / "m", seed=0, candidates_per_object=1,
                      split_objects=f"test={held}", resume=True, progress=False)
     assert again["already"] == 2 and again["written"] == 0  # skipped seeds are not built again
 

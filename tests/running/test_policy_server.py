@@ -88,7 +88,7 @@ def test_the_server_batches_requests_of_several_workers_and_answers_each_its_own
     from graspbench.running.backends import worker
     from graspbench.running.backends.base import Task
 
-    task = Task(suite="seed000-single", policy=spec, label="nearest-pixel", trial_id="t", seed=0, index=0,
+    task = Task(suite="ur5-wrist-single", policy=spec, label="nearest-pixel", trial_id="t", seed=0, index=0,
                 timeout_s=60.0, server=address)
     outcome = worker.prepare(task)
     assert outcome.failure == Failure.ERROR and "cannot reach the policy server" in outcome.detail
@@ -230,7 +230,7 @@ def test_a_run_with_the_server_records_what_a_run_without_it_does(tmp_path):
     policies = ["ggcnn2", "centroid-pca"]
     frames = {}
     for served in (False, True):
-        out = run("seed000-single", policies, 3, seed=5, workers=2, out=tmp_path / str(served), progress=False,
+        out = run("ur5-wrist-single", policies, 3, seed=5, workers=2, out=tmp_path / str(served), progress=False,
                   policy_server=served)
         df = load(out).sort_values(["trial_id", "policy"]).reset_index(drop=True)
         frames[served] = df.drop(columns=HOST_TIMED)
@@ -244,7 +244,7 @@ def test_a_run_with_the_server_records_what_a_run_without_it_does(tmp_path):
     assert len(frames[True]) == 6 and "grasp_yaw" in frames[True] and "detail" in frames[True]
     assert frames[True].equals(frames[False])  # every column but the host's clock, to the last bit
     with pytest.raises(RunError, match="server batch must be an integer >= 1"):
-        run("seed000-single", policies, 1, out=tmp_path / "x", policy_server=True, server_batch=0)
+        run("ur5-wrist-single", policies, 1, out=tmp_path / "x", policy_server=True, server_batch=0)
 
 
 def _runs_with_a_victim(tmp_path, action: str, timeout_s: float) -> tuple[dict, int]:
@@ -260,7 +260,7 @@ def _runs_with_a_victim(tmp_path, action: str, timeout_s: float) -> tuple[dict, 
     spec = policy_file(folder, "Victim", action, trial_seeds(seed)[0])
     frames = {}
     for served in (False, True):
-        out = run("seed000-single", [spec], 4, seed=0, workers=2, out=tmp_path / str(served), progress=False,
+        out = run("ur5-wrist-single", [spec], 4, seed=0, workers=2, out=tmp_path / str(served), progress=False,
                   trial_timeout_s=timeout_s, policy_server=served)
         frames[served] = load(out).sort_values("trial_id").reset_index(drop=True).drop(columns=HOST_TIMED)
         if served:

@@ -83,7 +83,7 @@ def test_every_trial_runs_in_an_actor_started_with_the_actors_environment(tmp_pa
     policy = tmp_path / "env_check.py"
     policy.write_text(ENV_CHECK.format(want=threads))
     backend = RayBackend(2)
-    out = run("seed000-single", [f"{policy}:EnvCheck"], 4, seed=3, workers=2, out=tmp_path / "run", progress=False,
+    out = run("ur5-wrist-single", [f"{policy}:EnvCheck"], 4, seed=3, workers=2, out=tmp_path / "run", progress=False,
               backend=backend)
     df = load(out)
     assert len(df) == 4 and not df["failure"].isin(["policy_error", "error"]).any(), df["detail"].tolist()
@@ -94,8 +94,8 @@ def test_every_trial_runs_in_an_actor_started_with_the_actors_environment(tmp_pa
 def test_records_match_a_local_run(tmp_path, ray_instance, monkeypatch, threads):
     monkeypatch.setenv("OMP_NUM_THREADS", threads)
     kw = dict(seed=3, workers=2, progress=False)
-    local = _key(load(run("seed000-single", ["random", "centroid-pca"], 3, out=tmp_path / "local", **kw)))
-    out = run("seed000-single", ["random", "centroid-pca"], 3, out=tmp_path / "ray", backend="ray", **kw)
+    local = _key(load(run("ur5-wrist-single", ["random", "centroid-pca"], 3, out=tmp_path / "local", **kw)))
+    out = run("ur5-wrist-single", ["random", "centroid-pca"], 3, out=tmp_path / "ray", backend="ray", **kw)
     assert _key(load(out)).equals(local)
     assert len(local) >= 6 and not local["failure"].isin(["error", "timeout", "policy_error"]).any()
     assert json.loads((out / "manifest.json").read_text())["config"]["backend"] == "ray"
@@ -106,7 +106,7 @@ def cli_argv(address: str, out: Path, trials: int = 3, *, policies=("random", "c
     """``graspbench run`` on Ray in a driver process of its own, joining the cluster at ``address``."""
     code = "import sys; from graspbench.cli import main; sys.exit(main(sys.argv[1:]))"
     named = [arg for p in policies for arg in ("--policy", p)]
-    return [sys.executable, "-c", code, "run", "--suite", "seed000-single", *named, "--trials", str(trials), "--seed",
+    return [sys.executable, "-c", code, "run", "--suite", "ur5-wrist-single", *named, "--trials", str(trials), "--seed",
             str(seed), "--workers", str(workers), "--backend", "ray", "--address", address, "--out", str(out),
             "--no-progress", *extra]
 
@@ -135,7 +135,7 @@ def test_a_run_joins_a_running_cluster_by_its_address_with_a_local_runs_records(
     address = ray_instance.get_runtime_context().gcs_address
     joined = _cli_run(address, tmp_path / "joined", dict(os.environ))
     assert joined.returncode == 0, joined.stderr[-2000:]
-    local = run("seed000-single", ["random", "centroid-pca"], 3, seed=3, workers=2, out=tmp_path / "local", progress=False)
+    local = run("ur5-wrist-single", ["random", "centroid-pca"], 3, seed=3, workers=2, out=tmp_path / "local", progress=False)
     assert _key(load(tmp_path / "joined")).equals(_key(load(local)))
 
 
@@ -173,11 +173,11 @@ def test_a_driver_killed_mid_run_loses_no_finished_trial_and_resume_completes_it
     proc.wait()
     partial = len(load(out))
     assert 3 <= partial < 2 * trials
-    run("seed000-single", ["random", "centroid-pca"], trials, seed=3, workers=2, out=out, resume=True,
+    run("ur5-wrist-single", ["random", "centroid-pca"], trials, seed=3, workers=2, out=out, resume=True,
         progress=False, backend="ray")
     resumed = _key(load(out))
     assert len(resumed) == 2 * trials and not resumed.duplicated(["trial_id", "policy"]).any()
-    local = run("seed000-single", ["random", "centroid-pca"], trials, seed=3, workers=2, out=tmp_path / "local",
+    local = run("ur5-wrist-single", ["random", "centroid-pca"], trials, seed=3, workers=2, out=tmp_path / "local",
                 progress=False)
     assert resumed.equals(_key(load(local)))
 
@@ -297,8 +297,8 @@ def test_a_ray_runs_policy_server_is_a_ray_actor_and_changes_no_record(tmp_path,
     pytest.importorskip("torch")
     policies = ["ggcnn2", f"{Path(__file__).parents[1] / 'data' / 'batching_policy.py'}:NearestPixel"]
     kw = dict(seed=4, workers=2, progress=False)
-    local = _key(load(run("seed000-single", policies, 2, out=tmp_path / "local", **kw)))
-    out = run("seed000-single", policies, 2, out=tmp_path / "ray", backend="ray", policy_server=True, **kw)
+    local = _key(load(run("ur5-wrist-single", policies, 2, out=tmp_path / "local", **kw)))
+    out = run("ur5-wrist-single", policies, 2, out=tmp_path / "ray", backend="ray", policy_server=True, **kw)
     assert _key(load(out)).equals(local)
     assert not local["failure"].isin(["error", "timeout", "policy_error"]).any()
     manifest = json.loads((out / "manifest.json").read_text())
@@ -407,7 +407,7 @@ def test_a_hung_trial_times_out_the_run_goes_on_and_its_actor_takes_its_processe
     t0 = time.perf_counter()
     # 20 s: far above a trial's own time even on a loaded 2-core machine (a worker's first trial
     # also loads the suite's objects into a fresh cache)
-    out = run("seed000-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False,
+    out = run("ur5-wrist-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False,
               trial_timeout_s=20, backend="ray")
     assert time.perf_counter() - t0 < 120
     df = load(out)
@@ -421,7 +421,7 @@ def test_a_hung_trial_times_out_the_run_goes_on_and_its_actor_takes_its_processe
 
 def test_a_trial_that_kills_its_worker_is_rerun_once_then_recorded_and_resume_completes(tmp_path, ray_instance):
     spec, dead_seed = policy_file(tmp_path, "Killer", "os._exit(3)", 0, 1)
-    out = run("seed000-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False, backend="ray")
+    out = run("ur5-wrist-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False, backend="ray")
     df = load(out)
     assert len(df) == 3 and not df.duplicated(["trial_id", "policy"]).any()  # re-run, never duplicated
     dead = df[df["seed"] == dead_seed]
@@ -430,7 +430,7 @@ def test_a_trial_that_kills_its_worker_is_rerun_once_then_recorded_and_resume_co
     assert "policy ended its Ray worker process" in dead["detail"].iloc[0] and "re-run alone" in dead["detail"].iloc[0]
     assert (df[df["seed"] != dead_seed]["failure"] != "policy_error").all()
     # --resume on Ray neither re-runs the recorded trial nor dies on it; it completes the longer run
-    run("seed000-single", [spec], 4, seed=0, workers=2, out=out, resume=True, progress=False, backend="ray")
+    run("ur5-wrist-single", [spec], 4, seed=0, workers=2, out=out, resume=True, progress=False, backend="ray")
     df = load(out)
     assert len(df) == 4 and not df.duplicated(["trial_id", "policy"]).any()
     assert list(df[df["seed"] == dead_seed]["failure"]) == ["policy_error"]
@@ -441,12 +441,12 @@ def test_a_trial_whose_actor_dies_once_is_re_run_to_a_clean_runs_record_and_the_
     from tests.running.test_runner import same_but_the_policy
 
     spec, victim, mark = dies_once(tmp_path, 0, 1)
-    out = run("seed000-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False, backend="ray")
+    out = run("ur5-wrist-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False, backend="ray")
     assert mark.exists()  # the actor did die
     df = load(out)
     victim_id = df.set_index("seed").loc[victim, "trial_id"]
     assert json.loads((out / "manifest.json").read_text())["reran"] == [{"trial_id": victim_id, "policy": "once"}]
-    clean = load(run("seed000-single", ["random"], 3, seed=0, workers=1, out=tmp_path / "clean", progress=False))
+    clean = load(run("ur5-wrist-single", ["random"], 3, seed=0, workers=1, out=tmp_path / "clean", progress=False))
     assert same_but_the_policy(df, clean)
 
 
@@ -476,7 +476,7 @@ class Saboteur(RandomPolicy):
 def test_a_worker_that_dies_twice_outside_the_policy_is_a_harness_error(tmp_path, ray_instance):
     victim = trial_seed(0, 0)
     (tmp_path / "saboteur.py").write_text(HARNESS_KILLER.format(victim=victim))
-    out = run("seed000-single", [f"{tmp_path / 'saboteur.py'}:Saboteur"], 2, seed=0, workers=1, out=tmp_path / "run",
+    out = run("ur5-wrist-single", [f"{tmp_path / 'saboteur.py'}:Saboteur"], 2, seed=0, workers=1, out=tmp_path / "run",
               progress=False, backend="ray")
     df = load(out)
     assert len(df) == 2
@@ -502,7 +502,7 @@ def test_a_policy_that_fails_to_load_is_one_line_before_any_trial(tmp_path, caps
 
     (tmp_path / "bad.py").write_text(BAD_INIT.format(action=action))
     out = tmp_path / "run"
-    assert main(["run", "--suite", "seed000-single", "--policy", "random", "--policy", f"{tmp_path / 'bad.py'}:Bad",
+    assert main(["run", "--suite", "ur5-wrist-single", "--policy", "random", "--policy", f"{tmp_path / 'bad.py'}:Bad",
                  "--trials", "2", "--workers", "1", "--backend", "ray", "--out", str(out), "--no-progress"]) == 2
     lines = _graspbench_lines(capsys.readouterr().err)
     assert len(lines) == 1, lines
@@ -517,7 +517,7 @@ def test_without_ray_the_backend_is_one_line_saying_how_to_install_it(tmp_path, 
 
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` now fails as if it were not installed
     out = tmp_path / "run"
-    assert main(["run", "--suite", "seed000-single", "--policy", "random", "--trials", "1", "--backend", "ray",
+    assert main(["run", "--suite", "ur5-wrist-single", "--policy", "random", "--trials", "1", "--backend", "ray",
                  "--out", str(out), "--no-progress"]) == 2
     assert capsys.readouterr().err == "graspbench run: --backend ray needs Ray: pip install 'graspbench[ray]'\n"
     assert not out.exists()
@@ -527,6 +527,6 @@ def test_without_ray_the_backend_is_one_line_saying_how_to_install_it(tmp_path, 
 def test_an_address_needs_the_ray_backend(tmp_path, capsys):
     from graspbench.cli import main
 
-    assert main(["run", "--suite", "seed000-single", "--policy", "random", "--address", "auto",
+    assert main(["run", "--suite", "ur5-wrist-single", "--policy", "random", "--address", "auto",
                  "--out", str(tmp_path / "run"), "--no-progress"]) == 2
     assert "--address" in capsys.readouterr().err

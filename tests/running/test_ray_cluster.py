@@ -146,7 +146,7 @@ def test_workers_on_both_nodes_reach_the_policy_server_with_the_records_of_a_run
                           env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     assert len(list(nodes.iterdir())) == 2  # workers on both nodes
-    local = run("seed000-single", policies, 6, seed=4, workers=2, out=tmp_path / "local", progress=False)
+    local = run("ur5-wrist-single", policies, 6, seed=4, workers=2, out=tmp_path / "local", progress=False)
     assert _key(load(out)).equals(_key(load(local)))
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["config"]["policy_server"]["served"] == ["ggcnn2", "nearest-pixel"]
@@ -176,7 +176,7 @@ def test_a_node_lost_mid_run_loses_no_trial_and_the_run_gives_the_local_pools_re
     assert driver.returncode == 0, stderr[-3000:]
     df = load(out)
     assert len(df) == 2 * trials and not df.duplicated(["trial_id", "policy"]).any()
-    local = run("seed000-single", ["random", "centroid-pca"], trials, seed=5, workers=2, out=tmp_path / "local",
+    local = run("ur5-wrist-single", ["random", "centroid-pca"], trials, seed=5, workers=2, out=tmp_path / "local",
                 progress=False)
     assert _key(df).equals(_key(load(local)))
     reran = json.loads((out / "manifest.json").read_text()).get("reran", [])

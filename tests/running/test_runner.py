@@ -19,23 +19,23 @@ def _key(df):
 
 
 def test_trial_ids_and_seeds_are_shared_across_policies(tmp_path):
-    out = run("seed000-single", ["oracle", "centroid-pca"], 3, seed=4, workers=1, out=tmp_path / "a", progress=False)
+    out = run("ur5-wrist-single", ["oracle", "centroid-pca"], 3, seed=4, workers=1, out=tmp_path / "a", progress=False)
     df = load(out)
     assert len(df) == 6
     by_policy = {p: sorted(zip(g.trial_id, g.seed)) for p, g in df.groupby("policy")}
     assert by_policy["oracle"] == by_policy["centroid-pca"]
-    assert by_policy["oracle"][0] == (trial_id("seed000-single", 4, 0), trial_seed(4, 0))
+    assert by_policy["oracle"][0] == (trial_id("ur5-wrist-single", 4, 0), trial_seed(4, 0))
     man = json.loads((out / "manifest.json").read_text())
-    assert man["config"]["suite"] == "seed000-single"
+    assert man["config"]["suite"] == "ur5-wrist-single"
     assert man["config"]["policies"] == ["oracle", "centroid-pca"]
     assert man["versions"]["mujoco"] and "commit" in man["git"]
 
 
 def test_same_run_twice_and_one_vs_two_workers_identical(tmp_path):
     kw = dict(seed=9, progress=False)
-    a = _key(load(run("seed000-single", ["oracle", "random"], 4, workers=1, out=tmp_path / "a", **kw)))
-    b = _key(load(run("seed000-single", ["oracle", "random"], 4, workers=1, out=tmp_path / "b", **kw)))
-    c = _key(load(run("seed000-single", ["oracle", "random"], 4, workers=2, out=tmp_path / "c", **kw)))
+    a = _key(load(run("ur5-wrist-single", ["oracle", "random"], 4, workers=1, out=tmp_path / "a", **kw)))
+    b = _key(load(run("ur5-wrist-single", ["oracle", "random"], 4, workers=1, out=tmp_path / "b", **kw)))
+    c = _key(load(run("ur5-wrist-single", ["oracle", "random"], 4, workers=2, out=tmp_path / "c", **kw)))
     assert a.equals(b)
     assert a.equals(c)
 
@@ -53,10 +53,10 @@ def _cli_env(**extra) -> dict:
 
 def test_resume_after_a_kill_completes_every_trial_exactly_once(tmp_path):
     out = tmp_path / "run"
-    full = _key(load(run("seed000-single", ["oracle", "random"], 5, seed=2, workers=1, out=tmp_path / "ref",
+    full = _key(load(run("ur5-wrist-single", ["oracle", "random"], 5, seed=2, workers=1, out=tmp_path / "ref",
                          progress=False)))
     # a real kill: start the CLI, SIGKILL it after the first records are on disk
-    cmd = [sys.executable, "-m", "graspbench.cli", "run", "--suite", "seed000-single", "--policy", "oracle",
+    cmd = [sys.executable, "-m", "graspbench.cli", "run", "--suite", "ur5-wrist-single", "--policy", "oracle",
            "--policy", "random", "--trials", "5", "--seed", "2", "--workers", "1", "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_cli_env())
     jsonl = out / "trials.jsonl"
@@ -72,8 +72,8 @@ def test_resume_after_a_kill_completes_every_trial_exactly_once(tmp_path):
     partial = len(load(out))
     assert 3 <= partial < 10
     with open(jsonl, "a") as f:  # and a torn last line, as a kill mid-write leaves
-        f.write('{"trial_id": "seed000-single-s2-00')
-    run("seed000-single", ["oracle", "random"], 5, seed=2, workers=2, out=out, resume=True, progress=False)
+        f.write('{"trial_id": "ur5-wrist-single-s2-00')
+    run("ur5-wrist-single", ["oracle", "random"], 5, seed=2, workers=2, out=out, resume=True, progress=False)
     resumed = _key(load(out))
     assert len(resumed) == 10
     assert not resumed.duplicated(["trial_id", "policy"]).any()
@@ -81,15 +81,15 @@ def test_resume_after_a_kill_completes_every_trial_exactly_once(tmp_path):
 
 
 def test_existing_results_need_resume(tmp_path):
-    run("seed000-single", ["random"], 1, out=tmp_path, workers=1, progress=False)
+    run("ur5-wrist-single", ["random"], 1, out=tmp_path, workers=1, progress=False)
     with pytest.raises(FileExistsError, match="--resume"):
-        run("seed000-single", ["random"], 1, out=tmp_path, workers=1, progress=False)
+        run("ur5-wrist-single", ["random"], 1, out=tmp_path, workers=1, progress=False)
 
 
 def test_cli_unknown_policy_and_bad_suite(tmp_path, capsys):
     from graspbench.cli import main
 
-    assert main(["run", "--suite", "seed000-single", "--policy", "nope", "--out", str(tmp_path / "x")]) == 2
+    assert main(["run", "--suite", "ur5-wrist-single", "--policy", "nope", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert "known policies" in err and "oracle" in err
     bad = tmp_path / "bad.toml"
@@ -170,7 +170,7 @@ def test_a_trial_that_kills_its_worker_is_recorded_and_the_run_goes_on(tmp_path)
 
     # the worker process dies mid-trial, as on a segfault
     spec, victim = policy_file(tmp_path, "Killer", "os._exit(3)", 0, 2)
-    out = run("seed000-single", [spec], 4, seed=0, workers=2, out=tmp_path / "run", progress=False)
+    out = run("ur5-wrist-single", [spec], 4, seed=0, workers=2, out=tmp_path / "run", progress=False)
     df = load(out)
     assert len(df) == 4 and not df.duplicated(["trial_id"]).any()
     dead = df[df["seed"] == victim]
@@ -199,7 +199,7 @@ def test_a_policy_that_fails_to_load_is_one_line_before_any_trial(tmp_path, caps
 
     (tmp_path / "bad.py").write_text(BAD_INIT.format(action=action))
     out = tmp_path / "run"
-    assert main(["run", "--suite", "seed000-single", "--policy", "random", "--policy", f"{tmp_path / 'bad.py'}:Bad",
+    assert main(["run", "--suite", "ur5-wrist-single", "--policy", "random", "--policy", f"{tmp_path / 'bad.py'}:Bad",
                  "--trials", "2", "--workers", "1", "--out", str(out), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("graspbench run: ") and needle in err and "bad.py" in err
@@ -211,7 +211,7 @@ def test_a_policy_file_with_a_syntax_error_is_one_line_naming_the_file(tmp_path,
     from graspbench.cli import main
 
     (tmp_path / "broken.py").write_text("class Broken(:\n    pass\n")
-    assert main(["run", "--suite", "seed000-single", "--policy", f"{tmp_path / 'broken.py'}:Broken",
+    assert main(["run", "--suite", "ur5-wrist-single", "--policy", f"{tmp_path / 'broken.py'}:Broken",
                  "--out", str(tmp_path / "run"), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert "broken.py" in err and "syntax error at line 1" in err and "\n" not in err
@@ -246,7 +246,7 @@ def _start_cli_run(tmp_path, out, trials=20):
 
     (tmp_path / "slow.py").write_text(SLOW)
     env = _cli_env(GB_PIDS=str(tmp_path / "pids.txt"))
-    cmd = [sys.executable, "-m", "graspbench.cli", "run", "--suite", "seed000-single", "--policy",
+    cmd = [sys.executable, "-m", "graspbench.cli", "run", "--suite", "ur5-wrist-single", "--policy",
            f"{tmp_path / 'slow.py'}:Slow", "--trials", str(trials), "--workers", "1", "--out", str(out), "--no-progress"]
     # SIGINT restored to its default: a test run started in the background inherits it ignored
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True,
@@ -278,13 +278,13 @@ def test_a_second_run_into_a_locked_folder_refuses_and_the_lock_dies_with_its_ho
     try:
         for resume in (False, True):
             with pytest.raises(OutputInUse, match="in use by another graspbench run"):
-                run("seed000-single", ["random"], 1, seed=1, workers=1, out=out, resume=resume, progress=False)
+                run("ur5-wrist-single", ["random"], 1, seed=1, workers=1, out=out, resume=resume, progress=False)
     finally:
         proc.kill()  # SIGKILL: no clean-up runs; the kernel drops the lock
         proc.wait()
     n = len(load(out))
     slow = f"{tmp_path / 'slow.py'}:Slow"
-    run("seed000-single", [slow], 1, seed=0, workers=1, out=out, resume=True, progress=False)
+    run("ur5-wrist-single", [slow], 1, seed=0, workers=1, out=out, resume=True, progress=False)
     assert len(load(out)) == n  # trial 0 was on disk: nothing re-run, the lock was free
 
 
@@ -322,17 +322,17 @@ def test_a_full_disk_is_one_line_saying_what_is_recorded(tmp_path, monkeypatch, 
 
     monkeypatch.setattr(ResultStore, "append", append)
     out = tmp_path / "run"
-    assert main(["run", "--suite", "seed000-single", "--policy", "random", "--trials", "3", "--workers", "1",
+    assert main(["run", "--suite", "ur5-wrist-single", "--policy", "random", "--trials", "3", "--workers", "1",
                  "--out", str(out), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert "No space left on device" in err and "1 of 3 trials recorded" in err and "--resume" in err
     assert "\n" not in err
     monkeypatch.setattr(ResultStore, "append", real_append)
-    run("seed000-single", ["random"], 3, workers=1, out=out, resume=True, progress=False)
+    run("ur5-wrist-single", ["random"], 3, workers=1, out=out, resume=True, progress=False)
     assert len(load(out)) == 3
 
 
-def _fake_records(out, suite="seed000-single", seed=5, n=2):
+def _fake_records(out, suite="ur5-wrist-single", seed=5, n=2):
     from graspbench.record import TrialRecord
     from graspbench.running.store import ResultStore
 
@@ -343,7 +343,7 @@ def _fake_records(out, suite="seed000-single", seed=5, n=2):
     return store
 
 
-@pytest.mark.parametrize("manifest", [None, "{not json", '{"config": {"suite": "seed000-single", "seed": 0}}'])
+@pytest.mark.parametrize("manifest", [None, "{not json", '{"config": {"suite": "ur5-wrist-single", "seed": 0}}'])
 def test_resume_refuses_records_of_another_seed_whatever_the_manifest(tmp_path, manifest):
     from graspbench.running.runner import RunError
 
@@ -352,7 +352,7 @@ def test_resume_refuses_records_of_another_seed_whatever_the_manifest(tmp_path, 
     if manifest is not None:
         (out / "manifest.json").write_text(manifest)
     with pytest.raises(RunError, match="seed 5") as info:
-        run("seed000-single", ["random"], 2, seed=0, workers=1, out=out, resume=True, progress=False)
+        run("ur5-wrist-single", ["random"], 2, seed=0, workers=1, out=out, resume=True, progress=False)
     if manifest == "{not json":
         assert "manifest.json is corrupt" in str(info.value)
 
@@ -364,9 +364,9 @@ def test_resume_names_a_corrupt_manifest_and_rebuilds_a_missing_one(tmp_path):
     _fake_records(out, seed=0, n=1)
     (out / "manifest.json").write_text("{not json")
     with pytest.raises(RunError, match="manifest.json is corrupt"):
-        run("seed000-single", ["random"], 1, seed=0, workers=1, out=out, resume=True, progress=False)
+        run("ur5-wrist-single", ["random"], 1, seed=0, workers=1, out=out, resume=True, progress=False)
     (out / "manifest.json").unlink()
-    run("seed000-single", ["random"], 1, seed=0, workers=1, out=out, resume=True, progress=False)
+    run("ur5-wrist-single", ["random"], 1, seed=0, workers=1, out=out, resume=True, progress=False)
     man = json.loads((out / "manifest.json").read_text())
     assert man["config"]["seed"] == 0 and "missing" in man["config"]["note"]
 
@@ -389,7 +389,7 @@ class Opt(RandomPolicy):
 def test_policy_options_reach_the_constructor_the_label_and_the_manifest(tmp_path):
     (tmp_path / "opt.py").write_text(OPTIONED)
     specs = [f"{tmp_path / 'opt.py'}:Opt:scale=2.5,tag=a:b,flag=true,n=3", "random", "random:n_grasps=2"]
-    out = run("seed000-single", specs, 1, seed=0, workers=1, out=tmp_path / "run", progress=False)
+    out = run("ur5-wrist-single", specs, 1, seed=0, workers=1, out=tmp_path / "run", progress=False)
     df = load(out)
     labels = ["opt[scale=2.5,tag=a:b,flag=true,n=3]", "random", "random[n_grasps=2]"]
     assert sorted(df["policy"]) == sorted(labels)
@@ -402,7 +402,7 @@ def test_policy_options_reach_the_constructor_the_label_and_the_manifest(tmp_pat
 def test_an_unknown_policy_option_is_one_line_at_load(tmp_path, capsys):
     from graspbench.cli import main
 
-    assert main(["run", "--suite", "seed000-single", "--policy", "random:n_grasp=2", "--out", str(tmp_path / "run"),
+    assert main(["run", "--suite", "ur5-wrist-single", "--policy", "random:n_grasp=2", "--out", str(tmp_path / "run"),
                  "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert "no option 'n_grasp'" in err and "n_grasps" in err and "\n" not in err
@@ -417,7 +417,7 @@ def test_a_run_of_nothing_but_harness_errors_exits_non_zero(tmp_path, capsys):
         "class Die(RandomPolicy):\n    def predict(self, observation):\n"
         "        threading.Timer(0.02, os._exit, (9,)).start()\n        return super().predict(observation)\n")
     out = tmp_path / "run"
-    assert main(["run", "--suite", "seed000-single", "--policy", f"{tmp_path / 'die.py'}:Die", "--trials", "1",
+    assert main(["run", "--suite", "ur5-wrist-single", "--policy", f"{tmp_path / 'die.py'}:Die", "--trials", "1",
                  "--workers", "1", "--out", str(out), "--no-progress"]) == 1
     assert "harness error" in capsys.readouterr().err
     df = load(out)
@@ -433,7 +433,7 @@ def test_a_trial_whose_worker_dies_once_is_re_run_to_a_clean_runs_record_and_the
 
     spec, victim, mark = dies_once(tmp_path, 0, 1)
     out = tmp_path / "run"
-    assert main(["run", "--suite", "seed000-single", "--policy", spec, "--trials", "3", "--workers", "2",
+    assert main(["run", "--suite", "ur5-wrist-single", "--policy", spec, "--trials", "3", "--workers", "2",
                  "--out", str(out), "--no-progress"]) == 0
     assert mark.exists()  # the worker did die
     err = capsys.readouterr().err
@@ -442,11 +442,11 @@ def test_a_trial_whose_worker_dies_once_is_re_run_to_a_clean_runs_record_and_the
     assert json.loads((out / "manifest.json").read_text())["reran"] == [{"trial_id": victim_id, "policy": "once"}]
     mark.unlink()  # dies once more, in the resumed part of a longer run
     spec, victim4, _ = dies_once(tmp_path, 0, 3)
-    run("seed000-single", [spec], 4, seed=0, workers=2, out=out, resume=True, progress=False)
+    run("ur5-wrist-single", [spec], 4, seed=0, workers=2, out=out, resume=True, progress=False)
     df = load(out)
     assert [r["trial_id"] for r in json.loads((out / "manifest.json").read_text())["reran"]] == \
         [victim_id, df.set_index("seed").loc[victim4, "trial_id"]]
-    clean = load(run("seed000-single", ["random"], 4, seed=0, workers=1, out=tmp_path / "clean", progress=False))
+    clean = load(run("ur5-wrist-single", ["random"], 4, seed=0, workers=1, out=tmp_path / "clean", progress=False))
     assert same_but_the_policy(df, clean)
 
 
@@ -472,7 +472,7 @@ def test_the_manifest_names_only_re_run_trials_this_run_recorded_and_each_once(t
 
     t = _tasks(3)
     store = ResultStore(tmp_path)
-    store.write_manifest({"suite": "seed000-single"})
+    store.write_manifest({"suite": "ur5-wrist-single"})
     _record_reran(store, Backend([t[0], t[1]]), {(t[0].trial_id, t[0].label)})  # t1's re-run was cut off
     assert store.read_manifest()["reran"] == [{"trial_id": "t0", "policy": "random"}]
     _record_reran(store, Backend([t[0], t[2]]), {(t[0].trial_id, t[0].label), (t[2].trial_id, t[2].label)})
@@ -484,15 +484,15 @@ def test_resume_says_what_it_adds_when_the_policies_or_the_trial_count_change(tm
     from graspbench.running.runner import ResumeChanged
 
     out = tmp_path / "run"
-    run("seed000-single", ["random"], 2, seed=4, workers=1, out=out, progress=False)
+    run("ur5-wrist-single", ["random"], 2, seed=4, workers=1, out=out, progress=False)
     with pytest.warns(ResumeChanged) as caught:
-        run("seed000-single", ["random", "centroid-pca"], 3, seed=4, workers=1, out=out, resume=True, progress=False)
+        run("ur5-wrist-single", ["random", "centroid-pca"], 3, seed=4, workers=1, out=out, resume=True, progress=False)
     said = [str(w.message) for w in caught]
     assert any("adds policy centroid-pca (3 trials each) beside random" in m for m in said)
     assert any("adds trial 2 (the run had 2) for every policy" in m for m in said)
     assert len(load(out)) == 6
     with pytest.warns(ResumeChanged) as caught:
-        run("seed000-single", ["centroid-pca"], 2, seed=4, workers=1, out=out, resume=True, progress=False)
+        run("ur5-wrist-single", ["centroid-pca"], 2, seed=4, workers=1, out=out, resume=True, progress=False)
     said = [str(w.message) for w in caught]
     assert any("leaves random as recorded" in m for m in said)
     assert any("runs 2 trials of the 3 the run had: trial 2 stay as recorded" in m for m in said)
@@ -500,7 +500,7 @@ def test_resume_says_what_it_adds_when_the_policies_or_the_trial_count_change(tm
 
     with _w.catch_warnings():
         _w.simplefilter("error", ResumeChanged)  # the same run completed again: nothing to say
-        run("seed000-single", ["random", "centroid-pca"], 3, seed=4, workers=1, out=out, resume=True, progress=False)
+        run("ur5-wrist-single", ["random", "centroid-pca"], 3, seed=4, workers=1, out=out, resume=True, progress=False)
 
 
 def test_resume_changes_from_the_records_alone():

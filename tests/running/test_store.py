@@ -373,7 +373,7 @@ def test_invalid_records_rejected(tmp_path: Path) -> None:
 
 def test_manifest_has_versions_and_commit(tmp_path: Path) -> None:
     store = ResultStore(tmp_path)
-    config = {"suite": "seed000_single", "policies": ["a", "b"], "trials": 100, "dt_s": 0.002}
+    config = {"suite": "ur5_wrist_single", "policies": ["a", "b"], "trials": 100, "dt_s": 0.002}
     written = store.write_manifest(config)
     m = store.read_manifest()
     assert m == written
@@ -416,7 +416,7 @@ def test_resume_repairs_the_file_and_reruns_the_bad_trials(tmp_path: Path) -> No
     from graspbench.running.runner import run
 
     cols = ["trial_id", "policy", "success", "failure", "motion_s", "lift_m", "slip_m", "turn_deg"]
-    out = run("seed000-single", ["random", "centroid-pca"], 2, seed=1, workers=1, out=tmp_path, progress=False)
+    out = run("ur5-wrist-single", ["random", "centroid-pca"], 2, seed=1, workers=1, out=tmp_path, progress=False)
     ref = load(out)[cols].sort_values(["trial_id", "policy"]).reset_index(drop=True)
     path = out / results.TRIALS_FILE
     lines = path.read_bytes().split(b"\n")[:-1]
@@ -432,7 +432,7 @@ def test_resume_repairs_the_file_and_reruns_the_bad_trials(tmp_path: Path) -> No
     assert [str(w.message).split(": ")[0] for w in seen] == [f"{path}:2", f"{path}:3"]
     assert "field 'success' must be a bool" in str(seen[0].message)
     with pytest.warns(UserWarning, match="repaired"):
-        run("seed000-single", ["random", "centroid-pca"], 2, seed=1, workers=1, out=out, resume=True, progress=False)
+        run("ur5-wrist-single", ["random", "centroid-pca"], 2, seed=1, workers=1, out=out, resume=True, progress=False)
     (backup,) = out.glob("trials.jsonl.bak-*")
     assert backup.read_bytes() == old
     assert len(strict_json_lines(path)) == 4 and ResultStore(out).problems() == []

@@ -141,10 +141,10 @@ def test_only_top_down_targets_are_planned(box_world):
 def test_generate_with_the_free_hand(tmp_path):
     """Deterministic across worker counts, the hand recorded and checked on resume, and most
     labels the arm's (the free hand leaves out the arm's sweep from home and its links)."""
-    a = generate("seed000-single", 2, tmp_path / "free", seed=0, candidates_per_object=6, progress=False, hand="free")
-    b = generate("seed000-single", 2, tmp_path / "free2", seed=0, workers=2, candidates_per_object=6, progress=False,
+    a = generate("ur5-wrist-single", 2, tmp_path / "free", seed=0, candidates_per_object=6, progress=False, hand="free")
+    b = generate("ur5-wrist-single", 2, tmp_path / "free2", seed=0, workers=2, candidates_per_object=6, progress=False,
                  hand="free")
-    generate("seed000-single", 2, tmp_path / "arm", seed=0, candidates_per_object=6, progress=False)
+    generate("ur5-wrist-single", 2, tmp_path / "arm", seed=0, candidates_per_object=6, progress=False)
     assert a["written"] == b["written"] == 2 and a["positives"] > 0 and a["negatives"] > 0
     la = {sc.seed: sc.grasps for sc in Dataset(tmp_path / "free").scenes(images=False)}
     lb = {sc.seed: sc.grasps for sc in Dataset(tmp_path / "free2").scenes(images=False)}
@@ -157,11 +157,11 @@ def test_generate_with_the_free_hand(tmp_path):
     assert meta["hand"] == "free" and "gantry" in meta["labelling"]
     assert "hand" not in Dataset(tmp_path / "arm").meta.metadata  # an arm dataset's dataset.json as before
     with pytest.raises(GenerateError, match="hand"):
-        generate("seed000-single", 3, tmp_path / "free", seed=0, candidates_per_object=6, progress=False, resume=True)
+        generate("ur5-wrist-single", 3, tmp_path / "free", seed=0, candidates_per_object=6, progress=False, resume=True)
     with pytest.raises(GenerateError, match="hand 'arm', not 'free'"):
-        generate("seed000-single", 2, tmp_path / "arm", seed=0, candidates_per_object=6, progress=False, resume=True,
+        generate("ur5-wrist-single", 2, tmp_path / "arm", seed=0, candidates_per_object=6, progress=False, resume=True,
                  hand="free")
-    assert generate("seed000-single", 2, tmp_path / "arm", seed=0, candidates_per_object=6, progress=False,
+    assert generate("ur5-wrist-single", 2, tmp_path / "arm", seed=0, candidates_per_object=6, progress=False,
                     resume=True)["already"] == 2
     with pytest.raises(GenerateError, match="hand must be"):
-        generate("seed000-single", 1, tmp_path / "x", seed=0, progress=False, hand="mocap")
+        generate("ur5-wrist-single", 1, tmp_path / "x", seed=0, progress=False, hand="mocap")

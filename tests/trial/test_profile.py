@@ -23,7 +23,7 @@ def _deterministic(records):
 
 
 def test_profile_counts_every_step_and_changes_nothing():
-    suite, policy = load_suite("seed000-single"), load_policy("oracle")
+    suite, policy = load_suite("ur5-wrist-single"), load_policy("oracle")
     seed = trial_seed(0, 1)
     originals = (mujoco.mj_step, run.build_world, run.observe, run.plan_grasp, motion.IKSolver.solve,
                  executor.Executor.run, camera.RGBDRenderer.__init__)
@@ -42,7 +42,7 @@ def test_profile_counts_every_step_and_changes_nothing():
 
 
 def test_replayed_commands_end_where_the_trial_ended():
-    suite, policy = load_suite("seed000-single"), load_policy("centroid-pca")
+    suite, policy = load_suite("ur5-wrist-single"), load_policy("centroid-pca")
     seed = trial_seed(0, 2)
     ctrls, final = trial_controls(suite, seed, policy)
     seconds, replay_final = replay_step_time(suite, seed, ctrls)

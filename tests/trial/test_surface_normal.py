@@ -1,4 +1,4 @@
-"""Seed 004's pose refinement: the surface normal from the covariance of neighbouring points and the
+"""The RGB-D fusion paper's pose refinement: the surface normal from the covariance of neighbouring points and the
 grasp turned onto it (graspbench.trial.surface_normal)."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""targets.to_world: pixel -> TCP pose (seed 000 eq. 8) on synthetic cameras."""
+"""targets.to_world: pixel -> TCP pose (Duan et al. 2025 eq. 8) on synthetic cameras."""
 
 from __future__ import annotations
 

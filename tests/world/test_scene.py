@@ -23,13 +23,13 @@ def test_same_seed_gives_bit_identical_settled_state():
 
 def test_same_seed_same_scene_for_every_policy_run():
     """The scene does not depend on anything but (suite, seed): same objects, same poses."""
-    spec = load_suite("seed000-single").scene
+    spec = load_suite("ur5-wrist-single").scene
     poses = [build_world(spec, 5).object_poses() for _ in range(2)]
     assert poses[0] == poses[1]
 
 
 @pytest.mark.parametrize("suite", ["clutter-low", "clutter-medium", "clutter-high", "vgn-pile", "vgn-packed",
-                                   "seed000-multi"])
+                                   "ur5-wrist-multi"])
 def test_scenes_are_valid_at_every_clutter_level(suite):
     spec = load_suite(suite).scene
     lo, hi = spec.workspace_bounds()

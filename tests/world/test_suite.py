@@ -5,7 +5,7 @@ import pytest
 
 from graspbench.world.suite import SuiteError, available_suites, check_objects, load_suite
 
-SHIPPED = ["seed000-single", "seed000-multi", "seed001-rm65", "clutter-low", "clutter-medium", "clutter-high",
+SHIPPED = ["ur5-wrist-single", "ur5-wrist-multi", "rm65-kinect-single", "clutter-low", "clutter-medium", "clutter-high",
            "vgn-pile", "vgn-packed"]
 
 
@@ -14,8 +14,8 @@ def test_all_shipped_suites_load():
     for name in SHIPPED:
         s = load_suite(name)
         assert s.name == name
-    assert load_suite("seed000-single").scene.arm == "ur5"
-    rm = load_suite("seed001-rm65").scene
+    assert load_suite("ur5-wrist-single").scene.arm == "ur5"
+    rm = load_suite("rm65-kinect-single").scene
     assert (rm.arm, rm.camera, rm.camera_mount) == ("rm65", "azure-kinect", "fixed")
     assert load_suite("vgn-pile").mode == "clutter" and load_suite("vgn-pile").scene.layout == "pile"
     packed = load_suite("procedural-packed").scene  # training clutter laid out as clutter-high's
@@ -45,7 +45,7 @@ def test_bad_suite_names_file_and_key(tmp_path, body, needle):
 
 
 def test_unknown_suite_lists_known():
-    with pytest.raises(SuiteError, match="known suites: .*seed000-single"):
+    with pytest.raises(SuiteError, match="known suites: .*ur5-wrist-single"):
         load_suite("no-such-suite")
 
 

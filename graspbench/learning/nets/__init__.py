@@ -1,5 +1,5 @@
-"""Learned grasp-map networks (GG-CNN, GG-CNN2, GR-ConvNet and the seed papers' networks: Grasp-DSC,
-DCSFC-Grasp, SE-ResUNet, TF-Grasp, SGNet, seed 003's cascade, seed 004's fusion network).
+"""Learned grasp-map networks (GG-CNN, GG-CNN2, GR-ConvNet and the source papers' networks: Grasp-DSC,
+DCSFC-Grasp, SE-ResUNet, TF-Grasp, SGNet, Weng et al.'s cascade, the RGB-D fusion paper's fusion network).
 
 Needs torch (``pip install 'graspbench[learned]'``).
 

@@ -1,6 +1,6 @@
-"""Angle-Net, the fine stage of seed 003's cascade: a grasp angle regressed from a local patch.
+"""Angle-Net, the fine stage of Weng et al.'s cascade: a grasp angle regressed from a local patch.
 
-As seed 003 states it: four convolutional layers of 16, 32, 64 and 128 kernels and two fully
+As Weng et al. state it: four convolutional layers of 16, 32, 64 and 128 kernels and two fully
 connected layers, the first of 4096 neurons; an L1 loss with an L2 weight regulariser; input
 the local image of the grasp position the coarse stage found; output the grasp angle. Where the
 text is silent graspbench chooses, one line each:

@@ -1,6 +1,6 @@
-"""The coarse stage of seed 003's cascade: a dense grasp-region detector with four angle classes.
+"""The coarse stage of Weng et al.'s cascade: a dense grasp-region detector with four angle classes.
 
-Seed 003 proposes grasp boxes with an R-FCN (ResNet-101 trunk, region proposals, position-
+Weng et al. propose grasp boxes with an R-FCN (ResNet-101 trunk, region proposals, position-
 sensitive score maps) whose classes are four coarse grasp angles, 0, 45, 90 and 135 deg (c = 4
 plus background); the box centre is the grasp point and the highest-scoring box in the working
 area is taken. graspbench keeps that role (grasp points, a score, a box size, one of the four
@@ -10,11 +10,11 @@ the width map the box's opening. An R-FCN's ResNet-101 trunk alone has about 40 
 and trains for days on a CPU; this detector has 72,501.
 
 Layout: GG-CNN2's (:mod:`graspbench.learning.nets.ggcnn2`: filter sizes 16, 16, 32, 16, dilations 2 and 4,
-bilinear upsampling), RGB-D input 300 x 300 (seed 003's R-FCN takes the scene image; depth is
+bilinear upsampling), RGB-D input 300 x 300 (Weng et al.'s R-FCN takes the scene image; depth is
 added because graspbench's scenes have it and every other network here uses it), and two 1 x 1
 heads: four angle-class maps and the width map (opening / 150 px), linear.
 
-Loss (where seed 003 is silent, GG-CNN's): the squared error of each class map against its
+Loss (where Weng et al. is silent, GG-CNN's): the squared error of each class map against its
 target, summed over the four classes, plus the squared error of the width map. The class target
 of a pixel inside a (compact) positive rectangle is 1 for the class nearest the rectangle's
 angle and 0 for the others; 0 everywhere outside. A pixel where grasps of several angles are
@@ -37,7 +37,7 @@ from torch import nn
 
 from graspbench.learning.nets.base import GraspNet, InputSpec, xavier_init
 
-#: The four coarse grasp angles of seed 003, radians (closing axis from +u towards +v; 135 deg is
+#: The four coarse grasp angles of Weng et al., radians (closing axis from +u towards +v; 135 deg is
 #: the same axis as -45 deg).
 CLASS_ANGLES = tuple(k * math.pi / 4 for k in range(4))
 

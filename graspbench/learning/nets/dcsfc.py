@@ -1,4 +1,4 @@
-"""DCSFC-Grasp (seed 001: improved deformable convolution and spatial feature centre), RGB-D 4 x 224 x 224.
+"""DCSFC-Grasp (improved deformable convolution and spatial feature centre), RGB-D 4 x 224 x 224.
 
 From the paper: input n x 224 x 224 (n = 1, 3, 4; RGB-D here, section 4.1); an improved-DCN
 feature extraction module that downsamples twice with a convolution behind each deformable

@@ -1,7 +1,7 @@
-"""Seed 004's perception network: object detection and grasp maps from RGB-D with early fusion, late
+"""The RGB-D fusion paper's perception network: object detection and grasp maps from RGB-D with early fusion, late
 fusion and cross-modal attention.
 
-Seed 004 (section 3) describes its parts and losses, not a layer table; no code is public. What
+The RGB-D fusion paper (section 3) describes its parts and losses, not a layer table; no code is public. What
 it states, and what graspbench builds from it:
 
 - Grasp maps (its eqs. 10-13): per pixel a quality Q, (cos 2 theta, sin 2 theta) and the opening
@@ -128,14 +128,14 @@ def _stream(cin: int, widths: tuple[int, ...]) -> nn.Sequential:
 
 
 class FusionGrasp(GraspNet):
-    name = "fusion-004"
+    name = "rgbd-fusion"
     loss_kind = "bce"
     object_targets = True  # training adds the detection targets (graspbench.learning.training.make_sample)
 
     def __init__(self, channels: str = "rgbd", size: int = 224, widths=(16, 32, 64)):
         super().__init__(InputSpec(channels, size, multiple=8))
         if channels != "rgbd":
-            raise ValueError("fusion-004 fuses colour and depth: channels must be 'rgbd'")
+            raise ValueError("rgbd-fusion fuses colour and depth: channels must be 'rgbd'")
         c1, c2, c3 = widths
         self.early = _stream(4, (c1, c2, c3))  # phi([I || D]) at 1/4
         self.early_down = cbr(c3, c3, 3, 2)  # to 1/8

@@ -1,4 +1,4 @@
-"""Grasp-DSC (Duan, Ye, Wang, Zhang, Actuators 2025; seed 000): GG-CNN2 with residual shrinkage
+"""Grasp-DSC (Duan, Ye, Wang, Zhang, Actuators 2025; Duan et al. 2025): GG-CNN2 with residual shrinkage
 units built from parallel depthwise-separable convolutions, RGB-D 4 x 300 x 300.
 
 The paper gives the parts, not a layer table; this is GG-CNN2's layout (same filter sizes,

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from graspbench.renamed import renamed_hint
 from graspbench.errors import GraspbenchError
 from graspbench.learning.nets.angle_net import AngleNet
 from graspbench.learning.nets.base import GraspNet, receptive_field_px
@@ -54,21 +55,21 @@ _NETS = {n.name: n for n in (
     NetInfo("grconvnet16", GRConvNet, 479_156, "rgbd", 224, "GR-ConvNet, 16 channels (Kumra et al. 2020)",
             {"channel_size": 16}, paper_parameters=479_156),
     NetInfo("grasp-dsc", GraspDSC, 36_388, "rgbd", 300,
-            "Grasp-DSC (seed 000, Duan et al. 2025)"),
+            "Grasp-DSC (Duan et al. 2025)"),
     NetInfo("dcsfc-grasp", DCSFCGrasp, 3_033_750, "rgbd", 224,
-            "DCSFC-Grasp (seed 001, 2023)", {"channel_size": 32}),
+            "DCSFC-Grasp (Biomimetics 2023)", {"channel_size": 32}),
     NetInfo("se-resunet", SEResUNet, 16_318_308, "rgbd", 224, "SE-ResUNet, 32 channels (Yu et al. 2022)",
             {"channel_size": 32}, paper_parameters=16_400_000),  # about 16.4 M, counted from the released code
     NetInfo("tf-grasp", TFGrasp, 6_812_108, "rgbd", 224, "TF-Grasp, Swin-UNet C 48 (Wang et al. 2022)",
             paper_parameters=6_810_000),  # about 6.81 M, counted from the released configuration
-    NetInfo("sgnet", SGNet, 1_118_144, "rgbd", 224, "SGNet, context + spatial paths (seed 002)",
+    NetInfo("sgnet", SGNet, 1_118_144, "rgbd", 224, "SGNet, context + spatial paths (the SGNet paper)",
             paper_parameters=1_072_180),  # the seed's Table 3
     NetInfo("cascade-detector", CascadeDetector, 72_501, "rgbd", 300,
-            "seed 003's coarse stage: dense grasp-region detector, 4 angle classes (GG-CNN2 layout)"),
+            "Weng et al.'s coarse stage: dense grasp-region detector, 4 angle classes (GG-CNN2 layout)"),
     NetInfo("angle-net", AngleNet, 2_202_929, "rgbd", 300,
-            "seed 003's Angle-Net: the grasp angle from a 32 x 32 patch of the 300 px frame"),
-    NetInfo("fusion-004", FusionGrasp, 396_761, "rgbd", 224,
-            "seed 004's network: object centres + grasp maps, early/late fusion, cross-modal attention"),
+            "Weng et al.'s Angle-Net: the grasp angle from a 32 x 32 patch of the 300 px frame"),
+    NetInfo("rgbd-fusion", FusionGrasp, 396_761, "rgbd", 224,
+            "the RGB-D fusion paper's network: object centres + grasp maps, early/late fusion, cross-modal attention"),
 )}
 
 
@@ -80,7 +81,7 @@ def net_info(name: str) -> NetInfo:
     try:
         return _NETS[name]
     except KeyError:
-        raise UnknownNet(f"unknown network {name!r}; known: {', '.join(_NETS)}") from None
+        raise UnknownNet(f"unknown network {name!r}{renamed_hint(name)}; known: {', '.join(_NETS)}") from None
 
 
 def build_net(name: str, **overrides) -> GraspNet:

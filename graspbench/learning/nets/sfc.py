@@ -1,4 +1,4 @@
-"""DCSFC-Grasp's spatial feature centre (SFC) module (seed 001, section 3.2.2, after CFPNet's EVC block).
+"""DCSFC-Grasp's spatial feature centre (SFC) module (the DCSFC-Grasp paper, section 3.2.2, after CFPNet's EVC block).
 
   X_in = ReLU(BN(Conv 7x7 (X)))                                  stem, eq. (7)
   X_out = cat(MLP(X_in), LFC(X_in))   (2C channels)              eq. (6)

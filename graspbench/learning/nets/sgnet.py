@@ -1,4 +1,4 @@
-"""SGNet (seed paper 002, "A Smart Grasp Deep Network Based on One-Way Fusion Strategy"): a
+"""SGNet (the SGNet paper, "A Smart Grasp Deep Network Based on One-Way Fusion Strategy"): a
 context path (MobileNetV2 blocks and DSFormers) and a spatial path (FCM, MFM), RGB-D 4 x 224 x 224.
 
 Shapes at 224 x 224 (channels @ side, px):

@@ -42,7 +42,7 @@ def keep_freed_memory() -> bool:
     Each trial makes a new render context for its model (``camera.RGBDRenderer``): its
     offscreen and shadow buffers in Mesa's software OpenGL, mapped afresh, faulted in again
     every trial (4,000-7,300 page faults, 16-28 MB), which took 6-11 ms of an 80-100 ms
-    seed000-single trial here. Nothing the trial computes changes; a worker's resident memory
+    ur5-wrist-single trial here. Nothing the trial computes changes; a worker's resident memory
     stays nearer its peak. Returns whether it applied: not outside glibc, nor when the user set
     ``MALLOC_MMAP_THRESHOLD_`` or ``MALLOC_TRIM_THRESHOLD_`` (their own choice stands)."""
     if any(os.environ.get(v) for v in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")):
