@@ -8,7 +8,7 @@ DEMO_SUITE ?= ur5-wrist-single
 DEMO_TRIALS ?= 50
 DEMO_POLICIES := --policy oracle --policy antipodal-depth --policy centroid-pca --policy random
 
-.PHONY: setup demo example-results test test-fast lint bench scenes published-weights weights gates reproduce ycb-assets clean
+.PHONY: setup demo example-results test test-fast lint bench scenes published-weights weights gates gates-trials gates-offline reproduce ycb-assets clean
 
 $(VENV)/.graspbench-installed: pyproject.toml policies/example_plugin/pyproject.toml scripts/setup.sh scripts/constraints.txt
 	bash scripts/setup.sh
@@ -167,36 +167,45 @@ weights: setup published-weights
 
 # The learned networks' gates: paired trials of the built-in learned policies (GATE_NETS: the rows
 # of graspbench.policies.learned_table.LEARNED_POLICIES) and the four baselines, seed 0,
-# on ur5-wrist-single, on the objects held out from training (heldout-single) and on clutter-high.
+# on ur5-wrist-single, on the objects held out from training (heldout-single), on the RM65's
+# fixed Kinect view (rm65-kinect-single) and on clutter-high.
 # The committed reports leave the gallery out (its keyframes are about 0.5 MB a trial; `graspbench
 # report ... --gallery 2` adds it).
 GATE_NETS = $(shell $(GB) policies --learned)
 GATE_POLICIES = $(foreach p,$(GATE_NETS),--policy $(p)) --policy rgbd-fusion:refine=false $(DEMO_POLICIES)
 GATE_WORKERS ?= 2
-gates: setup
+gates: gates-trials gates-offline
+
+# the gates' paired trials, tables, McNemar tests, grasp pictures and report
+gates-trials: setup
 	$(GB) run --suite ur5-wrist-single $(GATE_POLICIES) --trials 60 --seed 0 --workers $(GATE_WORKERS) --out runs/gates/ur5-wrist-single --resume
 	$(GB) run --suite heldout-single $(GATE_POLICIES) --trials 60 --seed 0 --workers $(GATE_WORKERS) --out runs/gates/heldout-single --resume
+	$(GB) run --suite rm65-kinect-single $(GATE_POLICIES) --trials 60 --seed 0 --workers $(GATE_WORKERS) --out runs/gates/rm65-kinect-single --resume
 	$(GB) run --suite clutter-high $(GATE_POLICIES) --trials 30 --seed 0 --workers $(GATE_WORKERS) --out runs/gates/clutter-high --resume
 	mkdir -p results/learned
-	for s in ur5-wrist-single heldout-single clutter-high; do \
+	for s in ur5-wrist-single heldout-single rm65-kinect-single clutter-high; do \
 		$(GB) table runs/gates/$$s --detail --format md --out results/learned/$$s.md --plot results/learned/$$s.png || exit 1; \
 		for p in $(GATE_NETS); do $(GB) compare runs/gates/$$s $$p centroid-pca || exit 1; done \
 			> results/learned/$$s-mcnemar.txt; \
 	done
 	$(GB) render-grasps --suite heldout-single $(foreach p,$(GATE_NETS),--policy $(p)) --policy centroid-pca \
 		--trials 5 --out results/learned/heldout-single-grasps.png
-	$(GB) report runs/gates/ur5-wrist-single runs/gates/heldout-single runs/gates/clutter-high --out results/learned/report \
+	$(GB) report runs/gates/ur5-wrist-single runs/gates/heldout-single runs/gates/rm65-kinect-single runs/gates/clutter-high \
+		--out results/learned/report \
 		--gallery 0 --no-progress
+	for s in ur5-wrist-single heldout-single clutter-high; do \
+		echo "## $$s"; $(GB) compare runs/gates/$$s rgbd-fusion "rgbd-fusion[refine=false]" || exit 1; \
+		$(GB) compare runs/gates/$$s "rgbd-fusion[refine=false]" centroid-pca || exit 1; \
+	done > results/learned/rgbd-fusion-refine-mcnemar.txt
+
+# the learned policies scored offline on the test split of the single-object dataset (make weights makes it)
+gates-offline: setup
 	for p in $(GATE_NETS); do \
 		$(GB) evaluate-offline --policy $$p --data runs/data/single-s1000 --split test > results/learned/offline-$$p.txt \
 			|| exit 1; cat results/learned/offline-$$p.txt; \
 	done
 	$(GB) evaluate-offline --policy cascaded-angle:refine=false --data runs/data/single-s1000 --split test \
 		> results/learned/offline-cascaded-angle-coarse.txt
-	for s in ur5-wrist-single heldout-single clutter-high; do \
-		echo "## $$s"; $(GB) compare runs/gates/$$s rgbd-fusion "rgbd-fusion[refine=false]" || exit 1; \
-		$(GB) compare runs/gates/$$s "rgbd-fusion[refine=false]" centroid-pca || exit 1; \
-	done > results/learned/rgbd-fusion-refine-mcnemar.txt
 
 # The source papers' tables rerun beside their published figures (graspbench reproduce), at the
 # papers' trial counts, into runs/reproduce/ and results/reproduce/.

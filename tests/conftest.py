@@ -79,6 +79,7 @@ SLOW_TESTS = frozenset({
     "test_reproduce_prints_the_paper_beside_graspbench",
     "test_table6_sets_the_authors_weights_beside_the_real_robot_and_pairs_them_with_graspbench_s",
     "test_the_authors_ggcnn_sees_the_fixed_kinect_view_in_its_own_frame_only",
+    "test_graspbench_s_ggcnn_sees_the_fixed_kinect_view_through_the_virtual_top_down_camera",
     "test_the_fast_tier_leaves_out_slow_ray_browser_and_packaging_tests",
     "test_training_on_patches_learns_the_residual_angle",
     "test_csv_format_is_one_csv_table",

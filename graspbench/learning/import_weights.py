@@ -18,6 +18,8 @@ What it writes: the authors' tensors under graspbench's names (GR-ConvNet's ``re
 ``res.0..res.4``), checked against the graspbench network's own shapes and parameter count, and
 the conventions the weights were trained with (:data:`PUBLISHED`):
 
+- ``view``: "camera", the camera's own image (the authors' nets are not re-projected into
+  graspbench's training view: :mod:`graspbench.learning.virtual_view`);
 - ``frame``: the network frame the authors fed (:class:`graspbench.learning.net_frame.NetFrame`):
   a centred crop at native resolution, 300 px (GG-CNN) or 224 px (GR-ConvNet), no resize;
 - ``maps.angle``: "ccw", the authors' angle turns counter-clockwise on screen (their rectangles'
@@ -359,7 +361,7 @@ def import_weights(source: str | os.PathLike, net: str, out: str | os.PathLike) 
     meta = {"format": WEIGHTS_FORMAT, "format_version": WEIGHTS_VERSION, "net": name,
             "input_spec": {"channels": channels, "size": spec.size, "multiple": model.spec.multiple},
             "epoch": None, "pick": "published", "val": None, "dtype": "float32",
-            "frame": {"kind": "native"},
+            "frame": {"kind": "native"}, "view": "camera",
             "maps": {"angle": spec.angle, "width_scale_px": spec.width_scale_px},
             "provenance": {"source": src.name, "bytes": src.stat().st_size, "sha256": sha256_of(src),
                            "importer": f"graspbench import-weights {IMPORTER_VERSION}", "parameters": params}}

@@ -24,6 +24,12 @@ Options (``graspbench run --policy ggcnn:device=cuda,num_grasps=5``):
   ``num_grasps``  ranked grasps returned (the trial tries up to its ``max_candidates``; default 3);
   ``frame``       "square" or "native": crop the image otherwise than the weights file says
                   (default: as it says; for measuring what the frame does);
+  ``view``        "topdown": a camera that is not the training view (the wrist D435i looking
+                  straight down from home) is re-projected into a virtual camera at that
+                  geometry above the workspace (:mod:`graspbench.learning.virtual_view`), its
+                  grasps returned as world poses (PoseGrasp) through that camera; "camera": the
+                  network sees the camera's own image (default: as the weights file says:
+                  graspbench's weights "topdown", imported ones "camera");
   ``threads``     torch CPU threads in this process (default: torch's own choice);
   ``optimise``    fold batch norms, sub-pixel upsampling and channels-last on the CPU (default
                   true; outputs equal the plain network's to float rounding);
@@ -89,14 +95,36 @@ def _load_net(name: str, weights: str | None, default_file: str, nets: tuple[str
     return net, path, meta
 
 
+def _as_poses(grasps: list[ImageGrasp], seen: Observation) -> list:
+    """ImageGrasps found in the (virtual) observation ``seen`` as world poses: the TCP target
+    :func:`graspbench.trial.targets.to_world` gives through that camera (default trial
+    parameters); a grasp it cannot place (no depth there) is dropped."""
+    from graspbench.params import TrialParams
+    from graspbench.policies.api import PoseGrasp
+    from graspbench.trial.targets import InvalidPrediction, to_world
+
+    out = []
+    for g in grasps:
+        try:
+            t = to_world(g, seen)
+        except InvalidPrediction:
+            continue
+        # to_world adds the width margin to a PoseGrasp's opening again: hand it the opening without
+        out.append(PoseGrasp(T_world_tcp=t.T_world_tcp, width_m=max(1e-4, t.width_m - TrialParams.width_margin_m),
+                             quality=g.quality))
+    return out
+
+
 def _conventions(name: str, meta: dict):
-    """(network frame, map convention) a weights file records: how to crop the image and read the
-    maps (:mod:`graspbench.learning.net_frame`, :class:`graspbench.learning.grasp_maps.MapConvention`)."""
+    """(network frame, map convention, view) a weights file records: how to crop the image, read
+    the maps and which view it expects (:mod:`graspbench.learning.net_frame`,
+    :class:`graspbench.learning.grasp_maps.MapConvention`, :mod:`graspbench.learning.virtual_view`)."""
     from graspbench.learning.grasp_maps import MapConvention
     from graspbench.learning.net_frame import frame_of
+    from graspbench.learning.virtual_view import view_of
 
     try:
-        return frame_of(meta), MapConvention.of(meta)
+        return frame_of(meta), MapConvention.of(meta), view_of(meta)
     except ValueError as exc:
         raise LearnedPolicyError(f"{name}: {exc}") from None
 
@@ -108,7 +136,8 @@ class GraspNetPolicy(Policy):
     weights_file: ClassVar[str] = ""  # the shipped weights, in graspbench/trained/
 
     def __init__(self, weights: str | None = None, device: str = "cpu", num_grasps: int = 3,
-                 threads: int | None = None, optimise: bool = True, bfloat16: bool = False, frame: str | None = None):
+                 threads: int | None = None, optimise: bool = True, bfloat16: bool = False, frame: str | None = None,
+                 view: str | None = None):
         torch, device = _common_options(self.name, device, num_grasps, threads)
         if not isinstance(bfloat16, bool):
             raise LearnedPolicyError(f"{self.name}: bfloat16 must be true or false, got {bfloat16!r}")
@@ -120,8 +149,9 @@ class GraspNetPolicy(Policy):
         self.bfloat16 = bfloat16
         self.device = device
         self.size = int(self.meta["input_spec"]["size"])
-        self.frame, self.maps = _conventions(self.name, self.meta if frame is None else {**self.meta,
-                                                                                          "frame": {"kind": frame}})
+        self.frame, self.maps, self.view = _conventions(self.name, {
+            **self.meta, **({} if frame is None else {"frame": {"kind": frame}}),
+            **({} if view is None else {"view": view})})
         self.num_grasps = num_grasps
         self._torch = torch
 
@@ -145,10 +175,17 @@ class GraspNetPolicy(Policy):
 
         if not observations:
             return []
-        maps = self.net.predict_maps(self.net_input(observations))
+        seen, virtual = observations, [False] * len(observations)
+        if self.view == "topdown":
+            from graspbench.learning.virtual_view import is_view_of, topdown_observation
+
+            virtual = [not is_view_of(o) for o in observations]
+            seen = [topdown_observation(o) if v else o for o, v in zip(observations, virtual)]
+        maps = self.net.predict_maps(self.net_input(seen))
         out = [self.net.grasps_from_maps(*self.maps.to_graspbench(m), num_grasps=self.num_grasps) for m in maps]
-        return [[grasp_to_image(g, o.depth.shape, self.size, self.frame) for g in grasps]
-                for o, grasps in zip(observations, out)]
+        found = [[grasp_to_image(g, o.depth.shape, self.size, self.frame) for g in grasps]
+                 for o, grasps in zip(seen, out)]
+        return [_as_poses(grasps, o) if v else grasps for o, grasps, v in zip(seen, found, virtual)]
 
 
 def from_row(name: str):
@@ -212,7 +249,7 @@ class FusionPolicy(GraspNetPolicy):
         if (isinstance(detect_threshold, bool) or not isinstance(detect_threshold, (int, float))
                 or not 0 < detect_threshold < 1):
             raise LearnedPolicyError(f"{self.name}: detect_threshold must be a number in (0, 1), got {detect_threshold!r}")
-        super().__init__(weights, device, num_grasps, threads, optimise, bfloat16, frame)
+        super().__init__(weights, device, num_grasps, threads, optimise, bfloat16, frame, view="camera")
         self.refine, self.max_tilt_deg, self.detect_threshold = refine, float(max_tilt_deg), float(detect_threshold)
 
     def predict_batch(self, observations) -> list[list]:
@@ -306,7 +343,7 @@ class CascadedAnglePolicy(Policy):
         from graspbench.learning.net_frame import SQUARE
 
         for meta in metas:
-            if meta is not None and _conventions(self.name, meta) != (SQUARE, GRASPBENCH_MAPS):
+            if meta is not None and _conventions(self.name, meta)[:2] != (SQUARE, GRASPBENCH_MAPS):
                 raise LearnedPolicyError(f"{self.name}: runs graspbench's own frame and maps only; "
                                          f"{meta.get('provenance', {}).get('source', 'these weights')} expect others")
 

@@ -494,3 +494,23 @@ def test_the_fusion_policy_passes_bfloat16_on():
     assert next(load_policy("rgbd-fusion").net.parameters()).dtype == torch.float32
     with pytest.raises(PolicyLoadError):  # the cascade has two nets and no such option
         load_policy("cascaded-angle:bfloat16=true")
+
+
+def test_graspbench_s_ggcnn_sees_the_fixed_kinect_view_through_the_virtual_top_down_camera(tmp_path):
+    """The shipped GG-CNN (trained on the wrist camera's top-down view) on the RM65's oblique
+    Kinect: re-projected into the training view by default it grasps; given the camera's own
+    image it does not. On the wrist camera nothing is re-projected: the records equal view=camera's."""
+    from graspbench.running.runner import run
+    from graspbench.running.store import load
+
+    out = run("rm65-kinect-single", ["ggcnn", "ggcnn:view=camera"], 12, seed=5, workers=2, out=tmp_path / "k",
+              progress=False)
+    df = load(out)
+    rates = df.groupby("policy")["success"].mean()
+    assert rates["ggcnn"] >= 0.6 and rates["ggcnn[view=camera]"] <= 0.1, rates
+    wrist = load(run("ur5-wrist-single", ["ggcnn", "ggcnn:view=camera"], 4, seed=5, workers=1, out=tmp_path / "w",
+                     progress=False))
+    cols = ["trial_id", "success", "failure", "grasp_x", "grasp_y", "grasp_z", "grasp_yaw", "grasp_width_m", "lift_m"]
+    a, b = (wrist[wrist["policy"] == p][cols].reset_index(drop=True)
+            for p in ("ggcnn", "ggcnn[view=camera]"))
+    assert a.equals(b)
