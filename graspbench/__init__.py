@@ -23,8 +23,8 @@ __version__ = "0.1.0"
 _PUBLIC = {
     "Suite": "graspbench.world.suite",
     "load_suite": "graspbench.world.suite",
-    "SceneSpec": "graspbench.world.scene",
-    "World": "graspbench.world.scene",
+    "SceneSpec": "graspbench.world.spec",
+    "World": "graspbench.world.state",
     "Policy": "graspbench.policies.api",
     "ImageGrasp": "graspbench.policies.api",
     "PoseGrasp": "graspbench.policies.api",

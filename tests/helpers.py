@@ -7,7 +7,9 @@ import trimesh
 
 from graspbench.objects.library import ObjectModel
 from graspbench.transforms import mat_to_quat, rot_z
-from graspbench.world.scene import TABLE_HEIGHT, SceneSpec, World, world_from_placements
+from graspbench.world.spec import TABLE_HEIGHT, SceneSpec
+from graspbench.world.state import World
+from graspbench.world.scene import world_from_placements
 
 
 def box_object(name: str = "test_box", size=(0.05, 0.05, 0.06), mass_kg: float = 0.2, friction: float = 0.8,

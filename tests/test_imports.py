@@ -37,8 +37,9 @@ LAYERS = [
 
 # (importer, imported): why a function-level import may reach up a layer
 ALLOWED = {
-    ("graspbench.objects.ycb_assets", "graspbench.world.scene"):
-        "building the YCB assets checks that every object settles validly in a scene (the build command only)",
+    **{("graspbench.objects.ycb_assets", f"graspbench.world.{m}"):
+       "building the YCB assets checks that every object settles validly in a scene (the build command only)"
+       for m in ("spec", "scene", "settle")},
 }
 
 MAX_TOP_LEVEL_MODULES = 12  # files directly in graspbench/, __init__.py included

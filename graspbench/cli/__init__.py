@@ -1,5 +1,6 @@
-"""The ``graspbench`` command line: objects, suites, policies, nets, scene, run, table, report, compare, render-trial, render-grasps, render-maps, dataset,
-train, evaluate-offline, export-weights, reproduce.
+"""The ``graspbench`` command line: objects, suites, policies, nets, scene, run, table, report, compare, render-trial,
+render-grasps, render-maps, dataset, train, evaluate-offline, export-weights, import-weights, reproduce,
+build-assets, object-sheet, ycb-assets, bench.
 
 ``graspbench run`` takes each policy as ``--policy NAME[:key=value,...]``: a built-in or plugin
 name, or ``path/to/file.py:Class``, optionally followed by constructor options
@@ -25,7 +26,7 @@ import sys
 import threading
 import warnings
 
-from graspbench.cli import learning, library, pictures, runs
+from graspbench.cli import learning, library, maintenance, pictures, runs
 from graspbench.cli.common import Parser
 from graspbench.errors import GraspbenchError
 
@@ -36,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``graspbench`` parser: each command module adds its own commands."""
     p = Parser(prog="graspbench", description="Physical grasp trials in MuJoCo.")
     sub = p.add_subparsers(dest="command", required=True)
-    for module in (library, runs, pictures, learning):
+    for module in (library, runs, pictures, learning, maintenance):
         module.add_parsers(sub)
     return p
 

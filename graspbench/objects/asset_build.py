@@ -1,6 +1,6 @@
 """Building the committed built-in assets from the procedural catalogue.
 
-``python -m graspbench.objects.library build-assets`` runs :func:`build_assets`: every
+``graspbench build-assets`` runs :func:`build_assets`: every
 :class:`~graspbench.objects.catalogue.ObjectSpec` is built, set down on its stable facet, decomposed
 (convex bodies become one hull, the others go through CoACD) and written to ``assets/objects/``
 as ``index.json`` plus one ``<name>.json`` of convex parts per object, vertex coordinates stored
@@ -171,7 +171,7 @@ def build_assets(
             )
     index = {
         "format": ASSET_FORMAT,
-        "generator": "python -m graspbench.objects.library build-assets",
+        "generator": "graspbench build-assets",
         "coacd": COACD_PARAMS,
         "objects": entries,
     }

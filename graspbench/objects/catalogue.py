@@ -1,7 +1,7 @@
 """The procedural catalogue of the built-in object library: one builder per object.
 
 Each :class:`ObjectSpec` builds its object from the primitives of :mod:`graspbench.objects.primitives`
-in a design frame (z up, m) and carries its physical constants. ``python -m graspbench.objects.library
+in a design frame (z up, m) and carries its physical constants. ``graspbench
 build-assets`` (:mod:`graspbench.objects.asset_build`) turns the catalogue into the committed
 ``assets/objects/`` files; loading the library never runs these builders.
 """

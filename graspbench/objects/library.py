@@ -26,10 +26,8 @@ in :mod:`graspbench.objects.decomposition`.
 
 from __future__ import annotations
 
-import argparse
 import functools
 import json
-import sys
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -63,7 +61,7 @@ def _load_builtin(assets_dir: Path) -> dict[str, ObjectModel]:
     index_path = assets_dir / INDEX_NAME
     if not index_path.is_file():
         raise FileNotFoundError(
-            f"{index_path} is missing; run `python -m graspbench.objects.library build-assets`"
+            f"{index_path} is missing; run `graspbench build-assets`"
         )
     index = json.loads(index_path.read_text())
     if index.get("format") != ASSET_FORMAT:
@@ -208,35 +206,3 @@ def __getattr__(name: str):
 
         return build_assets
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-# ----------------------------------------------------------------------------- command line
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m graspbench.objects.library build-assets | list [SET]``."""
-    ap = argparse.ArgumentParser(prog="python -m graspbench.objects.library", description=__doc__.split("\n")[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    b = sub.add_parser("build-assets", help="regenerate assets/objects from the procedural catalogue")
-    b.add_argument("--out", default=None, help=f"output folder (default {ASSETS_DIR})")
-    b.add_argument("--no-cache", action="store_true", help="ignore the CoACD disk cache")
-    b.add_argument("--jobs", type=int, default=None, help="worker processes (default: CPU count)")
-    ls = sub.add_parser("list", help="print the objects of a set")
-    ls.add_argument("set", nargs="?", default="builtin", help="'builtin', 'procedural:N:SEED' or a mesh folder")
-    args = ap.parse_args(argv)
-    if args.cmd == "build-assets":
-        from graspbench.objects.asset_build import build_assets
-
-        build_assets(args.out, cache=not args.no_cache, jobs=args.jobs)
-        return 0
-    rows = objects_table(get_object_set(args.set))
-    for r in rows:
-        sx, sy, sz = r["size_m"]
-        print(f"{r['name']:>16s} {r['category']:>6s} {sx:.3f} x {sy:.3f} x {sz:.3f} m {r['mass_kg']:.3f} kg {r['n_parts']:2d} parts")
-    print(f"{len(rows)} objects")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
-

@@ -40,7 +40,7 @@ hulls and blobs. ``ObjectModel.source`` is ``"procedural:SEED:INDEX:KIND"``.
 Generated objects are kept per process (CoACD's parts also on disk), so a run that builds one
 scene per trial generates each object once. A 64-object set takes about 20 s on one core with an
 empty cache (CoACD, about 1 s for each of the quarter of objects that need it) and about 1 s
-from the disk cache. ``python -m graspbench.objects.procedural sheet --n 16 --seed 0 --out PNG`` draws a
+from the disk cache. ``graspbench object-sheet --n 16 --seed 0 --out PNG`` draws a
 contact sheet of a set (:func:`contact_sheet`). Units: metres, kilograms, m^3.
 """
 
@@ -451,24 +451,3 @@ def contact_sheet(objects: dict[str, ObjectModel], path, columns: int = 4):
         ax.set_title(f"{ob.name} {kind}\n{sx:.0f} x {sy:.0f} x {sz:.0f} mm, {ob.mass_kg * 1000:.0f} g, "
                      f"{len(ob.parts)} part{'s' if len(ob.parts) > 1 else ''}", fontsize=8)
     return save_figure(fig, path)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m graspbench.objects.procedural sheet [--n N] [--seed SEED] [--out PNG]``."""
-    import argparse
-
-    ap = argparse.ArgumentParser(prog="python -m graspbench.objects.procedural", description=__doc__.split("\n")[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    s = sub.add_parser("sheet", help="draw a contact sheet of a procedural set")
-    s.add_argument("--n", type=int, default=16)
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--out", default="results/procedural-objects.png")
-    args = ap.parse_args(argv)
-    print(contact_sheet(generate_objects(args.n, args.seed), args.out))
-    return 0
-
-
-if __name__ == "__main__":
-    import sys
-
-    sys.exit(main())

@@ -11,8 +11,8 @@ are scans that are not closed manifolds; :func:`graspbench.objects.mesh_io.load_
 
 Committed decompositions
 ------------------------
-A fresh clone never runs CoACD on 78 meshes before its first YCB trial: ``python -m
-graspbench.objects.ycb_assets build`` (:func:`graspbench.objects.ycb_assets.build_assets`, a progress bar over the meshes, a process per core)
+A fresh clone never runs CoACD on 78 meshes before its first YCB trial: ``graspbench
+ycb-assets build`` (:func:`graspbench.objects.ycb_assets.build_assets`, a progress bar over the meshes, a process per core)
 loads every mesh, sets it down on its stable facet, decomposes it and writes ``assets/ycb/``
 (``index.json`` plus one ``<name>.json`` of convex parts per object, integer micrometres, the
 format of the built-in library's ``assets/objects/``), then checks that each object alone makes
@@ -130,7 +130,7 @@ def mesh_path(name: str) -> Path:
 def read_index(assets_dir: Path) -> dict:
     p = assets_dir / INDEX_NAME
     if not p.is_file():
-        raise YCBError(f"{p} is missing; build it with `python -m graspbench.objects.ycb_assets build` (needs graspbench[ycb])")
+        raise YCBError(f"{p} is missing; build it with `graspbench ycb-assets build` (needs graspbench[ycb])")
     index = json.loads(p.read_text())
     if index.get("format") != ASSET_FORMAT:
         raise YCBError(f"{p}: unsupported asset format {index.get('format')!r}")

@@ -1,4 +1,4 @@
-"""Benchmarks (``make bench`` / ``python -m graspbench.running.bench``): figures printed, never asserted.
+"""Benchmarks (``make bench`` / ``graspbench bench``): figures printed, never asserted.
 
 Prints, for this machine: scene build + settle wall time per suite, mj_step rate with the arm
 still, RGB and depth render times of the scene's own camera at its full sensor size and at the
@@ -18,7 +18,6 @@ repeats; ``--smoke`` is the smallest setting that still runs every section (the 
 
 from __future__ import annotations
 
-import argparse
 import os
 import resource
 import statistics
@@ -549,45 +548,39 @@ def bench_policy_server(trials: int, policy: str = "grconvnet", on_ray: bool = T
 SECTIONS = ("scenes", "physics", "render", "trials", "overhead", "backends", "server", "labels", "meshes", "nets")
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__)
-    tier = p.add_mutually_exclusive_group()
-    tier.add_argument("--quick", action="store_true", help="fewer repeats")
-    tier.add_argument("--smoke", action="store_true", help="the smallest setting that runs every section (for tests)")
-    p.add_argument("--policy", default="oracle")
-    p.add_argument("--only", choices=SECTIONS)
-    a = p.parse_args(argv)
-    tier_i = 0 if a.smoke else 1 if a.quick else 2
+def run_bench(tier: int = 2, policy: str = "oracle", only: str | None = None, out=None) -> int:
+    """Print every section's table (or ``only`` one) at ``tier`` 0 (smoke: the smallest setting
+    that runs every section), 1 (quick) or 2 (full); ``policy`` runs the trial sections
+    (``graspbench bench``)."""
+    if only is not None and only not in SECTIONS:
+        raise GraspbenchError(f"unknown bench section {only!r}; known: {', '.join(SECTIONS)}")
+    tier_i = tier
     from graspbench.running.backends.worker import keep_freed_memory
 
     keep_freed_memory()  # the in-process sections measure as a worker runs
     pick = lambda *values: values[tier_i]  # noqa: E731  (smoke, quick, full)
     print(f"# graspbench bench (mujoco {mujoco.__version__}, {os.cpu_count()} cores, numpy {np.__version__})")
-    if a.only in (None, "scenes"):  # smoke: two suites (tests/world/test_scene.py builds every suite)
+    if only in (None, "scenes"):  # smoke: two suites (tests/world/test_scene.py builds every suite)
         bench_scenes(pick(1, 3, 10), pick(("ur5-wrist-single", "clutter-high"), None, None))
-    if a.only in (None, "physics"):
+    if only in (None, "physics"):
         bench_physics(pick(200, 1000, 5000))
-    if a.only in (None, "render"):
+    if only in (None, "render"):
         bench_render(pick(2, 5, 20))
-    if a.only in (None, "trials"):
-        bench_trials(pick(2, 24, 120), pick(1, 6, 30), a.policy, pick(1, 1, 3))
-    if a.only in (None, "overhead"):
-        bench_overhead(pick(1, 5, 20), a.policy)
-    if a.only in (None, "backends"):
+    if only in (None, "trials"):
+        bench_trials(pick(2, 24, 120), pick(1, 6, 30), policy, pick(1, 1, 3))
+    if only in (None, "overhead"):
+        bench_overhead(pick(1, 5, 20), policy)
+    if only in (None, "backends"):
         # smoke: the local row (tests/running/test_ray_backend.py runs Ray against the local pool)
-        bench_backends(pick(4, 40, 120), "centroid-pca", on_ray=not a.smoke, repeats=pick(1, 1, 3))
-    if a.only in (None, "server"):
-        bench_policy_server(pick(2, 20, 60), on_ray=not a.smoke)  # smoke: the local rows (the test suite's time)
-    if a.only in (None, "labels"):
+        bench_backends(pick(4, 40, 120), "centroid-pca", on_ray=not (tier == 0), repeats=pick(1, 1, 3))
+    if only in (None, "server"):
+        bench_policy_server(pick(2, 20, 60), on_ray=not (tier == 0))  # smoke: the local rows (the test suite's time)
+    if only in (None, "labels"):
         bench_labels(*pick((1, 4, 2), (6, 16, 20), (40, 32, 200)))
-    if a.only in (None, "meshes"):
+    if only in (None, "meshes"):
         # smoke: 20k triangles simplified to 1000 for CoACD; quick and full: 1.3M triangles
         bench_meshes(*pick((5, 1000, 5), (8, None, 7), (8, None, 7)))
-    if a.only in (None, "nets"):
+    if only in (None, "nets"):
         # smoke: 96 x 96 px (a multiple of every network's), one warm-up pass
         bench_nets(pick(2, 10, 30), *pick((96, 1, (2,)), (None, 3, (4, 8)), (None, 3, (4, 8))))
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

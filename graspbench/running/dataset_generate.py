@@ -284,7 +284,9 @@ def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigne
     from graspbench.trial.executor import Executor
     from graspbench.trial.grasp import execute_grasp, plan_grasp
     from graspbench.trial.targets import InvalidPrediction, to_world
-    from graspbench.world.scene import SceneError, build_world, ik_solver
+    from graspbench.world.spec import SceneError
+    from graspbench.world.scene import build_world
+    from graspbench.world.arm_model import ik_solver
 
     if hand not in HANDS:
         raise GenerateError(f"hand must be one of {', '.join(HANDS)}, got {hand!r}")

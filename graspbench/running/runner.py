@@ -377,7 +377,7 @@ def resume_changes(manifest: dict | None, rows: list[dict], policies: Sequence[s
 
 def _defaults() -> dict[str, dict]:
     from graspbench.params import TrialParams
-    from graspbench.world.scene import SceneSpec
+    from graspbench.world.spec import SceneSpec
 
     return {"scene": _jsonable(asdict(SceneSpec())), "trial": _jsonable(asdict(TrialParams()))}
 

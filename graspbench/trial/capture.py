@@ -12,7 +12,8 @@ import numpy as np
 
 from graspbench.observation import ObjectTruth, Observation
 from graspbench.world.camera import RGBDRenderer, camera_pose_cv
-from graspbench.world.scene import TABLE_HEIGHT, World
+from graspbench.world.spec import TABLE_HEIGHT
+from graspbench.world.state import World
 
 
 def observe(world: World, renderer: RGBDRenderer, noise_rng: np.random.Generator | None = None,

@@ -19,7 +19,10 @@ from graspbench.params import PAD_CONTACT_MIN_FORCE_N, TrialParams
 from graspbench.record import Failure
 from graspbench.world.gripper import closed_target, finger_target_for_width
 from graspbench.world.motion import Kinematics, joint_move_duration, sample_path
-from graspbench.world.scene import DIVERGENCE_WARNINGS, World, ik_solver, robot_geoms
+from graspbench.world.settle import DIVERGENCE_WARNINGS
+from graspbench.world.state import World
+from graspbench.world.scene import robot_geoms
+from graspbench.world.arm_model import ik_solver
 
 __all__ = ["PAD_CONTACT_MIN_FORCE_N", "STAGES", "Executor", "StepCallback", "TrialAbort"]
 

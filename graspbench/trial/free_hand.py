@@ -41,8 +41,10 @@ from graspbench.world.gripper import add_pad_default, finger_target_for_width
 from graspbench.world.motion import top_down_rotation
 from graspbench.world.physics import configure, sig
 from graspbench.world.robots import add_arm_default
-from graspbench.world.scene import (TABLE_HEIGHT, SceneSpec, World, add_hand, bind_world, robot_geoms, set_arm_home,
-                                    world_spec)
+from graspbench.world.spec import TABLE_HEIGHT, SceneSpec
+from graspbench.world.state import World
+from graspbench.world.scene import bind_world, robot_geoms, set_arm_home
+from graspbench.world.compose import add_hand, world_spec
 
 __all__ = ["GANTRY", "GantryKinematics", "GantrySpec", "add_gantry", "free_hand_world", "place_at_pregrasp",
            "plan_free_grasp", "start_contacts"]

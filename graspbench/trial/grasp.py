@@ -32,7 +32,9 @@ from graspbench.trial.success import judge_hold, relative_pose
 from graspbench.trial.targets import GraspTarget
 from graspbench.world.gripper import finger_target_for_width
 from graspbench.world.motion import IKSolver, top_down_rotation
-from graspbench.world.scene import TABLE_HEIGHT, PlacedObject, World, ik_solver
+from graspbench.world.spec import TABLE_HEIGHT
+from graspbench.world.state import PlacedObject, World
+from graspbench.world.arm_model import ik_solver
 
 # called after each stage of an execution: "approach", "close", "lift", "place", "home"
 StageCallback = Callable[[str, World], None]

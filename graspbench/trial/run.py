@@ -32,7 +32,10 @@ from graspbench.trial.executor import STAGES, Executor, StepCallback, TrialAbort
 from graspbench.trial.grasp import GraspOutcome, StageCallback, execute_grasp, plan_grasp
 from graspbench.trial.targets import GraspTarget
 from graspbench.world.camera import RGBDRenderer
-from graspbench.world.scene import SETTLE_CHUNK_S, PlacedObject, SceneSpec, World, at_rest, build_world, diverged
+from graspbench.world.settle import SETTLE_CHUNK_S, at_rest, diverged
+from graspbench.world.state import PlacedObject, World
+from graspbench.world.scene import build_world
+from graspbench.world.spec import SceneSpec
 
 __all__ = ["TrialParams", "attempt_grasp", "first_observation", "object_truth", "observe", "run_trial", "trial_seeds"]
 

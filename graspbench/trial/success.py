@@ -18,7 +18,7 @@ import numpy as np
 from graspbench.params import TrialParams
 from graspbench.transforms import rotation_angle
 from graspbench.trial.executor import Executor
-from graspbench.world.scene import PlacedObject, World
+from graspbench.world.state import PlacedObject, World
 
 
 def object_pose(world: World, ob: PlacedObject) -> tuple[np.ndarray, np.ndarray]:

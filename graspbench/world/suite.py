@@ -42,7 +42,8 @@ from graspbench.objects.model import MAX_PARTS_LIMIT, NAMED_OBJECT_SETS
 from graspbench.objects.procedural import is_procedural_spelling
 from graspbench.params import TrialParams
 from graspbench.resources import data_dir
-from graspbench.world.scene import CENTRE_MARGIN_M, LAYOUTS, PACKED_SPACING_M, SceneSpec
+from graspbench.world.layout import CENTRE_MARGIN_M, PACKED_SPACING_M
+from graspbench.world.spec import LAYOUTS, SceneSpec
 
 SUITES_DIR = data_dir("scenes")
 

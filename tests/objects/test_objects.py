@@ -550,7 +550,8 @@ def test_smallest_accepted_object_compiles_and_settles_in_a_scene(tmp_path, cach
     import trimesh
 
     from graspbench.objects import mesh_io
-    from graspbench.world.scene import SceneSpec, world_from_placements
+    from graspbench.world.spec import SceneSpec
+    from graspbench.world.scene import world_from_placements
 
     d = tmp_path / "small"
     d.mkdir()

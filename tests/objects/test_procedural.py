@@ -166,7 +166,8 @@ def test_a_scale_is_refused_for_a_procedural_set():
 
 
 def test_a_suite_with_a_procedural_set_loads_and_its_scene_settles(tmp_path):
-    from graspbench.world.scene import build_world, check_valid
+    from graspbench.world.scene import build_world
+    from graspbench.world.settle import check_valid
     from graspbench.world.suite import SuiteError, load_suite
 
     path = tmp_path / "proc.toml"
@@ -187,7 +188,9 @@ def test_a_suite_with_a_procedural_set_loads_and_its_scene_settles(tmp_path):
 
 
 def test_every_object_of_a_set_rests_stably_alone_on_the_table(set32):
-    from graspbench.world.scene import SceneSpec, build_world, check_valid
+    from graspbench.world.spec import SceneSpec
+    from graspbench.world.scene import build_world
+    from graspbench.world.settle import check_valid
 
     for name in list(set32)[:16]:
         world = build_world(SceneSpec(object_set="procedural:32:0", object_names=(name,)), 0)

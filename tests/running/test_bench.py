@@ -26,7 +26,7 @@ HEADERS = {
 def test_every_bench_section_prints_its_table():
     assert set(HEADERS) == set(SECTIONS)
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
-    out = subprocess.run([sys.executable, "-m", "graspbench.running.bench", "--smoke"], capture_output=True, text=True,
+    out = subprocess.run([sys.executable, "-m", "graspbench.cli", "bench", "--smoke"], capture_output=True, text=True,
                          env=env, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     text = out.stdout

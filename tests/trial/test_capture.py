@@ -6,7 +6,7 @@ import pytest
 from graspbench.trial.capture import object_truth, observe
 from graspbench.world.camera import RGBDRenderer
 from graspbench.world.depth_noise import DepthNoise
-from graspbench.world.scene import SceneSpec
+from graspbench.world.spec import SceneSpec
 from tests.helpers import single_box_world
 
 

@@ -16,7 +16,7 @@ from graspbench.trial.free_hand import (GANTRY, GantryKinematics, free_hand_worl
                                         start_contacts)
 from graspbench.trial.grasp import execute_grasp
 from graspbench.world.motion import top_down_rotation
-from graspbench.world.scene import SceneSpec
+from graspbench.world.spec import SceneSpec
 from tests.helpers import box_object, single_box_world
 from tests.trial.test_grasp import truth_target
 

@@ -12,7 +12,7 @@ from graspbench.trial.executor import STAGES, Executor
 from graspbench.trial.grasp import GraspOutcome, GraspPlan, execute_grasp, plan_grasp
 from graspbench.trial.targets import GraspTarget
 from graspbench.world.motion import top_down_rotation
-from graspbench.world.scene import World
+from graspbench.world.state import World
 from tests.helpers import box_object, single_box_world
 
 

@@ -12,7 +12,7 @@ from graspbench.policies.oracle import OraclePolicy
 from graspbench.record import FAILURE_REASONS, TrialRecord
 from graspbench.trial.run import attempt_grasp
 from graspbench.world.camera import RGBDRenderer
-from graspbench.world.scene import SceneSpec
+from graspbench.world.spec import SceneSpec
 from tests.helpers import box_object, single_box_world
 
 

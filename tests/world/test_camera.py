@@ -5,7 +5,7 @@ import pytest
 
 from graspbench.observation import backproject, project
 from graspbench.world.camera import AZURE_KINECT, D435I, RGBDRenderer, camera_pose_cv
-from graspbench.world.scene import TABLE_HEIGHT, SceneSpec
+from graspbench.world.spec import TABLE_HEIGHT, SceneSpec
 from tests.helpers import box_object, single_box_world
 
 SPECS = {

@@ -5,7 +5,8 @@ import pytest
 
 from graspbench.params import MotionLimits, TrialParams
 from graspbench.world.motion import joint_move_duration, min_jerk, sample_path, top_down_rotation
-from graspbench.world.scene import SceneSpec, home_configuration, home_tcp_target, ik_solver
+from graspbench.world.spec import SceneSpec
+from graspbench.world.arm_model import home_configuration, home_tcp_target, ik_solver
 
 
 @pytest.mark.parametrize("arm,mount", [("ur5", "wrist"), ("rm65", "fixed")])
@@ -57,7 +58,7 @@ def test_position_servos_track_under_a_millimetre():
     """Steady-state flange error < 1 mm after a move, with gravity compensation and servo gains."""
     from graspbench.params import TrialParams
     from graspbench.trial.executor import Executor
-    from graspbench.world.scene import SceneSpec
+    from graspbench.world.spec import SceneSpec
     from tests.helpers import single_box_world
 
     for arm, mount in (("ur5", "wrist"), ("rm65", "fixed")):

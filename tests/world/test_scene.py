@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 
 from graspbench.params import WORKSPACE_MARGIN_M
-from graspbench.world.scene import SceneError, SceneSpec, build_world, check_valid, object_speeds
+from graspbench.world.spec import SceneError, SceneSpec
+from graspbench.world.scene import build_world
+from graspbench.world.settle import check_valid, object_speeds
 from graspbench.world.suite import available_suites, load_suite
 
 
@@ -98,7 +100,7 @@ def test_simulation_settings_come_from_one_place():
     import mujoco
 
     from graspbench.world import physics
-    from graspbench.world.scene import ik_model
+    from graspbench.world.arm_model import ik_model
 
     spec = SceneSpec()
     w = build_world(spec, 0)
@@ -121,7 +123,7 @@ def test_ik_model_and_home_are_keyed_on_the_gripper_too():
     from dataclasses import replace
 
     from graspbench.gripper_spec import DEFAULT_GRIPPER
-    from graspbench.world.scene import home_configuration, home_tcp_target, ik_model, ik_solver
+    from graspbench.world.arm_model import home_configuration, home_tcp_target, ik_model, ik_solver
 
     base = SceneSpec(arm="ur5", camera="azure-kinect", camera_mount="fixed")
     long = replace(base, gripper=replace(DEFAULT_GRIPPER, finger_length_m=0.075))
@@ -153,7 +155,7 @@ def test_depth_noise_is_parsed_once_into_the_spec():
 
 def test_at_rest_is_the_protocol_threshold():
     from graspbench import params
-    from graspbench.world.scene import at_rest
+    from graspbench.world.settle import at_rest
 
     w = build_world(SceneSpec(), 0)
     assert at_rest(w)
@@ -173,7 +175,8 @@ def test_ik_model_is_the_world_s_arm_and_hand(arm, mount):
     agree to the micrometre, and the IK model has no joint but the arm's."""
     import mujoco
 
-    from graspbench.world.scene import ik_model, world_spec
+    from graspbench.world.arm_model import ik_model
+    from graspbench.world.compose import world_spec
 
     spec = SceneSpec(arm=arm, camera_mount=mount, camera="d435i" if mount == "wrist" else "azure-kinect")
     w = build_world(spec, 0)

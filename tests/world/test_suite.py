@@ -202,7 +202,7 @@ def test_object_set_decomposition_keys_reach_the_loader(tmp_path, monkeypatch):
     s = load_suite(_suite(tmp_path, 'object_set = "meshes"\nobject_coacd_threshold = 0.2\nobject_max_parts = 5'))
     assert (s.scene.object_coacd_threshold, s.scene.object_max_parts) == (0.2, 5)
     assert seen and seen[0]["coacd_threshold"] == 0.2 and seen[0]["max_parts"] == 5 and seen[0]["strict"] is False
-    from graspbench.world.scene import choose_objects
+    from graspbench.world.layout import choose_objects
 
     choose_objects(s.scene, np.random.default_rng(0))  # a scene asks for the same set: no second load
     assert len(seen) == 1
