@@ -42,6 +42,8 @@ COACD_PARAMS: dict[str, object] = {
 
 # ----------------------------------------------------------------------------- convex hulls
 
+CONVEX_TOL = 0.03  # a mesh within 3 % (volume) of its hull becomes one convex part
+
 
 def hull_vertices(points: np.ndarray, max_vertices: int = MAX_PART_VERTICES) -> np.ndarray:
     """Vertices (m) of the convex hull of ``points``, thinned to at most ``max_vertices``.

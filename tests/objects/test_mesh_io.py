@@ -12,7 +12,7 @@ import warnings
 import numpy as np
 import pytest
 
-from graspbench.objects import decomposition, mesh_io
+from graspbench.objects import decomposition, mesh_io, mesh_repair
 from graspbench.objects.graspability import narrowest_grasp_width
 from graspbench.objects.library import (
     GRIPPER_MAX_OPENING_M,
@@ -83,8 +83,8 @@ def test_non_manifold_edges_are_counted():
     v = np.concatenate([v1, v2])
     f = np.concatenate([f1, f2 + len(v1)])
     _, first = np.unique(np.round(v, 9), axis=0, return_inverse=True)
-    assert mesh_io._defects(first.reshape(-1)[f]) == "1 non-manifold edge, 0 open boundary loops"
-    assert mesh_io._defects(_box_with_touching_holes()[1]) == "0 non-manifold edges, 1 open boundary loop"
+    assert mesh_repair.defects(first.reshape(-1)[f]) == "1 non-manifold edge, 0 open boundary loops"
+    assert mesh_repair.defects(_box_with_touching_holes()[1]) == "0 non-manifold edges, 1 open boundary loop"
 
 
 def test_non_manifold_solid_is_decomposed_from_the_manifold_remesh(tmp_path, cache):
@@ -118,7 +118,7 @@ def test_a_failed_or_leaking_remesh_falls_back_to_the_hull(tmp_path, cache, monk
 def test_open_mesh_whose_holes_cannot_be_filled_becomes_its_convex_hull(tmp_path, cache):
     v, f = _box_with_touching_holes()
     with pytest.raises(ValueError, match="simple loops"):
-        mesh_io._fill_holes(v, f)  # the repair the loader tries first
+        mesh_repair.fill_holes(v, f)  # the repair the loader tries first
     path = _write(tmp_path / "set" / "scan.obj", v, f)
     with pytest.warns(UserWarning) as record:
         o = mesh_io.load_mesh_object(path)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from graspbench.objects import catalogue, decomposition, library, mesh_io, primitives, rest_pose
+from graspbench.objects import catalogue, decomposition, library, mesh_io, mesh_repair, primitives, rest_pose
 
 
 @pytest.fixture()
@@ -107,7 +107,7 @@ def test_winding_repair_rejoins_flipped_faces(tmp_path, cache):
     rng = np.random.default_rng(1)
     flip = rng.random(len(f)) < 0.5
     f[flip] = f[flip][:, ::-1]
-    fixed = mesh_io._fix_winding(f)
+    fixed = mesh_repair.fix_winding(f)
     assert primitives.is_closed_manifold(fixed)
     assert abs(primitives.mesh_volume(v, fixed)) == pytest.approx(primitives.mesh_volume(*catalogue.u_bracket_mesh()))
     # a Moebius strip cannot be oriented
@@ -118,7 +118,7 @@ def test_winding_repair_rejoins_flipped_faces(tmp_path, cache):
         a, b = 2 * k, 2 * k + 1
         c, d = (2 * k + 2, 2 * k + 3) if k < n - 1 else (1, 0)  # the last quad joins with a half twist
         strip += [[a, b, d], [a, d, c]]
-    assert ring.shape == (n, 2) and mesh_io._fix_winding(np.array(strip)) is None
+    assert ring.shape == (n, 2) and mesh_repair.fix_winding(np.array(strip)) is None
 
 
 def test_simplification_keeps_a_closed_surface_and_its_volume():
