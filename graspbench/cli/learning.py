@@ -1,5 +1,5 @@
-"""``graspbench dataset``, ``train``, ``evaluate-offline``, ``export-weights``, ``import-weights``: datasets,
-training and weights."""
+"""``graspbench dataset``, ``train``, ``evaluate-offline``, ``export-weights``, ``import-weights``,
+``weights``: datasets, training and weights."""
 
 from __future__ import annotations
 
@@ -188,10 +188,43 @@ def _cmd_export_weights(args) -> int:
     return 0
 
 
+def _cmd_weights(args) -> int:
+    import shlex
+    import subprocess
+
+    from graspbench.policies.learned_table import LEARNED_POLICIES, RecipeError, weights_steps
+
+    known = [r.name for r in LEARNED_POLICIES]
+    for p in args.policy or ():
+        if p not in known:
+            raise UsageError(f"--policy {p!r} is not a learned policy; known: {', '.join(known)}")
+    epochs = {}
+    for item in args.epochs:
+        name, _, n = item.partition("=")
+        try:
+            epochs[name] = int(n)
+        except ValueError:
+            raise UsageError(f"--epochs {item!r}: expected NAME=N, e.g. ggcnn=2") from None
+    try:
+        steps = weights_steps(args.policy, epochs, args.published)
+    except RecipeError as exc:
+        raise UsageError(str(exc)) from None
+    for k, step in enumerate(steps, 1):
+        print(f"[{k}/{len(steps)}] graspbench {step}", flush=True)
+        if args.dry_run:
+            continue
+        done = subprocess.run([sys.executable, "-m", "graspbench.cli", *shlex.split(step)])
+        if done.returncode:
+            print(f"graspbench weights: step {k} failed (exit {done.returncode}); run the same command again "
+                  f"to continue (every step resumes)", file=sys.stderr)
+            return done.returncode
+    return 0
+
+
 def _cmd_import_weights(args) -> int:
     from graspbench.learning.import_weights import import_weights
 
-    meta = import_weights(args.file, args.net, args.out)
+    meta = import_weights(args.file, args.net, args.out, licence=args.licence)
     m, pv = meta["maps"], meta["provenance"]
     print(f"{args.out}: {meta['net']} ({pv['parameters']:,} parameters) from {pv['source']} "
           f"(sha256 {pv['sha256'][:12]}); frame {meta['frame']['kind']} {meta['input_spec']['size']} px, "
@@ -307,5 +340,17 @@ def add_parsers(sub) -> None:
     s.add_argument("file", help="the published file: a state dict or a whole-model pickle, legacy or zip torch format")
     s.add_argument("--net", required=True, choices=list(PUBLISHED), help="the network the file holds")
     s.add_argument("--out", required=True, help="weights file to write; then run NET:weights=OUT")
+    s.add_argument("--licence", default=None, metavar="FILE", help="the weights' licence file, copied beside OUT")
     s.set_defaults(func=_cmd_import_weights)
+
+    s = sub.add_parser("weights", help="make the learned policies' weights: the datasets, then each policy's "
+                                       "training or import (make weights; resumable)")
+    s.add_argument("--policy", action="append", default=None, metavar="NAME",
+                   help="only this learned policy's weights (repeat; default: every one)")
+    s.add_argument("--epochs", action="append", default=[], metavar="NAME=N",
+                   help="override an epoch count of the recipes (repeat), e.g. ggcnn=2")
+    s.add_argument("--published", default="../shared/published-weights", metavar="DIR",
+                   help="the folder of the networks' authors' published weights (default ../shared/published-weights)")
+    s.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
+    s.set_defaults(func=_cmd_weights)
 

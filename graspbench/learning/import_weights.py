@@ -321,9 +321,11 @@ def sha256_of(path: str | os.PathLike) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def import_weights(source: str | os.PathLike, net: str, out: str | os.PathLike) -> dict[str, Any]:
+def import_weights(source: str | os.PathLike, net: str, out: str | os.PathLike,
+                   licence: str | os.PathLike | None = None) -> dict[str, Any]:
     """Write ``out``, a graspbench weights file of the published file ``source`` (network
-    ``net``: a key of :data:`PUBLISHED`); returns its metadata (no state dict)."""
+    ``net``: a key of :data:`PUBLISHED`), and a copy of the ``licence`` file beside it; returns its
+    metadata (no state dict)."""
     from graspbench.errors import require_torch
     from graspbench.learning.nets import build_net
     from graspbench.learning.training import save_torch_file
@@ -365,6 +367,13 @@ def import_weights(source: str | os.PathLike, net: str, out: str | os.PathLike) 
             "maps": {"angle": spec.angle, "width_scale_px": spec.width_scale_px},
             "provenance": {"source": src.name, "bytes": src.stat().st_size, "sha256": sha256_of(src),
                            "importer": f"graspbench import-weights {IMPORTER_VERSION}", "parameters": params}}
+    if licence is not None and not Path(licence).is_file():
+        raise ImportWeightsError(f"--licence {licence}: no such file (the published weights' licence goes beside them)")
     save_torch_file({**meta, "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}},
                     Path(out))
+    if licence is not None:
+        from graspbench._io import atomic_write
+
+        text = Path(licence).read_bytes()
+        atomic_write(Path(out).parent / Path(licence).name, lambda f: f.write(text))
     return meta

@@ -1,13 +1,19 @@
 """The learned policies, one row each: the one place a network becomes a policy.
 
 A row names the policy, what it reads, the networks of :mod:`graspbench.learning.nets` whose
-weights it runs, the weights file graspbench ships for it (``graspbench/trained/``) and how
-``make weights`` makes that file (trained by graspbench, or imported from its authors' published
+weights it runs, the weights file graspbench ships for it (``graspbench/trained/``) and the
+commands that make that file (trained by graspbench, or imported from its authors' published
 file into ``graspbench/trained/published/``). From these rows the policy registry builds its learned
 built-ins (a plain grasp-map network needs no class of its own: :mod:`graspbench.policies.learned`
-makes one per row), ``graspbench policies`` lists them, the Makefile's gates take
-``graspbench policies --learned``, and the docs' policy list is generated. A policy with code
-of its own (the cascade, the fusion system) names its class in ``cls``.
+makes one per row), ``graspbench policies`` lists them, ``graspbench weights`` (``make weights``)
+runs their commands, the Makefile's gates take ``graspbench policies --learned``, and the docs'
+policy list is generated. A policy with code of its own (the cascade, the fusion system) names
+its class in ``cls``.
+
+A row's ``steps`` are ``graspbench`` command lines (without the ``graspbench``), in order; in
+them ``{single}``, ``{clutter}`` and ``{packed}`` are the training sets' ``--data`` options
+(:data:`DATASETS`), ``{published}`` the folder of the published weights, and ``{NAME}`` an epoch
+count of the row's ``epochs`` (``graspbench weights --epochs NAME=N`` overrides it).
 
 This module is plain data: it loads no torch, so the registry can read it anywhere.
 """
@@ -36,48 +42,167 @@ class LearnedPolicyRow:
     weights_file: str
     recipe: str
     cls: str = ""
+    steps: tuple[str, ...] = ()
+    epochs: tuple[tuple[str, int], ...] = ()
+
+    @property
+    def needs_data(self) -> bool:
+        """Whether its steps train on graspbench's datasets (:data:`DATASETS`)."""
+        return any(k in step for step in self.steps for k in ("{single}", "{clutter}", "{packed}"))
+
+
+#: The training sets ``graspbench weights`` labels first, by simulated grasps: the built-in
+#: objects' ur5-wrist-single scenes and 200 seeded random shapes (base seeds 1000 and 2000; the
+#: gates run seed 0), and two clutter sets of random shapes (scattered, 3000; packed as
+#: clutter-high, 4000). The held-out objects (heldout-single) are in none.
+DATASETS: tuple[str, ...] = (
+    "dataset generate --suite ur5-wrist-single --scenes 640 --seed 1000 --workers 2 --out runs/data/single-s1000 "
+    "--resume",
+    "dataset generate --suite procedural-single --scenes 400 --seed 2000 --workers 2 --out runs/data/procedural-s2000 "
+    "--resume",
+    "dataset generate --suite procedural-clutter --scenes 250 --seed 3000 --workers 2 --candidates-per-object 6 "
+    "--out runs/data/procedural-clutter-s3000 --resume",
+    "dataset generate --suite procedural-packed --scenes 250 --seed 4000 --workers 2 --candidates-per-object 6 "
+    "--out runs/data/procedural-packed-s4000 --resume",
+)
+DATA_OPTIONS = {
+    "single": "--data runs/data/single-s1000 --data runs/data/procedural-s2000",
+    "clutter": "--data runs/data/single-s1000 --data runs/data/procedural-s2000 --data runs/data/procedural-clutter-s3000",
+    "packed": "--data runs/data/single-s1000 --data runs/data/procedural-s2000 --data runs/data/procedural-clutter-s3000 "
+              "--data runs/data/procedural-packed-s4000",
+}
+
+
+def _three_stages(net: str, options: str, single_pick: str) -> tuple[str, ...]:
+    """GG-CNN2's three stages for network ``net``: the single-object sets (its ``single_pick``
+    epoch exported), then a fine-tune with the clutter set added, then one with the packed set
+    added too, the last epoch of each; the third ships as ``graspbench/trained/NET.pt``.
+    ``options``: train options of the net's (an input size)."""
+    o = f" {options}" if options else ""
+    key = net.replace("-", "_")
+    pick = " --pick last" if single_pick == "last" else ""
+    return (f"train --net {net} {{single}}{o} --out runs/train/{net}.ckpt --epochs {{{key}}} --resume",
+            f"export-weights --ckpt runs/train/{net}.ckpt --out runs/train/{net}-single.pt{pick}",
+            f"train --net {net} {{clutter}}{o} --init runs/train/{net}-single.pt --out runs/train/{net}-ft.ckpt "
+            f"--epochs {{{key}_ft}} --resume",
+            f"export-weights --ckpt runs/train/{net}-ft.ckpt --out runs/train/{net}-ft.pt --pick last",
+            f"train --net {net} {{packed}}{o} --init runs/train/{net}-ft.pt --out runs/train/{net}-packed.ckpt "
+            f"--epochs {{{key}_packed}} --resume",
+            f"export-weights --ckpt runs/train/{net}-packed.ckpt --out graspbench/trained/{net}.pt --pick last")
+
+
+def _one_stage(net: str, options: str, export: str) -> tuple[str, ...]:
+    """``net`` trained on the three datasets with ``options``, exported with ``export``."""
+    o = f" {options}" if options else ""
+    key = net.replace("-", "_")
+    return (f"train --net {net} {{clutter}}{o} --out runs/train/{net}.ckpt --epochs {{{key}}} --resume",
+            f"export-weights --ckpt runs/train/{net}.ckpt --out graspbench/trained/{net}.pt{export}")
+
+
+def _imported(net: str, source: str, out: str, licence: str) -> tuple[str, ...]:
+    return (f"import-weights {{published}}/{source} --net {net} --out graspbench/trained/published/{out} "
+            f"--licence {{published}}/{licence}",)
 
 
 LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
     LearnedPolicyRow("ggcnn", "GG-CNN (Morrison et al. 2018): grasp maps from depth", ("depth",), ("ggcnn",),
-                     "ggcnn.pt", "120 px input; the single-object sets, then the clutter set, then the packed set added"),
+                     "ggcnn.pt", "120 px input; the single-object sets, then the clutter set, then the packed set added",
+                     # 120 px: its 45 px receptive field then spans a single object; the third stage's 12 epochs
+                     # were chosen on seed 1's trials (results/learned/ggcnn-packed-epochs-check.txt)
+                     steps=_three_stages("ggcnn", "--input-size 120", "last"),
+                     epochs=(("ggcnn", 40), ("ggcnn_ft", 8), ("ggcnn_packed", 12))),
     LearnedPolicyRow("ggcnn2", "GG-CNN2 (Morrison et al. 2020): grasp maps from depth", ("depth",), ("ggcnn2",),
-                     "ggcnn2.pt", "its best single-object epoch, then the clutter set, then the packed set added"),
+                     "ggcnn2.pt", "its best single-object epoch, then the clutter set, then the packed set added",
+                     steps=_three_stages("ggcnn2", "", "best"),
+                     epochs=(("ggcnn2", 10), ("ggcnn2_ft", 8), ("ggcnn2_packed", 6))),
     LearnedPolicyRow("grconvnet", "GR-ConvNet (Kumra et al. 2020): grasp maps from RGB-D, the 16-channel network",
                      ("rgb", "depth"), ("grconvnet16", "grconvnet"), "grconvnet16.pt",
-                     "16 channels at 112 px input, in GG-CNN's three stages"),
+                     "16 channels at 112 px input, in GG-CNN's three stages",
+                     # 112 px: its angle heads learn nothing at 224 px
+                     steps=_three_stages("grconvnet16", "--input-size 112", "last"),
+                     epochs=(("grconvnet16", 24), ("grconvnet16_ft", 8), ("grconvnet16_packed", 6))),
     LearnedPolicyRow("grasp-dsc", "Grasp-DSC (Duan et al. 2025): GG-CNN2 with depthwise separable convolutions, RGB-D",
                      ("rgb", "depth"), ("grasp-dsc",), "grasp-dsc.pt",
-                     "its best single-object epoch, then a fine-tune with the clutter set"),
+                     "its best single-object epoch, then a fine-tune with the clutter set",
+                     steps=("train --net grasp-dsc {single} --out runs/train/grasp-dsc.ckpt --epochs {grasp_dsc} --resume",
+                            "export-weights --ckpt runs/train/grasp-dsc.ckpt --out runs/train/grasp-dsc-single.pt",
+                            "train --net grasp-dsc {clutter} --init runs/train/grasp-dsc-single.pt "
+                            "--out runs/train/grasp-dsc-ft.ckpt --epochs {grasp_dsc_ft} --resume",
+                            "export-weights --ckpt runs/train/grasp-dsc-ft.ckpt --out graspbench/trained/grasp-dsc.pt "
+                            "--pick last"),
+                     epochs=(("grasp_dsc", 5), ("grasp_dsc_ft", 3))),
     LearnedPolicyRow("tf-grasp", "TF-Grasp (Wang et al. 2022): a transformer grasp-map network, RGB-D",
-                     ("rgb", "depth"), ("tf-grasp",), "tf-grasp.pt", "the three datasets, Adam 5e-4; its best epoch, float16"),
+                     ("rgb", "depth"), ("tf-grasp",), "tf-grasp.pt", "the three datasets, Adam 5e-4; its best epoch, float16",
+                     # Adam at the Cornell script's 5e-4 (the DCSFC-Grasp paper's Table 6 comparison)
+                     steps=_one_stage("tf-grasp", "--lr 5e-4", " --half"), epochs=(("tf_grasp", 6),)),
     LearnedPolicyRow("se-resunet", "SE-ResUNet (Yu et al. 2022): squeeze-and-excitation residual U-Net, RGB-D; "
                      "weights as int8", ("rgb", "depth"), ("se-resunet",), "se-resunet.pt",
-                     "the three datasets, Adam 1e-3, batch 8; its best epoch, int8"),
+                     "the three datasets, Adam 1e-3, batch 8; its best epoch, int8",
+                     steps=_one_stage("se-resunet", "", " --int8"), epochs=(("se_resunet", 2),)),
     LearnedPolicyRow("dcsfc-grasp", "DCSFC-Grasp: deformable convolution and a spatial feature centre, RGB-D",
                      ("rgb", "depth"), ("dcsfc-grasp",), "dcsfc-grasp.pt",
-                     "the three datasets, Adam 5e-4; its best epoch, float16"),
+                     "the three datasets, Adam 5e-4; its best epoch, float16",
+                     # Adam at the paper's initial 5e-4
+                     steps=_one_stage("dcsfc-grasp", "--lr 5e-4", " --half"), epochs=(("dcsfc_grasp", 5),)),
     LearnedPolicyRow("sgnet", "SGNet: a context path with DSFormer, a spatial path and one-way fusion, RGB-D",
-                     ("rgb", "depth"), ("sgnet",), "sgnet.pt", "the three datasets, Adam 1e-3, batch 16; its best epoch, float16"),
+                     ("rgb", "depth"), ("sgnet",), "sgnet.pt", "the three datasets, Adam 1e-3, batch 16; its best epoch, float16",
+                     # Adam at the paper's 1e-3 with its batch of 16
+                     steps=_one_stage("sgnet", "--batch-size 16", " --half"), epochs=(("sgnet", 5),)),
     LearnedPolicyRow("cascaded-angle", "Cascaded R-FCN + Angle-Net: grasp regions with coarse angle classes, refined "
                      "by Angle-Net, RGB-D", ("rgb", "depth"), ("cascade-detector",), "cascade-detector.pt",
                      "the detector's last epoch and Angle-Net's best (angle-net.pt), each on the three datasets",
-                     cls="CascadedAnglePolicy"),
+                     cls="CascadedAnglePolicy",
+                     # the detector's last epoch ships (its validation sees no clutter), Angle-Net's best one
+                     steps=_one_stage("cascade-detector", "", " --pick last") + _one_stage("angle-net", "", ""),
+                     epochs=(("cascade_detector", 10), ("angle_net", 40))),
     LearnedPolicyRow("rgbd-fusion", "RGB-D fusion system: object detector and grasp maps in one pass, then grasp "
                      "selection and pose refinement", ("rgb", "depth"), ("rgbd-fusion",), "rgbd-fusion.pt",
-                     "the three datasets; its last epoch", cls="FusionPolicy"),
+                     "the three datasets; its last epoch", cls="FusionPolicy",
+                     # its last epoch ships (its validation has no clutter)
+                     steps=_one_stage("rgbd-fusion", "", " --pick last"), epochs=(("rgbd_fusion", 10),)),
     # The networks' authors' own Cornell weights, imported (graspbench import-weights; make published-weights)
     LearnedPolicyRow("ggcnn-cornell", "GG-CNN with its authors' Cornell weights (imported), depth at native resolution",
                      ("depth",), ("ggcnn",), "published/ggcnn-cornell.pt",
-                     "imported from the authors' ggcnn_epoch_23_cornell_statedict.pt"),
+                     "imported from the authors' ggcnn_epoch_23_cornell_statedict.pt",
+                     steps=_imported("ggcnn", "ggcnn_epoch_23_cornell_statedict.pt", "ggcnn-cornell.pt",
+                                     "LICENSE-ggcnn.txt")),
     LearnedPolicyRow("ggcnn2-cornell", "GG-CNN2 with its authors' Cornell weights (imported), depth at native resolution",
                      ("depth",), ("ggcnn2",), "published/ggcnn2-cornell.pt",
-                     "imported from the authors' ggcnn2_epoch_50_cornell_statedict.pt"),
+                     "imported from the authors' ggcnn2_epoch_50_cornell_statedict.pt",
+                     steps=_imported("ggcnn2", "ggcnn2_epoch_50_cornell_statedict.pt", "ggcnn2-cornell.pt",
+                                     "LICENSE-ggcnn.txt")),
     LearnedPolicyRow("grconvnet-cornell", "GR-ConvNet (16 channels) with its authors' Cornell RGB-D weights "
                      "(imported), at native resolution", ("rgb", "depth"), ("grconvnet16", "grconvnet"),
                      "published/grconvnet-cornell.pt",
-                     "imported from the authors' grconvnet3_cornell_rgbd_ch16_epoch_30_iou_0.97"),
+                     "imported from the authors' grconvnet3_cornell_rgbd_ch16_epoch_30_iou_0.97",
+                     steps=_imported("grconvnet", "grconvnet3_cornell_rgbd_ch16_epoch_30_iou_0.97", "grconvnet-cornell.pt",
+                                     "LICENSE-grconvnet.txt")),
 )
+
+
+class RecipeError(ValueError):
+    """A bad epoch override or an unknown policy given to :func:`weights_steps`."""
+
+
+def weights_steps(policies: tuple[str, ...] | list[str] | None = None, epochs: dict[str, int] | None = None,
+                  published: str = "../shared/published-weights") -> list[str]:
+    """The ``graspbench`` command lines that make the weights of ``policies`` (default: every
+    row), in order: the imported ones, then the datasets (when a chosen row trains), then each
+    trained row's steps. ``epochs`` overrides the rows' epoch counts by name."""
+    rows = list(LEARNED_POLICIES) if not policies else [learned_row(p) for p in policies]
+    counts = {k: v for r in LEARNED_POLICIES for k, v in r.epochs}
+    for k, v in (epochs or {}).items():
+        if k not in counts:
+            raise RecipeError(f"unknown epoch count {k!r}; known: {', '.join(counts)}")
+        if not isinstance(v, int) or v < 1:
+            raise RecipeError(f"epochs {k} must be an integer >= 1, got {v!r}")
+        counts[k] = v
+    fill = {**DATA_OPTIONS, **counts, "published": published}
+    out = [step.format(**fill) for r in rows if not r.needs_data for step in r.steps]
+    if any(r.needs_data for r in rows):
+        out += list(DATASETS)
+    out += [step.format(**fill) for r in rows if r.needs_data for step in r.steps]
+    return out
 
 
 def learned_row(name: str) -> LearnedPolicyRow:

@@ -150,3 +150,14 @@ def test_an_imported_policy_runs_in_its_frame_with_no_options():
     assert tuple(x.shape) == (1, 1, 300, 300)
     grasps = p.predict_batch([obs])[0]
     assert grasps and all(170 <= g.u < 470 and 138 <= g.v < 438 for g in grasps)
+
+
+@needs_published
+def test_the_licence_goes_beside_the_weights_or_the_import_refuses(tmp_path):
+    src, lic = PUBLISHED / "ggcnn_epoch_23_cornell_statedict.pt", PUBLISHED / "LICENSE-ggcnn.txt"
+    import_weights(src, "ggcnn", tmp_path / "w.pt", licence=lic)
+    assert (tmp_path / "LICENSE-ggcnn.txt").read_bytes() == lic.read_bytes()
+    assert (tmp_path / "LICENSE-ggcnn.txt").read_bytes() == (TRAINED_DIR / "published" / "LICENSE-ggcnn.txt").read_bytes()
+    with pytest.raises(ImportWeightsError, match="--licence .*: no such file"):
+        import_weights(src, "ggcnn", tmp_path / "x" / "w.pt", licence=tmp_path / "none.txt")
+    assert not (tmp_path / "x" / "w.pt").exists()

@@ -93,7 +93,10 @@ def test_a_learned_policy_is_its_table_row():
     import sys
     from pathlib import Path
 
-    from graspbench.policies.learned_table import LEARNED_POLICIES, class_name
+    import shlex
+
+    from graspbench.cli import build_parser
+    from graspbench.policies.learned_table import DATASETS, LEARNED_POLICIES, class_name, weights_steps
     from graspbench.policies.registry import BUILTINS, LEARNED
 
     assert LEARNED == tuple(r.name for r in LEARNED_POLICIES)
@@ -101,12 +104,20 @@ def test_a_learned_policy_is_its_table_row():
         assert BUILTINS[row.name] == f"graspbench.policies.learned:{class_name(row)}"
     repo = Path(__file__).resolve().parents[2]
     trained = repo / "graspbench" / "trained"
-    recipe = subprocess.run(["make", "-n", "-W", "pyproject.toml", "weights"], cwd=repo, capture_output=True,
-                            text=True).stdout  # the weights recipe as make expands it
-    assert "graspbench train" in recipe
     for row in LEARNED_POLICIES:
         assert (trained / row.weights_file).is_file(), f"{row.name}: no shipped {row.weights_file}"
-        assert f"--out graspbench/trained/{row.weights_file}" in recipe, f"make weights does not make {row.weights_file}"
+        own = " ".join(weights_steps([row.name]))
+        assert f"--out graspbench/trained/{row.weights_file}" in own, f"{row.name}: its steps do not make {row.weights_file}"
+    steps = weights_steps()
+    assert steps[len(steps) - sum(len(r.steps) for r in LEARNED_POLICIES if r.needs_data) - len(DATASETS):][
+        :len(DATASETS)] == list(DATASETS)  # the datasets before the first training
+    parser = build_parser()
+    for step in steps:  # every step is a graspbench command as the command line parses it
+        args = parser.parse_args(shlex.split(step))
+        assert args.command in ("train", "export-weights", "dataset", "import-weights"), step
+    make = subprocess.run(["make", "-n", "-W", "pyproject.toml", "weights"], cwd=repo, capture_output=True,
+                          text=True).stdout
+    assert "graspbench weights" in make  # make weights runs these steps
     code = ("import sys; from graspbench.policies.registry import known_policies; known_policies(); "
             "assert 'torch' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
@@ -123,3 +134,20 @@ def test_the_learned_classes_carry_their_rows():
         assert (cls.name, cls.summary, cls.inputs, cls.nets, cls.weights_file) == (
             row.name, row.summary, frozenset(row.inputs), row.nets, row.weights_file)
         assert set(row.nets) <= set(available_nets()), f"{row.name}: a network the nets registry lacks"
+
+
+def test_graspbench_weights_prints_its_steps_and_refuses_bad_input_in_one_line(capsys):
+    from graspbench.cli import main
+
+    assert main(["weights", "--dry-run", "--policy", "ggcnn", "--epochs", "ggcnn=2"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("[1/10] graspbench dataset generate --suite ur5-wrist-single")
+    assert any("train --net ggcnn " in ln and "--epochs 2 " in ln for ln in out)
+    assert out[-1].endswith("--out graspbench/trained/ggcnn.pt --pick last")
+    assert main(["weights", "--dry-run", "--policy", "ggcnn-cornell", "--published", "/pw"]) == 0
+    (line,) = capsys.readouterr().out.splitlines()  # an import needs no dataset
+    assert "import-weights /pw/ggcnn_epoch_23_cornell_statedict.pt" in line and "--licence /pw/LICENSE-ggcnn.txt" in line
+    for argv in (["--policy", "oracle"], ["--epochs", "ggcnn=0"], ["--epochs", "gcnn=2"], ["--epochs", "ggcnn"]):
+        assert main(["weights", "--dry-run", *argv]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln]
+    assert len(err) == 4 and all(ln.startswith("graspbench weights: ") for ln in err), err
