@@ -92,12 +92,16 @@ class TensorRef:
     stride: tuple[int, ...]
 
     def tensor(self, torch):
-        data = self.storage.data
+        """The tensor, a copy of its storage's bytes (little-endian, as torch writes them)."""
+        data, dtype = self.storage.data, getattr(torch, self.storage.dtype)
         if data is None:
             raise ImportWeightsError(f"storage {self.storage.key!r} has no data")
-        flat = torch.frombuffer(bytearray(data), dtype=getattr(torch, self.storage.dtype)) if data else \
-            torch.empty(0, dtype=getattr(torch, self.storage.dtype))
-        return flat.as_strided(self.size, self.stride, self.offset).clone()
+        flat = torch.frombuffer(bytearray(data), dtype=dtype) if data else torch.empty(0, dtype=dtype)
+        try:
+            return flat.as_strided(self.size, self.stride, self.offset).clone()
+        except RuntimeError:
+            raise ImportWeightsError(f"a tensor of shape {self.size} reaches past its storage "
+                                     f"{self.storage.key!r} (a damaged file?)") from None
 
 
 @dataclass
@@ -217,7 +221,9 @@ def _read_legacy(p: Path, raw: bytes) -> Any:
         protocol = RestrictedUnpickler(f, str(p)).load()
         if protocol != LEGACY_PROTOCOL:
             raise ImportWeightsError(f"{p}: legacy torch protocol {protocol!r}, graspbench reads {LEGACY_PROTOCOL}")
-        RestrictedUnpickler(f, str(p)).load()  # sys info: byte order, type sizes
+        info = RestrictedUnpickler(f, str(p)).load()  # sys info: byte order, type sizes
+        if isinstance(info, dict) and info.get("little_endian") is False:
+            raise ImportWeightsError(f"{p}: written on a big-endian machine, which graspbench does not read")
         unpickler = RestrictedUnpickler(f, str(p))
         obj = unpickler.load()
         keys = RestrictedUnpickler(f, str(p)).load()

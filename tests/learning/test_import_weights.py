@@ -76,6 +76,7 @@ def _fake_module(name: str, cls_name: str):
     return mod, cls
 
 
+@pytest.mark.filterwarnings("ignore:Couldn't retrieve source code")  # torch saving a class it has no source of
 @pytest.mark.parametrize("zip_format", [False, True])
 def test_a_whole_model_pickle_in_either_torch_format(zip_format, tmp_path, monkeypatch):
     """GG-CNN's authors also publish whole-model pickles (class models.ggcnn.GGCNN): read without
