@@ -74,7 +74,14 @@ def _cmd_table(args) -> int:
     from graspbench.running.store import load
 
     df = load(args.dir)
+    from graspbench.running.store import incomplete, read_manifest
+
+    short = incomplete(df, read_manifest(args.dir))  # of the whole run, before any filter
     if args.suite:
+        suites = sorted(set(df["suite"].astype(str)))
+        if args.suite not in suites:
+            raise UsageError(f"--suite {args.suite!r}: no records of it in {args.dir} (its suites: "
+                             f"{', '.join(suites) or 'none'})")
         df = df[df["suite"] == args.suite]
     if args.policy:
         present = sorted(set(df["policy"].astype(str)))
@@ -90,9 +97,12 @@ def _cmd_table(args) -> int:
 
         if lines := failure_summary(df):
             text += "\nFailures by policy (most frequent detail):\n\n" + "".join(f"- {line}\n" for line in lines)
+    shown = set(df["policy"].astype(str))
+    if short := {p: kn for p, kn in short.items() if p in shown}:
+        text += ("\nIncomplete run: " + "; ".join(f"{p} {k} of {n} trials" for p, (k, n) in short.items())
+                 + f" (graspbench run ... --out {args.dir} --resume completes it).\n")
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(text + ("\n" if not text.endswith("\n") else ""))
+        _write_text(args.out, text + ("\n" if not text.endswith("\n") else ""), "--out")
     print(text)
     if args.detail:  # md: the failure lines are in the table's text already
         print_failures(df, "table", file=sys.stderr, with_lines=args.format != "md")
@@ -101,14 +111,38 @@ def _cmd_table(args) -> int:
     if args.plot:
         from graspbench.analysis.report import plot_summary
 
+        _writable(args.plot, "--plot")
         plot_summary(df, args.plot)
         print(f"wrote {args.plot}", file=sys.stderr)
     if args.calibration:
         from graspbench.analysis.report import plot_calibration
 
+        _writable(args.calibration, "--calibration")
         plot_calibration(df, args.calibration)
         print(f"wrote {args.calibration}", file=sys.stderr)
     return 0
+
+
+def _writable(path: str, option: str) -> None:
+    """A UsageError in one line unless a file can be written at ``path`` (its folder made)."""
+    p = Path(path)
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        existed = p.exists()
+        with open(p, "ab"):
+            pass
+        if not existed:
+            p.unlink()
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot write it ({exc.strerror or exc})") from None
+
+
+def _write_text(path: str, text: str, option: str) -> None:
+    _writable(path, option)
+    try:
+        Path(path).write_text(text)
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot write it ({exc.strerror or exc})") from None
 
 
 def _cmd_report(args) -> int:

@@ -61,6 +61,18 @@ class OutputInUse(RunError):
     """Another run holds the output folder's lock."""
 
 
+class Oversubscribed(UserWarning):
+    """More workers than the machine's usable cores: host-timed figures inflate."""
+
+
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity; the CPU count where that is unknown)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 class ResumeChanged(UserWarning):
     """A resumed run whose policies or trial count differ from the run it completes: it says
     what it adds (and what it leaves as recorded)."""
@@ -123,6 +135,10 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
         raise RunError(f"seed must be an integer >= 0, got {seed!r}")
     if workers is not None and (not is_int(workers) or workers < 1):
         raise RunError(f"workers must be an integer >= 1, got {workers!r}")
+    if workers is not None and address is None and workers > usable_cores():
+        warnings.warn(f"--workers {workers} exceeds the {usable_cores()} usable cores of this machine: the "
+                      f"physics is the same, but host-timed figures (perception, cycle time, the Final Score) "
+                      f"inflate", Oversubscribed, stacklevel=2)
     if trial_timeout_s is not None and not (isinstance(trial_timeout_s, (int, float)) and trial_timeout_s > 0):
         raise RunError(f"the trial timeout must be a number of seconds > 0, got {trial_timeout_s!r}")
     suite_obj = load_suite(suite)  # fail early on a bad suite

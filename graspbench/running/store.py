@@ -279,6 +279,30 @@ def _backup_name(path: Path) -> Path:
     return cand
 
 
+def read_manifest(out_dir: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The run's manifest (None when the folder has none or it cannot be read)."""
+    try:
+        m = json.loads((Path(out_dir) / MANIFEST_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return m if isinstance(m, dict) else None
+
+
+def incomplete(df: pd.DataFrame, manifest: dict[str, Any] | None) -> dict[str, tuple[int, int]]:
+    """Policies of the run with fewer trials recorded than its manifest planned: name -> (trials
+    recorded, trials planned); empty for a complete run or one without a manifest."""
+    config = (manifest or {}).get("config") or {}
+    planned, policies = config.get("trials"), config.get("policies") or []
+    if not isinstance(planned, int) or not len(df):
+        return {}
+    out = {}
+    for p in policies:
+        got = int(df.loc[df["policy"].astype(str) == p, "trial_id"].nunique())
+        if got < planned:
+            out[p] = (got, planned)
+    return out
+
+
 # --------------------------------------------------------------------------- manifest helpers
 
 

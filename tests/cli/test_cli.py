@@ -1,6 +1,7 @@
 """The command line as a user runs it: objects, scene, table, render-trial, render-grasps."""
 
 import json
+import shutil
 
 import cv2
 import numpy as np
@@ -365,3 +366,25 @@ def test_report_and_table_of_a_folder_of_runs(tmp_path, capsys, small_run):
     assert main(["report", str(parent), "--out", str(tmp_path / "rep"), "--gallery", "0", "--no-progress"]) == 0
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "part-a (ur5-wrist-single)" in md and "part-b (ur5-wrist-single)" in md
+
+
+def test_table_marks_a_run_with_fewer_trials_than_planned(small_run, tmp_path, capsys):
+    out = tmp_path / "cut"
+    shutil.copytree(small_run, out, ignore=shutil.ignore_patterns(".graspbench.lock"))
+    lines = (out / "trials.jsonl").read_text().splitlines(keepends=True)
+    (out / "trials.jsonl").write_text("".join(lines[:-1]))  # as if the run stopped before its last trial
+    assert main(["table", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "Incomplete run:" in text and " 3 of 4 trials" in text
+    assert main(["table", str(small_run)]) == 0
+    assert "Incomplete run" not in capsys.readouterr().out
+
+
+def test_table_refuses_an_unknown_suite_and_an_unwritable_output_in_one_line(small_run, tmp_path, capsys):
+    assert main(["table", str(small_run), "--suite", "no-such-suite"]) == 2
+    assert main(["table", str(small_run), "--out", "/dev/null/x.md"]) == 2
+    assert main(["table", str(small_run), "--plot", "/dev/null/x.png"]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("graspbench")]
+    assert len(err) == 3, err
+    assert "no records of it" in err[0] and "ur5-wrist-single" in err[0]
+    assert all("cannot write it" in ln for ln in err[1:])

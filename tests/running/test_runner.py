@@ -514,3 +514,17 @@ def test_resume_changes_from_the_records_alone():
     assert resume_changes(None, rows, ["a", "b"], 20) == []  # a stopped 20-trial run completed: nothing added
     manifest = {"config": {"policies": ["a"], "trials": 2}, "resumes": [{"policies": ["a", "b"], "trials": 4}]}
     assert resume_changes(manifest, rows, ["a", "b"], 4) == []
+
+
+def test_more_workers_than_usable_cores_warns_that_host_times_inflate(tmp_path, monkeypatch, recwarn):
+    import warnings
+
+    from graspbench.running import runner
+
+    monkeypatch.setattr(runner, "usable_cores", lambda: 1)
+    with pytest.warns(runner.Oversubscribed, match="--workers 2 exceeds the 1 usable cores"):
+        run("ur5-wrist-single", ["random"], 1, seed=0, workers=2, out=tmp_path / "a", progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", runner.Oversubscribed)
+        run("ur5-wrist-single", ["random"], 1, seed=0, workers=1, out=tmp_path / "b", progress=False)
+    assert runner.usable_cores() >= 1
