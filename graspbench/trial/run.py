@@ -84,9 +84,9 @@ def attempt_grasp(world: World, policy: Policy, renderer: RGBDRenderer, params: 
     try:
         candidates = policy.predict(obs)
         cand_list, why = _candidate_list(candidates, max(1, params.max_candidates) * 3)
-    except TrialAbort:  # the harness in the policy's place (a lost policy server): its failure, not the policy's
-        raise
-    except (Exception, SystemExit) as exc:  # a policy that raises gets a named failure, never stops the run
+    except BaseException as exc:  # a policy that raises anything gets a named failure, never stops the run
+        if not policy_fault(exc):
+            raise
         rec.predict_s = time.perf_counter() - t1
         rec.perception_s = rec.capture_s + rec.predict_s
         rec.failure, rec.detail = Failure.POLICY_ERROR, f"policy raised {describe(exc)}"[:300]
@@ -197,8 +197,11 @@ def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_nam
     n_obj = len(world.objects)
     try:
         policy.reset(policy_seed)
-    except (Exception, SystemExit) as exc:
-        return [TrialRecord(**base, failure=Failure.POLICY_ERROR, detail=f"policy reset raised {exc}"[:300], n_objects=n_obj)]
+    except BaseException as exc:
+        if not policy_fault(exc):
+            raise
+        return [TrialRecord(**base, failure=Failure.POLICY_ERROR, detail=f"policy reset raised {describe(exc)}"[:300],
+                            n_objects=n_obj)]
     records: list[TrialRecord] = []
     renderer = None
     try:
@@ -236,6 +239,20 @@ def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_nam
         r.wall_s = wall / len(records)
         r.round_attempts = len(records)
     return records
+
+
+def policy_fault(exc: BaseException) -> bool:
+    """Whether ``exc``, raised from a policy's ``reset`` or ``predict``, is that policy's failure:
+    anything it raises (SystemExit, a BaseException of its own, a KeyboardInterrupt where Ctrl-C
+    cannot reach this process, as in a worker, which ignores SIGINT), but not the harness standing
+    in for it (:class:`TrialAbort`) nor a user's Ctrl-C in a process that takes it."""
+    if isinstance(exc, TrialAbort):
+        return False
+    if isinstance(exc, KeyboardInterrupt):
+        import signal
+
+        return signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    return True
 
 
 def _safe_attempt(world, policy, renderer, params, rec, noise_rng, hooks) -> tuple[TrialRecord, GraspOutcome | None]:

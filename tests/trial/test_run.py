@@ -311,3 +311,51 @@ def test_divergence_during_a_watched_approach_is_not_a_collision():
     with pytest.raises(TrialAbort) as info:
         ex.run(q, watch_table=True)
     assert info.value.failure == "sim_unstable"
+
+
+class RaisesBase(Policy):
+    name = "raises-base"
+
+    def __init__(self, exc):
+        self.exc = exc
+
+    def predict(self, observation):
+        raise self.exc
+
+
+class OwnBaseException(BaseException):
+    pass
+
+
+@pytest.mark.parametrize("exc", [KeyboardInterrupt(), SystemExit(3), OwnBaseException("mine")])
+def test_anything_a_policy_raises_is_its_failure_where_ctrl_c_cannot_reach(exc, monkeypatch):
+    """In a worker (SIGINT ignored, as the local backend's are) a KeyboardInterrupt from predict is
+    the policy's own, like SystemExit or a BaseException of its own: a policy_error, counted."""
+    import signal
+
+    monkeypatch.setattr(signal, "getsignal", lambda s: signal.SIG_IGN if s == signal.SIGINT else None)
+    rec = _attempt(single_box_world(), RaisesBase(exc))
+    assert rec.failure == "policy_error" and type(exc).__name__ in rec.detail
+
+
+def test_a_users_ctrl_c_still_stops_an_in_process_trial():
+    import signal
+
+    assert signal.getsignal(signal.SIGINT) is not signal.SIG_IGN  # pytest's own process takes Ctrl-C
+    with pytest.raises(KeyboardInterrupt):
+        _attempt(single_box_world(), RaisesBase(KeyboardInterrupt()))
+
+
+def test_a_keyboardinterrupt_in_a_workers_policy_is_a_policy_error_not_a_harness_error(tmp_path):
+    from graspbench.running.runner import run
+    from graspbench.running.store import load
+
+    src = tmp_path / "kbd.py"
+    src.write_text("from graspbench.policies.random_policy import RandomPolicy\n"
+                   "class Kbd(RandomPolicy):\n"
+                   "    name = 'kbd'\n"
+                   "    def predict(self, observation):\n"
+                   "        raise KeyboardInterrupt\n")
+    df = load(run("ur5-wrist-single", [f"{src}:Kbd"], 2, seed=0, workers=1, out=tmp_path / "run", progress=False))
+    assert list(df["failure"]) == ["policy_error", "policy_error"]
+    assert df["detail"].str.contains("KeyboardInterrupt").all()
