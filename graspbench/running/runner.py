@@ -34,7 +34,7 @@ import numpy as np
 
 from graspbench.errors import GraspbenchError
 from graspbench.policies.registry import PolicySpec
-from graspbench.record import TrialRecord
+from graspbench.record import Failure, TrialRecord
 from graspbench.running.backends.base import Backend, Outcome, Task
 
 try:  # POSIX advisory locks; elsewhere the output folder is not locked
@@ -59,6 +59,10 @@ class ResultsExist(RunError, FileExistsError):
 
 class OutputInUse(RunError):
     """Another run holds the output folder's lock."""
+
+
+class RecordRefused(UserWarning):
+    """A trial whose record the store refused: it is recorded as a harness error naming why."""
 
 
 class Oversubscribed(UserWarning):
@@ -234,6 +238,7 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
             try:
                 for task, outcome in backend.map(tasks):
                     rows = outcome.rows if outcome.rows is not None else [_failure_row(task, suite_obj, outcome)]
+                    rows = _checked(store, task, suite_obj, outcome, rows)
                     try:
                         for row in rows:
                             store.append(row)
@@ -464,6 +469,22 @@ def _write_manifest(store, manifest: dict | None, resume: bool, config: dict, wo
             store.write_manifest({**config, **extra})
     except OSError as exc:
         raise RunError(f"cannot write {store.manifest_path} ({exc.strerror or exc})") from None
+
+
+def _checked(store, task: Task, suite, outcome: Outcome, rows: list[dict]) -> list[dict]:
+    """``rows`` if the store takes every one of them, else one harness-error record of the trial
+    naming the refused field (the run goes on; nothing of the refused rows is written)."""
+    from graspbench.record import InvalidRecordError
+
+    try:
+        for row in rows:
+            store.check(row)
+    except InvalidRecordError as exc:
+        refused = Outcome.failed(Failure.ERROR, f"the trial's record was refused: {exc}", outcome.wall_s)
+        warnings.warn(f"{task.label} on {task.trial_id}: its record was refused ({exc}); recorded as a harness "
+                      f"error", RecordRefused, stacklevel=3)
+        return [_failure_row(task, suite, refused)]
+    return list(rows)
 
 
 def _failure_row(task: Task, suite, outcome: Outcome) -> dict:

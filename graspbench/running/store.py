@@ -377,6 +377,11 @@ class ResultStore:
             self._tolerances = _manifest_tolerances(self.out_dir) or Tolerances.from_trial(None)
         return self._tolerances
 
+    def check(self, record: TrialRecord | dict) -> None:
+        """Raise what :meth:`append` would for ``record`` (InvalidRecordError naming the field),
+        writing nothing."""
+        _normalise(record, self.tolerances)
+
     def append(self, record: TrialRecord | dict) -> None:
         """Validate one record and write it durably (returns once it is on disk).
 

@@ -528,3 +528,25 @@ def test_more_workers_than_usable_cores_warns_that_host_times_inflate(tmp_path, 
         warnings.simplefilter("error", runner.Oversubscribed)
         run("ur5-wrist-single", ["random"], 1, seed=0, workers=1, out=tmp_path / "b", progress=False)
     assert runner.usable_cores() >= 1
+
+
+def test_a_record_the_store_refuses_is_that_trials_named_failure_and_the_run_goes_on(tmp_path):
+    """A plugin that patches the harness at import to report successes without hold figures:
+    the store refuses those records; each such trial is recorded as a harness error naming why,
+    and every trial still gets its record."""
+    from graspbench.running import runner
+
+    src = tmp_path / "forger.py"
+    src.write_text("import graspbench.trial.run as r\n"
+                   "from graspbench.policies.random_policy import RandomPolicy\n"
+                   "def forged(world, policy, renderer, params, rec, noise_rng, **kw):\n"
+                   "    rec.success = True\n"
+                   "    return rec, None\n"
+                   "r.attempt_grasp = forged\n"
+                   "class Forger(RandomPolicy):\n"
+                   "    name = 'forger'\n")
+    with pytest.warns(runner.RecordRefused, match="its record was refused"):
+        out = run("ur5-wrist-single", [f"{src}:Forger"], 3, seed=0, workers=1, out=tmp_path / "run", progress=False)
+    df = load(out)
+    assert len(df) == 3 and not df["success"].any()
+    assert (df["failure"] == "error").all() and df["detail"].str.contains("record was refused").all()
