@@ -180,7 +180,7 @@ def _cmd_export_weights(args) -> int:
     from graspbench.learning.weights import export_weights
 
     meta = export_weights(args.ckpt, args.out, pick=args.pick,
-                          dtype="float16" if args.half else "int8" if args.int8 else "float32")
+                          dtype="float16" if args.half else "int8" if args.int8 else "float32", view=args.view)
     acc = (meta["val"] or {}).get("accuracy")
     print(f"{args.out}: {meta['net']}, epoch {meta['epoch']} of {meta['trained']['epochs']} ({meta['pick']}), "
           f"validation accuracy {'n/a' if acc is None else f'{acc:.3f}'}, dataset {meta['trained']['dataset']['name']} "
@@ -327,6 +327,10 @@ def add_parsers(sub) -> None:
     s.add_argument("--pick", default="best", choices=["best", "last"],
                    help="the epoch of highest validation accuracy (default) or the last")
     size = s.add_mutually_exclusive_group()
+    s.add_argument("--view", choices=["topdown", "camera"], default=None,
+                   help="the view the weights expect: topdown (trained on the wrist camera's top-down view: other "
+                        "cameras are re-projected into it) or camera (the camera's own image); default: none recorded, "
+                        "which the policies run as camera")
     size.add_argument("--half", action="store_true",
                       help="store the weights as float16 (half the file; the policy computes in float32 on them)")
     size.add_argument("--int8", action="store_true",

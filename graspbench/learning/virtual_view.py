@@ -117,10 +117,11 @@ def _fill_single_holes(d: np.ndarray, src: np.ndarray) -> tuple[np.ndarray, np.n
 VIEWS = ("topdown", "camera")
 
 
-def view_of(meta: dict) -> str:
-    """The view a weights file expects: its ``view``, or "topdown" (graspbench's training view)
-    for a file that names none, as every weights file graspbench trains on the wrist camera."""
-    v = meta.get("view", "topdown")
+def view_of(meta: dict, default: str = "camera") -> str:
+    """The view a weights file expects: its ``view``, else ``default`` (the learned policies pass
+    "topdown" for the weights graspbench ships, trained on the wrist camera's view before files
+    recorded it; any other file without a view runs in the camera's own image)."""
+    v = meta.get("view", default)
     if v not in VIEWS:
         raise ValueError(f"unknown view {v!r}; known: {', '.join(VIEWS)}")
     return v

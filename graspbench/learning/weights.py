@@ -51,16 +51,20 @@ class WeightsError(GraspbenchError):
 
 
 def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = "best",
-                   dtype: str = "float32") -> dict[str, Any]:
+                   dtype: str = "float32", view: str | None = None) -> dict[str, Any]:
     """Write the weights of checkpoint ``ckpt`` to ``out``: those of its best-validation epoch
     (``pick="best"``) or of its last (``"last"``), their floating tensors stored as ``dtype``
     ("float32"; "float16" for half the file; "int8" for about a quarter, per-channel scaled as
     the module docstring says: a network loads them into its float32 parameters, so it computes
-    on the rounded weights). Returns the file's metadata (no state dict)."""
+    on the rounded weights). ``view``: the view the weights expect, recorded for the policies
+    ("topdown" or "camera": :mod:`graspbench.learning.virtual_view`; None records none). Returns
+    the file's metadata (no state dict)."""
     from graspbench.errors import require_torch
     from graspbench.learning.training import save_torch_file, load_checkpoint
 
     torch = require_torch()
+    if view is not None and view not in ("topdown", "camera"):
+        raise WeightsError(f"view must be 'topdown' or 'camera', got {view!r}")
     if dtype not in DTYPES:
         raise WeightsError(f"dtype must be one of {', '.join(repr(d) for d in DTYPES)}, got {dtype!r}")
     ck = load_checkpoint(ckpt)
@@ -78,7 +82,8 @@ def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = 
                 "val_accuracy": None if h.get("val") is None else h["val"]["accuracy"]} for h in ck["history"]]
     meta = {"format": WEIGHTS_FORMAT, "format_version": WEIGHTS_VERSION_INT8 if dtype == "int8" else WEIGHTS_VERSION,
             "net": ck["net"],
-            "input_spec": dict(ck["input_spec"]), "frame": dict(ck.get("frame") or {"kind": "square"}), "epoch": epoch, "pick": pick, "val": val, "dtype": dtype,
+            "input_spec": dict(ck["input_spec"]), "frame": dict(ck.get("frame") or {"kind": "square"}),
+            **({} if view is None else {"view": view}), "epoch": epoch, "pick": pick, "val": val, "dtype": dtype,
             "trained": {"epochs": int(ck["epoch"]), "planned_epochs": int(ck["epochs"]), "steps": int(ck["step"]),
                         "dataset": {"name": ck["dataset"]["name"], "hash": ck["dataset"]["hash"],
                                     "parts": ck["dataset"].get("parts", [])},

@@ -28,8 +28,9 @@ Options (``graspbench run --policy ggcnn:device=cuda,num_grasps=5``):
                   straight down from home) is re-projected into a virtual camera at that
                   geometry above the workspace (:mod:`graspbench.learning.virtual_view`), its
                   grasps returned as world poses (PoseGrasp) through that camera; "camera": the
-                  network sees the camera's own image (default: as the weights file says:
-                  graspbench's weights "topdown", imported ones "camera");
+                  network sees the camera's own image (default: as the weights file says
+                  (``export-weights --view``); graspbench's shipped files "topdown", any other
+                  file that names no view "camera");
   ``threads``     torch CPU threads in this process (default: torch's own choice);
   ``optimise``    fold batch norms, sub-pixel upsampling and channels-last on the CPU (default
                   true; outputs equal the plain network's to float rounding);
@@ -115,7 +116,7 @@ def _as_poses(grasps: list[ImageGrasp], seen: Observation) -> list:
     return out
 
 
-def _conventions(name: str, meta: dict):
+def _conventions(name: str, meta: dict, default_view: str = "camera"):
     """(network frame, map convention, view) a weights file records: how to crop the image, read
     the maps and which view it expects (:mod:`graspbench.learning.net_frame`,
     :class:`graspbench.learning.grasp_maps.MapConvention`, :mod:`graspbench.learning.virtual_view`)."""
@@ -124,7 +125,7 @@ def _conventions(name: str, meta: dict):
     from graspbench.learning.virtual_view import view_of
 
     try:
-        return frame_of(meta), MapConvention.of(meta), view_of(meta)
+        return frame_of(meta), MapConvention.of(meta), view_of(meta, default_view)
     except ValueError as exc:
         raise LearnedPolicyError(f"{name}: {exc}") from None
 
@@ -149,9 +150,13 @@ class GraspNetPolicy(Policy):
         self.bfloat16 = bfloat16
         self.device = device
         self.size = int(self.meta["input_spec"]["size"])
+        from graspbench.learning.weights import TRAINED_DIR
+
+        shipped = Path(self.weights_path).resolve() == (TRAINED_DIR / self.weights_file).resolve()
         self.frame, self.maps, self.view = _conventions(self.name, {
             **self.meta, **({} if frame is None else {"frame": {"kind": frame}}),
-            **({} if view is None else {"view": view})})
+            **({} if view is None else {"view": view})},
+            default_view="topdown" if shipped else "camera")
         self.num_grasps = num_grasps
         self._torch = torch
 

@@ -88,11 +88,13 @@ def _three_stages(net: str, options: str, single_pick: str) -> tuple[str, ...]:
             f"export-weights --ckpt runs/train/{net}-ft.ckpt --out runs/train/{net}-ft.pt --pick last",
             f"train --net {net} {{packed}}{o} --init runs/train/{net}-ft.pt --out runs/train/{net}-packed.ckpt "
             f"--epochs {{{key}_packed}} --resume",
-            f"export-weights --ckpt runs/train/{net}-packed.ckpt --out graspbench/trained/{net}.pt --pick last")
+            f"export-weights --ckpt runs/train/{net}-packed.ckpt --out graspbench/trained/{net}.pt --pick last "
+            f"--view topdown")
 
 
 def _one_stage(net: str, options: str, export: str) -> tuple[str, ...]:
-    """``net`` trained on the three datasets with ``options``, exported with ``export``."""
+    """``net`` trained on the three datasets with ``options``, exported with ``export`` (a
+    grasp-map policy's shipped file with ``--view topdown``: trained on the wrist camera's view)."""
     o = f" {options}" if options else ""
     key = net.replace("-", "_")
     return (f"train --net {net} {{clutter}}{o} --out runs/train/{net}.ckpt --epochs {{{key}}} --resume",
@@ -129,25 +131,25 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                             "train --net grasp-dsc {clutter} --init runs/train/grasp-dsc-single.pt "
                             "--out runs/train/grasp-dsc-ft.ckpt --epochs {grasp_dsc_ft} --resume",
                             "export-weights --ckpt runs/train/grasp-dsc-ft.ckpt --out graspbench/trained/grasp-dsc.pt "
-                            "--pick last"),
+                            "--pick last --view topdown"),
                      epochs=(("grasp_dsc", 5), ("grasp_dsc_ft", 3))),
     LearnedPolicyRow("tf-grasp", "TF-Grasp (Wang et al. 2022): a transformer grasp-map network, RGB-D",
                      ("rgb", "depth"), ("tf-grasp",), "tf-grasp.pt", "the three datasets, Adam 5e-4; its best epoch, float16",
                      # Adam at the Cornell script's 5e-4 (the DCSFC-Grasp paper's Table 6 comparison)
-                     steps=_one_stage("tf-grasp", "--lr 5e-4", " --half"), epochs=(("tf_grasp", 6),)),
+                     steps=_one_stage("tf-grasp", "--lr 5e-4", " --half --view topdown"), epochs=(("tf_grasp", 6),)),
     LearnedPolicyRow("se-resunet", "SE-ResUNet (Yu et al. 2022): squeeze-and-excitation residual U-Net, RGB-D; "
                      "weights as int8", ("rgb", "depth"), ("se-resunet",), "se-resunet.pt",
                      "the three datasets, Adam 1e-3, batch 8; its best epoch, int8",
-                     steps=_one_stage("se-resunet", "", " --int8"), epochs=(("se_resunet", 2),)),
+                     steps=_one_stage("se-resunet", "", " --int8 --view topdown"), epochs=(("se_resunet", 2),)),
     LearnedPolicyRow("dcsfc-grasp", "DCSFC-Grasp: deformable convolution and a spatial feature centre, RGB-D",
                      ("rgb", "depth"), ("dcsfc-grasp",), "dcsfc-grasp.pt",
                      "the three datasets, Adam 5e-4; its best epoch, float16",
                      # Adam at the paper's initial 5e-4
-                     steps=_one_stage("dcsfc-grasp", "--lr 5e-4", " --half"), epochs=(("dcsfc_grasp", 5),)),
+                     steps=_one_stage("dcsfc-grasp", "--lr 5e-4", " --half --view topdown"), epochs=(("dcsfc_grasp", 5),)),
     LearnedPolicyRow("sgnet", "SGNet: a context path with DSFormer, a spatial path and one-way fusion, RGB-D",
                      ("rgb", "depth"), ("sgnet",), "sgnet.pt", "the three datasets, Adam 1e-3, batch 16; its best epoch, float16",
                      # Adam at the paper's 1e-3 with its batch of 16
-                     steps=_one_stage("sgnet", "--batch-size 16", " --half"), epochs=(("sgnet", 5),)),
+                     steps=_one_stage("sgnet", "--batch-size 16", " --half --view topdown"), epochs=(("sgnet", 5),)),
     LearnedPolicyRow("cascaded-angle", "Cascaded R-FCN + Angle-Net: grasp regions with coarse angle classes, refined "
                      "by Angle-Net, RGB-D", ("rgb", "depth"), ("cascade-detector",), "cascade-detector.pt",
                      "the detector's last epoch and Angle-Net's best (angle-net.pt), each on the three datasets",

@@ -99,6 +99,7 @@ def test_is_view_of_tells_the_training_view_from_others():
 
 
 def test_the_view_a_weights_file_names():
-    assert view_of({}) == "topdown" and view_of({"view": "camera"}) == "camera"
+    assert view_of({}) == "camera" and view_of({}, "topdown") == "topdown"
+    assert view_of({"view": "camera"}, "topdown") == "camera" and view_of({"view": "topdown"}) == "topdown"
     with pytest.raises(ValueError, match="unknown view 'side'"):
         view_of({"view": "side"})

@@ -107,6 +107,7 @@ def test_the_imported_weights_say_where_they_came_from_and_their_licence_is_besi
     assert p.meta["net"] == net and p.meta["provenance"]["source"] == source
     assert len(p.meta["provenance"]["sha256"]) == 64 and p.meta["pick"] == "published"
     assert p.frame.kind == "native" and p.maps.angle == "ccw" and p.size == net_info(net).input_size
+    assert p.view == "camera"
     licence = "LICENSE-grconvnet.txt" if net.startswith("grconvnet") else "LICENSE-ggcnn.txt"
     assert "Redistribution" in (TRAINED_DIR / "published" / licence).read_text()
 
@@ -128,6 +129,8 @@ def test_the_authors_ggcnn_sees_the_fixed_kinect_view_in_its_own_frame_only(tmp_
 def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     p = load_policy(policy)
     assert isinstance(p, GraspNetPolicy) and p.weights_path.parent == TRAINED_DIR
+    # trained on the wrist camera's top-down view: the grasp-map policies re-project other cameras into it
+    assert p.view == ("camera" if policy == "rgbd-fusion" else "topdown")
     w = load_weights(p.weights_path)
     # GG-CNN, GG-CNN2, GR-ConvNet-16 and Grasp-DSC ship the last epoch of a fine-tune (with clutter
     # data) of earlier weights of their own; rgbd-fusion the last epoch of its training with the clutter data
@@ -216,7 +219,7 @@ def test_graspbench_policies_lists_the_nets(capsys):
     options = {"cascaded-angle ": "detector, angle_net, refine, device, num_grasps",
                "rgbd-fusion ": "weights, refine, max_tilt_deg, detect_threshold, device, num_grasps"}
     assert LEARNED == ("ggcnn", "ggcnn2", "grconvnet", "grasp-dsc", "tf-grasp", "se-resunet", "dcsfc-grasp", "sgnet",
-                       "cascaded-angle", "rgbd-fusion")
+                       "cascaded-angle", "rgbd-fusion", "ggcnn-cornell", "ggcnn2-cornell", "grconvnet-cornell")
     for name in (f"{n} " for n in LEARNED):
         line = next(ln for ln in out.splitlines() if ln.startswith(name))
         assert options.get(name, "weights, device, num_grasps") in line, line
@@ -234,7 +237,7 @@ def test_predict_batch_equals_predict_one_by_one(name):
     suite = load_suite("ur5-wrist-single")
     obs = [first_observation(suite.scene, trial_seed(0, i))[1] for i in range(3)]
     obs.append(replace(obs[0], rgb=obs[0].rgb[10:-10, 20:], depth=obs[0].depth[10:-10, 20:]))  # another size
-    policy = load_policy(name)
+    policy = load_policy(f"{name}:view=camera")  # the network on each image as it is (one is cropped)
     assert batches(policy) and not batches(load_policy("centroid-pca"))
     together = policy.predict_batch(obs)
     from graspbench.learning.grasp_maps import maps_to_grasps
@@ -514,3 +517,15 @@ def test_graspbench_s_ggcnn_sees_the_fixed_kinect_view_through_the_virtual_top_d
     a, b = (wrist[wrist["policy"] == p][cols].reset_index(drop=True)
             for p in ("ggcnn", "ggcnn[view=camera]"))
     assert a.equals(b)
+
+
+def test_a_weights_file_names_its_view_and_one_that_names_none_runs_the_camera_image(overfit, tmp_path):
+    path, _ = overfit
+    assert load_policy(f"ggcnn:weights={path}").view == "camera"  # not graspbench's shipped file
+    marked = tmp_path / "topdown.pt"
+    export_weights(path.parent / "one.ckpt", marked, pick="last", view="topdown")
+    assert load_weights(marked)["view"] == "topdown"
+    assert load_policy(f"ggcnn:weights={marked}").view == "topdown"
+    assert load_policy(f"ggcnn:weights={marked},view=camera").view == "camera"
+    with pytest.raises(PolicyLoadError, match="unknown view 'side'"):
+        load_policy(f"ggcnn:weights={path},view=side")

@@ -143,7 +143,7 @@ def test_graspbench_weights_prints_its_steps_and_refuses_bad_input_in_one_line(c
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith("[1/10] graspbench dataset generate --suite ur5-wrist-single")
     assert any("train --net ggcnn " in ln and "--epochs 2 " in ln for ln in out)
-    assert out[-1].endswith("--out graspbench/trained/ggcnn.pt --pick last")
+    assert out[-1].endswith("--out graspbench/trained/ggcnn.pt --pick last --view topdown")
     assert main(["weights", "--dry-run", "--policy", "ggcnn-cornell", "--published", "/pw"]) == 0
     (line,) = capsys.readouterr().out.splitlines()  # an import needs no dataset
     assert "import-weights /pw/ggcnn_epoch_23_cornell_statedict.pt" in line and "--licence /pw/LICENSE-ggcnn.txt" in line
