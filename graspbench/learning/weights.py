@@ -10,7 +10,9 @@ File (``torch.save`` of plain types, loaded with ``weights_only=True``): ``forma
 ("graspbench-weights"), ``format_version``, ``net`` (registry name), ``input_spec`` (channels,
 size, multiple), ``frame`` (the network frame the network was trained in:
 :func:`graspbench.learning.net_frame.frame_of`; absent in older files, which are "square"),
-``maps`` (only in imported files: :class:`graspbench.learning.grasp_maps.MapConvention`),
+``view`` (the view the weights expect, "topdown" or "camera", where ``--view`` recorded one:
+:func:`graspbench.learning.virtual_view.view_of`), ``maps`` (only in imported files:
+:class:`graspbench.learning.grasp_maps.MapConvention`),
 ``provenance`` (only in imported files: :mod:`graspbench.learning.import_weights`), ``state_dict`` (CPU; floating tensors as ``dtype``: "float32", or "float16" where
 ``--half`` halved the file, or "int8" where ``--int8`` quartered it: see below), ``epoch`` (the epoch whose weights these are),
 ``pick`` ("best": the epoch of highest validation accuracy; "last": the final epoch), ``val``
