@@ -97,6 +97,8 @@ gates-trials: setup
 	done
 	$(GB) render-grasps --suite heldout-single $(foreach p,$(GATE_NETS),--policy $(p)) --policy centroid-pca \
 		--trials 5 --out results/learned/heldout-single-grasps.png
+	$(GB) render-maps --suite rm65-kinect-single --policy ggcnn --policy ggcnn:view=camera --policy ggcnn-cornell \
+		--trials 3 --size 200 --out results/learned/kinect-maps.png
 	$(GB) report runs/gates/ur5-wrist-single runs/gates/heldout-single runs/gates/rm65-kinect-single runs/gates/clutter-high \
 		--out results/learned/report \
 		--gallery 0 --no-progress

@@ -56,14 +56,15 @@ def _draw_grasps(img: np.ndarray, grasps: list[ImageGrasp], f: float) -> None:
 
 
 def map_tiles(policy, observation: Observation, size: int = 240) -> MapTiles:
-    """The two tiles of ``policy`` (a loaded grasp-map network policy) on ``observation``."""
+    """The two tiles of ``policy`` (a loaded grasp-map network policy) on ``observation``, as the
+    policy sees it (its view and frame) and reads its maps (its weights' convention)."""
     from graspbench.policies.learned import GraspNetPolicy, LearnedPolicyError
 
     if not isinstance(policy, GraspNetPolicy):
         raise LearnedPolicyError(f"{getattr(policy, 'name', policy)}: not a grasp-map network policy "
                                  f"(render-maps takes ggcnn, grconvnet, ...)")
-    x = policy.net_input([observation])
-    maps = policy.net.predict_maps(x)[0][:4]
+    x = policy.net_input([policy.seen_observation(observation)])  # the view and frame the policy runs in
+    maps = policy.maps.to_graspbench(policy.net.predict_maps(x)[0][:4])
     grasps = policy.net.grasps_from_maps(*maps, num_grasps=policy.num_grasps)
     q = post_process(*maps).quality
     s = q.shape[0]

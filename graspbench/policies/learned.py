@@ -163,6 +163,16 @@ class GraspNetPolicy(Policy):
     def predict(self, observation: Observation) -> list[ImageGrasp]:
         return self.predict_batch([observation])[0]
 
+    def seen_observation(self, observation: Observation) -> Observation:
+        """The observation the network sees: ``observation`` itself, or in the ``topdown`` view of
+        a camera that is not the training view, its re-projection
+        (:func:`graspbench.learning.virtual_view.topdown_observation`)."""
+        if self.view != "topdown":
+            return observation
+        from graspbench.learning.virtual_view import is_view_of, topdown_observation
+
+        return observation if is_view_of(observation) else topdown_observation(observation)
+
     def net_input(self, observations):
         """The B x C x S x S network input of ``observations`` (channels-last when optimised)."""
         from graspbench.learning.net_frame import image_to_net
@@ -180,12 +190,8 @@ class GraspNetPolicy(Policy):
 
         if not observations:
             return []
-        seen, virtual = observations, [False] * len(observations)
-        if self.view == "topdown":
-            from graspbench.learning.virtual_view import is_view_of, topdown_observation
-
-            virtual = [not is_view_of(o) for o in observations]
-            seen = [topdown_observation(o) if v else o for o, v in zip(observations, virtual)]
+        seen = [self.seen_observation(o) for o in observations]
+        virtual = [s is not o for s, o in zip(seen, observations)]
         maps = self.net.predict_maps(self.net_input(seen))
         out = [self.net.grasps_from_maps(*self.maps.to_graspbench(m), num_grasps=self.num_grasps) for m in maps]
         found = [[grasp_to_image(g, o.depth.shape, self.size, self.frame) for g in grasps]

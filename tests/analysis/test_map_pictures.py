@@ -68,3 +68,22 @@ def test_render_maps_writes_a_row_per_trial_and_two_tiles_per_policy(tmp_path, c
     assert "2 trials from trial 21 x 2 policies" in capsys.readouterr().out
     assert main(["render-maps", "--suite", "ur5-wrist-single", "--policy", "random", "--out", str(out)]) == 2
     assert "random: not a grasp-map network policy" in capsys.readouterr().err
+
+
+def test_the_tiles_show_what_the_policy_sees_on_the_fixed_kinect_and_its_peak_is_the_grasp_it_returns():
+    """On the RM65's Kinect, ggcnn runs in the virtual top-down view: the tiles are of that view,
+    and their best peak, placed through the virtual camera, is the pose the policy returns."""
+    from graspbench.policies.learned import _as_poses
+    from graspbench.trial.run import first_observation
+    from graspbench.world.suite import load_suite
+
+    obs = first_observation(load_suite("rm65-kinect-single").scene, 0)[1]
+    p = load_policy("ggcnn:num_grasps=1")
+    t = map_tiles(p, obs)
+    seen = p.seen_observation(obs)
+    assert seen is not obs and seen.depth.shape == (300, 300)
+    (pose,) = _as_poses([grasp_to_image(t.grasps[0], seen.depth.shape, p.size, p.frame)], seen)
+    (returned,) = p.predict(obs)
+    assert np.allclose(pose.T_world_tcp, returned.T_world_tcp) and pose.width_m == pytest.approx(returned.width_m)
+    camera = map_tiles(load_policy("ggcnn:num_grasps=1,view=camera"), obs)
+    assert not np.array_equal(camera.input, t.input)  # the camera's own image, not the view
