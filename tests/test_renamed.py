@@ -57,3 +57,14 @@ def test_names_md_lists_every_rename():
     text = (REPO / "docs" / "names.md").read_text()
     for old, new in RENAMED.items():
         assert f"`{old}`" in text and f"`{new}`" in text, old
+
+
+def test_the_shipped_rgbd_fusion_weights_keep_their_bytes_and_load_under_the_new_name():
+    torch = pytest.importorskip("torch")
+    from graspbench.learning.training import _read_init
+    from graspbench.learning.weights import TRAINED_DIR, load_weights
+
+    path = TRAINED_DIR / "rgbd-fusion.pt"
+    assert torch.load(path, weights_only=True)["net"] == "fusion-004"  # as it was written
+    assert load_weights(path)["net"] == "rgbd-fusion"
+    assert _read_init(path)[0]["net"] == "rgbd-fusion"  # train --init takes it too

@@ -349,6 +349,9 @@ def _read_init(init: str | os.PathLike) -> tuple[dict[str, Any], dict[str, Any]]
         w = check_checkpoint(w, p)
     if not (isinstance(w, dict) and all(k in w for k in ("net", "input_spec", "state_dict", "epoch"))):
         raise TrainingError(f"--init {p}: neither a graspbench weights file nor a training checkpoint")
+    from graspbench.renamed import current_net_name
+
+    w = {**w, "net": current_net_name(w["net"])}  # a file written under a network's old name
     if w.get("dtype") == "int8":
         raise TrainingError(f"--init {p}: an int8 weights file; start from a float32 or float16 export "
                             f"(export-weights without --int8) or the checkpoint")
