@@ -43,6 +43,7 @@ decomposed once per machine, not once per worker. Units: metres, kilograms, m^3.
 from __future__ import annotations
 
 import hashlib
+import os
 import warnings
 from pathlib import Path
 
@@ -285,6 +286,13 @@ def mesh_files(folder: str | Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in MESH_SUFFIXES)
 
 
+def broken_links(folder: str | Path) -> list[Path]:
+    """The links of ``folder`` named as mesh files whose target does not exist (sorted): left out
+    with a word, never silently."""
+    folder = Path(folder)
+    return sorted(p for p in folder.iterdir() if p.is_symlink() and not p.exists() and p.suffix.lower() in MESH_SUFFIXES)
+
+
 def load_object_set(
     folder: str | Path,
     *,
@@ -327,12 +335,16 @@ def load_object_set(
         raise ObjectSetError(f"category {category!r} is not one of {', '.join(CATEGORIES)}")
     coacd_threshold, max_parts = check_decomposition(coacd_threshold, max_parts)
     files = mesh_files(folder)
-    if not files:
+    broken = broken_links(folder)
+    if not files and not broken:
         raise MeshError(f"{folder}: no mesh files ({', '.join(MESH_SUFFIXES)})")
-    bad: list[str] = []
+    bad: list[str] = [f"{p}: a link to {os.readlink(p)}, which does not exist" for p in broken]
+    files = files + broken  # counted among the folder's mesh files in the messages
     stems: dict[str, Path] = {}
     todo: list[Path] = []
     for p in files:
+        if p in broken:
+            continue
         if p.stem in stems:
             bad.append(f"{p}: name {p.stem!r} is also used by {stems[p.stem]}")
         else:

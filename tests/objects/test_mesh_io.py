@@ -402,3 +402,22 @@ def test_too_wide_object_warns_with_its_narrowest_width(tmp_path, cache):
     trimesh.creation.box(extents=(0.12, 0.10, 0.03)).export(d / "tray.stl")
     with pytest.warns(GraspabilityWarning, match=r"tray\.stl: narrowest width the pads can close across is 100 mm"):
         mesh_io.load_object_set(d)
+
+
+def test_a_dangling_link_in_a_mesh_folder_is_left_out_with_a_word(tmp_path, cache):
+    import trimesh
+
+    folder = tmp_path / "links"
+    folder.mkdir()
+    trimesh.creation.box(extents=(0.05, 0.04, 0.03)).export(folder / "block.stl")
+    (folder / "gone.stl").symlink_to(tmp_path / "nowhere.stl")
+    (folder / "notes.txt").symlink_to(tmp_path / "nowhere.txt")  # not a mesh name: ignored
+    with pytest.warns(ObjectSetWarning) as record:
+        objs = mesh_io.load_object_set(folder)
+    assert sorted(objs) == ["block"]
+    (msg,) = _messages(record, ObjectSetWarning)
+    assert msg.startswith(f"{folder}: 1 of 2 mesh files left out: ") and "gone.stl: a link to" in msg
+    assert "which does not exist" in msg and "notes.txt" not in msg
+    (folder / "block.stl").unlink()
+    with pytest.raises(MeshError, match="gone.stl: a link to .* which does not exist"):
+        mesh_io.load_object_set(folder)

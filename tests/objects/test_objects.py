@@ -578,3 +578,18 @@ def test_objects_command_names_a_too_small_mesh_in_one_line(tmp_path, cache):
     assert out.returncode != 0
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "speck.stl" in lines[0] and "0.1 x 0.1 x 0.1 mm" in lines[0]
+
+
+def test_a_scale_or_density_for_the_built_in_set_is_refused_not_ignored(tmp_path, capsys):
+    from graspbench.cli import main
+    from graspbench.objects.model import ObjectSetError
+
+    for kw in ({"scale": 0.001}, {"density_kg_m3": 900.0}):
+        with pytest.raises(ObjectSetError, match="object set 'builtin': .* apply to mesh folders only"):
+            get_object_set("builtin", **kw)
+    assert len(get_object_set("builtin")) == 46
+    suite = tmp_path / "scaled.toml"
+    suite.write_text('[suite]\nname = "scaled"\n\n[scene]\nobject_set = "builtin"\nobject_scale = 0.001\n')
+    assert main(["scene", "--suite", str(suite)]) == 2
+    (line,) = [ln for ln in capsys.readouterr().err.splitlines() if ln]
+    assert "apply to mesh folders only" in line
