@@ -326,15 +326,41 @@ def _package_versions() -> dict[str, str | None]:
 # --------------------------------------------------------------------------- the store
 
 
-def _first_of_each_key(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The rows in order, keeping the first of each (trial_id, policy, attempt) key."""
-    seen: set[tuple] = set()
+#: Fields measured on the host, which a re-run of the same trial does not repeat exactly.
+HOST_TIMED = frozenset({"cycle_s", "perception_s", "capture_s", "predict_s", "select_s", "wall_s"})
+
+
+class ConflictingRecordsError(GraspbenchError, ValueError):
+    """Two records of one (trial, policy, attempt) that differ in what the trial decided: the
+    folder was written to by something else than its run, and is refused."""
+
+
+def _first_of_each_key(rows: Iterable[dict[str, Any]], where: str = "the records",
+                       lines: Iterable[int] | None = None) -> list[dict[str, Any]]:
+    """The rows in order, the first of each (trial_id, policy, attempt) key kept. A later copy
+    must equal the first but for :data:`HOST_TIMED` (a re-run of a trial cut short is); one that
+    differs raises a ConflictingRecordsError naming both lines (``lines``: the rows' line numbers
+    in ``where``) and the first field that differs."""
+    first: dict[tuple, tuple[int, dict[str, Any]]] = {}
     kept: list[dict[str, Any]] = []
-    for row in rows:
+    numbers = iter(lines) if lines is not None else None
+    for i, row in enumerate(rows, 1):
+        line = next(numbers) if numbers is not None else i
         key = tuple(row[k] for k in KEY)
-        if key not in seen:
-            seen.add(key)
+        if key not in first:
+            first[key] = (line, row)
             kept.append(row)
+            continue
+        line0, row0 = first[key]
+        for name in row0:
+            if name in HOST_TIMED or name not in row:
+                continue
+            a, b = row0[name], row[name]
+            if a != b and not (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b)):
+                raise ConflictingRecordsError(
+                    f"{where}: lines {line0} and {line} are two different records of {key[1]} on {key[0]} "
+                    f"(attempt {key[2]}): {name} is {a!r} in one, {b!r} in the other; a run writes one record a "
+                    f"trial, so something else wrote to this folder: refusing it")
     return kept
 
 
@@ -417,7 +443,8 @@ class ResultStore:
         return self._scan()[1]
 
     def repair(self) -> RepairReport:
-        """Rewrite trials.jsonl with only its valid records, first copy of each key, in order.
+        """Rewrite trials.jsonl with only its valid records, first copy of each key, in order (a
+        ConflictingRecordsError, rewriting nothing, where two copies differ in more than host time).
 
         Does nothing when the file is clean. Otherwise the old file is kept as
         ``trials.jsonl.bak-<utc>`` and the new one replaces it atomically (written whole to a
@@ -432,7 +459,7 @@ class ResultStore:
             _lock(fd)
             _truncate_torn_tail(fd)
             good, problems = self._scan()
-            kept = _first_of_each_key(row for _, row in good)
+            kept = _first_of_each_key((row for _, row in good), str(self.path), (n for n, _ in good))
             duplicates = len(good) - len(kept)
             if not problems and not duplicates:
                 return RepairReport(self.path, len(kept))
@@ -457,7 +484,8 @@ class ResultStore:
         clutter-removal round writes one record per attempt, each carrying the round's
         ``round_attempts``; a round killed part-way (fewer distinct attempts on disk) is not
         done and is run again. Its re-run records are identical (trials are deterministic) and
-        ``load`` keeps the first copy of each (trial_id, policy, attempt).
+        ``load`` keeps the first copy of each (trial_id, policy, attempt); copies that differ in
+        more than host time are refused (:class:`ConflictingRecordsError`).
         """
         attempts: dict[tuple[str, str], set[int]] = {}
         expected: dict[tuple[str, str], int] = {}
@@ -616,4 +644,4 @@ def load(out_dir: str | os.PathLike[str], strict: bool = False) -> pd.DataFrame:
     if not good:
         what = "no complete record" if not problems else f"no valid record ({len(problems)} bad line(s))"
         raise NoResultsError(f"no results in {Path(out_dir)}: {TRIALS_FILE} holds {what}")
-    return _frame(_first_of_each_key(row for _, row in good))
+    return _frame(_first_of_each_key((row for _, row in good), str(path), (n for n, _ in good)))

@@ -248,7 +248,7 @@ def test_repair_rewrites_valid_records_and_keeps_a_backup(tmp_path: Path) -> Non
              b"\x00\x00garbage\n",  # line 3: a torn write inside the file
              {**rec(1, policy="a").to_row(), "success": "false"},  # line 4
              rec(1, policy="b").to_row(),
-             rec(0, policy="a", success=False).to_row(),  # line 6: a duplicate of line 1's key
+             {**rec(0, policy="a").to_row(), "wall_s": 9.0},  # line 6: line 1 re-run (only host time differs)
              {**rec(2, policy="a").to_row(), "lift_m": None},  # line 7
              rec(2, policy="b").to_row()]
     write_lines(tmp_path, lines)
@@ -266,7 +266,7 @@ def test_repair_rewrites_valid_records_and_keeps_a_backup(tmp_path: Path) -> Non
     rows = strict_json_lines(path)
     assert [(r["trial_id"], r["policy"]) for r in rows] == [
         ("t0000", "a"), ("t0000", "b"), ("t0001", "b"), ("t0002", "b")]
-    assert rows[0]["success"] is True  # the first copy of the duplicated key
+    assert rows[0]["success"] is True and rows[0]["wall_s"] != 9.0  # the first copy of the duplicated key
     assert store.problems() == []
     assert store.done_keys() == {("t0000", "a"), ("t0000", "b"), ("t0001", "b"), ("t0002", "b")}
     assert not list(tmp_path.glob(".*.tmp"))
@@ -330,16 +330,34 @@ def test_sigkill_mid_run_loses_nothing_written(tmp_path: Path) -> None:
     assert len(load(tmp_path)) == len(complete) + 1
 
 
-def test_duplicates_keep_first_but_clutter_attempts_are_kept(tmp_path: Path) -> None:
+def test_a_rerun_copy_is_kept_once_and_clutter_attempts_are_kept(tmp_path: Path) -> None:
     store = ResultStore(tmp_path)
     store.append(rec(0, success=True))
-    store.append(rec(0, success=False))  # a resumed run that re-ran trial 0
+    store.append({**rec(0, success=True).to_row(), "perception_s": 0.5})  # re-run: only host time differs
     for a in range(3):
         store.append(rec(7, mode="clutter", attempt=a, n_objects=5))
     df = load(tmp_path)
     assert len(df) == 4
     assert bool(df.loc[df["trial_id"] == "t0000", "success"].item()) is True
     assert df.loc[df["trial_id"] == "t0007", "attempt"].tolist() == [0, 1, 2]
+
+
+def test_two_different_records_of_one_trial_are_refused_naming_both_lines(tmp_path: Path, capsys) -> None:
+    """A forged success appended for a trial the run recorded as failed (or the reverse): table,
+    compare, report and --resume refuse the folder; nothing is first-wins."""
+    from graspbench.cli import main
+
+    store = ResultStore(tmp_path)
+    store.append(rec(0, policy="a", success=False))
+    store.append(rec(1, policy="a"))
+    store.append(rec(0, policy="a"))  # line 3: a success for the trial line 1 recorded as missed
+    with pytest.raises(results.ConflictingRecordsError, match=r"lines 1 and 3 are two different records of a on t0000"):
+        load(tmp_path)
+    with pytest.raises(results.ConflictingRecordsError, match="success is False in one, True in the other"):
+        store.repair()
+    assert main(["table", str(tmp_path)]) == 2
+    (line,) = [ln for ln in capsys.readouterr().err.splitlines() if ln]
+    assert line.startswith("graspbench table: ") and "trials.jsonl: lines 1 and 3" in line
 
 
 def test_done_keys_for_resume(tmp_path: Path) -> None:
