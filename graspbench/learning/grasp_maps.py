@@ -95,14 +95,17 @@ class MapConvention:
     def __post_init__(self):
         if self.angle not in ANGLE_DIRECTIONS:
             raise ValueError(f"angle must be one of {', '.join(ANGLE_DIRECTIONS)}, got {self.angle!r}")
-        if not (isinstance(self.width_scale_px, (int, float)) and self.width_scale_px > 0):
-            raise ValueError(f"width_scale_px must be positive, got {self.width_scale_px!r}")
+        if not (isinstance(self.width_scale_px, (int, float)) and not isinstance(self.width_scale_px, bool)
+                and math.isfinite(self.width_scale_px) and self.width_scale_px > 0):
+            raise ValueError(f"width_scale_px must be a positive number, got {self.width_scale_px!r}")
 
     @classmethod
     def of(cls, meta: dict) -> "MapConvention":
         """The convention a weights file records (``maps``; graspbench's where it records none)."""
         m = meta.get("maps") or {}
-        return cls(str(m.get("angle", "cw")), float(m.get("width_scale_px", WIDTH_SCALE_PX)))
+        if not isinstance(m, dict):
+            raise ValueError(f"a weights file's maps must be a table, got {type(m).__name__}")
+        return cls(str(m.get("angle", "cw")), m.get("width_scale_px", WIDTH_SCALE_PX))
 
     def to_graspbench(self, maps: np.ndarray) -> np.ndarray:
         """4 x H x W (pos, cos, sin, width) maps of this convention in graspbench's (a copy where

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import math
 import os
 import pickle
 import re
@@ -96,10 +97,15 @@ class TensorRef:
         data, dtype = self.storage.data, getattr(torch, self.storage.dtype)
         if data is None:
             raise ImportWeightsError(f"storage {self.storage.key!r} has no data")
-        flat = torch.frombuffer(bytearray(data), dtype=dtype) if data else torch.empty(0, dtype=dtype)
         try:
-            return flat.as_strided(self.size, self.stride, self.offset).clone()
-        except RuntimeError:
+            size, stride, offset = tuple(int(n) for n in self.size), tuple(int(n) for n in self.stride), int(self.offset)
+            last = offset + sum((n - 1) * st for n, st in zip(size, stride)) if all(n > 0 for n in size) else offset
+            if len(size) != len(stride) or min(stride + (offset,), default=0) < 0 or last >= max(self.storage.numel, 1) \
+                    or math.prod(size) > 1 << 28:
+                raise ValueError("out of bounds")
+            flat = torch.frombuffer(bytearray(data), dtype=dtype) if data else torch.empty(0, dtype=dtype)
+            return flat.as_strided(size, stride, offset).clone()
+        except (RuntimeError, ValueError, TypeError):
             raise ImportWeightsError(f"a tensor of shape {self.size} reaches past its storage "
                                      f"{self.storage.key!r} (a damaged file?)") from None
 
@@ -231,6 +237,8 @@ def _read_legacy(p: Path, raw: bytes) -> Any:
         raise
     except Exception as exc:  # a truncated or foreign file: what the unpickler said, in one line
         raise ImportWeightsError(f"{p}: not a readable torch file ({type(exc).__name__}: {exc})") from None
+    if not isinstance(keys, list):
+        raise ImportWeightsError(f"{p}: not a torch file (its storage list is a {type(keys).__name__})")
     for key in keys:  # each storage: its element count (int64, little-endian), then its bytes
         ref = unpickler.storages.get(str(key))
         if ref is None:
@@ -274,14 +282,28 @@ def state_dict_of(obj: Any, source: str) -> dict[str, TensorRef]:
     if isinstance(obj, ModuleRecord):
         out: dict[str, TensorRef] = {}
 
-        def walk(m: ModuleRecord, prefix: str) -> None:
+        def entries(m, group: str) -> dict:
+            d = getattr(m, group, None) or {}
+            if not isinstance(d, dict):
+                raise ImportWeightsError(f"{source}: a module whose {group} is a {type(d).__name__}")
+            return d
+
+        def walk(m: ModuleRecord, prefix: str, depth: int = 0) -> None:
+            if depth > 64:
+                raise ImportWeightsError(f"{source}: modules nested over 64 deep (a model that contains itself?)")
             for group in ("_parameters", "_buffers"):
-                for k, v in (getattr(m, group, None) or {}).items():
-                    if v is not None:
-                        out[prefix + k] = v
-            for k, child in (getattr(m, "_modules", None) or {}).items():
-                if child is not None:
-                    walk(child, f"{prefix}{k}.")
+                for k, v in entries(m, group).items():
+                    if v is None:
+                        continue
+                    if not isinstance(v, TensorRef):
+                        raise ImportWeightsError(f"{source}: {prefix}{k} is a {type(v).__name__}, not a tensor")
+                    out[prefix + str(k)] = v
+            for k, child in entries(m, "_modules").items():
+                if child is None:
+                    continue
+                if not isinstance(child, ModuleRecord):
+                    raise ImportWeightsError(f"{source}: {prefix}{k} is a {type(child).__name__}, not a module")
+                walk(child, f"{prefix}{k}.", depth + 1)
 
         walk(obj, "")
         return out
@@ -342,7 +364,11 @@ def import_weights(source: str | os.PathLike, net: str, out: str | os.PathLike,
         raise ImportWeightsError(f"--net must be one of {', '.join(PUBLISHED)}, got {net!r}")
     spec = PUBLISHED[net]
     src = Path(source)
-    refs = state_dict_of(read_published(src), str(src))
+    obj = read_published(src)
+    try:
+        refs = state_dict_of(obj, str(src))
+    except RecursionError:
+        raise ImportWeightsError(f"{src}: a model that contains itself") from None
     name = spec.graspbench_net(refs)
     channels = "rgbd" if net == "grconvnet" else "depth"
     try:

@@ -14,10 +14,11 @@ Re-projection: every pixel with depth is back-projected through the camera's K a
 and splatted to its nearest pixel, the nearest point winning (a z-buffer). The virtual view then
 has two kinds of holes, both 0 like a sensor's missing depth:
 
-- single pixels between the splats, where the real camera samples the table more coarsely than
-  the virtual one: each is filled from its nearest neighbouring splat in a 3 x 3 window;
-- larger regions the real camera does not see (behind objects, off its image): left as holes,
-  which the network input fills as it fills a sensor's.
+- the gaps between the splats, where the real camera samples the table more coarsely than the
+  virtual one: every unseen pixel with a seen one in its 3 x 3 window takes the nearest (to the
+  camera) of them, which also fills the 1 px rim of every larger hole;
+- the rest of the regions the real camera does not see (behind objects, off its image): left as
+  holes, which the network input fills as it fills a sensor's.
 
 Colour follows the same winners. Nothing here moves a camera in the scene: the policy computes
 this from its own observation (K, camera pose, table height and workspace are what a calibrated
@@ -96,7 +97,8 @@ def reproject(depth: np.ndarray, rgb: np.ndarray | None, K: np.ndarray, T_world_
 
 
 def _fill_single_holes(d: np.ndarray, src: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each unseen pixel with a seen neighbour (3 x 3) takes its nearest neighbour's depth and source."""
+    """Each unseen pixel with a seen neighbour (3 x 3) takes the depth and source of the nearest
+    (to the camera) of them."""
     h, w = d.shape
     best = np.where(d > 0, d, np.inf)
     pad = np.pad(best, 1, constant_values=np.inf)

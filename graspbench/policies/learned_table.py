@@ -191,7 +191,7 @@ def weights_steps(policies: tuple[str, ...] | list[str] | None = None, epochs: d
     """The ``graspbench`` command lines that make the weights of ``policies`` (default: every
     row), in order: the imported ones, then the datasets (when a chosen row trains), then each
     trained row's steps. ``epochs`` overrides the rows' epoch counts by name."""
-    rows = list(LEARNED_POLICIES) if not policies else [learned_row(p) for p in policies]
+    rows = list(LEARNED_POLICIES) if not policies else [learned_row(p) for p in dict.fromkeys(policies)]
     counts = {k: v for r in LEARNED_POLICIES for k, v in r.epochs}
     for k, v in (epochs or {}).items():
         if k not in counts:
@@ -199,7 +199,9 @@ def weights_steps(policies: tuple[str, ...] | list[str] | None = None, epochs: d
         if not isinstance(v, int) or v < 1:
             raise RecipeError(f"epochs {k} must be an integer >= 1, got {v!r}")
         counts[k] = v
-    fill = {**DATA_OPTIONS, **counts, "published": published}
+    import shlex
+
+    fill = {**DATA_OPTIONS, **counts, "published": shlex.quote(published)}  # a folder name with spaces
     out = [step.format(**fill) for r in rows if not r.needs_data for step in r.steps]
     if any(r.needs_data for r in rows):
         out += list(DATASETS)

@@ -326,8 +326,9 @@ def _package_versions() -> dict[str, str | None]:
 # --------------------------------------------------------------------------- the store
 
 
-#: Fields measured on the host, which a re-run of the same trial does not repeat exactly.
-HOST_TIMED = frozenset({"cycle_s", "perception_s", "capture_s", "predict_s", "select_s", "wall_s"})
+#: What two copies of one trial's record must agree on: the outcome. A re-run of a round cut short
+#: repeats it; its figures may differ in the last digits (threads, batching) and its host times do.
+OUTCOME_FIELDS = ("success", "failure")
 
 
 class ConflictingRecordsError(GraspbenchError, ValueError):
@@ -338,9 +339,9 @@ class ConflictingRecordsError(GraspbenchError, ValueError):
 def _first_of_each_key(rows: Iterable[dict[str, Any]], where: str = "the records",
                        lines: Iterable[int] | None = None) -> list[dict[str, Any]]:
     """The rows in order, the first of each (trial_id, policy, attempt) key kept. A later copy
-    must equal the first but for :data:`HOST_TIMED` (a re-run of a trial cut short is); one that
-    differs raises a ConflictingRecordsError naming both lines (``lines``: the rows' line numbers
-    in ``where``) and the first field that differs."""
+    must have the first's outcome (:data:`OUTCOME_FIELDS`, as a re-run of a round cut short has);
+    one with another raises a ConflictingRecordsError naming both lines (``lines``: the rows' line
+    numbers in ``where``) and the field."""
     first: dict[tuple, tuple[int, dict[str, Any]]] = {}
     kept: list[dict[str, Any]] = []
     numbers = iter(lines) if lines is not None else None
@@ -352,11 +353,9 @@ def _first_of_each_key(rows: Iterable[dict[str, Any]], where: str = "the records
             kept.append(row)
             continue
         line0, row0 = first[key]
-        for name in row0:
-            if name in HOST_TIMED or name not in row:
-                continue
-            a, b = row0[name], row[name]
-            if a != b and not (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b)):
+        for name in OUTCOME_FIELDS:
+            a, b = row0.get(name), row.get(name)
+            if str(a) != str(b):  # bool / numpy bool, a Failure member / its value
                 raise ConflictingRecordsError(
                     f"{where}: lines {line0} and {line} are two different records of {key[1]} on {key[0]} "
                     f"(attempt {key[2]}): {name} is {a!r} in one, {b!r} in the other; a run writes one record a "
@@ -444,7 +443,7 @@ class ResultStore:
 
     def repair(self) -> RepairReport:
         """Rewrite trials.jsonl with only its valid records, first copy of each key, in order (a
-        ConflictingRecordsError, rewriting nothing, where two copies differ in more than host time).
+        ConflictingRecordsError, rewriting nothing, where two copies have different outcomes).
 
         Does nothing when the file is clean. Otherwise the old file is kept as
         ``trials.jsonl.bak-<utc>`` and the new one replaces it atomically (written whole to a
@@ -484,8 +483,8 @@ class ResultStore:
         clutter-removal round writes one record per attempt, each carrying the round's
         ``round_attempts``; a round killed part-way (fewer distinct attempts on disk) is not
         done and is run again. Its re-run records are identical (trials are deterministic) and
-        ``load`` keeps the first copy of each (trial_id, policy, attempt); copies that differ in
-        more than host time are refused (:class:`ConflictingRecordsError`).
+        ``load`` keeps the first copy of each (trial_id, policy, attempt); copies with different
+        outcomes are refused (:class:`ConflictingRecordsError`).
         """
         attempts: dict[tuple[str, str], set[int]] = {}
         expected: dict[tuple[str, str], int] = {}

@@ -241,17 +241,25 @@ def run_trial(spec: SceneSpec, suite: str, seed: int, policy: Policy, policy_nam
     return records
 
 
+_TRIAL_WORKER = False  # set in the backends' worker processes (mark_trial_worker)
+
+
+def mark_trial_worker() -> None:
+    """Mark this process as a backend's trial worker (local or Ray): no user's Ctrl-C or stop
+    reaches policy code here as a KeyboardInterrupt, so one raised there is the policy's own."""
+    global _TRIAL_WORKER
+    _TRIAL_WORKER = True
+
+
 def policy_fault(exc: BaseException) -> bool:
     """Whether ``exc``, raised from a policy's ``reset`` or ``predict``, is that policy's failure:
-    anything it raises (SystemExit, a BaseException of its own, a KeyboardInterrupt where Ctrl-C
-    cannot reach this process, as in a worker, which ignores SIGINT), but not the harness standing
-    in for it (:class:`TrialAbort`) nor a user's Ctrl-C in a process that takes it."""
+    anything it raises (SystemExit, a BaseException of its own, a KeyboardInterrupt in a trial
+    worker), but not the harness standing in for it (:class:`TrialAbort`) nor, in any other
+    process, a KeyboardInterrupt (a user's Ctrl-C, or a stop the command line turns into one)."""
     if isinstance(exc, TrialAbort):
         return False
     if isinstance(exc, KeyboardInterrupt):
-        import signal
-
-        return signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        return _TRIAL_WORKER
     return True
 
 

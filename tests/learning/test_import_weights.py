@@ -162,3 +162,33 @@ def test_the_licence_goes_beside_the_weights_or_the_import_refuses(tmp_path):
     with pytest.raises(ImportWeightsError, match="--licence .*: no such file"):
         import_weights(src, "ggcnn", tmp_path / "x" / "w.pt", licence=tmp_path / "none.txt")
     assert not (tmp_path / "x" / "w.pt").exists()
+
+
+@pytest.mark.filterwarnings("ignore:Couldn't retrieve source code")
+def test_a_crafted_model_is_refused_in_one_line(tmp_path, monkeypatch):
+    """Well-formed pickles of odd models: a parameter that is not a tensor, a module that holds
+    itself, a tensor reaching past its storage."""
+    monkeypatch.setitem(sys.modules, "models", types.ModuleType("models"))
+    mod, cls = _fake_module("models.ggcnn", "GGCNN")
+    monkeypatch.setitem(sys.modules, "models.ggcnn", mod)
+    odd = cls()
+    odd._parameters["conv1.weight"] = 5  # not a tensor
+    torch.save(odd, tmp_path / "odd.pt", _use_new_zipfile_serialization=False)
+    loop = cls()
+    loop._modules["me"] = loop
+    torch.save(loop, tmp_path / "loop.pt", _use_new_zipfile_serialization=False)
+    past = torch.zeros(4).as_strided((4,), (1,))
+    torch.save({"w": past}, tmp_path / "past.pt", _use_new_zipfile_serialization=False)
+    for name, needle in (("odd.pt", "is a int, not a tensor"), ("loop.pt", "contains itself")):
+        with pytest.raises(ImportWeightsError, match=needle):
+            import_weights(tmp_path / name, "ggcnn", tmp_path / "w.pt")
+    refs = state_dict_of(read_published(tmp_path / "past.pt"), "past.pt")
+    refs["w"].size = (400,)  # as a crafted file would declare it
+    with pytest.raises(ImportWeightsError, match="reaches past its storage"):
+        refs["w"].tensor(torch)
+
+
+def test_a_file_of_the_wrong_shape_for_its_name_says_so(tmp_path):
+    torch.save([1, 2, 3], tmp_path / "list.pt", _use_new_zipfile_serialization=False)
+    with pytest.raises(ImportWeightsError, match="holds a list, neither a state dict nor a model"):
+        import_weights(tmp_path / "list.pt", "ggcnn", tmp_path / "w.pt")

@@ -151,3 +151,14 @@ def test_graspbench_weights_prints_its_steps_and_refuses_bad_input_in_one_line(c
         assert main(["weights", "--dry-run", *argv]) == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln]
     assert len(err) == 4 and all(ln.startswith("graspbench weights: ") for ln in err), err
+
+
+def test_weights_steps_quote_a_published_folder_and_run_a_policy_once():
+    import shlex
+
+    from graspbench.policies.learned_table import weights_steps
+
+    (step,) = weights_steps(["ggcnn-cornell", "ggcnn-cornell"], published="/my weights")
+    argv = shlex.split(step)
+    assert argv[1] == "/my weights/ggcnn_epoch_23_cornell_statedict.pt"
+    assert argv[argv.index("--licence") + 1] == "/my weights/LICENSE-ggcnn.txt"

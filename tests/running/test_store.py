@@ -333,7 +333,8 @@ def test_sigkill_mid_run_loses_nothing_written(tmp_path: Path) -> None:
 def test_a_rerun_copy_is_kept_once_and_clutter_attempts_are_kept(tmp_path: Path) -> None:
     store = ResultStore(tmp_path)
     store.append(rec(0, success=True))
-    store.append({**rec(0, success=True).to_row(), "perception_s": 0.5})  # re-run: only host time differs
+    store.append({**rec(0, success=True).to_row(), "perception_s": 0.5,  # a re-run: host time and
+                  "lift_m": rec(0).lift_m + 1e-9})  # the last digits of a figure may differ
     for a in range(3):
         store.append(rec(7, mode="clutter", attempt=a, n_objects=5))
     df = load(tmp_path)

@@ -329,19 +329,19 @@ class OwnBaseException(BaseException):
 
 @pytest.mark.parametrize("exc", [KeyboardInterrupt(), SystemExit(3), OwnBaseException("mine")])
 def test_anything_a_policy_raises_is_its_failure_where_ctrl_c_cannot_reach(exc, monkeypatch):
-    """In a worker (SIGINT ignored, as the local backend's are) a KeyboardInterrupt from predict is
-    the policy's own, like SystemExit or a BaseException of its own: a policy_error, counted."""
-    import signal
+    """In a trial worker (local or Ray) a KeyboardInterrupt from predict is the policy's own, like
+    SystemExit or a BaseException of its own: a policy_error, counted."""
+    import graspbench.trial.run as run_module
 
-    monkeypatch.setattr(signal, "getsignal", lambda s: signal.SIG_IGN if s == signal.SIGINT else None)
+    monkeypatch.setattr(run_module, "_TRIAL_WORKER", True)  # as mark_trial_worker sets it in a worker
     rec = _attempt(single_box_world(), RaisesBase(exc))
     assert rec.failure == "policy_error" and type(exc).__name__ in rec.detail
 
 
 def test_a_users_ctrl_c_still_stops_an_in_process_trial():
-    import signal
+    import graspbench.trial.run as run_module
 
-    assert signal.getsignal(signal.SIGINT) is not signal.SIG_IGN  # pytest's own process takes Ctrl-C
+    assert not run_module._TRIAL_WORKER  # pytest's own process: a KeyboardInterrupt is a stop
     with pytest.raises(KeyboardInterrupt):
         _attempt(single_box_world(), RaisesBase(KeyboardInterrupt()))
 

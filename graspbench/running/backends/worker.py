@@ -26,6 +26,9 @@ def setup_process() -> None:
         os.environ.setdefault(var, "1")
     os.environ.setdefault("MUJOCO_GL", "egl")
     keep_freed_memory()
+    from graspbench.trial.run import mark_trial_worker
+
+    mark_trial_worker()  # a KeyboardInterrupt from policy code here is the policy's failure
 
 
 #: glibc ``mallopt`` parameters (malloc.h) and the values :func:`keep_freed_memory` gives them (bytes).
