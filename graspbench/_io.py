@@ -1,4 +1,5 @@
-"""I/O helpers any layer may use: the durable atomic write, the git state of a folder, figures as PNG.
+"""I/O helpers any layer may use: the durable atomic write, the git state of a folder, the usable
+cores, figures as PNG.
 
 ``atomic_write`` is the result store's write, used for every file graspbench replaces whole
 (manifests, dataset metadata, checkpoints and weights, the CoACD and mesh caches): the data goes
@@ -48,6 +49,14 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], obje
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     """Write ``data`` to ``path`` whole or not at all (:func:`atomic_write`)."""
     atomic_write(path, lambda f: f.write(data))
+
+
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity; the CPU count where that is unknown)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux
+        return os.cpu_count() or 1
 
 
 def git_state(repo_dir: Path) -> dict[str, Any]:

@@ -315,6 +315,7 @@ class PublishedNet:
     """How one network's published weights map onto graspbench's network and conventions."""
 
     net: str  # the importer's NET (``--net``)
+    channels: str  # the input: "depth" or "rgbd"
     size: int  # the authors' input side (px), cropped at native resolution
     width_scale_px: float  # opening (px) of a width output of 1, as the authors trained it
     angle: str = "ccw"  # the authors' angle direction on screen
@@ -339,9 +340,9 @@ def _res_index(m: re.Match) -> str:
 
 
 PUBLISHED: dict[str, PublishedNet] = {
-    "ggcnn": PublishedNet("ggcnn", 300, 150.0),
-    "ggcnn2": PublishedNet("ggcnn2", 300, 150.0),
-    "grconvnet": PublishedNet("grconvnet", 224, 112.0, renames=((r"^res([1-9])\.", _res_index),)),
+    "ggcnn": PublishedNet("ggcnn", "depth", 300, 150.0),
+    "ggcnn2": PublishedNet("ggcnn2", "depth", 300, 150.0),
+    "grconvnet": PublishedNet("grconvnet", "rgbd", 224, 112.0, renames=((r"^res([1-9])\.", _res_index),)),
 }
 
 
@@ -370,7 +371,7 @@ def import_weights(source: str | os.PathLike, net: str, out: str | os.PathLike,
     except RecursionError:
         raise ImportWeightsError(f"{src}: a model that contains itself") from None
     name = spec.graspbench_net(refs)
-    channels = "rgbd" if net == "grconvnet" else "depth"
+    channels = spec.channels
     try:
         model = build_net(name, channels=channels, size=spec.size)
     except GraspbenchError:

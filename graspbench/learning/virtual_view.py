@@ -32,6 +32,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from graspbench.observation import Observation
+from graspbench.world.camera import D435I
+from graspbench.world.compose import WRIST_CAMERA_HEIGHT
 
 #: The wrist camera's rotation at the UR5's home pose (world <- camera, OpenCV axes): the image's
 #: +u is world -x, +v is world +y, the optical axis points down.
@@ -61,7 +63,7 @@ class VirtualCamera:
 
 #: The view graspbench's weights were trained on: the wrist D435i at the UR5's home pose
 #: (58 deg vertical FOV over 480 px, 300 x 300 centre crop, 0.55 m above the table).
-TRAINING_VIEW = VirtualCamera(focal_px=240.0 / np.tan(np.radians(29.0)), size_px=300, height_m=0.55)
+TRAINING_VIEW = VirtualCamera(focal_px=D435I.focal_px, size_px=D435I.crop, height_m=WRIST_CAMERA_HEIGHT)
 
 
 def reproject(depth: np.ndarray, rgb: np.ndarray | None, K: np.ndarray, T_world_camera: np.ndarray,

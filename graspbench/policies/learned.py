@@ -96,23 +96,29 @@ def _load_net(name: str, weights: str | None, default_file: str, nets: tuple[str
     return net, path, meta
 
 
+def _pose_grasp(target, quality: float):
+    """A TCP target (:class:`graspbench.trial.targets.GraspTarget`) as the PoseGrasp that the
+    trial turns back into it: to_world adds the width margin to a PoseGrasp's opening again, so
+    the opening is handed over without it."""
+    from graspbench.params import TrialParams
+    from graspbench.policies.api import PoseGrasp
+
+    return PoseGrasp(T_world_tcp=target.T_world_tcp, width_m=max(1e-4, target.width_m - TrialParams.width_margin_m),
+                     quality=quality)
+
+
 def _as_poses(grasps: list[ImageGrasp], seen: Observation) -> list:
     """ImageGrasps found in the (virtual) observation ``seen`` as world poses: the TCP target
     :func:`graspbench.trial.targets.to_world` gives through that camera (default trial
     parameters); a grasp it cannot place (no depth there) is dropped."""
-    from graspbench.params import TrialParams
-    from graspbench.policies.api import PoseGrasp
     from graspbench.trial.targets import InvalidPrediction, to_world
 
     out = []
     for g in grasps:
         try:
-            t = to_world(g, seen)
+            out.append(_pose_grasp(to_world(g, seen), g.quality))
         except InvalidPrediction:
             continue
-        # to_world adds the width margin to a PoseGrasp's opening again: hand it the opening without
-        out.append(PoseGrasp(T_world_tcp=t.T_world_tcp, width_m=max(1e-4, t.width_m - TrialParams.width_margin_m),
-                             quality=g.quality))
     return out
 
 
@@ -291,8 +297,6 @@ class FusionPolicy(GraspNetPolicy):
         """``g`` as a PoseGrasp approaching against the surface normal (or ``g`` itself)."""
         import math
 
-        from graspbench.params import TrialParams
-        from graspbench.policies.api import PoseGrasp
         from graspbench.trial.surface_normal import surface_normal, tilt_to_normal
         from graspbench.trial.targets import InvalidPrediction, to_world
 
@@ -306,9 +310,7 @@ class FusionPolicy(GraspNetPolicy):
         t = tilt_to_normal(target, n, math.radians(self.max_tilt_deg), obs.table_height)
         if t is target:  # a normal near the vertical: the top-down grasp as predicted
             return g
-        # to_world adds the width margin to a PoseGrasp's opening again: hand it the opening without
-        return PoseGrasp(T_world_tcp=t.T_world_tcp, width_m=max(1e-4, t.width_m - TrialParams.width_margin_m),
-                         quality=g.quality)
+        return _pose_grasp(t, g.quality)
 
 
 @from_row("cascaded-angle")

@@ -32,6 +32,7 @@ from typing import Sequence
 
 import numpy as np
 
+from graspbench._io import usable_cores
 from graspbench.errors import GraspbenchError
 from graspbench.policies.registry import PolicySpec
 from graspbench.record import Failure, TrialRecord
@@ -67,14 +68,6 @@ class RecordRefused(UserWarning):
 
 class Oversubscribed(UserWarning):
     """More workers than the machine's usable cores: host-timed figures inflate."""
-
-
-def usable_cores() -> int:
-    """The CPU cores this process may run on (its affinity; the CPU count where that is unknown)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 class ResumeChanged(UserWarning):

@@ -256,9 +256,8 @@ def _warn_problems(problems: list[RecordProblem], stacklevel: int = 3) -> None:
 def _manifest_tolerances(out_dir: Path) -> Tolerances | None:
     """The tolerances of the run in ``out_dir`` from its manifest's config["trial"], if any."""
     try:
-        manifest = json.loads((out_dir / MANIFEST_FILE).read_text(encoding="utf-8"))
-        trial = manifest["config"]["trial"]
-    except (OSError, ValueError, KeyError, TypeError):
+        trial = read_manifest(out_dir)["config"]["trial"]
+    except (KeyError, TypeError):  # no manifest, or one without a trial table
         return None
     if not isinstance(trial, Mapping):
         return None

@@ -2,21 +2,16 @@
 
 from __future__ import annotations
 
-import os
 import statistics
 import time
 
 import torch
 
+from graspbench._io import usable_cores
 from graspbench.learning.nets.registry import build_net
 
 
-def available_threads() -> int:
-    """CPU cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
+available_threads = usable_cores  # CPU cores this process may run on
 
 
 def time_inference(name: str, repeats: int = 30, *, size: int | None = None, batch: int = 1,
