@@ -39,7 +39,8 @@ def _cmd_dataset(args) -> int:
         try:
             summary = generate(args.suite, args.scenes, args.out, seed=args.seed, workers=args.workers,
                                resume=args.resume, candidates_per_object=args.candidates_per_object,
-                               split_objects=args.split_objects, progress=not args.no_progress, hand=args.hand)
+                               split_objects=args.split_objects, progress=not args.no_progress, hand=args.hand,
+                               view=args.view, camera_pose=args.camera_pose)
         except KeyboardInterrupt:
             print(f"graspbench dataset: interrupted; the scenes labelled so far are in {args.out}, "
                   f"continue with --resume", file=sys.stderr)
@@ -249,6 +250,12 @@ def add_parsers(sub) -> None:
     d.add_argument("--hand", choices=["arm", "free"], default="arm",
                    help="what executes the candidates: the suite's arm from home (default, as a trial) or a "
                         "free-floating hand on a gantry, started at the pre-grasp (faster)")
+    d.add_argument("--view", choices=["camera", "topdown"], default="camera",
+                   help="the images stored: the camera's own (default) or re-projected into the top-down "
+                        "training view, as a view=topdown policy sees them")
+    d.add_argument("--camera-pose", choices=["suite", "random"], default="suite",
+                   help="the suite's camera (default) or a fixed camera of the same model at a random "
+                        "height (0.45-0.75 m) and tilt (3-35 deg) per scene, seeded by the scene")
     d.add_argument("--no-progress", action="store_true")
     d = dsub.add_parser("replay", help="label precision: re-run a random sample of labels as full arm trials")
     d.add_argument("dir")

@@ -75,6 +75,18 @@ DEFAULT_CANDIDATES_PER_OBJECT = 32
 DEFAULT_SCENES_PER_SHARD = 16
 DEFAULT_SPLIT_SEED = 20240607  # fixes which objects the default split holds out
 HANDS = ("arm", "free")  # what labels: the suite's arm from home, or the free-floating hand (free_hand.py)
+#: What the stored images are: the suite's camera image, or its re-projection into the virtual
+#: top-down training view (:func:`graspbench.learning.virtual_view.topdown_observation`), the
+#: image a ``view=topdown`` policy's network sees.
+VIEWS = ("camera", "topdown")
+#: Where the camera is: the suite's own, or a fixed camera at a random pose per scene
+#: (:func:`random_camera_offset`).
+CAMERA_POSES = ("suite", "random")
+#: The random camera poses: height above the table (m) and tilt from the vertical (deg) drawn
+#: uniformly in these ranges, the direction from the workspace centre uniform over the circle.
+#: (A camera straight above has no defined image up for a looking-at camera; 3 deg is the least.)
+RANDOM_CAMERA_HEIGHT_M = (0.45, 0.75)
+RANDOM_CAMERA_TILT_DEG = (3.0, 35.0)
 _COMMON = ("execute_grasp stages approach, close, lift, hold (stop_after='hold'; no place/return); success = the "
            "trial's judge_hold; the settled mjSTATE_INTEGRATION state restored before every candidate; target = "
            "to_world(label) on the noisy observation")
@@ -268,17 +280,42 @@ def _candidate_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), 0x6E17]))
 
 
-def scene_observation(suite, seed: int, world=None):
-    """(world, observation) of a scene as its trial's first capture, true geometry attached."""
+def random_camera_offset(seed: int) -> tuple[float, float, float]:
+    """Scene ``seed``'s random camera (``camera_pose="random"``): its position relative to the
+    workspace centre on the table (m; ``SceneSpec.fixed_camera_offset``, the camera looking at
+    that centre), drawn from its own stream of the scene seed within :data:`RANDOM_CAMERA_HEIGHT_M`
+    and :data:`RANDOM_CAMERA_TILT_DEG`."""
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xCA3E]))
+    h = float(rng.uniform(*RANDOM_CAMERA_HEIGHT_M))
+    tilt = math.radians(float(rng.uniform(*RANDOM_CAMERA_TILT_DEG)))
+    az = float(rng.uniform(0.0, 2.0 * math.pi))
+    r = h * math.tan(tilt)
+    return (round(r * math.cos(az), 6), round(r * math.sin(az), 6), round(h, 6))
+
+
+def scene_spec(spec, seed: int, camera_pose: str = "suite"):
+    """The scene spec scene ``seed`` is labelled in: the suite's, or with ``camera_pose="random"``
+    the same scene seen by a fixed camera of the suite's model at :func:`random_camera_offset`."""
+    if camera_pose == "suite":
+        return spec
+    from dataclasses import replace
+
+    return replace(spec, camera_mount="fixed", fixed_camera_offset=random_camera_offset(seed))
+
+
+def scene_observation(spec, seed: int, world=None):
+    """(world, observation) of scene ``seed`` of ``spec`` (a SceneSpec) as its trial's first
+    capture, true geometry attached."""
     from graspbench.trial.run import first_observation
 
-    return first_observation(suite.scene, seed, world, with_truth=True)
+    return first_observation(spec, seed, world, with_truth=True)
 
 
 def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigned: dict[str, str],
-                hand: str = "arm") -> SceneLabels:
+                hand: str = "arm", view: str = "camera", camera_pose: str = "suite") -> SceneLabels:
     """Build, render, sample and label one scene (the module docstring's steps 1-4) with the
-    arm (``hand="arm"``) or the free-floating hand (``"free"``, ``free_hand.py``)."""
+    arm (``hand="arm"``) or the free-floating hand (``"free"``, ``free_hand.py``); ``view`` and
+    ``camera_pose``: :data:`VIEWS` and :data:`CAMERA_POSES`."""
     import mujoco
 
     from graspbench.trial.executor import Executor
@@ -292,7 +329,7 @@ def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigne
         raise GenerateError(f"hand must be one of {', '.join(HANDS)}, got {hand!r}")
     free = hand == "free"
     suite = _suite(suite_name)
-    spec, params = suite.scene, suite.trial
+    spec, params = scene_spec(suite.scene, seed, camera_pose), suite.trial
     t = {"build_s": 0.0, "render_s": 0.0, "sample_s": 0.0, "plan_s": 0.0, "execute_s": 0.0}
     t0 = time.perf_counter()
     try:
@@ -305,7 +342,11 @@ def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigne
     if split is None:
         return SceneLabels(index, seed, objects, None, skipped="mixed split", times=t)
     t0 = time.perf_counter()
-    world, obs = scene_observation(suite, seed, world)
+    world, obs = scene_observation(spec, seed, world)
+    if view == "topdown":
+        from graspbench.learning.virtual_view import topdown_observation
+
+        obs = topdown_observation(obs)  # the labels are then rectangles, and targets, of the virtual view
     t["render_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     cands = sample_candidates(obs, spec.gripper, params, _candidate_rng(seed), per_object)
@@ -373,7 +414,7 @@ def _label_task(args) -> SceneLabels:
 # ----------------------------------------------------------------------------- a dataset
 
 def _dataset_meta(suite, base_seed: int, scenes: int, per_object: int, split: dict[str, list[str]], split_rule: str,
-                  hand: str = "arm"):
+                  hand: str = "arm", view: str = "camera", camera_pose: str = "suite"):
     from graspbench.learning.dataset import DatasetMeta
 
     return DatasetMeta(
@@ -384,7 +425,15 @@ def _dataset_meta(suite, base_seed: int, scenes: int, per_object: int, split: di
                   # "hand" only for the free hand: an arm dataset's dataset.json (and so its hash,
                   # which training checkpoints record) is as before the option existed
                   **({} if hand == "arm" else {"hand": hand}),
+                  **({} if view == "camera" else {"view": view}),  # the same for these two options
+                  **({} if camera_pose == "suite" else {
+                      "camera_pose": {"rule": "random_camera_offset(scene seed)", "height_m": list(RANDOM_CAMERA_HEIGHT_M),
+                                      "tilt_deg": list(RANDOM_CAMERA_TILT_DEG)}}),
                   "labelling": LABELLING[hand], "suite_path": suite.path})
+
+
+def _pose_name(metadata: dict) -> str:
+    return "random" if metadata.get("camera_pose") else "suite"
 
 
 def _check_existing(out: Path, resume: bool, meta) -> None:
@@ -402,10 +451,12 @@ def _check_existing(out: Path, resume: bool, meta) -> None:
     om = old.get("metadata") or {}
     for key, new in (("suite", meta.suite), ("base seed", meta.metadata["base_seed"]),
                      ("candidates per object", meta.metadata["candidates_per_object"]),
-                     ("hand", meta.metadata.get("hand", "arm"))):
+                     ("hand", meta.metadata.get("hand", "arm")), ("view", meta.metadata.get("view", "camera")),
+                     ("camera pose", _pose_name(meta.metadata))):
         was = {"suite": old.get("suite"), "base seed": om.get("base_seed"),
                "candidates per object": om.get("candidates_per_object"),
-               "hand": om.get("hand", "arm")}[key]  # no "hand": the arm
+               "hand": om.get("hand", "arm"), "view": om.get("view", "camera"),  # absent: the defaults
+               "camera pose": _pose_name(om)}[key]
         if was != new:
             raise GenerateError(f"--resume: {out} was generated with {key} {was!r}, not {new!r}; use another --out")
     old_split = {s: sorted(v) for s, v in (old.get("split") or {}).items()}
@@ -417,12 +468,19 @@ def _check_existing(out: Path, resume: bool, meta) -> None:
 def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, workers: int = 1, resume: bool = False,
              candidates_per_object: int | None = DEFAULT_CANDIDATES_PER_OBJECT, split_objects: str | None = None,
              progress: bool = True, scenes_per_shard: int = DEFAULT_SCENES_PER_SHARD,
-             max_scenes: int | None = None, hand: str = "arm") -> dict[str, Any]:
+             max_scenes: int | None = None, hand: str = "arm", view: str = "camera",
+             camera_pose: str = "suite") -> dict[str, Any]:
     """Generate (or, with ``resume``, complete) a dataset of scenes 0..``scenes``-1 of ``suite``
     with base ``seed`` into ``out``; returns a summary (counts, rates, where the time went).
 
     ``hand``: what executes the candidates, ``"arm"`` (the suite's arm from home, as a trial) or
     ``"free"`` (the free-floating hand, ``free_hand.py``; faster, see docs/benchmarks.md).
+
+    ``view``: the images stored, the suite camera's (``"camera"``) or their re-projection into the
+    virtual top-down training view (``"topdown"``, labels and targets in that view, as a
+    ``view=topdown`` policy sees and acts); ``camera_pose``: the suite's camera (``"suite"``) or
+    a fixed camera of the same model at a random pose per scene (``"random"``,
+    :func:`random_camera_offset`).
 
     ``max_scenes``: stop after labelling this many new scenes (the rest is left to a resume).
     """
@@ -436,8 +494,9 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
                         ("candidates per object", candidates_per_object, 1)):
         if not is_int(v) or v < lo:
             raise GenerateError(f"{name} must be an integer >= {lo}, got {v!r}")
-    if hand not in HANDS:
-        raise GenerateError(f"hand must be one of {', '.join(HANDS)}, got {hand!r}")
+    for name, v, allowed in (("hand", hand, HANDS), ("view", view, VIEWS), ("camera pose", camera_pose, CAMERA_POSES)):
+        if v not in allowed:
+            raise GenerateError(f"{name} must be one of {', '.join(allowed)}, got {v!r}")
     suite_obj = _suite(str(suite))
     sc = suite_obj.scene
     library = get_object_set(sc.object_set, **sc.object_set_options())
@@ -446,7 +505,7 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
     else:
         split, rule = default_split(library), f"default_split(seed={DEFAULT_SPLIT_SEED})"
     assigned = {o: s for s, names in split.items() for o in names}
-    meta = _dataset_meta(suite_obj, seed, scenes, candidates_per_object, split, rule, hand)
+    meta = _dataset_meta(suite_obj, seed, scenes, candidates_per_object, split, rule, hand, view, camera_pose)
     out = Path(out)
     _check_existing(out, resume, meta)
     summary: dict[str, Any] = {"out": str(out), "suite": suite_obj.name, "seed": seed, "scenes_asked": scenes,
@@ -466,7 +525,7 @@ def generate(suite: str, scenes: int, out: str | os.PathLike, seed: int = 0, wor
                 summary["skipped"]["duplicate seed"] = summary["skipped"].get("duplicate seed", 0) + 1
             else:
                 planned.add(s)
-                todo.append((suite_obj.path, k, s, candidates_per_object, assigned, hand))
+                todo.append((suite_obj.path, k, s, candidates_per_object, assigned, hand, view, camera_pose))
         if max_scenes is not None:
             todo = todo[:max_scenes]
         results = _map(todo, workers, progress, suite_obj.name, summary)

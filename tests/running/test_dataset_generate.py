@@ -86,7 +86,7 @@ def test_labels_re_execute_as_labelled_from_the_image_rectangle(generated):
     spec, params = suite.scene, suite.trial
     checked = {0: 0, 1: 0}
     for sc in Dataset(out):
-        world, obs = scene_observation(suite, sc.seed)
+        world, obs = scene_observation(suite.scene, sc.seed)
         assert np.array_equal(obs.depth, sc.depth) and np.array_equal(obs.rgb, sc.rgb)
         kind = mujoco.mjtState.mjSTATE_INTEGRATION
         state = np.empty(mujoco.mj_stateSize(world.model, kind))
@@ -217,3 +217,98 @@ def test_the_replay_command_re_runs_labels_as_full_trials(generated, capsys):
     assert {r["seed"] for r in res["records"]} <= positives
     assert main(["dataset", "replay", str(out), "--n", "2", "--outcome", "negative", "--no-progress"]) == 0
     assert "of 2 negative labels" in capsys.readouterr().out
+
+
+# ----------------------------------------------------------------------------- views and camera poses
+
+def test_random_camera_poses_are_seeded_and_within_their_ranges():
+    from graspbench.running.dataset_generate import (RANDOM_CAMERA_HEIGHT_M, RANDOM_CAMERA_TILT_DEG,
+                                                     random_camera_offset)
+
+    offsets = [random_camera_offset(s) for s in range(200)]
+    assert random_camera_offset(7) == offsets[7] and len(set(offsets)) == 200
+    for x, y, h in offsets:
+        tilt = np.degrees(np.arctan2(np.hypot(x, y), h))
+        assert RANDOM_CAMERA_HEIGHT_M[0] <= h <= RANDOM_CAMERA_HEIGHT_M[1]
+        assert RANDOM_CAMERA_TILT_DEG[0] - 1e-3 <= tilt <= RANDOM_CAMERA_TILT_DEG[1] + 1e-3
+    tilts = [np.degrees(np.arctan2(np.hypot(x, y), h)) for x, y, h in offsets]
+    assert max(tilts) > 30 and min(tilts) < 8  # the range is used, not one corner of it
+    az = [np.arctan2(y, x) for x, y, _ in offsets]
+    assert min(az) < -2.5 and max(az) > 2.5  # from every side
+
+
+def test_a_topdown_dataset_of_random_cameras_stores_the_training_view(tmp_path):
+    """--camera-pose random --view topdown: each scene is seen by a fixed camera at its own pose and
+    stored re-projected into the virtual top-down view; its labels are rectangles of that view
+    which, executed through it, give the labelled outcome."""
+    from graspbench.learning.virtual_view import TRAINING_VIEW
+    from graspbench.running.dataset_generate import random_camera_offset
+
+    out = tmp_path / "td"
+    summary = generate(SUITE, 2, out, seed=5, workers=1, candidates_per_object=K, progress=False,
+                       view="topdown", camera_pose="random")
+    assert summary["written"] == 2
+    meta = json.loads((out / "dataset.json").read_text())["metadata"]
+    assert meta["view"] == "topdown" and meta["camera_pose"]["tilt_deg"] == [3.0, 35.0]
+    ds = Dataset(out)
+    for sc in ds:
+        assert sc.depth.shape == (TRAINING_VIEW.size_px,) * 2
+        np.testing.assert_allclose(sc.K, TRAINING_VIEW.K())
+        assert np.allclose(sc.T_world_camera[:3, 2], [0, 0, -1])  # looking straight down
+        assert 0.0 < (sc.depth == 0).mean() < 0.5  # what the tilted camera did not see is a hole
+        assert len(sc.grasps) > 0
+    # a scene seen by the suite's own camera differs from the random camera's re-projection
+    same = generate(SUITE, 1, tmp_path / "suite", seed=5, workers=1, candidates_per_object=K, progress=False,
+                    view="topdown")
+    assert same["written"] == 1
+    a = next(iter(Dataset(tmp_path / "suite"))).depth
+    b = next(iter(ds)).depth
+    assert a.shape == b.shape and not np.array_equal(a, b)
+    assert random_camera_offset(trial_seed(5, 0)) != random_camera_offset(trial_seed(5, 1))
+
+
+def test_a_topdown_label_executes_as_labelled_through_the_virtual_view(tmp_path):
+    """A positive and a negative of a random-camera top-down scene, re-executed through the virtual
+    view of the freshly built scene (the stored depth is that view's), give their labels."""
+    from graspbench.learning.virtual_view import topdown_observation
+    from graspbench.running.dataset_generate import scene_spec
+
+    out = tmp_path / "td"
+    generate(SUITE, 2, out, seed=5, workers=1, candidates_per_object=K, progress=False, view="topdown",
+             camera_pose="random")
+    suite = _suite(SUITE)
+    params, grip = suite.trial, suite.scene.gripper
+    checked = {0: 0, 1: 0}
+    for sc in Dataset(out):
+        spec = scene_spec(suite.scene, sc.seed, "random")
+        assert spec.camera_mount == "fixed"
+        world, obs = scene_observation(spec, sc.seed)
+        view = topdown_observation(obs)
+        np.testing.assert_array_equal(view.depth, sc.depth)
+        kind = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(world.model, kind))
+        mujoco.mj_getState(world.model, world.data, state, kind)
+        for g in sc.grasps:
+            label = int(g[5])
+            if checked[label] >= 1:
+                continue
+            mujoco.mj_setState(world.model, world.data, state, kind)
+            mujoco.mj_forward(world.model, world.data)
+            target = to_world(ImageGrasp(*g[:4]), view, grasp_depth_m=params.grasp_depth_m,
+                              fingertip_below_tcp_m=grip.fingertip_below_tcp_m, width_margin_m=params.width_margin_m)
+            outcome = execute_grasp(world, target, params)
+            assert outcome.success == bool(label), (sc.seed, g, outcome.failure, outcome.detail)
+            checked[label] += 1
+    assert checked == {0: 1, 1: 1}
+
+
+def test_resume_refuses_another_view(tmp_path):
+    out = tmp_path / "ds"
+    generate(SUITE, 1, out, seed=5, workers=1, candidates_per_object=K, progress=False, view="topdown")
+    with pytest.raises(GenerateError, match="view 'topdown', not 'camera'"):
+        generate(SUITE, 2, out, seed=5, workers=1, candidates_per_object=K, progress=False, resume=True)
+    with pytest.raises(GenerateError, match="camera pose 'suite', not 'random'"):
+        generate(SUITE, 2, out, seed=5, workers=1, candidates_per_object=K, progress=False, resume=True,
+                 view="topdown", camera_pose="random")
+    with pytest.raises(GenerateError, match="view must be one of camera, topdown"):
+        generate(SUITE, 1, tmp_path / "x", view="sideways")
