@@ -16,6 +16,7 @@ AT_REST_SPEED_M_S = 0.005  # every object moves slower than this (m/s) ...
 AT_REST_SPIN_RAD_S = 0.05  # ... and turns slower than this (rad/s): the scene is at rest
 WORKSPACE_MARGIN_M = 0.03  # a settled object's centre may lie this far outside the workspace (m)
 TABLE_CLEARANCE_M = 0.002  # extra gap kept between the fingertips and the table top (m)
+ENCLOSE_CLEARANCE_M = 0.012  # the open jaws pass an object only this much wider than it (m; 6 mm a side)
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from scipy.spatial import ConvexHull
 
 from graspbench.gripper_spec import DEFAULT_GRIPPER, GripperSpec
 from graspbench.observation import Observation
-from graspbench.params import WORKSPACE_MARGIN_M  # objects whose centre settled this far outside still count
+from graspbench.params import ENCLOSE_CLEARANCE_M, WORKSPACE_MARGIN_M  # objects whose centre settled this far outside still count
 from graspbench.policies.api import Grasp, Policy, PoseGrasp
 from graspbench.transforms import quat_to_mat
 
@@ -79,7 +79,7 @@ class OraclePolicy(Policy):
     needs_ground_truth = True
 
     def __init__(self, grasp_depth_m: float = 0.03, gripper: GripperSpec = DEFAULT_GRIPPER, clearance_m: float = 0.004,
-                 fit_margin_m: float = 0.012, n_yaws: int = 12):
+                 fit_margin_m: float = ENCLOSE_CLEARANCE_M, n_yaws: int = 12):
         self.grasp_depth_m = grasp_depth_m
         self.fingertip_below_tcp_m = gripper.fingertip_below_tcp_m
         self.pad_height_m = gripper.pad_height_m

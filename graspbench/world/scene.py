@@ -18,7 +18,7 @@ from graspbench.world.gripper import finger_target_for_width
 from graspbench.world.arm_model import home_configuration
 from graspbench.world.compose import compile_world
 from graspbench.world.layout import choose_objects, sample_layout
-from graspbench.world.settle import check_valid, settle
+from graspbench.world.settle import check_graspable, check_valid, settle
 from graspbench.world.state import PlacedObject, World
 from graspbench.world.spec import SceneError, SceneSpec, validate_spec
 
@@ -74,9 +74,11 @@ def build_world(spec: SceneSpec, seed: int) -> World:
     choice_rng = np.random.default_rng(choice_ss)
     objects = choose_objects(spec, choice_rng)
     last_reason = ""
+    redraw = False
     for attempt, ss in enumerate(layout_ss, start=1):
-        if attempt > 1 and (attempt - 1) % 5 == 0:
-            objects = choose_objects(spec, choice_rng)  # these objects would not fit: draw others
+        if redraw or (attempt > 1 and (attempt - 1) % 5 == 0):
+            objects = choose_objects(spec, choice_rng)  # these objects would not fit, or lie too wide: draw others
+            redraw = False
         rng = np.random.default_rng(ss)
         try:
             placements = sample_layout(spec, objects, rng)
@@ -85,6 +87,9 @@ def build_world(spec: SceneSpec, seed: int) -> World:
             continue
         world = world_from_placements(spec, placements, seed)
         ok, reason = check_valid(world)
+        if ok:
+            ok, reason = check_graspable(world)  # a suite that keeps only graspable (or too wide) scenes
+            redraw = not ok
         if ok:
             world.layout_tries = attempt
             return world

@@ -97,3 +97,41 @@ def check_valid(world: World, penetration_tol: float = 0.003) -> tuple[bool, str
         if (c.geom1 in obj_geoms or c.geom2 in obj_geoms) and c.dist < -penetration_tol:
             return False, f"interpenetration {-c.dist * 1000:.1f} mm"
     return True, ""
+
+
+def placed_grasp_width(world: World, index: int) -> float:
+    """The narrowest jaw opening (m) that encloses object ``index`` as it lies, closing from above
+    where the pads reach (:func:`graspbench.objects.graspability.narrowest_grasp_width` with the
+    world's gripper, on the object's parts in its settled pose); ``inf`` when none does."""
+    from graspbench.objects.graspability import narrowest_grasp_width
+    from graspbench.transforms import quat_to_mat
+
+    ob = world.objects[index]
+    R = quat_to_mat(world.data.xquat[ob.body_id])
+    p = world.data.xpos[ob.body_id]
+    parts = [part @ R.T + p for part in ob.model.parts]
+    grip = world.spec.gripper
+    return narrowest_grasp_width(parts, pad_width_m=grip.pad_width_m,
+                                 fingertip_below_tcp_m=grip.fingertip_below_tcp_m)[0]
+
+
+def check_graspable(world: World) -> tuple[bool, str]:
+    """Whether the settled scene is one its spec keeps (``SceneSpec.graspable``): "from-above",
+    every object as it lies narrower, somewhere the pads reach from above, than the gripper's
+    widest opening (``stroke_m``) less the clearance the open jaws need to pass it
+    (:data:`graspbench.params.ENCLOSE_CLEARANCE_M`, the oracle's); "too-wide", every object
+    wider; "any", every scene."""
+    from graspbench.params import ENCLOSE_CLEARANCE_M
+
+    mode = world.spec.graspable
+    if mode == "any":
+        return True, ""
+    limit = world.spec.gripper.stroke_m - ENCLOSE_CLEARANCE_M
+    for i, ob in enumerate(world.objects):
+        width = placed_grasp_width(world, i)
+        fits = width <= limit
+        if fits != (mode == "from-above"):
+            shown = "no" if not np.isfinite(width) else f"{width * 1000:.0f} mm"
+            return False, (f"{ob.model.name} as it lies: narrowest grasp {shown}, "
+                           f"{'wider' if not fits else 'narrower'} than the {limit * 1000:g} mm the jaws enclose ({mode})")
+    return True, ""

@@ -23,6 +23,8 @@ from graspbench.world.robots import ArmSpec, get_arm
 TABLE_HEIGHT = 0.0  # world z of the table top (m)
 TABLE_THICKNESS = 0.04
 LAYOUTS = ("scattered", "pile", "packed")
+#: SceneSpec.graspable: which settled scenes a suite keeps (graspbench.world.settle.graspable_as_placed).
+GRASPABLE = ("any", "from-above", "too-wide")
 
 
 class SceneError(GraspbenchError, RuntimeError):
@@ -58,6 +60,9 @@ class SceneSpec:
     max_settle_s: float = 2.0
     max_layout_tries: int = 20
     timestep: float = TIMESTEP_S
+    # which settled scenes are kept (GRASPABLE): "any"; "from-above", every object as it lies
+    # narrower than the gripper's opening somewhere the pads reach from above; "too-wide", none
+    graspable: str = "any"
 
     def __post_init__(self) -> None:
         if isinstance(self.depth_noise, Mapping) or self.depth_noise is None:
@@ -106,6 +111,8 @@ def validate_spec(spec: SceneSpec) -> None:
         raise ValueError(f"orientation must be 'upright' or 'random', got {spec.orientation!r}")
     if spec.layout not in LAYOUTS:
         raise ValueError(f"layout must be one of {LAYOUTS}, got {spec.layout!r}")
+    if spec.graspable not in GRASPABLE:
+        raise ValueError(f"graspable must be one of {', '.join(GRASPABLE)}, got {spec.graspable!r}")
     lo_n, hi_n = spec.n_objects
     if not (1 <= lo_n <= hi_n <= 30):
         raise ValueError(f"n_objects must satisfy 1 <= min <= max <= 30, got {spec.n_objects}")

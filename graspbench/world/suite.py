@@ -6,7 +6,9 @@ A suite has four tables, every key optional except ``[suite] name``::
     [scene]        arm, camera, camera_mount, object_set, object_scale, object_density_kg_m3,
                    object_set_strict, object_coacd_threshold, object_max_parts,
                    categories, objects, n_objects,
-                   layout, orientation, min_spacing_m, workspace_size_m, fixed_camera_offset_m
+                   layout, orientation, min_spacing_m, workspace_size_m, fixed_camera_offset_m,
+                   graspable ("any" | "from-above" | "too-wide": the settled scenes kept),
+                   max_layout_tries (layouts drawn per seed before the seed is a harness error)
     [depth_noise]  model ("none" | "dex" | "kinect"), edge_holes, ... (see depth_noise.DepthNoise)
     [trial]        lift_height_m, hold_s, pregrasp_height_m, max_candidates, slip_tol_m,
                    turn_tol_deg, grasp_depth_m, max_clutter_attempts
@@ -43,7 +45,7 @@ from graspbench.objects.procedural import is_procedural_spelling
 from graspbench.params import TrialParams
 from graspbench.resources import data_dir
 from graspbench.world.layout import CENTRE_MARGIN_M, PACKED_SPACING_M
-from graspbench.world.spec import LAYOUTS, SceneSpec
+from graspbench.world.spec import GRASPABLE, LAYOUTS, SceneSpec
 
 SUITES_DIR = data_dir("scenes")
 
@@ -95,6 +97,9 @@ _SCENE_KEYS: dict[str, tuple[str, Any, str]] = {
     "fixed_camera_offset_m": ("fixed_camera_offset", lambda v: isinstance(v, list) and len(v) == 3 and all(_num(x) for x in v),
                               "[dx, dy, dz] in metres from the workspace centre"),
     "settle_s": ("settle_s", lambda v: _num(v) and 0.1 <= v <= 5, "seconds, 0.1-5"),
+    "max_layout_tries": ("max_layout_tries", lambda v: isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 200,
+                         "an integer 1-200"),
+    "graspable": ("graspable", lambda v: v in GRASPABLE, " or ".join(f"'{g}'" for g in GRASPABLE)),
 }
 _TRIAL_KEYS: dict[str, tuple[str, Any, str]] = {
     "lift_height_m": ("lift_height_m", lambda v: _num(v) and 0.05 <= v <= 0.4, "metres, 0.05-0.4"),
