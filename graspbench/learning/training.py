@@ -18,7 +18,9 @@ Optimisation: Adam (``lr`` 1e-3, PyTorch's default), batches of ``batch_size`` (
 order (the last batch may be smaller), the network's own loss (:meth:`GraspNet.compute_loss`);
 ``map_loss="region"`` fits a four-map network's angle and width maps on the grasp region only,
 ``"nearest"`` fits every pixel but, inside the grasp region, against the label nearest the
-prediction, ``"nearest-region"`` those targets on the grasp region only (their samples carry
+prediction, ``"nearest-region"`` those targets on the grasp region only, ``"agree"`` every
+pixel against the drawn targets but the angle only where the labels covering a pixel agree on it
+(the last three's samples carry
 :data:`~graspbench.learning.nets.base.NEAREST_SLOTS` label slots, :func:`graspbench.learning.grasp_maps.label_slots`);
 see :func:`graspbench.learning.nets.base.grasp_loss` ("full", the reference's, every pixel against the
 drawn targets). Validation also scores the angle heads against the nearest label
@@ -409,7 +411,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
     torch = require_torch()
     from graspbench.learning.nets import build_net, net_info
-    from graspbench.learning.nets.base import MAP_LOSSES, NEAREST_LOSSES, NEAREST_SLOTS, GraspNet
+    from graspbench.learning.nets.base import MAP_LOSSES, NEAREST_SLOTS, SLOT_LOSSES, GraspNet
 
     if epochs < 1 or batch_size < 1:
         raise TrainingError(f"epochs and batch size must be >= 1 (got {epochs}, {batch_size})")
@@ -477,7 +479,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
         raise TrainingError(f"{net_name} cuts its patches from graspbench's square frame; --frame {frame} is for "
                             f"grasp-map networks")
     objects = bool(getattr(net, "object_targets", False))
-    slots = NEAREST_SLOTS if map_loss in NEAREST_LOSSES else 0
+    slots = NEAREST_SLOTS if map_loss in SLOT_LOSSES else 0
     history: list[dict[str, Any]] = []
     best: dict[str, Any] | None = None  # the epoch of highest validation accuracy and its weights
     start_epoch, step = 0, 0

@@ -658,6 +658,33 @@ def test_the_nearest_map_loss_fits_the_label_nearest_the_prediction():
 
 
 @needs_torch
+def test_the_agree_map_loss_leaves_out_the_angle_where_the_labels_disagree():
+    from graspbench.learning.nets import grasp_loss
+    from graspbench.learning.nets.base import ambiguous_angle_mask
+
+    # pixel (1, 1): two labels 90 deg apart (they disagree); pixel (2, 2): two labels 10 deg apart
+    target = torch.zeros(1, 4 + 4 * 2, 4, 4)
+    target[0, :4, 1, 1] = torch.tensor([1.0, -1.0, 0.0, 0.6])
+    target[0, 4:, 1, 1] = torch.tensor([1.0, -1.0, 0.0, 0.0, 0.2, 0.6, 1.0, 1.0])
+    c, s = math.cos(math.radians(20)), math.sin(math.radians(20))
+    target[0, :4, 2, 2] = torch.tensor([1.0, c, s, 0.4])
+    target[0, 4:, 2, 2] = torch.tensor([1.0, c, 0.0, s, 0.4, 0.4, 1.0, 1.0])
+    mask = ambiguous_angle_mask(target)
+    assert mask[0, 0, 1, 1] and not mask[0, 0, 2, 2] and mask.sum() == 1
+    pred = [torch.zeros(1, 1, 4, 4) for _ in range(4)]
+    _, agree = grasp_loss(pred, target, "mse", map_loss="agree")
+    _, full = grasp_loss(pred, target[:, :4], "mse")
+    assert full["cos"].item() == pytest.approx((1.0 + c * c) / 16)
+    assert agree["cos"].item() == pytest.approx(c * c / 16)  # the disagreeing pixel left out
+    assert agree["sin"].item() == pytest.approx(s * s / 16) == full["sin"].item()
+    assert agree["pos"] == full["pos"] and agree["width"] == full["width"]  # only the angle terms change
+    target[0, 4 + 7, 1, 1] = 0.0  # one label left there: nothing to disagree with
+    assert not ambiguous_angle_mask(target)[0, 0, 1, 1]
+    with pytest.raises(ValueError, match="label slots"):
+        grasp_loss(pred, target[:, :4], map_loss="agree")
+
+
+@needs_torch
 def test_receptive_field_of_stacked_convolutions_by_hand():
     from torch import nn
 

@@ -387,3 +387,11 @@ def test_the_native_frame_trains_on_the_crop_the_weights_then_declare(tiny, tmp_
     assert native["images"] == square["images"]  # the same scenes, cropped otherwise: other predictions
     scored = [k for k in native if k not in ("checkpoint",)]
     assert [native[k] for k in scored] != [square[k] for k in scored]
+
+
+def test_the_agree_map_loss_trains_on_label_slots_and_is_recorded(tiny, tmp_path):
+    out, kw = tmp_path / "a.pt", dict(max_steps=1, progress=False, input_size=SIZE)
+    train("ggcnn", tiny, out, epochs=1, map_loss="agree", **kw)
+    ck = load_checkpoint(out)
+    assert ck["config"]["map_loss"] == "agree" and math.isfinite(ck["history"][0]["loss"])
+    assert "angle_error_nearest_deg" in ck["history"][0]["val"]

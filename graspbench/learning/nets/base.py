@@ -51,9 +51,13 @@ LOSS_TERMS = ("pos", "cos", "sin", "width")
 #: reference's GG-CNN and GR-ConvNet losses); "region", only the pixels of the grasp region
 #: (target pos > 0); "nearest", every pixel as "full", but inside the grasp region against the
 #: label nearest the prediction (:func:`nearest_label_targets`); "nearest-region", those targets
-#: on the grasp region only.
-MAP_LOSSES = ("full", "region", "nearest", "nearest-region")
-NEAREST_LOSSES = ("nearest", "nearest-region")  # the map losses whose targets carry label slots
+#: on the grasp region only; "agree", every pixel as "full", but the angle terms leave out the
+#: grasp-region pixels whose labels disagree on the angle (:func:`ambiguous_angle_mask`).
+MAP_LOSSES = ("full", "region", "nearest", "nearest-region", "agree")
+SLOT_LOSSES = ("nearest", "nearest-region", "agree")  # the map losses whose targets carry label slots
+#: "agree": a pixel's labels agree when the mean of their unit (cos 2 theta, sin 2 theta) vectors
+#: is at least this long (0.9: their doubled angles within about +-26 deg, the angles +-13 deg).
+AGREE_MIN_RESULTANT = 0.9
 #: Label slots a "nearest" target carries per pixel (:func:`graspbench.learning.grasp_maps.label_slots`):
 #: the first 8 labels covering it (in 39 training images of the shipped datasets, 4.8% of the label
 #: pixels had more).
@@ -86,6 +90,22 @@ def nearest_label_targets(pred, target: torch.Tensor) -> tuple[torch.Tensor, ...
     return (pos, *(torch.where(inside, m.gather(1, j), zero) for m in (cs, ss, ws)))
 
 
+def ambiguous_angle_mask(target: torch.Tensor, min_resultant: float = AGREE_MIN_RESULTANT) -> torch.Tensor:
+    """B x 1 x H x W bool: the grasp-region pixels whose label slots disagree on the angle, i.e.
+    the mean of their labels' unit (cos 2 theta, sin 2 theta) vectors is shorter than
+    ``min_resultant`` (1 when all agree, near 0 for a box labelled across both pairs of faces).
+    ``target`` is a slot target as :func:`nearest_label_targets` takes."""
+    if target.dim() != 4 or target.shape[1] < 8 or (target.shape[1] - 4) % 4:
+        raise ValueError(f"an agreement mask needs label slots, B x (4 + 4 K) x H x W; got shape {tuple(target.shape)}")
+    k = (target.shape[1] - 4) // 4
+    cs, ss, _, valid = target[:, 4:].split(k, dim=1)
+    v = (valid > 0).to(cs.dtype)
+    n = v.sum(dim=1, keepdim=True)
+    c = (cs * v).sum(dim=1, keepdim=True) / n.clamp_min(1)
+    s = (ss * v).sum(dim=1, keepdim=True) / n.clamp_min(1)
+    return (target[:, :1] > 0) & (n > 0) & (torch.hypot(c, s) < min_resultant)
+
+
 def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0),
                map_loss: str = "full") -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """Weighted sum of four per-map losses, "mse" (GG-CNN, GG-CNN2) or "smooth_l1" (GR-ConvNet,
@@ -95,18 +115,28 @@ def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0),
     over the batch's grasp-region pixels only (0 for a batch without any): the background's
     zeros no longer pull the angle and width maps towards 0; ``map_loss="nearest"`` and
     ``"nearest-region"`` take a B x (4 + 4 K) x H x W target with label slots and are "full" and
-    "region" on the targets of :func:`nearest_label_targets`. Returns (total, {name: unweighted
-    term})."""
+    "region" on the targets of :func:`nearest_label_targets`; ``map_loss="agree"`` takes the same
+    target and is "full" on the drawn targets, except that the cos and sin terms leave out the
+    pixels of :func:`ambiguous_angle_mask` (still a mean over the whole map). Returns (total,
+    {name: unweighted term})."""
     fn = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}[kind]
     if map_loss not in MAP_LOSSES:
         raise ValueError(f"map_loss must be one of {', '.join(MAP_LOSSES)}, got {map_loss!r}")
-    if map_loss in NEAREST_LOSSES:
-        if not isinstance(target, torch.Tensor):
-            raise ValueError("the nearest map loss takes a target tensor with label slots")
+    keep = None
+    if map_loss in SLOT_LOSSES and not isinstance(target, torch.Tensor):
+        raise ValueError(f"the {map_loss} map loss takes a target tensor with label slots")
+    if map_loss == "agree":
+        keep = ~ambiguous_angle_mask(target)
+        target = target[:, :4].split(1, dim=1)
+    elif map_loss in SLOT_LOSSES:
         target = nearest_label_targets(pred, target)
     elif isinstance(target, torch.Tensor):
         target = target.split(1, dim=1)
-    if map_loss in ("full", "nearest"):
+    if keep is not None:
+        terms = {name: fn(p, t) for name, p, t in zip(LOSS_TERMS, pred, target)}
+        for i, name in ((1, "cos"), (2, "sin")):
+            terms[name] = (fn(pred[i], target[i], reduction="none") * keep).mean()
+    elif map_loss in ("full", "nearest"):
         terms = {name: fn(p, t) for name, p, t in zip(LOSS_TERMS, pred, target)}
     else:
         region = target[0] > 0
