@@ -85,6 +85,8 @@ class TrialRecord:
     lift_m: float = float("nan")  # object rise at the end of the hold (m)
     slip_m: float = float("nan")  # object motion relative to the TCP during the hold (m)
     turn_deg: float = float("nan")  # object rotation relative to the TCP during the hold
+    hold_pads: int = -1  # finger pads (0-2) pressing the object at the end of the hold; -1: not measured
+    #                      (the hold was not reached, or a record written before graspbench measured it)
     wall_s: float = 0.0  # host wall time of the whole trial
     detail: str = ""  # free text: exception message, etc.
 

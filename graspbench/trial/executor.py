@@ -24,7 +24,7 @@ from graspbench.world.state import World
 from graspbench.world.scene import robot_geoms
 from graspbench.world.arm_model import ik_solver
 
-__all__ = ["PAD_CONTACT_MIN_FORCE_N", "STAGES", "Executor", "StepCallback", "TrialAbort"]
+__all__ = ["LINE_IK_TOL_M", "PAD_CONTACT_MIN_FORCE_N", "STAGES", "Executor", "StepCallback", "TrialAbort", "wait_steps"]
 
 #: Called with the world after every physics step an executor takes; reads the state only.
 StepCallback = Callable[[World], None]
@@ -40,6 +40,16 @@ class TrialAbort(Exception):
 
 
 STAGES = ("approach", "close", "lift", "hold", "place", "return")
+
+#: Position tolerance (m) of the IK solved every 5 mm along a straight TCP line (``move_line``):
+#: where such a line ends, the TCP is commanded to within this of its goal.
+LINE_IK_TOL_M = 2e-4
+
+
+def wait_steps(seconds: float, dt: float) -> int:
+    """Physics steps of a wait of ``seconds`` (s) at the step ``dt`` (s): the nearest whole
+    number, at least one (a hold of 0 s is one step)."""
+    return max(1, int(round(seconds / dt)))
 
 
 class Executor:
@@ -148,7 +158,7 @@ class Executor:
         return n * self.dt
 
     def wait(self, seconds: float, fingers: np.ndarray | None = None) -> float:
-        steps = max(1, int(round(seconds / self.dt)))
+        steps = wait_steps(seconds, self.dt)
         q = np.repeat(self.q_now[None], steps, axis=0)
         f = None if fingers is None else np.repeat(np.asarray(fingers)[None], steps, axis=0)
         return self.run(q, f)
@@ -223,7 +233,7 @@ class Executor:
         n = max(2, int(math.ceil(dist / 0.005)) + 1)
         qs = [self.q_now]
         for s in np.linspace(0, 1, n)[1:]:
-            q = self.ik.solve(p0 + s * (p_goal - p0), R, qs[-1], tol_m=2e-4, tol_rad=2e-3, max_iters=50)
+            q = self.ik.solve(p0 + s * (p_goal - p0), R, qs[-1], tol_m=LINE_IK_TOL_M, tol_rad=2e-3, max_iters=50)
             if q is None:
                 raise TrialAbort(Failure.UNREACHABLE, "straight-line IK failed")
             qs.append(q)

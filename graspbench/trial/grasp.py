@@ -65,7 +65,8 @@ class GraspOutcome:
     names why not (None on success); ``detail`` says more (also on a success that a later
     abort followed). ``object``: the object held, or the one the pads touched, or the one
     nearest the target (None before the jaw closed). ``lift_m`` (m), ``slip_m`` (m) and
-    ``turn_deg`` (deg) are measured at the end of the hold (NaN if it was not reached).
+    ``turn_deg`` (deg) are measured at the end of the hold (NaN if it was not reached), and so is
+    ``hold_pads``: the finger pads (0-2) pressing ``object`` then (-1 if the hold was not reached).
     ``stage_s``: simulated seconds per stage (``executor.STAGES``); ``motion_s`` their sum.
     ``plan``: the joint-space plan executed (None when the target was unreachable).
     """
@@ -78,6 +79,7 @@ class GraspOutcome:
     lift_m: float = float("nan")
     slip_m: float = float("nan")
     turn_deg: float = float("nan")
+    hold_pads: int = -1
     stage_s: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
     motion_s: float = 0.0
     plan: GraspPlan | None = None
@@ -226,6 +228,7 @@ def _execute(ex: Executor, world: World, target: GraspTarget, plan: GraspPlan, p
     verdict = judge_hold(ex, world, gripped, rel0, start_z, params)
     out.object = verdict.object
     out.lift_m, out.slip_m, out.turn_deg = verdict.lift_m, verdict.slip_m, verdict.turn_deg
+    out.hold_pads = verdict.pads
     out.success = verdict.success
     if not out.success:
         out.failure, out.detail = Failure.SLIPPED, verdict.why

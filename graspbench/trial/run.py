@@ -139,6 +139,7 @@ def attempt_grasp(world: World, policy: Policy, renderer: RGBDRenderer, params: 
     if outcome.object is not None:
         rec.object, rec.category = outcome.object.model.name, outcome.object.model.category
     rec.lift_m, rec.slip_m, rec.turn_deg = outcome.lift_m, outcome.slip_m, outcome.turn_deg
+    rec.hold_pads = outcome.hold_pads
     rec.success = outcome.success
     rec.failure = outcome.failure.value if outcome.failure is not None else ""
     rec.detail = outcome.detail

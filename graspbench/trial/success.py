@@ -36,7 +36,8 @@ def relative_pose(ex: Executor, world: World, ob: PlacedObject) -> tuple[np.ndar
 @dataclass(frozen=True)
 class HoldVerdict:
     """The verdict on one gripped object: success, the object, its rise (m), slip (m) and turn
-    (deg) during the hold, and why it failed ("" on a success)."""
+    (deg) during the hold, why it failed ("" on a success), and how many finger pads (0-2)
+    press it at the end of the hold (a success needs both)."""
 
     success: bool
     object: PlacedObject
@@ -44,6 +45,7 @@ class HoldVerdict:
     slip_m: float
     turn_deg: float
     why: str
+    pads: int = 0
 
 
 def judge_hold(ex: Executor, world: World, gripped: list[PlacedObject], rel0: dict, start_z: dict,
@@ -64,7 +66,8 @@ def judge_hold(ex: Executor, world: World, gripped: list[PlacedObject], rel0: di
         slip = float(np.linalg.norm(p_rel - p0))
         turn = math.degrees(rotation_angle(R0.T @ R_rel))
         lift = float(world.data.xpos[ob.body_id][2] - start_z[ob.body_id])
-        both = ob.body_id in left and ob.body_id in right
+        pads = int(ob.body_id in left) + int(ob.body_id in right)
+        both = pads == 2
         ok_lift = lift >= params.lift_height_m - params.lift_tol_m
         ok = both and ok_lift and slip < params.slip_tol_m and turn < params.turn_tol_deg
         why = []
@@ -76,7 +79,7 @@ def judge_hold(ex: Executor, world: World, gripped: list[PlacedObject], rel0: di
             why.append(f"slipped {slip * 100:.1f} cm in the grip")
         if turn >= params.turn_tol_deg:
             why.append(f"turned {turn:.0f} deg in the grip")
-        cand = HoldVerdict(ok, ob, lift, slip, turn, ", ".join(why))
+        cand = HoldVerdict(ok, ob, lift, slip, turn, ", ".join(why), pads)
         if ok:
             return cand
         if best is None or lift > best.lift_m:
