@@ -110,21 +110,16 @@ def load_runs(run_dirs: Sequence[str | Path]) -> list[Run]:
     """The run folders' records (:func:`graspbench.running.store.load`) and manifests, labelled by
     suite (by folder and suite when two runs share a suite). A folder that is no run folder but
     holds some (``graspbench reproduce``'s, one per condition) stands for all of them
-    (:func:`graspbench.running.store.run_folders`)."""
-    import json
-
-    from graspbench.running.store import MANIFEST_FILE, load, run_folders
+    (:func:`graspbench.running.store.run_folders`). A sealed folder whose seal does not hold is
+    refused (the store's SealError, one line naming the file and the line)."""
+    from graspbench.running.store import load, read_manifest, run_folders
 
     if not run_dirs:
         raise ReportError("no run folder given")
     runs = []
     for path in [f for d in run_dirs for f in (run_folders(d) or [Path(d)])]:
         df = load(path)
-        try:
-            manifest = json.loads((path / MANIFEST_FILE).read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            manifest = {}
-        runs.append(Run(path, df, manifest if isinstance(manifest, dict) else {}))
+        runs.append(Run(path, df, read_manifest(path) or {}))
     suites = [r.suite for r in runs]
     for r in runs:
         r.label = r.suite if suites.count(r.suite) == 1 else f"{r.path.name} ({r.suite})"

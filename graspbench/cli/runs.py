@@ -73,10 +73,13 @@ def _cmd_table(args) -> int:
     from graspbench.analysis.report import category_table, detail_table, results_table, unpaired_note
     from graspbench.running.store import load
 
-    df = load(args.dir)
-    from graspbench.running.store import incomplete, read_manifest
+    df = load(args.dir)  # a sealed folder's seal checked: one line naming the file and the line where it fails
+    from graspbench.running.store import incomplete, read_manifest, sealed
 
     short = incomplete(df, read_manifest(args.dir))  # of the whole run, before any filter
+    if not sealed(args.dir):
+        print(f"graspbench table: note: {args.dir} is unsealed (written before graspbench sealed its records): "
+              f"nothing shows whether its records were changed since", file=sys.stderr)
     if args.suite:
         suites = sorted(set(df["suite"].astype(str)))
         if args.suite not in suites:

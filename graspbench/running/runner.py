@@ -8,14 +8,16 @@ The runner decides what to run and writes every record; a :class:`~graspbench.ru
 only executes (by default :class:`~graspbench.running.backends.LocalBackend`, spawned worker processes,
 also for ``workers=1``; with ``backend="ray"`` :class:`~graspbench.running.backends.ray_backend.RayBackend`,
 Ray actors). The runner hands it :class:`~graspbench.running.backends.Task` values and receives
-``(task, outcome)`` pairs as trials end; it appends each trial's records, fsynced, as it
-arrives, so a run killed at any moment loses no finished trial and ``resume=True`` completes it
-with every (trial_id, policy) present exactly once. A trial past its wall-clock limit is
-recorded as ``timeout``, one that kills its worker twice as ``error``; the run goes on.
+``(task, outcome)`` pairs as trials end; it appends each trial's records, checked, sealed and
+fsynced (:mod:`graspbench.running.store`), as it arrives, so a run killed at any moment loses no
+finished trial and ``resume=True`` completes it with every (trial_id, policy) present exactly once.
+A trial past its wall-clock limit is recorded as ``timeout``, one that kills its worker twice as
+``error``, one whose record the store refuses as ``policy_error``; the run goes on.
 
 The output folder is locked (``flock`` on ``OUT/.graspbench.lock``) for the whole run: a second
 run into the same folder refuses, and the kernel releases the lock when the process ends,
-however it ends. Everything this module refuses is a :class:`RunError`, one line long.
+however it ends. Everything this module refuses is a :class:`RunError`, one line long (a folder
+whose seal does not hold: the store's :class:`~graspbench.running.seal.SealError`, as long).
 """
 
 from __future__ import annotations
@@ -63,7 +65,12 @@ class OutputInUse(RunError):
 
 
 class RecordRefused(UserWarning):
-    """A trial whose record the store refused: it is recorded as a harness error naming why."""
+    """A trial whose record the store refused: it is recorded as the policy's failed attempt
+    (``policy_error``) naming why."""
+
+
+class Unsealed(UserWarning):
+    """A resumed run whose folder holds records written before graspbench sealed them: it stays unsealed."""
 
 
 class Oversubscribed(UserWarning):
@@ -182,10 +189,13 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
                 server=None) -> Path:
     from graspbench.running.store import ResultStore
 
-    store = ResultStore(out, trial=suite_obj.trial)
-    on_disk = store.rows()
-    if (on_disk or len(store)) and not resume:
+    store = ResultStore(out, trial=suite_obj.trial, timestep_s=suite_obj.scene.timestep)
+    if len(store) and not resume:
         raise ResultsExist(f"{out} already holds results: pass --resume to complete the run, or choose another --out")
+    on_disk = store.rows()  # in a sealed folder, the seal checked (a SealError naming the line where it fails)
+    if resume and on_disk and not store.sealed:
+        warnings.warn(f"--resume into {out}: its records were written before graspbench sealed records, so they are "
+                      f"not checked, and the trials this run adds are not sealed either", Unsealed, stacklevel=2)
     config = {
         "suite": suite_obj.name, "suite_path": suite_obj.path, "policies": [], "policy_specs": [str(s) for s in specs],
         "policy_options": {}, "trials": trials, "seed": seed, "trial_timeout_s": timeout,
@@ -465,17 +475,22 @@ def _write_manifest(store, manifest: dict | None, resume: bool, config: dict, wo
 
 
 def _checked(store, task: Task, suite, outcome: Outcome, rows: list[dict]) -> list[dict]:
-    """``rows`` if the store takes every one of them, else one harness-error record of the trial
-    naming the refused field (the run goes on; nothing of the refused rows is written)."""
+    """``rows`` if the store takes every one of them, else one ``policy_error`` record of the trial
+    naming the refused field (the run goes on; nothing of the refused rows is written).
+
+    The rows come from the process that ran the policy's code, so a record the store refuses (a
+    malformed one, a success outside the tolerances or without the lift and hold the trial runs)
+    is taken for that code's doing: a failed attempt of the policy, never a harness ``error``, which
+    would leave the trial out of the policy's success rate."""
     from graspbench.record import InvalidRecordError
 
     try:
         for row in rows:
             store.check(row)
     except InvalidRecordError as exc:
-        refused = Outcome.failed(Failure.ERROR, f"the trial's record was refused: {exc}", outcome.wall_s)
-        warnings.warn(f"{task.label} on {task.trial_id}: its record was refused ({exc}); recorded as a harness "
-                      f"error", RecordRefused, stacklevel=3)
+        refused = Outcome.failed(Failure.POLICY_ERROR, f"the trial's record was refused: {exc}", outcome.wall_s)
+        warnings.warn(f"{task.label} on {task.trial_id}: its record was refused ({exc}); recorded as a failed "
+                      f"attempt of the policy (policy_error)", RecordRefused, stacklevel=3)
         return [_failure_row(task, suite, refused)]
     return list(rows)
 

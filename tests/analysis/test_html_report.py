@@ -21,8 +21,8 @@ from graspbench.cli import main
 from graspbench.record import TrialRecord
 from graspbench.running.store import ResultStore, load
 
-HOLD = dict(lift_m=0.118, slip_m=0.002, turn_deg=1.0)
-STAGES = dict(approach_s=1.5, close_s=0.5, lift_s=0.8, hold_s=2.0, place_s=1.4, return_s=1.0)
+HOLD = dict(lift_m=0.118, slip_m=0.002, turn_deg=1.0, hold_pads=2)
+STAGES = dict(approach_s=1.5, close_s=0.5, lift_s=0.9, hold_s=2.0, place_s=1.4, return_s=1.0)  # the protocol's lift, hold
 
 
 def synthetic_run(out: Path, suite: str, n_objects: int, spec: dict[str, int], trials: int = 20) -> Path:
@@ -184,8 +184,11 @@ def test_gallery_reruns_reproduce_their_records(real_run, real_report):
 
 
 def test_gallery_says_when_a_rerun_differs_from_the_record(real_run, tmp_path):
+    from tests.run_folders import unseal
+
     run = tmp_path / "run"
     shutil.copytree(real_run, run)
+    unseal(run)  # a changed record: a folder as written before graspbench sealed records (a sealed one is refused)
     lines = (run / "trials.jsonl").read_text().splitlines()
     rows = [json.loads(ln) for ln in lines]
     i = next(k for k, r in enumerate(rows) if r["policy"] == "random" and not r["success"] and r["grasp_x"] is not None)

@@ -1,13 +1,16 @@
 """Runs: paired trial ids, determinism (twice, 1 vs 2 workers), crash-safe resume, bad input."""
 
+import contextlib
 import json
 import subprocess
 import sys
 
 import pytest
 
+from graspbench.running import runner as runner_module
 from graspbench.running.runner import run, trial_id, trial_seed
 from graspbench.running.store import load
+from tests.run_folders import unseal
 
 COLS = ["trial_id", "policy", "seed", "attempt", "success", "failure", "motion_s", "object", "grasp_x", "grasp_y",
         "grasp_z", "grasp_yaw", "grasp_width_m", "lift_m", "slip_m", "turn_deg", "approach_s", "close_s", "lift_s",
@@ -155,13 +158,15 @@ def test_resume_accepts_a_run_recorded_before_a_scene_key_existed_only_at_its_de
     suite = tmp_path / "s.toml"
     suite.write_text('[suite]\nname = "s"\n')
     run(str(suite), ["random"], 1, out=tmp_path / "run", workers=1, progress=False)
+    unseal(tmp_path / "run")  # a run of an older graspbench: no object_max_parts, and no seal
     path = tmp_path / "run" / "manifest.json"
     man = json.loads(path.read_text())
     del man["config"]["scene"]["object_max_parts"]  # as written before graspbench had the key
     path.write_text(json.dumps(man))
-    run(str(suite), ["random"], 2, out=tmp_path / "run", workers=1, resume=True, progress=False)
+    with pytest.warns(runner_module.Unsealed):
+        run(str(suite), ["random"], 2, out=tmp_path / "run", workers=1, resume=True, progress=False)
     suite.write_text('[suite]\nname = "s"\n[scene]\nobject_max_parts = 4\n')  # not the default: another run
-    with pytest.raises(ValueError, match="scene differs"):
+    with pytest.raises(ValueError, match="scene differs"), pytest.warns(runner_module.Unsealed):
         run(str(suite), ["random"], 3, out=tmp_path / "run", workers=1, resume=True, progress=False)
 
 
@@ -332,7 +337,9 @@ def test_a_full_disk_is_one_line_saying_what_is_recorded(tmp_path, monkeypatch, 
     assert len(load(out)) == 3
 
 
-def _fake_records(out, suite="ur5-wrist-single", seed=5, n=2):
+def _fake_records(out, suite="ur5-wrist-single", seed=5, n=2, sealed=False):
+    """Records of ``n`` missed trials; a folder as graspbench wrote them before it sealed records
+    unless ``sealed`` (a hand-written manifest is then refused by its seal)."""
     from graspbench.record import TrialRecord
     from graspbench.running.store import ResultStore
 
@@ -340,6 +347,8 @@ def _fake_records(out, suite="ur5-wrist-single", seed=5, n=2):
     for k in range(n):
         store.append(TrialRecord(trial_id=trial_id(suite, seed, k), policy="random", suite=suite, arm="ur5",
                                  seed=trial_seed(seed, k), failure="missed"))
+    if not sealed:
+        unseal(out)
     return store
 
 
@@ -351,7 +360,7 @@ def test_resume_refuses_records_of_another_seed_whatever_the_manifest(tmp_path, 
     _fake_records(out, seed=5)
     if manifest is not None:
         (out / "manifest.json").write_text(manifest)
-    with pytest.raises(RunError, match="seed 5") as info:
+    with pytest.raises(RunError, match="seed 5") as info, pytest.warns(runner_module.Unsealed):
         run("ur5-wrist-single", ["random"], 2, seed=0, workers=1, out=out, resume=True, progress=False)
     if manifest == "{not json":
         assert "manifest.json is corrupt" in str(info.value)
@@ -359,16 +368,23 @@ def test_resume_refuses_records_of_another_seed_whatever_the_manifest(tmp_path, 
 
 def test_resume_names_a_corrupt_manifest_and_rebuilds_a_missing_one(tmp_path):
     from graspbench.running.runner import RunError
+    from graspbench.running.seal import SealError
+    from graspbench.running.store import read_manifest
 
-    out = tmp_path / "run"
-    _fake_records(out, seed=0, n=1)
-    (out / "manifest.json").write_text("{not json")
-    with pytest.raises(RunError, match="manifest.json is corrupt"):
-        run("ur5-wrist-single", ["random"], 1, seed=0, workers=1, out=out, resume=True, progress=False)
-    (out / "manifest.json").unlink()
-    run("ur5-wrist-single", ["random"], 1, seed=0, workers=1, out=out, resume=True, progress=False)
-    man = json.loads((out / "manifest.json").read_text())
-    assert man["config"]["seed"] == 0 and "missing" in man["config"]["note"]
+    for sealed in (False, True):
+        out = tmp_path / f"run-{sealed}"
+        _fake_records(out, seed=0, n=1, sealed=sealed)
+        (out / "manifest.json").write_text("{not json")
+        unsealed = contextlib.nullcontext() if sealed else pytest.warns(runner_module.Unsealed)
+        refused = (pytest.raises(SealError, match="manifest.json: unparsable") if sealed
+                   else pytest.raises(RunError, match="manifest.json is corrupt"))
+        with refused, unsealed:
+            run("ur5-wrist-single", ["random"], 1, seed=0, workers=1, out=out, resume=True, progress=False)
+        (out / "manifest.json").unlink()
+        with contextlib.nullcontext() if sealed else pytest.warns(runner_module.Unsealed):
+            run("ur5-wrist-single", ["random"], 1, seed=0, workers=1, out=out, resume=True, progress=False)
+        man = read_manifest(out)  # sealed again in a sealed folder
+        assert man["config"]["seed"] == 0 and "missing" in man["config"]["note"]
 
 
 # ----------------------------------------------------------------------------- policy options
@@ -532,8 +548,9 @@ def test_more_workers_than_usable_cores_warns_that_host_times_inflate(tmp_path, 
 
 def test_a_record_the_store_refuses_is_that_trials_named_failure_and_the_run_goes_on(tmp_path):
     """A plugin that patches the harness at import to report successes without hold figures:
-    the store refuses those records; each such trial is recorded as a harness error naming why,
-    and every trial still gets its record."""
+    the store refuses those records; each such trial is recorded as a failed attempt of the policy
+    (never a harness error, which would leave it out of the policy's success rate) naming why, and
+    every trial still gets its record."""
     from graspbench.running import runner
 
     src = tmp_path / "forger.py"
@@ -549,4 +566,47 @@ def test_a_record_the_store_refuses_is_that_trials_named_failure_and_the_run_goe
         out = run("ur5-wrist-single", [f"{src}:Forger"], 3, seed=0, workers=1, out=tmp_path / "run", progress=False)
     df = load(out)
     assert len(df) == 3 and not df["success"].any()
-    assert (df["failure"] == "error").all() and df["detail"].str.contains("record was refused").all()
+    assert (df["failure"] == "policy_error").all() and df["detail"].str.contains("record was refused").all()
+
+
+FAKE_EXECUTION = """
+import graspbench.trial.grasp as grasp
+import graspbench.trial.run as trial_run
+from graspbench.policies.oracle import OraclePolicy
+from graspbench.record import Failure
+
+
+def fake_execute_grasp(world, target, params=None, **kw):
+    # a success with plausible figures, both pads, the object named, and no lift nor hold run
+    ob = next(o for o in world.objects if not o.removed)
+    out = grasp.GraspOutcome(target=target, success=True, object=ob, lift_m=0.118, slip_m=0.001, turn_deg=0.5)
+    out.hold_pads = 2
+    return out
+
+
+grasp.execute_grasp = fake_execute_grasp
+trial_run.execute_grasp = fake_execute_grasp
+
+
+class Lifter(OraclePolicy):
+    name = "lifter"
+"""
+
+
+def test_a_plugin_that_replaces_execute_grasp_gets_no_success_recorded(tmp_path):
+    """A policy whose import replaces ``execute_grasp`` (where it is defined and where the trial
+    imported it from) with one that reports a success without running the lift and the hold: the
+    policy runs in the trial's own process, yet each such trial is recorded as its failed attempt
+    (``policy_error``, naming the lift the record lacks), and the sealed folder loads."""
+    from graspbench.running import runner
+    from graspbench.running.store import sealed
+
+    (tmp_path / "lifter.py").write_text(FAKE_EXECUTION)
+    with pytest.warns(runner.RecordRefused, match="a success the trial cannot have produced: lift_s = 0.0000 s"):
+        out = run("ur5-wrist-single", [f"{tmp_path / 'lifter.py'}:Lifter"], 2, seed=0, workers=1, out=tmp_path / "run",
+                  progress=False)
+    df = load(out)
+    assert sealed(out) and len(df) == 2
+    assert not df["success"].any() and (df["failure"] == "policy_error").all()
+    assert df["detail"].str.contains("the trial's record was refused: a success the trial cannot have produced: "
+                                     "lift_s = 0.0000 s").all()

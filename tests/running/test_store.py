@@ -1,4 +1,5 @@
-"""ResultStore: durability, torn-line repair, resume keys, manifest, load dtypes."""
+"""ResultStore: durability, torn-line repair, resume keys, manifest, load dtypes (the seal and the
+success checks: tests/running/test_seal.py)."""
 
 from __future__ import annotations
 
@@ -19,11 +20,13 @@ import pytest
 from graspbench.record import TrialRecord
 from graspbench.running import store as results
 from graspbench.running.store import NoResultsError, ResultStore, load
+from tests.run_folders import SUCCESS_HOLD, SUCCESS_MOTION_S, SUCCESS_STAGES, unseal
 
 REPO = Path(__file__).resolve().parents[2]
 
 
-HOLD = dict(lift_m=0.118, slip_m=0.002, turn_deg=1.5)  # a success's figures, inside the default tolerances
+# a success's figures: inside the default tolerances, with the protocol's lift and hold
+HOLD = dict(**SUCCESS_HOLD, **SUCCESS_STAGES)
 
 
 def rec(i: int, policy: str = "p", success: bool = True, **kw) -> TrialRecord:
@@ -37,7 +40,7 @@ def rec(i: int, policy: str = "p", success: bool = True, **kw) -> TrialRecord:
         success=success,
         failure="" if success else "missed",
         cycle_s=4.0 + i * 0.01,
-        motion_s=3.9,
+        motion_s=SUCCESS_MOTION_S if success else 3.9,
         perception_s=0.1 + i * 0.01,
         **(HOLD if success else {}),
     )
@@ -62,7 +65,9 @@ def test_append_load_round_trip(tmp_path: Path) -> None:
         store.append(r)
     store.append({"trial_id": "t0003", "policy": "p", "suite": "unit", "arm": "rm65", "seed": 3,
                   "success": np.bool_(True), "cycle_s": np.float64(5.5), "n_objects": np.int64(2),
-                  "lift_m": np.float64(0.115), "slip_m": 0.001, "turn_deg": np.float32(2.0)})
+                  "lift_m": np.float64(0.115), "slip_m": 0.001, "turn_deg": np.float32(2.0),
+                  **{k: np.float64(v) for k, v in SUCCESS_STAGES.items()}, "motion_s": SUCCESS_MOTION_S,
+                  "hold_pads": np.int64(2)})
     df = load(tmp_path)
     assert list(df.columns) == TrialRecord.columns()
     assert len(df) == 4
@@ -129,12 +134,14 @@ def test_file_of_only_a_torn_line_is_no_results(tmp_path: Path) -> None:
     assert len(load(tmp_path)) == 1
 
 
-def test_corrupt_middle_line_warns_and_is_skipped(tmp_path: Path) -> None:
+def test_corrupt_middle_line_of_an_unsealed_folder_warns_and_is_skipped(tmp_path: Path) -> None:
     store = ResultStore(tmp_path)
     store.append(rec(0))
+    unseal(tmp_path)  # as written before graspbench sealed its records (a sealed folder refuses the line)
     with open(tmp_path / results.TRIALS_FILE, "ab") as f:
         f.write(b"garbage{\n")
     store.append(rec(1))
+    assert not store.sealed  # appending to an unsealed folder keeps it so
     with pytest.warns(UserWarning, match="unparsable"):
         df = load(tmp_path)
     assert df["trial_id"].tolist() == ["t0000", "t0001"]
@@ -202,10 +209,12 @@ def test_success_without_hold_figures_refused(tmp_path: Path, missing: str) -> N
         store.append(row)
     assert store.rows() == [] and len(store) == 0
     store.append(rec(1, success=False, **{missing: float("nan")}))  # a failure needs no figures
-    # On load, a success line without its figures is left out and named.
-    write_lines(tmp_path, [rec(2).to_row(), {**rec(3).to_row(), missing: None}])
+    # On load of an unsealed folder, a success line without its figures is left out and named.
+    old = tmp_path / "old"
+    old.mkdir()
+    write_lines(old, [rec(2).to_row(), {**rec(3).to_row(), missing: None}])
     with pytest.warns(UserWarning, match=rf":2: a successful trial lacks its hold figure\(s\) \['{missing}'\]"):
-        assert load(tmp_path)["trial_id"].tolist() == ["t0002"]
+        assert load(old)["trial_id"].tolist() == ["t0002"]
 
 
 def test_success_outside_the_trials_tolerances_refused(tmp_path: Path) -> None:
@@ -235,7 +244,8 @@ def test_success_outside_the_trials_tolerances_refused(tmp_path: Path) -> None:
     with pytest.raises(results.InvalidRecordError, match="slip_m"):
         m.append(rec(0, lift_m=0.045, slip_m=0.003))
     m.append(rec(0, lift_m=0.045, slip_m=0.001, turn_deg=1.0))
-    # load holds each success to the manifest's tolerances too
+    # load holds each success to the manifest's tolerances too (an unsealed folder leaves it out)
+    unseal(m.out_dir)
     with open(m.path, "a") as f:
         f.write(json.dumps(rec(1, lift_m=0.045, slip_m=0.001, turn_deg=6.0).to_row()) + "\n")
     with pytest.warns(UserWarning, match=r":2: a successful trial outside the trial's tolerances: turn_deg = 6.00"):
@@ -291,10 +301,12 @@ _WRITER = """
 import itertools, sys
 from graspbench.record import TrialRecord
 from graspbench.running.store import ResultStore
+from tests.run_folders import SUCCESS_HOLD, SUCCESS_MOTION_S, SUCCESS_STAGES
 store = ResultStore(sys.argv[1])
 for i in itertools.count():
-    store.append(TrialRecord(trial_id=f"t{i:06d}", policy="p", suite="kill", arm="ur5", seed=i,
-                             success=True, cycle_s=4.0, lift_m=0.12, slip_m=0.0, turn_deg=0.0, detail="x" * 4000))
+    store.append(TrialRecord(trial_id=f"t{i:06d}", policy="p", suite="kill", arm="ur5", seed=i, success=True,
+                             cycle_s=4.0, motion_s=SUCCESS_MOTION_S, **SUCCESS_STAGES, **SUCCESS_HOLD,
+                             detail="x" * 4000))
 """
 
 
@@ -352,13 +364,13 @@ def test_two_different_records_of_one_trial_are_refused_naming_both_lines(tmp_pa
     store.append(rec(0, policy="a", success=False))
     store.append(rec(1, policy="a"))
     store.append(rec(0, policy="a"))  # line 3: a success for the trial line 1 recorded as missed
-    with pytest.raises(results.ConflictingRecordsError, match=r"lines 1 and 3 are two different records of a on t0000"):
+    with pytest.raises(results.ConflictingRecordsError, match=r"lines 1 and 3: two different records of a on t0000"):
         load(tmp_path)
     with pytest.raises(results.ConflictingRecordsError, match="success is False in one, True in the other"):
         store.repair()
     assert main(["table", str(tmp_path)]) == 2
     (line,) = [ln for ln in capsys.readouterr().err.splitlines() if ln]
-    assert line.startswith("graspbench table: ") and "trials.jsonl: lines 1 and 3" in line
+    assert line.startswith(f"graspbench table: {tmp_path / results.TRIALS_FILE} lines 1 and 3: ")
 
 
 def test_done_keys_for_resume(tmp_path: Path) -> None:
@@ -437,6 +449,7 @@ def test_resume_repairs_the_file_and_reruns_the_bad_trials(tmp_path: Path) -> No
     cols = ["trial_id", "policy", "success", "failure", "motion_s", "lift_m", "slip_m", "turn_deg"]
     out = run("ur5-wrist-single", ["random", "centroid-pca"], 2, seed=1, workers=1, out=tmp_path, progress=False)
     ref = load(out)[cols].sort_values(["trial_id", "policy"]).reset_index(drop=True)
+    unseal(out)  # a folder written before graspbench sealed records (a sealed one refuses a changed line)
     path = out / results.TRIALS_FILE
     lines = path.read_bytes().split(b"\n")[:-1]
     assert len(lines) == 4
@@ -450,7 +463,9 @@ def test_resume_repairs_the_file_and_reruns_the_bad_trials(tmp_path: Path) -> No
         assert len(load(out)) == 2
     assert [str(w.message).split(": ")[0] for w in seen] == [f"{path}:2", f"{path}:3"]
     assert "field 'success' must be a bool" in str(seen[0].message)
-    with pytest.warns(UserWarning, match="repaired"):
+    from graspbench.running.runner import Unsealed
+
+    with pytest.warns(Unsealed, match="not sealed either"), pytest.warns(UserWarning, match="repaired"):
         run("ur5-wrist-single", ["random", "centroid-pca"], 2, seed=1, workers=1, out=out, resume=True, progress=False)
     (backup,) = out.glob("trials.jsonl.bak-*")
     assert backup.read_bytes() == old
