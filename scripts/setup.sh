@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Set up graspbench on a fresh machine: system EGL for offscreen rendering, chromium for the
-# report's browser test, a venv, the package.
+# report's browser test, bubblewrap for the policy sandbox, a venv, the package.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
@@ -22,6 +22,16 @@ if ! command -v chromium >/dev/null 2>&1; then
   $SUDO apt-get update -qq || true
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null \
     || echo "setup: could not install chromium; the report's browser test will be skipped" >&2
+fi
+
+# Policies other than graspbench's own run in the bubblewrap sandbox (graspbench run
+# --isolation, docs/running.md); without it they run in plain processes, with a warning.
+if ! command -v bwrap >/dev/null 2>&1; then
+  echo "setup: installing bubblewrap (the policy sandbox)" >&2
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq || true
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq bubblewrap >/dev/null \
+    || echo "setup: could not install bubblewrap; policies will run unsandboxed, in plain processes" >&2
 fi
 
 if [ ! -x "$VENV/bin/python" ]; then

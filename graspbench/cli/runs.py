@@ -17,7 +17,7 @@ def _cmd_run(args) -> int:
         out = run(args.suite, args.policy, args.trials, seed=args.seed, workers=args.workers, out=args.out,
                   resume=args.resume, progress=not args.no_progress, trial_timeout_s=args.trial_timeout,
                   backend=args.backend, address=args.address, policy_server=args.policy_server,
-                  server_batch=args.server_batch)
+                  server_batch=args.server_batch, isolation=args.isolation)
     except Interrupted as exc:
         print(f"graspbench run: {exc}", file=sys.stderr)
         return 130
@@ -206,6 +206,12 @@ def add_parsers(sub) -> None:
                         "cluster has one (give the policy device=cuda)")
     s.add_argument("--server-batch", type=int_at_least(1), default=None, metavar="N",
                    help="with --policy-server: images per batch at most (default: --workers)")
+    s.add_argument("--isolation", choices=["auto", "sandbox", "process", "none"], default="auto",
+                   help="where policy code runs: auto (default): plugins and policy files in a process of their "
+                        "own under the bubblewrap sandbox (a plain process where bubblewrap does not work, with a "
+                        "warning), built-ins in the workers; sandbox: every policy sandboxed; process: every policy "
+                        "in a plain process; none: every policy in the workers (debugging: it can then patch the "
+                        "harness and read the run folder)")
     s.add_argument("--out", default="runs/latest", metavar="DIR",
                    help="run folder for trials.jsonl and manifest.json (default runs/latest)")
     s.add_argument("--resume", action="store_true",

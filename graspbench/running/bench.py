@@ -5,7 +5,8 @@ still, RGB and depth render times of the scene's own camera at its full sensor s
 policy's crop, trial throughput (median wall time per trial, trials per minute, real-time
 factor, resident memory) with 1 and 2 workers, the harness's overhead (a whole ur5-wrist-single
 trial against raw ``mj_step`` for its number of physics steps, and where the rest of its wall
-time goes), dataset labelling throughput (labelled grasp
+time goes), what isolating a policy in a process of its own costs per ``predict`` and per
+start, dataset labelling throughput (labelled grasp
 candidates per second, 1 and 2 workers, with the arm and with the free-floating hand), the
 precision of each hand's positive labels re-executed as full arm trials and how often the two
 hands label a candidate alike, and how long a large user mesh takes to become
@@ -230,6 +231,80 @@ def bench_overhead(trials: int, policy: str) -> None:
         t = sum(p.parts_s[part] for p in profiles)
         n = sum(p.calls[part] for p in profiles)
         print(f"| {part} | {t * 1e3 / trials:.2f} | {t / inst:.1%} | {n / trials:.0f} |")
+
+
+#: The trivial policy of :func:`bench_isolation`: one fixed grasp, whatever it sees.
+_TRIVIAL_POLICY = """
+from graspbench.policies.api import ImageGrasp, Policy
+
+
+class Trivial(Policy):
+    name = "trivial"
+    inputs = frozenset({"rgb", "depth"})
+
+    def predict(self, observation):
+        return [ImageGrasp(320.0, 240.0, 0.0, 40.0, 0.5)]
+"""
+
+
+def bench_isolation(calls: int, starts: int) -> None:
+    """What isolating a policy costs: a trivial policy's ``predict`` at 640 x 480 RGB-D in this
+    process and through its host process (plain, and in the bubblewrap sandbox where it works),
+    median of ``calls`` calls after ten warm-up ones; the round trip's cost over in-process; the
+    host's start (its interpreter, imports and the policy's build; median of ``starts``); and
+    the per-trial end of the policy's processes (``end_trial``, nothing to end)."""
+    from graspbench.observation import Observation
+    from graspbench.policies.registry import load_policy, parse_policy
+    from graspbench.running.isolation import sandbox
+    from graspbench.running.isolation.modes import Isolation
+    from graspbench.running.isolation.proxy import IsolatedPolicy
+
+    rng = np.random.default_rng(0)
+    obs = Observation(rgb=rng.integers(0, 256, (480, 640, 3), dtype=np.uint8),
+                      depth=rng.uniform(0.4, 0.8, (480, 640)).astype(np.float32),
+                      K=np.array([[615.0, 0.0, 320.0], [0.0, 615.0, 240.0], [0.0, 0.0, 1.0]]), T_world_camera=np.eye(4),
+                      table_height=0.0, workspace_min=np.zeros(3), workspace_max=np.ones(3))
+
+    def per_call(fn, n: int, *args) -> list[float]:
+        times = []
+        for _ in range(n):
+            t = time.perf_counter()
+            fn(*args)
+            times.append(time.perf_counter() - t)
+        return times
+
+    with tempfile.TemporaryDirectory(prefix="graspbench-bench-") as d:
+        path = Path(d) / "trivial.py"
+        path.write_text(_TRIVIAL_POLICY)
+        spec = parse_policy(f"{path}:Trivial")
+        here = load_policy(spec)
+        per_call(here.predict, 10, obs)
+        base = statistics.median(per_call(here.predict, calls, obs))
+        hows = ["process"] + (["sandbox"] if not sandbox.unusable() else [])
+        print(f"\n## Policy isolation (a trivial policy, 640x480 RGB-D; predict: median of {calls} calls; "
+              f"host start: median of {starts})")
+        print("| policy runs | predict ms | round trip over in-process ms | host start s | end_trial ms |")
+        print("|---|---|---|---|---|")
+        print(f"| in the worker (none) | {base * 1e3:.3f} | - | - | - |")
+        for how in hows:
+            start_s, policy = [], None
+            for _ in range(starts):
+                if policy is not None:
+                    policy.close()
+                t = time.perf_counter()
+                policy = IsolatedPolicy(spec, Isolation(how))
+                start_s.append(time.perf_counter() - t)
+            try:
+                policy.reset(0)
+                per_call(policy.predict, 10, obs)
+                med = statistics.median(per_call(policy.predict, calls, obs))
+                end = statistics.median(per_call(policy.end_trial, max(3, calls // 20)))
+            finally:
+                policy.close()
+            print(f"| {how} | {med * 1e3:.3f} | {(med - base) * 1e3:.3f} | {statistics.median(start_s):.2f} | "
+                  f"{end * 1e3:.2f} |")
+        if len(hows) == 1:
+            print(f"\nNo sandbox row: {sandbox.unusable()}.")
 
 
 def bench_backends(trials: int, policy: str, ray_up: bool = True, on_ray: bool = True, repeats: int = 3) -> None:
@@ -545,7 +620,8 @@ def bench_policy_server(trials: int, policy: str = "grconvnet", on_ray: bool = T
         print(f"| {backend} | with / without | | {rates[backend, True] / rates[backend, False]:.2f}x | | | |")
 
 
-SECTIONS = ("scenes", "physics", "render", "trials", "overhead", "backends", "server", "labels", "meshes", "nets")
+SECTIONS = ("scenes", "physics", "render", "trials", "overhead", "backends", "server", "isolation", "labels", "meshes",
+            "nets")
 
 
 def run_bench(tier: int = 2, policy: str = "oracle", only: str | None = None, out=None) -> int:
@@ -575,6 +651,8 @@ def run_bench(tier: int = 2, policy: str = "oracle", only: str | None = None, ou
         bench_backends(pick(4, 40, 120), "centroid-pca", on_ray=not (tier == 0), repeats=pick(1, 1, 3))
     if only in (None, "server"):
         bench_policy_server(pick(2, 20, 60), on_ray=not (tier == 0))  # smoke: the local rows (the test suite's time)
+    if only in (None, "isolation"):
+        bench_isolation(*pick((20, 1), (300, 3), (2000, 5)))
     if only in (None, "labels"):
         bench_labels(*pick((1, 4, 2), (6, 16, 20), (40, 32, 200)))
     if only in (None, "meshes"):

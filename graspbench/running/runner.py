@@ -108,7 +108,8 @@ def is_int(v) -> bool:
 def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int = 0, workers: int | None = None,
         out: str | Path = "runs/latest", resume: bool = False, progress: bool = True,
         trial_timeout_s: float | None = None, backend: Backend | str | None = None, address: str | None = None,
-        policy_server: bool = False, server_batch: int | None = None, server_wait_s: float = 0.005) -> Path:
+        policy_server: bool = False, server_batch: int | None = None, server_wait_s: float = 0.005,
+        isolation: str | None = None) -> Path:
     """Run ``trials`` paired trials of every policy on ``suite``; returns the output folder.
 
     ``policies``: names as the registry takes them, each optionally with options
@@ -129,6 +130,13 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
     than a quarter of the trial limit (a hang, with the server); the manifest names the served
     policies. On Ray the server runs in a Ray actor, on a GPU node when the cluster has one and a
     served policy runs on CUDA (:class:`~graspbench.running.backends.ray_policy_server.RayPolicyServer`).
+
+    ``isolation``: where each policy's own code runs, one of
+    :data:`~graspbench.running.isolation.modes.MODES` (None: ``"auto"``: the built-ins in the
+    workers, every other policy in a process of its own, sandboxed where bubblewrap works; see
+    :mod:`~graspbench.running.isolation.modes`). An isolated policy never loads in this process
+    nor in a worker, and cannot see the run folder. The server serves only policies that run in
+    the workers; the manifest records each policy's isolation.
     """
     from graspbench.policies.registry import check_policy_name, parse_policy
     from graspbench.world.suite import load_suite
@@ -155,6 +163,9 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
             raise RunError(f"policy {str(s)!r} is given twice; name each policy once")
         seen.add(str(s))
         check_policy_name(s)  # fail early on an unknown policy, listing the known ones
+    from graspbench.running.isolation.modes import plan
+
+    placement = plan(isolation, specs, hide=[str(Path(out).resolve())])  # before any folder: a refusal is one line
     timeout = float(trial_timeout_s or getattr(suite_obj, "trial_timeout_s", None) or DEFAULT_TRIAL_TIMEOUT_S)
     if server_batch is not None and (not is_int(server_batch) or server_batch < 1):
         raise RunError(f"the server batch must be an integer >= 1, got {server_batch!r}")
@@ -167,6 +178,7 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
     elif address is not None:
         raise RunError("address is for backend='ray'; a Backend object given is used as it is")
     server = None
+    in_workers = [s for s in specs if not placement[s].isolated]  # a served policy runs in no sandbox
     if policy_server:
         batch = server_batch or workers or getattr(backend, "workers", None)
         kw = dict(wait_s=float(server_wait_s), start_timeout_s=timeout, hang_s=timeout / 4)
@@ -174,19 +186,20 @@ def run(suite: str, policies: Sequence[str | PolicySpec], trials: int, seed: int
             from graspbench.running.backends.ray_policy_server import RayPolicyServer
 
             # batch None (a joined cluster, no --workers): the cluster's CPUs, known once connected
-            server = RayPolicyServer(backend, specs, max_batch=batch, **kw)
+            server = RayPolicyServer(backend, in_workers, max_batch=batch, **kw)
         else:
             from graspbench.running.backends.policy_server import PolicyServer
 
-            server = PolicyServer(specs, max_batch=int(batch or os.cpu_count() or 1), **kw)
+            server = PolicyServer(in_workers, max_batch=int(batch or os.cpu_count() or 1), **kw)
     out = _prepare_out(Path(out))
     with _OutputLock(out):
         return _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, progress, timeout, backend,
-                           server)
+                           server, placement, isolation or "auto")
 
 
 def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, progress, timeout, backend,
-                server=None) -> Path:
+                server=None, placement=None, isolation_mode="auto") -> Path:
+    from graspbench.running.isolation.modes import Isolation
     from graspbench.running.store import ResultStore
 
     store = ResultStore(out, trial=suite_obj.trial, timestep_s=suite_obj.scene.timestep)
@@ -211,7 +224,9 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
             served = dict(server.served) if server is not None else {}  # loaded in the server only
             done = store.done_keys() if resume else set()
             backend.start_workers(total - len(done))  # together, while the first one loads the policies
-            labels = backend.load([s for s in specs if s not in served])  # every policy loads, or one line
+            placement = {s: Isolation() if s in served else (placement or {}).get(s, Isolation()) for s in specs}
+            unserved = [s for s in specs if s not in served]
+            labels = backend.load(unserved, {s: placement[s] for s in unserved})  # every policy loads, or one line
             labels.update(served)
             by_label: dict[str, PolicySpec] = {}
             for s in specs:
@@ -232,10 +247,13 @@ def _run_locked(suite, suite_obj, specs, trials, seed, workers, out, resume, pro
                         recorded += 1
                     else:
                         tasks.append(Task(suite=suite, policy=s, label=labels[s], trial_id=tid, seed=tseed, index=k,
-                                          timeout_s=timeout, server=server.address if s in served else None))
+                                          timeout_s=timeout, server=server.address if s in served else None,
+                                          isolation=placement[s]))
             n_workers = min(getattr(backend, "workers", 1) or 1, len(tasks) or 1)
+            isolation_note = {"mode": isolation_mode,
+                              "policies": {labels[s]: "served" if s in served else placement[s].how for s in specs}}
             _write_manifest(store, manifest, resume, config, n_workers, len(tasks), _backend_name(backend),
-                            _server_note(server))
+                            _server_note(server), isolation_note)
             bar = _progress(len(tasks), progress, suite_obj.name)
             stored: set[tuple[str, str]] = set()  # (trial id, policy label) of the tasks recorded by this run
             try:
@@ -458,8 +476,9 @@ def _server_note(server) -> dict | None:
 
 
 def _write_manifest(store, manifest: dict | None, resume: bool, config: dict, workers: int, tasks_left: int,
-                    backend: str, server: dict | None = None) -> None:
-    extra = {"workers": workers, "backend": backend, **({"policy_server": server} if server else {})}
+                    backend: str, server: dict | None = None, isolation: dict | None = None) -> None:
+    extra = {"workers": workers, "backend": backend, **({"policy_server": server} if server else {}),
+             **({"isolation": isolation} if isolation else {})}
     try:
         if resume and manifest is not None:
             store.record_resume({"policies": config["policies"], "policy_options": config["policy_options"],

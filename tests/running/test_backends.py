@@ -38,7 +38,8 @@ def test_a_suite_sets_the_trial_timeout(tmp_path, monkeypatch):
 
 def test_serial_run_isolates_a_trial_that_kills_its_worker_and_resume_completes(tmp_path, monkeypatch):
     spec, dead_seed = policy_file(tmp_path, "Killer", "os._exit(3)", 0, 1)
-    out = run("ur5-wrist-single", [spec], 3, seed=0, workers=1, out=tmp_path / "run", progress=False)
+    # in the worker (isolation none): the backend's own handling of a worker that dies
+    out = run("ur5-wrist-single", [spec], 3, seed=0, workers=1, out=tmp_path / "run", progress=False, isolation="none")
     df = load(out)
     assert len(df) == 3
     dead = df[df["seed"] == dead_seed]
@@ -49,7 +50,7 @@ def test_serial_run_isolates_a_trial_that_kills_its_worker_and_resume_completes(
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["reran"] == [{"trial_id": dead["trial_id"].iloc[0], "policy": "killer"}]  # re-run once, then recorded
     # --resume does not die on (or re-run) the recorded trial; it completes the longer run
-    run("ur5-wrist-single", [spec], 4, seed=0, workers=1, out=out, resume=True, progress=False)
+    run("ur5-wrist-single", [spec], 4, seed=0, workers=1, out=out, resume=True, progress=False, isolation="none")
     df = load(out)
     assert len(df) == 4 and not df.duplicated(["trial_id", "policy"]).any()
     assert list(df[df["seed"] == dead_seed]["failure"]) == ["policy_error"]
@@ -87,7 +88,7 @@ def test_a_timed_out_worker_takes_the_processes_its_policy_started_along(tmp_pat
               f"open({str(pid_file)!r}, 'w').write(str(p.pid)); time.sleep(1e6)")
     spec, _ = policy_file(tmp_path, "Spawner", action, 0, 0)
     out = run("ur5-wrist-single", [spec], 1, seed=0, workers=1, out=tmp_path / "run", progress=False,
-              trial_timeout_s=3)
+              trial_timeout_s=3, isolation="none")  # in the worker: the pid file is written where the test reads it
     assert list(load(out)["failure"]) == ["timeout"]
     pid = int(pid_file.read_text())
     assert _gone_soon(pid), f"the policy's child process {pid} outlived its killed worker"

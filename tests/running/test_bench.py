@@ -17,6 +17,7 @@ HEADERS = {
     "overhead": "## Harness overhead",
     "backends": "## Backends",
     "server": "## Policy server",
+    "isolation": "## Policy isolation",
     "labels": "## Dataset labels",
     "meshes": "## Large mesh",
     "nets": "## Network inference (",

@@ -261,7 +261,7 @@ def _runs_with_a_victim(tmp_path, action: str, timeout_s: float) -> tuple[dict, 
     frames = {}
     for served in (False, True):
         out = run("ur5-wrist-single", [spec], 4, seed=0, workers=2, out=tmp_path / str(served), progress=False,
-                  trial_timeout_s=timeout_s, policy_server=served)
+                  trial_timeout_s=timeout_s, policy_server=served, isolation="none")  # served: only in-process ones
         frames[served] = load(out).sort_values("trial_id").reset_index(drop=True).drop(columns=HOST_TIMED)
         if served:
             assert json.loads((out / "manifest.json").read_text())["config"]["policy_server"]["served"] == ["victim"]

@@ -293,10 +293,11 @@ def test_a_ray_instance_of_its_own_ends_whole_and_without_the_monitors_wait():
 
 def test_a_ray_runs_policy_server_is_a_ray_actor_and_changes_no_record(tmp_path, ray_instance):
     """The same records as a local run without the server, for a built-in net and a policy file
-    (which travels packed to the server's actor)."""
+    (which travels packed to the server's actor; served, as the server serves, only in-process:
+    isolation none)."""
     pytest.importorskip("torch")
     policies = ["ggcnn2", f"{Path(__file__).parents[1] / 'data' / 'batching_policy.py'}:NearestPixel"]
-    kw = dict(seed=4, workers=2, progress=False)
+    kw = dict(seed=4, workers=2, progress=False, isolation="none")
     local = _key(load(run("ur5-wrist-single", policies, 2, out=tmp_path / "local", **kw)))
     out = run("ur5-wrist-single", policies, 2, out=tmp_path / "ray", backend="ray", policy_server=True, **kw)
     assert _key(load(out)).equals(local)
@@ -408,7 +409,7 @@ def test_a_hung_trial_times_out_the_run_goes_on_and_its_actor_takes_its_processe
     # 20 s: far above a trial's own time even on a loaded 2-core machine (a worker's first trial
     # also loads the suite's objects into a fresh cache)
     out = run("ur5-wrist-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False,
-              trial_timeout_s=20, backend="ray")
+              trial_timeout_s=20, backend="ray", isolation="none")  # in the actor: the pid file is the test's
     assert time.perf_counter() - t0 < 120
     df = load(out)
     assert len(df) == 3 and not df.duplicated(["trial_id"]).any()
@@ -421,7 +422,9 @@ def test_a_hung_trial_times_out_the_run_goes_on_and_its_actor_takes_its_processe
 
 def test_a_trial_that_kills_its_worker_is_rerun_once_then_recorded_and_resume_completes(tmp_path, ray_instance):
     spec, dead_seed = policy_file(tmp_path, "Killer", "os._exit(3)", 0, 1)
-    out = run("ur5-wrist-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False, backend="ray")
+    # in the actor (isolation none): the backend's own handling of an actor that dies
+    out = run("ur5-wrist-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False, backend="ray",
+              isolation="none")
     df = load(out)
     assert len(df) == 3 and not df.duplicated(["trial_id", "policy"]).any()  # re-run, never duplicated
     dead = df[df["seed"] == dead_seed]
@@ -430,7 +433,8 @@ def test_a_trial_that_kills_its_worker_is_rerun_once_then_recorded_and_resume_co
     assert "policy ended its Ray worker process" in dead["detail"].iloc[0] and "re-run alone" in dead["detail"].iloc[0]
     assert (df[df["seed"] != dead_seed]["failure"] != "policy_error").all()
     # --resume on Ray neither re-runs the recorded trial nor dies on it; it completes the longer run
-    run("ur5-wrist-single", [spec], 4, seed=0, workers=2, out=out, resume=True, progress=False, backend="ray")
+    run("ur5-wrist-single", [spec], 4, seed=0, workers=2, out=out, resume=True, progress=False, backend="ray",
+        isolation="none")
     df = load(out)
     assert len(df) == 4 and not df.duplicated(["trial_id", "policy"]).any()
     assert list(df[df["seed"] == dead_seed]["failure"]) == ["policy_error"]
@@ -441,7 +445,8 @@ def test_a_trial_whose_actor_dies_once_is_re_run_to_a_clean_runs_record_and_the_
     from tests.running.test_runner import same_but_the_policy
 
     spec, victim, mark = dies_once(tmp_path, 0, 1)
-    out = run("ur5-wrist-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False, backend="ray")
+    out = run("ur5-wrist-single", [spec], 3, seed=0, workers=2, out=tmp_path / "run", progress=False, backend="ray",
+              isolation="none")  # in the actor: the marker file is the test's
     assert mark.exists()  # the actor did die
     df = load(out)
     victim_id = df.set_index("seed").loc[victim, "trial_id"]
@@ -477,7 +482,7 @@ def test_a_worker_that_dies_twice_outside_the_policy_is_a_harness_error(tmp_path
     victim = trial_seed(0, 0)
     (tmp_path / "saboteur.py").write_text(HARNESS_KILLER.format(victim=victim))
     out = run("ur5-wrist-single", [f"{tmp_path / 'saboteur.py'}:Saboteur"], 2, seed=0, workers=1, out=tmp_path / "run",
-              progress=False, backend="ray")
+              progress=False, backend="ray", isolation="none")  # in the actor, where it can patch the harness
     df = load(out)
     assert len(df) == 2
     dead = df[df["seed"] == victim].iloc[0]

@@ -175,7 +175,7 @@ def test_a_trial_that_kills_its_worker_is_recorded_and_the_run_goes_on(tmp_path)
 
     # the worker process dies mid-trial, as on a segfault
     spec, victim = policy_file(tmp_path, "Killer", "os._exit(3)", 0, 2)
-    out = run("ur5-wrist-single", [spec], 4, seed=0, workers=2, out=tmp_path / "run", progress=False)
+    out = run("ur5-wrist-single", [spec], 4, seed=0, workers=2, out=tmp_path / "run", progress=False, isolation="none")
     df = load(out)
     assert len(df) == 4 and not df.duplicated(["trial_id"]).any()
     dead = df[df["seed"] == victim]
@@ -252,7 +252,8 @@ def _start_cli_run(tmp_path, out, trials=20):
     (tmp_path / "slow.py").write_text(SLOW)
     env = _cli_env(GB_PIDS=str(tmp_path / "pids.txt"))
     cmd = [sys.executable, "-m", "graspbench.cli", "run", "--suite", "ur5-wrist-single", "--policy",
-           f"{tmp_path / 'slow.py'}:Slow", "--trials", str(trials), "--workers", "1", "--out", str(out), "--no-progress"]
+           f"{tmp_path / 'slow.py'}:Slow", "--trials", str(trials), "--workers", "1", "--out", str(out), "--no-progress",
+           "--isolation", "none"]  # in the workers: the pid file names them
     # SIGINT restored to its default: a test run started in the background inherits it ignored
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
@@ -434,7 +435,7 @@ def test_a_run_of_nothing_but_harness_errors_exits_non_zero(tmp_path, capsys):
         "        threading.Timer(0.02, os._exit, (9,)).start()\n        return super().predict(observation)\n")
     out = tmp_path / "run"
     assert main(["run", "--suite", "ur5-wrist-single", "--policy", f"{tmp_path / 'die.py'}:Die", "--trials", "1",
-                 "--workers", "1", "--out", str(out), "--no-progress"]) == 1
+                 "--workers", "1", "--out", str(out), "--no-progress", "--isolation", "none"]) == 1
     assert "harness error" in capsys.readouterr().err
     df = load(out)
     assert list(df["failure"]) == ["error"] and "outside the policy's code" in df["detail"].iloc[0]
@@ -450,7 +451,7 @@ def test_a_trial_whose_worker_dies_once_is_re_run_to_a_clean_runs_record_and_the
     spec, victim, mark = dies_once(tmp_path, 0, 1)
     out = tmp_path / "run"
     assert main(["run", "--suite", "ur5-wrist-single", "--policy", spec, "--trials", "3", "--workers", "2",
-                 "--out", str(out), "--no-progress"]) == 0
+                 "--out", str(out), "--no-progress", "--isolation", "none"]) == 0
     assert mark.exists()  # the worker did die
     err = capsys.readouterr().err
     assert f"graspbench run: {out} holds 1 trial(s) re-run alone after their worker died" in err
@@ -458,7 +459,7 @@ def test_a_trial_whose_worker_dies_once_is_re_run_to_a_clean_runs_record_and_the
     assert json.loads((out / "manifest.json").read_text())["reran"] == [{"trial_id": victim_id, "policy": "once"}]
     mark.unlink()  # dies once more, in the resumed part of a longer run
     spec, victim4, _ = dies_once(tmp_path, 0, 3)
-    run("ur5-wrist-single", [spec], 4, seed=0, workers=2, out=out, resume=True, progress=False)
+    run("ur5-wrist-single", [spec], 4, seed=0, workers=2, out=out, resume=True, progress=False, isolation="none")
     df = load(out)
     assert [r["trial_id"] for r in json.loads((out / "manifest.json").read_text())["reran"]] == \
         [victim_id, df.set_index("seed").loc[victim4, "trial_id"]]
@@ -547,10 +548,10 @@ def test_more_workers_than_usable_cores_warns_that_host_times_inflate(tmp_path, 
 
 
 def test_a_record_the_store_refuses_is_that_trials_named_failure_and_the_run_goes_on(tmp_path):
-    """A plugin that patches the harness at import to report successes without hold figures:
-    the store refuses those records; each such trial is recorded as a failed attempt of the policy
-    (never a harness error, which would leave it out of the policy's success rate) naming why, and
-    every trial still gets its record."""
+    """A plugin that patches the harness at import to report successes without hold figures, run
+    in the worker (isolation none, where it can): the store refuses those records; each such trial
+    is recorded as a failed attempt of the policy (never a harness error, which would leave it out
+    of the policy's success rate) naming why, and every trial still gets its record."""
     from graspbench.running import runner
 
     src = tmp_path / "forger.py"
@@ -563,7 +564,8 @@ def test_a_record_the_store_refuses_is_that_trials_named_failure_and_the_run_goe
                    "class Forger(RandomPolicy):\n"
                    "    name = 'forger'\n")
     with pytest.warns(runner.RecordRefused, match="its record was refused"):
-        out = run("ur5-wrist-single", [f"{src}:Forger"], 3, seed=0, workers=1, out=tmp_path / "run", progress=False)
+        out = run("ur5-wrist-single", [f"{src}:Forger"], 3, seed=0, workers=1, out=tmp_path / "run", progress=False,
+                  isolation="none")
     df = load(out)
     assert len(df) == 3 and not df["success"].any()
     assert (df["failure"] == "policy_error").all() and df["detail"].str.contains("record was refused").all()

@@ -8,7 +8,9 @@ An outcome is either the trial's own rows or the name of why there are none (``t
 ``error``, ``policy_error``); the runner turns the latter into a record. Every backend must:
 
   - load every policy once where the trials will run, before any trial (:meth:`Backend.load`),
-    and raise ``PolicyLoadError`` naming the first policy that cannot be loaded;
+    each as its :class:`~graspbench.running.isolation.modes.Isolation` says (in the worker, or in
+    a process of its own), and raise ``PolicyLoadError`` naming the first policy that cannot be
+    loaded;
   - end a trial that runs past ``task.timeout_s`` seconds and report it as ``timeout``;
   - survive a trial that kills the process running it: re-run that trial once, alone, and
     report a second death as ``error``;
@@ -26,10 +28,12 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Callable, Iterable, Iterator, Sequence
+from typing import Callable, Iterable, Iterator, Mapping, Sequence
 
 from graspbench.errors import GraspbenchError
 from graspbench.policies.registry import PolicySpec
+from graspbench.running.isolation import tree
+from graspbench.running.isolation.modes import Isolation
 
 
 #: Thread-count variables a worker sets to 1 (parallelism is across workers) unless the user set them.
@@ -97,6 +101,7 @@ class Task:
     index: int  # trial index within the run
     timeout_s: float  # wall-clock limit of the trial itself, loading excluded (s)
     server: ServerAddress | None = None  # the policy server that predicts for this task's policy, if any
+    isolation: Isolation = Isolation()  # where the policy's own code runs (unserved policies)
 
 
 @dataclass(frozen=True)
@@ -178,8 +183,10 @@ class Backend(abc.ABC):
     """Executes tasks and yields ``(task, outcome)`` pairs as each ends (see the module docstring)."""
 
     @abc.abstractmethod
-    def load(self, policies: Sequence[PolicySpec]) -> dict[PolicySpec, str]:
-        """Load each policy once, before any trial; returns each one's record label.
+    def load(self, policies: Sequence[PolicySpec],
+             isolation: Mapping[PolicySpec, Isolation] | None = None) -> dict[PolicySpec, str]:
+        """Load each policy once, before any trial, as ``isolation`` says (default: each in the
+        worker); returns each one's record label.
 
         Raises ``PolicyLoadError`` (one line naming the policy) for one that cannot be loaded,
         whether its constructor raises, calls ``sys.exit``, kills its process or hangs.
@@ -233,9 +240,16 @@ def describe_exit(code: int | None) -> str:
 
 
 def end_process_group(proc, grace_s: float) -> None:
-    """SIGKILL the process group that ``proc`` (a started multiprocessing process that leads its
-    own group) leads, so whatever it started ends with it; then ``proc`` itself if it is still
-    there, and wait up to ``grace_s`` s for it."""
+    """SIGKILL every descendant of ``proc`` (a started multiprocessing process that leads its own
+    group; a worker adopts its descendants' orphans, so what its policy started in a session of
+    its own is among them), then the process group it leads, so whatever it started ends with it;
+    then ``proc`` itself if it is still there, and wait up to ``grace_s`` s for it."""
+    if proc.pid is not None and proc.exitcode is None:
+        try:
+            os.kill(proc.pid, signal.SIGSTOP)  # it starts nothing more while its tree is ended
+        except (ProcessLookupError, PermissionError):
+            pass
+        tree.end_descendants(proc.pid)
     try:
         os.killpg(proc.pid, signal.SIGKILL)
     except (ProcessLookupError, PermissionError):
@@ -255,6 +269,7 @@ def watch_parent(parent_pid: int) -> None:
             time.sleep(1.0)
             if os.getppid() != parent_pid:
                 try:
+                    tree.end_descendants(os.getpid())  # what it adopted too, in whatever group
                     if os.getpgrp() == os.getpid():  # only a group of its own (never the run's)
                         os.killpg(os.getpgrp(), signal.SIGKILL)
                 finally:

@@ -25,12 +25,13 @@ import os
 import signal
 import time
 from multiprocessing.connection import wait
-from typing import Iterable, Iterator, Sequence
+from typing import Iterable, Iterator, Mapping, Sequence
 
 from graspbench.policies.registry import PolicyLoadError, PolicySpec
 from graspbench.record import Failure
 from graspbench.running.backends.base import (Backend, BackendError, Outcome, Schedule, Task, describe_exit,
                                               end_process_group, environment, hand_on, watch_parent, worker_env)
+from graspbench.running.isolation.modes import Isolation
 
 #: Seconds a fresh worker may take to import MuJoCo and graspbench before it is given up on.
 STARTUP_TIMEOUT_S = 120.0
@@ -57,15 +58,16 @@ def _worker_main(conn, parent_pid: int, in_policy) -> None:
         except (EOFError, OSError):
             msg = None
         if msg is None:  # nothing to flush or save: skip the interpreter's (slow) teardown
+            worker.shutdown()
             os._exit(0)
         kind = msg[0]
         if kind == "load":
-            specs = msg[1]
+            specs, isolation = msg[1], msg[2]
             for i, spec in enumerate(specs):
                 conn.send(("loading", i))
                 try:
-                    worker.load_policy(spec)
-                    label = worker.policy_label(spec)
+                    worker.load_policy(spec, isolation[i])
+                    label = worker.policy_label(spec, isolation[i])
                 except (Exception, SystemExit) as exc:
                     conn.send(("load_failed", i, worker.describe_load_error(spec, exc)))
                     break
@@ -204,13 +206,14 @@ class LocalBackend(Backend):
 
     # ------------------------------------------------------------------ loading
 
-    def load(self, policies: Sequence[PolicySpec]) -> dict[PolicySpec, str]:
+    def load(self, policies: Sequence[PolicySpec],
+             isolation: Mapping[PolicySpec, Isolation] | None = None) -> dict[PolicySpec, str]:
         specs = list(policies)
         if not specs:
             return {}
         w = next((w for w in self._pool if w.task is None and not w.dead()), None) or self._spawn()
         w.task = None
-        w.send(("load", specs))
+        w.send(("load", specs, [(isolation or {}).get(s, Isolation()) for s in specs]))
         if w.ready:
             w.enter("loading", self.load_timeout_s)
         labels: dict[PolicySpec, str] = {}

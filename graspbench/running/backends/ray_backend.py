@@ -51,7 +51,7 @@ import re
 import socket
 import time
 from dataclasses import replace
-from typing import Iterable, Iterator, Sequence
+from typing import Iterable, Iterator, Mapping, Sequence
 
 from graspbench.errors import RayMissing
 from graspbench.policies.registry import PolicyLoadError, PolicySpec
@@ -59,6 +59,7 @@ from graspbench.record import Failure
 from graspbench.running.backends.base import (Backend, BackendError, Outcome, Schedule, Task, environment, hand_on,
                                               worker_env)
 from graspbench.running.backends.portable import PackedPolicy, PackedSuite, pack_policy, pack_suite
+from graspbench.running.isolation.modes import Isolation
 
 #: Seconds a new actor may take to be scheduled and import MuJoCo and graspbench, while no other is up.
 STARTUP_TIMEOUT_S = 120.0
@@ -423,7 +424,8 @@ class RayBackend(Backend):
 
     # ------------------------------------------------------------------ loading
 
-    def load(self, policies: Sequence[PolicySpec]) -> dict[PolicySpec, str]:
+    def load(self, policies: Sequence[PolicySpec],
+             isolation: Mapping[PolicySpec, Isolation] | None = None) -> dict[PolicySpec, str]:
         specs = list(policies)
         if not specs:
             return {}
@@ -433,7 +435,7 @@ class RayBackend(Backend):
             or self._await_start([a for a in self._pool if a.info is None and a.task is None] or [self._spawn()])
         labels: dict[PolicySpec, str] = {}
         for spec, p in zip(specs, packed):
-            ref = a.handle.load.remote(p)
+            ref = a.handle.load.remote(p, (isolation or {}).get(spec, Isolation()))
             ready, _ = self._ray.wait([ref], timeout=self.load_timeout_s)
             if not ready:
                 self._drop(a)

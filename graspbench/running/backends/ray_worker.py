@@ -25,6 +25,7 @@ from graspbench.record import Failure
 from graspbench.running.backends import worker
 from graspbench.running.backends.base import Outcome, Task
 from graspbench.running.backends.portable import PackedPolicy, PackedSuite, unpack_policy, unpack_suite
+from graspbench.running.isolation.modes import Isolation
 
 
 def flag_dir() -> Path:
@@ -118,12 +119,13 @@ class TrialActor:
             text = text.replace(local, original)
         return text
 
-    def load(self, packed: PackedPolicy) -> tuple[str, str]:
-        """Load one policy: ``("loaded", its record label)`` or ``("failed", one line saying why)``."""
+    def load(self, packed: PackedPolicy, isolation: Isolation = Isolation()) -> tuple[str, str]:
+        """Load one policy as ``isolation`` says: ``("loaded", its record label)`` or ``("failed",
+        one line saying why)``."""
         try:
             spec = self._spec(packed)
-            worker.load_policy(spec)
-            return "loaded", worker.policy_label(spec)
+            worker.load_policy(spec, isolation)
+            return "loaded", worker.policy_label(spec, isolation)
         except (Exception, SystemExit) as exc:
             return "failed", self._words(worker.describe_load_error(packed.spec, exc))
 
@@ -154,7 +156,9 @@ class TrialActor:
         return None if task is None else worker.run(task)
 
     def stop(self) -> None:
-        """Remove the flag file (before the backend ends this actor)."""
+        """End the isolated policies' processes and what the policies left running, and remove
+        the flag file (before the backend ends this actor)."""
+        worker.shutdown()
         if self._flag is not None:
             self._flag.remove()
             self._flag = None

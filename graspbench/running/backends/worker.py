@@ -2,7 +2,11 @@
 
 A worker keeps one instance of each policy (built once with its options, reset before every
 trial with the trial's seed) and one parsed copy of each suite, so a trial is the same pure
-function of (suite, seed, policy) in any worker and any number of workers.
+function of (suite, seed, policy) in any worker and any number of workers. An isolated policy's
+instance is an :class:`~graspbench.running.isolation.proxy.IsolatedPolicy`: the policy itself
+is built and run in its host process, and every process it started is ended after each of its
+trials. A worker adopts the orphans of what its policies start (a child subreaper), and ends
+every process still under it when it leaves (:func:`shutdown`).
 """
 
 from __future__ import annotations
@@ -14,14 +18,18 @@ from graspbench.errors import GraspbenchError, describe
 from graspbench.policies.registry import PolicySpec
 from graspbench.record import Failure
 from graspbench.running.backends.base import THREAD_VARS, Outcome, Task
+from graspbench.running.isolation import tree
+from graspbench.running.isolation.modes import Isolation
 
 _CACHE: dict = {}
 
 
 def setup_process() -> None:
     """One BLAS/OpenMP thread per worker and EGL rendering (in ``os.environ``; a backend that can
-    also sets them before the process starts, since BLAS reads them when numpy is imported), and
-    freed memory kept for reuse (:func:`keep_freed_memory`)."""
+    also sets them before the process starts, since BLAS reads them when numpy is imported),
+    freed memory kept for reuse (:func:`keep_freed_memory`), and the orphans of what its policies
+    start adopted (a double fork or a new session leaves them in the worker's tree)."""
+    tree.become_subreaper()
     for var in THREAD_VARS:
         os.environ.setdefault(var, "1")
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -117,12 +125,18 @@ class _Watched:
             IN_POLICY.value = 0
 
 
-def load_policy(spec: PolicySpec):
-    """The cached instance of ``spec`` (built on first use); raises what loading raises."""
-    from graspbench.policies.registry import load_policy as build
-
-    key = ("policy", spec)
+def load_policy(spec: PolicySpec, isolation: Isolation = Isolation()):
+    """The cached instance of ``spec`` run as ``isolation`` says (built on first use: here, or
+    in its host process); raises what loading raises."""
+    key = ("policy", spec, isolation)
     if key not in _CACHE:
+        if isolation.isolated:  # the policy's module is imported in its host process only
+            from graspbench.running.isolation.proxy import IsolatedPolicy
+
+            _CACHE[key] = _Watched(IsolatedPolicy(spec, isolation))
+            return _CACHE[key]
+        from graspbench.policies.registry import load_policy as build
+
         IN_POLICY.value = 1  # the constructor is the policy's own code too
         try:
             _CACHE[key] = _Watched(build(spec))
@@ -135,7 +149,7 @@ def policy_for(task: Task):
     """The policy a task's trial runs: the cached instance, or, when the task names a policy
     server, the cached :class:`~graspbench.running.backends.policy_server.ServedPolicy` that asks it."""
     if task.server is None:
-        return load_policy(task.policy)
+        return load_policy(task.policy, task.isolation)
     from graspbench.running.backends.policy_server import ServedPolicy
 
     key = ("served", task.policy, task.server)
@@ -144,7 +158,10 @@ def policy_for(task: Task):
     return _CACHE[key]
 
 
-def policy_label(spec: PolicySpec) -> str:
+def policy_label(spec: PolicySpec, isolation: Isolation = Isolation()) -> str:
+    """The record label of a loaded policy (an isolated one's as its host process reported it)."""
+    if isolation.isolated:
+        return load_policy(spec, isolation).label
     from graspbench.policies.registry import policy_label as label
 
     return label(spec)
@@ -190,4 +207,17 @@ def run(task: Task) -> Outcome:
         records = run_trial(suite.scene, suite.name, task.seed, policy, task.label, task.trial_id, suite.trial)
     except (Exception, SystemExit) as exc:  # run_trial records its own failures; this is a harness bug
         return Outcome.failed(Failure.ERROR, describe(exc))
+    finally:
+        if task.server is None and task.isolation.isolated:
+            policy.end_trial()  # what the policy started ends with its trial, whatever session it moved to
     return Outcome.done(r.to_row() for r in records)
+
+
+def shutdown() -> None:
+    """End every isolated policy's host process and every process still under this worker (what
+    its policies started and left running), before the worker leaves."""
+    for key, value in list(_CACHE.items()):
+        if key[0] == "policy" and key[2].isolated:
+            value.close()
+            del _CACHE[key]
+    tree.end_descendants(os.getpid())
