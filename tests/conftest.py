@@ -88,6 +88,9 @@ SLOW_TESTS = frozenset({
     "test_resume_accepts_a_run_recorded_before_a_scene_key_existed_only_at_its_default",
     "test_a_few_adam_steps_learn_the_grasp_and_the_box",
     "test_gallery_says_when_a_rerun_differs_from_the_record",
+    "test_an_isolated_runs_records_are_an_in_process_runs_field_for_field",
+    "test_a_plugin_that_patches_the_harness_fakes_no_success_isolated",
+    "test_a_hung_policys_processes_end_with_its_killed_worker",
 })
 
 #: Single tests that drive a browser.

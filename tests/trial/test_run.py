@@ -356,6 +356,7 @@ def test_a_keyboardinterrupt_in_a_workers_policy_is_a_policy_error_not_a_harness
                    "    name = 'kbd'\n"
                    "    def predict(self, observation):\n"
                    "        raise KeyboardInterrupt\n")
-    df = load(run("ur5-wrist-single", [f"{src}:Kbd"], 2, seed=0, workers=1, out=tmp_path / "run", progress=False))
+    df = load(run("ur5-wrist-single", [f"{src}:Kbd"], 2, seed=0, workers=1, out=tmp_path / "run", progress=False,
+                  isolation="none"))  # in the worker itself (isolated, its host says what it raised)
     assert list(df["failure"]) == ["policy_error", "policy_error"]
     assert df["detail"].str.contains("KeyboardInterrupt").all()

@@ -31,6 +31,7 @@ import signal
 import socket
 import subprocess
 import sys
+import weakref
 from typing import ClassVar
 
 from graspbench.errors import GraspbenchError
@@ -81,6 +82,20 @@ def describe_end(code: int | None) -> str:
     return f"exit code {code}"
 
 
+#: Set in every host's environment (and so in every process it starts that keeps its environment):
+#: what tells a host's orphan among a worker's processes.
+HOST_MARK = "GRASPBENCH_POLICY_HOST"
+_LIVE: weakref.WeakSet = weakref.WeakSet()  # the IsolatedPolicy instances of this process
+
+
+def _from_a_host(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/environ", "rb") as f:
+            return (HOST_MARK + "=").encode() in f.read()
+    except OSError:
+        return False
+
+
 class IsolatedPolicy(Policy):
     """``spec`` run in a host process of its own, sandboxed when ``isolation.how`` is
     ``"sandbox"``, the folders of ``isolation.hide`` out of its sight (see the module docstring).
@@ -98,6 +113,7 @@ class IsolatedPolicy(Policy):
         self._pidfd: int | None = None
         self._host = 0  # the host's pid (outside the sandbox: the keeper's child)
         self._ids = itertools.count()
+        _LIVE.add(self)
         try:
             about = self._start()
         except BaseException:
@@ -134,7 +150,7 @@ class IsolatedPolicy(Policy):
                                   f"it in a plain process of its own)")
         here, there = socket.socketpair()
         obs_fd = self._shm.reader_fd()
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p), **{HOST_MARK: "1"})
         try:
             self._proc = subprocess.Popen(self._argv(there.fileno(), obs_fd), pass_fds=(there.fileno(), obs_fd),
                                           env=env, stdin=subprocess.DEVNULL, start_new_session=True)
@@ -276,17 +292,20 @@ class IsolatedPolicy(Policy):
             raise
 
     def end_trial(self) -> None:
-        """Kill every process the policy started (its host's whole tree but the host itself)."""
-        if self._proc is None:
-            return
-        if self.isolation.how == "sandbox":  # inside its PID namespace: bubblewrap's init is 1, the host 2
-            def spare(pid: int) -> bool:
-                return tree.inner_pid(pid) in (1, 2)
-        else:
-            def spare(pid: int) -> bool:
-                return pid == self._host
-        if not tree.end_descendants(self._proc.pid, spare=spare):
-            self._stop()  # a tree that forks faster than it dies: the host goes too, a new one next trial
+        """Kill every process the policy started: its host's whole tree but the host itself, and
+        any process of a host's that left every live host's tree (outside the sandbox, the orphans
+        of a host whose keeper was killed, which this worker adopts)."""
+        if self._proc is not None:
+            if self.isolation.how == "sandbox":  # inside its PID namespace: bubblewrap's init is 1, the host 2
+                def spare(pid: int) -> bool:
+                    return tree.inner_pid(pid) in (1, 2)
+            else:
+                def spare(pid: int) -> bool:
+                    return pid == self._host
+            if not tree.end_descendants(self._proc.pid, spare=spare):
+                self._stop()  # a tree that forks faster than it dies: the host goes too, a new one next trial
+        live = {p._proc.pid for p in list(_LIVE) if p._proc is not None}
+        tree.end_descendants(os.getpid(), spare=lambda pid: not _from_a_host(pid), prune=live.__contains__)
 
     def close(self) -> None:
         """End the host (asked first, then killed) and free the shared memory."""

@@ -6,6 +6,7 @@ predict costs that trial alone."""
 from __future__ import annotations
 
 import json
+import sys
 import warnings
 
 from graspbench.running.isolation import sandbox
@@ -81,6 +82,11 @@ def test_a_plugin_that_patches_the_harness_fakes_no_success_isolated(tmp_path):
     mine, real = (df[df["policy"] == p].drop(columns=HOST_TIMED + ["policy"]).reset_index(drop=True)
                   for p in ("patcher", "random"))
     assert mine.equals(real)  # what a real execution of the same grasps gives
+    import graspbench.trial.grasp as grasp
+    import graspbench.trial.run as trial_run
+
+    assert trial_run.execute_grasp is grasp.execute_grasp  # nor did the run's own process import it
+    assert not [m for m in list(sys.modules.values()) if getattr(m, "__file__", None) == str(src)]
 
 
 def test_a_policy_that_ends_its_process_inside_predict_costs_that_trial_alone(tmp_path):

@@ -163,3 +163,48 @@ def test_a_policy_that_cannot_be_built_is_the_one_line_it_is_in_process(tmp_path
         load_policy(spec)
     assert str(isolated.value) == describe_load_error(spec, here.value) and needle in str(isolated.value)
     assert "\n" not in str(isolated.value)
+
+
+#: A stand-in worker: builds an isolated policy, says its process tree, then waits to be killed.
+FAKE_WORKER = """
+import os, sys, time
+from graspbench.policies.registry import parse_policy
+from graspbench.running.isolation import tree
+from graspbench.running.isolation.modes import Isolation
+from graspbench.running.isolation.proxy import IsolatedPolicy
+
+policy = IsolatedPolicy(parse_policy("random"), Isolation(sys.argv[1]))
+print(" ".join(str(p) for p in tree.descendants(os.getpid())), flush=True)
+time.sleep(600)
+"""
+
+
+@pytest.mark.parametrize("how", MODES)
+def test_the_host_dies_with_its_worker_however_the_worker_dies(how):
+    import os
+    import signal
+    import subprocess
+    import time
+
+    worker = subprocess.Popen([sys.executable, "-c", FAKE_WORKER, how], stdout=subprocess.PIPE, text=True,
+                              env=dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p)))
+    try:
+        pids = [int(p) for p in worker.stdout.readline().split()]
+        assert len(pids) >= 2  # the host and its keeper, or bubblewrap's two and the host
+    finally:
+        worker.send_signal(signal.SIGKILL)  # no clean-up of its own: the kernel's death signals alone
+        worker.wait()
+    deadline = time.time() + 5
+    alive = pids
+    while alive and time.time() < deadline:
+        alive = [p for p in pids if _running(p)]
+        time.sleep(0.05)
+    assert not alive, f"the host outlived its worker: {alive}"
+
+
+def _running(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rpartition(")")[2].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False

@@ -120,3 +120,19 @@ def test_a_hung_policys_processes_end_with_its_killed_worker(tmp_path):
     finally:
         for pid in _marked(mark):
             os.kill(pid, 9)
+
+
+def test_what_a_policy_started_ends_even_when_it_killed_its_hosts_keeper(tmp_path):
+    """Outside the sandbox the keeper holds the policy's processes together; a policy that kills
+    it leaves its orphans to the worker, which ends them after the trial all the same."""
+    spec, mark = _spawner(tmp_path, then="os.kill(os.getppid(), 9); time.sleep(5)")
+    try:
+        out = run("ur5-wrist-single", [spec], 2, seed=0, workers=1, out=tmp_path / "run", progress=False,
+                  isolation="process")
+        # trial 1 (a new host) found none of trial 0's processes, else it would have said so
+        assert list(load(out)["detail"]) == ["policy raised PolicyProcessError: its process ended inside predict "
+                                             "(killed by SIGKILL)"] * 2
+        assert _gone(mark), f"processes outlived the run: {_marked(mark)}"
+    finally:
+        for pid in _marked(mark):
+            os.kill(pid, 9)
