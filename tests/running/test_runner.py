@@ -598,15 +598,16 @@ class Lifter(OraclePolicy):
 def test_a_plugin_that_replaces_execute_grasp_gets_no_success_recorded(tmp_path):
     """A policy whose import replaces ``execute_grasp`` (where it is defined and where the trial
     imported it from) with one that reports a success without running the lift and the hold: the
-    policy runs in the trial's own process, yet each such trial is recorded as its failed attempt
-    (``policy_error``, naming the lift the record lacks), and the sealed folder loads."""
+    policy runs in the trial's own process (isolation none: isolated, it patches nothing there),
+    yet each such trial is recorded as its failed attempt (``policy_error``, naming the lift the
+    record lacks), and the sealed folder loads."""
     from graspbench.running import runner
     from graspbench.running.store import sealed
 
     (tmp_path / "lifter.py").write_text(FAKE_EXECUTION)
     with pytest.warns(runner.RecordRefused, match="a success the trial cannot have produced: lift_s = 0.0000 s"):
         out = run("ur5-wrist-single", [f"{tmp_path / 'lifter.py'}:Lifter"], 2, seed=0, workers=1, out=tmp_path / "run",
-                  progress=False)
+                  progress=False, isolation="none")
     df = load(out)
     assert sealed(out) and len(df) == 2
     assert not df["success"].any() and (df["failure"] == "policy_error").all()
