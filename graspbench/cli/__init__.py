@@ -53,6 +53,9 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # -h, or a bad argument already reported in one line
         return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+    except KeyboardInterrupt:  # Ctrl-C before the command started
+        print("graspbench: interrupted", file=sys.stderr)
+        return 130
     installed, previous = _stop_on_sigterm()
     try:
         return int(args.func(args) or 0)

@@ -71,12 +71,11 @@ def add_parsers(sub) -> None:
     ysub.add_parser("check", help="do the committed parts come from the installed meshes?")
     s.set_defaults(func=_cmd_ycb_assets)
 
-    from graspbench.running.bench import SECTIONS
-
     s = sub.add_parser("bench", help="speed figures of this machine (make bench): printed, never asserted")
     tier = s.add_mutually_exclusive_group()
     tier.add_argument("--quick", action="store_true", help="fewer repeats")
     tier.add_argument("--smoke", action="store_true", help="the smallest setting that runs every section (for tests)")
     s.add_argument("--policy", default="oracle", help="the policy the trial sections run (default oracle)")
-    s.add_argument("--only", choices=SECTIONS, help="one section")
+    s.add_argument("--only", metavar="SECTION", help="one section (an unknown name lists them); the parser does not "
+                                                     "import the bench, which imports MuJoCo")
     s.set_defaults(func=_cmd_bench)

@@ -1,6 +1,7 @@
 """Runs: paired trial ids, determinism (twice, 1 vs 2 workers), crash-safe resume, bad input."""
 
 import contextlib
+import os
 import json
 import subprocess
 import sys
@@ -310,6 +311,30 @@ def test_ctrl_c_stops_the_run_in_one_line_and_ends_its_workers(tmp_path, sig):
     while any(_alive(p) for p in pids) and time.time() < deadline:
         time.sleep(0.1)
     assert not any(_alive(p) for p in pids)
+
+
+@pytest.mark.parametrize("when", ["while the workers start", "after a trial"])
+def test_ctrl_c_to_the_whole_process_group_with_two_workers_prints_no_traceback(tmp_path, when):
+    """A terminal's Ctrl-C reaches every process of the group, the workers (and their policy
+    hosts) included: the run still ends in its one line, whenever it comes."""
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "graspbench.cli", "run", "--suite", "ur5-wrist-single", "--policy", "random",
+           "--policy", "centroid-pca", "--trials", "200", "--workers", "2", "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_cli_env(), text=True,
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    started = (lambda: (out / "manifest.json").exists()) if when.startswith("while") else (
+        lambda: (out / "trials.jsonl").exists() and (out / "trials.jsonl").stat().st_size > 0)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None and not started():
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "BrokenPipe" not in err and "KeyboardInterrupt" not in err, err
+    assert "interrupted:" in err
 
 
 def test_a_full_disk_is_one_line_saying_what_is_recorded(tmp_path, monkeypatch, capsys):
