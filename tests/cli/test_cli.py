@@ -388,3 +388,18 @@ def test_table_refuses_an_unknown_suite_and_an_unwritable_output_in_one_line(sma
     assert len(err) == 3, err
     assert "no records of it" in err[0] and "ur5-wrist-single" in err[0]
     assert all("cannot write it" in ln for ln in err[1:])
+
+
+def test_a_reader_that_leaves_early_gets_no_traceback():
+    """`graspbench suites | head -1`: the pipe closes before the command writes; it stops quietly."""
+    import os
+    import subprocess
+    import sys
+
+    r, w = os.pipe()
+    os.close(r)  # the reader is gone before anything is written
+    p = subprocess.run([sys.executable, "-m", "graspbench.cli", "suites"], stdout=w, stderr=subprocess.PIPE,
+                       text=True, env={**os.environ, "MUJOCO_GL": "egl"}, timeout=120)
+    os.close(w)
+    assert "Traceback" not in p.stderr and "BrokenPipe" not in p.stderr, p.stderr
+    assert p.returncode == 141
