@@ -6,31 +6,31 @@ cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
 VENV=${VENV:-.venv}
 
+# apt_install WHAT PACKAGE...: install Debian packages (with sudo when not root).
+apt_install() {
+  local what=$1; shift
+  echo "setup: installing $what ($*)" >&2
+  local sudo=""; [ "$(id -u)" -ne 0 ] && sudo="sudo"
+  $sudo apt-get update -qq || true
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "$@" >/dev/null
+}
+
 # MuJoCo renders offscreen through EGL (MUJOCO_GL=egl); Debian's Mesa provides it.
 if ! ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1' || ! ls /usr/share/glvnd/egl_vendor.d/*mesa* >/dev/null 2>&1; then
-  echo "setup: installing EGL (libegl1, libegl-mesa0, libgl1, libgles2)" >&2
-  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
-  $SUDO apt-get update -qq || true
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq libegl1 libegl-mesa0 libgl1 libgles2 >/dev/null
+  apt_install EGL libegl1 libegl-mesa0 libgl1 libgles2
 fi
 
 # The report's browser test (tests/test_html_report.py) opens the page in headless chromium
 # (about 77 MB); the test is skipped where it is missing.
 if ! command -v chromium >/dev/null 2>&1; then
-  echo "setup: installing chromium (headless browser for the report test)" >&2
-  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
-  $SUDO apt-get update -qq || true
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null \
+  apt_install "the headless browser for the report test" chromium \
     || echo "setup: could not install chromium; the report's browser test will be skipped" >&2
 fi
 
 # Policies other than graspbench's own run in the bubblewrap sandbox (graspbench run
 # --isolation, docs/running.md); without it they run in plain processes, with a warning.
 if ! command -v bwrap >/dev/null 2>&1; then
-  echo "setup: installing bubblewrap (the policy sandbox)" >&2
-  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
-  $SUDO apt-get update -qq || true
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq bubblewrap >/dev/null \
+  apt_install "the policy sandbox" bubblewrap \
     || echo "setup: could not install bubblewrap; policies will run unsandboxed, in plain processes" >&2
 fi
 

@@ -89,30 +89,30 @@ def create_key(out_dir: str | os.PathLike[str]) -> bytes:
     path = key_path(out_dir)
     key = secrets.token_bytes(KEY_BYTES)
     tmp = out_dir / f".{KEY_FILE}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-    try:
-        os.write(fd, (key.hex() + "\n").encode("ascii"))
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+    _write_new(tmp, key)
     try:
         os.link(tmp, path)
     except FileExistsError:
         return read_key(out_dir)  # type: ignore[return-value]  (it exists)
     except OSError:  # a file system without hard links: an exclusive create in place
         try:
-            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            _write_new(path, key)
         except FileExistsError:
             return read_key(out_dir)  # type: ignore[return-value]
-        try:
-            os.write(fd, (key.hex() + "\n").encode("ascii"))
-            os.fsync(fd)
-        finally:
-            os.close(fd)
     finally:
         tmp.unlink()
     fsync_dir(out_dir)
     return key
+
+
+def _write_new(path: Path, key: bytes) -> None:
+    """Create ``path`` (mode 0600; FileExistsError if it exists) holding ``key`` in hex, synced."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    try:
+        os.write(fd, (key.hex() + "\n").encode("ascii"))
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _plain(obj: Any) -> Any:

@@ -88,22 +88,27 @@ def test_labels_re_execute_as_labelled_from_the_image_rectangle(generated):
     for sc in Dataset(out):
         world, obs = scene_observation(suite.scene, sc.seed)
         assert np.array_equal(obs.depth, sc.depth) and np.array_equal(obs.rgb, sc.rgb)
-        kind = mujoco.mjtState.mjSTATE_INTEGRATION
-        state = np.empty(mujoco.mj_stateSize(world.model, kind))
-        mujoco.mj_getState(world.model, world.data, state, kind)
-        for g in sc.grasps:
-            label = int(g[5])
-            if checked[label] >= 2:
-                continue
-            mujoco.mj_setState(world.model, world.data, state, kind)
-            mujoco.mj_forward(world.model, world.data)
-            target = to_world(ImageGrasp(*g[:4]), obs, grasp_depth_m=params.grasp_depth_m,
-                              fingertip_below_tcp_m=spec.gripper.fingertip_below_tcp_m,
-                              width_margin_m=params.width_margin_m)
-            outcome = execute_grasp(world, target, params)
-            assert outcome.success == bool(label), (sc.seed, g, outcome.failure, outcome.detail)
-            checked[label] += 1
+        _re_execute(world, obs, sc, spec.gripper, params, checked, per_label=2)
     assert checked[1] >= 1 and checked[0] >= 1
+
+
+def _re_execute(world, obs, sc, gripper, params, checked: dict[int, int], per_label: int) -> None:
+    """Execute scene ``sc``'s labels (at most ``per_label`` of each outcome, counted in ``checked``)
+    through ``obs`` from the settled state of ``world``, each asserting its label."""
+    kind = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(world.model, kind))
+    mujoco.mj_getState(world.model, world.data, state, kind)
+    for g in sc.grasps:
+        label = int(g[5])
+        if checked[label] >= per_label:
+            continue
+        mujoco.mj_setState(world.model, world.data, state, kind)
+        mujoco.mj_forward(world.model, world.data)
+        target = to_world(ImageGrasp(*g[:4]), obs, grasp_depth_m=params.grasp_depth_m,
+                          fingertip_below_tcp_m=gripper.fingertip_below_tcp_m, width_margin_m=params.width_margin_m)
+        outcome = execute_grasp(world, target, params)
+        assert outcome.success == bool(label), (sc.seed, g, outcome.failure, outcome.detail)
+        checked[label] += 1
 
 
 def test_stop_after_hold_decides_as_the_full_cycle():
@@ -285,20 +290,7 @@ def test_a_topdown_label_executes_as_labelled_through_the_virtual_view(tmp_path)
         world, obs = scene_observation(spec, sc.seed)
         view = topdown_observation(obs)
         np.testing.assert_array_equal(view.depth, sc.depth)
-        kind = mujoco.mjtState.mjSTATE_INTEGRATION
-        state = np.empty(mujoco.mj_stateSize(world.model, kind))
-        mujoco.mj_getState(world.model, world.data, state, kind)
-        for g in sc.grasps:
-            label = int(g[5])
-            if checked[label] >= 1:
-                continue
-            mujoco.mj_setState(world.model, world.data, state, kind)
-            mujoco.mj_forward(world.model, world.data)
-            target = to_world(ImageGrasp(*g[:4]), view, grasp_depth_m=params.grasp_depth_m,
-                              fingertip_below_tcp_m=grip.fingertip_below_tcp_m, width_margin_m=params.width_margin_m)
-            outcome = execute_grasp(world, target, params)
-            assert outcome.success == bool(label), (sc.seed, g, outcome.failure, outcome.detail)
-            checked[label] += 1
+        _re_execute(world, view, sc, grip, params, checked, per_label=1)
     assert checked == {0: 1, 1: 1}
 
 
