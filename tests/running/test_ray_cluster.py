@@ -133,7 +133,9 @@ class NodeNote(RandomPolicy):
 def test_workers_on_both_nodes_reach_the_policy_server_with_the_records_of_a_run_without_it(tmp_path, cluster):
     """Three workers over the two nodes (one on the second, as a policy in the workers notes) and the
     server's actor: every prediction of a built-in net and of a policy file (packed to the server)
-    goes to it over TCP, with the records of a local run without the server."""
+    goes to it over TCP, with the records of a local run without the server. The policy files run
+    in the workers (isolation none): the server serves only those, and NodeNote notes its node
+    from inside the Ray actor."""
     pytest.importorskip("torch")
     address, env, _ = cluster
     nodes = tmp_path / "nodes"
@@ -142,11 +144,12 @@ def test_workers_on_both_nodes_reach_the_policy_server_with_the_records_of_a_run
     policies = ["ggcnn2", f"{Path(__file__).parents[1] / 'data' / 'batching_policy.py'}:NearestPixel",
                 f"{tmp_path / 'node_note.py'}:NodeNote"]
     out = tmp_path / "served"
-    done = subprocess.run(cli_argv(address, out, 6, policies=policies, seed=4, workers=3, extra=("--policy-server",)),
+    done = subprocess.run(cli_argv(address, out, 6, policies=policies, seed=4, workers=3, extra=("--policy-server", "--isolation", "none")),
                           env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     assert len(list(nodes.iterdir())) == 2  # workers on both nodes
-    local = run("ur5-wrist-single", policies, 6, seed=4, workers=2, out=tmp_path / "local", progress=False)
+    local = run("ur5-wrist-single", policies, 6, seed=4, workers=2, out=tmp_path / "local", progress=False,
+                isolation="none")
     assert _key(load(out)).equals(_key(load(local)))
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["config"]["policy_server"]["served"] == ["ggcnn2", "nearest-pixel"]
