@@ -40,7 +40,7 @@ example-results: demo
 test: setup
 	$(PY) -m pytest -q
 
-# The fast tier (under 2 minutes on 2 cores): everything but the slow, Ray, browser and wheel tests.
+# The fast tier (about 2 minutes on 2 cores): everything but the slow, Ray, browser and wheel tests.
 test-fast: setup
 	$(PY) -m pytest -q -m "not slow and not ray and not browser and not packaging"
 

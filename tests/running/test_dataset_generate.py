@@ -242,6 +242,7 @@ def test_random_camera_poses_are_seeded_and_within_their_ranges():
     assert min(az) < -2.5 and max(az) > 2.5  # from every side
 
 
+@pytest.mark.slow
 def test_a_topdown_dataset_of_random_cameras_stores_the_training_view(tmp_path):
     """--camera-pose random --view topdown: each scene is seen by a fixed camera at its own pose and
     stored re-projected into the virtual top-down view; its labels are rectangles of that view
@@ -272,6 +273,7 @@ def test_a_topdown_dataset_of_random_cameras_stores_the_training_view(tmp_path):
     assert random_camera_offset(trial_seed(5, 0)) != random_camera_offset(trial_seed(5, 1))
 
 
+@pytest.mark.slow
 def test_a_topdown_label_executes_as_labelled_through_the_virtual_view(tmp_path):
     """A positive and a negative of a random-camera top-down scene, re-executed through the virtual
     view of the freshly built scene (the stored depth is that view's), give their labels."""

@@ -313,6 +313,7 @@ def test_ctrl_c_stops_the_run_in_one_line_and_ends_its_workers(tmp_path, sig):
     assert not any(_alive(p) for p in pids)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("when", ["while the workers start", "after a trial"])
 def test_ctrl_c_to_the_whole_process_group_with_two_workers_prints_no_traceback(tmp_path, when):
     """A terminal's Ctrl-C reaches every process of the group, the workers (and their policy
