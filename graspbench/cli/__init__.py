@@ -58,7 +58,9 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     installed, previous = _stop_on_sigterm()
     try:
-        return int(args.func(args) or 0)
+        rc = int(args.func(args) or 0)
+        sys.stdout.flush()  # here, not at exit: a reader gone early is then caught below
+        return rc
     except GraspbenchError as exc:  # bad input or an unusable run: one clear line, no traceback
         print(f"graspbench {args.command}: {exc}", file=sys.stderr)
         return 2

@@ -47,7 +47,8 @@ two splits is skipped (counted, and listed with its reason in the metadata's ``s
 a seed with no valid scene layout). dataset.json records the suite,
 the base seed, the split and how the labels were made.
 
-Deterministic per seed: a scene's labels depend only on (suite, seed, candidates_per_object),
+Deterministic per seed: a scene's labels depend only on (suite, seed, candidates_per_object, hand,
+view, camera pose),
 whatever the number of workers (each scene is labelled in one process; scenes are written in
 seed order). Resumable: scenes already in the dataset are skipped; a stop (Ctrl-C) completes
 the open shard first.
@@ -295,12 +296,13 @@ def random_camera_offset(seed: int) -> tuple[float, float, float]:
 
 def scene_spec(spec, seed: int, camera_pose: str = "suite"):
     """The scene spec scene ``seed`` is labelled in: the suite's, or with ``camera_pose="random"``
-    the same scene seen by a fixed camera of the suite's model at :func:`random_camera_offset`."""
+    the same scene, arm, hand and home pose, its image captured by a camera of the suite's model
+    at :func:`random_camera_offset` (``SceneSpec.capture_camera_offset``)."""
     if camera_pose == "suite":
         return spec
     from dataclasses import replace
 
-    return replace(spec, camera_mount="fixed", fixed_camera_offset=random_camera_offset(seed))
+    return replace(spec, capture_camera_offset=random_camera_offset(seed))
 
 
 def scene_observation(spec, seed: int, world=None):
@@ -344,9 +346,10 @@ def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigne
     t0 = time.perf_counter()
     world, obs = scene_observation(spec, seed, world)
     if view == "topdown":
-        from graspbench.learning.virtual_view import topdown_observation
+        from graspbench.learning.virtual_view import is_view_of, topdown_observation
 
-        obs = topdown_observation(obs)  # the labels are then rectangles, and targets, of the virtual view
+        if not is_view_of(obs):  # as a view=topdown policy: the training view itself is not re-projected
+            obs = topdown_observation(obs)  # the labels are then rectangles, and targets, of the virtual view
     t["render_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     cands = sample_candidates(obs, spec.gripper, params, _candidate_rng(seed), per_object)
@@ -678,6 +681,10 @@ def replay_labels(data: str | os.PathLike, n: int = 200, seed: int = 0, outcome:
     from graspbench.trial.run import run_trial
 
     ds = Dataset(data)
+    other = [f"--{k.replace('_', '-')}" for k in ("view", "camera_pose") if (ds.meta.metadata or {}).get(k)]
+    if other:  # its rectangles are of another image than the trial's own capture
+        raise GenerateError(f"{data} was generated with {' and '.join(other)}: its labels are not in the image a "
+                            f"trial's policy sees, and replay re-runs them only for datasets of the suite's own camera")
     suite = _suite(str(ds.meta.suite))
     pool = [(sc.seed, g) for sc in ds.scenes(images=False) for g in sc.grasps if int(g[5]) == outcome]
     if not pool:

@@ -54,11 +54,12 @@ def add_hand(spec: mujoco.MjSpec, tool: mujoco.MjsBody, scene: SceneSpec, with_j
         add_wrist_camera(spec, tool, scene.camera_spec())
 
 
-def fixed_camera_pose(spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
-    """World position and MuJoCo-frame rotation (3x3) of the eye-to-hand camera."""
+def fixed_camera_pose(spec: SceneSpec, offset=None) -> tuple[np.ndarray, np.ndarray]:
+    """World position and MuJoCo-frame rotation (3x3) of the eye-to-hand camera (or of a camera
+    at ``offset`` from the workspace centre, m, looking at it; default the spec's fixed camera's)."""
     cx, cy = spec.arm_spec().workspace_center
     target = np.array([cx, cy, TABLE_HEIGHT])
-    pos = target + np.array(spec.fixed_camera_offset)
+    pos = target + np.array(spec.fixed_camera_offset if offset is None else offset)
     back = pos - target
     back /= np.linalg.norm(back)  # MuJoCo camera -z looks at the target: z_cam = back
     up = np.array([0.0, 0.0, 1.0])
@@ -110,6 +111,9 @@ def _add_cell(spec: SceneSpec, model_spec: mujoco.MjSpec, walls: float | None) -
     if spec.camera_mount == "fixed":
         pos, R = fixed_camera_pose(spec)
         world.add_camera(name="fixed", pos=sig(pos), quat=sig(mat_to_quat(R)), fovy=float(f"{cam.render_fovy_deg:.6f}"))
+    if spec.capture_camera_offset is not None:  # renders only: no body, nothing the physics sees
+        pos, R = fixed_camera_pose(spec, spec.capture_camera_offset)
+        world.add_camera(name="capture", pos=sig(pos), quat=sig(mat_to_quat(R)), fovy=float(f"{cam.render_fovy_deg:.6f}"))
     if walls:
         # a temporary box around the workspace for "pile" drops; disabled after the drop
         h, t = walls / 2, 0.005

@@ -60,16 +60,21 @@ class SceneSpec:
     max_settle_s: float = 2.0
     max_layout_tries: int = 20
     timestep: float = TIMESTEP_S
-    # which settled scenes are kept (GRASPABLE): "any"; "from-above", every object as it lies
-    # narrower than the gripper's opening somewhere the pads reach from above; "too-wide", none
+    # which settled scenes are kept (GRASPABLE; graspbench.world.settle.check_graspable): "any";
+    # "from-above", every object as it lies narrower than the gripper encloses from above; "too-wide", none
     graspable: str = "any"
+    # a camera that only captures: the policy's image rendered from a fixed camera at this offset
+    # from the workspace centre (m, looking at it), the mount's own camera, hand and home pose kept
+    # (dataset generate --camera-pose random); None: the mount's camera
+    capture_camera_offset: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.depth_noise, Mapping) or self.depth_noise is None:
             object.__setattr__(self, "depth_noise", DepthNoise.from_dict(self.depth_noise))
         elif not isinstance(self.depth_noise, DepthNoise):
             raise ValueError(f"depth_noise must be a DepthNoise or a mapping, got {type(self.depth_noise).__name__}")
-        for name in ("categories", "object_names", "n_objects", "table_size", "fixed_camera_offset"):
+        for name in ("categories", "object_names", "n_objects", "table_size", "fixed_camera_offset",
+                     "capture_camera_offset"):
             value = getattr(self, name)
             if isinstance(value, list):  # hashable, so a spec can key a cache
                 object.__setattr__(self, name, tuple(value))
@@ -89,7 +94,10 @@ class SceneSpec:
 
     @property
     def camera_name(self) -> str:
-        """The MuJoCo camera the policy sees through: "wrist" or "fixed"."""
+        """The MuJoCo camera the policy sees through: "wrist" or "fixed", or "capture" where the
+        spec has a capture-only camera (``capture_camera_offset``)."""
+        if self.capture_camera_offset is not None:
+            return "capture"
         return "wrist" if self.camera_mount == "wrist" else "fixed"
 
     @property

@@ -398,8 +398,9 @@ def test_a_reader_that_leaves_early_gets_no_traceback():
 
     r, w = os.pipe()
     os.close(r)  # the reader is gone before anything is written
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # stdout buffered, as in a terminal's pipe
     p = subprocess.run([sys.executable, "-m", "graspbench.cli", "suites"], stdout=w, stderr=subprocess.PIPE,
-                       text=True, env={**os.environ, "MUJOCO_GL": "egl"}, timeout=120)
+                       text=True, env={**env, "MUJOCO_GL": "egl"}, timeout=120)
     os.close(w)
     assert "Traceback" not in p.stderr and "BrokenPipe" not in p.stderr, p.stderr
     assert p.returncode == 141

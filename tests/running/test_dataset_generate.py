@@ -288,7 +288,7 @@ def test_a_topdown_label_executes_as_labelled_through_the_virtual_view(tmp_path)
     checked = {0: 0, 1: 0}
     for sc in Dataset(out):
         spec = scene_spec(suite.scene, sc.seed, "random")
-        assert spec.camera_mount == "fixed"
+        assert spec.camera_name == "capture"
         world, obs = scene_observation(spec, sc.seed)
         view = topdown_observation(obs)
         np.testing.assert_array_equal(view.depth, sc.depth)
@@ -306,3 +306,22 @@ def test_resume_refuses_another_view(tmp_path):
                  view="topdown", camera_pose="random")
     with pytest.raises(GenerateError, match="view must be one of camera, topdown"):
         generate(SUITE, 1, tmp_path / "x", view="sideways")
+
+
+def test_a_random_camera_keeps_the_suites_hand_and_home_and_replay_refuses_another_view(tmp_path):
+    """--camera-pose random adds a capture-only camera: the arm, the wrist camera's housing and the
+    home pose are the suite's, so the labels are executed as a trial of the suite executes them."""
+    from graspbench.running.dataset_generate import random_camera_offset, replay_labels, scene_spec
+    from graspbench.world.scene import build_world
+
+    suite = _suite(SUITE)
+    spec = scene_spec(suite.scene, 11, "random")
+    assert spec.camera_mount == suite.scene.camera_mount and spec.camera_name == "capture"
+    assert spec.capture_camera_offset == random_camera_offset(11)
+    a, b = build_world(suite.scene, 11), build_world(spec, 11)
+    np.testing.assert_array_equal(a.data.qpos, b.data.qpos)  # the same settled scene and arm at home
+    assert a.model.ngeom == b.model.ngeom and b.model.ncam == a.model.ncam + 1
+    out = tmp_path / "td"
+    generate(SUITE, 1, out, seed=5, workers=1, candidates_per_object=2, progress=False, view="topdown")
+    with pytest.raises(GenerateError, match="generated with --view"):
+        replay_labels(out, n=1, progress=False)

@@ -42,13 +42,21 @@ def test_a_suite_keeps_only_the_scenes_it_selects():
         assert placed_grasp_width(w, 0) > LIMIT_M
 
 
-def test_an_unselective_scene_is_unchanged():
-    """graspable = "any" (every suite but the two YCB single-object ones) builds the same scene."""
+def test_an_unselective_scene_is_unchanged(monkeypatch):
+    """graspable = "any" (every suite but the two YCB single-object ones) builds the scene a build
+    without the selection builds: nothing is measured, nothing redrawn."""
+    import graspbench.world.scene as scene_module
+
     spec = load_suite("ur5-wrist-single").scene
     assert spec.graspable == "any"
-    a = build_world(spec, 3)
-    b = build_world(dataclasses.replace(spec, graspable="any"), 3)
-    np.testing.assert_array_equal(a.data.qpos, b.data.qpos)
+    monkeypatch.setattr("graspbench.world.settle.placed_grasp_width", lambda *a: pytest.fail("measured"))
+    kept = [build_world(spec, s) for s in (3, 4)]
+    monkeypatch.setattr(scene_module, "check_graspable", lambda world: (True, ""))  # no selection at all
+    for s, a in zip((3, 4), kept):
+        b = build_world(spec, s)
+        np.testing.assert_array_equal(a.data.qpos, b.data.qpos)
+        assert [o.model.name for o in a.objects] == [o.model.name for o in b.objects]
+        assert a.layout_tries == b.layout_tries
 
 
 def test_a_bad_graspable_value_is_refused_in_one_line():
