@@ -153,3 +153,9 @@ def topdown_observation(obs: Observation, camera: VirtualCamera = TRAINING_VIEW)
     depth, rgb = reproject(obs.depth, obs.rgb, obs.K, obs.T_world_camera, K, T, camera.size_px)
     return replace(obs, rgb=rgb if rgb is not None else np.zeros((camera.size_px,) * 2 + (3,), np.uint8),
                    depth=depth, K=K, T_world_camera=T)
+
+
+def in_training_view(obs: Observation) -> Observation:
+    """What a ``view=topdown`` network sees of ``obs``: ``obs`` itself where it already is the
+    training view (:func:`is_view_of`), else its :func:`topdown_observation`."""
+    return obs if is_view_of(obs) else topdown_observation(obs)

@@ -175,9 +175,9 @@ class GraspNetPolicy(Policy):
         (:func:`graspbench.learning.virtual_view.topdown_observation`)."""
         if self.view != "topdown":
             return observation
-        from graspbench.learning.virtual_view import is_view_of, topdown_observation
+        from graspbench.learning.virtual_view import in_training_view
 
-        return observation if is_view_of(observation) else topdown_observation(observation)
+        return in_training_view(observation)
 
     def net_input(self, observations):
         """The B x C x S x S network input of ``observations`` (channels-last when optimised)."""

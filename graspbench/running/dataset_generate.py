@@ -346,10 +346,9 @@ def label_scene(suite_name: str, index: int, seed: int, per_object: int, assigne
     t0 = time.perf_counter()
     world, obs = scene_observation(spec, seed, world)
     if view == "topdown":
-        from graspbench.learning.virtual_view import is_view_of, topdown_observation
+        from graspbench.learning.virtual_view import in_training_view
 
-        if not is_view_of(obs):  # as a view=topdown policy: the training view itself is not re-projected
-            obs = topdown_observation(obs)  # the labels are then rectangles, and targets, of the virtual view
+        obs = in_training_view(obs)  # as a view=topdown policy sees it; the labels are rectangles of that view
     t["render_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     cands = sample_candidates(obs, spec.gripper, params, _candidate_rng(seed), per_object)
