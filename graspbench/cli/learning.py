@@ -109,7 +109,8 @@ def _cmd_train(args) -> int:
         summary = train(args.net, args.data, args.out, args.epochs, batch_size=args.batch_size, lr=args.lr,
                         device=args.device, resume=args.resume, seed=args.seed, progress=not args.no_progress,
                         max_steps=args.max_steps, input_size=args.input_size, init=args.init,
-                        map_loss=args.map_loss, frame=args.frame)
+                        map_loss=args.map_loss, frame=args.frame, precision=args.precision,
+                        channels_last=args.channels_last, loader_workers=args.loader_workers)
     except KeyboardInterrupt:
         print(f"graspbench train: interrupted; {args.out} holds the last completed epoch, continue with --resume",
               file=sys.stderr)
@@ -314,6 +315,14 @@ def add_parsers(sub) -> None:
     s.add_argument("--frame", choices=["square", "native"], default="square",
                    help="the network frame: the largest centred square resized to the input (square, default) or "
                         "a centred crop of the input's side at the images' resolution (native)")
+    s.add_argument("--precision", choices=["float32", "bfloat16"], default="float32",
+                   help="float32, or a bfloat16 autocast of the forward pass with float32 weights (fast on CPUs "
+                        "with AVX512-BF16 or AMX)")
+    s.add_argument("--channels-last", action="store_true",
+                   help="the network and its batches in the channels-last memory format (faster on the CPU)")
+    s.add_argument("--loader-workers", type=int_at_least(0), default=0, metavar="N",
+                   help="processes that make the batches while the network trains (default 0: inline; "
+                        "the weights do not depend on it)")
     s.add_argument("--no-progress", action="store_true")
     s.set_defaults(func=_cmd_train)
 

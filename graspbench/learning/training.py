@@ -26,6 +26,10 @@ see :func:`graspbench.learning.nets.base.grasp_loss` ("full", the reference's, e
 drawn targets). Validation also scores the angle heads against the nearest label
 (:func:`angle_diagnostics`), whatever the loss.
 ``max_steps`` caps the batches of one epoch (None: one pass over the training scenes).
+``precision="bfloat16"`` runs the forward pass under a bfloat16 autocast (the weights, the
+losses and Adam stay float32; validation runs in float32), ``channels_last`` keeps the network
+and its batches in the channels-last memory format, and ``loader_workers`` processes make the
+batches ahead of the training (:class:`_Loader`; the batches are the inline ones).
 
 Determinism: ``torch.manual_seed(seed)`` before the network is built (its initialisation) and
 the torch RNG state (dropout) saved in every checkpoint and restored on resume; the sample order
@@ -315,6 +319,104 @@ def rectangle_metrics(preds, truths, angles: dict[str, Any] | None = None) -> di
 # ------------------------------------------------------------------------------------------ training
 
 
+#: Training precisions: float32, or float32 weights with a bfloat16 autocast of the forward pass
+#: (torch.autocast; the losses and the optimiser stay float32).
+PRECISIONS = ("float32", "bfloat16")
+
+
+class _TrainBatches:
+    """The training batches, by key (epoch, position): batch ``b`` of epoch ``e`` is the samples of
+    positions ``b * batch_size`` on of the epoch's order, with their zooms and turns, all drawn from
+    ``default_rng([seed, e])`` (:meth:`draws`; :func:`make_sample`, :func:`patch_sample`). A batch
+    depends on its key only, so batches made in loader processes equal those made inline."""
+
+    def __init__(self, ds, train_idx, batch_size: int, seed: int, augment: bool, net, size: int, patches: bool,
+                 objects: bool, slots: int, frame: NetFrame):
+        self.ds, self.train_idx, self.batch_size, self.seed, self.augment = ds, train_idx, batch_size, seed, augment
+        self.net = net if patches else None  # a patch network cuts its patches with its own window
+        self.channels, self.size, self.patches, self.objects, self.slots = net.spec.channels, size, patches, objects, slots
+        self.frame = frame
+        self._draws: tuple[int, Any] | None = None
+
+    def draws(self, epoch: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(order, quarter turns, zooms) of the epoch's training scenes."""
+        if self._draws is None or self._draws[0] != epoch:
+            n = len(self.train_idx)
+            rng = np.random.default_rng([self.seed, epoch])
+            order, rots, zooms = rng.permutation(n), rng.integers(0, 4, size=n), rng.uniform(*ZOOM_RANGE, size=n)
+            if not self.augment:
+                rots, zooms = np.zeros(n, int), np.ones(n)
+            self._draws = (epoch, (order, rots, zooms))
+        return self._draws[1]
+
+    def __getitem__(self, key: tuple[int, int]):
+        torch = require_torch()
+        epoch, b = key
+        order, rots, zooms = self.draws(epoch)
+        xs, ys = [], []
+        for j in order[b * self.batch_size:(b + 1) * self.batch_size]:
+            sc = self.ds[self.train_idx[j]]
+            if self.patches:
+                x, y = patch_sample(sc.depth, sc.rgb, sc.grasps, self.net, self.size, float(zooms[j]), int(rots[j]),
+                                    np.random.default_rng([self.seed, epoch, int(j)]))
+            else:
+                x, y, _ = make_sample(sc.depth, sc.rgb, sc.grasps, self.channels, self.size, float(zooms[j]),
+                                      int(rots[j]), objects=self.objects, slots=self.slots, frame=self.frame)
+                x, y = x[None], y[None]
+            xs.append(x)
+            ys.append(y)
+        return torch.from_numpy(np.concatenate(xs)), torch.from_numpy(np.concatenate(ys))
+
+
+class _EpochKeys:
+    """The keys of one epoch's batches, in order (a loader's sampler; ``epoch`` set before each pass)."""
+
+    def __init__(self, steps: int):
+        self.steps, self.epoch = steps, 0
+
+    def __iter__(self):
+        return iter([(self.epoch, b) for b in range(self.steps)])
+
+    def __len__(self) -> int:
+        return self.steps
+
+
+def _loader_init(_worker: int) -> None:
+    import cv2
+
+    cv2.setNumThreads(1)  # a loader process decodes on its own core (a fresh process: no pool inherited)
+
+
+class _Loader:
+    """The batches of each epoch in order: made inline (``workers`` 0) or by that many loader
+    processes, two batches ahead each, while the network trains. The processes are started once
+    (spawned, not forked: a fork inherits other threads' locks, OpenCV's pool among them) and
+    ended by :meth:`close`."""
+
+    def __init__(self, batches: _TrainBatches, steps: int, workers: int):
+        self.batches, self.keys, self.loader = batches, _EpochKeys(steps), None
+        if workers > 0:
+            torch = require_torch()
+            import multiprocessing
+
+            self.loader = torch.utils.data.DataLoader(
+                batches, batch_size=None, sampler=self.keys, num_workers=workers, prefetch_factor=2,
+                persistent_workers=True, worker_init_fn=_loader_init,
+                multiprocessing_context=multiprocessing.get_context("spawn"))
+
+    def epoch(self, epoch: int):
+        self.keys.epoch = epoch
+        if self.loader is None:
+            return (self.batches[key] for key in self.keys)
+        return iter(self.loader)
+
+    def close(self) -> None:
+        it = getattr(self.loader, "_iterator", None)
+        if it is not None:
+            it._shutdown_workers()
+        self.loader = None
+
+
 def _git() -> dict[str, Any]:
     from graspbench._io import git_state
 
@@ -395,7 +497,8 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
           batch_size: int = 8, lr: float = 1e-3, device: str = "cpu", resume: bool = False, seed: int = 0,
           val_split: str = "val", progress: bool = True, max_steps: int | None = None,
           input_size: int | None = None, augment: bool = True,
-          init: str | os.PathLike | None = None, map_loss: str = "full", frame: str = "square") -> dict[str, Any]:
+          init: str | os.PathLike | None = None, map_loss: str = "full", frame: str = "square",
+          precision: str = "float32", channels_last: bool = False, loader_workers: int = 0) -> dict[str, Any]:
     """Train ``net_name`` on the train split of ``data_dir`` (a dataset folder, or a list of them read
     as one: their train scenes train, their ``val_split`` scenes validate) for ``epochs`` epochs (in all, counting
     those of a resumed checkpoint), writing ``out_ckpt`` after every epoch. ``input_size``
@@ -408,6 +511,11 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     file). ``map_loss``: one of :data:`~graspbench.learning.nets.base.MAP_LOSSES` (module docstring; a
     net with a loss of its own takes "full" only). ``frame``: the network frame the images are cropped
     to, "square" or "native" (:mod:`graspbench.learning.net_frame`; the exported weights record it).
+    ``precision``: one of :data:`PRECISIONS` (validation runs in float32 either way);
+    ``channels_last``: the network and its batches in the channels-last memory format (faster
+    convolutions on the CPU; the weights differ from a contiguous run's by rounding only); both are
+    part of the run (a resume must keep them). ``loader_workers``: processes that make the batches
+    while the network trains (0: inline); the batches, and so the weights, do not depend on it.
     Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
     torch = require_torch()
     from graspbench.learning.nets import build_net, net_info
@@ -415,6 +523,10 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
 
     if epochs < 1 or batch_size < 1:
         raise TrainingError(f"epochs and batch size must be >= 1 (got {epochs}, {batch_size})")
+    if precision not in PRECISIONS:
+        raise TrainingError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if loader_workers < 0:
+        raise TrainingError(f"loader workers must be >= 0 (got {loader_workers})")
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise TrainingError(f"device {device!r} asked for, but torch sees no CUDA device")
     info = net_info(net_name)
@@ -443,8 +555,11 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
         size = int(ck["input_spec"]["size"])
         was = ck["config"]
         for key, now in (("seed", seed), ("batch_size", batch_size), ("max_steps", max_steps), ("augment", augment),
-                         ("val_split", val_split), ("map_loss", map_loss), ("frame", frame)):
-            then = was.get(key, {"map_loss": "full", "frame": "square"}.get(key))  # the defaults before the options
+                         ("val_split", val_split), ("map_loss", map_loss), ("frame", frame), ("precision", precision),
+                         ("channels_last", channels_last)):
+            # the defaults before the options
+            then = was.get(key, {"map_loss": "full", "frame": "square", "precision": "float32",
+                                 "channels_last": False}.get(key))
             if then != now:
                 raise TrainingError(f"{out} was trained with {key} {then!r}, not {now!r}: not resuming "
                                     f"(the run would not be the one it continues)")
@@ -473,6 +588,9 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
                                 f"{net_name!r} at {size} px")
         net.load_state_dict(w["state_dict"])
     net.to(device).train()
+    if channels_last:
+        net.to(memory_format=torch.channels_last)
+    device_type = "cuda" if device.startswith("cuda") else "cpu"
     opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=getattr(net, "weight_decay", 0.0))
     patches = getattr(net, "family", "maps") == "patches"
     if patches and net_frame != SQUARE:
@@ -498,7 +616,8 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
         steps_per_epoch = max(1, min(steps_per_epoch, int(max_steps)))
     spec = {"channels": net.spec.channels, "size": size, "multiple": m}
     config = {"batch_size": batch_size, "lr": lr, "seed": seed, "augment": augment, "val_split": val_split,
-              "max_steps": max_steps, "device": device, "init": init_info, "map_loss": map_loss, "frame": frame}
+              "max_steps": max_steps, "device": device, "init": init_info, "map_loss": map_loss, "frame": frame,
+              "precision": precision, "channels_last": channels_last}
     git = _git()
 
     def checkpoint(epoch: int) -> None:
@@ -508,7 +627,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
         save_torch_file({
             "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "net": net_name, "input_spec": spec,
             "frame": net_frame.to_dict(),
-            "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
+            "state_dict": {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()},
             "optimizer": opt.state_dict(), "epoch": epoch, "step": step, "epochs": epochs, "rng": rng,
             "dataset": {"path": [str(d.resolve()) for d in dirs], "name": ds.name, "hash": dhash,
                         "parts": [{"name": p.meta.name, "hash": h} for p, h in zip(ds.parts, ds.hashes)]},
@@ -519,39 +638,23 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     bar = tqdm(total=epochs * steps_per_epoch, initial=min(start_epoch, epochs) * steps_per_epoch,
                desc=f"train {net_name}", unit="batch", disable=not progress, file=sys.stderr, dynamic_ncols=True)
     loss_value = float("nan")
+    batches = _TrainBatches(ds, train_idx, batch_size, seed, augment, net, size, patches, objects, slots, net_frame)
+    loader = _Loader(batches, steps_per_epoch, loader_workers if start_epoch < epochs else 0)
     try:
         for epoch in range(start_epoch, epochs):
             t0 = time.perf_counter()
-            rng = np.random.default_rng([seed, epoch])
-            order = rng.permutation(n)
-            rots = rng.integers(0, 4, size=n)
-            zooms = rng.uniform(*ZOOM_RANGE, size=n)
-            if not augment:
-                rots, zooms = np.zeros(n, int), np.ones(n)
             losses = []
-            for b in range(steps_per_epoch):
-                pick = order[b * batch_size:(b + 1) * batch_size]
-                xs, ys = [], []
-                for j in pick:
-                    sc = ds[train_idx[j]]
-                    if patches:
-                        x, y = patch_sample(sc.depth, sc.rgb, sc.grasps, net, size, float(zooms[j]), int(rots[j]),
-                                            np.random.default_rng([seed, epoch, int(j)]))
-                    else:
-                        x, y, _ = make_sample(sc.depth, sc.rgb, sc.grasps, net.spec.channels, size,
-                                              float(zooms[j]), int(rots[j]), objects=objects, slots=slots,
-                                              frame=net_frame)
-                        x, y = x[None], y[None]
-                    xs.append(x)
-                    ys.append(y)
-                xb = torch.from_numpy(np.concatenate(xs)).to(device)
-                yb = torch.from_numpy(np.concatenate(ys)).to(device)
+            for xb, yb in loader.epoch(epoch):
+                xb, yb = xb.to(device), yb.to(device)
+                if channels_last and xb.dim() == 4:
+                    xb = xb.contiguous(memory_format=torch.channels_last)
                 if not len(xb):  # a patch batch whose scenes lost every rectangle to the zoom
                     bar.update(1)
                     continue
                 opt.zero_grad(set_to_none=True)
                 # nets with a loss of their own take no map_loss (refused above unless "full")
-                loss, _ = net.compute_loss(xb, yb, map_loss) if map_loss != "full" else net.compute_loss(xb, yb)
+                with torch.autocast(device_type, dtype=torch.bfloat16, enabled=precision == "bfloat16"):
+                    loss, _ = net.compute_loss(xb, yb, map_loss) if map_loss != "full" else net.compute_loss(xb, yb)
                 loss.backward()
                 opt.step()
                 step += 1
@@ -565,12 +668,14 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
             history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)) if losses else float("nan"),
                             "steps": len(losses),
                             "seconds": time.perf_counter() - t0, "images": int(min(n, steps_per_epoch * batch_size)),
+                            "loader_workers": loader_workers,
                             "val": val})
             if val is not None and val["accuracy"] is not None and (best is None or val["accuracy"] > best["val"]["accuracy"]):
                 best = {"epoch": epoch + 1, "val": val,
-                        "state_dict": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}}
+                        "state_dict": {k: v.detach().cpu().contiguous().clone() for k, v in net.state_dict().items()}}
             checkpoint(epoch + 1)
     finally:
+        loader.close()
         bar.close()
     return {"net": net_name, "checkpoint": str(out), "epochs": len(history), "steps": step, "last_loss": loss_value,
             "train_scenes": n, "val_scenes": len(val_idx), "input_size": size, "dataset_hash": dhash,

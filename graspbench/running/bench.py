@@ -9,8 +9,9 @@ time goes), what isolating a policy in a process of its own costs per ``predict`
 start, dataset labelling throughput (labelled grasp
 candidates per second, 1 and 2 workers, with the arm and with the free-floating hand), the
 precision of each hand's positive labels re-executed as full arm trials and how often the two
-hands label a candidate alike, and how long a large user mesh takes to become
-an object the first time and from the cache. Medians over repeats; every figure of one table
+hands label a candidate alike, how long a large user mesh takes to become
+an object the first time and from the cache, and each network's inference and training time
+(float32 beside channels-last and bfloat16). Medians over repeats; every figure of one table
 comes from the same invocation (the whole-run and backend tables from each row's median run
 of three, taken in turn). The bench process runs with the workers' malloc setting
 (``backends.worker.keep_freed_memory``) whichever sections run. ``--quick`` takes fewer
@@ -523,6 +524,57 @@ def bench_nets(repeats: int, size: int | None = None, warmup: int = 3, batches: 
     bench_learned_policies(repeats, batches)
 
 
+def _sample_ms(size: int, repeats: int) -> float:
+    """Median ms to read one stored 300 x 300 RGB-D scene (PNG and compressed depth) and make its
+    augmented training sample at ``size`` px (what a loader process does per image)."""
+    from graspbench.learning.dataset import Dataset, DatasetMeta, DatasetWriter
+    from graspbench.learning.training import make_sample
+
+    rng = np.random.default_rng(0)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp) / "one"
+        depth = (0.55 + 0.05 * rng.random((300, 300))).astype(np.float32)
+        rgb = rng.integers(0, 255, (300, 300, 3), dtype=np.uint8)
+        grasps = np.array([[150 + 20 * k, 150, 0.3 * k, 40, 15, 1] for k in range(-2, 3)], float)
+        with DatasetWriter(root, DatasetMeta(name="one", split={"train": ["a"], "val": [], "test": []})) as w:
+            w.add_scene(rgb, depth, np.eye(3), None, grasps, ["a"], seed=0, split="train")
+        ds = Dataset(root)
+        times = []
+        for k in range(repeats + 1):
+            t0 = time.perf_counter()
+            sc = ds[0]
+            make_sample(sc.depth, sc.rgb, sc.grasps, "rgbd", size, 0.75, k % 4)
+            times.append((time.perf_counter() - t0) * 1e3)
+        return float(np.median(times[1:]))
+
+
+def bench_training(repeats: int, size: int | None = None, batch: int = 8, nets: tuple[str, ...] | None = None) -> None:
+    """CPU training time of each network, seconds per image of one optimiser step at ``batch``
+    (random weights and data: the time does not depend on them), at its design size or ``size`` px:
+    float32, float32 channels-last, and bfloat16 autocast channels-last (``graspbench train
+    --precision bfloat16 --channels-last``), and the speed-up of the last over the first; then the
+    time a loader process takes to make one image's sample."""
+    try:
+        from graspbench.learning.nets import available_nets, net_info, time_training_step
+    except ImportError as exc:
+        print(f"\n## Network training: skipped ({exc})")
+        return
+    print(f"\n## Network training (CPU, s per image of an optimiser step at batch {batch}, median of {repeats})")
+    print("| net | input | float32 s | float32 channels-last s | bfloat16 channels-last s | speed-up |")
+    print("|---|---|---|---|---|---|")
+    for name in nets or available_nets():
+        info = net_info(name)
+        s = size or info.input_size
+        kw = {"size": s, "batch": batch}
+        plain = time_training_step(name, repeats, **kw)
+        cl = time_training_step(name, repeats, channels_last=True, **kw)
+        bf16 = time_training_step(name, repeats, channels_last=True, bfloat16=True, **kw)
+        shape = f"{s}x{s}" if getattr(info.cls, "family", "maps") == "maps" else "32x32 patch"
+        print(f"| {name} | {info.channels} {shape} | {plain:.3f} | {cl:.3f} | {bf16:.3f} | {plain / bf16:.2f}x |")
+    ms = _sample_ms(size or 224, max(3, repeats))
+    print(f"| (a loader process: read one stored scene and make its sample, {size or 224} px) | | {ms / 1e3:.3f} | | | |")
+
+
 # per-image times the authors report on a GPU, for scale (not comparable hardware)
 PUBLISHED_GPU_MS = {"ggcnn": "19 ms (Morrison et al. 2018)", "grconvnet": "20 ms (Kumra et al. 2020, via the DCSFC-Grasp paper)",
                     "dcsfc-grasp": "22 ms (the DCSFC-Grasp paper, Table 1)",
@@ -621,7 +673,7 @@ def bench_policy_server(trials: int, policy: str = "grconvnet", on_ray: bool = T
 
 
 SECTIONS = ("scenes", "physics", "render", "trials", "overhead", "backends", "server", "isolation", "labels", "meshes",
-            "nets")
+            "nets", "training")
 
 
 def run_bench(tier: int = 2, policy: str = "oracle", only: str | None = None, out=None) -> int:
@@ -661,4 +713,7 @@ def run_bench(tier: int = 2, policy: str = "oracle", only: str | None = None, ou
     if only in (None, "nets"):
         # smoke: 96 x 96 px (a multiple of every network's), one warm-up pass
         bench_nets(pick(2, 10, 30), *pick((96, 1, (2,)), (None, 3, (4, 8)), (None, 3, (4, 8))))
+    if only in (None, "training"):
+        # smoke: two nets at 96 px, batch 2
+        bench_training(*pick((1, 96, 2, ("ggcnn", "grconvnet16")), (1, None, 4, None), (3, None, 8, None)))
     return 0

@@ -395,3 +395,46 @@ def test_the_agree_map_loss_trains_on_label_slots_and_is_recorded(tiny, tmp_path
     ck = load_checkpoint(out)
     assert ck["config"]["map_loss"] == "agree" and math.isfinite(ck["history"][0]["loss"])
     assert "angle_error_nearest_deg" in ck["history"][0]["val"]
+
+
+def test_loader_processes_give_the_inline_weights(tiny, tmp_path):
+    kw = dict(batch_size=2, progress=False, input_size=SIZE, seed=2)
+    inline, loaded = tmp_path / "inline.pt", tmp_path / "loaded.pt"
+    train("ggcnn", tiny, inline, epochs=2, **kw)
+    train("ggcnn", tiny, loaded, epochs=2, loader_workers=2, **kw)
+    a, b = load_checkpoint(inline), load_checkpoint(loaded)
+    assert a["step"] == b["step"] == 6
+    for k, v in a["state_dict"].items():
+        assert torch.equal(v, b["state_dict"][k]), k  # the same batches in the same order, bit for bit
+    assert [h["loader_workers"] for h in b["history"]] == [2, 2]
+    patches = dict(kw, input_size=None)  # a patch network's batches (its own rng per scene) too
+    train("angle-net", tiny, tmp_path / "p0.pt", epochs=1, max_steps=2, **patches)
+    train("angle-net", tiny, tmp_path / "p1.pt", epochs=1, max_steps=2, loader_workers=1, **patches)
+    a, b = load_checkpoint(tmp_path / "p0.pt"), load_checkpoint(tmp_path / "p1.pt")
+    assert all(torch.equal(v, b["state_dict"][k]) for k, v in a["state_dict"].items())
+
+
+def test_bfloat16_and_channels_last_train_are_recorded_and_must_match_on_resume(tiny, tmp_path):
+    kw = dict(batch_size=4, progress=False, input_size=SIZE, seed=1)
+    f32, bf16 = tmp_path / "f32.pt", tmp_path / "bf16.pt"
+    train("grconvnet16", tiny, f32, epochs=1, **kw)
+    train("grconvnet16", tiny, bf16, epochs=1, precision="bfloat16", channels_last=True, **kw)
+    a, b = load_checkpoint(f32), load_checkpoint(bf16)
+    assert b["config"]["precision"] == "bfloat16" and b["config"]["channels_last"] is True
+    assert a["config"]["precision"] == "float32" and a["config"]["channels_last"] is False
+    la, lb = a["history"][0]["loss"], b["history"][0]["loss"]
+    assert la != lb and lb == pytest.approx(la, rel=0.05)  # rounded, not another computation
+    for k, v in b["state_dict"].items():
+        assert v.dtype == a["state_dict"][k].dtype and v.is_contiguous(), k  # float32 weights, plain layout
+    with pytest.raises(GraspbenchError, match="precision 'bfloat16', not 'float32': not resuming"):
+        train("grconvnet16", tiny, bf16, epochs=2, resume=True, channels_last=True, **kw)
+    with pytest.raises(GraspbenchError, match="channels_last True, not False: not resuming"):
+        train("grconvnet16", tiny, bf16, epochs=2, resume=True, precision="bfloat16", **kw)
+    with pytest.raises(GraspbenchError, match="precision must be one of float32, bfloat16, got 'float16'"):
+        train("grconvnet16", tiny, tmp_path / "x.pt", epochs=1, precision="float16", **kw)
+    # resumed with its options, it gives the uninterrupted run's weights
+    full = tmp_path / "full.pt"
+    train("grconvnet16", tiny, full, epochs=2, precision="bfloat16", channels_last=True, **kw)
+    train("grconvnet16", tiny, bf16, epochs=2, resume=True, precision="bfloat16", channels_last=True, **kw)
+    a, b = load_checkpoint(full), load_checkpoint(bf16)
+    assert all(torch.equal(v, b["state_dict"][k]) for k, v in a["state_dict"].items())

@@ -21,6 +21,7 @@ HEADERS = {
     "labels": "## Dataset labels",
     "meshes": "## Large mesh",
     "nets": "## Network inference (",
+    "training": "## Network training (",
 }
 
 

@@ -29,8 +29,8 @@ from graspbench.learning.nets.registry import (NetInfo, UnknownNet, available_ne
 from graspbench.learning.nets.se_resunet import SEResUNet  # noqa: E402
 from graspbench.learning.nets.sgnet import SGNet  # noqa: E402
 from graspbench.learning.nets.tf_grasp import TFGrasp  # noqa: E402
-from graspbench.learning.nets.timing import time_inference  # noqa: E402
+from graspbench.learning.nets.timing import time_inference, time_training_step  # noqa: E402
 
 __all__ = ["DCSFCGrasp", "FusionGrasp", "GGCNN", "GGCNN2", "GRConvNet", "GraspDSC", "GraspNet", "InputSpec", "NetInfo",
            "NetInputError", "SEResUNet", "SGNet", "TFGrasp", "UnknownNet", "available_nets", "build_net",
-           "fold_batchnorm", "grasp_loss", "net_info", "nets_table", "time_inference"]
+           "fold_batchnorm", "grasp_loss", "net_info", "nets_table", "time_inference", "time_training_step"]

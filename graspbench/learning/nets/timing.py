@@ -60,3 +60,56 @@ def time_inference(name: str, repeats: int = 30, *, size: int | None = None, bat
         return float(statistics.median(times))
     finally:
         torch.set_num_threads(previous)
+
+
+def example_target(net, batch: int, size: int, generator=None) -> torch.Tensor:
+    """Random training targets for a batch of ``net`` at ``size`` px: B residual angles (rad) for a
+    patch network, else B x 4 x S x S grasp maps (pos 0/1, cos, sin, width 0-1), with the three
+    object-box maps of a net trained on them."""
+    if getattr(net, "family", "maps") == "patches":
+        return 0.2 * torch.randn(batch, generator=generator)
+    s = size
+    pos = (torch.rand(batch, 1, s, s, generator=generator) > 0.9).float()
+    angle = torch.rand(batch, 1, s, s, generator=generator) * torch.pi
+    maps = [pos, torch.cos(2 * angle), torch.sin(2 * angle), torch.rand(batch, 1, s, s, generator=generator)]
+    if getattr(net, "object_targets", False):
+        maps.append(torch.rand(batch, 3, s, s, generator=generator))
+    return torch.cat(maps, dim=1)
+
+
+def time_training_step(name: str, repeats: int = 3, *, size: int | None = None, batch: int = 8,
+                       channels_last: bool = False, bfloat16: bool = False, threads: int | None = None,
+                       warmup: int = 1) -> float:
+    """Median seconds per image of one training step of network ``name`` (forward, the net's own
+    loss, backward and an Adam step, train mode, random weights, inputs and targets of
+    :func:`example_target`) at batch ``batch``, over ``repeats`` timed steps after ``warmup``
+    untimed ones. ``channels_last`` and ``bfloat16`` are :func:`graspbench.learning.training.train`'s
+    options (bfloat16: an autocast of the forward pass, float32 weights and optimiser)."""
+    if repeats < 1:
+        raise ValueError("repeats must be >= 1")
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads or available_threads())
+    try:
+        gen = torch.Generator().manual_seed(0)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(0)
+            net = build_net(name, **({"size": size} if size else {})).train()
+            s = size or net.spec.size
+            x, y = net.example_input(batch, s, generator=gen), example_target(net, batch, s, generator=gen)
+            if channels_last:
+                net = net.to(memory_format=torch.channels_last)
+                x = x.contiguous(memory_format=torch.channels_last)
+            opt = torch.optim.Adam(net.parameters(), lr=1e-4)
+            times = []
+            for i in range(warmup + repeats):
+                t0 = time.perf_counter()
+                opt.zero_grad(set_to_none=True)
+                with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bfloat16):
+                    loss, _ = net.compute_loss(x, y)
+                loss.backward()
+                opt.step()
+                if i >= warmup:
+                    times.append((time.perf_counter() - t0) / batch)
+        return float(statistics.median(times))
+    finally:
+        torch.set_num_threads(previous)
