@@ -26,6 +26,9 @@ see :func:`graspbench.learning.nets.base.grasp_loss` ("full", the reference's, e
 drawn targets). Validation also scores the angle heads against the nearest label
 (:func:`angle_diagnostics`), whatever the loss.
 ``max_steps`` caps the batches of one epoch (None: one pass over the training scenes).
+A batch whose loss or gradient is not finite takes no optimiser step (the epoch's
+``nonfinite_batches`` counts them); an epoch of nothing else stops the training in one line,
+the checkpoint at the epoch before.
 ``precision="bfloat16"`` runs the forward pass under a bfloat16 autocast (the weights, the
 losses and Adam stay float32; validation runs in float32), ``channels_last`` keeps the network
 and its batches in the channels-last memory format, and ``loader_workers`` processes make the
@@ -322,6 +325,13 @@ def rectangle_metrics(preds, truths, angles: dict[str, Any] | None = None) -> di
 #: Training precisions: float32, or float32 weights with a bfloat16 autocast of the forward pass
 #: (torch.autocast; the losses and the optimiser stay float32).
 PRECISIONS = ("float32", "bfloat16")
+
+
+def _gradients_finite(net) -> bool:
+    """Whether every gradient of ``net`` is finite (a bfloat16 forward pass can overflow)."""
+    torch = require_torch()
+    grads = [p.grad for p in net.parameters() if p.grad is not None]
+    return not grads or bool(torch.stack([torch.isfinite(g).all() for g in grads]).all())
 
 
 class _TrainBatches:
@@ -643,7 +653,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     try:
         for epoch in range(start_epoch, epochs):
             t0 = time.perf_counter()
-            losses = []
+            losses, skipped = [], 0
             for xb, yb in loader.epoch(epoch):
                 xb, yb = xb.to(device), yb.to(device)
                 if channels_last and xb.dim() == 4:
@@ -656,19 +666,26 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
                 with torch.autocast(device_type, dtype=torch.bfloat16, enabled=precision == "bfloat16"):
                     loss, _ = net.compute_loss(xb, yb, map_loss) if map_loss != "full" else net.compute_loss(xb, yb)
                 loss.backward()
+                loss_value = float(loss.detach())
+                if not (math.isfinite(loss_value) and _gradients_finite(net)):
+                    skipped += 1  # the weights keep their last finite values: no step
+                    bar.update(1)
+                    continue
                 opt.step()
                 step += 1
-                loss_value = float(loss.detach())
                 losses.append(loss_value)
                 bar.set_postfix(epoch=f"{epoch + 1}/{epochs}", loss=f"{loss_value:.4f}")
                 bar.update(1)
+            if skipped and not losses:
+                raise TrainingError(f"epoch {epoch + 1}: the loss or its gradient was not finite in every one of its "
+                                    f"{skipped} batches; {out} holds epoch {epoch} (a lower --lr, or float32, may train)")
             rng_state = torch.get_rng_state()  # validation draws nothing, but keep the stream exact
             val = validate(net, ds, val_idx, size, device, net_frame) if val_idx else None
             torch.set_rng_state(rng_state)
             history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)) if losses else float("nan"),
                             "steps": len(losses),
                             "seconds": time.perf_counter() - t0, "images": int(min(n, steps_per_epoch * batch_size)),
-                            "loader_workers": loader_workers,
+                            "loader_workers": loader_workers, "nonfinite_batches": skipped,
                             "val": val})
             if val is not None and val["accuracy"] is not None and (best is None or val["accuracy"] > best["val"]["accuracy"]):
                 best = {"epoch": epoch + 1, "val": val,

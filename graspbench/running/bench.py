@@ -499,10 +499,12 @@ def bench_labels(scenes: int, per_object: int, replay: int, hands: tuple[str, ..
               f"({p['fraction']:.1%})")
 
 
-def bench_nets(repeats: int, size: int | None = None, warmup: int = 3, batches: tuple[int, ...] = (4, 8)) -> None:
-    """CPU inference time of each network at batch 1 (random weights: the time does not depend on
-    them), at its design size or ``size`` px square (a multiple every network takes), then the
-    learned policies' whole predict with the shipped weights (and ``predict_batch`` at ``batches``)."""
+def bench_nets(repeats: int, size: int | None = None, warmup: int = 3, batches: tuple[int, ...] = (4, 8),
+               nets: tuple[str, ...] | None = None, policies: tuple[str, ...] | None = None) -> None:
+    """CPU inference time of each network (or of ``nets``) at batch 1 (random weights: the time does
+    not depend on them), at its design size or ``size`` px square (a multiple every network takes),
+    then the learned policies' (or ``policies``') whole predict with the shipped weights (and
+    ``predict_batch`` at ``batches``)."""
     try:
         from graspbench.learning.nets import available_nets, net_info, time_inference
     except ImportError as exc:  # torch missing: the section says so instead of failing
@@ -511,7 +513,7 @@ def bench_nets(repeats: int, size: int | None = None, warmup: int = 3, batches: 
     print(f"\n## Network inference (CPU, batch 1, ms, median of {repeats}; eager float32)")
     print("| net | input | plain ms | channels-last + fused BN + sub-pixel ms | bfloat16 ms | published (GPU) |")
     print("|---|---|---|---|---|---|")
-    for name in available_nets():
+    for name in nets or available_nets():
         info = net_info(name)
         s = size or info.input_size
         kw = {"size": s, "warmup": warmup}
@@ -521,7 +523,7 @@ def bench_nets(repeats: int, size: int | None = None, warmup: int = 3, batches: 
         shape = f"{s}x{s}" if getattr(info.cls, "family", "maps") == "maps" else "32x32 patch"
         print(f"| {name} | {info.channels} {shape} | {plain:.1f} | {fast:.1f} | {bf16:.1f} "
               f"| {PUBLISHED_GPU_MS.get(name, '-') if s == info.input_size else '-'} |")
-    bench_learned_policies(repeats, batches)
+    bench_learned_policies(repeats, batches, policies)
 
 
 def _sample_ms(size: int, repeats: int) -> float:
@@ -581,9 +583,10 @@ PUBLISHED_GPU_MS = {"ggcnn": "19 ms (Morrison et al. 2018)", "grconvnet": "20 ms
                     "tf-grasp": "41.6 ms, RTX 3090 (via the SGNet paper)", "sgnet": "12.5 ms, RTX 3070 (the SGNet paper)"}
 
 
-def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8)) -> None:
+def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8), policies: tuple[str, ...] | None = None) -> None:
     """A learned policy's whole predict (network input, the net, post-processing, back to image
-    pixels) with the shipped weights, on ur5-wrist-single's first observation."""
+    pixels) with the shipped weights, on ur5-wrist-single's first observation; every learned
+    policy, or ``policies``."""
     from graspbench.policies.registry import LEARNED, load_policy, policy_options
     from graspbench.running.runner import trial_seed
     from graspbench.trial.run import first_observation
@@ -606,7 +609,7 @@ def bench_learned_policies(repeats: int, batches: tuple[int, ...] = (4, 8)) -> N
             times.append((time.perf_counter() - t0) * 1e3)
         return float(np.median(times))
 
-    for name in LEARNED:
+    for name in policies or LEARNED:
         try:
             policy = load_policy(name)
         except GraspbenchError as exc:  # no shipped weights yet (or no torch): say so, the other sections stand
@@ -711,8 +714,10 @@ def run_bench(tier: int = 2, policy: str = "oracle", only: str | None = None, ou
         # smoke: 20k triangles simplified to 1000 for CoACD; quick and full: 1.3M triangles
         bench_meshes(*pick((5, 1000, 5), (8, None, 7), (8, None, 7)))
     if only in (None, "nets"):
-        # smoke: 96 x 96 px (a multiple of every network's), one warm-up pass
-        bench_nets(pick(2, 10, 30), *pick((96, 1, (2,)), (None, 3, (4, 8)), (None, 3, (4, 8))))
+        # smoke: two networks at 96 x 96 px (a multiple of every network's), one warm-up pass, and two
+        # policies (one with the bfloat16 option, one without)
+        smoke = (96, 1, (2,), ("ggcnn", "grconvnet16"), ("ggcnn", "cascaded-angle"))
+        bench_nets(pick(2, 10, 30), *pick(smoke, (None, 3, (4, 8)), (None, 3, (4, 8))))
     if only in (None, "training"):
         # smoke: two nets at 96 px, batch 2
         bench_training(*pick((1, 96, 2, ("ggcnn", "grconvnet16")), (1, None, 4, None), (3, None, 8, None)))

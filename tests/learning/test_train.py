@@ -438,3 +438,29 @@ def test_bfloat16_and_channels_last_train_are_recorded_and_must_match_on_resume(
     train("grconvnet16", tiny, bf16, epochs=2, resume=True, precision="bfloat16", channels_last=True, **kw)
     a, b = load_checkpoint(full), load_checkpoint(bf16)
     assert all(torch.equal(v, b["state_dict"][k]) for k, v in a["state_dict"].items())
+
+
+def test_a_batch_with_a_non_finite_loss_takes_no_step_and_an_epoch_of_them_stops_in_one_line(tiny, tmp_path,
+                                                                                             monkeypatch):
+    from graspbench.learning.nets.base import GraspNet
+
+    real, calls = GraspNet.compute_loss, {"n": 0}
+
+    def every_second_nan(self, x, y, map_loss="full"):
+        loss, terms = real(self, x, y, map_loss)
+        calls["n"] += 1
+        return (loss * float("nan"), terms) if calls["n"] % 2 == 0 else (loss, terms)
+
+    monkeypatch.setattr(GraspNet, "compute_loss", every_second_nan)
+    out = tmp_path / "n.pt"
+    s = train("ggcnn", tiny, out, epochs=1, batch_size=2, progress=False, input_size=SIZE)
+    ck = load_checkpoint(out)
+    assert ck["history"][0]["nonfinite_batches"] == 1 and s["steps"] == 2  # 3 batches, the second skipped
+    assert all(torch.isfinite(v).all() for v in ck["state_dict"].values() if v.is_floating_point())
+    assert math.isfinite(ck["history"][0]["loss"])
+    monkeypatch.setattr(GraspNet, "compute_loss", lambda self, x, y, map_loss="full": (
+        real(self, x, y, map_loss)[0] * float("inf"), {}))
+    with pytest.raises(GraspbenchError, match=r"epoch 2: the loss or its gradient was not finite in every one of its "
+                                              r"3 batches; .*n.pt holds epoch 1"):
+        train("ggcnn", tiny, out, epochs=2, batch_size=2, progress=False, input_size=SIZE, resume=True)
+    assert load_checkpoint(out)["epoch"] == 1
