@@ -125,14 +125,12 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      epochs=(("grconvnet16", 24), ("grconvnet16_ft", 8), ("grconvnet16_packed", 6))),
     LearnedPolicyRow("grasp-dsc", "Grasp-DSC (Duan et al. 2025): GG-CNN2 with depthwise separable convolutions, RGB-D",
                      ("rgb", "depth"), ("grasp-dsc",), "grasp-dsc.pt",
-                     "its best single-object epoch, then a fine-tune with the clutter set",
-                     steps=("train --net grasp-dsc {single} --out runs/train/grasp-dsc.ckpt --epochs {grasp_dsc} --resume",
-                            "export-weights --ckpt runs/train/grasp-dsc.ckpt --out runs/train/grasp-dsc-single.pt",
-                            "train --net grasp-dsc {clutter} --init runs/train/grasp-dsc-single.pt "
-                            "--out runs/train/grasp-dsc-ft.ckpt --epochs {grasp_dsc_ft} --resume",
-                            "export-weights --ckpt runs/train/grasp-dsc-ft.ckpt --out graspbench/trained/grasp-dsc.pt "
-                            "--pick last --view topdown"),
-                     epochs=(("grasp_dsc", 5), ("grasp_dsc_ft", 3))),
+                     "120 px input, the three datasets, bfloat16; its best epoch, float16",
+                     # 120 px, as GG-CNN: its angle heads learn nothing at 300 px. Trained 18 epochs (the loss
+                     # was not finite from epoch 16); the best validation epoch (9) ships: 15 epochs hold it
+                     steps=_one_stage("grasp-dsc", "--input-size 120 --precision bfloat16 --channels-last "
+                                      "--loader-workers 1", " --half --view topdown"),
+                     epochs=(("grasp_dsc", 15),)),
     LearnedPolicyRow("tf-grasp", "TF-Grasp (Wang et al. 2022): a transformer grasp-map network, RGB-D",
                      ("rgb", "depth"), ("tf-grasp",), "tf-grasp.pt", "the three datasets, Adam 5e-4; its best epoch, float16",
                      # Adam at the Cornell script's 5e-4 (the DCSFC-Grasp paper's Table 6 comparison)
