@@ -132,9 +132,9 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     # trained on the wrist camera's top-down view: the grasp-map policies re-project other cameras into it
     assert p.view == ("camera" if policy == "rgbd-fusion" else "topdown")
     w = load_weights(p.weights_path)
-    # GG-CNN, GG-CNN2, GR-ConvNet-16 and Grasp-DSC ship the last epoch of a fine-tune (with clutter
-    # data) of earlier weights of their own; rgbd-fusion the last epoch of its training with the clutter data
-    fine_tuned = policy in ("ggcnn", "ggcnn2", "grasp-dsc", "grconvnet")
+    # GG-CNN, GG-CNN2 and GR-ConvNet-16 ship the last epoch of a fine-tune (with clutter data) of earlier
+    # weights of their own; rgbd-fusion the last epoch of its training with the clutter data
+    fine_tuned = policy in ("ggcnn", "ggcnn2", "grconvnet")
     last = fine_tuned or policy == "rgbd-fusion"
     assert w["net"] == net and w["pick"] == ("last" if last else "best") and w["val"]["images"] > 0
     init = w["trained"]["config"].get("init")
@@ -144,8 +144,11 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     # the suite's name when the dataset was made: files trained before the rename say seed000-single
     assert t["dataset"]["name"].startswith(("ur5-wrist-single", "seed000-single")) and len(t["dataset"]["hash"]) == 64
     assert t["epochs"] >= w["epoch"] >= 1 and t["git"]["commit"]
-    # GG-CNN's weights run at 120 px, GR-ConvNet-16's at 112: their angle heads learn nothing at the design sizes
-    assert p.size == {"ggcnn": 120, "grconvnet": 112}.get(policy, net_info(net).input_size) == w["input_spec"]["size"]
+    # GG-CNN's and Grasp-DSC's weights run at 120 px, GR-ConvNet-16's at 112: their angle heads learn nothing
+    # at the design sizes; Grasp-DSC's trained in bfloat16
+    sizes = {"ggcnn": 120, "grasp-dsc": 120, "grconvnet": 112}
+    assert p.size == sizes.get(policy, net_info(net).input_size) == w["input_spec"]["size"]
+    assert t["config"].get("precision", "float32") == ("bfloat16" if policy == "grasp-dsc" else "float32")
     assert p.inputs == ({"rgb", "depth"} if net_info(net).channels == "rgbd" else {"depth"})
 
 
@@ -156,7 +159,7 @@ def test_shipped_weights_are_small():
                                        "sgnet.pt", "tf-grasp.pt"]
     # TF-Grasp's 6.8 M parameters ship as float16 (13.6 MB), DCSFC-Grasp's 3.0 M (6.1 MB) and SGNet's 1.1 M
     # (2.2 MB) too; Angle-Net's 4096-neuron layer is most of its 8.8 MB
-    for half in ("tf-grasp.pt", "dcsfc-grasp.pt", "sgnet.pt"):
+    for half in ("tf-grasp.pt", "dcsfc-grasp.pt", "sgnet.pt", "grasp-dsc.pt"):
         assert load_weights(TRAINED_DIR / half)["dtype"] == "float16"
     # SE-ResUNet's 16.3 M parameters ship as int8 (16.5 MB; 32.6 MB even as float16)
     assert load_weights(TRAINED_DIR / "se-resunet.pt")["dtype"] == "int8"
