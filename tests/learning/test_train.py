@@ -464,3 +464,15 @@ def test_a_batch_with_a_non_finite_loss_takes_no_step_and_an_epoch_of_them_stops
                                               r"3 batches; .*n.pt holds epoch 1"):
         train("ggcnn", tiny, out, epochs=2, batch_size=2, progress=False, input_size=SIZE, resume=True)
     assert load_checkpoint(out)["epoch"] == 1
+
+
+def test_python_m_graspbench_cli_trains_with_a_loader_process(tiny, tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "m.pt"  # the command as `python -m` runs it, its loader a spawned process
+    r = subprocess.run([sys.executable, "-m", "graspbench.cli", "train", "--net", "ggcnn", "--data", str(tiny),
+                        "--input-size", str(SIZE), "--epochs", "1", "--loader-workers", "1", "--out", str(out),
+                        "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert json.loads(r.stdout.strip().splitlines()[-1])["steps"] == 1 and load_checkpoint(out)["epoch"] == 1
