@@ -499,6 +499,18 @@ def bench_labels(scenes: int, per_object: int, replay: int, hands: tuple[str, ..
               f"({p['fraction']:.1%})")
 
 
+def _net_rows(nets: tuple[str, ...] | None, size: int | None):
+    """(name, NetInfo, input side in px, the input as a table says it) of each network or of ``nets``,
+    at its design size or ``size``."""
+    from graspbench.learning.nets import available_nets, net_info
+
+    for name in nets or available_nets():
+        info = net_info(name)
+        s = size or info.input_size
+        yield name, info, s, f"{info.channels} " + (f"{s}x{s}" if getattr(info.cls, "family", "maps") == "maps"
+                                                    else "32x32 patch")
+
+
 def bench_nets(repeats: int, size: int | None = None, warmup: int = 3, batches: tuple[int, ...] = (4, 8),
                nets: tuple[str, ...] | None = None, policies: tuple[str, ...] | None = None) -> None:
     """CPU inference time of each network (or of ``nets``) at batch 1 (random weights: the time does
@@ -506,22 +518,19 @@ def bench_nets(repeats: int, size: int | None = None, warmup: int = 3, batches: 
     then the learned policies' (or ``policies``') whole predict with the shipped weights (and
     ``predict_batch`` at ``batches``)."""
     try:
-        from graspbench.learning.nets import available_nets, net_info, time_inference
+        from graspbench.learning.nets import time_inference
     except ImportError as exc:  # torch missing: the section says so instead of failing
         print(f"\n## Network inference: skipped ({exc})")
         return
     print(f"\n## Network inference (CPU, batch 1, ms, median of {repeats}; eager float32)")
     print("| net | input | plain ms | channels-last + fused BN + sub-pixel ms | bfloat16 ms | published (GPU) |")
     print("|---|---|---|---|---|---|")
-    for name in nets or available_nets():
-        info = net_info(name)
-        s = size or info.input_size
+    for name, info, s, shape in _net_rows(nets, size):
         kw = {"size": s, "warmup": warmup}
         plain = time_inference(name, repeats, **kw)
         fast = time_inference(name, repeats, channels_last=True, fuse_bn=True, subpixel=True, **kw)
         bf16 = time_inference(name, repeats, channels_last=True, fuse_bn=True, subpixel=True, bfloat16=True, **kw)
-        shape = f"{s}x{s}" if getattr(info.cls, "family", "maps") == "maps" else "32x32 patch"
-        print(f"| {name} | {info.channels} {shape} | {plain:.1f} | {fast:.1f} | {bf16:.1f} "
+        print(f"| {name} | {shape} | {plain:.1f} | {fast:.1f} | {bf16:.1f} "
               f"| {PUBLISHED_GPU_MS.get(name, '-') if s == info.input_size else '-'} |")
     bench_learned_policies(repeats, batches, policies)
 
@@ -557,22 +566,19 @@ def bench_training(repeats: int, size: int | None = None, batch: int = 8, nets: 
     --precision bfloat16 --channels-last``), and the speed-up of the last over the first; then the
     time a loader process takes to make one image's sample."""
     try:
-        from graspbench.learning.nets import available_nets, net_info, time_training_step
+        from graspbench.learning.nets import time_training_step
     except ImportError as exc:
         print(f"\n## Network training: skipped ({exc})")
         return
     print(f"\n## Network training (CPU, s per image of an optimiser step at batch {batch}, median of {repeats})")
     print("| net | input | float32 s | float32 channels-last s | bfloat16 channels-last s | speed-up |")
     print("|---|---|---|---|---|---|")
-    for name in nets or available_nets():
-        info = net_info(name)
-        s = size or info.input_size
+    for name, _, s, shape in _net_rows(nets, size):
         kw = {"size": s, "batch": batch}
         plain = time_training_step(name, repeats, **kw)
         cl = time_training_step(name, repeats, channels_last=True, **kw)
         bf16 = time_training_step(name, repeats, channels_last=True, bfloat16=True, **kw)
-        shape = f"{s}x{s}" if getattr(info.cls, "family", "maps") == "maps" else "32x32 patch"
-        print(f"| {name} | {info.channels} {shape} | {plain:.3f} | {cl:.3f} | {bf16:.3f} | {plain / bf16:.2f}x |")
+        print(f"| {name} | {shape} | {plain:.3f} | {cl:.3f} | {bf16:.3f} | {plain / bf16:.2f}x |")
     ms = _sample_ms(size or 224, max(3, repeats))
     print(f"| (a loader process: read one stored scene and make its sample, {size or 224} px) | | {ms / 1e3:.3f} | | | |")
 

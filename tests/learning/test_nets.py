@@ -810,6 +810,20 @@ def test_time_inference():
 
 
 @needs_torch
+def test_time_training_step():
+    from graspbench.learning.nets import time_training_step
+
+    before, rng = torch.get_num_threads(), torch.get_rng_state()
+    s = time_training_step("ggcnn", repeats=2, size=48, batch=2, warmup=1, threads=1)
+    assert 0 < s < 10
+    assert torch.get_num_threads() == before and torch.equal(torch.get_rng_state(), rng)  # dropout draws aside
+    for name in ("rgbd-fusion", "angle-net"):  # the object-box targets; a patch network's residual angles
+        assert time_training_step(name, repeats=1, size=32, batch=2, warmup=0, channels_last=True, bfloat16=True) > 0
+    with pytest.raises(ValueError):
+        time_training_step("ggcnn", repeats=0)
+
+
+@needs_torch
 def test_nets_command(capsys):
     from graspbench.cli import main
 

@@ -1,7 +1,8 @@
-"""Inference timing of a network: the median wall-clock time of one forward pass."""
+"""Timing of a network: the median wall-clock time of one forward pass, or of one training step."""
 
 from __future__ import annotations
 
+import contextlib
 import statistics
 import time
 
@@ -12,6 +13,28 @@ from graspbench.learning.nets.registry import build_net
 
 
 available_threads = usable_cores  # CPU cores this process may run on
+
+
+def _seeded_net(name: str, repeats: int, size: int | None = None):
+    """(network ``name`` built under torch seed 0, leaving the global RNG as it was; a generator
+    seeded 0 for its inputs), after checking ``repeats``."""
+    if repeats < 1:
+        raise ValueError("repeats must be >= 1")
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(0)
+        net = build_net(name, **({"size": size} if size else {}))
+    return net, torch.Generator().manual_seed(0)
+
+
+@contextlib.contextmanager
+def _threads(threads: int | None):
+    """torch at ``threads`` CPU threads (default: the cores this process has), as before afterwards."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads or available_threads())
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
 
 
 def time_inference(name: str, repeats: int = 30, *, size: int | None = None, batch: int = 1,
@@ -27,15 +50,9 @@ def time_inference(name: str, repeats: int = 30, *, size: int | None = None, bat
     (outputs then differ from float32 by about 1% of their range; fast only on CPUs with
     AVX512-BF16 or AMX). torch's thread count is set to ``threads`` (default: the cores this process has) for the
     measurement and restored after it."""
-    if repeats < 1:
-        raise ValueError("repeats must be >= 1")
-    previous = torch.get_num_threads()
-    torch.set_num_threads(threads or available_threads())
-    try:
-        gen = torch.Generator().manual_seed(0)
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(0)
-            net = build_net(name).eval()
+    with _threads(threads):
+        net, gen = _seeded_net(name, repeats)
+        net.eval()
         if fuse_bn:
             net.fuse_batchnorm()
         if subpixel:
@@ -58,8 +75,6 @@ def time_inference(name: str, repeats: int = 30, *, size: int | None = None, bat
                 if i >= warmup:
                     times.append((time.perf_counter() - t0) * 1000.0)
         return float(statistics.median(times))
-    finally:
-        torch.set_num_threads(previous)
 
 
 def example_target(net, batch: int, size: int, generator=None) -> torch.Tensor:
@@ -85,15 +100,10 @@ def time_training_step(name: str, repeats: int = 3, *, size: int | None = None, 
     :func:`example_target`) at batch ``batch``, over ``repeats`` timed steps after ``warmup``
     untimed ones. ``channels_last`` and ``bfloat16`` are :func:`graspbench.learning.training.train`'s
     options (bfloat16: an autocast of the forward pass, float32 weights and optimiser)."""
-    if repeats < 1:
-        raise ValueError("repeats must be >= 1")
-    previous = torch.get_num_threads()
-    torch.set_num_threads(threads or available_threads())
-    try:
-        gen = torch.Generator().manual_seed(0)
+    with _threads(threads):
+        net, gen = _seeded_net(name, repeats, size)
         with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(0)
-            net = build_net(name, **({"size": size} if size else {})).train()
+            net.train()
             s = size or net.spec.size
             x, y = net.example_input(batch, s, generator=gen), example_target(net, batch, s, generator=gen)
             if channels_last:
@@ -111,5 +121,3 @@ def time_training_step(name: str, repeats: int = 3, *, size: int | None = None, 
                 if i >= warmup:
                     times.append((time.perf_counter() - t0) / batch)
         return float(statistics.median(times))
-    finally:
-        torch.set_num_threads(previous)
