@@ -127,7 +127,8 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      ("rgb", "depth"), ("grasp-dsc",), "grasp-dsc.pt",
                      "120 px input, the three datasets, bfloat16; its best epoch, float16",
                      # 120 px, as GG-CNN: its angle heads learn nothing at 300 px. Trained 18 epochs (the loss
-                     # was not finite from epoch 16); the best validation epoch (9) ships: 15 epochs hold it
+                     # was not finite from epoch 16); the best validation epoch (9) ships. bfloat16 with
+                     # channels-last is not bitwise repeatable: a rebuild gives other weights of this recipe
                      steps=_one_stage("grasp-dsc", "--input-size 120 --precision bfloat16 --channels-last "
                                       "--loader-workers 1", " --half --view topdown"),
                      epochs=(("grasp_dsc", 15),)),

@@ -432,11 +432,15 @@ def test_bfloat16_and_channels_last_train_are_recorded_and_must_match_on_resume(
         train("grconvnet16", tiny, bf16, epochs=2, resume=True, precision="bfloat16", **kw)
     with pytest.raises(GraspbenchError, match="precision must be one of float32, bfloat16, got 'float16'"):
         train("grconvnet16", tiny, tmp_path / "x.pt", epochs=1, precision="float16", **kw)
-    # resumed with its options, it gives the uninterrupted run's weights
-    full = tmp_path / "full.pt"
-    train("grconvnet16", tiny, full, epochs=2, precision="bfloat16", channels_last=True, **kw)
     train("grconvnet16", tiny, bf16, epochs=2, resume=True, precision="bfloat16", channels_last=True, **kw)
-    a, b = load_checkpoint(full), load_checkpoint(bf16)
+    assert load_checkpoint(bf16)["epoch"] == 2
+    # bfloat16 alone, resumed, gives the uninterrupted run's weights bit for bit (with channels-last too
+    # its convolutions' gradients are not bitwise repeatable on every CPU: docs/networks.md)
+    full, part = tmp_path / "full.pt", tmp_path / "part.pt"
+    train("grconvnet16", tiny, full, epochs=2, precision="bfloat16", **kw)
+    train("grconvnet16", tiny, part, epochs=1, precision="bfloat16", **kw)
+    train("grconvnet16", tiny, part, epochs=2, resume=True, precision="bfloat16", **kw)
+    a, b = load_checkpoint(full), load_checkpoint(part)
     assert all(torch.equal(v, b["state_dict"][k]) for k, v in a["state_dict"].items())
 
 
