@@ -656,7 +656,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
             losses, skipped = [], 0
             for xb, yb in loader.epoch(epoch):
                 xb, yb = xb.to(device), yb.to(device)
-                if channels_last and xb.dim() == 4:
+                if channels_last:
                     xb = xb.contiguous(memory_format=torch.channels_last)
                 if not len(xb):  # a patch batch whose scenes lost every rectangle to the zoom
                     bar.update(1)
