@@ -418,7 +418,14 @@ class _Loader:
         self.keys.epoch = epoch
         if self.loader is None:
             return (self.batches[key] for key in self.keys)
-        return iter(self.loader)
+        return self._loaded()
+
+    def _loaded(self):
+        try:
+            yield from self.loader
+        except GraspbenchError as exc:  # torch re-raises it with the loader's traceback; its last line is the error
+            last, prefix = str(exc).strip().splitlines()[-1], type(exc).__name__ + ": "  # "module.Class: message"
+            raise type(exc)(last[last.find(prefix) + len(prefix):] if prefix in last else last) from None
 
     def close(self) -> None:
         it = getattr(self.loader, "_iterator", None)

@@ -480,3 +480,19 @@ def test_python_m_graspbench_cli_trains_with_a_loader_process(tiny, tmp_path):
                         "--no-progress"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert json.loads(r.stdout.strip().splitlines()[-1])["steps"] == 1 and load_checkpoint(out)["epoch"] == 1
+
+
+def test_a_damaged_image_read_by_a_loader_process_is_the_inline_runs_one_line_error(tiny, tmp_path):
+    import shutil
+
+    data = tmp_path / "damaged"
+    shutil.copytree(tiny, data)
+    for png in sorted(data.glob("shards/*/rgb/*.png")):
+        png.write_bytes(b"not a png")  # every image: whichever the first batch reads
+    errors = []
+    for workers in (0, 1):
+        with pytest.raises(GraspbenchError) as e:
+            train("ggcnn", data, tmp_path / f"d{workers}.pt", epochs=1, progress=False, input_size=SIZE,
+                  loader_workers=workers)
+        errors.append((type(e.value), str(e.value)))
+    assert errors[0] == errors[1] and "damaged shard" in errors[0][1] and "\n" not in errors[0][1], errors
