@@ -5,8 +5,8 @@ still, RGB and depth render times of the scene's own camera at its full sensor s
 policy's crop, trial throughput (median wall time per trial, trials per minute, real-time
 factor, resident memory) with 1 and 2 workers, the harness's overhead (a whole ur5-wrist-single
 trial against raw ``mj_step`` for its number of physics steps, and where the rest of its wall
-time goes), what isolating a policy in a process of its own costs per ``predict`` and per
-start, dataset labelling throughput (labelled grasp
+time goes), a trial's commands stepped from Python against ``mujoco.rollout`` in C, what
+isolating a policy in a process of its own costs per ``predict`` and per start, dataset labelling throughput (labelled grasp
 candidates per second, 1 and 2 workers, with the arm and with the free-floating hand), the
 precision of each hand's positive labels re-executed as full arm trials and how often the two
 hands label a candidate alike, how long a large user mesh takes to become
@@ -151,11 +151,13 @@ def bench_trials(single: int, clutter: int, policy: str, repeats: int = 3) -> No
     ur5-wrist-single and ``clutter`` clutter-high trials on 1 and on 2 workers, after a warm-up run,
     the two run in turn ``repeats`` times, in alternating order (the machine's own drift falls on
     both alike); each cell gives the median run, and 2 vs 1 the ratio of the medians with the
-    range of the repeats' ratios."""
+    range of the repeats' ratios. Trials a second per core: of the run, over its workers (at most
+    the machine's cores)."""
     print(f"\n## Trials ({policy}; {single} ur5-wrist-single and {clutter} clutter-high trials per run; worker start-up "
           f"included; 1 and 2 workers in turn, {repeats} times, median run)")
-    print("| suite | workers | median wall s / trial | trials / min | real-time factor | success | peak RSS MiB (largest process) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| suite | workers | median wall s / trial | trials / min | real-time factor | success | peak RSS MiB (largest process) "
+          "| trials / s per core |")
+    print("|---|---|---|---|---|---|---|---|")
     _warm_up_runs(policy)
     for name, n in (("ur5-wrist-single", single), ("clutter-high", clutter)):
         walls: dict[int, list[float]] = {1: [], 2: []}
@@ -173,10 +175,11 @@ def bench_trials(single: int, clutter: int, policy: str, repeats: int = 3) -> No
             sim = float(df["motion_s"].sum())
             rss = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024
             print(f"| {name} | {workers} | {df['wall_s'].median():.3f} | {per_min[workers]:.1f} | "
-                  f"{sim / wall:.1f}x | {df['success'].mean():.2f} | {rss:.0f} |")
+                  f"{sim / wall:.1f}x | {df['success'].mean():.2f} | {rss:.0f} | "
+                  f"{per_min[workers] / 60 / min(workers, os.cpu_count() or 1):.2f} |")
         ratios = [w1 / w2 for w1, w2 in zip(walls[1], walls[2])]
         print(f"| {name} | 2 vs 1 | | {_ratio(per_min[2] / per_min[1], ratios, 'repeats ')} "
-              f"| | | |")
+              f"| | | | |")
 
 
 def bench_overhead(trials: int, policy: str) -> None:
@@ -232,6 +235,73 @@ def bench_overhead(trials: int, policy: str) -> None:
         t = sum(p.parts_s[part] for p in profiles)
         n = sum(p.calls[part] for p in profiles)
         print(f"| {part} | {t * 1e3 / trials:.2f} | {t / inst:.1%} | {n / trials:.0f} |")
+
+
+def bench_stepping(trials: int, policy: str, repeats: int) -> None:
+    """Each trial's own actuator commands stepped from Python (one ``ctrl`` write and one
+    ``mj_step`` a step, as the executor does) against ``mujoco.rollout`` in C: in one call, in
+    chunks of 100 steps (the stability checks' cadence) and of 5 (the table-contact checks'),
+    beside raw ``mj_step`` at rest. Medians of ``repeats`` runs each, taken in turn on freshly
+    built worlds; "same" says whether every way ends in the Python replay's state bit for bit.
+    Then two trials' commands stepped in C one after the other against two Python threads at
+    once (``mujoco.rollout`` releases the GIL): what many worlds in one process could gain."""
+    import threading
+
+    from graspbench.policies.registry import load_policy
+    from graspbench.running.runner import trial_seed
+    from graspbench.trial.profile import (raw_step_time, replay_step_time, rollout_step_time, rollout_steps,
+                                          trial_controls)
+    from graspbench.world.scene import build_world
+    from graspbench.world.suite import load_suite
+
+    suite, pol = load_suite("ur5-wrist-single"), load_policy(policy)
+    ways = (("Python", lambda s, c: replay_step_time(suite, s, c)),
+            ("C, one call", lambda s, c: rollout_step_time(suite, s, c)),
+            ("C, chunks of 100", lambda s, c: rollout_step_time(suite, s, c, 100)),
+            ("C, chunks of 5", lambda s, c: rollout_step_time(suite, s, c, 5)))
+    print(f"\n## Stepping a trial's commands: Python against C ({policy}; {trials} ur5-wrist-single trials, "
+          f"median of {repeats} runs each)")
+    print("| trial | motion steps | raw mj_step at rest ms | " + " | ".join(f"{n} ms" for n, _ in ways) + " | same |")
+    print("|---|---|---|" + "---|" * len(ways) + "---|")
+    controls, totals = [], dict.fromkeys(["raw"] + [n for n, _ in ways], 0.0)
+    for k in range(trials):
+        seed = trial_seed(0, k)
+        ctrls, final = trial_controls(suite, seed, pol)
+        controls.append((seed, ctrls))
+        times = {n: [] for n in totals}
+        same = True
+        for _ in range(repeats):
+            times["raw"].append(raw_step_time(suite, seed, len(ctrls)))
+            for name, fn in ways:
+                t, q = fn(seed, ctrls)
+                times[name].append(t)
+                same = same and bool(np.array_equal(q, final))
+        med = {n: statistics.median(v) for n, v in times.items()}
+        for n in totals:
+            totals[n] += med[n]
+        print(f"| {k} | {len(ctrls)} | " + " | ".join(f"{med[n] * 1e3:.1f}" for n in totals) +
+              f" | {'yes' if same else 'no'} |")
+    raw, py = totals["raw"], totals["Python"]
+    print("| all, / raw | | 1.00x | " + " | ".join(f"{totals[n] / raw:.2f}x" for n, _ in ways) + " | |")
+    print("| all, / Python | | | " + " | ".join(f"{totals[n] / py:.2f}x" for n, _ in ways) + " | |")
+    if len(controls) < 2:
+        return
+    (s0, c0), (s1, c1) = controls[:2]
+    seq, par = [], []
+    for _ in range(repeats):
+        worlds = [build_world(suite.scene, s) for s in (s0, s1)]
+        seq.append(sum(rollout_steps(w.model, w.data, c) for w, c in zip(worlds, (c0, c1))))
+        worlds = [build_world(suite.scene, s) for s in (s0, s1)]
+        threads = [threading.Thread(target=rollout_steps, args=(w.model, w.data, c)) for w, c in zip(worlds, (c0, c1))]
+        t0 = time.perf_counter()
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        par.append(time.perf_counter() - t0)
+    seq_s, par_s = statistics.median(seq), statistics.median(par)
+    print(f"\nTwo trials' commands in C, worlds built beforehand: one after the other {seq_s * 1e3:.0f} ms, "
+          f"two threads at once {par_s * 1e3:.0f} ms ({seq_s / par_s:.2f}x on {os.cpu_count()} cores).")
 
 
 #: The trivial policy of :func:`bench_isolation`: one fixed grasp, whatever it sees.
@@ -681,7 +751,7 @@ def bench_policy_server(trials: int, policy: str = "grconvnet", on_ray: bool = T
         print(f"| {backend} | with / without | | {rates[backend, True] / rates[backend, False]:.2f}x | | | |")
 
 
-SECTIONS = ("scenes", "physics", "render", "trials", "overhead", "backends", "server", "isolation", "labels", "meshes",
+SECTIONS = ("scenes", "physics", "render", "trials", "overhead", "stepping", "backends", "server", "isolation", "labels", "meshes",
             "nets", "training")
 
 
@@ -707,6 +777,8 @@ def run_bench(tier: int = 2, policy: str = "oracle", only: str | None = None, ou
         bench_trials(pick(2, 24, 120), pick(1, 6, 30), policy, pick(1, 1, 3))
     if only in (None, "overhead"):
         bench_overhead(pick(1, 5, 20), policy)
+    if only in (None, "stepping"):
+        bench_stepping(pick(2, 4, 10), policy, pick(1, 3, 5))
     if only in (None, "backends"):
         # smoke: the local row (tests/running/test_ray_backend.py runs Ray against the local pool)
         bench_backends(pick(4, 40, 120), "centroid-pca", on_ray=not (tier == 0), repeats=pick(1, 1, 3))

@@ -17,6 +17,9 @@ that did nothing but step would reach. Steps of a grasp cost more than steps at 
 moves, the pads press an object), so ``replay_step_time`` replays a trial's own actuator
 commands (``trial_controls``) on a fresh copy of its world, one ``ctrl`` write and one
 ``mj_step`` a step: the floor of any harness that sets new targets every step.
+``rollout_step_time`` steps the same commands in C with ``mujoco.rollout``, in one call or in
+chunks of a given length (the executor's check cadence), to measure what stepping from Python
+costs beside the physics.
 """
 
 from __future__ import annotations
@@ -221,4 +224,43 @@ def raw_step_time(suite: Suite, seed: int, steps: int) -> float:
     w = build_world(suite.scene, seed)
     t0 = time.perf_counter()
     mujoco.mj_step(w.model, w.data, nstep=steps)
+    return time.perf_counter() - t0
+
+
+def rollout_step_time(suite: Suite, seed: int, ctrls: np.ndarray, chunk: int | None = None) -> tuple[float, np.ndarray]:
+    """(s for stepping ``ctrls`` with ``mujoco.rollout`` (``rollout_steps``) on trial ``seed``'s
+    world, freshly built and settled; the final qpos). It equals ``replay_step_time``'s bit for
+    bit."""
+    from graspbench.world.scene import build_world
+
+    w = build_world(suite.scene, seed)
+    return rollout_steps(w.model, w.data, ctrls, chunk), w.data.qpos.copy()
+
+
+def rollout_steps(m: mujoco.MjModel, d: mujoco.MjData, ctrls: np.ndarray, chunk: int | None = None) -> float:
+    """Step ``d`` through ``ctrls`` (steps x nu) with ``mujoco.rollout``; returns seconds (s).
+
+    One call for all the rows when ``chunk`` is None, else one call per ``chunk`` rows, each
+    starting from the state the last one left (its full physics state and ``qacc_warmstart``,
+    which a rollout otherwise resets): what executing a trial's motions in C between the
+    executor's checks would cost. ``d`` ends as after the same rows stepped one ``mj_step`` at a
+    time."""
+    from mujoco import rollout
+
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.zeros((1, mujoco.mj_stateSize(m, spec)))
+    control = np.ascontiguousarray(np.asarray(ctrls, dtype=np.float64)[None])
+    n = control.shape[1]
+    size = n if chunk is None else int(chunk)
+    warm = np.zeros((1, m.nv))
+    out_state = np.zeros((1, size, state.shape[1]))
+    out_sensor = np.zeros((1, size, m.nsensordata))
+    models, datas = [m], [d]
+    t0 = time.perf_counter()
+    for a in range(0, n, size):
+        k = min(size, n - a)
+        mujoco.mj_getState(m, d, state[0], spec)
+        warm[0] = d.qacc_warmstart
+        rollout.rollout(models, datas, state, control[:, a:a + k], skip_checks=True, nstep=k,
+                        initial_warmstart=warm, state=out_state[:, :k], sensordata=out_sensor[:, :k])
     return time.perf_counter() - t0

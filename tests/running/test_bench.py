@@ -15,6 +15,7 @@ HEADERS = {
     "render": "## Rendering",
     "trials": "## Trials",
     "overhead": "## Harness overhead",
+    "stepping": "## Stepping a trial's commands",
     "backends": "## Backends",
     "server": "## Policy server",
     "isolation": "## Policy isolation",
@@ -48,6 +49,10 @@ def test_every_bench_section_prints_its_table():
     overhead = next(b for b in blocks if b.startswith(HEADERS["overhead"]))
     assert "| all |" in overhead and "| motion: mj_step |" in overhead
     assert "| no |" not in overhead  # the replayed controls end where the trial ended
+    stepping = next(b for b in blocks if b.startswith(HEADERS["stepping"]))
+    steps = [line for line in stepping.splitlines() if re.match(r"\| \d+ \|", line)]
+    assert len(steps) == 2 and all(line.endswith("| yes |") for line in steps), stepping  # C ends as Python
+    assert "two threads at once" in stepping
     learned = next(b for b in blocks if b.startswith("## Learned policies"))
     assert "| predict ms, bfloat16 |" in learned
     rows = {line.split("|")[1].strip(): line for line in learned.splitlines() if line.startswith("| ")}
@@ -55,3 +60,4 @@ def test_every_bench_section_prints_its_table():
     mesh = next(b for b in blocks if b.startswith(HEADERS["meshes"]))
     assert "| first load" in mesh and "| from the cache" in mesh and "| narrowest grasp width" in mesh
     assert "| hull facets of a sphere, 20480 triangles, each its own facet |" in mesh  # icosphere(5)
+

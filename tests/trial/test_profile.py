@@ -10,7 +10,8 @@ from graspbench.policies.registry import load_policy
 from graspbench.running.runner import trial_seed
 from graspbench.trial import executor, run
 from graspbench.trial.profile import (MOTION_STEPS, PARTS, SETTLE_STEPS, clean_trial_wall, profile_trial,
-                                      raw_step_time, replay_step_time, trial_controls)
+                                      raw_step_time, replay_step_time, rollout_step_time, rollout_steps,
+                                      trial_controls)
 from graspbench.world import camera, motion
 from graspbench.world.physics import TIMESTEP_S
 from graspbench.world.suite import load_suite
@@ -49,3 +50,26 @@ def test_replayed_commands_end_where_the_trial_ended():
     assert len(ctrls) > 100 and seconds > 0
     assert np.array_equal(final, replay_final)
     assert raw_step_time(suite, seed, 10) > 0
+
+
+def test_commands_stepped_in_c_end_where_the_trial_ended():
+    """mujoco.rollout, in one call or in chunks carrying the state and warm start across, ends in
+    the trial's own final state bit for bit; a chunk that drops the warm start does not."""
+    suite, policy = load_suite("ur5-wrist-single"), load_policy("centroid-pca")
+    seed = trial_seed(0, 2)
+    ctrls, final = trial_controls(suite, seed, policy)
+    for chunk in (None, 100, 7):
+        seconds, q = rollout_step_time(suite, seed, ctrls, chunk)
+        assert seconds > 0 and np.array_equal(q, final), chunk
+    from mujoco import rollout
+
+    from graspbench.world.scene import build_world
+
+    w = build_world(suite.scene, seed)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.zeros(mujoco.mj_stateSize(w.model, spec))
+    for a in range(0, len(ctrls), 100):  # no initial_warmstart: the solver starts cold each chunk
+        mujoco.mj_getState(w.model, w.data, state, spec)
+        rollout.rollout(w.model, w.data, state, ctrls[None, a:a + 100])
+    assert not np.array_equal(w.data.qpos, final)
+    assert rollout_steps(w.model, w.data, ctrls[:3], 2) > 0
