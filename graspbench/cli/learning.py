@@ -1,5 +1,5 @@
 """``graspbench dataset``, ``train``, ``evaluate-offline``, ``export-weights``, ``import-weights``,
-``weights``: datasets, training and weights."""
+``weights``, ``curves``: datasets, training and weights."""
 
 from __future__ import annotations
 
@@ -190,6 +190,19 @@ def _cmd_export_weights(args) -> int:
     return 0
 
 
+def _cmd_curves(args) -> int:
+    from graspbench.analysis.learning_curves import curve_rows, curves_markdown, plot_curves
+
+    labels = list(args.label or [])
+    if len(labels) > len(args.files):
+        raise UsageError(f"{len(labels)} --label for {len(args.files)} file(s)")
+    curves = [curve_rows(f, labels[i] if i < len(labels) else None) for i, f in enumerate(args.files)]
+    print(curves_markdown(curves))
+    if args.out:
+        print(f"wrote {plot_curves(curves, args.out, title=args.title or '')}")
+    return 0
+
+
 def _cmd_weights(args) -> int:
     import shlex
     import subprocess
@@ -354,6 +367,14 @@ def add_parsers(sub) -> None:
                       help="store convolution and linear weights as int8 with a float32 scale per channel "
                            "(about a quarter of the file; the policy computes in float32 on them)")
     s.set_defaults(func=_cmd_export_weights)
+
+    s = sub.add_parser("curves", help="learning curves of checkpoints or weights files: a table, and a PNG with --out")
+    s.add_argument("files", nargs="+", metavar="FILE", help="training checkpoints or weights files")
+    s.add_argument("--label", action="append", default=None, metavar="NAME",
+                   help="a name for each file, in order (repeat; default the file's stem)")
+    s.add_argument("--out", default=None, metavar="PNG", help="draw the loss, validation accuracy and angle error here")
+    s.add_argument("--title", default=None)
+    s.set_defaults(func=_cmd_curves)
 
     from graspbench.learning.import_weights import PUBLISHED
 

@@ -17,7 +17,8 @@ size, multiple), ``frame`` (the network frame the network was trained in:
 ``--half`` halved the file, or "int8" where ``--int8`` quartered it: see below), ``epoch`` (the epoch whose weights these are),
 ``pick`` ("best": the epoch of highest validation accuracy; "last": the final epoch), ``val``
 (that epoch's validation metrics), ``trained`` (epochs and optimiser steps run, dataset name and
-hash, git commit, training config, per-epoch loss / seconds / validation accuracy, torch
+hash, git commit, training config, per-epoch loss / seconds / validation accuracy (and, in files
+exported since it was recorded, the angle heads' validation error and magnitude), torch
 version; ``planned_epochs``, the run's ``--epochs``, exceeds ``epochs`` for a run stopped early). No machine-local path is stored.
 
 "int8" files (``format_version`` 2, which a graspbench that reads only version 1 refuses): each
@@ -81,7 +82,9 @@ def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike, pick: str = 
     else:
         raise WeightsError(f"pick must be 'best' or 'last', got {pick!r}")
     history = [{"epoch": h["epoch"], "loss": round(float(h["loss"]), 6), "seconds": round(float(h["seconds"]), 1),
-                "val_accuracy": None if h.get("val") is None else h["val"]["accuracy"]} for h in ck["history"]]
+                "val_accuracy": None if h.get("val") is None else h["val"]["accuracy"],
+                **{f"val_{k}": h["val"][k] for k in ("angle_error_deg", "angle_magnitude") if k in (h.get("val") or {})}}
+               for h in ck["history"]]
     meta = {"format": WEIGHTS_FORMAT, "format_version": WEIGHTS_VERSION_INT8 if dtype == "int8" else WEIGHTS_VERSION,
             "net": ck["net"],
             "input_spec": dict(ck["input_spec"]), "frame": dict(ck.get("frame") or {"kind": "square"}),
