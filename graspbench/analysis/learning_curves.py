@@ -119,14 +119,15 @@ def plot_curves(curves: list[Curve], out: str | os.PathLike, title: str = "") ->
             drawn = True
         if key == "angle_error_deg":
             ax.axhline(CHANCE_ANGLE_ERROR_DEG, color="grey", linestyle="--", linewidth=1)
-            ax.text(1, CHANCE_ANGLE_ERROR_DEG, " chance", va="bottom", color="grey", fontsize=8)
+            ax.annotate("chance", (0.99, CHANCE_ANGLE_ERROR_DEG), xycoords=("axes fraction", "data"), ha="right",
+                        va="bottom", color="grey", fontsize=8)
         if not drawn:
             ax.text(0.5, 0.5, "not recorded", transform=ax.transAxes, ha="center", color="grey")
         ax.set_xlabel("epoch")
         ax.xaxis.get_major_locator().set_params(integer=True)
         ax.set_title(name, fontsize=10)
         ax.grid(alpha=0.3)
-    axes[1].legend(fontsize=8, loc="lower right")
+    axes[1].legend(fontsize=8, loc="best")
     if title:
         fig.suptitle(title, fontsize=11)
     return save_figure(fig, out)
