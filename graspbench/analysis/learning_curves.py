@@ -127,7 +127,8 @@ def plot_curves(curves: list[Curve], out: str | os.PathLike, title: str = "") ->
         ax.xaxis.get_major_locator().set_params(integer=True)
         ax.set_title(name, fontsize=10)
         ax.grid(alpha=0.3)
-    axes[1].legend(fontsize=8, loc="best")
+    if axes[1].get_legend_handles_labels()[0]:
+        axes[1].legend(fontsize=8, loc="best")
     if title:
         fig.suptitle(title, fontsize=11)
     return save_figure(fig, out)

@@ -1,6 +1,6 @@
 """The ``graspbench`` command line: objects, suites, policies, nets, scene, run, table, report, compare, render-trial,
-render-grasps, render-maps, dataset, train, evaluate-offline, export-weights, import-weights, reproduce,
-build-assets, object-sheet, ycb-assets, bench.
+render-grasps, render-maps, dataset, train, evaluate-offline, export-weights, import-weights, weights, curves,
+reproduce, build-assets, object-sheet, ycb-assets, bench.
 
 ``graspbench run`` takes each policy as ``--policy NAME[:key=value,...]``: a built-in or plugin
 name, or ``path/to/file.py:Class``, optionally followed by constructor options

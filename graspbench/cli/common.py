@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from graspbench.errors import GraspbenchError
 
@@ -132,3 +133,17 @@ def record_name(text: str, present: list[str], where) -> str:
         also = f" (recorded as {label!r})" if label != text else ""
         raise UsageError(f"no policy {text!r}{also} in {where}; it holds: {', '.join(present)}")
     return label
+
+
+def writable(path: str, option: str) -> None:
+    """A UsageError in one line unless a file can be written at ``path`` (its folder made)."""
+    p = Path(path)
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        existed = p.exists()
+        with open(p, "ab"):
+            pass
+        if not existed:
+            p.unlink()
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot write it ({exc.strerror or exc})") from None

@@ -8,7 +8,7 @@ import os
 import sys
 from collections import Counter
 
-from graspbench.cli.common import (UsageError, int_at_least)
+from graspbench.cli.common import UsageError, int_at_least, writable
 
 
 def _is_console_script() -> bool:
@@ -196,10 +196,12 @@ def _cmd_curves(args) -> int:
     labels = list(args.label or [])
     if len(labels) > len(args.files):
         raise UsageError(f"{len(labels)} --label for {len(args.files)} file(s)")
+    if args.plot:
+        writable(args.plot, "--plot")
     curves = [curve_rows(f, labels[i] if i < len(labels) else None) for i, f in enumerate(args.files)]
     print(curves_markdown(curves))
-    if args.out:
-        print(f"wrote {plot_curves(curves, args.out, title=args.title or '')}")
+    if args.plot:
+        print(f"wrote {plot_curves(curves, args.plot, title=args.title or '')}", file=sys.stderr)
     return 0
 
 
@@ -368,12 +370,12 @@ def add_parsers(sub) -> None:
                            "(about a quarter of the file; the policy computes in float32 on them)")
     s.set_defaults(func=_cmd_export_weights)
 
-    s = sub.add_parser("curves", help="learning curves of checkpoints or weights files: a table, and a PNG with --out")
+    s = sub.add_parser("curves", help="learning curves of checkpoints or weights files: a table, and a PNG with --plot")
     s.add_argument("files", nargs="+", metavar="FILE", help="training checkpoints or weights files")
     s.add_argument("--label", action="append", default=None, metavar="NAME",
                    help="a name for each file, in order (repeat; default the file's stem)")
-    s.add_argument("--out", default=None, metavar="PNG", help="draw the loss, validation accuracy and angle error here")
-    s.add_argument("--title", default=None)
+    s.add_argument("--plot", default=None, metavar="PNG", help="draw the loss, validation accuracy and angle error here")
+    s.add_argument("--title", default=None, help="a title above the picture's three panels")
     s.set_defaults(func=_cmd_curves)
 
     from graspbench.learning.import_weights import PUBLISHED

@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from graspbench.cli.common import (UsageError, int_at_least, print_failures,
+from graspbench.cli.common import (UsageError, int_at_least, print_failures, writable,
                                    record_name, seconds)
 
 
@@ -114,34 +114,20 @@ def _cmd_table(args) -> int:
     if args.plot:
         from graspbench.analysis.report import plot_summary
 
-        _writable(args.plot, "--plot")
+        writable(args.plot, "--plot")
         plot_summary(df, args.plot)
         print(f"wrote {args.plot}", file=sys.stderr)
     if args.calibration:
         from graspbench.analysis.report import plot_calibration
 
-        _writable(args.calibration, "--calibration")
+        writable(args.calibration, "--calibration")
         plot_calibration(df, args.calibration)
         print(f"wrote {args.calibration}", file=sys.stderr)
     return 0
 
 
-def _writable(path: str, option: str) -> None:
-    """A UsageError in one line unless a file can be written at ``path`` (its folder made)."""
-    p = Path(path)
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        existed = p.exists()
-        with open(p, "ab"):
-            pass
-        if not existed:
-            p.unlink()
-    except OSError as exc:
-        raise UsageError(f"{option} {path}: cannot write it ({exc.strerror or exc})") from None
-
-
 def _write_text(path: str, text: str, option: str) -> None:
-    _writable(path, option)
+    writable(path, option)
     try:
         Path(path).write_text(text)
     except OSError as exc:

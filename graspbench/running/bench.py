@@ -239,18 +239,20 @@ def bench_overhead(trials: int, policy: str) -> None:
 
 def bench_stepping(trials: int, policy: str, repeats: int) -> None:
     """Each trial's own actuator commands stepped from Python (one ``ctrl`` write and one
-    ``mj_step`` a step, as the executor does) against ``mujoco.rollout`` in C: in one call, in
-    chunks of 100 steps (the stability checks' cadence) and of 5 (the table-contact checks'),
-    beside raw ``mj_step`` at rest. Medians of ``repeats`` runs each, taken in turn on freshly
-    built worlds; "same" says whether every way ends in the Python replay's state bit for bit.
-    Then two trials' commands stepped in C one after the other against two Python threads at
-    once (``mujoco.rollout`` releases the GIL): what many worlds in one process could gain."""
+    ``mj_step`` a step, as the executor steps a watched motion) against ``mujoco.rollout`` in C:
+    in one call, in chunks of 100 steps and of 5 (the executor's stability and table-contact
+    cadences, counted here over the whole trial rather than per motion), beside raw ``mj_step``
+    at rest. Medians of ``repeats`` runs each on freshly built worlds, the ways taken in turn,
+    in reverse order every other repeat; "same" says whether every way ends in the Python
+    replay's qpos bit for bit ("warning" where a MuJoCo warning stopped a rollout). Then two
+    trials' commands stepped in C one after the other against two Python threads at once
+    (``mujoco.rollout`` releases the GIL): what many worlds in one process could gain."""
     import threading
 
     from graspbench.policies.registry import load_policy
     from graspbench.running.runner import trial_seed
-    from graspbench.trial.profile import (raw_step_time, replay_step_time, rollout_step_time, rollout_steps,
-                                          trial_controls)
+    from graspbench.trial.profile import (RolloutWarning, raw_step_time, replay_step_time, rollout_step_time,
+                                          rollout_steps, trial_controls)
     from graspbench.world.scene import build_world
     from graspbench.world.suite import load_suite
 
@@ -269,18 +271,23 @@ def bench_stepping(trials: int, policy: str, repeats: int) -> None:
         ctrls, final = trial_controls(suite, seed, pol)
         controls.append((seed, ctrls))
         times = {n: [] for n in totals}
-        same = True
-        for _ in range(repeats):
+        same = "yes"
+        for r in range(repeats):
             times["raw"].append(raw_step_time(suite, seed, len(ctrls)))
-            for name, fn in ways:
-                t, q = fn(seed, ctrls)
+            for name, fn in (ways if r % 2 == 0 else ways[::-1]):
+                try:
+                    t, q = fn(seed, ctrls)
+                except RolloutWarning:
+                    same, t = "warning", float("nan")
+                else:
+                    if same == "yes" and not np.array_equal(q, final):
+                        same = "no"
                 times[name].append(t)
-                same = same and bool(np.array_equal(q, final))
         med = {n: statistics.median(v) for n, v in times.items()}
         for n in totals:
             totals[n] += med[n]
         print(f"| {k} | {len(ctrls)} | " + " | ".join(f"{med[n] * 1e3:.1f}" for n in totals) +
-              f" | {'yes' if same else 'no'} |")
+              f" | {same} |")
     raw, py = totals["raw"], totals["Python"]
     print("| all, / raw | | 1.00x | " + " | ".join(f"{totals[n] / raw:.2f}x" for n, _ in ways) + " | |")
     print("| all, / Python | | | " + " | ".join(f"{totals[n] / py:.2f}x" for n, _ in ways) + " | |")

@@ -229,38 +229,55 @@ def raw_step_time(suite: Suite, seed: int, steps: int) -> float:
 
 def rollout_step_time(suite: Suite, seed: int, ctrls: np.ndarray, chunk: int | None = None) -> tuple[float, np.ndarray]:
     """(s for stepping ``ctrls`` with ``mujoco.rollout`` (``rollout_steps``) on trial ``seed``'s
-    world, freshly built and settled; the final qpos). It equals ``replay_step_time``'s bit for
-    bit."""
+    world, freshly built and settled; the final qpos). Where no step raises a MuJoCo warning, it
+    ends in ``replay_step_time``'s state bit for bit; where one does, ``RolloutWarning``."""
     from graspbench.world.scene import build_world
 
     w = build_world(suite.scene, seed)
     return rollout_steps(w.model, w.data, ctrls, chunk), w.data.qpos.copy()
 
 
+class RolloutWarning(RuntimeError):
+    """A MuJoCo warning (a divergence, a full contact buffer, ...) during a rollout: MuJoCo's
+    rollout clears the warning counters at each call and stops a rollout at a warning, so from
+    there its states are not those of ``mj_step`` called in turn."""
+
+
 def rollout_steps(m: mujoco.MjModel, d: mujoco.MjData, ctrls: np.ndarray, chunk: int | None = None) -> float:
     """Step ``d`` through ``ctrls`` (steps x nu) with ``mujoco.rollout``; returns seconds (s).
 
-    One call for all the rows when ``chunk`` is None, else one call per ``chunk`` rows, each
-    starting from the state the last one left (its full physics state and ``qacc_warmstart``,
-    which a rollout otherwise resets): what executing a trial's motions in C between the
-    executor's checks would cost. ``d`` ends as after the same rows stepped one ``mj_step`` at a
-    time."""
+    One call for all the rows when ``chunk`` is None, else one call per ``chunk`` rows (>= 1),
+    each starting from the state the last one left: its full physics state
+    (``mjSTATE_FULLPHYSICS``: time, qpos, qvel, act, history, plugin state) and its
+    ``qacc_warmstart``, which a rollout otherwise resets. A rollout resets the rest of the data
+    too (applied forces, mocap poses, active equality constraints, the warning counters), none of
+    which a trial's world uses. ``d`` then ends as after the same rows stepped one ``mj_step`` at
+    a time, unless a step raises a MuJoCo warning: then ``RolloutWarning`` (the counters are
+    read after each call). What executing a trial's motions in C between checks would cost."""
     from mujoco import rollout
 
+    if chunk is not None and int(chunk) < 1:
+        raise ValueError(f"chunk must be at least 1 step, got {chunk}")
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.zeros((1, mujoco.mj_stateSize(m, spec)))
-    control = np.ascontiguousarray(np.asarray(ctrls, dtype=np.float64)[None])
+    control = np.ascontiguousarray(np.asarray(ctrls, dtype=np.float64).reshape(-1, m.nu)[None])
     n = control.shape[1]
+    if n == 0:
+        return 0.0
     size = n if chunk is None else int(chunk)
+    state = np.zeros((1, mujoco.mj_stateSize(m, spec)))
     warm = np.zeros((1, m.nv))
     out_state = np.zeros((1, size, state.shape[1]))
     out_sensor = np.zeros((1, size, m.nsensordata))
-    models, datas = [m], [d]
-    t0 = time.perf_counter()
+    models, datas, counters = [m], [d], d.warning.number
+    elapsed = 0.0
     for a in range(0, n, size):
         k = min(size, n - a)
+        t0 = time.perf_counter()
         mujoco.mj_getState(m, d, state[0], spec)
         warm[0] = d.qacc_warmstart
         rollout.rollout(models, datas, state, control[:, a:a + k], skip_checks=True, nstep=k,
                         initial_warmstart=warm, state=out_state[:, :k], sensordata=out_sensor[:, :k])
-    return time.perf_counter() - t0
+        elapsed += time.perf_counter() - t0
+        if counters.any():
+            raise RolloutWarning(f"a MuJoCo warning in the steps {a}-{a + k - 1} (counters {counters.tolist()})")
+    return elapsed

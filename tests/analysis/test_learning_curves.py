@@ -84,7 +84,13 @@ def test_a_file_without_a_record_is_one_line(tmp_path, capsys):
 
 def test_the_command_prints_the_table_and_draws(trained, tmp_path, capsys):
     ckpt, weights, _ = trained
-    assert main(["curves", str(ckpt), str(weights), "--label", "run", "--out", str(tmp_path / "c.png")]) == 0
-    out = capsys.readouterr().out
-    assert "| run | ggcnn | 3 |" in out and "| ggcnn | ggcnn | 3 |" in out and (tmp_path / "c.png").stat().st_size > 0
+    assert main(["curves", str(ckpt), str(weights), "--label", "run", "--plot", str(tmp_path / "c.png")]) == 0
+    out = capsys.readouterr()
+    assert "| run | ggcnn | 3 |" in out.out and "| ggcnn | ggcnn | 3 |" in out.out and "wrote" not in out.out
+    assert (tmp_path / "c.png").stat().st_size > 0 and "c.png" in out.err
     assert main(["curves", str(ckpt), "--label", "a", "--label", "b"]) == 2
+    assert "2 --label for 1 file" in capsys.readouterr().err
+    (tmp_path / "file").write_text("")
+    assert main(["curves", str(ckpt), "--plot", str(tmp_path / "file" / "c.png")]) == 2  # no traceback
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--plot" in err

@@ -60,4 +60,3 @@ def test_every_bench_section_prints_its_table():
     mesh = next(b for b in blocks if b.startswith(HEADERS["meshes"]))
     assert "| first load" in mesh and "| from the cache" in mesh and "| narrowest grasp width" in mesh
     assert "| hull facets of a sphere, 20480 triangles, each its own facet |" in mesh  # icosphere(5)
-

@@ -5,6 +5,7 @@ import math
 
 import mujoco
 import numpy as np
+import pytest
 
 from graspbench.policies.registry import load_policy
 from graspbench.running.runner import trial_seed
@@ -54,17 +55,26 @@ def test_replayed_commands_end_where_the_trial_ended():
 
 def test_commands_stepped_in_c_end_where_the_trial_ended():
     """mujoco.rollout, in one call or in chunks carrying the state and warm start across, ends in
-    the trial's own final state bit for bit; a chunk that drops the warm start does not."""
+    the trial's own final state bit for bit (qpos, qvel, warm start); a chunk that drops the warm
+    start does not."""
     suite, policy = load_suite("ur5-wrist-single"), load_policy("centroid-pca")
     seed = trial_seed(0, 2)
     ctrls, final = trial_controls(suite, seed, policy)
     for chunk in (None, 100, 7):
-        seconds, q = rollout_step_time(suite, seed, ctrls, chunk)
-        assert seconds > 0 and np.array_equal(q, final), chunk
+        _, q = rollout_step_time(suite, seed, ctrls, chunk)
+        assert np.array_equal(q, final), chunk
     from mujoco import rollout
 
     from graspbench.world.scene import build_world
 
+    py, c = build_world(suite.scene, seed), build_world(suite.scene, seed)
+    for row in ctrls:
+        py.data.ctrl[:] = row
+        mujoco.mj_step(py.model, py.data)
+    rollout_steps(c.model, c.data, ctrls, 5)
+    for field in ("qpos", "qvel", "qacc_warmstart", "act"):
+        assert np.array_equal(getattr(py.data, field), getattr(c.data, field)), field
+    assert c.data.time == py.data.time
     w = build_world(suite.scene, seed)
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state = np.zeros(mujoco.mj_stateSize(w.model, spec))
@@ -72,4 +82,21 @@ def test_commands_stepped_in_c_end_where_the_trial_ended():
         mujoco.mj_getState(w.model, w.data, state, spec)
         rollout.rollout(w.model, w.data, state, ctrls[None, a:a + 100])
     assert not np.array_equal(w.data.qpos, final)
-    assert rollout_steps(w.model, w.data, ctrls[:3], 2) > 0
+
+
+def test_stepping_in_c_refuses_what_it_cannot_match():
+    """No steps is no time and no change; a chunk under one step is refused; a MuJoCo warning
+    (here a non-finite command) is RolloutWarning, not a state that silently differs."""
+    from graspbench.trial.profile import RolloutWarning
+    from graspbench.world.scene import build_world
+
+    w = build_world(load_suite("ur5-wrist-single").scene, 0)
+    q0 = w.data.qpos.copy()
+    assert rollout_steps(w.model, w.data, np.zeros(0)) == 0.0 and np.array_equal(w.data.qpos, q0)
+    with pytest.raises(ValueError, match="at least 1"):
+        rollout_steps(w.model, w.data, np.zeros((3, w.model.nu)), 0)
+    ctrls = np.tile(w.data.ctrl, (10, 1))
+    ctrls[3, 0] = np.nan
+    for chunk in (None, 5):
+        with pytest.raises(RolloutWarning, match="MuJoCo warning"):
+            rollout_steps(w.model, w.data, ctrls, chunk)
