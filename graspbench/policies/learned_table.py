@@ -146,9 +146,14 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      # Adam at the paper's initial 5e-4
                      steps=_one_stage("dcsfc-grasp", "--lr 5e-4", " --half --view topdown"), epochs=(("dcsfc_grasp", 5),)),
     LearnedPolicyRow("sgnet", "SGNet: a context path with DSFormer, a spatial path and one-way fusion, RGB-D",
-                     ("rgb", "depth"), ("sgnet",), "sgnet.pt", "the three datasets, Adam 1e-3, batch 16; its best epoch, float16",
-                     # Adam at the paper's 1e-3 with its batch of 16
-                     steps=_one_stage("sgnet", "--batch-size 16", " --half --view topdown"), epochs=(("sgnet", 5),)),
+                     ("rgb", "depth"), ("sgnet",), "sgnet.pt",
+                     "112 px input, the three datasets, Adam 1e-3, batch 16, bfloat16; its best epoch, float16",
+                     # Adam at the paper's 1e-3 with its batch of 16; 112 px, as GR-ConvNet: at 224 px its angle
+                     # heads stayed near chance. The best validation epoch (19 of 20) ships; bfloat16 with
+                     # channels-last is not bitwise repeatable: a rebuild gives other weights of this recipe
+                     steps=_one_stage("sgnet", "--batch-size 16 --input-size 112 --precision bfloat16 --channels-last "
+                                      "--loader-workers 1", " --half --view topdown"),
+                     epochs=(("sgnet", 20),)),
     LearnedPolicyRow("cascaded-angle", "Cascaded R-FCN + Angle-Net: grasp regions with coarse angle classes, refined "
                      "by Angle-Net, RGB-D", ("rgb", "depth"), ("cascade-detector",), "cascade-detector.pt",
                      "the detector's last epoch and Angle-Net's best (angle-net.pt), each on the three datasets",
