@@ -142,9 +142,13 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      steps=_one_stage("se-resunet", "", " --int8 --view topdown"), epochs=(("se_resunet", 2),)),
     LearnedPolicyRow("dcsfc-grasp", "DCSFC-Grasp: deformable convolution and a spatial feature centre, RGB-D",
                      ("rgb", "depth"), ("dcsfc-grasp",), "dcsfc-grasp.pt",
-                     "the three datasets, Adam 5e-4; its best epoch, float16",
-                     # Adam at the paper's initial 5e-4
-                     steps=_one_stage("dcsfc-grasp", "--lr 5e-4", " --half --view topdown"), epochs=(("dcsfc_grasp", 5),)),
+                     "112 px input, the three datasets, Adam 5e-4, bfloat16; its best epoch, float16",
+                     # Adam at the paper's initial 5e-4; 112 px: at 224 px its angle heads stayed near chance.
+                     # The best validation epoch (15 of 15) ships; bfloat16 with channels-last is not bitwise
+                     # repeatable: a rebuild gives other weights of this recipe
+                     steps=_one_stage("dcsfc-grasp", "--lr 5e-4 --input-size 112 --precision bfloat16 --channels-last "
+                                      "--loader-workers 1", " --half --view topdown"),
+                     epochs=(("dcsfc_grasp", 15),)),
     LearnedPolicyRow("sgnet", "SGNet: a context path with DSFormer, a spatial path and one-way fusion, RGB-D",
                      ("rgb", "depth"), ("sgnet",), "sgnet.pt",
                      "112 px input, the three datasets, Adam 1e-3, batch 16, bfloat16; its best epoch, float16",
