@@ -321,12 +321,14 @@ def add_parsers(sub) -> None:
                    help="network input side (default: the network's design size)")
     s.add_argument("--init", default=None, metavar="WEIGHTS",
                    help="start from this weights file or checkpoint of the same net (fine-tuning)")
-    s.add_argument("--map-loss", choices=["full", "region", "nearest", "nearest-region", "agree"], default="full",
+    s.add_argument("--map-loss", choices=["full", "region", "nearest", "nearest-region", "agree", "bins"],
+                   default="full",
                    help="fit the angle and width maps on every pixel (full, the reference's), on the grasp "
                         "region only (region), or on every pixel against the label nearest the prediction "
                         "inside the region (nearest), or those targets on the region only "
                         "(nearest-region), or on every pixel with the angle left out where the labels covering "
-                        "a pixel disagree on it (agree); four-map networks")
+                        "a pixel disagree on it (agree), or with the grasp region's angle an 18-bin cross-entropy "
+                        "in which any label covering the pixel is right (bins); four-map networks")
     s.add_argument("--frame", choices=["square", "native"], default="square",
                    help="the network frame: the largest centred square resized to the input (square, default) or "
                         "a centred crop of the input's side at the images' resolution (native)")

@@ -19,8 +19,9 @@ order (the last batch may be smaller), the network's own loss (:meth:`GraspNet.c
 ``map_loss="region"`` fits a four-map network's angle and width maps on the grasp region only,
 ``"nearest"`` fits every pixel but, inside the grasp region, against the label nearest the
 prediction, ``"nearest-region"`` those targets on the grasp region only, ``"agree"`` every
-pixel against the drawn targets but the angle only where the labels covering a pixel agree on it
-(the last three's samples carry
+pixel against the drawn targets but the angle only where the labels covering a pixel agree on it,
+``"bins"`` every pixel against the drawn targets but the grasp region's angle as an angle-bin
+cross-entropy in which any of the labels covering a pixel is right (the last four's samples carry
 :data:`~graspbench.learning.nets.base.NEAREST_SLOTS` label slots, :func:`graspbench.learning.grasp_maps.label_slots`);
 see :func:`graspbench.learning.nets.base.grasp_loss` ("full", the reference's, every pixel against the
 drawn targets). Validation also scores the angle heads against the nearest label

@@ -107,19 +107,34 @@ def _pose_grasp(target, quality: float):
                      quality=quality)
 
 
-def _as_poses(grasps: list[ImageGrasp], seen: Observation) -> list:
+def _as_poses(grasps: list, seen: Observation) -> list:
     """ImageGrasps found in the (virtual) observation ``seen`` as world poses: the TCP target
     :func:`graspbench.trial.targets.to_world` gives through that camera (default trial
-    parameters); a grasp it cannot place (no depth there) is dropped."""
+    parameters); a grasp it cannot place (no depth there) is dropped, a PoseGrasp is kept."""
+    from graspbench.policies.api import PoseGrasp
     from graspbench.trial.targets import InvalidPrediction, to_world
 
     out = []
     for g in grasps:
+        if isinstance(g, PoseGrasp):
+            out.append(g)
+            continue
         try:
             out.append(_pose_grasp(to_world(g, seen), g.quality))
         except InvalidPrediction:
             continue
     return out
+
+
+def _seen(view: str, observation: Observation) -> Observation:
+    """What a network of ``view`` sees of ``observation``: the observation itself, or in the
+    ``topdown`` view of a camera that is not the training view, its re-projection
+    (:func:`graspbench.learning.virtual_view.in_training_view`)."""
+    if view != "topdown":
+        return observation
+    from graspbench.learning.virtual_view import in_training_view
+
+    return in_training_view(observation)
 
 
 def _conventions(name: str, meta: dict, default_view: str = "camera"):
@@ -173,11 +188,7 @@ class GraspNetPolicy(Policy):
         """The observation the network sees: ``observation`` itself, or in the ``topdown`` view of
         a camera that is not the training view, its re-projection
         (:func:`graspbench.learning.virtual_view.topdown_observation`)."""
-        if self.view != "topdown":
-            return observation
-        from graspbench.learning.virtual_view import in_training_view
-
-        return in_training_view(observation)
+        return _seen(self.view, observation)
 
     def net_input(self, observations):
         """The B x C x S x S network input of ``observations`` (channels-last when optimised)."""
@@ -250,6 +261,10 @@ class FusionPolicy(GraspNetPolicy):
     parameters give (``TrialParams.grasp_depth_m`` and ``width_margin_m``; a policy does not see
     its suite's): in a suite that sets others, a refined grasp keeps the defaults.
 
+    In the ``topdown`` view (the shipped weights') the refinement reads the surface normal of the
+    virtual camera's depth, and the grasps it leaves as ImageGrasps become world poses through that
+    camera as the other policies' do.
+
     Options as the other grasp-map policies', plus ``refine``, ``max_tilt_deg`` and
     ``detect_threshold``; ``refine=false`` is the RGB-D fusion paper's ablation without pose optimisation.
     """
@@ -258,7 +273,7 @@ class FusionPolicy(GraspNetPolicy):
 
     def __init__(self, weights: str | None = None, refine: bool = True, max_tilt_deg: float = 30.0,
                  detect_threshold: float = 0.3, device: str = "cpu", num_grasps: int = 3, threads: int | None = None,
-                 optimise: bool = True, bfloat16: bool = False, frame: str | None = None):
+                 optimise: bool = True, bfloat16: bool = False, frame: str | None = None, view: str | None = None):
         if not isinstance(refine, bool):
             raise LearnedPolicyError(f"{self.name}: refine must be true or false, got {refine!r}")
         if isinstance(max_tilt_deg, bool) or not isinstance(max_tilt_deg, (int, float)) or not 0 <= max_tilt_deg <= 90:
@@ -266,7 +281,7 @@ class FusionPolicy(GraspNetPolicy):
         if (isinstance(detect_threshold, bool) or not isinstance(detect_threshold, (int, float))
                 or not 0 < detect_threshold < 1):
             raise LearnedPolicyError(f"{self.name}: detect_threshold must be a number in (0, 1), got {detect_threshold!r}")
-        super().__init__(weights, device, num_grasps, threads, optimise, bfloat16, frame, view="camera")
+        super().__init__(weights, device, num_grasps, threads, optimise, bfloat16, frame, view)
         self.refine, self.max_tilt_deg, self.detect_threshold = refine, float(max_tilt_deg), float(detect_threshold)
 
     def predict_batch(self, observations) -> list[list]:
@@ -281,16 +296,18 @@ class FusionPolicy(GraspNetPolicy):
         if self.maps != GRASPBENCH_MAPS:
             raise LearnedPolicyError(f"{self.name}: weights whose maps are not graspbench's ({self.maps}) "
                                      f"are not supported by this policy")
-        maps = self.net.predict_all(self.net_input(observations))
+        seen = [self.seen_observation(o) for o in observations]
+        maps = self.net.predict_all(self.net_input(seen))
         out = []
-        for i, o in enumerate(observations):
+        for i, (o, s) in enumerate(zip(observations, seen)):
             peaks = self.net.grasps_from_maps(maps["pos"][i, 0], maps["cos"][i, 0], maps["sin"][i, 0],
                                               maps["width"][i, 0], num_grasps=max(self.CANDIDATES, self.num_grasps))
             boxes = decode_boxes(maps["heat"][i, 0], maps["box"][i], threshold=self.detect_threshold)
             inside = [g for g in peaks if any(b.contains(g.u, g.v) for b in boxes)]
             ranked = inside + [g for g in peaks if g not in inside]
-            grasps = [grasp_to_image(g, o.depth.shape, self.size, self.frame) for g in ranked[:self.num_grasps]]
-            out.append([self._refined(g, o) for g in grasps] if self.refine else grasps)
+            grasps = [grasp_to_image(g, s.depth.shape, self.size, self.frame) for g in ranked[:self.num_grasps]]
+            picked = [self._refined(g, s) for g in grasps] if self.refine else grasps
+            out.append(picked if s is o else _as_poses(picked, s))  # a virtual view's grasps as world poses
         return out
 
     def _refined(self, g: ImageGrasp, obs: Observation):
@@ -324,14 +341,17 @@ class CascadedAnglePolicy(Policy):
     The detector's peaks are its four-map output's (quality = the sum of the class maps, the
     reference post-processing); a peak's coarse class is the class nearest its smoothed angle
     (a vote of the classes around it). Options as the other learned policies' (``device``,
-    ``num_grasps``, ``threads``, ``optimise``), plus ``detector`` and ``angle_net`` (weights
-    files; default the shipped ``cascade-detector.pt`` and ``angle-net.pt``) and ``refine``
-    (default true; false tries the coarse angle: Weng et al.'s coarse-only ablation).
+    ``num_grasps``, ``threads``, ``optimise``, ``view``: the detector's file says which, the
+    shipped one "topdown"; Angle-Net cuts its patches from the same view), plus ``detector`` and
+    ``angle_net`` (weights files; default the shipped ``cascade-detector.pt`` and
+    ``angle-net.pt``) and ``refine`` (default true; false tries the coarse angle: Weng et al.'s
+    coarse-only ablation).
     """
 
 
     def __init__(self, detector: str | None = None, angle_net: str | None = None, refine: bool = True,
-                 device: str = "cpu", num_grasps: int = 3, threads: int | None = None, optimise: bool = True):
+                 device: str = "cpu", num_grasps: int = 3, threads: int | None = None, optimise: bool = True,
+                 view: str | None = None):
         torch, device = _common_options(self.name, device, num_grasps, threads)
         if not isinstance(refine, bool):
             raise LearnedPolicyError(f"{self.name}: refine must be true or false, got {refine!r}")
@@ -344,6 +364,11 @@ class CascadedAnglePolicy(Policy):
             self.angle_net, self.angle_path, self.angle_meta = _load_net(self.name, angle_net, "angle-net.pt",
                                                                          ("angle-net",), device, bool(optimise))
         self._graspbench_conventions_only(self.meta, self.angle_meta)
+        from graspbench.learning.weights import TRAINED_DIR
+
+        shipped = Path(self.weights_path).resolve() == (TRAINED_DIR / self.weights_file).resolve()
+        self.view = _conventions(self.name, {**self.meta, **({} if view is None else {"view": view})},
+                                 default_view="topdown" if shipped else "camera")[2]
         if refine:
             if int(self.angle_meta["input_spec"]["size"]) != self.size:
                 raise LearnedPolicyError(f"{self.name}: Angle-Net cuts its patches from a "
@@ -369,13 +394,15 @@ class CascadedAnglePolicy(Policy):
 
         if not observations:
             return []
-        xs = np.stack([image_to_net(o.depth, o.rgb, "rgbd", self.size) for o in observations])
+        seen = [_seen(self.view, o) for o in observations]
+        xs = np.stack([image_to_net(s.depth, s.rgb, "rgbd", self.size) for s in seen])
         x = self._torch.from_numpy(xs)
         if self.channels_last:
             x = x.contiguous(memory_format=self._torch.channels_last)
         found = cascade_angles(self.angle_net, xs,
                                self.net.predict_grasps(x, num_grasps=self.num_grasps))
-        return [[grasp_to_image(g, o.depth.shape, self.size) for g in gs] for o, gs in zip(observations, found)]
+        out = [[grasp_to_image(g, s.depth.shape, self.size) for g in gs] for s, gs in zip(seen, found)]
+        return [gs if s is o else _as_poses(gs, s) for o, s, gs in zip(observations, seen, out)]
 
 
 def cascade_angles(angle_net, xs: np.ndarray, found: list[list[ImageGrasp]]) -> list[list[ImageGrasp]]:

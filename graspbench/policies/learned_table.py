@@ -138,8 +138,13 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      steps=_one_stage("tf-grasp", "--lr 5e-4", " --half --view topdown"), epochs=(("tf_grasp", 6),)),
     LearnedPolicyRow("se-resunet", "SE-ResUNet (Yu et al. 2022): squeeze-and-excitation residual U-Net, RGB-D; "
                      "weights as int8", ("rgb", "depth"), ("se-resunet",), "se-resunet.pt",
-                     "the three datasets, Adam 1e-3, batch 8; its best epoch, int8",
-                     steps=_one_stage("se-resunet", "", " --int8 --view topdown"), epochs=(("se_resunet", 2),)),
+                     "112 px input, the three datasets, Adam 1e-3, batch 8, bfloat16; its best epoch, int8",
+                     # 112 px: at 224 px an epoch took about 1,900 s in float32. The best validation epoch (13 of
+                     # 20) ships; bfloat16 with channels-last is not bitwise repeatable: a rebuild gives other
+                     # weights of this recipe
+                     steps=_one_stage("se-resunet", "--input-size 112 --precision bfloat16 --channels-last "
+                                      "--loader-workers 1", " --int8 --view topdown"),
+                     epochs=(("se_resunet", 20),)),
     LearnedPolicyRow("dcsfc-grasp", "DCSFC-Grasp: deformable convolution and a spatial feature centre, RGB-D",
                      ("rgb", "depth"), ("dcsfc-grasp",), "dcsfc-grasp.pt",
                      "112 px input, the three datasets, Adam 5e-4, bfloat16; its best epoch, float16",
@@ -163,13 +168,13 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      "the detector's last epoch and Angle-Net's best (angle-net.pt), each on the three datasets",
                      cls="CascadedAnglePolicy",
                      # the detector's last epoch ships (its validation sees no clutter), Angle-Net's best one
-                     steps=_one_stage("cascade-detector", "", " --pick last") + _one_stage("angle-net", "", ""),
+                     steps=_one_stage("cascade-detector", "", " --pick last --view topdown") + _one_stage("angle-net", "", ""),
                      epochs=(("cascade_detector", 10), ("angle_net", 40))),
     LearnedPolicyRow("rgbd-fusion", "RGB-D fusion system: object detector and grasp maps in one pass, then grasp "
                      "selection and pose refinement", ("rgb", "depth"), ("rgbd-fusion",), "rgbd-fusion.pt",
                      "the three datasets; its last epoch", cls="FusionPolicy",
                      # its last epoch ships (its validation has no clutter)
-                     steps=_one_stage("rgbd-fusion", "", " --pick last"), epochs=(("rgbd_fusion", 10),)),
+                     steps=_one_stage("rgbd-fusion", "", " --pick last --view topdown"), epochs=(("rgbd_fusion", 10),)),
     # The networks' authors' own Cornell weights, imported (graspbench import-weights; make published-weights)
     LearnedPolicyRow("ggcnn-cornell", "GG-CNN with its authors' Cornell weights (imported), depth at native resolution",
                      ("depth",), ("ggcnn",), "published/ggcnn-cornell.pt",

@@ -836,3 +836,50 @@ def test_nets_command(capsys):
     rows = json.loads(capsys.readouterr().out)
     assert [(r["name"], r["parameters"], r["in_channels"], r["input_size"]) for r in rows] == [
         (n, p, i, s) for n, (p, _, i, s) in EXPECTED.items()]
+
+
+@needs_torch
+def test_the_bins_map_loss_rewards_any_one_label_s_angle_and_not_their_mean():
+    from graspbench.learning.nets import grasp_loss
+    from graspbench.learning.nets.base import ANGLE_BIN_SCALE, ANGLE_BINS, angle_bin_nll
+
+    # pixel (1, 1): two labels 90 deg apart (opposite doubled angles); pixel (2, 2): one label at
+    # 2 theta = 40 deg (two bins of 20 deg from 0)
+    target = torch.zeros(1, 4 + 4 * 2, 4, 4)
+    target[0, :4, 1, 1] = torch.tensor([1.0, -1.0, 0.0, 0.6])
+    target[0, 4:, 1, 1] = torch.tensor([1.0, -1.0, 0.0, 0.0, 0.2, 0.6, 1.0, 1.0])
+    c, s = math.cos(math.radians(40)), math.sin(math.radians(40))
+    target[0, :4, 2, 2] = torch.tensor([1.0, c, s, 0.4])
+    target[0, 4:, 2, 2] = torch.tensor([1.0, 0.0, s, 0.0, 0.4, 0.0, 1.0, 0.0])
+    target[0, 4, 2, 2] = c
+
+    def nll(cos, sin):
+        p = [torch.full((1, 1, 4, 4), float(v), requires_grad=True) for v in (cos, sin)]
+        out, mask = angle_bin_nll(*p, target)
+        return out, mask, p
+
+    out, mask, _ = nll(0.0, 0.0)  # no angle at all: every bin equally likely
+    assert mask.sum() == 2 and mask[0, 0, 1, 1] and mask[0, 0, 2, 2]
+    assert out[0, 0, 1, 1].item() == pytest.approx(math.log(ANGLE_BINS / 2))  # two of 18 bins are right
+    assert out[0, 0, 2, 2].item() == pytest.approx(math.log(ANGLE_BINS))
+    assert out[~mask].abs().sum() == 0
+    first, _, _ = nll(1.0, 0.0)  # pointing at the first label of (1, 1)
+    second, _, _ = nll(-1.0, 0.0)  # at the second
+    assert first[0, 0, 1, 1].item() == pytest.approx(second[0, 0, 1, 1].item())
+    assert first[0, 0, 1, 1] < out[0, 0, 1, 1]  # committing to either beats saying nothing, least squares' answer
+    logits = ANGLE_BIN_SCALE * torch.cos(torch.arange(ANGLE_BINS) * 2 * math.pi / ANGLE_BINS)
+    p = torch.softmax(logits, 0)
+    assert first[0, 0, 1, 1].item() == pytest.approx(-math.log(p[0] + p[ANGLE_BINS // 2]), rel=1e-5)
+    at, _, grads = nll(c, s)  # (2, 2)'s own angle: its most likely bin
+    assert at[0, 0, 2, 2] < first[0, 0, 2, 2]
+    at.sum().backward()
+    assert all(torch.isfinite(g.grad).all() and g.grad[~mask[0:1, 0:1].expand_as(g)].abs().sum() == 0 for g in grads)
+    # in grasp_loss: the cos and sin terms leave out those pixels and a "bins" term is added
+    pred = [torch.zeros(1, 1, 4, 4) for _ in range(4)]
+    total, terms = grasp_loss(pred, target, "mse", map_loss="bins")
+    _, full = grasp_loss(pred, target[:, :4], "mse")
+    assert terms["pos"] == full["pos"] and terms["width"] == full["width"] and terms["cos"] == 0 == terms["sin"]
+    assert terms["bins"].item() == pytest.approx((math.log(9) + math.log(18)) / 16)
+    assert total.item() == pytest.approx(sum(terms.values()).item())
+    with pytest.raises(ValueError, match="label slots"):
+        grasp_loss(pred, target[:, :4], map_loss="bins")

@@ -263,7 +263,8 @@ def test_the_nearest_label_angle_error_counts_any_label_at_a_pixel():
     assert "angle_error_nearest_deg" not in angle_diagnostics([pred_a], [y])
 
 
-def test_overfitting_one_image_predicts_its_label(tmp_path):
+@pytest.mark.parametrize("map_loss", ["full", "bins"])
+def test_overfitting_one_image_predicts_its_label(tmp_path, map_loss):
     side = 72
     u, v, a = 37.3, 34.6, 0.6
     depth = np.full((side, side), 0.7, np.float32)
@@ -274,7 +275,7 @@ def test_overfitting_one_image_predicts_its_label(tmp_path):
                     ["a"], seed=0, split="train")
     out = tmp_path / "one.pt"
     train("ggcnn", root, out, epochs=60, lr=2e-3, batch_size=1, progress=False, input_size=side, augment=False,
-          val_split=None)
+          val_split=None, map_loss=map_loss)
     from graspbench.learning.training import make_sample, net_from_checkpoint
 
     net = net_from_checkpoint(load_checkpoint(out))
@@ -389,11 +390,12 @@ def test_the_native_frame_trains_on_the_crop_the_weights_then_declare(tiny, tmp_
     assert [native[k] for k in scored] != [square[k] for k in scored]
 
 
-def test_the_agree_map_loss_trains_on_label_slots_and_is_recorded(tiny, tmp_path):
+@pytest.mark.parametrize("map_loss", ["agree", "bins"])
+def test_the_agree_and_bins_map_losses_train_on_label_slots_and_are_recorded(tiny, tmp_path, map_loss):
     out, kw = tmp_path / "a.pt", dict(max_steps=1, progress=False, input_size=SIZE)
-    train("ggcnn", tiny, out, epochs=1, map_loss="agree", **kw)
+    train("ggcnn", tiny, out, epochs=1, map_loss=map_loss, **kw)
     ck = load_checkpoint(out)
-    assert ck["config"]["map_loss"] == "agree" and math.isfinite(ck["history"][0]["loss"])
+    assert ck["config"]["map_loss"] == map_loss and math.isfinite(ck["history"][0]["loss"])
     assert "angle_error_nearest_deg" in ck["history"][0]["val"]
 
 

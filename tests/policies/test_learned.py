@@ -130,7 +130,7 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     p = load_policy(policy)
     assert isinstance(p, GraspNetPolicy) and p.weights_path.parent == TRAINED_DIR
     # trained on the wrist camera's top-down view: the grasp-map policies re-project other cameras into it
-    assert p.view == ("camera" if policy == "rgbd-fusion" else "topdown")
+    assert p.view == "topdown"
     w = load_weights(p.weights_path)
     # GG-CNN, GG-CNN2 and GR-ConvNet-16 ship the last epoch of a fine-tune (with clutter data) of earlier
     # weights of their own; rgbd-fusion the last epoch of its training with the clutter data
@@ -147,9 +147,9 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     # GG-CNN's and Grasp-DSC's weights run at 120 px, GR-ConvNet-16's, SGNet's and DCSFC-Grasp's at 112: their
     # angle heads learn (next to) nothing at the design sizes; Grasp-DSC's, SGNet's and DCSFC-Grasp's trained
     # in bfloat16
-    sizes = {"ggcnn": 120, "grasp-dsc": 120, "grconvnet": 112, "sgnet": 112, "dcsfc-grasp": 112}
+    sizes = {"ggcnn": 120, "grasp-dsc": 120, "grconvnet": 112, "sgnet": 112, "dcsfc-grasp": 112, "se-resunet": 112}
     assert p.size == sizes.get(policy, net_info(net).input_size) == w["input_spec"]["size"]
-    bf16 = ("grasp-dsc", "sgnet", "dcsfc-grasp")
+    bf16 = ("grasp-dsc", "sgnet", "dcsfc-grasp", "se-resunet")
     assert t["config"].get("precision", "float32") == ("bfloat16" if policy in bf16 else "float32")
     assert p.inputs == ({"rgb", "depth"} if net_info(net).channels == "rgbd" else {"depth"})
 
@@ -522,6 +522,28 @@ def test_graspbench_s_ggcnn_sees_the_fixed_kinect_view_through_the_virtual_top_d
     a, b = (wrist[wrist["policy"] == p][cols].reset_index(drop=True)
             for p in ("ggcnn", "ggcnn[view=camera]"))
     assert a.equals(b)
+
+
+def test_the_cascade_and_the_fusion_system_see_the_fixed_kinect_view_through_the_virtual_top_down_camera(tmp_path):
+    """The two systems with stages after the network (Angle-Net's patches, the fusion system's
+    surface-normal refinement) work in the view the network saw: on the RM65's Kinect they grasp
+    where the camera's own image gives them almost nothing; on the wrist camera the records are
+    view=camera's."""
+    from graspbench.running.runner import run
+    from graspbench.running.store import load
+
+    assert load_policy("cascaded-angle").view == load_policy("rgbd-fusion").view == "topdown"
+    assert load_policy("cascaded-angle:view=camera").view == "camera"
+    names = ["cascaded-angle", "cascaded-angle:view=camera", "rgbd-fusion", "rgbd-fusion:view=camera"]
+    rates = load(run("rm65-kinect-single", names, 10, seed=5, workers=2, out=tmp_path / "k",
+                     progress=False)).groupby("policy")["success"].mean()
+    assert rates["cascaded-angle"] >= 0.6 and rates["rgbd-fusion"] >= 0.4, rates
+    assert rates["cascaded-angle[view=camera]"] <= 0.2 and rates["rgbd-fusion[view=camera]"] <= 0.2, rates
+    wrist = load(run("ur5-wrist-single", names, 3, seed=5, workers=1, out=tmp_path / "w", progress=False))
+    cols = ["trial_id", "success", "failure", "grasp_x", "grasp_y", "grasp_z", "grasp_yaw", "grasp_width_m", "lift_m"]
+    for name in ("cascaded-angle", "rgbd-fusion"):
+        a, b = (wrist[wrist["policy"] == p][cols].reset_index(drop=True) for p in (name, f"{name}[view=camera]"))
+        assert len(a) == 3 and a.equals(b), name
 
 
 def test_a_weights_file_names_its_view_and_one_that_names_none_runs_the_camera_image(overfit, tmp_path):

@@ -9,6 +9,7 @@ network was designed and timed at.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,9 +53,11 @@ LOSS_TERMS = ("pos", "cos", "sin", "width")
 #: (target pos > 0); "nearest", every pixel as "full", but inside the grasp region against the
 #: label nearest the prediction (:func:`nearest_label_targets`); "nearest-region", those targets
 #: on the grasp region only; "agree", every pixel as "full", but the angle terms leave out the
-#: grasp-region pixels whose labels disagree on the angle (:func:`ambiguous_angle_mask`).
-MAP_LOSSES = ("full", "region", "nearest", "nearest-region", "agree")
-SLOT_LOSSES = ("nearest", "nearest-region", "agree")  # the map losses whose targets carry label slots
+#: grasp-region pixels whose labels disagree on the angle (:func:`ambiguous_angle_mask`); "bins",
+#: every pixel as "full", but on the grasp region the angle is an angle-bin cross-entropy in which
+#: every label covering the pixel is a right answer (:func:`angle_bin_nll`).
+MAP_LOSSES = ("full", "region", "nearest", "nearest-region", "agree", "bins")
+SLOT_LOSSES = ("nearest", "nearest-region", "agree", "bins")  # the map losses whose targets carry label slots
 #: "agree": a pixel's labels agree when the mean of their unit (cos 2 theta, sin 2 theta) vectors
 #: is at least this long (0.9: their doubled angles within about +-26 deg, the angles +-13 deg).
 AGREE_MIN_RESULTANT = 0.9
@@ -62,6 +65,12 @@ AGREE_MIN_RESULTANT = 0.9
 #: the first 8 labels covering it (in 39 training images of the shipped datasets, 4.8% of the label
 #: pixels had more).
 NEAREST_SLOTS = 8
+#: "bins": the doubled angle 2 theta in this many bins (20 deg each: 10 deg of gripper yaw).
+ANGLE_BINS = 18
+#: "bins": a bin's logit is this times the predicted (cos 2 theta, sin 2 theta) projected on the
+#: bin's direction, so a unit vector (the length the drawn targets ask) is a von Mises of
+#: concentration 4 over the bins (about 30 deg of spread in 2 theta, 15 in the yaw).
+ANGLE_BIN_SCALE = 4.0
 
 
 def nearest_label_targets(pred, target: torch.Tensor) -> tuple[torch.Tensor, ...]:
@@ -106,6 +115,39 @@ def ambiguous_angle_mask(target: torch.Tensor, min_resultant: float = AGREE_MIN_
     return (target[:, :1] > 0) & (n > 0) & (torch.hypot(c, s) < min_resultant)
 
 
+def angle_bin_nll(cos: torch.Tensor, sin: torch.Tensor, target: torch.Tensor, bins: int = ANGLE_BINS,
+                  scale: float = ANGLE_BIN_SCALE) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B x 1 x H x W negative log-likelihood, B x 1 x H x W bool mask of the pixels it applies to).
+
+    The predicted B x 1 x H x W maps ``cos`` and ``sin`` (of 2 theta) are read as a distribution
+    over ``bins`` equal bins of 2 theta: bin k's logit is ``scale`` (cos, sin) . (cos phi_k,
+    sin phi_k), phi_k its centre. A pixel's loss is -log of the probability of the bins that hold
+    any of its labels (the slots of ``target``, as :func:`nearest_label_targets` takes it), so a
+    prediction pointing at any one of them is as right as one pointing at another, and none is
+    pulled to their mean. The mask: grasp-region pixels (target pos > 0) with at least one label.
+
+    Why: where labels of several angles share pixels, least squares fits their mean, near 0
+    (:func:`nearest_label_targets`); here a net that commits to one of them scores. Its angle is
+    read from the maps as before: atan2(sin, cos) / 2."""
+    if target.dim() != 4 or target.shape[1] < 8 or (target.shape[1] - 4) % 4:
+        raise ValueError(f"an angle-bin loss needs label slots, B x (4 + 4 K) x H x W; got shape {tuple(target.shape)}")
+    k = (target.shape[1] - 4) // 4
+    cs, ss, _, valid = target[:, 4:].split(k, dim=1)
+    centres = torch.arange(bins, dtype=cos.dtype, device=cos.device) * (2 * math.pi / bins)
+    cc, sc = torch.cos(centres).view(1, bins, 1, 1), torch.sin(centres).view(1, bins, 1, 1)
+    logp = torch.log_softmax(scale * (cos * cc + sin * sc), dim=1)  # B x bins x H x W
+    with torch.no_grad():
+        b = torch.remainder(torch.round(torch.atan2(ss, cs) / (2 * math.pi / bins)), bins).long()  # B x K x H x W
+        idx = torch.arange(bins, device=cos.device).view(1, bins, 1, 1)
+        hit = torch.zeros_like(logp, dtype=torch.bool)
+        for j in range(k):
+            hit |= (b[:, j:j + 1] == idx) & (valid[:, j:j + 1] > 0)
+        mask = (target[:, :1] > 0) & (valid > 0).any(dim=1, keepdim=True)
+        hit |= ~mask  # elsewhere every bin: a loss of 0 with finite gradients (masked out below)
+    nll = -torch.logsumexp(logp.masked_fill(~hit, float("-inf")), dim=1, keepdim=True)
+    return nll * mask, mask
+
+
 def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0),
                map_loss: str = "full") -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """Weighted sum of four per-map losses, "mse" (GG-CNN, GG-CNN2) or "smooth_l1" (GR-ConvNet,
@@ -117,15 +159,23 @@ def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0),
     ``"nearest-region"`` take a B x (4 + 4 K) x H x W target with label slots and are "full" and
     "region" on the targets of :func:`nearest_label_targets`; ``map_loss="agree"`` takes the same
     target and is "full" on the drawn targets, except that the cos and sin terms leave out the
-    pixels of :func:`ambiguous_angle_mask` (still a mean over the whole map). Returns (total,
-    {name: unweighted term})."""
+    pixels of :func:`ambiguous_angle_mask` (still a mean over the whole map); ``map_loss="bins"``
+    takes the same target and is "full" on the drawn targets, except that the cos and sin terms
+    leave out the pixels of :func:`angle_bin_nll` and a fifth term, "bins", is that function's
+    loss there (a mean over the whole map, weighted as the cos term). Returns (total, {name:
+    unweighted term})."""
     fn = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}[kind]
     if map_loss not in MAP_LOSSES:
         raise ValueError(f"map_loss must be one of {', '.join(MAP_LOSSES)}, got {map_loss!r}")
     keep = None
     if map_loss in SLOT_LOSSES and not isinstance(target, torch.Tensor):
         raise ValueError(f"the {map_loss} map loss takes a target tensor with label slots")
-    if map_loss == "agree":
+    bins = None
+    if map_loss == "bins":
+        bins, inside = angle_bin_nll(pred[1], pred[2], target)
+        keep = ~inside
+        target = target[:, :4].split(1, dim=1)
+    elif map_loss == "agree":
         keep = ~ambiguous_angle_mask(target)
         target = target[:, :4].split(1, dim=1)
     elif map_loss in SLOT_LOSSES:
@@ -136,6 +186,9 @@ def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0),
         terms = {name: fn(p, t) for name, p, t in zip(LOSS_TERMS, pred, target)}
         for i, name in ((1, "cos"), (2, "sin")):
             terms[name] = (fn(pred[i], target[i], reduction="none") * keep).mean()
+        if bins is not None:
+            terms["bins"] = bins.mean()
+            weights = (*weights[:4], weights[1])
     elif map_loss in ("full", "nearest"):
         terms = {name: fn(p, t) for name, p, t in zip(LOSS_TERMS, pred, target)}
     else:
