@@ -131,7 +131,7 @@ REPRODUCTIONS: dict[str, Reproduction] = {r.table_id: r for r in (
                  "the paper compared, as published), cropped at native resolution as their authors crop; ggcnn, "
                  "grconvnet, tf-grasp, se-resunet and dcsfc-grasp run graspbench's own weights (trained on simulated "
                  "wrist-camera scenes; GG-CNN at 120 px input, GR-ConvNet at 16 channels and 112 px, DCSFC-Grasp at "
-                 "112 px for 15 epochs, SE-ResUNet at 112 px for 20, TF-Grasp 6 epochs, on CPU), which see the Kinect's image "
+                 "112 px for 15 epochs, SE-ResUNet at 112 px for 20, TF-Grasp at 128 px for 12, on CPU), which see the Kinect's image "
                  "re-projected into "
                  "a virtual top-down camera at their training view (docs/cameras.md)")),
     Reproduction(

@@ -133,9 +133,14 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                                       "--loader-workers 1", " --half --view topdown"),
                      epochs=(("grasp_dsc", 15),)),
     LearnedPolicyRow("tf-grasp", "TF-Grasp (Wang et al. 2022): a transformer grasp-map network, RGB-D",
-                     ("rgb", "depth"), ("tf-grasp",), "tf-grasp.pt", "the three datasets, Adam 5e-4; its best epoch, float16",
-                     # Adam at the Cornell script's 5e-4 (the DCSFC-Grasp paper's Table 6 comparison)
-                     steps=_one_stage("tf-grasp", "--lr 5e-4", " --half --view topdown"), epochs=(("tf_grasp", 6),)),
+                     ("rgb", "depth"), ("tf-grasp",), "tf-grasp.pt",
+                     "128 px input, the three datasets, Adam 5e-4, bfloat16; its best epoch, float16",
+                     # Adam at the Cornell script's 5e-4 (the DCSFC-Grasp paper's Table 6 comparison); 128 px (a
+                     # multiple of 32) as the others' smaller inputs. The best validation epoch (11 of 12) ships;
+                     # bfloat16 with channels-last is not bitwise repeatable: a rebuild gives other weights of this recipe
+                     steps=_one_stage("tf-grasp", "--lr 5e-4 --input-size 128 --precision bfloat16 --channels-last "
+                                      "--loader-workers 1", " --half --view topdown"),
+                     epochs=(("tf_grasp", 12),)),
     LearnedPolicyRow("se-resunet", "SE-ResUNet (Yu et al. 2022): squeeze-and-excitation residual U-Net, RGB-D; "
                      "weights as int8", ("rgb", "depth"), ("se-resunet",), "se-resunet.pt",
                      "112 px input, the three datasets, Adam 1e-3, batch 8, bfloat16; its best epoch, int8",

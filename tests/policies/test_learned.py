@@ -147,9 +147,10 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     # GG-CNN's and Grasp-DSC's weights run at 120 px, GR-ConvNet-16's, SGNet's and DCSFC-Grasp's at 112: their
     # angle heads learn (next to) nothing at the design sizes; Grasp-DSC's, SGNet's and DCSFC-Grasp's trained
     # in bfloat16
-    sizes = {"ggcnn": 120, "grasp-dsc": 120, "grconvnet": 112, "sgnet": 112, "dcsfc-grasp": 112, "se-resunet": 112}
+    sizes = {"ggcnn": 120, "grasp-dsc": 120, "grconvnet": 112, "sgnet": 112, "dcsfc-grasp": 112, "se-resunet": 112,
+             "tf-grasp": 128}
     assert p.size == sizes.get(policy, net_info(net).input_size) == w["input_spec"]["size"]
-    bf16 = ("grasp-dsc", "sgnet", "dcsfc-grasp", "se-resunet")
+    bf16 = ("grasp-dsc", "sgnet", "dcsfc-grasp", "se-resunet", "tf-grasp")
     assert t["config"].get("precision", "float32") == ("bfloat16" if policy in bf16 else "float32")
     assert p.inputs == ({"rgb", "depth"} if net_info(net).channels == "rgbd" else {"depth"})
 
