@@ -657,18 +657,27 @@ def test_the_nearest_map_loss_fits_the_label_nearest_the_prediction():
         grasp_loss(pred, tuple(target.split(1, dim=1)), map_loss="nearest")
 
 
+def _slot_target(doubled_deg: float, with_zero_label: bool):
+    """(a 1 x (4 + 4 * 2) x 4 x 4 label-slot target, cos, sin): pixel (1, 1) holds two labels 90 deg
+    apart (opposite doubled angles; widths 0.2 and 0.6, the second drawn), pixel (2, 2) one at
+    2 theta = ``doubled_deg`` (width 0.4, drawn), after one at 0 when ``with_zero_label``."""
+    target = torch.zeros(1, 4 + 4 * 2, 4, 4)
+    target[0, :4, 1, 1] = torch.tensor([1.0, -1.0, 0.0, 0.6])
+    target[0, 4:, 1, 1] = torch.tensor([1.0, -1.0, 0.0, 0.0, 0.2, 0.6, 1.0, 1.0])
+    c, s = math.cos(math.radians(doubled_deg)), math.sin(math.radians(doubled_deg))
+    target[0, :4, 2, 2] = torch.tensor([1.0, c, s, 0.4])
+    slots = [1.0, c, 0.0, s, 0.4, 0.4, 1.0, 1.0] if with_zero_label else [c, 0.0, s, 0.0, 0.4, 0.0, 1.0, 0.0]
+    target[0, 4:, 2, 2] = torch.tensor(slots)
+    return target, c, s
+
+
 @needs_torch
 def test_the_agree_map_loss_leaves_out_the_angle_where_the_labels_disagree():
     from graspbench.learning.nets import grasp_loss
     from graspbench.learning.nets.base import ambiguous_angle_mask
 
     # pixel (1, 1): two labels 90 deg apart (they disagree); pixel (2, 2): two labels 10 deg apart
-    target = torch.zeros(1, 4 + 4 * 2, 4, 4)
-    target[0, :4, 1, 1] = torch.tensor([1.0, -1.0, 0.0, 0.6])
-    target[0, 4:, 1, 1] = torch.tensor([1.0, -1.0, 0.0, 0.0, 0.2, 0.6, 1.0, 1.0])
-    c, s = math.cos(math.radians(20)), math.sin(math.radians(20))
-    target[0, :4, 2, 2] = torch.tensor([1.0, c, s, 0.4])
-    target[0, 4:, 2, 2] = torch.tensor([1.0, c, 0.0, s, 0.4, 0.4, 1.0, 1.0])
+    target, c, s = _slot_target(20, with_zero_label=True)
     mask = ambiguous_angle_mask(target)
     assert mask[0, 0, 1, 1] and not mask[0, 0, 2, 2] and mask.sum() == 1
     pred = [torch.zeros(1, 1, 4, 4) for _ in range(4)]
@@ -845,13 +854,7 @@ def test_the_bins_map_loss_rewards_any_one_label_s_angle_and_not_their_mean():
 
     # pixel (1, 1): two labels 90 deg apart (opposite doubled angles); pixel (2, 2): one label at
     # 2 theta = 40 deg (two bins of 20 deg from 0)
-    target = torch.zeros(1, 4 + 4 * 2, 4, 4)
-    target[0, :4, 1, 1] = torch.tensor([1.0, -1.0, 0.0, 0.6])
-    target[0, 4:, 1, 1] = torch.tensor([1.0, -1.0, 0.0, 0.0, 0.2, 0.6, 1.0, 1.0])
-    c, s = math.cos(math.radians(40)), math.sin(math.radians(40))
-    target[0, :4, 2, 2] = torch.tensor([1.0, c, s, 0.4])
-    target[0, 4:, 2, 2] = torch.tensor([1.0, 0.0, s, 0.0, 0.4, 0.0, 1.0, 0.0])
-    target[0, 4, 2, 2] = c
+    target, c, s = _slot_target(40, with_zero_label=False)
 
     def nll(cos, sin):
         p = [torch.full((1, 1, 4, 4), float(v), requires_grad=True) for v in (cos, sin)]
