@@ -144,9 +144,9 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     # the suite's name when the dataset was made: files trained before the rename say seed000-single
     assert t["dataset"]["name"].startswith(("ur5-wrist-single", "seed000-single")) and len(t["dataset"]["hash"]) == 64
     assert t["epochs"] >= w["epoch"] >= 1 and t["git"]["commit"]
-    # GG-CNN's and Grasp-DSC's weights run at 120 px, GR-ConvNet-16's, SGNet's and DCSFC-Grasp's at 112: their
-    # angle heads learn (next to) nothing at the design sizes; Grasp-DSC's, SGNet's and DCSFC-Grasp's trained
-    # in bfloat16
+    # GG-CNN's and Grasp-DSC's weights run at 120 px, GR-ConvNet-16's, SGNet's, DCSFC-Grasp's and SE-ResUNet's at
+    # 112, TF-Grasp's at 128: their angle heads learn (next to) nothing at the design sizes; all but GG-CNN's and
+    # GR-ConvNet-16's trained in bfloat16
     sizes = {"ggcnn": 120, "grasp-dsc": 120, "grconvnet": 112, "sgnet": 112, "dcsfc-grasp": 112, "se-resunet": 112,
              "tf-grasp": 128}
     assert p.size == sizes.get(policy, net_info(net).input_size) == w["input_spec"]["size"]
