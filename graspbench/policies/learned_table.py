@@ -92,13 +92,24 @@ def _three_stages(net: str, options: str, single_pick: str) -> tuple[str, ...]:
             f"--view topdown")
 
 
-def _one_stage(net: str, options: str, export: str) -> tuple[str, ...]:
+def _one_stage(net: str, options: str, export: str, out: str | None = None) -> tuple[str, ...]:
     """``net`` trained on the three datasets with ``options``, exported with ``export`` (a
-    grasp-map policy's shipped file with ``--view topdown``: trained on the wrist camera's view)."""
+    grasp-map policy's shipped file with ``--view topdown``: trained on the wrist camera's view)
+    to ``out`` (default its shipped file)."""
     o = f" {options}" if options else ""
     key = net.replace("-", "_")
     return (f"train --net {net} {{clutter}}{o} --out runs/train/{net}.ckpt --epochs {{{key}}} --resume",
-            f"export-weights --ckpt runs/train/{net}.ckpt --out graspbench/trained/{net}.pt{export}")
+            f"export-weights --ckpt runs/train/{net}.ckpt --out {out or f'graspbench/trained/{net}.pt'}{export}")
+
+
+def _packed_stage(net: str, options: str, init: str, export: str) -> tuple[str, ...]:
+    """``net`` fine-tuned from ``init`` with the packed set added to the three (GG-CNN2's third
+    stage), its last epoch exported with ``export`` as its shipped file."""
+    o = f" {options}" if options else ""
+    key = net.replace("-", "_")
+    return (f"train --net {net} {{packed}}{o} --init {init} --out runs/train/{net}-packed.ckpt "
+            f"--epochs {{{key}_packed}} --resume",
+            f"export-weights --ckpt runs/train/{net}-packed.ckpt --out graspbench/trained/{net}.pt --pick last{export}")
 
 
 def _imported(net: str, source: str, out: str, licence: str) -> tuple[str, ...]:
@@ -143,13 +154,16 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      epochs=(("tf_grasp", 12),)),
     LearnedPolicyRow("se-resunet", "SE-ResUNet (Yu et al. 2022): squeeze-and-excitation residual U-Net, RGB-D; "
                      "weights as int8", ("rgb", "depth"), ("se-resunet",), "se-resunet.pt",
-                     "112 px input, the three datasets, Adam 1e-3, batch 8, bfloat16; its best epoch, int8",
-                     # 112 px: at 224 px an epoch took about 1,900 s in float32. The best validation epoch (13 of
-                     # 20) ships; bfloat16 with channels-last is not bitwise repeatable: a rebuild gives other
-                     # weights of this recipe
+                     "112 px input, the three datasets, Adam 1e-3, batch 8, bfloat16; its best epoch fine-tuned "
+                     "with the packed set added; its last epoch, int8",
+                     # 112 px: at 224 px an epoch took about 1,900 s in float32. The first stage's best validation
+                     # epoch (13 of 20), then 6 epochs with the packed set (it had lost on clutter); bfloat16 with
+                     # channels-last is not bitwise repeatable: a rebuild gives other weights of this recipe
                      steps=_one_stage("se-resunet", "--input-size 112 --precision bfloat16 --channels-last "
-                                      "--loader-workers 1", " --int8 --view topdown"),
-                     epochs=(("se_resunet", 20),)),
+                                      "--loader-workers 1", "", out="runs/train/se-resunet-first.pt")
+                     + _packed_stage("se-resunet", "--input-size 112 --precision bfloat16 --channels-last "
+                                     "--loader-workers 1", "runs/train/se-resunet-first.pt", " --int8 --view topdown"),
+                     epochs=(("se_resunet", 20), ("se_resunet_packed", 6))),
     LearnedPolicyRow("dcsfc-grasp", "DCSFC-Grasp: deformable convolution and a spatial feature centre, RGB-D",
                      ("rgb", "depth"), ("dcsfc-grasp",), "dcsfc-grasp.pt",
                      "112 px input, the three datasets, Adam 5e-4, bfloat16; its best epoch, float16",

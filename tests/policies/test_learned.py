@@ -132,9 +132,9 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     # trained on the wrist camera's top-down view: the grasp-map policies re-project other cameras into it
     assert p.view == "topdown"
     w = load_weights(p.weights_path)
-    # GG-CNN, GG-CNN2 and GR-ConvNet-16 ship the last epoch of a fine-tune (with clutter data) of earlier
-    # weights of their own; rgbd-fusion the last epoch of its training with the clutter data
-    fine_tuned = policy in ("ggcnn", "ggcnn2", "grconvnet")
+    # GG-CNN, GG-CNN2, GR-ConvNet-16 and SE-ResUNet ship the last epoch of a fine-tune (with clutter data) of
+    # earlier weights of their own; rgbd-fusion the last epoch of its training with the clutter data
+    fine_tuned = policy in ("ggcnn", "ggcnn2", "grconvnet", "se-resunet")
     last = fine_tuned or policy == "rgbd-fusion"
     assert w["net"] == net and w["pick"] == ("last" if last else "best") and w["val"]["images"] > 0
     init = w["trained"]["config"].get("init")
