@@ -137,6 +137,14 @@ def _seen(view: str, observation: Observation) -> Observation:
     return in_training_view(observation)
 
 
+def _default_view(weights_path, weights_file: str) -> str:
+    """The view of a weights file that names none: "topdown" for the file graspbench ships as
+    ``weights_file`` (trained on the wrist camera's view before files recorded it), else "camera"."""
+    from graspbench.learning.weights import TRAINED_DIR
+
+    return "topdown" if Path(weights_path).resolve() == (TRAINED_DIR / weights_file).resolve() else "camera"
+
+
 def _conventions(name: str, meta: dict, default_view: str = "camera"):
     """(network frame, map convention, view) a weights file records: how to crop the image, read
     the maps and which view it expects (:mod:`graspbench.learning.net_frame`,
@@ -171,13 +179,10 @@ class GraspNetPolicy(Policy):
         self.bfloat16 = bfloat16
         self.device = device
         self.size = int(self.meta["input_spec"]["size"])
-        from graspbench.learning.weights import TRAINED_DIR
-
-        shipped = Path(self.weights_path).resolve() == (TRAINED_DIR / self.weights_file).resolve()
         self.frame, self.maps, self.view = _conventions(self.name, {
             **self.meta, **({} if frame is None else {"frame": {"kind": frame}}),
             **({} if view is None else {"view": view})},
-            default_view="topdown" if shipped else "camera")
+            default_view=_default_view(self.weights_path, self.weights_file))
         self.num_grasps = num_grasps
         self._torch = torch
 
@@ -364,11 +369,8 @@ class CascadedAnglePolicy(Policy):
             self.angle_net, self.angle_path, self.angle_meta = _load_net(self.name, angle_net, "angle-net.pt",
                                                                          ("angle-net",), device, bool(optimise))
         self._graspbench_conventions_only(self.meta, self.angle_meta)
-        from graspbench.learning.weights import TRAINED_DIR
-
-        shipped = Path(self.weights_path).resolve() == (TRAINED_DIR / self.weights_file).resolve()
         self.view = _conventions(self.name, {**self.meta, **({} if view is None else {"view": view})},
-                                 default_view="topdown" if shipped else "camera")[2]
+                                 default_view=_default_view(self.weights_path, self.weights_file))[2]
         if refine:
             if int(self.angle_meta["input_spec"]["size"]) != self.size:
                 raise LearnedPolicyError(f"{self.name}: Angle-Net cuts its patches from a "

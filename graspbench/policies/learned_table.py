@@ -73,6 +73,20 @@ DATA_OPTIONS = {
 }
 
 
+#: train options of the recipes that train in bfloat16 ("Faster training on the CPU", docs/networks.md)
+_BF16 = "--precision bfloat16 --channels-last --loader-workers 1"
+
+
+def _packed_stage(net: str, options: str, init: str, export: str) -> tuple[str, ...]:
+    """``net`` fine-tuned from ``init`` with the packed set added to the three (GG-CNN2's third
+    stage), its last epoch exported with ``export`` as its shipped file."""
+    o = f" {options}" if options else ""
+    key = net.replace("-", "_")
+    return (f"train --net {net} {{packed}}{o} --init {init} --out runs/train/{net}-packed.ckpt "
+            f"--epochs {{{key}_packed}} --resume",
+            f"export-weights --ckpt runs/train/{net}-packed.ckpt --out graspbench/trained/{net}.pt --pick last{export}")
+
+
 def _three_stages(net: str, options: str, single_pick: str) -> tuple[str, ...]:
     """GG-CNN2's three stages for network ``net``: the single-object sets (its ``single_pick``
     epoch exported), then a fine-tune with the clutter set added, then one with the packed set
@@ -86,10 +100,7 @@ def _three_stages(net: str, options: str, single_pick: str) -> tuple[str, ...]:
             f"train --net {net} {{clutter}}{o} --init runs/train/{net}-single.pt --out runs/train/{net}-ft.ckpt "
             f"--epochs {{{key}_ft}} --resume",
             f"export-weights --ckpt runs/train/{net}-ft.ckpt --out runs/train/{net}-ft.pt --pick last",
-            f"train --net {net} {{packed}}{o} --init runs/train/{net}-ft.pt --out runs/train/{net}-packed.ckpt "
-            f"--epochs {{{key}_packed}} --resume",
-            f"export-weights --ckpt runs/train/{net}-packed.ckpt --out graspbench/trained/{net}.pt --pick last "
-            f"--view topdown")
+            *_packed_stage(net, options, f"runs/train/{net}-ft.pt", " --view topdown"))
 
 
 def _one_stage(net: str, options: str, export: str, out: str | None = None) -> tuple[str, ...]:
@@ -100,16 +111,6 @@ def _one_stage(net: str, options: str, export: str, out: str | None = None) -> t
     key = net.replace("-", "_")
     return (f"train --net {net} {{clutter}}{o} --out runs/train/{net}.ckpt --epochs {{{key}}} --resume",
             f"export-weights --ckpt runs/train/{net}.ckpt --out {out or f'graspbench/trained/{net}.pt'}{export}")
-
-
-def _packed_stage(net: str, options: str, init: str, export: str) -> tuple[str, ...]:
-    """``net`` fine-tuned from ``init`` with the packed set added to the three (GG-CNN2's third
-    stage), its last epoch exported with ``export`` as its shipped file."""
-    o = f" {options}" if options else ""
-    key = net.replace("-", "_")
-    return (f"train --net {net} {{packed}}{o} --init {init} --out runs/train/{net}-packed.ckpt "
-            f"--epochs {{{key}_packed}} --resume",
-            f"export-weights --ckpt runs/train/{net}-packed.ckpt --out graspbench/trained/{net}.pt --pick last{export}")
 
 
 def _imported(net: str, source: str, out: str, licence: str) -> tuple[str, ...]:
@@ -140,8 +141,7 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      # 120 px, as GG-CNN: its angle heads learn nothing at 300 px. Trained 18 epochs (the loss
                      # was not finite from epoch 16); the best validation epoch (9) ships. bfloat16 with
                      # channels-last is not bitwise repeatable: a rebuild gives other weights of this recipe
-                     steps=_one_stage("grasp-dsc", "--input-size 120 --precision bfloat16 --channels-last "
-                                      "--loader-workers 1", " --half --view topdown"),
+                     steps=_one_stage("grasp-dsc", f"--input-size 120 {_BF16}", " --half --view topdown"),
                      epochs=(("grasp_dsc", 15),)),
     LearnedPolicyRow("tf-grasp", "TF-Grasp (Wang et al. 2022): a transformer grasp-map network, RGB-D",
                      ("rgb", "depth"), ("tf-grasp",), "tf-grasp.pt",
@@ -149,8 +149,7 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      # Adam at the Cornell script's 5e-4 (the DCSFC-Grasp paper's Table 6 comparison); 128 px (a
                      # multiple of 32) as the others' smaller inputs. The best validation epoch (11 of 12) ships;
                      # bfloat16 with channels-last is not bitwise repeatable: a rebuild gives other weights of this recipe
-                     steps=_one_stage("tf-grasp", "--lr 5e-4 --input-size 128 --precision bfloat16 --channels-last "
-                                      "--loader-workers 1", " --half --view topdown"),
+                     steps=_one_stage("tf-grasp", f"--lr 5e-4 --input-size 128 {_BF16}", " --half --view topdown"),
                      epochs=(("tf_grasp", 12),)),
     LearnedPolicyRow("se-resunet", "SE-ResUNet (Yu et al. 2022): squeeze-and-excitation residual U-Net, RGB-D; "
                      "weights as int8", ("rgb", "depth"), ("se-resunet",), "se-resunet.pt",
@@ -159,10 +158,9 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      # 112 px: at 224 px an epoch took about 1,900 s in float32. The first stage's best validation
                      # epoch (13 of 20), then 6 epochs with the packed set (it had lost on clutter); bfloat16 with
                      # channels-last is not bitwise repeatable: a rebuild gives other weights of this recipe
-                     steps=_one_stage("se-resunet", "--input-size 112 --precision bfloat16 --channels-last "
-                                      "--loader-workers 1", "", out="runs/train/se-resunet-first.pt")
-                     + _packed_stage("se-resunet", "--input-size 112 --precision bfloat16 --channels-last "
-                                     "--loader-workers 1", "runs/train/se-resunet-first.pt", " --int8 --view topdown"),
+                     steps=_one_stage("se-resunet", f"--input-size 112 {_BF16}", "", out="runs/train/se-resunet-first.pt")
+                     + _packed_stage("se-resunet", f"--input-size 112 {_BF16}", "runs/train/se-resunet-first.pt",
+                                     " --int8 --view topdown"),
                      epochs=(("se_resunet", 20), ("se_resunet_packed", 6))),
     LearnedPolicyRow("dcsfc-grasp", "DCSFC-Grasp: deformable convolution and a spatial feature centre, RGB-D",
                      ("rgb", "depth"), ("dcsfc-grasp",), "dcsfc-grasp.pt",
@@ -170,8 +168,7 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      # Adam at the paper's initial 5e-4; 112 px: at 224 px its angle heads stayed near chance.
                      # The best validation epoch (15 of 15) ships; bfloat16 with channels-last is not bitwise
                      # repeatable: a rebuild gives other weights of this recipe
-                     steps=_one_stage("dcsfc-grasp", "--lr 5e-4 --input-size 112 --precision bfloat16 --channels-last "
-                                      "--loader-workers 1", " --half --view topdown"),
+                     steps=_one_stage("dcsfc-grasp", f"--lr 5e-4 --input-size 112 {_BF16}", " --half --view topdown"),
                      epochs=(("dcsfc_grasp", 15),)),
     LearnedPolicyRow("sgnet", "SGNet: a context path with DSFormer, a spatial path and one-way fusion, RGB-D",
                      ("rgb", "depth"), ("sgnet",), "sgnet.pt",
@@ -179,8 +176,7 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      # Adam at the paper's 1e-3 with its batch of 16; 112 px, as GR-ConvNet: at 224 px its angle
                      # heads stayed near chance. The best validation epoch (19 of 20) ships; bfloat16 with
                      # channels-last is not bitwise repeatable: a rebuild gives other weights of this recipe
-                     steps=_one_stage("sgnet", "--batch-size 16 --input-size 112 --precision bfloat16 --channels-last "
-                                      "--loader-workers 1", " --half --view topdown"),
+                     steps=_one_stage("sgnet", f"--batch-size 16 --input-size 112 {_BF16}", " --half --view topdown"),
                      epochs=(("sgnet", 20),)),
     LearnedPolicyRow("cascaded-angle", "Cascaded R-FCN + Angle-Net: grasp regions with coarse angle classes, refined "
                      "by Angle-Net, RGB-D", ("rgb", "depth"), ("cascade-detector",), "cascade-detector.pt",

@@ -505,6 +505,13 @@ def test_the_fusion_policy_passes_bfloat16_on():
         load_policy("cascaded-angle:bfloat16=true")
 
 
+def _grasps(records, policy: str):
+    """``policy``'s trials of a run's records: outcome, grasp pose and width, lift (the columns a view
+    that changes nothing must leave equal)."""
+    cols = ["trial_id", "success", "failure", "grasp_x", "grasp_y", "grasp_z", "grasp_yaw", "grasp_width_m", "lift_m"]
+    return records[records["policy"] == policy][cols].reset_index(drop=True)
+
+
 def test_graspbench_s_ggcnn_sees_the_fixed_kinect_view_through_the_virtual_top_down_camera(tmp_path):
     """The shipped GG-CNN (trained on the wrist camera's top-down view) on the RM65's oblique
     Kinect: re-projected into the training view by default it grasps; given the camera's own
@@ -519,9 +526,7 @@ def test_graspbench_s_ggcnn_sees_the_fixed_kinect_view_through_the_virtual_top_d
     assert rates["ggcnn"] >= 0.6 and rates["ggcnn[view=camera]"] <= 0.1, rates
     wrist = load(run("ur5-wrist-single", ["ggcnn", "ggcnn:view=camera"], 4, seed=5, workers=1, out=tmp_path / "w",
                      progress=False))
-    cols = ["trial_id", "success", "failure", "grasp_x", "grasp_y", "grasp_z", "grasp_yaw", "grasp_width_m", "lift_m"]
-    a, b = (wrist[wrist["policy"] == p][cols].reset_index(drop=True)
-            for p in ("ggcnn", "ggcnn[view=camera]"))
+    a, b = _grasps(wrist, "ggcnn"), _grasps(wrist, "ggcnn[view=camera]")
     assert a.equals(b)
 
 
@@ -541,9 +546,8 @@ def test_the_cascade_and_the_fusion_system_see_the_fixed_kinect_view_through_the
     assert rates["cascaded-angle"] >= 0.6 and rates["rgbd-fusion"] >= 0.4, rates
     assert rates["cascaded-angle[view=camera]"] <= 0.2 and rates["rgbd-fusion[view=camera]"] <= 0.2, rates
     wrist = load(run("ur5-wrist-single", names, 3, seed=5, workers=1, out=tmp_path / "w", progress=False))
-    cols = ["trial_id", "success", "failure", "grasp_x", "grasp_y", "grasp_z", "grasp_yaw", "grasp_width_m", "lift_m"]
     for name in ("cascaded-angle", "rgbd-fusion"):
-        a, b = (wrist[wrist["policy"] == p][cols].reset_index(drop=True) for p in (name, f"{name}[view=camera]"))
+        a, b = _grasps(wrist, name), _grasps(wrist, f"{name}[view=camera]")
         assert len(a) == 3 and a.equals(b), name
 
 

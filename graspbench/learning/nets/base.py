@@ -73,6 +73,15 @@ ANGLE_BINS = 18
 ANGLE_BIN_SCALE = 4.0
 
 
+def label_slot_maps(target: torch.Tensor, what: str) -> tuple[torch.Tensor, ...]:
+    """(cos, sin, width, valid), each B x K x H x W, of a slot target: B x (4 + 4 K) x H x W, the
+    four drawn maps, then the K label slots of :func:`graspbench.learning.grasp_maps.label_slots`.
+    Any other shape is a one-line error naming ``what`` needs them."""
+    if target.dim() != 4 or target.shape[1] < 8 or (target.shape[1] - 4) % 4:
+        raise ValueError(f"{what} needs label slots, B x (4 + 4 K) x H x W; got shape {tuple(target.shape)}")
+    return target[:, 4:].split((target.shape[1] - 4) // 4, dim=1)
+
+
 def nearest_label_targets(pred, target: torch.Tensor) -> tuple[torch.Tensor, ...]:
     """(pos, cos, sin, width) targets where each grasp-region pixel takes the angle and width of
     the label, among those in its slots, whose (cos 2 theta, sin 2 theta) is nearest the predicted
@@ -85,12 +94,8 @@ def nearest_label_targets(pred, target: torch.Tensor) -> tuple[torch.Tensor, ...
     drawn last, and over many images least squares fits their mean, which is near 0: a network
     whose angle heads say nothing. Fitting the nearest label fits one of the grasps there. (What
     it does to the shipped networks' trials is measured in docs/networks.md's gates section.)"""
-    if target.dim() != 4 or target.shape[1] < 8 or (target.shape[1] - 4) % 4:
-        raise ValueError(f"a nearest-label target holds label slots, B x (4 + 4 K) x H x W; got shape "
-                         f"{tuple(target.shape)}")
-    k = (target.shape[1] - 4) // 4
+    cs, ss, ws, valid = label_slot_maps(target, "a nearest-label target")
     pos = target[:, :1]
-    cs, ss, ws, valid = target[:, 4:].split(k, dim=1)
     with torch.no_grad():
         d = (pred[1] - cs) ** 2 + (pred[2] - ss) ** 2
         j = d.masked_fill(valid <= 0, float("inf")).argmin(dim=1, keepdim=True)
@@ -104,10 +109,7 @@ def ambiguous_angle_mask(target: torch.Tensor, min_resultant: float = AGREE_MIN_
     the mean of their labels' unit (cos 2 theta, sin 2 theta) vectors is shorter than
     ``min_resultant`` (1 when all agree, near 0 for a box labelled across both pairs of faces).
     ``target`` is a slot target as :func:`nearest_label_targets` takes."""
-    if target.dim() != 4 or target.shape[1] < 8 or (target.shape[1] - 4) % 4:
-        raise ValueError(f"an agreement mask needs label slots, B x (4 + 4 K) x H x W; got shape {tuple(target.shape)}")
-    k = (target.shape[1] - 4) // 4
-    cs, ss, _, valid = target[:, 4:].split(k, dim=1)
+    cs, ss, _, valid = label_slot_maps(target, "an agreement mask")
     v = (valid > 0).to(cs.dtype)
     n = v.sum(dim=1, keepdim=True)
     c = (cs * v).sum(dim=1, keepdim=True) / n.clamp_min(1)
@@ -129,10 +131,8 @@ def angle_bin_nll(cos: torch.Tensor, sin: torch.Tensor, target: torch.Tensor, bi
     Why: where labels of several angles share pixels, least squares fits their mean, near 0
     (:func:`nearest_label_targets`); here a net that commits to one of them scores. Its angle is
     read from the maps as before: atan2(sin, cos) / 2."""
-    if target.dim() != 4 or target.shape[1] < 8 or (target.shape[1] - 4) % 4:
-        raise ValueError(f"an angle-bin loss needs label slots, B x (4 + 4 K) x H x W; got shape {tuple(target.shape)}")
-    k = (target.shape[1] - 4) // 4
-    cs, ss, _, valid = target[:, 4:].split(k, dim=1)
+    cs, ss, _, valid = label_slot_maps(target, "an angle-bin loss")
+    k = cs.shape[1]
     centres = torch.arange(bins, dtype=cos.dtype, device=cos.device) * (2 * math.pi / bins)
     cc, sc = torch.cos(centres).view(1, bins, 1, 1), torch.sin(centres).view(1, bins, 1, 1)
     logp = torch.log_softmax(scale * (cos * cc + sin * sc), dim=1)  # B x bins x H x W
@@ -174,9 +174,9 @@ def grasp_loss(pred, target, kind: str = "mse", weights=(1.0, 1.0, 1.0, 1.0),
     if map_loss == "bins":
         bins, inside = angle_bin_nll(pred[1], pred[2], target)
         keep = ~inside
-        target = target[:, :4].split(1, dim=1)
     elif map_loss == "agree":
         keep = ~ambiguous_angle_mask(target)
+    if keep is not None:  # the drawn targets, the angle terms masked
         target = target[:, :4].split(1, dim=1)
     elif map_loss in SLOT_LOSSES:
         target = nearest_label_targets(pred, target)
