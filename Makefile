@@ -37,12 +37,17 @@ example-results: demo
 	cp $(DEMO_OUT)/manifest.json results/$(DEMO_SUITE)-manifest.json
 	rm -rf results/report && cp -r $(DEMO_OUT)/report results/report
 
+# The tests run in TEST_WORKERS processes (pytest-xdist), a test file to a process, so a file's
+# module fixtures are built once; TEST_WORKERS=0 runs them in this process.
+TEST_WORKERS ?= 2
+PYTEST := $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+
 test: setup
-	$(PY) -m pytest -q
+	$(PYTEST)
 
 # The fast tier (about 2 minutes on 2 cores): everything but the slow, Ray, browser and wheel tests.
 test-fast: setup
-	$(PY) -m pytest -q -m "not slow and not ray and not browser and not packaging"
+	$(PYTEST) -m "not slow and not ray and not browser and not packaging"
 
 lint: setup
 	$(VENV)/bin/ruff check .

@@ -28,3 +28,17 @@ def test_the_fast_tier_leaves_out_slow_ray_browser_and_packaging_tests():
                  "test_same_run_twice_and_one_vs_two_workers_identical", "test_learned.py"):
         assert not any(gone in i for i in ids), gone
     assert any("test_metrics.py" in i for i in ids) and any("test_carafe.py" in i for i in ids)
+
+
+def test_make_test_runs_both_tiers_in_two_processes_a_file_to_each():
+    import shlex
+
+    for target, extra in (("test", None), ("test-fast", "not slow and not ray and not browser and not packaging")):
+        dry = subprocess.run(["make", "-n", "-W", "pyproject.toml", target], cwd=TESTS.parent, capture_output=True,
+                             text=True, check=True).stdout
+        line = next(ln for ln in dry.splitlines() if " -m pytest " in ln)
+        words = shlex.split(line)
+        assert words[words.index("-n") + 1] == "2" and words[words.index("--dist") + 1] == "loadfile", line
+        after = words[words.index("pytest") + 1:]
+        assert (after[after.index("-m") + 1] if "-m" in after else None) == extra, line
+    import xdist  # noqa: F401  (the dev extra brings it)
