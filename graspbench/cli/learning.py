@@ -110,7 +110,8 @@ def _cmd_train(args) -> int:
                         device=args.device, resume=args.resume, seed=args.seed, progress=not args.no_progress,
                         max_steps=args.max_steps, input_size=args.input_size, init=args.init,
                         map_loss=args.map_loss, frame=args.frame, precision=args.precision,
-                        channels_last=args.channels_last, loader_workers=args.loader_workers)
+                        channels_last=args.channels_last, loader_workers=args.loader_workers,
+                        optimizer=args.optimizer)
     except KeyboardInterrupt:
         print(f"graspbench train: interrupted; {args.out} holds the last completed epoch, continue with --resume",
               file=sys.stderr)
@@ -335,6 +336,9 @@ def add_parsers(sub) -> None:
     s.add_argument("--precision", choices=["float32", "bfloat16"], default="float32",
                    help="float32, or a bfloat16 autocast of the forward pass with float32 weights (fast on CPUs "
                         "with AVX512-BF16 or AMX)")
+    s.add_argument("--optimizer", choices=["adam", "adamw"], default="adam",
+                   help="Adam (default; the network's own weight decay) or AdamW (decoupled weight decay 0.01, "
+                        "PyTorch's default)")
     s.add_argument("--channels-last", action="store_true",
                    help="the network and its batches in the channels-last memory format (faster on the CPU)")
     s.add_argument("--loader-workers", type=int_at_least(0), default=0, metavar="N",

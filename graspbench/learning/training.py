@@ -14,7 +14,8 @@ Augmentation (training only, the reference's): k uniform in {0, 1, 2, 3} and zoo
 drawn from ``numpy.random.default_rng([seed, epoch])``, which also draws the epoch's order of
 the scenes; validation and evaluation use k = 0, zoom = 1.
 
-Optimisation: Adam (``lr`` 1e-3, PyTorch's default), batches of ``batch_size`` (8) in the epoch's
+Optimisation: Adam (``lr`` 1e-3, PyTorch's default; ``optimizer="adamw"``: AdamW, its decoupled
+weight decay at PyTorch's default 0.01, as TF-Grasp's authors trained), batches of ``batch_size`` (8) in the epoch's
 order (the last batch may be smaller), the network's own loss (:meth:`GraspNet.compute_loss`);
 ``map_loss="region"`` fits a four-map network's angle and width maps on the grasp region only,
 ``"nearest"`` fits every pixel but, inside the grasp region, against the label nearest the
@@ -327,6 +328,12 @@ def rectangle_metrics(preds, truths, angles: dict[str, Any] | None = None) -> di
 #: (torch.autocast; the losses and the optimiser stay float32).
 PRECISIONS = ("float32", "bfloat16")
 
+#: Optimisers: Adam (the networks' own weight decay), or AdamW (decoupled weight decay).
+OPTIMIZERS = ("adam", "adamw")
+
+#: AdamW's decoupled weight decay (PyTorch's default).
+ADAMW_WEIGHT_DECAY = 0.01
+
 
 def _gradients_finite(net) -> bool:
     """Whether every gradient of ``net`` is finite (a bfloat16 forward pass can overflow)."""
@@ -516,7 +523,8 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
           val_split: str = "val", progress: bool = True, max_steps: int | None = None,
           input_size: int | None = None, augment: bool = True,
           init: str | os.PathLike | None = None, map_loss: str = "full", frame: str = "square",
-          precision: str = "float32", channels_last: bool = False, loader_workers: int = 0) -> dict[str, Any]:
+          precision: str = "float32", channels_last: bool = False, loader_workers: int = 0,
+          optimizer: str = "adam") -> dict[str, Any]:
     """Train ``net_name`` on the train split of ``data_dir`` (a dataset folder, or a list of them read
     as one: their train scenes train, their ``val_split`` scenes validate) for ``epochs`` epochs (in all, counting
     those of a resumed checkpoint), writing ``out_ckpt`` after every epoch. ``input_size``
@@ -534,6 +542,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     convolutions on the CPU; the weights differ from a contiguous run's by rounding only); both are
     part of the run (a resume must keep them). ``loader_workers``: processes that make the batches
     while the network trains (0: inline); the batches, and so the weights, do not depend on it.
+    ``optimizer``: one of :data:`OPTIMIZERS` (a resume must keep it).
     Returns a summary (net, epochs, steps, last loss, history, checkpoint path)."""
     torch = require_torch()
     from graspbench.learning.nets import build_net, net_info
@@ -543,6 +552,8 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
         raise TrainingError(f"epochs and batch size must be >= 1 (got {epochs}, {batch_size})")
     if precision not in PRECISIONS:
         raise TrainingError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if optimizer not in OPTIMIZERS:
+        raise TrainingError(f"optimizer must be one of {', '.join(OPTIMIZERS)}, got {optimizer!r}")
     if loader_workers < 0:
         raise TrainingError(f"loader workers must be >= 0 (got {loader_workers})")
     if device.startswith("cuda") and not torch.cuda.is_available():
@@ -574,10 +585,10 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
         was = ck["config"]
         for key, now in (("seed", seed), ("batch_size", batch_size), ("max_steps", max_steps), ("augment", augment),
                          ("val_split", val_split), ("map_loss", map_loss), ("frame", frame), ("precision", precision),
-                         ("channels_last", channels_last)):
+                         ("channels_last", channels_last), ("optimizer", optimizer)):
             # the defaults before the options
             then = was.get(key, {"map_loss": "full", "frame": "square", "precision": "float32",
-                                 "channels_last": False}.get(key))
+                                 "channels_last": False, "optimizer": "adam"}.get(key))
             if then != now:
                 raise TrainingError(f"{out} was trained with {key} {then!r}, not {now!r}: not resuming "
                                     f"(the run would not be the one it continues)")
@@ -609,7 +620,10 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     if channels_last:
         net.to(memory_format=torch.channels_last)
     device_type = "cuda" if device.startswith("cuda") else "cpu"
-    opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=getattr(net, "weight_decay", 0.0))
+    if optimizer == "adamw":
+        opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=ADAMW_WEIGHT_DECAY)
+    else:
+        opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=getattr(net, "weight_decay", 0.0))
     patches = getattr(net, "family", "maps") == "patches"
     if patches and net_frame != SQUARE:
         raise TrainingError(f"{net_name} cuts its patches from graspbench's square frame; --frame {frame} is for "
@@ -635,7 +649,7 @@ def train(net_name: str, data_dir: str | os.PathLike | list[str | os.PathLike], 
     spec = {"channels": net.spec.channels, "size": size, "multiple": m}
     config = {"batch_size": batch_size, "lr": lr, "seed": seed, "augment": augment, "val_split": val_split,
               "max_steps": max_steps, "device": device, "init": init_info, "map_loss": map_loss, "frame": frame,
-              "precision": precision, "channels_last": channels_last}
+              "precision": precision, "channels_last": channels_last, "optimizer": optimizer}
     git = _git()
 
     def checkpoint(epoch: int) -> None:

@@ -446,6 +446,38 @@ def test_bfloat16_and_channels_last_train_are_recorded_and_must_match_on_resume(
     assert all(torch.equal(v, b["state_dict"][k]) for k, v in a["state_dict"].items())
 
 
+def test_adamw_is_recorded_decays_the_weights_and_must_match_on_resume(tiny, tmp_path, monkeypatch):
+    from graspbench import cli
+    from graspbench.learning import training
+
+    kw = dict(batch_size=4, progress=False, input_size=SIZE, seed=1, max_steps=2)
+    adam, adamw = tmp_path / "adam.pt", tmp_path / "adamw.pt"
+    train("ggcnn", tiny, adam, epochs=1, **kw)
+    train("ggcnn", tiny, adamw, epochs=1, optimizer="adamw", **kw)
+    a, b = load_checkpoint(adam), load_checkpoint(adamw)
+    assert a["config"]["optimizer"] == "adam" and b["config"]["optimizer"] == "adamw"
+    assert [g["weight_decay"] for g in b["optimizer"]["param_groups"]] == [0.01]
+    assert [g["weight_decay"] for g in a["optimizer"]["param_groups"]] == [0.0]
+    # the same batches and gradients' first steps; the decoupled decay moves every weight by lr x 0.01 x w
+    assert any(not torch.equal(v, b["state_dict"][k]) for k, v in a["state_dict"].items())
+    with pytest.raises(GraspbenchError, match="optimizer 'adamw', not 'adam': not resuming"):
+        train("ggcnn", tiny, adamw, epochs=2, resume=True, **kw)
+    with pytest.raises(GraspbenchError, match="optimizer must be one of adam, adamw, got 'sgd'"):
+        train("ggcnn", tiny, tmp_path / "x.pt", epochs=1, optimizer="sgd", **kw)
+    # a checkpoint from before the option is Adam's
+    old = load_checkpoint(adam)
+    del old["config"]["optimizer"]
+    training.save_torch_file(old, adam)
+    train("ggcnn", tiny, adam, epochs=2, resume=True, **kw)
+    assert load_checkpoint(adam)["epoch"] == 2
+    # the command line passes it through
+    seen = {}
+    monkeypatch.setattr(training, "train", lambda *a, **k: seen.update(k) or {"history": []})
+    assert cli.main(["train", "--net", "ggcnn", "--data", str(tiny), "--out", str(tmp_path / "c.pt"), "--epochs", "1",
+                     "--optimizer", "adamw"]) == 0
+    assert seen["optimizer"] == "adamw"
+
+
 def test_a_batch_with_a_non_finite_loss_takes_no_step_and_an_epoch_of_them_stops_in_one_line(tiny, tmp_path,
                                                                                              monkeypatch):
     from graspbench.learning.nets.base import GraspNet
