@@ -15,8 +15,9 @@ drawn from ``numpy.random.default_rng([seed, epoch])``, which also draws the epo
 the scenes; validation and evaluation use k = 0, zoom = 1.
 
 Optimisation: Adam (``lr`` 1e-3, PyTorch's default; ``optimizer="adamw"``: AdamW, its decoupled
-weight decay at PyTorch's default 0.01, as TF-Grasp's authors trained), batches of ``batch_size`` (8) in the epoch's
-order (the last batch may be smaller), the network's own loss (:meth:`GraspNet.compute_loss`);
+weight decay at PyTorch's default 0.01, as TF-Grasp's authors trained), batches of ``batch_size``
+(8) in the epoch's order (the last batch may be smaller), the network's own loss
+(:meth:`GraspNet.compute_loss`);
 ``map_loss="region"`` fits a four-map network's angle and width maps on the grasp region only,
 ``"nearest"`` fits every pixel but, inside the grasp region, against the label nearest the
 prediction, ``"nearest-region"`` those targets on the grasp region only, ``"agree"`` every

@@ -458,7 +458,7 @@ def test_adamw_is_recorded_decays_the_weights_and_must_match_on_resume(tiny, tmp
     assert a["config"]["optimizer"] == "adam" and b["config"]["optimizer"] == "adamw"
     assert [g["weight_decay"] for g in b["optimizer"]["param_groups"]] == [0.01]
     assert [g["weight_decay"] for g in a["optimizer"]["param_groups"]] == [0.0]
-    # the same batches and gradients' first steps; the decoupled decay moves every weight by lr x 0.01 x w
+    # the same seed and batches; the decoupled decay takes lr x 0.01 x w more off each weight every step
     assert any(not torch.equal(v, b["state_dict"][k]) for k, v in a["state_dict"].items())
     with pytest.raises(GraspbenchError, match="optimizer 'adamw', not 'adam': not resuming"):
         train("ggcnn", tiny, adamw, epochs=2, resume=True, **kw)
@@ -470,7 +470,10 @@ def test_adamw_is_recorded_decays_the_weights_and_must_match_on_resume(tiny, tmp
     training.save_torch_file(old, adam)
     train("ggcnn", tiny, adam, epochs=2, resume=True, **kw)
     assert load_checkpoint(adam)["epoch"] == 2
-    # the command line passes it through
+    # the command line offers the optimisers train knows, and passes the choice through
+    sub = next(a for a in cli.build_parser()._actions if a.dest == "command")
+    action = next(a for a in sub.choices["train"]._actions if "--optimizer" in a.option_strings)
+    assert tuple(action.choices) == training.OPTIMIZERS and action.default == "adam"
     seen = {}
     monkeypatch.setattr(training, "train", lambda *a, **k: seen.update(k) or {"history": []})
     assert cli.main(["train", "--net", "ggcnn", "--data", str(tiny), "--out", str(tmp_path / "c.pt"), "--epochs", "1",
