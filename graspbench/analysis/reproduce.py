@@ -130,10 +130,10 @@ REPRODUCTIONS: dict[str, Reproduction] = {r.table_id: r for r in (
                  "grconvnet-cornell run the GG-CNN and GR-ConvNet authors' own Cornell weights (imported: the networks "
                  "the paper compared, as published), cropped at native resolution as their authors crop; ggcnn, "
                  "grconvnet, tf-grasp, se-resunet and dcsfc-grasp run graspbench's own weights (trained on simulated "
-                 "wrist-camera scenes; GG-CNN at 120 px input, GR-ConvNet at 16 channels and 112 px, DCSFC-Grasp at "
-                 "112 px for 15 epochs, SE-ResUNet at 112 px for 20, TF-Grasp at 128 px for 12, on CPU), which see the Kinect's image "
-                 "re-projected into "
-                 "a virtual top-down camera at their training view (docs/cameras.md)")),
+                 "wrist-camera scenes, GR-ConvNet's also on the Kinect's and random cameras' views of them seen top-down; "
+                 "GG-CNN at 120 px input, GR-ConvNet at 16 channels and 112 px, DCSFC-Grasp at 112 px for 15 epochs, "
+                 "SE-ResUNet at 112 px for 20, TF-Grasp at 128 px for 30 with AdamW, on CPU), which see the Kinect's "
+                 "image re-projected into a virtual top-down camera at their training view (docs/cameras.md)")),
     Reproduction(
         "weng-cascade-table3",
         tuple(Part(obj, f"{cat} ({obj})", "weng-cascade-table3", condition=cat, object=obj) for cat, obj in _WENG_CASCADE_OBJECTS),

@@ -12,7 +12,8 @@ its class in ``cls``.
 
 A row's ``steps`` are ``graspbench`` command lines (without the ``graspbench``), in order; in
 them ``{single}``, ``{clutter}`` and ``{packed}`` are the training sets' ``--data`` options
-(:data:`DATASETS`), ``{published}`` the folder of the published weights, and ``{NAME}`` an epoch
+(:data:`DATA_OPTIONS`; ``{single_views}`` and the others ending ``_views`` add the two view sets to
+them), ``{published}`` the folder of the published weights, and ``{NAME}`` an epoch
 count of the row's ``epochs`` (``graspbench weights --epochs NAME=N`` overrides it).
 
 This module is plain data: it loads no torch, so the registry can read it anywhere.
@@ -20,6 +21,7 @@ This module is plain data: it loads no torch, so the registry can read it anywhe
 
 from __future__ import annotations
 
+import shlex
 from dataclasses import dataclass
 
 
@@ -48,13 +50,14 @@ class LearnedPolicyRow:
     @property
     def needs_data(self) -> bool:
         """Whether its steps train on graspbench's datasets (:data:`DATASETS`)."""
-        return any(k in step for step in self.steps for k in ("{single}", "{clutter}", "{packed}"))
+        return any(f"{{{k}}}" in step for step in self.steps for k in DATA_OPTIONS)
 
 
 #: The training sets ``graspbench weights`` labels first, by simulated grasps: the built-in
 #: objects' ur5-wrist-single scenes and 200 seeded random shapes (base seeds 1000 and 2000; the
-#: gates run seed 0), and two clutter sets of random shapes (scattered, 3000; packed as
-#: clutter-high, 4000). The held-out objects (heldout-single) are in none.
+#: gates run seed 0), two clutter sets of random shapes (scattered, 3000; packed as clutter-high,
+#: 4000), and two view sets seen in the top-down frame: the RM65's Kinect scenes (5000) and
+#: ur5-wrist-single from random camera poses (6000). The held-out objects (heldout-single) are in none.
 DATASETS: tuple[str, ...] = (
     "dataset generate --suite ur5-wrist-single --scenes 640 --seed 1000 --workers 2 --out runs/data/single-s1000 "
     "--resume",
@@ -64,6 +67,10 @@ DATASETS: tuple[str, ...] = (
     "--out runs/data/procedural-clutter-s3000 --resume",
     "dataset generate --suite procedural-packed --scenes 250 --seed 4000 --workers 2 --candidates-per-object 6 "
     "--out runs/data/procedural-packed-s4000 --resume",
+    "dataset generate --suite rm65-kinect-single --scenes 200 --seed 5000 --workers 2 --view topdown "
+    "--out runs/data/kinect-topdown-s5000 --resume",
+    "dataset generate --suite ur5-wrist-single --scenes 300 --seed 6000 --workers 2 --view topdown --camera-pose random "
+    "--out runs/data/random-topdown-s6000 --resume",
 )
 DATA_OPTIONS = {
     "single": "--data runs/data/single-s1000 --data runs/data/procedural-s2000",
@@ -71,36 +78,46 @@ DATA_OPTIONS = {
     "packed": "--data runs/data/single-s1000 --data runs/data/procedural-s2000 --data runs/data/procedural-clutter-s3000 "
               "--data runs/data/procedural-packed-s4000",
 }
+_VIEWS = "--data runs/data/kinect-topdown-s5000 --data runs/data/random-topdown-s6000"
+DATA_OPTIONS |= {
+    "single_views": f"{DATA_OPTIONS['single']} {_VIEWS}",
+    "clutter_views": f"{DATA_OPTIONS['single']} {_VIEWS} --data runs/data/procedural-clutter-s3000",
+    "packed_views": f"{DATA_OPTIONS['single']} {_VIEWS} --data runs/data/procedural-clutter-s3000 "
+                    "--data runs/data/procedural-packed-s4000",
+}
 
 
 #: train options of the recipes that train in bfloat16 ("Faster training on the CPU", docs/networks.md)
 _BF16 = "--precision bfloat16 --channels-last --loader-workers 1"
 
 
-def _packed_stage(net: str, options: str, init: str, export: str) -> tuple[str, ...]:
+def _packed_stage(net: str, options: str, init: str, export: str, views: str = "") -> tuple[str, ...]:
     """``net`` fine-tuned from ``init`` with the packed set added to the three (GG-CNN2's third
-    stage), its last epoch exported with ``export`` as its shipped file."""
+    stage), its last epoch exported with ``export`` as its shipped file. ``views``: "" or
+    ``"_views"`` (the view sets added too)."""
     o = f" {options}" if options else ""
     key = net.replace("-", "_")
-    return (f"train --net {net} {{packed}}{o} --init {init} --out runs/train/{net}-packed.ckpt "
+    return (f"train --net {net} {{packed{views}}}{o} --init {init} --out runs/train/{net}-packed.ckpt "
             f"--epochs {{{key}_packed}} --resume",
             f"export-weights --ckpt runs/train/{net}-packed.ckpt --out graspbench/trained/{net}.pt --pick last{export}")
 
 
-def _three_stages(net: str, options: str, single_pick: str) -> tuple[str, ...]:
+def _three_stages(net: str, options: str, single_pick: str, views: bool = False) -> tuple[str, ...]:
     """GG-CNN2's three stages for network ``net``: the single-object sets (its ``single_pick``
     epoch exported), then a fine-tune with the clutter set added, then one with the packed set
     added too, the last epoch of each; the third ships as ``graspbench/trained/NET.pt``.
-    ``options``: train options of the net's (an input size)."""
+    ``options``: train options of the net's (an input size); ``views``: the two view sets added
+    to every stage."""
     o = f" {options}" if options else ""
     key = net.replace("-", "_")
     pick = " --pick last" if single_pick == "last" else ""
-    return (f"train --net {net} {{single}}{o} --out runs/train/{net}.ckpt --epochs {{{key}}} --resume",
+    v = "_views" if views else ""
+    return (f"train --net {net} {{single{v}}}{o} --out runs/train/{net}.ckpt --epochs {{{key}}} --resume",
             f"export-weights --ckpt runs/train/{net}.ckpt --out runs/train/{net}-single.pt{pick}",
-            f"train --net {net} {{clutter}}{o} --init runs/train/{net}-single.pt --out runs/train/{net}-ft.ckpt "
+            f"train --net {net} {{clutter{v}}}{o} --init runs/train/{net}-single.pt --out runs/train/{net}-ft.ckpt "
             f"--epochs {{{key}_ft}} --resume",
             f"export-weights --ckpt runs/train/{net}-ft.ckpt --out runs/train/{net}-ft.pt --pick last",
-            *_packed_stage(net, options, f"runs/train/{net}-ft.pt", " --view topdown"))
+            *_packed_stage(net, options, f"runs/train/{net}-ft.pt", " --view topdown", v))
 
 
 def _one_stage(net: str, options: str, export: str, out: str | None = None) -> tuple[str, ...]:
@@ -131,9 +148,10 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      epochs=(("ggcnn2", 10), ("ggcnn2_ft", 8), ("ggcnn2_packed", 6))),
     LearnedPolicyRow("grconvnet", "GR-ConvNet (Kumra et al. 2020): grasp maps from RGB-D, the 16-channel network",
                      ("rgb", "depth"), ("grconvnet16", "grconvnet"), "grconvnet16.pt",
-                     "16 channels at 112 px input, in GG-CNN's three stages",
-                     # 112 px: its angle heads learn nothing at 224 px
-                     steps=_three_stages("grconvnet16", "--input-size 112", "last"),
+                     "16 channels at 112 px input, in GG-CNN's three stages, the two view sets added to each",
+                     # 112 px: its angle heads learn nothing at 224 px. The view sets: trial seed 1's check
+                     # (results/learned/grconvnet-views-retrain-check.txt)
+                     steps=_three_stages("grconvnet16", "--input-size 112", "last", views=True),
                      epochs=(("grconvnet16", 24), ("grconvnet16_ft", 8), ("grconvnet16_packed", 6))),
     LearnedPolicyRow("grasp-dsc", "Grasp-DSC (Duan et al. 2025): GG-CNN2 with depthwise separable convolutions, RGB-D",
                      ("rgb", "depth"), ("grasp-dsc",), "grasp-dsc.pt",
@@ -145,12 +163,14 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      epochs=(("grasp_dsc", 15),)),
     LearnedPolicyRow("tf-grasp", "TF-Grasp (Wang et al. 2022): a transformer grasp-map network, RGB-D",
                      ("rgb", "depth"), ("tf-grasp",), "tf-grasp.pt",
-                     "128 px input, the three datasets, Adam 5e-4, bfloat16; its best epoch, float16",
-                     # Adam at the Cornell script's 5e-4 (the DCSFC-Grasp paper's Table 6 comparison); 128 px (a
-                     # multiple of 32) as the others' smaller inputs. The best validation epoch (11 of 12) ships;
-                     # bfloat16 with channels-last is not bitwise repeatable: a rebuild gives other weights of this recipe
-                     steps=_one_stage("tf-grasp", f"--lr 5e-4 --input-size 128 {_BF16}", " --half --view topdown"),
-                     epochs=(("tf_grasp", 12),)),
+                     "128 px input, the three datasets, AdamW 5e-4, batch 32, bfloat16; its best epoch, float16",
+                     # AdamW at 5e-4 with batches of 32, as its authors' Cornell script; 128 px (a multiple of 32) as
+                     # the others' smaller inputs. The best validation epoch (30 of 30) ships, chosen on trial seed 1
+                     # (results/learned/tf-grasp-adamw-check.txt); bfloat16 with channels-last is not bitwise
+                     # repeatable: a rebuild gives other weights of this recipe
+                     steps=_one_stage("tf-grasp", f"--lr 5e-4 --input-size 128 --batch-size 32 --optimizer adamw {_BF16}",
+                                      " --half --view topdown"),
+                     epochs=(("tf_grasp", 30),)),
     LearnedPolicyRow("se-resunet", "SE-ResUNet (Yu et al. 2022): squeeze-and-excitation residual U-Net, RGB-D; "
                      "weights as int8", ("rgb", "depth"), ("se-resunet",), "se-resunet.pt",
                      "112 px input, the three datasets, Adam 1e-3, batch 8, bfloat16; its best epoch fine-tuned "
@@ -217,7 +237,7 @@ class RecipeError(ValueError):
 def weights_steps(policies: tuple[str, ...] | list[str] | None = None, epochs: dict[str, int] | None = None,
                   published: str = "../shared/published-weights") -> list[str]:
     """The ``graspbench`` command lines that make the weights of ``policies`` (default: every
-    row), in order: the imported ones, then the datasets (when a chosen row trains), then each
+    row), in order: the imported ones, then the datasets the chosen rows train on, then each
     trained row's steps. ``epochs`` overrides the rows' epoch counts by name."""
     rows = list(LEARNED_POLICIES) if not policies else [learned_row(p) for p in dict.fromkeys(policies)]
     counts = {k: v for r in LEARNED_POLICIES for k, v in r.epochs}
@@ -227,14 +247,18 @@ def weights_steps(policies: tuple[str, ...] | list[str] | None = None, epochs: d
         if not isinstance(v, int) or v < 1:
             raise RecipeError(f"epochs {k} must be an integer >= 1, got {v!r}")
         counts[k] = v
-    import shlex
-
     fill = {**DATA_OPTIONS, **counts, "published": shlex.quote(published)}  # a folder name with spaces
     out = [step.format(**fill) for r in rows if not r.needs_data for step in r.steps]
-    if any(r.needs_data for r in rows):
-        out += list(DATASETS)
-    out += [step.format(**fill) for r in rows if r.needs_data for step in r.steps]
-    return out
+    trains = [step.format(**fill) for r in rows if r.needs_data for step in r.steps]
+    used = set().union(*(_option(step, "--data") for step in trains))
+    out += [d for d in DATASETS if _option(d, "--out") <= used]  # the ones the chosen rows train on, in order
+    return out + trains
+
+
+def _option(step: str, flag: str) -> set[str]:
+    """The values of ``flag`` in the command line ``step``."""
+    argv = shlex.split(step)
+    return {v for f, v in zip(argv, argv[1:]) if f == flag}
 
 
 def learned_row(name: str) -> LearnedPolicyRow:

@@ -21,6 +21,7 @@ from graspbench.learning.weights import TRAINED_DIR, export_weights, load_weight
 from graspbench.observation import Observation  # noqa: E402
 from graspbench.policies.api import ImageGrasp  # noqa: E402
 from graspbench.policies.learned import GraspNetPolicy  # noqa: E402
+from graspbench.policies.learned_table import LEARNED_POLICIES  # noqa: E402
 from graspbench.policies.registry import LEARNED, PolicyLoadError, load_policy  # noqa: E402
 
 H, W = 72, 96  # wider than high: the policy sees the centred 72 x 72 square, x0 = 12
@@ -153,6 +154,45 @@ def test_the_shipped_weights_load_and_say_where_they_came_from(policy, net):
     bf16 = ("grasp-dsc", "sgnet", "dcsfc-grasp", "se-resunet", "tf-grasp")
     assert t["config"].get("precision", "float32") == ("bfloat16" if policy in bf16 else "float32")
     assert p.inputs == ({"rgb", "depth"} if net_info(net).channels == "rgbd" else {"depth"})
+
+
+# the planned epochs a shipped file's training recorded, where it is not its recipe's: Grasp-DSC's run was
+# planned at 30 and stopped after 18 (its loss was not finite from epoch 16), so its recipe trains 15
+_PLANNED = {"grasp-dsc": 30}
+
+
+@pytest.mark.parametrize("row", [r for r in LEARNED_POLICIES if r.needs_data], ids=lambda r: r.name)
+def test_the_shipped_file_records_the_training_its_recipe_runs(row):
+    """A shipped weights file was made by its row's steps (``make weights``): the optimiser, learning
+    rate, batch, precision, memory layout, planned epochs, input size, fine-tune start and datasets
+    (in order) of the training it records are those of the step that trains its checkpoint, and its
+    pick and number format those of the step that exports it."""
+    import shlex
+
+    from graspbench.cli import build_parser
+    from graspbench.policies.learned_table import DATASETS, weights_steps
+
+    parser = build_parser()
+    made = {}  # dataset folder -> the name its dataset records: suite and base seed
+    for step in DATASETS:
+        a = parser.parse_args(shlex.split(step))
+        made[a.out] = f"{a.suite}-s{a.seed}"
+    args = [parser.parse_args(shlex.split(s)) for s in weights_steps([row.name])]
+    export = next(a for a in args if a.command == "export-weights" and a.out == f"graspbench/trained/{row.weights_file}")
+    trained = next(a for a in args if a.command == "train" and a.out == export.ckpt)
+    w = load_weights(TRAINED_DIR / row.weights_file)
+    t, c = w["trained"], w["trained"]["config"]
+    assert (c["lr"], c["batch_size"], c.get("optimizer", "adam"), c.get("precision", "float32"),
+            c.get("channels_last", False)) == (trained.lr, trained.batch_size, trained.optimizer, trained.precision,
+                                               trained.channels_last)
+    assert t["planned_epochs"] == _PLANNED.get(row.name, trained.epochs) and t["epochs"] >= w["epoch"]
+    assert w["input_spec"]["size"] == (trained.input_size or net_info(w["net"]).input_size)
+    assert (c["init"] is not None) == (trained.init is not None)
+    # files trained before the suite's rename name its dataset seed000-single
+    assert [x["name"].replace("seed000-single", "ur5-wrist-single") for x in t["dataset"]["parts"]] == [
+        made[d] for d in trained.data]
+    assert w["pick"] == export.pick
+    assert (w.get("dtype") or "float32") == ("float16" if export.half else "int8" if export.int8 else "float32")
 
 
 def test_shipped_weights_are_small():

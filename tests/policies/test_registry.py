@@ -162,3 +162,17 @@ def test_weights_steps_quote_a_published_folder_and_run_a_policy_once():
     argv = shlex.split(step)
     assert argv[1] == "/my weights/ggcnn_epoch_23_cornell_statedict.pt"
     assert argv[argv.index("--licence") + 1] == "/my weights/LICENSE-ggcnn.txt"
+
+
+def test_weights_steps_label_only_the_datasets_the_chosen_rows_train_on():
+    from graspbench.policies.learned_table import DATASETS, weights_steps
+
+    views = [d for d in DATASETS if "--view topdown" in d]
+    assert len(views) == 2
+    ggcnn = weights_steps(["ggcnn"])  # trained on the wrist view's four sets
+    assert [d for d in DATASETS if d in ggcnn] == [d for d in DATASETS if d not in views]
+    grconvnet = weights_steps(["grconvnet"])  # its three stages add the two view sets
+    assert [s for s in grconvnet if s.startswith("dataset")] == list(DATASETS)
+    assert all("--data runs/data/kinect-topdown-s5000 --data runs/data/random-topdown-s6000" in s
+               for s in grconvnet if s.startswith("train"))
+    assert weights_steps(["ggcnn", "grconvnet"])[:len(DATASETS)] == list(DATASETS)
