@@ -262,17 +262,26 @@ def unpaired_note(df: pd.DataFrame, policies: Sequence[str] | None = None, limit
 # --------------------------------------------------------------------------- plots
 
 
+#: the most policies whose summary panels stand side by side; with more they stand one above the other
+_SIDE_BY_SIDE = 6
+
+
 def plot_summary(df: pd.DataFrame, path: str | os.PathLike[str], confidence: float = 0.95) -> Path:
     """PNG with (a) success rate per policy with Wilson CI bars, (b) failure reasons stacked per
-    policy, (c) cycle-time distribution per policy. Policies in results-table order.
+    policy, (c) cycle-time distribution per policy. Policies in results-table order; more than
+    six put the three panels one above the other.
 
     Harness errors are in none of the rates or times: (a) adds their count below the k/n
     label over each bar, (b) stacks them last, grey and hatched, apart from the failed attempts."""
     s = metrics.summarize(df, confidence=confidence)
     policies = list(s["policy"])
     x = np.arange(len(policies))
-    fig = new_figure(max(13.0, 1.4 * len(policies) * 3), 5.0)
-    ax_a, ax_b, ax_c = fig.subplots(1, 3)
+    if len(policies) <= _SIDE_BY_SIDE:
+        fig = new_figure(max(13.0, 1.4 * len(policies) * 3), 5.0)
+        ax_a, ax_b, ax_c = fig.subplots(1, 3)
+    else:  # one panel above the other, each as wide as its bars need
+        fig = new_figure(max(13.0, 0.9 * len(policies)), 14.0)
+        ax_a, ax_b, ax_c = fig.subplots(3, 1)
 
     rate = np.nan_to_num(100.0 * s["success_rate"].to_numpy())  # a policy with no attempt: no bar
     yerr = np.nan_to_num(np.vstack([rate - 100.0 * s["ci_lo"].to_numpy(), 100.0 * s["ci_hi"].to_numpy() - rate]))

@@ -181,6 +181,12 @@ def test_plot_summary_writes_png(tmp_path: Path) -> None:
     assert w > h > 300
 
 
+def test_plot_summary_of_many_policies_stacks_its_panels(tmp_path: Path) -> None:
+    many = pd.concat([frame().assign(policy=f"policy-{i}") for i in range(17)], ignore_index=True)
+    w, h = png_size(report.plot_summary(many, tmp_path / "many.png"))
+    assert h > w / 3 > 300  # the gates' 17 policies side by side made a 15:1 strip
+
+
 def test_plot_calibration_writes_png(tmp_path: Path) -> None:
     out = report.plot_calibration(frame(), tmp_path / "cal.png")
     w, h = png_size(out)
