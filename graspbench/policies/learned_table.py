@@ -91,13 +91,14 @@ DATA_OPTIONS |= {
 _BF16 = "--precision bfloat16 --channels-last --loader-workers 1"
 
 
-def _packed_stage(net: str, options: str, init: str, export: str, views: str = "") -> tuple[str, ...]:
+def _packed_stage(net: str, options: str, init: str, export: str, views: bool = False) -> tuple[str, ...]:
     """``net`` fine-tuned from ``init`` with the packed set added to the three (GG-CNN2's third
-    stage), its last epoch exported with ``export`` as its shipped file. ``views``: "" or
-    ``"_views"`` (the view sets added too)."""
+    stage), its last epoch exported with ``export`` as its shipped file; ``views``: the two view
+    sets added too."""
     o = f" {options}" if options else ""
     key = net.replace("-", "_")
-    return (f"train --net {net} {{packed{views}}}{o} --init {init} --out runs/train/{net}-packed.ckpt "
+    v = "_views" if views else ""
+    return (f"train --net {net} {{packed{v}}}{o} --init {init} --out runs/train/{net}-packed.ckpt "
             f"--epochs {{{key}_packed}} --resume",
             f"export-weights --ckpt runs/train/{net}-packed.ckpt --out graspbench/trained/{net}.pt --pick last{export}")
 
@@ -117,7 +118,7 @@ def _three_stages(net: str, options: str, single_pick: str, views: bool = False)
             f"train --net {net} {{clutter{v}}}{o} --init runs/train/{net}-single.pt --out runs/train/{net}-ft.ckpt "
             f"--epochs {{{key}_ft}} --resume",
             f"export-weights --ckpt runs/train/{net}-ft.ckpt --out runs/train/{net}-ft.pt --pick last",
-            *_packed_stage(net, options, f"runs/train/{net}-ft.pt", " --view topdown", v))
+            *_packed_stage(net, options, f"runs/train/{net}-ft.pt", " --view topdown", views))
 
 
 def _one_stage(net: str, options: str, export: str, out: str | None = None) -> tuple[str, ...]:
