@@ -195,10 +195,11 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      ("rgb", "depth"), ("sgnet",), "sgnet.pt",
                      "112 px input, the three datasets, Adam 1e-3, batch 16, bfloat16; its best epoch, float16",
                      # Adam at the paper's 1e-3 with its batch of 16; 112 px, as GR-ConvNet: at 224 px its angle
-                     # heads stayed near chance. The best validation epoch (19 of 20) ships; bfloat16 with
-                     # channels-last is not bitwise repeatable: a rebuild gives other weights of this recipe
+                     # heads stayed near chance. The best validation epoch (37 of 40; trial seed 1's check,
+                     # results/learned/sgnet-40-epochs-check.txt) ships; bfloat16 with channels-last is not
+                     # bitwise repeatable: a rebuild gives other weights of this recipe
                      steps=_one_stage("sgnet", f"--batch-size 16 --input-size 112 {_BF16}", " --half --view topdown"),
-                     epochs=(("sgnet", 20),)),
+                     epochs=(("sgnet", 40),)),
     LearnedPolicyRow("cascaded-angle", "Cascaded R-FCN + Angle-Net: grasp regions with coarse angle classes, refined "
                      "by Angle-Net, RGB-D", ("rgb", "depth"), ("cascade-detector",), "cascade-detector.pt",
                      "the detector's last epoch and Angle-Net's best (angle-net.pt), each on the three datasets",
