@@ -132,7 +132,7 @@ REPRODUCTIONS: dict[str, Reproduction] = {r.table_id: r for r in (
                  "grconvnet, tf-grasp, se-resunet and dcsfc-grasp run graspbench's own weights (trained on simulated "
                  "wrist-camera scenes, GR-ConvNet's also on the Kinect's and random cameras' views of them seen top-down; "
                  "GG-CNN at 120 px input, GR-ConvNet at 16 channels and 112 px, DCSFC-Grasp at 112 px for 15 epochs, "
-                 "SE-ResUNet at 112 px for 20, TF-Grasp at 128 px for 30 with AdamW, on CPU), which see the Kinect's "
+                 "SE-ResUNet at 112 px for 20, TF-Grasp at 128 px for 60 with AdamW, on CPU), which see the Kinect's "
                  "image re-projected into a virtual top-down camera at their training view (docs/cameras.md)")),
     Reproduction(
         "weng-cascade-table3",

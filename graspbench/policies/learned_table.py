@@ -166,12 +166,12 @@ LEARNED_POLICIES: tuple[LearnedPolicyRow, ...] = (
                      ("rgb", "depth"), ("tf-grasp",), "tf-grasp.pt",
                      "128 px input, the three datasets, AdamW 5e-4, batch 32, bfloat16; its best epoch, float16",
                      # AdamW at 5e-4 with batches of 32, as its authors' Cornell script; 128 px (a multiple of 32) as
-                     # the others' smaller inputs. The best validation epoch (30 of 30) ships, chosen on trial seed 1
-                     # (results/learned/tf-grasp-adamw-check.txt); bfloat16 with channels-last is not bitwise
+                     # the others' smaller inputs. The best validation epoch (48 of 60) ships, chosen on trial seed 1
+                     # (results/learned/tf-grasp-60-epochs-check.txt); bfloat16 with channels-last is not bitwise
                      # repeatable: a rebuild gives other weights of this recipe
                      steps=_one_stage("tf-grasp", f"--lr 5e-4 --input-size 128 --batch-size 32 --optimizer adamw {_BF16}",
                                       " --half --view topdown"),
-                     epochs=(("tf_grasp", 30),)),
+                     epochs=(("tf_grasp", 60),)),
     LearnedPolicyRow("se-resunet", "SE-ResUNet (Yu et al. 2022): squeeze-and-excitation residual U-Net, RGB-D; "
                      "weights as int8", ("rgb", "depth"), ("se-resunet",), "se-resunet.pt",
                      "112 px input, the three datasets, Adam 1e-3, batch 8, bfloat16; its best epoch fine-tuned "
