@@ -72,18 +72,25 @@ DATASETS: tuple[str, ...] = (
     "dataset generate --suite ur5-wrist-single --scenes 300 --seed 6000 --workers 2 --view topdown --camera-pose random "
     "--out runs/data/random-topdown-s6000 --resume",
 )
+
+# the datasets' folders, and the --data options of the rows' steps built from them (the view sets after the
+# single-object sets, as GR-ConvNet-16's shipped file trained)
+_SINGLE = ("runs/data/single-s1000", "runs/data/procedural-s2000")
+_CLUTTER, _PACKED = "runs/data/procedural-clutter-s3000", "runs/data/procedural-packed-s4000"
+_VIEWS = ("runs/data/kinect-topdown-s5000", "runs/data/random-topdown-s6000")
+
+
+def _data(*folders: str) -> str:
+    return " ".join(f"--data {f}" for f in folders)
+
+
 DATA_OPTIONS = {
-    "single": "--data runs/data/single-s1000 --data runs/data/procedural-s2000",
-    "clutter": "--data runs/data/single-s1000 --data runs/data/procedural-s2000 --data runs/data/procedural-clutter-s3000",
-    "packed": "--data runs/data/single-s1000 --data runs/data/procedural-s2000 --data runs/data/procedural-clutter-s3000 "
-              "--data runs/data/procedural-packed-s4000",
-}
-_VIEWS = "--data runs/data/kinect-topdown-s5000 --data runs/data/random-topdown-s6000"
-DATA_OPTIONS |= {
-    "single_views": f"{DATA_OPTIONS['single']} {_VIEWS}",
-    "clutter_views": f"{DATA_OPTIONS['single']} {_VIEWS} --data runs/data/procedural-clutter-s3000",
-    "packed_views": f"{DATA_OPTIONS['single']} {_VIEWS} --data runs/data/procedural-clutter-s3000 "
-                    "--data runs/data/procedural-packed-s4000",
+    "single": _data(*_SINGLE),
+    "clutter": _data(*_SINGLE, _CLUTTER),
+    "packed": _data(*_SINGLE, _CLUTTER, _PACKED),
+    "single_views": _data(*_SINGLE, *_VIEWS),
+    "clutter_views": _data(*_SINGLE, *_VIEWS, _CLUTTER),
+    "packed_views": _data(*_SINGLE, *_VIEWS, _CLUTTER, _PACKED),
 }
 
 
